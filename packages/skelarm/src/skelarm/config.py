@@ -1,0 +1,534 @@
+"""Reading config files: one cattrs converter, `ConfigError` with key paths.
+
+Every table of a scenario file is structured into a frozen attrs class through the
+same converter (`structure`). The field types below (`Finite`, `Positive`, …) carry
+the validation, so a wrong value is reported at its own key path, and *every*
+problem of a file is collected before the error is raised.
+
+Plugins use the same machinery for their own tables: declare an attrs class whose
+fields use these types and call ``structure(table, MyParams, path=("controller",))``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, NewType, TypeVar
+
+import attrs
+import cattrs
+import numpy as np
+from cattrs.errors import (
+    ClassValidationError,
+    ForbiddenExtraKeysError,
+    IterableValidationError,
+    IterableValidationNote,
+)
+
+from skelarm.model import ArmModel, Skeleton
+
+__all__ = [
+    "ConfigError",
+    "Finite",
+    "Gain",
+    "InitialConfig",
+    "LinkConfig",
+    "NonNegative",
+    "Positive",
+    "Problem",
+    "SimulatorConfig",
+    "SkeletonConfig",
+    "Vec2",
+    "apply_initial_config",
+    "converter",
+    "expand_gain",
+    "format_path",
+    "load_toml",
+    "skeleton_from_config",
+    "structure",
+]
+
+KeyPath = tuple[str | int, ...]
+
+SECTIONS = ("skeleton", "initial", "task", "simulator", "controller")
+"""The top-level tables of a scenario file."""
+
+
+# --------------------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------------------
+def format_path(path: KeyPath) -> str:
+    """Render a key path the way a TOML user reads it.
+
+    ``("skeleton", "link", 1, "mass")`` → ``[skeleton.link][1].mass``;
+    ``("initial", "q")`` → ``[initial].q``; ``("base_length",)`` → ``base_length``.
+    """
+    if not path:
+        return "(file)"
+    if len(path) == 1 and path[0] in SECTIONS:
+        return f"[{path[0]}]"
+    # A path ending in an index names a table (``[skeleton.link][1]``); otherwise the
+    # last name is a key inside the table given by everything before it.
+    head: KeyPath
+    tail: KeyPath
+    if isinstance(path[-1], int):
+        head, tail = path, ()
+    else:
+        last_name = max(i for i, p in enumerate(path) if isinstance(p, str))
+        head, tail = path[:last_name], path[last_name:]
+    out, names = "", []
+    for token in head:
+        if isinstance(token, str):
+            names.append(token)
+        else:
+            if names:
+                out += "[" + ".".join(names) + "]"
+                names = []
+            out += f"[{token}]"
+    if names:
+        out += "[" + ".".join(names) + "]"
+    for i, token in enumerate(tail):
+        if isinstance(token, str):
+            out += f".{token}" if (out or i) else token
+        else:
+            out += f"[{token}]"
+    return out
+
+
+@attrs.frozen
+class Problem:
+    """One thing wrong with a config: where (key path) and what."""
+
+    path: KeyPath
+    message: str
+
+    def __str__(self) -> str:
+        return f"{format_path(self.path)} {self.message}"
+
+
+class ConfigError(ValueError):
+    """A config file (or mapping) is malformed. Lists every problem found.
+
+    ``str(error)`` gives one line per problem, each prefixed with the source file:
+    ``reach.toml: [skeleton.link][1].mass must be >= 0, got -1.0``.
+    """
+
+    def __init__(self, problems: Iterable[Problem] | str, source: str | None = None):
+        if isinstance(problems, str):
+            problems = [Problem((), problems)]
+        self.problems: tuple[Problem, ...] = tuple(problems)
+        self.source = source
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        prefix = f"{self.source}: " if self.source else ""
+        lines = []
+        for problem in self.problems:
+            text = str(problem) if problem.path else problem.message
+            lines.append(prefix + text)
+        return "\n".join(lines)
+
+    def with_source(self, source: str | None) -> ConfigError:
+        """The same problems, attributed to ``source`` (unless already attributed)."""
+        if self.source or not source:
+            return self
+        return ConfigError(self.problems, source)
+
+    def under(self, prefix: KeyPath) -> ConfigError:
+        """The same problems with their key paths nested under ``prefix``."""
+        return ConfigError(
+            [Problem(prefix + p.path, p.message) for p in self.problems], self.source
+        )
+
+
+class _ValueProblem(ValueError):
+    """Raised by a field hook; its text is the user-facing message."""
+
+
+def _describe(value: Any) -> str:
+    return f"{value!r} ({type(value).__name__})"
+
+
+# --------------------------------------------------------------------------------------
+# Field types and the converter
+# --------------------------------------------------------------------------------------
+Finite = NewType("Finite", float)
+"""A finite real number (int or float in TOML; not a bool, not a string, not NaN)."""
+Positive = NewType("Positive", float)
+"""A finite number > 0."""
+NonNegative = NewType("NonNegative", float)
+"""A finite number >= 0."""
+Vec2 = NewType("Vec2", tuple)
+"""Two finite numbers ``[x, y]``."""
+Gain = NewType("Gain", object)
+"""A non-negative gain: one number for every joint, or a list with one per joint."""
+FiniteList = NewType("FiniteList", tuple)
+"""A list of finite numbers."""
+
+
+def _finite(value: Any, _: Any = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _ValueProblem(f"must be a number, got {_describe(value)}")
+    if not math.isfinite(value):
+        raise _ValueProblem(f"must be finite, got {value!r}")
+    return float(value)
+
+
+def _positive(value: Any, _: Any = None) -> float:
+    number = _finite(value)
+    if number <= 0:
+        raise _ValueProblem(f"must be > 0, got {number!r}")
+    return number
+
+
+def _non_negative(value: Any, _: Any = None) -> float:
+    number = _finite(value)
+    if number < 0:
+        raise _ValueProblem(f"must be >= 0, got {number!r}")
+    return number
+
+
+def _finite_list(value: Any, _: Any = None) -> tuple[float, ...]:
+    if isinstance(value, str | bytes | Mapping) or not isinstance(value, Sequence):
+        raise _ValueProblem(f"must be a list of numbers, got {_describe(value)}")
+    bad = [i for i, v in enumerate(value) if isinstance(v, bool) or not isinstance(v, int | float)]
+    if bad:
+        raise _ValueProblem(
+            f"must be a list of numbers, item {bad[0]} is {_describe(value[bad[0]])}"
+        )
+    if not all(math.isfinite(v) for v in value):
+        raise _ValueProblem(f"must contain only finite numbers, got {list(value)!r}")
+    return tuple(float(v) for v in value)
+
+
+def _vec2(value: Any, _: Any = None) -> tuple[float, float]:
+    items = _finite_list(value)
+    if len(items) != 2:
+        raise _ValueProblem(f"must be two numbers [x, y], got {list(value)!r}")
+    return items[0], items[1]
+
+
+def _gain(value: Any, _: Any = None) -> float | tuple[float, ...]:
+    if isinstance(value, Sequence) and not isinstance(value, str | bytes):
+        items = _finite_list(value)
+        if any(v < 0 for v in items):
+            raise _ValueProblem(f"must be >= 0, got {list(items)!r}")
+        return items
+    return _non_negative(value)
+
+
+def _strict_bool(value: Any, _: Any = None) -> bool:
+    if not isinstance(value, bool):
+        raise _ValueProblem(f"must be true or false, got {_describe(value)}")
+    return value
+
+
+def _strict_str(value: Any, _: Any = None) -> str:
+    if not isinstance(value, str):
+        raise _ValueProblem(f"must be a string, got {_describe(value)}")
+    return value
+
+
+def _strict_int(value: Any, _: Any = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _ValueProblem(f"must be an integer, got {_describe(value)}")
+    return value
+
+
+def _make_converter() -> cattrs.Converter:
+    conv = cattrs.Converter(detailed_validation=True, forbid_extra_keys=True)
+    for tp, hook in [
+        (Finite, _finite),
+        (Positive, _positive),
+        (NonNegative, _non_negative),
+        (Vec2, _vec2),
+        (Gain, _gain),
+        (FiniteList, _finite_list),
+        (float, _finite),
+        (bool, _strict_bool),
+        (str, _strict_str),
+        (int, _strict_int),
+    ]:
+        conv.register_structure_hook(tp, hook)
+    return conv
+
+
+converter = _make_converter()
+"""The one cattrs converter every config table goes through."""
+
+T = TypeVar("T")
+
+
+def _problems_from(exc: BaseException, path: KeyPath) -> list[Problem]:
+    """Flatten a cattrs validation tree into `Problem`s with key paths."""
+    if isinstance(exc, IterableValidationError | ClassValidationError):
+        problems: list[Problem] = []
+        with_notes, without = exc.group_exceptions()
+        for sub, note in with_notes:
+            step: str | int = note.index if isinstance(note, IterableValidationNote) else note.name
+            problems += _problems_from(sub, (*path, step))
+        for sub in without:
+            problems += _problems_from(sub, path)
+        return problems
+    if isinstance(exc, ConfigError):
+        return [Problem(path + p.path, p.message) for p in exc.problems]
+    if isinstance(exc, ForbiddenExtraKeysError):
+        names = ", ".join(repr(k) for k in sorted(exc.extra_fields))
+        valid = ""
+        if exc.cl is not None and attrs.has(exc.cl):
+            valid = " (valid keys: " + ", ".join(a.name for a in attrs.fields(exc.cl)) + ")"
+        plural = "keys" if len(exc.extra_fields) > 1 else "key"
+        return [Problem(path, f"has unknown {plural} {names}{valid}")]
+    if isinstance(exc, KeyError):
+        return [Problem(path, "is required")]
+    if isinstance(exc, _ValueProblem):
+        return [Problem(path, str(exc))]
+    if isinstance(exc, AttributeError | TypeError) and not path:
+        return [Problem(path, f"must be a table, got {exc}")]
+    if isinstance(exc, AttributeError) and "items" in str(exc):
+        return [Problem(path, "must be a table")]
+    if isinstance(exc, TypeError | ValueError):
+        return [Problem(path, f"is invalid: {exc}")]
+    raise exc
+
+
+def structure(data: Any, cls: type[T], *, path: KeyPath = (), source: str | None = None) -> T:
+    """Structure ``data`` into ``cls`` through the shared converter.
+
+    Raises `ConfigError` naming every bad key under ``path``.
+    """
+    if attrs.has(cls) and not isinstance(data, Mapping):
+        raise ConfigError([Problem(path, f"must be a table, got {_describe(data)}")], source)
+    try:
+        return converter.structure(data, cls)
+    except (ClassValidationError, IterableValidationError, _ValueProblem, ConfigError) as exc:
+        raise ConfigError(_problems_from(exc, path), source) from None
+
+
+def expand_gain(value: Gain | float | Sequence[float], n: int, path: KeyPath) -> np.ndarray:
+    """A scalar or per-joint gain as an array of shape (n,); a wrong length is a `ConfigError`."""
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        return np.full(n, float(array))
+    if array.shape != (n,):
+        raise ConfigError(
+            [Problem(path, f"needs one value or {n} (one per joint), got {array.shape[0]}")]
+        )
+    return array.copy()
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing file or a syntax error is a `ConfigError` naming the file."""
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            return tomllib.load(handle)
+    except FileNotFoundError:
+        raise ConfigError("file not found", str(path)) from None
+    except IsADirectoryError:
+        raise ConfigError("is a directory, expected a TOML file", str(path)) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"is not valid TOML: {exc}", str(path)) from None
+    except UnicodeDecodeError:
+        raise ConfigError("is not valid TOML: not UTF-8 text", str(path)) from None
+
+
+# --------------------------------------------------------------------------------------
+# Robot tables
+# --------------------------------------------------------------------------------------
+@attrs.frozen
+class LinkConfig:
+    """One ``[[skeleton.link]]``: length (m), mass (kg), inertia about the COM (kg·m²),
+    COM offset in the link frame (m), joint limits (deg), optional initial angle (deg)."""
+
+    length: Positive
+    mass: NonNegative
+    inertia: NonNegative
+    com: Vec2 = Vec2((0.0, 0.0))
+    limits: Vec2 = Vec2((-180.0, 180.0))
+    q0: Finite | None = None
+
+
+@attrs.frozen
+class SkeletonConfig:
+    """The ``[skeleton]`` table."""
+
+    link: list[LinkConfig]
+    base_length: NonNegative = NonNegative(0.0)
+
+
+@attrs.frozen
+class InitialConfig:
+    """The ``[initial]`` table: joint angles (deg) and velocities (deg/s)."""
+
+    q: FiniteList | None = None
+    dq: FiniteList | None = None
+
+
+@attrs.frozen
+class SimulatorConfig:
+    """The ``[simulator]`` table: step (s), hard stops, gravity (m/s²), viscous friction."""
+
+    dt: Positive = Positive(0.002)
+    enforce_limits: bool = True
+    gravity: Vec2 = Vec2((0.0, 0.0))
+    friction: Gain = Gain(0.0)
+
+
+# Aliases accepted in a link table: alias -> (canonical key, index in the pair)
+_LINK_ALIASES = {"rgx": ("com", 0), "rgy": ("com", 1), "qmin": ("limits", 0), "qmax": ("limits", 1)}
+_LINK_DEFAULTS = {"com": [0.0, 0.0], "limits": [-180.0, 180.0]}
+
+
+def _canonical_link(raw: Any, path: KeyPath, problems: list[Problem]) -> Any:
+    if not isinstance(raw, Mapping):
+        problems.append(Problem(path, f"must be a table, got {_describe(raw)}"))
+        return {}
+    link = dict(raw)
+    for alias, (key, index) in _LINK_ALIASES.items():
+        if alias not in link:
+            continue
+        if key in raw:
+            problems.append(Problem((*path, alias), f"conflicts with '{key}': give one of them"))
+            link.pop(alias)
+            continue
+        pair = link.get(key)
+        if not isinstance(pair, list):
+            pair = list(_LINK_DEFAULTS[key])
+        pair[index] = link.pop(alias)
+        link[key] = pair
+    limits = link.get("limits")
+    if (
+        isinstance(limits, list)
+        and len(limits) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in limits)
+        and limits[0] >= limits[1]
+    ):
+        problems.append(
+            Problem((*path, "limits"), f"must have min < max, got [{limits[0]}, {limits[1]}]")
+        )
+    return link
+
+
+def _skeleton_table(config: Mapping[str, Any]) -> tuple[Any, KeyPath]:
+    if "skeleton" in config:
+        return config["skeleton"], ("skeleton",)
+    if "link" in config:  # the legacy flat layout
+        return {k: config[k] for k in ("base_length", "link") if k in config}, ()
+    raise ConfigError(
+        [Problem(("skeleton",), "is required (a [skeleton] table with [[skeleton.link]] entries)")]
+    )
+
+
+def _outermost(problems: list[Problem]) -> list[Problem]:
+    """Drop problems nested under (or equal to) a path already reported: one cause, one line."""
+    kept: list[Problem] = []
+    for problem in problems:
+        if not any(problem.path[: len(k.path)] == k.path for k in kept):
+            kept.append(problem)
+    return kept
+
+
+def skeleton_config(config: Mapping[str, Any], *, source: str | None = None) -> SkeletonConfig:
+    """Validate the robot table of a config; all problems in one `ConfigError`."""
+    try:
+        table, path = _skeleton_table(config)
+    except ConfigError as exc:
+        raise exc.with_source(source) from None
+    problems: list[Problem] = []
+    if isinstance(table, Mapping):
+        table = dict(table)
+        links = table.get("link")
+        if isinstance(links, list):
+            table["link"] = [
+                _canonical_link(link, (*path, "link", i), problems) for i, link in enumerate(links)
+            ]
+        elif links is not None:
+            problems.append(
+                Problem((*path, "link"), "must be an array of tables ([[skeleton.link]])")
+            )
+            table.pop("link")
+    parsed: SkeletonConfig | None = None
+    try:
+        parsed = structure(table, SkeletonConfig, path=path)
+    except ConfigError as exc:
+        problems += exc.problems
+    if parsed is not None and not parsed.link:
+        problems.append(Problem((*path, "link"), "must list at least one link"))
+    if problems:
+        raise ConfigError(_outermost(problems), source)
+    assert parsed is not None
+    return parsed
+
+
+def model_from_config(parsed: SkeletonConfig) -> ArmModel:
+    """The `ArmModel` of a validated ``[skeleton]`` table (degrees → radians)."""
+    links = parsed.link
+    return ArmModel(
+        base_length=parsed.base_length,
+        lengths=[link.length for link in links],
+        masses=[link.mass for link in links],
+        inertias=[link.inertia for link in links],
+        com=[link.com for link in links],
+        limits=np.deg2rad([link.limits for link in links]),
+    )
+
+
+def initial_config(
+    config: Mapping[str, Any], num_joints: int, *, source: str | None = None
+) -> InitialConfig:
+    """Validate the ``[initial]`` table against the joint count."""
+    parsed = structure(config.get("initial", {}), InitialConfig, path=("initial",), source=source)
+    problems = [
+        Problem(("initial", key), f"needs {num_joints} values (one per joint), got {len(values)}")
+        for key, values in (("q", parsed.q), ("dq", parsed.dq))
+        if values is not None and len(values) != num_joints
+    ]
+    if problems:
+        raise ConfigError(problems, source)
+    return parsed
+
+
+def apply_initial_config(
+    skeleton: Skeleton, config: Mapping[str, Any], *, source: str | None = None
+) -> None:
+    """Pose ``skeleton`` from a config's ``[initial]`` table (degrees), clamping into limits."""
+    initial = initial_config(config, skeleton.num_joints, source=source)
+    if initial.q is not None:
+        skeleton.set_pose(np.deg2rad(initial.q), source=f"{source or 'config'}: [initial].q")
+    if initial.dq is not None:
+        skeleton.dq = np.deg2rad(initial.dq)
+
+
+def skeleton_from_config(config: Mapping[str, Any], *, source: str | None = None) -> Skeleton:
+    """Build a posed `Skeleton` from ``[skeleton]`` (or the legacy layout) and ``[initial]``.
+
+    Pose precedence: zeros < per-link ``q0`` < ``[initial].q``.
+    """
+    # Validate [skeleton] and [initial] together so a bad file reports everything at once.
+    problems: list[Problem] = []
+    parsed: SkeletonConfig | None = None
+    try:
+        parsed = skeleton_config(config, source=source)
+        num_joints = len(parsed.link)
+    except ConfigError as exc:
+        problems += exc.problems
+        table = config.get("skeleton", config)
+        links = table.get("link") if isinstance(table, Mapping) else None
+        num_joints = len(links) if isinstance(links, list) else -1
+    if num_joints >= 0:
+        try:
+            initial_config(config, num_joints, source=source)
+        except ConfigError as exc:
+            problems += exc.problems
+    if problems or parsed is None:
+        raise ConfigError(problems, source)
+    model = model_from_config(parsed)
+    skeleton = Skeleton(model)
+    q0 = [link.q0 if link.q0 is not None else 0.0 for link in parsed.link]
+    if any(link.q0 is not None for link in parsed.link):
+        skeleton.set_pose(np.deg2rad(q0), source=f"{source or 'config'}: [skeleton.link].q0")
+    apply_initial_config(skeleton, config, source=source)
+    return skeleton

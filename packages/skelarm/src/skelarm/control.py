@@ -1,0 +1,152 @@
+"""What a controller is, and the references that joint trackers follow.
+
+A controller is driven by the simulation loop once per step, always in this order::
+
+    controller.update(t, skeleton, dt)   # advance internal state (filters, lags, …)
+    tau = controller.control(t, skeleton)  # the joint torques to apply now, shape (n,)
+
+with ``skeleton`` posed at the current state. ``reset(skeleton)`` is called once before
+the first step; `log_channels` is read right after `control` and its values are
+recorded in the frame, with the metadata `channel_info` declares.
+
+Joint trackers read a `JointReference` — q_r(t), q̇_r(t), q̈_r(t) — which a task type
+builds; `SampledJointReference` is the usual one: samples on a uniform time grid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Protocol, runtime_checkable
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from skelarm.model import Skeleton
+from skelarm.recording import ChannelInfo
+
+__all__ = [
+    "Controller",
+    "JointReference",
+    "Retargetable",
+    "SampledJointReference",
+    "SampledTaskReference",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class Controller:
+    """Base class of every controller. Subclasses override `control` (and what else they need).
+
+    Class attribute ``channels`` declares the extra channels the controller logs each
+    frame (name → `ChannelInfo`); `log_channels` returns their current values.
+    """
+
+    channels: Mapping[str, ChannelInfo] = {}
+
+    def reset(self, skeleton: Skeleton) -> None:
+        """Called once before the first step, with the arm at its initial state."""
+
+    def update(self, t: float, skeleton: Skeleton, dt: float) -> None:
+        """Advance internal state by one step of ``dt`` (s) at time ``t``."""
+
+    def control(self, t: float, skeleton: Skeleton) -> FloatArray:
+        """The joint torques (N·m), shape (n,), to apply at time ``t``."""
+        raise NotImplementedError(f"{type(self).__name__} must implement control(t, skeleton)")
+
+    def log_channels(self) -> Mapping[str, ArrayLike]:
+        """Current values of the channels declared in ``channels`` (read after `control`)."""
+        return {}
+
+    def channel_info(self) -> Mapping[str, ChannelInfo]:
+        """Metadata of the logged channels (defaults to the class attribute ``channels``)."""
+        return self.channels
+
+
+@runtime_checkable
+class Retargetable(Protocol):
+    """A controller whose goal can be moved while it runs (endpoint reaching laws)."""
+
+    def set_target(self, target: ArrayLike) -> None:
+        """Move the goal to ``target`` (m), shape (2,)."""
+
+
+@runtime_checkable
+class JointReference(Protocol):
+    """A joint-space reference: q_r, q̇_r, q̈_r as functions of time."""
+
+    @property
+    def duration(self) -> float:
+        """Time (s) after which the reference holds its final pose."""
+
+    def sample(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(q_r, q̇_r, q̈_r) at time ``t``, each shape (n,)."""
+
+
+def _frozen(value: ArrayLike) -> FloatArray:
+    array = np.array(value, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+@attrs.frozen(eq=False)
+class _Sampled:
+    """Samples (K, d) of a quantity and its first two time derivatives on a uniform grid."""
+
+    times: FloatArray = attrs.field(converter=_frozen)
+    value: FloatArray = attrs.field(converter=_frozen)
+    rate: FloatArray = attrs.field(converter=_frozen)
+    accel: FloatArray = attrs.field(converter=_frozen)
+
+    def __attrs_post_init__(self) -> None:
+        k = self.times.shape[0]
+        if k < 1 or any(a.shape[0] != k for a in (self.value, self.rate, self.accel)):
+            raise ValueError(
+                "a sampled reference needs the same number (>= 1) of times and samples"
+            )
+        if k > 1 and not np.all(np.diff(self.times) > 0):
+            raise ValueError("reference sample times must increase")
+
+    @property
+    def duration(self) -> float:
+        """Time of the last sample relative to the first (s)."""
+        return float(self.times[-1] - self.times[0])
+
+    def sample(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Value, rate and acceleration at ``t``.
+
+        On a sample time the sample itself is returned exactly (the loop's times are
+        k·dt, the same floats the reference was built on); between samples the three
+        are interpolated linearly; before the first sample the first is held, after
+        the last the final value is held at rest.
+        """
+        times = self.times
+        if t <= times[0]:
+            return self.value[0], self.rate[0], self.accel[0]
+        if t > times[-1]:
+            zero = np.zeros_like(self.value[-1])
+            return self.value[-1], zero, zero
+        k = int(np.searchsorted(times, t))
+        if times[k] == t or k == 0:
+            return self.value[k], self.rate[k], self.accel[k]
+        w = (t - times[k - 1]) / (times[k] - times[k - 1])
+        return tuple(
+            (1.0 - w) * a[k - 1] + w * a[k] for a in (self.value, self.rate, self.accel)
+        )
+
+
+@attrs.frozen(eq=False)
+class SampledJointReference(_Sampled):
+    """A joint reference from samples: ``times`` (K,), ``value`` q_r (K, n), ``rate``
+    q̇_r (K, n), ``accel`` q̈_r (K, n)."""
+
+    @property
+    def q(self) -> FloatArray:
+        """The sampled q_r (K, n)."""
+        return self.value
+
+
+@attrs.frozen(eq=False)
+class SampledTaskReference(_Sampled):
+    """A task-space (tip) reference from samples: ``value`` p (K, 2), ``rate`` ṗ, ``accel`` p̈."""

@@ -1,0 +1,469 @@
+"""Rigid-body dynamics of the planar chain: M(q) q̈ + h(q, q̇) = τ + Jᵀ f_tip.
+
+h holds the Coriolis and centrifugal terms, gravity (``gravity`` is the acceleration
+vector in the plane, e.g. ``(0, -9.81)``) and viscous joint friction
+(``friction`` · q̇, N·m·s/rad, scalar or per joint).
+
+The algorithms are the textbook ones specialised to the plane, where every rotation
+is an angle and every cross product a scalar, so each is a short loop:
+
+* `rnea` — recursive Newton–Euler: a forward pass of link accelerations, a backward
+  pass of joint forces and moments.
+* `mass_matrix` — composite rigid bodies in closed form:
+  M_ij = Σ_{k ≥ max(i,j)} m_k (g_k − p_i)·(g_k − p_j) + I_k, with p_i joint i and g_k
+  the COM of link k, evaluated with suffix sums in O(n²).
+* `forward_dynamics` — q̈ = M⁻¹ (τ + Jᵀ f − h) by a Cholesky solve.
+
+All of them accept leading batch axes on the state arguments (``q`` of shape
+``(..., n)``); the compiled kernels (numba, cached on disk) loop over the flattened
+batch. The single-state call skips the batching machinery, which is what the
+per-step simulation loop relies on.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from skelarm.model import ArmModel
+
+__all__ = [
+    "bias_forces",
+    "forward_dynamics",
+    "gravity_torques",
+    "kinetic_energy",
+    "mass_matrix",
+    "potential_energy",
+    "rnea",
+    "semi_implicit_euler_step",
+]
+
+FloatArray = NDArray[np.float64]
+_ZERO2 = np.zeros(2)
+_ZERO2.flags.writeable = False
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+# --------------------------------------------------------------------------------------
+# Compiled kernels on one state. P is ArmModel.packed: [l, m, I, cx, cy, qmin, qmax].
+# --------------------------------------------------------------------------------------
+@_jit
+def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
+    n = q.shape[0]
+    # Forward pass: COM accelerations in the world frame. Gravity enters as a base
+    # acceleration of -g, the usual RNEA trick.
+    ag = np.empty((n, 2))
+    r = np.empty((n, 2))
+    s = np.empty((n, 2))
+    alpha = np.empty(n)
+    theta = 0.0
+    omega = 0.0
+    acc = 0.0
+    apx = -g[0]
+    apy = -g[1]
+    for i in range(n):
+        theta += q[i]
+        omega += dq[i]
+        acc += ddq[i]
+        c = math.cos(theta)
+        sn = math.sin(theta)
+        rx = P[i, 0] * c
+        ry = P[i, 0] * sn
+        sx = P[i, 3] * c - P[i, 4] * sn
+        sy = P[i, 3] * sn + P[i, 4] * c
+        w2 = omega * omega
+        ag[i, 0] = apx - acc * sy - w2 * sx
+        ag[i, 1] = apy + acc * sx - w2 * sy
+        apx += -acc * ry - w2 * rx
+        apy += acc * rx - w2 * ry
+        r[i, 0] = rx
+        r[i, 1] = ry
+        s[i, 0] = sx
+        s[i, 1] = sy
+        alpha[i] = acc
+    # Backward pass: force f and moment m that link i-1 exerts on link i. The world
+    # pushes on the tip with f_tip, i.e. a "child" force of -f_tip.
+    fx = -f_tip[0]
+    fy = -f_tip[1]
+    m = 0.0
+    for i in range(n - 1, -1, -1):
+        fix = P[i, 1] * ag[i, 0] + fx
+        fiy = P[i, 1] * ag[i, 1] + fy
+        dx = r[i, 0] - s[i, 0]
+        dy = r[i, 1] - s[i, 1]
+        m = P[i, 2] * alpha[i] + m + (s[i, 0] * fiy - s[i, 1] * fix) + (dx * fy - dy * fx)
+        tau[i] = m + friction[i] * dq[i]
+        fx = fix
+        fy = fiy
+
+
+@_jit
+def _mass_matrix_kernel(P, q, M):
+    n = q.shape[0]
+    px = np.empty(n)
+    py = np.empty(n)
+    gx = np.empty(n)
+    gy = np.empty(n)
+    # Positions relative to joint 1: the mass matrix does not depend on the base.
+    theta = 0.0
+    x = 0.0
+    y = 0.0
+    for i in range(n):
+        theta += q[i]
+        c = math.cos(theta)
+        sn = math.sin(theta)
+        px[i] = x
+        py[i] = y
+        gx[i] = x + P[i, 3] * c - P[i, 4] * sn
+        gy[i] = y + P[i, 3] * sn + P[i, 4] * c
+        x += P[i, 0] * c
+        y += P[i, 0] * sn
+    s0 = 0.0
+    s1x = 0.0
+    s1y = 0.0
+    s2 = 0.0
+    for k in range(n - 1, -1, -1):
+        m = P[k, 1]
+        s0 += m
+        s1x += m * gx[k]
+        s1y += m * gy[k]
+        s2 += m * (gx[k] * gx[k] + gy[k] * gy[k]) + P[k, 2]
+        # Row/column k: every entry (i, k) with i <= k has max(i, k) = k.
+        for i in range(k + 1):
+            v = (
+                s2
+                - (px[i] + px[k]) * s1x
+                - (py[i] + py[k]) * s1y
+                + (px[i] * px[k] + py[i] * py[k]) * s0
+            )
+            M[i, k] = v
+            M[k, i] = v
+
+
+@_jit
+def _cholesky_solve(M, b, out):
+    """Solve M x = b for symmetric positive definite M; M is overwritten by its factor."""
+    n = b.shape[0]
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d -= M[j, k] * M[j, k]
+        if d <= 0.0:
+            d = 1e-300  # a singular M (massless tip links) gives a non-finite q̈, caught upstream
+        d = math.sqrt(d)
+        M[j, j] = d
+        for i in range(j + 1, n):
+            v = M[i, j]
+            for k in range(j):
+                v -= M[i, k] * M[j, k]
+            M[i, j] = v / d
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v -= M[i, k] * out[k]
+        out[i] = v / M[i, i]
+    for i in range(n - 1, -1, -1):
+        v = out[i]
+        for k in range(i + 1, n):
+            v -= M[k, i] * out[k]
+        out[i] = v / M[i, i]
+
+
+@_jit
+def _forward_dynamics_kernel(P, q, dq, tau, g, f_tip, friction, ddq):
+    n = q.shape[0]
+    bias = np.empty(n)
+    _rnea_kernel(P, q, dq, np.zeros(n), g, f_tip, friction, bias)
+    M = np.empty((n, n))
+    _mass_matrix_kernel(P, q, M)
+    rhs = np.empty(n)
+    for i in range(n):
+        rhs[i] = tau[i] - bias[i]
+    _cholesky_solve(M, rhs, ddq)
+
+
+@_jit
+def _step_kernel(P, q, dq, tau, dt, g, f_tip, friction, enforce, q_out, dq_out):
+    n = q.shape[0]
+    ddq = np.empty(n)
+    _forward_dynamics_kernel(P, q, dq, tau, g, f_tip, friction, ddq)
+    for i in range(n):
+        v = dq[i] + ddq[i] * dt
+        x = q[i] + v * dt
+        if enforce:
+            if x < P[i, 5]:
+                x = P[i, 5]
+                v = 0.0
+            elif x > P[i, 6]:
+                x = P[i, 6]
+                v = 0.0
+        q_out[i] = x
+        dq_out[i] = v
+
+
+# Single-state entry points for the common case (no gravity, tip force or friction).
+# Fewer arguments make numba's dispatch measurably cheaper (~0.7 µs vs ~1.5 µs for 7
+# arrays), which is most of the cost of one call on a short arm.
+@_jit
+def _rnea_free(P, q, dq, ddq):
+    tau = np.empty(q.shape[0])
+    _rnea_kernel(P, q, dq, ddq, np.zeros(2), np.zeros(2), np.zeros(q.shape[0]), tau)
+    return tau
+
+
+@_jit
+def _rnea_gravity(P, q, dq, ddq, g):
+    tau = np.empty(q.shape[0])
+    _rnea_kernel(P, q, dq, ddq, g, np.zeros(2), np.zeros(q.shape[0]), tau)
+    return tau
+
+
+@_jit
+def _mass_matrix_single(P, q):
+    M = np.empty((q.shape[0], q.shape[0]))
+    _mass_matrix_kernel(P, q, M)
+    return M
+
+
+@_jit
+def _forward_dynamics_free(P, q, dq, tau):
+    ddq = np.empty(q.shape[0])
+    _forward_dynamics_kernel(P, q, dq, tau, np.zeros(2), np.zeros(2), np.zeros(q.shape[0]), ddq)
+    return ddq
+
+
+@_jit
+def _forward_dynamics_gravity(P, q, dq, tau, g):
+    ddq = np.empty(q.shape[0])
+    _forward_dynamics_kernel(P, q, dq, tau, g, np.zeros(2), np.zeros(q.shape[0]), ddq)
+    return ddq
+
+
+# Batched kernels: loop the single-state kernel over the flattened batch axis.
+@_jit
+def _rnea_batch(P, q, dq, ddq, g, f_tip, friction, tau):
+    for b in range(q.shape[0]):
+        _rnea_kernel(P, q[b], dq[b], ddq[b], g[b], f_tip[b], friction, tau[b])
+
+
+@_jit
+def _mass_matrix_batch(P, q, M):
+    for b in range(q.shape[0]):
+        _mass_matrix_kernel(P, q[b], M[b])
+
+
+@_jit
+def _forward_dynamics_batch(P, q, dq, tau, g, f_tip, friction, ddq):
+    for b in range(q.shape[0]):
+        _forward_dynamics_kernel(P, q[b], dq[b], tau[b], g[b], f_tip[b], friction, ddq[b])
+
+
+# --------------------------------------------------------------------------------------
+# Argument handling
+# --------------------------------------------------------------------------------------
+def _state(value: ArrayLike) -> FloatArray:
+    array = np.asarray(value, dtype=np.float64)
+    return array if array.flags.c_contiguous else np.ascontiguousarray(array)
+
+
+def _vector2(value: ArrayLike | None) -> FloatArray:
+    return _ZERO2 if value is None else _state(value)
+
+
+def _is_state(model: ArmModel, *arrays: object) -> bool:
+    """Whether every argument is already an ndarray of shape (n,): the fast path."""
+    shape = model.state_shape
+    for a in arrays:
+        if type(a) is not np.ndarray or a.shape != shape:
+            return False
+    return True
+
+
+def _is_zero(value: object) -> bool:
+    return value is None or (type(value) in (float, int) and value == 0)
+
+
+def _friction(model: ArmModel, friction: ArrayLike) -> FloatArray:
+    array = np.asarray(friction, dtype=np.float64)
+    if array.ndim == 0:
+        return np.full(model.num_joints, float(array))
+    if array.shape != (model.num_joints,):
+        raise ValueError(f"friction needs one value or {model.num_joints}, got shape {array.shape}")
+    return np.ascontiguousarray(array)
+
+
+def _flatten(
+    model: ArmModel, joint_args: list[FloatArray], plane_args: list[FloatArray]
+) -> tuple[tuple[int, ...], list[FloatArray], list[FloatArray]]:
+    """Broadcast (..., n) and (..., 2) arguments to one batch shape, flattened to (B, ·)."""
+    n = model.num_joints
+    for a in joint_args:
+        if a.shape[-1:] != (n,):
+            raise ValueError(f"joint arrays need a last axis of {n}, got shape {a.shape}")
+    for a in plane_args:
+        if a.shape[-1:] != (2,):
+            raise ValueError(f"planar vectors need a last axis of 2, got shape {a.shape}")
+    batch = np.broadcast_shapes(*(a.shape[:-1] for a in joint_args + plane_args))
+    size = math.prod(batch)
+    joints = [
+        np.ascontiguousarray(np.broadcast_to(a, (*batch, n)).reshape(size, n)) for a in joint_args
+    ]
+    planes = [
+        np.ascontiguousarray(np.broadcast_to(a, (*batch, 2)).reshape(size, 2)) for a in plane_args
+    ]
+    return batch, joints, planes
+
+
+# --------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------
+def rnea(
+    model: ArmModel,
+    q: ArrayLike,
+    dq: ArrayLike,
+    ddq: ArrayLike,
+    gravity: ArrayLike | None = None,
+    f_tip: ArrayLike | None = None,
+    friction: ArrayLike = 0.0,
+) -> FloatArray:
+    """Inverse dynamics: the joint torques τ = M q̈ + h − Jᵀ f_tip, shape (..., n)."""
+    if f_tip is None and _is_zero(friction) and _is_state(model, q, dq, ddq):
+        if gravity is None:
+            return _rnea_free(model.packed, q, dq, ddq)  # type: ignore[no-any-return]
+        g = _state(gravity)
+        if g.shape == (2,):
+            return _rnea_gravity(model.packed, q, dq, ddq, g)  # type: ignore[no-any-return]
+    q, dq, ddq = _state(q), _state(dq), _state(ddq)
+    g, f = _vector2(gravity), _vector2(f_tip)
+    mu = _friction(model, friction)
+    if (
+        q.ndim == dq.ndim == ddq.ndim == 1
+        and g.ndim == f.ndim == 1
+        and q.shape == dq.shape == ddq.shape
+    ):
+        if q.shape[0] != model.num_joints:
+            raise ValueError(f"q needs {model.num_joints} values, got {q.shape[0]}")
+        tau = np.empty(model.num_joints)
+        _rnea_kernel(model.packed, q, dq, ddq, g, f, mu, tau)
+        return tau
+    batch, (q, dq, ddq), (g, f) = _flatten(model, [q, dq, ddq], [g, f])
+    tau = np.empty_like(q)
+    _rnea_batch(model.packed, q, dq, ddq, g, f, mu, tau)
+    return tau.reshape(*batch, model.num_joints)
+
+
+def bias_forces(
+    model: ArmModel,
+    q: ArrayLike,
+    dq: ArrayLike,
+    gravity: ArrayLike | None = None,
+    friction: ArrayLike = 0.0,
+) -> FloatArray:
+    """h(q, q̇): Coriolis, centrifugal, gravity and friction torques, shape (..., n)."""
+    if gravity is None and _is_zero(friction) and _is_state(model, q, dq):
+        return _rnea_free(model.packed, q, dq, np.zeros(model.state_shape))  # type: ignore[no-any-return]
+    q = _state(q)
+    return rnea(model, q, dq, np.zeros(q.shape), gravity=gravity, friction=friction)
+
+
+def gravity_torques(model: ArmModel, q: ArrayLike, gravity: ArrayLike) -> FloatArray:
+    """The torques that hold the arm still against gravity, shape (..., n)."""
+    q = _state(q)
+    zeros = np.zeros(q.shape)
+    return rnea(model, q, zeros, zeros, gravity=gravity)
+
+
+def mass_matrix(model: ArmModel, q: ArrayLike) -> FloatArray:
+    """The joint-space inertia matrix M(q), shape (..., n, n); symmetric positive definite."""
+    if _is_state(model, q):
+        return _mass_matrix_single(model.packed, q)  # type: ignore[no-any-return]
+    q = _state(q)
+    n = model.num_joints
+    if q.shape == (n,):
+        return _mass_matrix_single(model.packed, q)  # type: ignore[no-any-return]
+    batch, (qf,), _ = _flatten(model, [q], [])
+    M = np.empty((qf.shape[0], n, n))
+    _mass_matrix_batch(model.packed, qf, M)
+    return M.reshape(*batch, n, n)
+
+
+def forward_dynamics(
+    model: ArmModel,
+    q: ArrayLike,
+    dq: ArrayLike,
+    tau: ArrayLike,
+    gravity: ArrayLike | None = None,
+    f_tip: ArrayLike | None = None,
+    friction: ArrayLike = 0.0,
+) -> FloatArray:
+    """Joint accelerations q̈ = M⁻¹ (τ + Jᵀ f_tip − h), shape (..., n)."""
+    if f_tip is None and _is_zero(friction) and _is_state(model, q, dq, tau):
+        if gravity is None:
+            return _forward_dynamics_free(model.packed, q, dq, tau)  # type: ignore[no-any-return]
+        g = _state(gravity)
+        if g.shape == (2,):
+            return _forward_dynamics_gravity(model.packed, q, dq, tau, g)  # type: ignore[no-any-return]
+    q, dq, tau = _state(q), _state(dq), _state(tau)
+    g, f = _vector2(gravity), _vector2(f_tip)
+    mu = _friction(model, friction)
+    if (
+        q.ndim == dq.ndim == tau.ndim == 1
+        and g.ndim == f.ndim == 1
+        and q.shape == dq.shape == tau.shape
+    ):
+        if q.shape[0] != model.num_joints:
+            raise ValueError(f"q needs {model.num_joints} values, got {q.shape[0]}")
+        ddq = np.empty(model.num_joints)
+        _forward_dynamics_kernel(model.packed, q, dq, tau, g, f, mu, ddq)
+        return ddq
+    batch, (q, dq, tau), (g, f) = _flatten(model, [q, dq, tau], [g, f])
+    ddq = np.empty_like(q)
+    _forward_dynamics_batch(model.packed, q, dq, tau, g, f, mu, ddq)
+    return ddq.reshape(*batch, model.num_joints)
+
+
+def kinetic_energy(model: ArmModel, q: ArrayLike, dq: ArrayLike) -> FloatArray | float:
+    """Kinetic energy ½ q̇ᵀ M(q) q̇ (J), shape (...)."""
+    dq = _state(dq)
+    M = mass_matrix(model, np.broadcast_to(_state(q), np.broadcast_shapes(np.shape(q), dq.shape)))
+    energy = 0.5 * np.einsum("...i,...ij,...j->...", dq, M, dq)
+    return float(energy) if energy.ndim == 0 else energy
+
+
+def potential_energy(model: ArmModel, q: ArrayLike, gravity: ArrayLike) -> FloatArray | float:
+    """Gravitational potential energy −Σ m_i g·c_i (J) relative to the COMs at the origin."""
+    from skelarm.kinematics import forward_kinematics
+
+    coms = forward_kinematics(model, q).coms
+    energy = -np.einsum("...i,...ij,j->...", model.masses, coms, np.asarray(gravity, dtype=float))
+    return float(energy) if np.ndim(energy) == 0 else energy
+
+
+def semi_implicit_euler_step(
+    model: ArmModel,
+    q: FloatArray,
+    dq: FloatArray,
+    tau: FloatArray,
+    dt: float,
+    *,
+    gravity: FloatArray = _ZERO2,
+    f_tip: FloatArray = _ZERO2,
+    friction: FloatArray | None = None,
+    enforce_limits: bool = True,
+) -> tuple[FloatArray, FloatArray]:
+    """One step of the plant: q̈ from forward dynamics, q̇ += q̈ dt, q += q̇ dt.
+
+    With ``enforce_limits`` the limits are hard stops: q is clipped into range and the
+    velocity of every clipped joint is set to exactly zero. Arguments must be float64
+    arrays of the right shapes (this is the hot path; no conversion happens here).
+    """
+    n = model.num_joints
+    mu = np.zeros(n) if friction is None else friction
+    q_out = np.empty(n)
+    dq_out = np.empty(n)
+    _step_kernel(model.packed, q, dq, tau, dt, gravity, f_tip, mu, enforce_limits, q_out, dq_out)
+    return q_out, dq_out

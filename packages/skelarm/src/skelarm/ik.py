@@ -1,0 +1,525 @@
+"""Inverse kinematics of the planar chain: joint angles q that put the tip on a target.
+
+`inverse_kinematics` iterates q ← clip(q + α Δq) from a start pose ``q0``. The error is
+e = target − tip(q) (m), E = ½‖e‖², J the 2×n endpoint Jacobian. The methods differ only
+in the direction Δq:
+
+* ``lm_sugihara`` (default) — Levenberg–Marquardt with Sugihara's damping
+  λ = E + w̄ (w̄ = ``damping``, m²): Δq = (JᵀJ + λI)⁻¹ Jᵀ e. The damping is large far from
+  the target (gradient-like, robust) and shrinks to w̄ near it (Gauss–Newton-like, fast).
+  Well-behaved at singular poses and for unreachable targets. Choose it unless you have
+  a reason not to.
+* ``lm`` — the same with a fixed λ = ``damping``. Slightly cheaper to reason about; a
+  small λ is fast but twitchy near singularities, a large one slow; λ = 0 is the
+  pseudoinverse.
+* ``sr_inverse`` — Nakamura's singularity-robust inverse Δq = Jᵀ(JJᵀ + kI)⁻¹ e with
+  k = k0 (1 − w/w0)² when the manipulability w = √det(JJᵀ) is below
+  w0 = 0.025 · reach², else k = 0 (k0 = ``damping``, m²). An exact pseudoinverse away
+  from singularities and a damped one near them: the classic choice for tracking a
+  path that passes close to the workspace boundary.
+* ``pseudoinverse`` — Moore–Penrose Δq = J⁺ e (the minimum-norm Gauss–Newton step).
+  The textbook reference: quadratic convergence on well-conditioned poses, wild steps
+  near singularities, and status ``singular`` when it stops on one.
+* ``nr`` — Newton–Raphson Δq = J⁻¹ e; only for a square J, i.e. a 2-joint arm (any
+  other joint count is a ValueError). Status ``singular`` when det J ≈ 0. With a joint
+  frozen on a limit (below) the 2×1 remainder is solved in the least-squares sense.
+
+Because (JᵀJ + λI)⁻¹Jᵀ = Jᵀ(JJᵀ + λI)⁻¹, every method solves a 2×2 system in closed
+form whatever the number of joints, so one iteration costs one forward-kinematics pass.
+
+Safeguards shared by all methods (they shape the step, not the law behind it):
+
+* every trial pose is clipped into the joint limits, and a joint sitting on a limit
+  that the step would push further out is frozen for that step (its Jacobian column
+  dropped, the direction recomputed), so the other joints do the best they can;
+* line search: a step that does not reduce ‖e‖ is shortened to the minimiser of a
+  quadratic model of E along it (at least ×0.1, at most ×0.5 per try), and a full step
+  that overshot that minimiser badly is refined once. This keeps the undamped methods
+  from diverging after a huge near-singular step and the damped ones from oscillating
+  around an unreachable target. Near a solution the full step is taken, so the
+  warm-started case costs one forward-kinematics pass per iteration;
+* a damped method that stops dead on a singular pose with the target not reached (the
+  stretched or folded arm, where Jᵀe = 0) bends every joint by `SINGULAR_NUDGE` once
+  and carries on, so a straight arm can fold towards a target on its own line; if
+  that leads nowhere better the pre-nudge pose is returned.
+
+A target out of reach is a large-residual problem: the Gauss–Newton model behind
+every method underestimates the curvature there. ``lm_sugihara`` copes (its λ grows
+with E); ``lm`` and ``sr_inverse`` with a small damping get there slowly and may use
+up ``max_iterations``.
+
+Statuses: ``converged`` (‖e‖ ≤ ``tolerance``), ``stalled`` (the clipped step, or the
+backtracked one, fell below ``step_tolerance`` first: a local minimum, a joint limit
+in the way, or an unreachable target — the arm then ends pointing at it, with
+‖e‖ = distance − reach), ``singular`` (``nr``/``pseudoinverse`` stopped on a singular J:
+the linear solve failed or gave no step), ``max_iterations``. ``iterations`` counts
+accepted steps: a start that already meets the tolerance reports 0.
+
+`two_link_ik` is the closed-form solver for 2-link arms with an elbow-up/down choice.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import attrs
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from skelarm.model import LENGTH, Q_MAX, Q_MIN, ArmModel, Skeleton
+
+__all__ = [
+    "IK_METHODS",
+    "IK_STATUSES",
+    "SINGULAR_NUDGE",
+    "IKResult",
+    "inverse_kinematics",
+    "two_link_ik",
+]
+
+FloatArray = NDArray[np.float64]
+
+IK_METHODS: tuple[str, ...] = ("lm_sugihara", "lm", "sr_inverse", "pseudoinverse", "nr")
+IK_STATUSES: tuple[str, ...] = ("converged", "stalled", "max_iterations", "singular")
+
+# Method and status codes as the compiled kernel sees them (indices into the tuples above).
+_LM_SUGIHARA, _LM, _SR_INVERSE, _PSEUDOINVERSE, _NR = range(5)
+_CONVERGED, _STALLED, _MAX_ITERATIONS, _SINGULAR = range(4)
+_METHOD_CODES = {name: code for code, name in enumerate(IK_METHODS)}
+
+SINGULAR_NUDGE = 1e-3
+"""Bend (rad) applied to every joint once when a damped method stops on a singular pose."""
+
+# J is treated as rank-deficient when its smaller singular value squared is below this
+# fraction of the larger one (σ_min/σ_max < 1e-5): the truncation threshold of the
+# pseudoinverse and the test behind the ``singular`` status.
+_RCOND = 1e-10
+# Nakamura's threshold w0 as a fraction of reach²: for two equal links w/w0 < 1 means
+# |sin q2| < 0.1, the last ~6° before the arm is straight or folded.
+_SR_W0_FRACTION = 0.025
+_MAX_HALVINGS = 60
+
+
+@attrs.frozen(eq=False)
+class IKResult:
+    """Outcome of `inverse_kinematics`.
+
+    Attributes:
+        q: joint angles (rad), shape (n,), within the joint limits (read-only).
+        residual_norm: ‖target − tip(q)‖ (m).
+        iterations: accepted steps taken (0 when the start already met the tolerance).
+        status: ``"converged"``, ``"stalled"``, ``"max_iterations"`` or ``"singular"``.
+        joint_limits_hit: 0-based indices of the joints that ended exactly on a limit.
+    """
+
+    q: FloatArray
+    residual_norm: float
+    iterations: int
+    status: str
+    joint_limits_hit: tuple[int, ...]
+
+    @property
+    def success(self) -> bool:
+        """True when the tip reached the target within the tolerance."""
+        return self.status == "converged"
+
+
+# --------------------------------------------------------------------------------------
+# Compiled kernel. P is ArmModel.packed: [l, m, I, cx, cy, qmin, qmax] per link.
+# --------------------------------------------------------------------------------------
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _tip_and_jacobian(P, base, q, J):
+    """Tip (x, y) of pose q; writes the 2×n Jacobian into J. One pass, no allocation."""
+    n = q.shape[0]
+    theta = 0.0
+    for i in range(n):
+        theta += q[i]
+        J[0, i] = P[i, LENGTH] * math.cos(theta)  # segment vectors, for now
+        J[1, i] = P[i, LENGTH] * math.sin(theta)
+    # Column i is the tip relative to joint i, turned +90°: a suffix sum of segments.
+    rx = 0.0
+    ry = 0.0
+    for i in range(n - 1, -1, -1):
+        rx += J[0, i]
+        ry += J[1, i]
+        J[0, i] = -ry
+        J[1, i] = rx
+    return base + rx, ry
+
+
+@_jit
+def _clip_step(P, q, direction, alpha, out):
+    """out = clip(q + α·direction) into the limits; returns ‖out − q‖."""
+    norm2 = 0.0
+    for i in range(q.shape[0]):
+        v = q[i] + alpha * direction[i]
+        v = min(max(v, P[i, Q_MIN]), P[i, Q_MAX])
+        out[i] = v
+        d = v - q[i]
+        norm2 += d * d
+    return math.sqrt(norm2)
+
+
+@_jit
+def _direction(P, q, J, ex, ey, res, method, damping, w0, free, direction):
+    """Write the method's Δq into direction; returns (solve_failed, rank_deficient).
+
+    Active set: a joint sitting on a limit that the step would push further out is
+    frozen (its Jacobian column dropped) and the direction recomputed, so the other
+    joints make the best of it instead of the clip silently spoiling the step.
+    """
+    n = q.shape[0]
+    for i in range(n):
+        free[i] = True
+    solve_failed = False
+    rank_deficient = False
+    for _ in range(n + 1):
+        # JJᵀ = [[a, b], [b, c]] over the free columns; every law is y = A⁻¹ e, Δq = Jᵀ y.
+        a = 0.0
+        b = 0.0
+        c = 0.0
+        n_free = 0
+        for i in range(n):
+            if free[i]:
+                n_free += 1
+                a += J[0, i] * J[0, i]
+                b += J[0, i] * J[1, i]
+                c += J[1, i] * J[1, i]
+        half_trace = 0.5 * (a + c)
+        radius = math.sqrt(0.25 * (a - c) * (a - c) + b * b)
+        mu_max = half_trace + radius
+        mu_min = max(half_trace - radius, 0.0)
+        # One free column (2×1) has full column rank whenever its link is > 0 long.
+        rank_deficient = n_free >= 2 and mu_min <= _RCOND * mu_max
+        y0 = 0.0
+        y1 = 0.0
+        solve_failed = False
+        if n_free == 0:
+            pass
+        elif method == _NR and n_free == 2:
+            det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+            if abs(det) <= math.sqrt(_RCOND) * (a + c):
+                solve_failed = True
+            else:  # Δq = J⁻¹ e by Cramer's rule
+                direction[0] = (J[1, 1] * ex - J[0, 1] * ey) / det
+                direction[1] = (-J[1, 0] * ex + J[0, 0] * ey) / det
+        else:
+            # Damping λ of the law; λ = 0 means the Moore–Penrose inverse.
+            lam = 0.0
+            if method == _LM_SUGIHARA:
+                lam = 0.5 * res * res + damping
+            elif method == _LM:
+                lam = damping
+            elif method == _SR_INVERSE and n_free >= 2:  # one free column is never singular
+                w = math.sqrt(max(a * c - b * b, 0.0))
+                lam = damping * (1.0 - w / w0) ** 2 if w < w0 else 0.0
+            if lam > 0.0:
+                a_l = a + lam
+                c_l = c + lam
+                det = a_l * c_l - b * b
+                y0 = (c_l * ex - b * ey) / det
+                y1 = (-b * ex + a_l * ey) / det
+            else:
+                # Moore–Penrose through the eigenpairs of JJᵀ, dropping the null one (also
+                # nr with a joint frozen on a limit: a 2×1 system, solved least squares).
+                for k in range(2):
+                    mu = mu_max if k == 0 else mu_min
+                    if mu <= _RCOND * mu_max or mu <= 0.0:
+                        continue
+                    # Eigenvector of [[a, b], [b, c]] for mu; take the better-conditioned form.
+                    vx, vy = b, mu - a
+                    ux, uy = mu - c, b
+                    if ux * ux + uy * uy > vx * vx + vy * vy:
+                        vx, vy = ux, uy
+                    norm = math.sqrt(vx * vx + vy * vy)
+                    if norm == 0.0:  # JJᵀ = mu·I: any basis works
+                        vx, vy = (1.0, 0.0) if k == 0 else (0.0, 1.0)
+                    else:
+                        vx /= norm
+                        vy /= norm
+                    proj = (vx * ex + vy * ey) / mu
+                    y0 += proj * vx
+                    y1 += proj * vy
+        if not (method == _NR and n_free == 2):
+            for i in range(n):
+                direction[i] = J[0, i] * y0 + J[1, i] * y1 if free[i] else 0.0
+        if solve_failed:
+            return True, rank_deficient
+        pinned = False
+        for i in range(n):
+            if free[i] and (
+                (q[i] <= P[i, Q_MIN] and direction[i] < 0.0)
+                or (q[i] >= P[i, Q_MAX] and direction[i] > 0.0)
+            ):
+                free[i] = False
+                pinned = True
+        if not pinned:
+            break
+    return False, rank_deficient
+
+
+@_jit
+def _trial(P, base, target, q, direction, alpha, q_try, J_try):
+    """Clip q + α·Δq into q_try, evaluate it; returns (step norm, ex, ey, residual)."""
+    step = _clip_step(P, q, direction, alpha, q_try)
+    tx, ty = _tip_and_jacobian(P, base, q_try, J_try)
+    ex = target[0] - tx
+    ey = target[1] - ty
+    return step, ex, ey, math.sqrt(ex * ex + ey * ey)
+
+
+@_jit
+def _iterate(P, base, target, q, q_saved, method, max_iterations, tol, step_tol, damping):
+    """Iterate in place on q (already clipped); returns (residual, iterations, r_saved, status).
+
+    Before a singular nudge the pose is saved in q_saved with its residual r_saved (inf
+    when there was no nudge), so that the caller can restore it if the nudge did not help.
+    """
+    n = q.shape[0]
+    J = np.empty((2, n))
+    J_try = np.empty((2, n))
+    J_alt = np.empty((2, n))
+    direction = np.empty(n)
+    free = np.empty(n, dtype=np.bool_)
+    q_try = np.empty(n)
+    q_alt = np.empty(n)
+    reach = 0.0
+    for i in range(n):
+        reach += P[i, LENGTH]
+    w0 = _SR_W0_FRACTION * reach * reach
+    damped = method != _PSEUDOINVERSE and method != _NR
+    nudges_left = 1
+    res_saved = math.inf
+
+    tx, ty = _tip_and_jacobian(P, base, q, J)
+    ex = target[0] - tx
+    ey = target[1] - ty
+    res = math.sqrt(ex * ex + ey * ey)
+    iterations = 0
+    while True:
+        if res <= tol:
+            return res, iterations, res_saved, _CONVERGED
+        if iterations >= max_iterations:
+            return res, iterations, res_saved, _MAX_ITERATIONS
+
+        solve_failed, rank_deficient = _direction(
+            P, q, J, ex, ey, res, method, damping, w0, free, direction
+        )
+        if solve_failed:
+            return res, iterations, res_saved, _SINGULAR
+
+        # Line search on E(α) = ½‖e(q + αΔq)‖², modelled as E0 + g0 α + κ α² from the
+        # slope g0 = ∇E·Δq = −(Jᵀe)·Δq and the last trial. A trial that does not reduce
+        # E is replaced by the model's minimiser (kept within [0.1, 0.5]·α); an accepted
+        # full step that overshot the minimiser by more than 4/3 (a damped step on a
+        # large-residual problem, e.g. an unreachable target) is refined once.
+        e0 = 0.5 * res * res
+        g0 = 0.0
+        for i in range(n):
+            g0 -= (J[0, i] * ex + J[1, i] * ey) * direction[i]
+        alpha = 1.0
+        accepted = False
+        ex_try = ey_try = res_try = 0.0
+        for _ in range(_MAX_HALVINGS):
+            step, ex_try, ey_try, res_try = _trial(
+                P, base, target, q, direction, alpha, q_try, J_try
+            )
+            if step < step_tol:
+                break
+            e_try = 0.5 * res_try * res_try
+            kappa = (e_try - e0 - g0 * alpha) / (alpha * alpha)
+            alpha_min = -g0 / (2.0 * kappa) if kappa > 0.0 and g0 < 0.0 else alpha
+            if res_try < res:
+                accepted = True
+                if alpha_min < 0.75 * alpha:
+                    _, ex_alt, ey_alt, res_alt = _trial(
+                        P, base, target, q, direction, alpha_min, q_alt, J_alt
+                    )
+                    if res_alt < res_try:
+                        q_try, q_alt = q_alt, q_try
+                        J_try, J_alt = J_alt, J_try
+                        ex_try, ey_try, res_try = ex_alt, ey_alt, res_alt
+                break
+            alpha = min(max(alpha_min, 0.1 * alpha), 0.5 * alpha)
+
+        if not accepted:
+            if rank_deficient and not damped:
+                return res, iterations, res_saved, _SINGULAR
+            if not (rank_deficient and nudges_left > 0):
+                return res, iterations, res_saved, _STALLED
+            # Jᵀe = 0 on a singular pose (straight or folded arm): a saddle for a
+            # reachable target. Bend every joint a little and try again.
+            nudges_left -= 1
+            q_saved[:] = q
+            res_saved = res
+            for i in range(n):
+                direction[i] = SINGULAR_NUDGE
+            step, ex_try, ey_try, res_try = _trial(P, base, target, q, direction, 1.0, q_try, J_try)
+            if step < step_tol:
+                return res, iterations, res_saved, _STALLED
+
+        q[:] = q_try
+        J, J_try = J_try, J
+        ex = ex_try
+        ey = ey_try
+        res = res_try
+        iterations += 1
+
+
+@_jit
+def _solve_kernel(P, base, target, q, method, max_iterations, tol, step_tol, damping):
+    """Clip q into the limits, solve in place; (residual, iterations, status, joints on a limit).
+
+    Status −1: q or the target is not finite (checked here, where it costs nothing).
+    """
+    n = q.shape[0]
+    if not (math.isfinite(target[0]) and math.isfinite(target[1])):
+        return math.nan, 0, -1, 0
+    for i in range(n):
+        if not math.isfinite(q[i]):
+            return math.nan, 0, -1, 0
+        q[i] = min(max(q[i], P[i, Q_MIN]), P[i, Q_MAX])
+    q_saved = np.empty(n)
+    res, iterations, res_saved, status = _iterate(
+        P, base, target, q, q_saved, method, max_iterations, tol, step_tol, damping
+    )
+    if res_saved < res:
+        # The nudge off a singular pose led nowhere better (e.g. the arm stretched
+        # towards an unreachable target is a true minimum): report the earlier pose.
+        q[:] = q_saved
+        res = res_saved
+    on_limit = 0
+    for i in range(n):
+        if q[i] == P[i, Q_MIN] or q[i] == P[i, Q_MAX]:
+            on_limit += 1
+    return res, iterations, status, on_limit
+
+
+# --------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------
+def inverse_kinematics(
+    skeleton_or_model: Skeleton | ArmModel,
+    target: ArrayLike,
+    *,
+    method: str = "lm_sugihara",
+    q0: ArrayLike | None = None,
+    max_iterations: int = 100,
+    tolerance: float = 1e-6,
+    step_tolerance: float = 1e-9,
+    damping: float = 1e-3,
+) -> IKResult:
+    """Joint angles that put the tip on ``target`` (m), iterating from ``q0``.
+
+    ``q0`` defaults to the skeleton's pose (zeros for a bare `ArmModel`) and is clipped
+    into the limits; the skeleton itself is not modified. ``method`` is one of
+    `IK_METHODS` (see the module docstring for the laws and when to choose each);
+    ``damping`` is w̄ for ``lm_sugihara``, λ for ``lm`` and k0 for ``sr_inverse`` (m²).
+    The returned pose is always within the joint limits; check ``result.success``.
+
+    Raises:
+        ValueError: unknown method, ``nr`` on an arm without exactly 2 joints, a target
+            that is not 2 finite numbers, a ``q0`` of the wrong length, or a negative
+            iteration count, tolerance or damping.
+    """
+    if isinstance(skeleton_or_model, ArmModel):
+        model = skeleton_or_model
+        start: Any = np.zeros(model.num_joints) if q0 is None else q0
+    else:
+        model = skeleton_or_model.model
+        start = skeleton_or_model.q if q0 is None else q0
+    code = _METHOD_CODES.get(method)
+    if code is None:
+        raise ValueError(f"unknown IK method {method!r}; valid methods: {', '.join(IK_METHODS)}")
+    n = model.num_joints
+    if code == _NR and n != 2:
+        raise ValueError(
+            f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
+            f"this arm has {n} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
+        )
+    goal = np.asarray(target, dtype=np.float64)
+    q = np.array(start, dtype=np.float64).reshape(-1)
+    if goal.shape != (2,) or q.shape[0] != n:
+        _raise_bad_input(target, start, n)
+    if max_iterations < 0 or tolerance < 0 or step_tolerance < 0 or damping < 0:
+        raise ValueError(
+            "IK max_iterations, tolerance, step_tolerance and damping must be >= 0, got "
+            f"{max_iterations}, {tolerance}, {step_tolerance}, {damping}"
+        )
+    residual, iterations, status, on_limit = _solve_kernel(
+        model.packed,
+        model.base_length,
+        goal,
+        q,
+        code,
+        int(max_iterations),
+        float(tolerance),
+        float(step_tolerance),
+        float(damping),
+    )
+    if status < 0:
+        _raise_bad_input(target, start, n)
+    q.flags.writeable = False
+    hits: tuple[int, ...] = ()
+    if on_limit:
+        limits = model.limits
+        hits = tuple(int(i) for i in np.flatnonzero((q == limits[:, 0]) | (q == limits[:, 1])))
+    return IKResult(q, float(residual), int(iterations), IK_STATUSES[status], hits)
+
+
+def _raise_bad_input(target: Any, q0: Any, n: int) -> None:
+    goal = np.asarray(target, dtype=np.float64)
+    if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+        raise ValueError(f"IK target must be 2 finite numbers (x, y) in m, got {target!r}")
+    raise ValueError(f"IK q0 needs {n} finite values (one per joint, rad), got {q0!r}")
+
+
+def two_link_ik(model: ArmModel, target: ArrayLike, *, elbow: str = "up") -> FloatArray:
+    """Closed-form joint angles (q1, q2) (rad) putting a 2-link arm's tip on ``target``.
+
+    Convention: ``elbow="up"`` gives q2 ≤ 0, which puts the elbow on the left of
+    (counter-clockwise from) the line from joint 1 to the target — above it when the arm
+    points right along +x; ``elbow="down"`` gives q2 ≥ 0, the mirror image. On the
+    boundary of the workspace both coincide. ``base_length`` is accounted for (joint 1
+    sits at (base_length, 0)).
+
+    The raw solution is returned even when it violates the joint limits (q1 in (−π, π],
+    q2 in [−π, π]): check it with ``model.clip(q)`` or against ``model.limits`` if that
+    matters, or try the other elbow.
+
+    Raises:
+        ValueError: the model does not have exactly 2 links, ``elbow`` is not "up" or
+            "down", or the target lies outside the reachable annulus
+            |l1 − l2| ≤ r ≤ l1 + l2 around joint 1 (the message gives r and the annulus).
+    """
+    if model.num_joints != 2:
+        raise ValueError(f"two_link_ik needs a 2-link arm, this one has {model.num_joints} links")
+    if elbow not in ("up", "down"):
+        raise ValueError(f"two_link_ik elbow must be 'up' or 'down', got {elbow!r}")
+    goal = np.asarray(target, dtype=np.float64)
+    if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+        raise ValueError(f"two_link_ik target must be 2 finite numbers (x, y) in m, got {target!r}")
+    l1, l2 = float(model.lengths[0]), float(model.lengths[1])
+    dx = float(goal[0]) - model.base_length
+    dy = float(goal[1])
+    r = math.hypot(dx, dy)
+    inner, outer = abs(l1 - l2), l1 + l2
+    # Targets on the boundary come out of FK with rounding error; accept them.
+    slack = 1e-12 * outer
+    if r > outer + slack or r < inner - slack:
+        raise ValueError(
+            f"two_link_ik target ({goal[0]:.6g}, {goal[1]:.6g}) is {r:.6g} m from joint 1, "
+            f"outside the reachable annulus [{inner:.6g}, {outer:.6g}] m"
+        )
+    cos_q2 = (r * r - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    q2 = math.acos(min(1.0, max(-1.0, cos_q2)))
+    if elbow == "up":
+        q2 = -q2
+    q1 = math.atan2(dy, dx) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+    q1 = math.remainder(q1, 2.0 * math.pi)  # into [−π, π]
+    return np.array([q1, q2])

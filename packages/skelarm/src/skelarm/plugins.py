@@ -1,0 +1,487 @@
+"""Plugin loading and the registries of controllers, task types, curves, commands, metrics.
+
+A `Registry` is built from plugins: objects (usually modules) with ``@skelarm.hookimpl``
+functions. ``Registry.from_entry_points()`` loads every entry point of the group
+``skelarm``; environment switches narrow that down:
+
+* ``SKELARM_LOAD_PLUGINS=a,b`` — load only these (entry-point or distribution names;
+  set but empty: load none);
+* ``SKELARM_DISABLE_PLUGINS=a,b`` — skip these;
+* ``SKELARM_STRICT_PLUGINS=1`` — a failing plugin raises instead of being skipped.
+
+A plugin that fails to import, or whose hook raises or returns something malformed,
+is recorded in `Registry.plugins` with its error and skipped; the rest still load.
+Two providers of the same name is an error that names both.
+
+The module-level functions (`register_controller`, `controller_types`,
+`build_controller`, …) act on the process-wide default registry, which loads the
+entry points on first use. Tests swap it with `use_registry`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import os
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import attrs
+import pluggy
+
+from skelarm import hookspecs
+from skelarm.config import ConfigError, Problem, load_toml
+from skelarm.specs import (
+    CommandSpec,
+    ControllerSpec,
+    CurveSpec,
+    MetricSpec,
+    ReferenceBuilder,
+    ReferenceBuilderSpec,
+    TaskTypeSpec,
+)
+
+if TYPE_CHECKING:
+    from skelarm.control import Controller
+    from skelarm.model import Skeleton
+    from skelarm.task import Task
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "DuplicateNameError",
+    "PluginInfo",
+    "Registry",
+    "UnknownTypeError",
+    "build_controller",
+    "controller_types",
+    "get_registry",
+    "reference_builders",
+    "register_controller",
+    "register_reference_builder",
+    "register_task_type",
+    "set_registry",
+    "task_types",
+    "use_registry",
+]
+
+ENTRY_POINT_GROUP = "skelarm"
+RUNTIME_PROVIDER = "(registered at runtime)"
+
+# Which distribution provides each built-in name, for "pip install ..." hints when
+# the name is requested but that distribution is not installed.
+BUILTIN_PROVIDERS: dict[str, dict[str, str]] = {
+    "controller": {
+        "joint_pd": "skelarm-ctrl-classic",
+        "inverse_dynamics_pd": "skelarm-ctrl-classic",
+        "computed_torque": "skelarm-ctrl-classic",
+        "virtual_spring_damper": "skelarm-ctrl-reaching",
+        "time_varying_stiffness": "skelarm-ctrl-reaching",
+        "online_shaping": "skelarm-ctrl-reaching",
+        "position_dependent_shaping": "skelarm-ctrl-reaching",
+        "adaptive_shaping": "skelarm-ctrl-reaching",
+        "mpc": "skelarm-ctrl-mpc",
+    },
+    "task": {
+        "reaching": "skelarm-tasks-reaching",
+        "multi_target_reaching": "skelarm-tasks-reaching",
+        "periodic_curve": "skelarm-tasks-tracking",
+        "trajectory_tracking": "skelarm-tasks-tracking",
+        "joint_trajectory_tracking": "skelarm-tasks-tracking",
+    },
+}
+
+
+class DuplicateNameError(RuntimeError):
+    """Two plugins provide the same name."""
+
+
+class UnknownTypeError(ConfigError):
+    """A requested controller or task type is not registered."""
+
+
+@attrs.frozen
+class PluginInfo:
+    """One plugin as the registry saw it: where it came from, what it gave, or why it failed."""
+
+    name: str
+    distribution: str | None = None
+    version: str | None = None
+    provides: Mapping[str, tuple[str, ...]] = attrs.field(factory=dict)
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (for ``skelarm plugins --json``)."""
+        return {
+            "name": self.name,
+            "distribution": self.distribution,
+            "version": self.version,
+            "provides": {k: list(v) for k, v in self.provides.items()},
+            "error": self.error,
+        }
+
+
+def _env_names(variable: str) -> set[str] | None:
+    value = os.environ.get(variable)
+    if value is None:
+        return None
+    return {part.strip() for part in value.split(",") if part.strip()}
+
+
+def _strict_default() -> bool:
+    return os.environ.get("SKELARM_STRICT_PLUGINS", "").strip() not in ("", "0", "false", "no")
+
+
+def _unknown(kind: str, name: str, valid: Iterable[str], path: tuple[str, ...]) -> UnknownTypeError:
+    names = sorted(valid)
+    listing = ", ".join(names) if names else "none (no plugin providing them is installed)"
+    message = f"is {name!r}, which is not a registered {kind} type; valid: {listing}"
+    hint = BUILTIN_PROVIDERS.get(kind, {}).get(name)
+    if hint:
+        message += f". {name!r} is provided by {hint}: pip install {hint}"
+    return UnknownTypeError([Problem(path, message)])
+
+
+class Registry:
+    """The controllers, task types, reference builders, curves, commands and metrics
+    that a set of plugins provides, with the provider of each."""
+
+    def __init__(self, *, strict: bool | None = None) -> None:
+        self.strict = _strict_default() if strict is None else strict
+        self.manager = pluggy.PluginManager(hookspecs.PROJECT)
+        self.manager.add_hookspecs(hookspecs)
+        self.controllers: dict[str, ControllerSpec] = {}
+        self.task_types: dict[str, TaskTypeSpec] = {}
+        self.reference_builders: dict[str, ReferenceBuilder] = {}
+        self.curves: dict[str, CurveSpec] = {}
+        self.commands: dict[str, CommandSpec] = {}
+        self.metrics: dict[str, MetricSpec] = {}
+        self.providers: dict[tuple[str, str], str] = {}
+        self.distributions: dict[str, str | None] = {}
+        self.plugins: list[PluginInfo] = []
+
+    # -- construction ----------------------------------------------------------------
+    @classmethod
+    def from_plugins(cls, *plugins: object, strict: bool | None = None) -> Registry:
+        """A registry holding exactly ``plugins`` (modules or objects with hookimpls)."""
+        registry = cls(strict=strict)
+        for plugin in plugins:
+            registry.add_plugin(plugin)
+        return registry
+
+    @classmethod
+    def from_entry_points(
+        cls,
+        *,
+        only: Iterable[str] | None = None,
+        exclude: Iterable[str] = (),
+        strict: bool | None = None,
+    ) -> Registry:
+        """Load installed plugins (entry-point group ``skelarm``).
+
+        ``only``/``exclude`` filter by entry-point or distribution name; when ``only`` is
+        None the ``SKELARM_LOAD_PLUGINS`` / ``SKELARM_DISABLE_PLUGINS`` variables apply.
+        """
+        registry = cls(strict=strict)
+        allowed = set(only) if only is not None else _env_names("SKELARM_LOAD_PLUGINS")
+        denied = set(exclude) | (_env_names("SKELARM_DISABLE_PLUGINS") or set())
+        for ep in sorted(
+            importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name
+        ):
+            dist = ep.dist.name if ep.dist is not None else None
+            version = ep.dist.version if ep.dist is not None else None
+            names = {ep.name} | ({dist} if dist else set())
+            if allowed is not None and not names & allowed:
+                continue
+            if names & denied:
+                continue
+            try:
+                plugin = ep.load()
+            except Exception as exc:
+                registry._failed(ep.name, dist, version, exc)
+                continue
+            registry.add_plugin(plugin, name=ep.name, distribution=dist, version=version)
+        return registry
+
+    def _failed(self, name: str, dist: str | None, version: str | None, exc: BaseException) -> None:
+        if self.strict:
+            raise exc
+        detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+        self.plugins.append(PluginInfo(name, dist, version, error=detail))
+
+    def add_plugin(
+        self,
+        plugin: object,
+        *,
+        name: str | None = None,
+        distribution: str | None = None,
+        version: str | None = None,
+    ) -> PluginInfo:
+        """Register one plugin and collect what its hooks return (all or nothing)."""
+        name = name or getattr(plugin, "__name__", None) or type(plugin).__name__
+        try:
+            self.manager.register(plugin, name=name)
+        except Exception as exc:
+            self._failed(name, distribution, version, exc)
+            return self.plugins[-1]
+        staged: list[tuple[str, Any]] = []
+        try:
+            for hook_name in hookspecs.HOOK_NAMES:
+                caller = getattr(self.manager.hook, hook_name)
+                for impl in caller.get_hookimpls():
+                    if impl.plugin is not plugin:
+                        continue
+                    result = impl.function()
+                    staged += [(hook_name, record) for record in self._check(hook_name, result)]
+            provides = self._commit(staged, distribution or name)
+        except Exception as exc:  # a duplicate name included: report, skip, go on
+            self.manager.unregister(plugin)
+            self._failed(name, distribution, version, exc)
+            return self.plugins[-1]
+        self.distributions[distribution or name] = version
+        info = PluginInfo(name, distribution, version, provides=provides)
+        self.plugins.append(info)
+        return info
+
+    _RECORD_TYPES: Mapping[str, type] = {
+        "skelarm_controllers": ControllerSpec,
+        "skelarm_task_types": TaskTypeSpec,
+        "skelarm_reference_builders": ReferenceBuilderSpec,
+        "skelarm_curves": CurveSpec,
+        "skelarm_commands": CommandSpec,
+        "skelarm_metrics": MetricSpec,
+    }
+
+    def _check(self, hook_name: str, result: Any) -> list[Any]:
+        if result is None:
+            return []
+        expected = self._RECORD_TYPES[hook_name]
+        records = list(result)
+        for record in records:
+            if not isinstance(record, expected):
+                raise TypeError(
+                    f"{hook_name} returned {record!r}, expected {expected.__name__} records"
+                )
+        return records
+
+    def _commit(self, staged: list[tuple[str, Any]], provider: str) -> dict[str, tuple[str, ...]]:
+        """Add staged records after checking none clashes with what is registered."""
+        tables: dict[str, tuple[str, dict[str, Any]]] = {
+            "skelarm_controllers": ("controller", self.controllers),
+            "skelarm_task_types": ("task type", self.task_types),
+            "skelarm_reference_builders": ("reference builder", self.reference_builders),
+            "skelarm_curves": ("curve", self.curves),
+            "skelarm_commands": ("command", self.commands),
+            "skelarm_metrics": ("metric set", self.metrics),
+        }
+        seen: set[tuple[str, str]] = set()
+        for hook_name, record in staged:
+            kind = tables[hook_name][0]
+            key = (kind, self._record_name(record))
+            other = self.providers.get(key) or (provider if key in seen else None)
+            if other is not None:
+                raise DuplicateNameError(
+                    f"{kind} {key[1]!r} is provided by both {other} and {provider}; "
+                    f"uninstall one or disable it with SKELARM_DISABLE_PLUGINS"
+                )
+            seen.add(key)
+        provides: dict[str, list[str]] = {}
+        for hook_name, record in staged:
+            kind, table = tables[hook_name]
+            record_name = self._record_name(record)
+            table[record_name] = (
+                record.builder if isinstance(record, ReferenceBuilderSpec) else record
+            )
+            self.providers[(kind, record_name)] = provider
+            provides.setdefault(kind, []).append(record_name)
+        return {k: tuple(v) for k, v in provides.items()}
+
+    @staticmethod
+    def _record_name(record: Any) -> str:
+        return record.task_type if isinstance(record, ReferenceBuilderSpec) else record.name
+
+    # -- programmatic registration -----------------------------------------------------
+    def register(self, record: Any, *, provider: str = RUNTIME_PROVIDER) -> None:
+        """Add one record (ControllerSpec, TaskTypeSpec, …) as if a plugin had returned it."""
+        for hook_name, record_type in self._RECORD_TYPES.items():
+            if isinstance(record, record_type):
+                self._commit([(hook_name, record)], provider)
+                return
+        raise TypeError(f"cannot register {record!r}")
+
+    # -- lookups ---------------------------------------------------------------------
+    def controller(
+        self, name: str, path: tuple[str, ...] = ("controller", "type")
+    ) -> ControllerSpec:
+        """The controller type ``name``; an unknown name lists the valid ones."""
+        try:
+            return self.controllers[name]
+        except KeyError:
+            raise _unknown("controller", name, self.controllers, path) from None
+
+    def task_type(self, name: str, path: tuple[str, ...] = ("task", "type")) -> TaskTypeSpec:
+        """The task type ``name``; an unknown name lists the valid ones."""
+        try:
+            return self.task_types[name]
+        except KeyError:
+            raise _unknown("task", name, self.task_types, path) from None
+
+    def reference_builder(self, task_type: str) -> ReferenceBuilder | None:
+        """The joint-reference builder for ``task_type`` (a dedicated one wins over the task type's)."""
+        if task_type in self.reference_builders:
+            return self.reference_builders[task_type]
+        spec = self.task_types.get(task_type)
+        return spec.reference_builder if spec is not None else None
+
+    def provider_of(self, kind: str, name: str) -> str | None:
+        """The distribution (or plugin name) that provides ``name``; kind is e.g. "controller"."""
+        return self.providers.get((kind, name))
+
+    def metrics_for(self, task_type: str | None) -> list[MetricSpec]:
+        """The metric sets that apply to runs of ``task_type``."""
+        return [
+            spec
+            for spec in self.metrics.values()
+            if spec.task_types is None or (task_type is not None and task_type in spec.task_types)
+        ]
+
+    @property
+    def errors(self) -> list[PluginInfo]:
+        """Plugins that failed to load."""
+        return [info for info in self.plugins if info.error]
+
+
+# --------------------------------------------------------------------------------------
+# The process-wide default registry and the seed API on top of it
+# --------------------------------------------------------------------------------------
+_default: Registry | None = None
+
+
+def get_registry() -> Registry:
+    """The default registry, loading installed entry points on first use."""
+    global _default
+    if _default is None:
+        _default = Registry.from_entry_points()
+    return _default
+
+
+def set_registry(registry: Registry | None) -> None:
+    """Replace the default registry (None: reload entry points on next use)."""
+    global _default
+    _default = registry
+
+
+@contextlib.contextmanager
+def use_registry(registry: Registry) -> Iterator[Registry]:
+    """Make ``registry`` the default inside a ``with`` block."""
+    global _default
+    previous = _default
+    _default = registry
+    try:
+        yield registry
+    finally:
+        _default = previous
+
+
+def register_controller(
+    name: str,
+    builder: Callable[..., Controller],
+    *,
+    summary: str = "",
+    defaults: Mapping[str, Any] | None = None,
+    deterministic: bool = True,
+) -> None:
+    """Register a controller type in the default registry (same registry as entry points)."""
+    get_registry().register(ControllerSpec(name, builder, summary, defaults or {}, deterministic))
+
+
+def register_task_type(name: str, **fields: Any) -> None:
+    """Register a task type in the default registry; ``fields`` are `TaskTypeSpec` fields."""
+    get_registry().register(TaskTypeSpec(name, **fields))
+
+
+def register_reference_builder(task_type: str, builder: ReferenceBuilder) -> None:
+    """Register the joint-reference builder for ``task_type`` in the default registry."""
+    get_registry().register(ReferenceBuilderSpec(task_type, builder))
+
+
+def controller_types() -> list[str]:
+    """Names of the registered controller types."""
+    return sorted(get_registry().controllers)
+
+
+def task_types() -> list[str]:
+    """Names of the registered task types."""
+    return sorted(get_registry().task_types)
+
+
+def reference_builders() -> dict[str, ReferenceBuilder]:
+    """Task type → joint-reference builder, for every task type that has one."""
+    registry = get_registry()
+    names = set(registry.reference_builders) | set(registry.task_types)
+    found = {name: registry.reference_builder(name) for name in sorted(names)}
+    return {name: builder for name, builder in found.items() if builder is not None}
+
+
+def controller_table(source: Mapping[str, Any] | str | Path) -> dict[str, Any]:
+    """The ``[controller]`` table of ``source``: a mapping (the table itself, or a whole
+    config holding one), a TOML file path, or a bare type name."""
+    if isinstance(source, Path) or (isinstance(source, str) and source.endswith(".toml")):
+        config = load_toml(source)
+        if not isinstance(config.get("controller"), Mapping):
+            raise ConfigError([Problem(("controller",), "is required")], str(source))
+        return dict(config["controller"])
+    if isinstance(source, str):
+        return {"type": source}
+    if isinstance(source.get("controller"), Mapping):
+        return dict(source["controller"])
+    return dict(source)
+
+
+INJECTED_PARAMS = ("dt", "gravity", "friction")
+"""Keys the kernel adds to every controller's params from ``[simulator]``."""
+
+
+def build_controller(
+    source: Mapping[str, Any] | str | Path,
+    *,
+    skeleton: Skeleton,
+    task: Task,
+    dt: float = 0.002,
+    gravity: Any = (0.0, 0.0),
+    friction: Any = 0.0,
+    registry: Registry | None = None,
+) -> Controller:
+    """Build a controller from a ``[controller]`` table (or file, or type name).
+
+    The builder receives the table without ``type`` plus the simulator's
+    ``params["dt"]``, ``params["gravity"]`` and ``params["friction"]``.
+    Errors are `ConfigError` with key paths under ``[controller]``.
+    """
+    table = controller_table(source)
+    kind = table.pop("type", None)
+    if kind is None:
+        raise ConfigError([Problem(("controller", "type"), "is required")])
+    if not isinstance(kind, str):
+        raise ConfigError([Problem(("controller", "type"), f"must be a string, got {kind!r}")])
+    spec = (registry or get_registry()).controller(kind)
+    clashes = [key for key in INJECTED_PARAMS if key in table]
+    if clashes:
+        raise ConfigError(
+            [
+                Problem(("controller", key), f"is set by [simulator].{key}; remove it here")
+                for key in clashes
+            ]
+        )
+    table["dt"] = float(dt)
+    table["gravity"] = [float(v) for v in gravity]
+    table["friction"] = (
+        friction if isinstance(friction, int | float) else [float(v) for v in friction]
+    )
+    try:
+        return spec.builder(table, skeleton, task)
+    except ConfigError as exc:
+        if exc.problems and exc.problems[0].path[:1] != ("controller",):
+            raise exc.under(("controller",)) from None
+        raise

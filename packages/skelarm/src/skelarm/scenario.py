@@ -1,0 +1,644 @@
+"""Scenarios: one TOML file describing a whole controlled run, and its reproduction.
+
+``load_scenario(path)`` reads ``[skeleton]``, ``[initial]``, ``[task]``,
+``[simulator]`` and ``[controller]``, asks the registry for the task type and the
+controller type, and reports every problem of the file in one `ConfigError`.
+``run_scenario`` simulates it and embeds in the log's ``extra``:
+
+* ``source_config`` — the config exactly as loaded, with override files merged in
+  and reference samples inlined (so nothing outside the log is needed later);
+* ``run`` — the resolved duration, dt, gravity, enforce_limits, friction, …;
+* ``provenance`` — versions of skelarm, the plugin distributions used, numpy, scipy.
+
+``rerun_log`` rebuilds the scenario from a log and runs it again (bit-identical for
+deterministic controllers); ``export_scenario_toml`` writes the embedded config back
+out as an editable scenario file.
+
+Override rule (``--task``, ``--controller``, ``--initial`` files, ``--pose``): the
+override's keys replace the base table's keys; an override that changes ``type``
+replaces the whole table, since the old type's keys mean nothing to the new one.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.metadata
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike
+
+from skelarm import tomlio
+from skelarm.config import SECTIONS, ConfigError, Problem, load_toml, skeleton_from_config
+from skelarm.control import Controller
+from skelarm.model import Skeleton
+from skelarm.plugins import Registry, build_controller, get_registry
+from skelarm.recording import LogFormatError, StateLog
+from skelarm.simulate import ProgressCallback, simulate_controlled, step_count
+from skelarm.task import Simulator, Task, parse_simulator, parse_task, task_duration_given
+
+__all__ = [
+    "RunSettings",
+    "Scenario",
+    "compare_logs",
+    "export_scenario_toml",
+    "load_reference_log",
+    "load_scenario",
+    "merge_overrides",
+    "resolve_run",
+    "rerun_differences",
+    "rerun_log",
+    "run_metadata",
+    "run_metrics",
+    "run_scenario",
+    "scenario_from_config",
+    "scenario_from_log",
+    "task_from_log",
+]
+
+LEGACY_KEYS = ("base_length", "link")
+
+
+@attrs.define(eq=False)
+class Scenario:
+    """A loaded scenario: the arm at its initial state, the task, the simulator
+    settings and the ``[controller]`` table, plus the config they came from."""
+
+    config: dict[str, Any]
+    skeleton: Skeleton
+    simulator: Simulator
+    task: Task | None
+    controller_config: dict[str, Any] | None
+    registry: Registry
+    source: str | None = None
+    _built: Controller | None = attrs.field(default=None, alias="built")
+
+    @property
+    def controller_type(self) -> str | None:
+        """The ``[controller].type``, if the scenario has a controller."""
+        return None if self.controller_config is None else self.controller_config.get("type")
+
+    @property
+    def controller(self) -> Controller:
+        """The controller built when the scenario was loaded (not yet run)."""
+        if self._built is None:
+            self._built = self.build_controller()
+        return self._built
+
+    def build_controller(self, dt: float | None = None) -> Controller:
+        """A fresh controller from ``[controller]`` (at ``dt``, default ``[simulator].dt``)."""
+        if self.controller_config is None:
+            raise ConfigError(
+                [Problem(("controller",), "is required for a controlled run")], self.source
+            )
+        if self.task is None:
+            raise ConfigError([Problem(("task",), "is required for a controlled run")], self.source)
+        try:
+            return build_controller(
+                self.controller_config,
+                skeleton=self.skeleton.clone(),
+                task=self.task,
+                dt=self.simulator.dt if dt is None else dt,
+                gravity=self.simulator.gravity,
+                friction=self.simulator.friction,
+                registry=self.registry,
+            )
+        except ConfigError as exc:
+            raise exc.with_source(self.source) from None
+
+    def take_controller(self, dt: float) -> Controller:
+        """The controller for a run at ``dt``: the one built at load time the first time
+        (if it matches ``dt``), a fresh one afterwards, so every run starts clean."""
+        built, self._built = self._built, None
+        if built is not None and dt == self.simulator.dt:
+            return built
+        return self.build_controller(dt)
+
+
+# --------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------
+def _override_table(path: str | Path, section: str) -> dict[str, Any]:
+    """The ``[section]`` table of an override file (or the whole file if it has none)."""
+    data = load_toml(path)
+    table = data.get(section, data)
+    if not isinstance(table, Mapping):
+        raise ConfigError([Problem((section,), "must be a table")], str(path))
+    return dict(table)
+
+
+def _merge_table(base: Any, override: Mapping[str, Any]) -> dict[str, Any]:
+    if not isinstance(base, Mapping):
+        return dict(override)
+    if "type" in override and override["type"] != base.get("type"):
+        return dict(override)
+    return {**base, **override}
+
+
+def merge_overrides(
+    config: Mapping[str, Any],
+    *,
+    task: str | Path | Mapping[str, Any] | None = None,
+    controller: str | Path | Mapping[str, Any] | None = None,
+    initial: str | Path | Mapping[str, Any] | None = None,
+    pose: Sequence[float] | None = None,
+) -> dict[str, Any]:
+    """``config`` with override files (or tables) merged in; ``pose`` (degrees) last."""
+    merged = copy.deepcopy(dict(config))
+    for section, override in (("task", task), ("controller", controller), ("initial", initial)):
+        if override is None:
+            continue
+        table = (
+            dict(override) if isinstance(override, Mapping) else _override_table(override, section)
+        )
+        merged[section] = _merge_table(merged.get(section), table)
+    if pose is not None:
+        merged["initial"] = {**merged.get("initial", {}), "q": [float(v) for v in pose]}
+    return merged
+
+
+def load_scenario(
+    path: str | Path,
+    *,
+    task: str | Path | Mapping[str, Any] | None = None,
+    controller: str | Path | Mapping[str, Any] | None = None,
+    initial: str | Path | Mapping[str, Any] | None = None,
+    pose: Sequence[float] | None = None,
+    registry: Registry | None = None,
+) -> Scenario:
+    """Load a scenario file, with optional override files/tables and a pose (degrees).
+
+    Raises `ConfigError` listing every problem (file and key path for each).
+    """
+    path = Path(path)
+    config = merge_overrides(
+        load_toml(path), task=task, controller=controller, initial=initial, pose=pose
+    )
+    return scenario_from_config(config, source=str(path), base_dir=path.parent, registry=registry)
+
+
+def _check_top_level(config: Mapping[str, Any]) -> list[Problem]:
+    legacy = "skeleton" not in config and "link" in config
+    allowed = set(SECTIONS) | (set(LEGACY_KEYS) if legacy else set())
+    problems = []
+    for key in config:
+        if key in ("dt", "enforce_limits"):
+            problems.append(Problem((key,), "has moved to the [simulator] table"))
+        elif key not in allowed:
+            problems.append(
+                Problem((key,), f"is not a scenario section (valid: {', '.join(SECTIONS)})")
+            )
+    return problems
+
+
+def _parse_task(
+    config: dict[str, Any], registry: Registry, base_dir: Path | None
+) -> tuple[Task | None, list[Problem]]:
+    if "task" not in config:
+        return None, []
+    table = config["task"]
+    problems: list[Problem] = []
+    kind = table.get("type") if isinstance(table, Mapping) else None
+    spec = None
+    if kind is None and isinstance(table, Mapping):
+        problems.append(Problem(("task", "type"), "is required"))
+    elif isinstance(kind, str):
+        try:
+            spec = registry.task_type(kind)
+        except ConfigError as exc:
+            problems += exc.problems
+    if spec is not None and spec.prepare is not None and not problems:
+        try:
+            table = spec.prepare(dict(table), base_dir)
+            config["task"] = table  # the embedded config carries the prepared table
+        except ConfigError as exc:
+            return None, problems + list(exc.problems)
+    task, task_problems = parse_task(table)
+    problems += task_problems
+    if spec is None or problems:
+        return None, problems
+    task = attrs.evolve(task, reference_builder=registry.reference_builder(spec.name))
+    if spec.requires_target and task.target is None:
+        problems.append(Problem(("task", "target"), f"is required by task type {spec.name!r}"))
+    if spec.validate is not None and not problems:
+        given = task_duration_given(table)
+        try:
+            validated = spec.validate(task)
+        except ConfigError as exc:
+            problems += exc.problems
+        else:
+            # A task type may default the duration (e.g. to its reference's length);
+            # an explicit [task].duration always wins.
+            task = validated if not given else attrs.evolve(validated, duration=task.duration)
+    return (None if problems else task), problems
+
+
+def scenario_from_config(
+    config: Mapping[str, Any],
+    *,
+    source: str | None = None,
+    base_dir: str | Path | None = None,
+    registry: Registry | None = None,
+) -> Scenario:
+    """Build a `Scenario` from a parsed config mapping (see `load_scenario`)."""
+    registry = registry or get_registry()
+    config = copy.deepcopy(dict(config))
+    assert isinstance(config, dict)
+    base = Path(base_dir) if base_dir is not None else None
+    problems = _check_top_level(config)
+    skeleton = None
+    try:
+        skeleton = skeleton_from_config(config)
+    except ConfigError as exc:
+        problems += exc.problems
+    simulator = Simulator()
+    try:
+        simulator = parse_simulator(
+            config.get("simulator"), skeleton.num_joints if skeleton else None
+        )
+    except ConfigError as exc:
+        problems += exc.problems
+    task, task_problems = _parse_task(config, registry, base)
+    problems += task_problems
+    controller_config = config.get("controller")
+    if controller_config is not None:
+        if not isinstance(controller_config, Mapping):
+            problems.append(Problem(("controller",), "must be a table"))
+            controller_config = None
+        elif "type" not in controller_config:
+            problems.append(Problem(("controller", "type"), "is required"))
+        elif isinstance(controller_config["type"], str):
+            try:
+                registry.controller(controller_config["type"])
+            except ConfigError as exc:
+                problems += exc.problems
+        else:
+            problems.append(Problem(("controller", "type"), "must be a string"))
+    if problems or skeleton is None:
+        raise ConfigError(problems, source)
+    if task is not None:
+        spec = registry.task_type(task.type)
+        if spec.initial_pose is not None:
+            try:
+                pose = spec.initial_pose(task, skeleton)
+            except ConfigError as exc:
+                raise exc.with_source(source) from None
+            if pose is not None:
+                skeleton.set_pose(pose, source=f"{source or 'scenario'}: task start pose")
+                skeleton.dq = np.zeros(skeleton.num_joints)
+    scenario = Scenario(
+        config=config,
+        skeleton=skeleton,
+        simulator=simulator,
+        task=task,
+        controller_config=None if controller_config is None else dict(controller_config),
+        registry=registry,
+        source=source,
+    )
+    if controller_config is not None and task is not None:
+        scenario.controller  # build now: its parameter errors belong to loading  # noqa: B018
+    return scenario
+
+
+# --------------------------------------------------------------------------------------
+# Running and reproducing
+# --------------------------------------------------------------------------------------
+def _version(distribution: str) -> str | None:
+    try:
+        return importlib.metadata.version(distribution)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def _provenance(scenario: Scenario) -> dict[str, Any]:
+    plugins: dict[str, str] = {}
+    used = [
+        ("task type", scenario.task.type if scenario.task else None),
+        ("reference builder", scenario.task.type if scenario.task else None),
+        ("controller", scenario.controller_type),
+    ]
+    for kind, name in used:
+        provider = scenario.registry.provider_of(kind, name) if name else None
+        if provider is not None:
+            plugins[provider] = (
+                scenario.registry.distributions.get(provider) or _version(provider) or "unknown"
+            )
+    packages = {
+        name: _version(name) or "unknown" for name in ("skelarm", "numpy", "scipy", "numba")
+    }
+    return {**packages, "plugins": plugins}
+
+
+def _plain(value: Any) -> Any:
+    """Numbers and arrays as plain floats and lists (for the TOML metadata)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+@attrs.frozen(eq=False)
+class RunSettings:
+    """The resolved parameters of one run: ``[simulator]`` and ``[task].duration``
+    with any explicit overrides applied."""
+
+    duration: float
+    dt: float
+    gravity: np.ndarray
+    enforce_limits: bool
+    friction: Any
+
+    @property
+    def steps(self) -> int:
+        """Number of integration steps, round(duration / dt)."""
+        return step_count(self.duration, self.dt)
+
+
+def resolve_run(
+    scenario: Scenario,
+    *,
+    duration: float | None = None,
+    dt: float | None = None,
+    gravity: ArrayLike | None = None,
+    enforce_limits: bool | None = None,
+    friction: ArrayLike | None = None,
+) -> RunSettings:
+    """The run parameters of ``scenario``, each overridden when given."""
+    sim = scenario.simulator
+    dt = sim.dt if dt is None else float(dt)
+    if duration is None:
+        if scenario.task is None:
+            raise ConfigError(
+                [Problem(("task",), "is required for a controlled run")], scenario.source
+            )
+        duration = scenario.task.duration
+    step_count(duration, dt)  # validates both
+    return RunSettings(
+        duration=float(duration),
+        dt=dt,
+        gravity=sim.gravity if gravity is None else np.array(gravity, dtype=float).reshape(2),
+        enforce_limits=sim.enforce_limits if enforce_limits is None else bool(enforce_limits),
+        friction=sim.friction if friction is None else friction,
+    )
+
+
+def run_metadata(
+    scenario: Scenario,
+    settings: RunSettings,
+    *,
+    programmatic_controller: Controller | None = None,
+    producer_note: str | None = None,
+) -> dict[str, Any]:
+    """The ``extra`` a run log carries: ``source_config``, ``run`` and ``provenance``.
+
+    Every producer of logs (the headless runner, the GUI) uses this, so their logs
+    re-run and export alike.
+    """
+    run: dict[str, Any] = {
+        "duration": settings.duration,
+        "dt": settings.dt,
+        "steps": settings.steps,
+        "gravity": [float(v) for v in settings.gravity],
+        "enforce_limits": settings.enforce_limits,
+        "friction": _plain(settings.friction),
+        "task_type": scenario.task.type if scenario.task else "",
+        "started_at": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+    config = copy.deepcopy(scenario.config)
+    if programmatic_controller is None:
+        run["controller_type"] = scenario.controller_type
+        spec = scenario.registry.controller(str(scenario.controller_type))
+        run["deterministic"] = spec.deterministic
+        run["volatile_channels"] = list(spec.volatile_channels)
+    else:
+        run["programmatic_controller"] = type(programmatic_controller).__qualname__
+        config.pop("controller", None)
+    if scenario.source:
+        run["scenario_file"] = scenario.source
+    if producer_note:
+        run["note"] = producer_note
+    return {"source_config": config, "run": run, "provenance": _provenance(scenario)}
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    duration: float | None = None,
+    dt: float | None = None,
+    gravity: ArrayLike | None = None,
+    enforce_limits: bool | None = None,
+    friction: ArrayLike | None = None,
+    controller: Controller | None = None,
+    external_force: ArrayLike | None = None,
+    progress: ProgressCallback | None = None,
+) -> StateLog:
+    """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
+
+    With ``controller`` given, that (programmatic) controller runs instead of the
+    ``[controller]`` table; such a log has no controller config to re-run from.
+    ``external_force`` (one [fx, fy] per step, N) pushes on the tip, as a drag in
+    the GUI does; it is logged as the ``f_ext`` channel and replayed by `rerun_log`.
+    """
+    settings = resolve_run(
+        scenario,
+        duration=duration,
+        dt=dt,
+        gravity=gravity,
+        enforce_limits=enforce_limits,
+        friction=friction,
+    )
+    extra = run_metadata(scenario, settings, programmatic_controller=controller)
+    if controller is None:
+        controller = scenario.take_controller(settings.dt)
+    return simulate_controlled(
+        scenario.skeleton,
+        controller,
+        duration=settings.duration,
+        dt=settings.dt,
+        gravity=settings.gravity,
+        enforce_limits=settings.enforce_limits,
+        friction=settings.friction,
+        extra=extra,
+        external_force=external_force,
+        progress=progress,
+    )
+
+
+def _embedded_config(log: StateLog) -> dict[str, Any]:
+    config = log.extra.get("source_config")
+    run = log.extra.get("run", {})
+    if not isinstance(config, Mapping):
+        raise ConfigError(
+            "this log has no embedded scenario config (it was not produced by run_scenario)"
+        )
+    if "programmatic_controller" in run:
+        raise ConfigError(
+            f"this log was produced by a programmatic controller ({run['programmatic_controller']}); "
+            "it has no [controller] config to rebuild it from"
+        )
+    return dict(config)
+
+
+def scenario_from_log(log: StateLog, *, registry: Registry | None = None) -> Scenario:
+    """Rebuild the scenario a log was produced from (its embedded config)."""
+    return scenario_from_config(_embedded_config(log), source="embedded config", registry=registry)
+
+
+def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | None:
+    """The parsed ``[task]`` of a log's embedded config (None when it has none)."""
+    config = log.extra.get("source_config")
+    if not isinstance(config, Mapping) or "task" not in config:
+        return None
+    task, problems = _parse_task(copy.deepcopy(dict(config)), registry or get_registry(), None)
+    if problems:
+        raise ConfigError(problems, "embedded config")
+    return task
+
+
+def _run_arguments(log: StateLog) -> dict[str, Any]:
+    run = log.extra.get("run", {})
+    return {
+        key: run[key]
+        for key in ("duration", "dt", "gravity", "enforce_limits", "friction")
+        if key in run
+    }
+
+
+def rerun_log(
+    log: StateLog, *, registry: Registry | None = None, progress: ProgressCallback | None = None
+) -> StateLog:
+    """Re-simulate the run recorded in ``log`` from its embedded config and run parameters."""
+    scenario = scenario_from_log(log, registry=registry)
+    # A tip force applied during the recording (a GUI drag) is part of the run:
+    # replay it so the re-run sees the same pushes.
+    force = log["f_ext"] if "f_ext" in log else None
+    return run_scenario(scenario, progress=progress, external_force=force, **_run_arguments(log))
+
+
+def rerun_differences(recorded: StateLog, rerun: StateLog) -> list[str]:
+    """How a re-run differs from its recording, by the standard its controller promises:
+    bit for bit (ignoring declared volatile channels) when deterministic, else closely."""
+    run = recorded.extra.get("run", {})
+    skip = list(run.get("volatile_channels", []))
+    if run.get("deterministic", True):
+        return compare_logs(recorded, rerun, skip=skip)
+    return compare_logs(recorded, rerun, skip=skip, rtol=1e-6, atol=1e-9)
+
+
+def compare_logs(
+    recorded: StateLog,
+    rerun: StateLog,
+    *,
+    skip: Sequence[str] = (),
+    rtol: float = 0.0,
+    atol: float = 0.0,
+) -> list[str]:
+    """Differences between two runs, one line each (empty: identical).
+
+    With the default tolerances the comparison is bit for bit (NaN equals NaN).
+    """
+    differences = []
+    if len(recorded) != len(rerun):
+        differences.append(f"frame count differs: {len(recorded)} vs {len(rerun)}")
+    names_a, names_b = set(recorded.channels) - set(skip), set(rerun.channels) - set(skip)
+    for name in sorted(names_a ^ names_b):
+        differences.append(
+            f"channel {name!r} is only in the {'recording' if name in names_a else 're-run'}"
+        )
+    if len(recorded) != len(rerun):
+        return differences
+    for name in sorted(names_a & names_b):
+        a, b = recorded[name], rerun[name]
+        if a.shape != b.shape:
+            differences.append(f"channel {name!r} shape differs: {a.shape} vs {b.shape}")
+        elif (
+            not np.allclose(a, b, rtol=rtol, atol=atol, equal_nan=True)
+            if (rtol or atol)
+            else not (np.array_equal(a, b, equal_nan=True))
+        ):
+            worst = float(np.nanmax(np.abs(a - b))) if a.size else 0.0
+            frame = int(np.argmax(np.any((a != b).reshape(len(a), -1), axis=1)))
+            differences.append(
+                f"channel {name!r} differs from frame {frame} (max |Δ| = {worst:.3g})"
+            )
+    return differences
+
+
+def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
+    """Write the log's embedded config, with its run parameters, as an editable scenario file.
+
+    ``load_scenario`` on the result followed by ``run_scenario`` reproduces the run.
+    The write is atomic.
+    """
+    config = _embedded_config(log)
+    run = _run_arguments(log)
+    if "duration" in run and isinstance(config.get("task"), Mapping):
+        config["task"] = {**config["task"], "duration": run["duration"]}
+    simulator = dict(config.get("simulator", {}))
+    for key in ("dt", "gravity", "enforce_limits", "friction"):
+        if key in run:
+            simulator[key] = run[key]
+    config["simulator"] = simulator
+    provenance = log.extra.get("provenance", {})
+    header = (
+        f"# Scenario exported from a skelarm run log on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n"
+        f"# Produced by {log.producer} (skelarm {provenance.get('skelarm', '?')}); edit freely and run with\n"
+        f"#   skelarm run {Path(path).name}\n\n"
+    )
+    ordered = {key: config[key] for key in (*SECTIONS, *LEGACY_KEYS) if key in config}
+    text = header + tomlio.dumps(_plain_tree(ordered))
+    return _atomic_write_text(Path(path), text)
+
+
+def _plain_tree(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _plain_tree(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_plain_tree(v) for v in value]
+    return _plain(value)
+
+
+def _atomic_write_text(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_reference_log(
+    path: str | Path, *, key_path: tuple[str | int, ...] = ("task", "file")
+) -> StateLog:
+    """Load a ``.sklog.npz`` used as a reference; problems are `ConfigError` at ``key_path``."""
+    try:
+        return StateLog.load(path)
+    except LogFormatError as exc:
+        raise ConfigError([Problem(key_path, f"cannot be used: {exc}")]) from None
+
+
+def run_metrics(log: StateLog, *, registry: Registry | None = None) -> dict[str, dict[str, Any]]:
+    """Every applicable metric set computed on ``log``: {metric set: {name: value}}."""
+    registry = registry or get_registry()
+    task = task_from_log(log, registry=registry)
+    results: dict[str, dict[str, Any]] = {}
+    for spec in registry.metrics_for(task.type if task else None):
+        if task is None:
+            continue
+        results[spec.name] = dict(spec.compute(log, task))
+    return results

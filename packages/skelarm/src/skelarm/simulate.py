@@ -1,0 +1,234 @@
+"""The fixed-step simulation loop: controller → record → integrate, with hard stops.
+
+Each step k (t = k·dt), in this order: ``controller.update(t, sk, dt)``;
+``tau = controller.control(t, sk)``; the frame (t, q, q̇, τ, tip, controller
+channels) is recorded; the plant advances one semi-implicit Euler step. After the
+last step a final frame records the state at t_end with the torque the controller
+would apply next, so a run of ``round(duration / dt)`` steps has that many + 1 frames.
+
+A non-finite torque or state stops the run with a `SimulationError` that names the
+time, the step and the quantity, and carries the frames recorded so far.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from skelarm.control import Controller
+from skelarm.dynamics import _friction, semi_implicit_euler_step
+from skelarm.kinematics import tip_position
+from skelarm.model import Skeleton
+from skelarm.recording import ChannelInfo, StateLog
+
+__all__ = ["Simulation", "SimulationError", "simulate_controlled", "step_count"]
+
+FloatArray = NDArray[np.float64]
+ProgressCallback = Callable[[int, int], None]
+
+
+class SimulationError(RuntimeError):
+    """The run diverged (a non-finite torque or state). ``log`` holds the frames so far."""
+
+    def __init__(self, message: str, *, time: float, step: int, quantity: str, log: StateLog):
+        super().__init__(message)
+        self.time = time
+        self.step = step
+        self.quantity = quantity
+        self.log = log
+
+
+def step_count(duration: float, dt: float) -> int:
+    """Number of integration steps of a run: round(duration / dt)."""
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0, got {dt}")
+    if duration < 0:
+        raise ValueError(f"duration must be >= 0, got {duration}")
+    return round(duration / dt)
+
+
+def _base_channels(n: int) -> dict[str, ChannelInfo]:
+    joints = tuple(f"q{i + 1}" for i in range(n))
+    return {
+        "time": ChannelInfo(unit="s", label="time"),
+        "q": ChannelInfo(unit="rad", label="joint angle", columns=joints),
+        "dq": ChannelInfo(unit="rad/s", label="joint velocity", columns=joints),
+        "tau": ChannelInfo(unit="N·m", label="joint torque", columns=joints),
+        "tip": ChannelInfo(unit="m", label="tip position", columns=("x", "y")),
+    }
+
+
+EXTERNAL_FORCE = ChannelInfo(unit="N", label="external tip force", columns=("fx", "fy"))
+
+
+class Simulation:
+    """A controlled run advanced one step at a time (the GUI drives this directly;
+    `simulate_controlled` runs it to the end).
+
+    Works on a copy of ``skeleton``; ``self.skeleton`` is the live plant state.
+    With ``record_external_force`` every frame also logs the tip force ``f_ext``.
+    """
+
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        controller: Controller,
+        *,
+        dt: float = 0.002,
+        gravity: ArrayLike = (0.0, 0.0),
+        enforce_limits: bool = True,
+        friction: ArrayLike = 0.0,
+        extra: Mapping[str, Any] | None = None,
+        record_external_force: bool = False,
+        producer: str = "skelarm",
+    ):
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        self.initial = skeleton.clone()
+        self.controller = controller
+        self.dt = float(dt)
+        self.gravity = np.array(gravity, dtype=np.float64).reshape(2)
+        self.enforce_limits = bool(enforce_limits)
+        self.friction = _friction(skeleton.model, friction)
+        self.record_external_force = record_external_force
+        self._extra = dict(extra or {})
+        self._producer = producer
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial state, time 0, an empty log; calls ``controller.reset``."""
+        self.skeleton = self.initial.clone()
+        self.step_index = 0
+        self.log = StateLog(
+            geometry=self.skeleton.model.to_dict(), producer=self._producer, extra=self._extra
+        )
+        channels = _base_channels(self.skeleton.num_joints)
+        if self.record_external_force:
+            channels["f_ext"] = EXTERNAL_FORCE
+        channels.update(self.controller.channel_info())
+        for name, info in channels.items():
+            self.log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
+        self.controller.reset(self.skeleton)
+
+    @property
+    def time(self) -> float:
+        """Current simulation time k·dt (s)."""
+        return self.step_index * self.dt
+
+    def _fail(self, message: str, quantity: str) -> SimulationError:
+        t = self.time
+        return SimulationError(
+            f"simulation diverged at t = {t:.6g} s (step {self.step_index}): {message}",
+            time=t,
+            step=self.step_index,
+            quantity=quantity,
+            log=self.log,
+        )
+
+    def _control_and_record(self, f_tip: FloatArray | None) -> FloatArray:
+        t, sk = self.time, self.skeleton
+        self.controller.update(t, sk, self.dt)
+        tau = np.asarray(self.controller.control(t, sk), dtype=np.float64)
+        if tau.shape != (sk.num_joints,):
+            raise ValueError(
+                f"{type(self.controller).__name__}.control returned shape {tau.shape}, "
+                f"expected ({sk.num_joints},)"
+            )
+        if not np.all(np.isfinite(tau)):
+            raise self._fail(f"the controller returned a non-finite torque {tau.tolist()}", "tau")
+        frame: dict[str, Any] = {
+            "time": t,
+            "q": sk._q,
+            "dq": sk._dq,
+            "tau": tau,
+            "tip": tip_position(sk.model, sk._q),
+        }
+        if self.record_external_force:
+            frame["f_ext"] = np.zeros(2) if f_tip is None else f_tip
+        frame.update(self.controller.log_channels())
+        self.log.record(frame)
+        return tau
+
+    def step(self, f_tip: ArrayLike | None = None) -> None:
+        """Control, record the frame, and integrate one step (with tip force ``f_tip`` in N)."""
+        force = None if f_tip is None else np.asarray(f_tip, dtype=np.float64).reshape(2)
+        tau = self._control_and_record(force)
+        sk = self.skeleton
+        q, dq = semi_implicit_euler_step(
+            sk.model,
+            sk._q,
+            sk._dq,
+            tau,
+            self.dt,
+            gravity=self.gravity,
+            f_tip=np.zeros(2) if force is None else force,
+            friction=self.friction,
+            enforce_limits=self.enforce_limits,
+        )
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            raise self._fail(
+                f"the state became non-finite after integrating (q = {q.tolist()}, dq = {dq.tolist()})",
+                "state",
+            )
+        sk.set_state(q, dq)
+        self.step_index += 1
+
+    def finish(self, f_tip: ArrayLike | None = None) -> StateLog:
+        """Record the final frame (state now, with the torque the controller would apply next)."""
+        force = None if f_tip is None else np.asarray(f_tip, dtype=np.float64).reshape(2)
+        self._control_and_record(force)
+        return self.log
+
+
+def simulate_controlled(
+    skeleton: Skeleton,
+    controller: Controller,
+    *,
+    duration: float,
+    dt: float = 0.002,
+    gravity: ArrayLike = (0.0, 0.0),
+    enforce_limits: bool = True,
+    friction: ArrayLike = 0.0,
+    extra: Mapping[str, Any] | None = None,
+    external_force: ArrayLike | None = None,
+    progress: ProgressCallback | None = None,
+) -> StateLog:
+    """Run ``controller`` on a copy of ``skeleton`` for ``duration`` seconds.
+
+    Returns the `StateLog` of round(duration/dt) + 1 frames. ``external_force``, one
+    tip force [fx, fy] (N) per step (a final extra row is allowed and used for the
+    last frame), is applied during the run and logged as ``f_ext``.
+    ``progress(done, total)`` is called now and then with the number of steps done.
+    Raises `SimulationError` (carrying the frames so far) when the run diverges.
+    """
+    steps = step_count(duration, dt)
+    forces = None
+    if external_force is not None:
+        forces = np.asarray(external_force, dtype=np.float64)
+        if forces.ndim != 2 or forces.shape[1] != 2 or forces.shape[0] not in (steps, steps + 1):
+            raise ValueError(
+                f"external_force needs shape ({steps}, 2) or ({steps + 1}, 2), got {forces.shape}"
+            )
+    sim = Simulation(
+        skeleton,
+        controller,
+        dt=dt,
+        gravity=gravity,
+        enforce_limits=enforce_limits,
+        friction=friction,
+        extra=extra,
+        record_external_force=forces is not None,
+    )
+    report_every = max(1, steps // 100)
+    for k in range(steps):
+        sim.step(None if forces is None else forces[k])
+        if progress is not None and (k + 1) % report_every == 0:
+            progress(k + 1, steps)
+    final_force = None if forces is None or forces.shape[0] == steps else forces[steps]
+    log = sim.finish(final_force)
+    if progress is not None:
+        progress(steps, steps)
+    return log

@@ -1,0 +1,187 @@
+"""The small frozen records that plugins hand to skelarm through its hooks.
+
+Each hook in `skelarm.hookspecs` returns a list of one of these. A record names a
+thing (a controller type, a task type, a curve, a command, a metric set) and the
+callables that implement it; the registry adds the providing distribution.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from skelarm.control import Controller, JointReference
+    from skelarm.model import Skeleton
+    from skelarm.recording import StateLog
+    from skelarm.task import Task
+
+__all__ = [
+    "CommandSpec",
+    "ControllerSpec",
+    "CurveSpec",
+    "MetricSpec",
+    "Overlay",
+    "PathMarker",
+    "ReferenceBuilderSpec",
+    "TargetMarker",
+    "TaskTypeSpec",
+]
+
+ControllerBuilder = Callable[[dict[str, Any], "Skeleton", "Task"], "Controller"]
+"""``builder(params, skeleton, task) -> Controller``; ``params`` is the ``[controller]``
+table without ``type``, plus what the kernel injects from ``[simulator]``:
+``params["dt"]`` (the step), ``params["gravity"]`` ([gx, gy]) and ``params["friction"]``
+(scalar or per joint), so model-based laws can compensate the plant exactly."""
+
+ReferenceBuilder = Callable[["Task", "Skeleton", float], "JointReference"]
+"""``builder(task, skeleton, dt) -> JointReference`` from the arm's initial state."""
+
+
+def _names(value: Sequence[str]) -> tuple[str, ...]:
+    return tuple(str(v) for v in value)
+
+
+def _frozen_mapping(value: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    return dict(value or {})
+
+
+@attrs.frozen
+class ControllerSpec:
+    """A controller type.
+
+    Attributes:
+        name: the ``[controller].type`` value, e.g. ``"computed_torque"``.
+        builder: ``builder(params, skeleton, task) -> Controller``.
+        summary: one line for ``skelarm plugins``.
+        defaults: the default value of every key the controller reads (for docs and
+            the ``plugins`` listing; the builder applies them itself).
+        deterministic: re-running gives bit-identical channels (apart from the
+            ``volatile_channels``); False means only close agreement is expected.
+        volatile_channels: channels that legitimately differ between identical runs,
+            such as wall-clock solve times; re-run checks skip them.
+    """
+
+    name: str
+    builder: ControllerBuilder
+    summary: str = ""
+    defaults: Mapping[str, Any] = attrs.field(factory=dict, converter=_frozen_mapping)
+    deterministic: bool = True
+    volatile_channels: tuple[str, ...] = attrs.field(default=(), converter=_names)
+
+
+@attrs.frozen
+class TaskTypeSpec:
+    """A task type.
+
+    Attributes:
+        name: the ``[task].type`` value.
+        summary: one line for ``skelarm plugins``.
+        prepare: ``prepare(table, base_dir) -> table``: rewrite the raw ``[task]`` table
+            before parsing, e.g. inline the samples of a reference file so the
+            embedded config needs no external file. Raises `ConfigError`.
+        validate: ``validate(task) -> task``: check the task-specific keys in
+            ``task.params`` (raise `ConfigError` with key paths under ``("task",)``) and
+            return the task, possibly completed (``attrs.evolve``).
+        reference_builder: ``builder(task, skeleton, dt) -> JointReference`` for
+            controllers that track a joint reference.
+        initial_pose: ``initial_pose(task, skeleton) -> q or None``: a pose (rad) to
+            start from instead of ``[initial]`` (e.g. on the path's first point).
+        overlay: ``overlay(task, skeleton) -> Overlay``: what viewers draw over the arm.
+        requires_target: ``[task].target`` must be given.
+    """
+
+    name: str
+    summary: str = ""
+    prepare: Callable[[dict[str, Any], Any], dict[str, Any]] | None = None
+    validate: Callable[[Task], Task] | None = None
+    reference_builder: ReferenceBuilder | None = None
+    initial_pose: Callable[[Task, Skeleton], Any] | None = None
+    overlay: Callable[[Task, Skeleton], Overlay] | None = None
+    requires_target: bool = False
+
+
+@attrs.frozen
+class ReferenceBuilderSpec:
+    """A joint-reference builder for an existing task type (overrides the task type's own)."""
+
+    task_type: str
+    builder: ReferenceBuilder
+
+
+@attrs.frozen
+class CurveSpec:
+    """A closed planar curve for periodic tasks.
+
+    ``evaluate(theta, **params)`` returns ``(p, dp_dtheta, d2p_dtheta2)``, each of shape
+    ``theta.shape + (2,)``, for the curve centred at the origin (the task adds its
+    ``center``); ``theta`` runs over [0, 2π) once per period.
+    """
+
+    name: str
+    evaluate: Callable[..., tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]
+    defaults: Mapping[str, float] = attrs.field(factory=dict, converter=_frozen_mapping)
+    summary: str = ""
+
+
+@attrs.frozen
+class CommandSpec:
+    """A ``skelarm`` subcommand: ``configure(parser)`` adds arguments, ``run(args)`` returns the exit code."""
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+@attrs.frozen
+class MetricSpec:
+    """Metrics computed from a finished run: ``compute(log, task) -> {name: value}``.
+
+    ``task_types`` limits them to some task types (None: every task).
+    """
+
+    name: str
+    compute: Callable[[StateLog, Task], Mapping[str, float | int | bool | None]]
+    task_types: tuple[str, ...] | None = attrs.field(
+        default=None, converter=lambda v: None if v is None else tuple(v)
+    )
+    summary: str = ""
+
+
+# --------------------------------------------------------------------------------------
+# What a viewer draws over the arm (built by a task type's ``overlay`` callable)
+# --------------------------------------------------------------------------------------
+@attrs.frozen
+class TargetMarker:
+    """A target: a ring of radius ``tolerance`` (m) at ``pos``; inactive ones are drawn dashed."""
+
+    pos: tuple[float, float] = attrs.field(converter=lambda v: (float(v[0]), float(v[1])))
+    tolerance: float | None = None
+    color: str = "purple"
+    label: str | None = None
+    active: bool = True
+
+
+@attrs.frozen(eq=False)
+class PathMarker:
+    """A polyline (K, 2) in metres, e.g. a planned path or a curve to trace."""
+
+    points: NDArray[np.float64] = attrs.field(converter=lambda v: np.asarray(v, dtype=float))
+    color: str = "gray"
+    style: str = "dashed"
+    label: str | None = None
+    closed: bool = False
+
+
+@attrs.frozen(eq=False)
+class Overlay:
+    """Everything task-specific a viewer draws: targets and paths."""
+
+    targets: Sequence[TargetMarker] = ()
+    paths: Sequence[PathMarker] = ()
