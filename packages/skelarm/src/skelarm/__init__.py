@@ -31,6 +31,7 @@ from skelarm.dynamics import (
     potential_energy,
     rnea,
 )
+from skelarm import kernels
 from skelarm.hookspecs import hookimpl
 from skelarm.kinematics import (
     IKResult,
@@ -141,6 +142,7 @@ __all__ = [
     "inverse_kinematics",
     "jacobian",
     "jdot_qdot",
+    "kernels",
     "kinetic_energy",
     "load_reference_log",
     "load_scenario",

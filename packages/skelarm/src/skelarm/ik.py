@@ -442,7 +442,9 @@ def inverse_kinematics(
             f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
             f"this arm has {n} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
         )
-    goal = np.asarray(target, dtype=np.float64)
+    # Fresh writable C-contiguous copies: one compiled specialisation serves every caller
+    # (a read-only or strided target such as `Skeleton.tip` would otherwise compile another).
+    goal = np.array(target, dtype=np.float64)
     q = np.array(start, dtype=np.float64).reshape(-1)
     if goal.shape != (2,) or q.shape[0] != n:
         _raise_bad_input(target, start, n)

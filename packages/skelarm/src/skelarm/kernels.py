@@ -1,0 +1,53 @@
+"""The compiled dynamics kernels, for use inside your own ``numba.njit`` code.
+
+`skelarm.dynamics` wraps these for Python callers (argument checks, batch axes).
+From compiled code — a whole simulation loop, an MPC rollout — call them directly:
+no Python is involved and nothing is checked, so pass float64, C-contiguous arrays of
+the right shapes. ``P`` is ``model.packed`` (n, 7): columns length, mass, inertia,
+com x, com y, q min, q max.
+
+    import numba, numpy as np
+    from skelarm import kernels
+
+    @numba.njit
+    def settle(P, q, dq, steps, dt):
+        zero2, mu, tau = np.zeros(2), np.zeros(q.size), np.zeros(q.size)
+        q_next, dq_next = np.empty(q.size), np.empty(q.size)
+        for _ in range(steps):
+            kernels.step_into(P, q, dq, tau, dt, zero2, zero2, mu, True, q_next, dq_next)
+            q, q_next = q_next, q
+            dq, dq_next = dq_next, dq
+        return q, dq
+
+| kernel | arguments (outputs last) |
+|---|---|
+| `rnea_into` | P, q, dq, ddq, gravity (2,), f_tip (2,), friction (n,), tau_out (n,) |
+| `mass_matrix_into` | P, q, M_out (n, n) |
+| `forward_dynamics_into` | P, q, dq, tau, gravity, f_tip, friction, ddq_out (n,) |
+| `step_into` | P, q, dq, tau, dt, gravity, f_tip, friction, enforce_limits, q_out, dq_out — one semi-implicit Euler step with hard stops |
+| `cholesky_solve` | M (n, n, overwritten by its factor), b (n,), x_out (n,) |
+"""
+
+from skelarm.dynamics import (
+    _cholesky_solve as cholesky_solve,
+)
+from skelarm.dynamics import (
+    _forward_dynamics_kernel as forward_dynamics_into,
+)
+from skelarm.dynamics import (
+    _mass_matrix_kernel as mass_matrix_into,
+)
+from skelarm.dynamics import (
+    _rnea_kernel as rnea_into,
+)
+from skelarm.dynamics import (
+    _step_kernel as step_into,
+)
+
+__all__ = [
+    "cholesky_solve",
+    "forward_dynamics_into",
+    "mass_matrix_into",
+    "rnea_into",
+    "step_into",
+]
