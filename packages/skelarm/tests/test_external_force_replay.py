@@ -1,5 +1,7 @@
 """A tip force applied during a run (a GUI drag) is logged and replayed by rerun_log."""
 
+from typing import ClassVar
+
 import numpy as np
 
 from skelarm import (
@@ -17,7 +19,7 @@ from skelarm import (
 
 
 class _HoldPD(Controller):
-    channels = {"q_ref": ChannelInfo(unit="rad")}
+    channels: ClassVar[dict[str, ChannelInfo]] = {"q_ref": ChannelInfo(unit="rad")}
 
     def __init__(self, params, skeleton, task):
         self.reference = task.joint_reference(skeleton, params["dt"])
@@ -41,8 +43,12 @@ REGISTRY = Registry()
 REGISTRY.register(TaskTypeSpec("hold", reference_builder=_hold_reference))
 REGISTRY.register(ControllerSpec("hold_pd", _HoldPD))
 CONFIG = {
-    "skeleton": {"link": [{"length": 1.0, "mass": 1.0, "inertia": 0.1, "com": [0.5, 0.0]},
-                          {"length": 0.8, "mass": 0.8, "inertia": 0.05, "com": [0.4, 0.0]}]},
+    "skeleton": {
+        "link": [
+            {"length": 1.0, "mass": 1.0, "inertia": 0.1, "com": [0.5, 0.0]},
+            {"length": 0.8, "mass": 0.8, "inertia": 0.05, "com": [0.4, 0.0]},
+        ]
+    },
     "initial": {"q": [30.0, 60.0]},
     "task": {"type": "hold", "duration": 0.4},
     "controller": {"type": "hold_pd"},

@@ -41,8 +41,10 @@ def test_long_arrays_wrap_and_read_back() -> None:
 
 
 def test_array_of_tables_and_non_finite_floats() -> None:
-    document = {"skeleton": {"link": [{"length": 1.0}, {"length": 0.8, "com": [0.4, 0.0]}]},
-                "x": {"nan": math.inf}}
+    document = {
+        "skeleton": {"link": [{"length": 1.0}, {"length": 0.8, "com": [0.4, 0.0]}]},
+        "x": {"nan": math.inf},
+    }
     text = dumps(document)
     assert "[[skeleton.link]]" in text
     assert tomllib.loads(text) == document

@@ -14,6 +14,7 @@ registries through which every task type and controller arrives.
 
 from importlib.metadata import PackageNotFoundError, version
 
+from skelarm import kernels
 from skelarm.config import ConfigError
 from skelarm.control import (
     Controller,
@@ -31,7 +32,6 @@ from skelarm.dynamics import (
     potential_energy,
     rnea,
 )
-from skelarm import kernels
 from skelarm.hookspecs import hookimpl
 from skelarm.kinematics import (
     IKResult,

@@ -55,6 +55,9 @@ KeyPath = tuple[str | int, ...]
 SECTIONS = ("skeleton", "initial", "task", "simulator", "controller")
 """The top-level tables of a scenario file."""
 
+INJECTED_CONTROLLER_KEYS = ("dt", "gravity", "friction")
+"""Keys the kernel copies from ``[simulator]`` into every controller's params."""
+
 
 # --------------------------------------------------------------------------------------
 # Errors
@@ -278,7 +281,10 @@ def _problems_from(exc: BaseException, path: KeyPath) -> list[Problem]:
         names = ", ".join(repr(k) for k in sorted(exc.extra_fields))
         valid = ""
         if exc.cl is not None and attrs.has(exc.cl):
-            valid = " (valid keys: " + ", ".join(a.name for a in attrs.fields(exc.cl)) + ")"
+            # Keys the kernel injects into [controller] params are not the user's to set.
+            hidden = INJECTED_CONTROLLER_KEYS if path[:1] == ("controller",) else ()
+            allowed = [a.name for a in attrs.fields(exc.cl) if a.name not in hidden]
+            valid = " (valid keys: " + ", ".join(allowed) + ")"
         plural = "keys" if len(exc.extra_fields) > 1 else "key"
         return [Problem(path, f"has unknown {plural} {names}{valid}")]
     if isinstance(exc, KeyError):
@@ -369,12 +375,14 @@ class InitialConfig:
 
 @attrs.frozen
 class SimulatorConfig:
-    """The ``[simulator]`` table: step (s), hard stops, gravity (m/s²), viscous friction."""
+    """The ``[simulator]`` table: step (s), hard stops, gravity (m/s²), viscous friction,
+    and an optional run length (s) that differs from the task's duration."""
 
     dt: Positive = Positive(0.002)
     enforce_limits: bool = True
     gravity: Vec2 = Vec2((0.0, 0.0))
     friction: Gain = Gain(0.0)
+    duration: Positive | None = None
 
 
 # Aliases accepted in a link table: alias -> (canonical key, index in the pair)

@@ -277,7 +277,7 @@ def _vector2(value: ArrayLike | None) -> FloatArray:
 def _is_state(model: ArmModel, *arrays: object) -> bool:
     """Whether every argument is already an ndarray of shape (n,): the fast path."""
     shape = model.state_shape
-    for a in arrays:
+    for a in arrays:  # noqa: SIM110 - a plain loop is the cheapest form on this hot path
         if type(a) is not np.ndarray or a.shape != shape:
             return False
     return True

@@ -32,7 +32,7 @@ import attrs
 import pluggy
 
 from skelarm import hookspecs
-from skelarm.config import ConfigError, Problem, load_toml
+from skelarm.config import INJECTED_CONTROLLER_KEYS, SECTIONS, ConfigError, Problem, load_toml
 from skelarm.specs import (
     CommandSpec,
     ControllerSpec,
@@ -439,10 +439,6 @@ def controller_table(source: Mapping[str, Any] | str | Path) -> dict[str, Any]:
     return dict(source)
 
 
-INJECTED_PARAMS = ("dt", "gravity", "friction")
-"""Keys the kernel adds to every controller's params from ``[simulator]``."""
-
-
 def build_controller(
     source: Mapping[str, Any] | str | Path,
     *,
@@ -466,7 +462,7 @@ def build_controller(
     if not isinstance(kind, str):
         raise ConfigError([Problem(("controller", "type"), f"must be a string, got {kind!r}")])
     spec = (registry or get_registry()).controller(kind)
-    clashes = [key for key in INJECTED_PARAMS if key in table]
+    clashes = [key for key in INJECTED_CONTROLLER_KEYS if key in table]
     if clashes:
         raise ConfigError(
             [
@@ -482,6 +478,8 @@ def build_controller(
     try:
         return spec.builder(table, skeleton, task)
     except ConfigError as exc:
-        if exc.problems and exc.problems[0].path[:1] != ("controller",):
+        # Paths relative to the table are nested under [controller]; paths already rooted
+        # at a section (e.g. [task].pose from the task's reference builder) stay as they are.
+        if exc.problems and exc.problems[0].path[:1] not in [(name,) for name in SECTIONS]:
             raise exc.under(("controller",)) from None
         raise

@@ -38,7 +38,7 @@ from skelarm import tomlio
 from skelarm.config import SECTIONS, ConfigError, Problem, load_toml, skeleton_from_config
 from skelarm.control import Controller
 from skelarm.model import Skeleton
-from skelarm.plugins import Registry, build_controller, get_registry
+from skelarm.plugins import Registry, build_controller, get_registry, use_registry
 from skelarm.recording import LogFormatError, StateLog
 from skelarm.simulate import ProgressCallback, simulate_controlled, step_count
 from skelarm.task import Simulator, Task, parse_simulator, parse_task, task_duration_given
@@ -51,9 +51,9 @@ __all__ = [
     "load_reference_log",
     "load_scenario",
     "merge_overrides",
-    "resolve_run",
     "rerun_differences",
     "rerun_log",
+    "resolve_run",
     "run_metadata",
     "run_metrics",
     "run_scenario",
@@ -100,15 +100,16 @@ class Scenario:
         if self.task is None:
             raise ConfigError([Problem(("task",), "is required for a controlled run")], self.source)
         try:
-            return build_controller(
-                self.controller_config,
-                skeleton=self.skeleton.clone(),
-                task=self.task,
-                dt=self.simulator.dt if dt is None else dt,
-                gravity=self.simulator.gravity,
-                friction=self.simulator.friction,
-                registry=self.registry,
-            )
+            with use_registry(self.registry):
+                return build_controller(
+                    self.controller_config,
+                    skeleton=self.skeleton.clone(),
+                    task=self.task,
+                    dt=self.simulator.dt if dt is None else dt,
+                    gravity=self.simulator.gravity,
+                    friction=self.simulator.friction,
+                    registry=self.registry,
+                )
         except ConfigError as exc:
             raise exc.with_source(self.source) from None
 
@@ -246,8 +247,23 @@ def scenario_from_config(
     base_dir: str | Path | None = None,
     registry: Registry | None = None,
 ) -> Scenario:
-    """Build a `Scenario` from a parsed config mapping (see `load_scenario`)."""
+    """Build a `Scenario` from a parsed config mapping (see `load_scenario`).
+
+    While it runs, ``registry`` is the default registry, so plugin code that looks
+    something up (a curve, say) sees the same plugins as the scenario.
+    """
     registry = registry or get_registry()
+    with use_registry(registry):
+        return _scenario_from_config(config, source=source, base_dir=base_dir, registry=registry)
+
+
+def _scenario_from_config(
+    config: Mapping[str, Any],
+    *,
+    source: str | None,
+    base_dir: str | Path | None,
+    registry: Registry,
+) -> Scenario:
     config = copy.deepcopy(dict(config))
     assert isinstance(config, dict)
     base = Path(base_dir) if base_dir is not None else None
@@ -376,6 +392,8 @@ def resolve_run(
     sim = scenario.simulator
     dt = sim.dt if dt is None else float(dt)
     if duration is None:
+        duration = sim.duration
+    if duration is None:
         if scenario.task is None:
             raise ConfigError(
                 [Problem(("task",), "is required for a controlled run")], scenario.source
@@ -413,6 +431,8 @@ def run_metadata(
         "task_type": scenario.task.type if scenario.task else "",
         "started_at": datetime.now(UTC).isoformat(timespec="seconds"),
     }
+    if scenario.task is not None:
+        run["task_duration"] = scenario.task.duration
     config = copy.deepcopy(scenario.config)
     if programmatic_controller is None:
         run["controller_type"] = scenario.controller_type
@@ -456,9 +476,11 @@ def run_scenario(
         enforce_limits=enforce_limits,
         friction=friction,
     )
-    extra = run_metadata(scenario, settings, programmatic_controller=controller)
+    programmatic = controller
     if controller is None:
+        # Built first: a missing [controller]/[task] is reported as such, not as a lookup of type None.
         controller = scenario.take_controller(settings.dt)
+    extra = run_metadata(scenario, settings, programmatic_controller=programmatic)
     return simulate_controlled(
         scenario.skeleton,
         controller,
@@ -498,7 +520,9 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
     config = log.extra.get("source_config")
     if not isinstance(config, Mapping) or "task" not in config:
         return None
-    task, problems = _parse_task(copy.deepcopy(dict(config)), registry or get_registry(), None)
+    registry = registry or get_registry()
+    with use_registry(registry):
+        task, problems = _parse_task(copy.deepcopy(dict(config)), registry, None)
     if problems:
         raise ConfigError(problems, "embedded config")
     return task
@@ -520,7 +544,7 @@ def rerun_log(
     scenario = scenario_from_log(log, registry=registry)
     # A tip force applied during the recording (a GUI drag) is part of the run:
     # replay it so the re-run sees the same pushes.
-    force = log["f_ext"] if "f_ext" in log else None
+    force = log["f_ext"] if "f_ext" in log.channels else None
     return run_scenario(scenario, progress=progress, external_force=force, **_run_arguments(log))
 
 
@@ -581,12 +605,17 @@ def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
     """
     config = _embedded_config(log)
     run = _run_arguments(log)
-    if "duration" in run and isinstance(config.get("task"), Mapping):
-        config["task"] = {**config["task"], "duration": run["duration"]}
     simulator = dict(config.get("simulator", {}))
     for key in ("dt", "gravity", "enforce_limits", "friction"):
         if key in run:
             simulator[key] = run[key]
+    # A run longer or shorter than its task keeps the task's own timing (the reference
+    # is planned over [task].duration) and records the run length in [simulator].
+    task_duration = log.extra.get("run", {}).get("task_duration")
+    if "duration" in run and run["duration"] != task_duration:
+        simulator["duration"] = run["duration"]
+    else:
+        simulator.pop("duration", None)
     config["simulator"] = simulator
     provenance = log.extra.get("provenance", {})
     header = (

@@ -189,7 +189,9 @@ def task_duration_given(table: Mapping[str, Any]) -> bool:
 
 @attrs.frozen(eq=False)
 class Simulator:
-    """The ``[simulator]`` table: step ``dt`` (s), hard stops, gravity (m/s²), friction (N·m·s/rad)."""
+    """The ``[simulator]`` table: step ``dt`` (s), hard stops, gravity (m/s²), friction
+    (N·m·s/rad), and ``duration``: the run length when it should differ from the task's
+    (None: run for ``[task].duration``)."""
 
     dt: float = 0.002
     enforce_limits: bool = True
@@ -197,6 +199,7 @@ class Simulator:
         default=(0.0, 0.0), converter=lambda v: np.array(v, dtype=float).reshape(2)
     )
     friction: float | tuple[float, ...] = 0.0
+    duration: float | None = None
 
 
 def parse_simulator(table: Any, num_joints: int | None = None) -> Simulator:
@@ -212,7 +215,7 @@ def parse_simulator(table: Any, num_joints: int | None = None) -> Simulator:
                 )
             ]
         )
-    return Simulator(parsed.dt, parsed.enforce_limits, parsed.gravity, friction)  # type: ignore[arg-type]
+    return Simulator(parsed.dt, parsed.enforce_limits, parsed.gravity, friction, parsed.duration)  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------------------
