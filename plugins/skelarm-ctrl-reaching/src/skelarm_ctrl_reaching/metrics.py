@@ -1,0 +1,209 @@
+"""How human-like a reach is: path straightness, speed peaks, peak timing, initial acceleration.
+
+Human point-to-point reaches run along a nearly straight path with a single
+bell-shaped speed profile whose peak sits near the middle of the movement, and they
+start gently. The functions here measure that from a tip trajectory (time (K,),
+tip (K, 2)); `human_likeness` applies them to a run log.
+
+Tip velocity and acceleration come from finite differences of the logged ``tip``
+channel (``numpy.gradient``: central differences inside, one-sided at the ends), so
+the metrics work on any log with ``time`` and ``tip``, recorded or synthetic.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from skelarm import ConfigError, StateLog, Task, active_target_index, multi_target_specs
+
+__all__ = [
+    "INITIAL_WINDOW",
+    "MOVEMENT_THRESHOLD",
+    "PEAK_FRACTION",
+    "count_speed_peaks",
+    "human_likeness",
+    "max_path_deviation",
+    "movement_interval",
+    "path_straightness",
+    "peak_initial_acceleration",
+    "peak_speed_time_ratio",
+    "tip_acceleration",
+    "tip_speed",
+]
+
+FloatArray = NDArray[np.float64]
+
+PEAK_FRACTION = 0.1
+"""Speed peaks count only above this fraction of the peak speed, and only when the
+speed dips by at least this fraction between them (ripples are not peaks)."""
+
+MOVEMENT_THRESHOLD = 0.05
+"""The movement runs from the first to the last time the speed is >= this fraction of its peak."""
+
+INITIAL_WINDOW = 0.1
+"""Length (s) of the initial phase over which the peak initial acceleration is taken."""
+
+
+def _trajectory(time: ArrayLike, tip: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    t = np.asarray(time, dtype=np.float64).reshape(-1)
+    p = np.asarray(tip, dtype=np.float64)
+    if p.shape != (t.shape[0], 2):
+        raise ValueError(f"tip must have shape ({t.shape[0]}, 2) to match time, got {p.shape}")
+    if t.shape[0] < 2:
+        raise ValueError("a trajectory needs at least two samples")
+    return t, p
+
+
+def tip_speed(time: ArrayLike, tip: ArrayLike) -> FloatArray:
+    """Tip speed ‖ṗ‖ (m/s) per sample, from finite differences of the tip positions."""
+    t, p = _trajectory(time, tip)
+    return np.linalg.norm(np.gradient(p, t, axis=0), axis=1)
+
+
+def tip_acceleration(time: ArrayLike, tip: ArrayLike) -> FloatArray:
+    """Tip acceleration magnitude ‖p̈‖ (m/s²) per sample (finite differences, twice)."""
+    t, p = _trajectory(time, tip)
+    velocity = np.gradient(p, t, axis=0)
+    return np.linalg.norm(np.gradient(velocity, t, axis=0), axis=1)
+
+
+def path_straightness(tip: ArrayLike) -> float | None:
+    """Chord over path length, ‖p_end − p_start‖ / Σ‖Δp‖: 1 for a straight path, less when it bends.
+
+    None when the tip did not move.
+    """
+    p = np.asarray(tip, dtype=np.float64)
+    length = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+    if length <= 0.0:
+        return None
+    return float(np.linalg.norm(p[-1] - p[0])) / length
+
+
+def max_path_deviation(tip: ArrayLike, target: ArrayLike) -> float:
+    """Largest distance (m) of the path from the straight segment start → target."""
+    p = np.asarray(tip, dtype=np.float64)
+    start, end = p[0], np.asarray(target, dtype=np.float64).reshape(2)
+    chord = end - start
+    length2 = float(chord @ chord)
+    if length2 == 0.0:
+        return float(np.max(np.linalg.norm(p - start, axis=1)))
+    s = np.clip((p - start) @ chord / length2, 0.0, 1.0)
+    closest = start + s[:, None] * chord
+    return float(np.max(np.linalg.norm(p - closest, axis=1)))
+
+
+def count_speed_peaks(speed: ArrayLike, fraction: float = PEAK_FRACTION) -> int:
+    """Number of distinct peaks of a speed profile, ignoring ripples.
+
+    Hysteresis on the signal: a peak is a maximum of at least ``fraction``·max that
+    the speed rose to by at least ``fraction``·max from the previous trough and (unless
+    the profile ends there) falls from by that much again. A minimum-jerk bell has
+    one; two submovements separated by a clear dip have two.
+    """
+    v = np.asarray(speed, dtype=np.float64).reshape(-1)
+    if v.size == 0:
+        return 0
+    top = float(np.max(v))
+    if top <= 0.0:
+        return 0
+    drop, height = fraction * top, fraction * top
+    peaks = 0
+    rising = True
+    trough = float(v[0])
+    crest = float(v[0])
+    for value in v[1:]:
+        value = float(value)
+        if rising:
+            crest = max(crest, value)
+            if crest - value >= drop:
+                if crest >= height and crest - trough >= drop:
+                    peaks += 1
+                rising, trough = False, value
+        else:
+            trough = min(trough, value)
+            if value - trough >= drop:
+                rising, crest = True, value
+    if rising and crest >= height and crest - trough >= drop:
+        peaks += 1  # the profile ends on (or after) a maximum that never came down
+    return peaks
+
+
+def movement_interval(
+    time: ArrayLike, speed: ArrayLike, threshold: float = MOVEMENT_THRESHOLD
+) -> tuple[float, float] | None:
+    """(onset, offset) times (s): first and last sample with speed >= ``threshold``·peak; None at rest."""
+    t = np.asarray(time, dtype=np.float64).reshape(-1)
+    v = np.asarray(speed, dtype=np.float64).reshape(-1)
+    top = float(np.max(v)) if v.size else 0.0
+    if top <= 0.0:
+        return None
+    moving = np.flatnonzero(v >= threshold * top)
+    return float(t[moving[0]]), float(t[moving[-1]])
+
+
+def peak_speed_time_ratio(
+    time: ArrayLike, speed: ArrayLike, threshold: float = MOVEMENT_THRESHOLD
+) -> float | None:
+    """(t_peak − onset) / (offset − onset): 0.5 for a symmetric bell; None at rest or for an instant move."""
+    interval = movement_interval(time, speed, threshold)
+    if interval is None or interval[1] <= interval[0]:
+        return None
+    t = np.asarray(time, dtype=np.float64).reshape(-1)
+    t_peak = float(t[int(np.argmax(np.asarray(speed, dtype=np.float64)))])
+    onset, offset = interval
+    return (t_peak - onset) / (offset - onset)
+
+
+def peak_initial_acceleration(
+    time: ArrayLike, tip: ArrayLike, window: float = INITIAL_WINDOW
+) -> float:
+    """Largest tip acceleration magnitude (m/s²) in the first ``window`` seconds of the run.
+
+    A human-like reach starts from rest with a gently rising acceleration; a plain
+    spring toward a distant target jerks the arm at t = 0.
+    """
+    t, p = _trajectory(time, tip)
+    accel = tip_acceleration(t, p)
+    early = t <= t[0] + window
+    return float(np.max(accel[early]))
+
+
+def human_likeness(log: StateLog, task: Task) -> Mapping[str, float | int | None]:
+    """The human-likeness metrics of a reaching run (the ``human_likeness`` metric set).
+
+    ``path_straightness`` (chord / path length, 1 = straight), ``max_path_deviation``
+    (m, from the start → target segment; only with a target), ``speed_peaks`` (count),
+    ``peak_speed_time_ratio`` (time of peak speed within the movement, 0.5 = centred),
+    ``peak_speed`` (m/s), ``movement_time`` (s, onset to offset at 5 % of peak speed),
+    ``peak_initial_acceleration`` (m/s², first 0.1 s).
+    """
+    time, tip = _trajectory(log.time, log["tip"])
+    speed = tip_speed(time, tip)
+    interval = movement_interval(time, speed)
+    results: dict[str, float | int | None] = {
+        "path_straightness": path_straightness(tip),
+        "max_path_deviation": None,
+        "speed_peaks": count_speed_peaks(speed),
+        "peak_speed_time_ratio": peak_speed_time_ratio(time, speed),
+        "peak_speed": float(np.max(speed)),
+        "movement_time": None if interval is None else interval[1] - interval[0],
+        "peak_initial_acceleration": peak_initial_acceleration(time, tip),
+    }
+    target = _reach_target(task)
+    if target is not None:
+        results["max_path_deviation"] = max_path_deviation(tip, target)
+    return results
+
+
+def _reach_target(task: Task) -> FloatArray | None:
+    """The target of the run: ``task.target``, else the active one of a multi-target task."""
+    if task.target is not None:
+        return task.target.pos
+    if "targets" in task.params:
+        try:
+            return multi_target_specs(task)[active_target_index(task)].pos
+        except ConfigError:
+            return None
+    return None
