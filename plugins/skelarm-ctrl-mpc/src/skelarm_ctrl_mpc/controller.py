@@ -1,0 +1,499 @@
+"""`JointSpaceMPC`: joint-space model predictive control (``[controller] type = "mpc"``)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from skelarm import ArmModel, ChannelInfo, Controller, JointReference, Skeleton, rnea
+from skelarm.config import ConfigError, Gain, Positive, Problem, Vec2, expand_gain, structure
+from skelarm.task import Task
+from skelarm_ctrl_mpc.solver import COST_MODES, MPCProblem, SolveResult, shift_warm_start
+
+TAU_REFERENCES = ("zero", "feedforward")
+"""The values of ``[controller].tau_reference``."""
+
+__all__ = [
+    "DEFAULTS",
+    "TAU_REFERENCES",
+    "VOLATILE_CHANNELS",
+    "JointSpaceMPC",
+    "MPCParams",
+    "build_mpc",
+]
+
+FloatArray = NDArray[np.float64]
+
+VOLATILE_CHANNELS = ("solve_time",)
+"""Channels that hold wall-clock measurements (differ between otherwise identical runs)."""
+
+
+@attrs.frozen
+class MPCParams:
+    """``[controller]`` keys of ``mpc`` (see `JointSpaceMPC` for meaning and units)."""
+
+    horizon: int = 6
+    q_weight: Gain = Gain(10.0)
+    dq_weight: Gain = Gain(1.0)
+    tau_weight: Gain = Gain(0.001)
+    terminal_weight: Gain = Gain(50.0)
+    tau_max: Gain | None = None
+    limit_weight: Gain = Gain(0.0)
+    max_iter: int = 20
+    cost: str = "joint_reference"
+    dtau_weight: Gain = Gain(0.0)
+    tau_reference: str = "zero"
+    gravity: Vec2 | None = None
+    friction: Gain | None = None
+    dt: Positive = Positive(0.002)
+
+
+DEFAULTS: dict[str, Any] = {
+    "horizon": 6,
+    "q_weight": 10.0,
+    "dq_weight": 1.0,
+    "tau_weight": 0.001,
+    "terminal_weight": 50.0,
+    "tau_max": None,
+    "limit_weight": 0.0,
+    "max_iter": 20,
+    "cost": "joint_reference",
+    "dtau_weight": 0.0,
+    "tau_reference": "zero",
+}
+"""Every key's default (``tau_max = None``: no torque bound)."""
+
+
+class JointSpaceMPC(Controller):
+    r"""Joint-space model predictive control with exact Gauss–Newton steps.
+
+    At every control step, from the measured state x_0 = (q, q̇), solve
+
+        min_{τ_0..τ_{N−1}}  Σ_{k=0}^{N−1} [ w_q‖e_k‖² + w_dq‖ė_k‖² + w_τ‖τ_k − τ_r,k‖² + w_Δτ‖τ_k − τ_{k−1}‖² ]
+                            + Σ_{k=0}^{N} w_lim‖viol(q_k)‖² + w_f‖e_N‖²
+        s.t.  q̈_k = FD(q_k, q̇_k, τ_k),  q̇_{k+1} = q̇_k + q̈_k dt,  q_{k+1} = q_k + q̇_{k+1} dt,
+              −τ_max ≤ τ_k ≤ τ_max,
+
+    and apply τ_0 (receding horizon). The prediction is the arm's own model with the
+    scenario's gravity and friction, integrated by semi-implicit Euler at the
+    simulator step dt (the plant's integrator, without the hard stops).
+
+    Cost modes (``cost``):
+
+    * ``"joint_reference"`` (default): e_k = q_k − q_r(t + k dt), ė_k = q̇_k − q̇_r(t + k dt),
+      following the task's joint reference.
+    * ``"tip_target"``: e_k = p(q_k) − p* (tip position minus the task's target, m) and
+      ė_k = q̇_k; no joint reference (and no IK) needed. ``q_weight`` and
+      ``terminal_weight`` must be scalars here.
+
+    viol(q) = max(0, q_min − q) + max(0, q − q_max) per joint. τ_{−1} is the torque
+    applied at the previous step (on the first step: the torque that holds the initial
+    pose against gravity). τ_r,k is what ``tau_weight`` pulls the torques toward:
+
+    * ``tau_reference = "zero"`` (default): τ_r = 0, the textbook ‖τ_k‖². Under gravity
+      this trades a steady-state sag for torque: with a short horizon the sag is large.
+    * ``"feedforward"``: τ_r,k = ID(q_r,k, q̇_r,k, q̈_r,k) (the reference's own inverse
+      dynamics, with the model's gravity and friction) for ``joint_reference``; the
+      torque that holds the current pose against gravity for ``tip_target``. Only the
+      effort beyond what the motion needs is penalised, so there is no sag.
+
+    Solver: projected Gauss–Newton on the torque box (exact rollout Jacobians from
+    forward-mode RNEA derivatives, Cholesky of the reduced GN Hessian, Armijo
+    backtracking along the projected arc), compiled with numba. Warm start: the
+    previous solution shifted by one step, its last torque repeated; the first step
+    starts from the torques that hold the initial pose against gravity.
+
+    Keys of ``[controller]`` (weights: one number or one per joint):
+
+    ================  ==========  ==========================================================
+    key               default     meaning
+    ================  ==========  ==========================================================
+    horizon           6           N, prediction steps (integer >= 1); lookahead N·dt s
+    q_weight          10          w_q on the position error (1/rad², or 1/m² for tip_target)
+    dq_weight         1           w_dq on the velocity error (s²/rad²)
+    tau_weight        0.001       w_τ on τ − τ_r (1/(N·m)²)
+    terminal_weight   50          w_f on the final position error (as q_weight)
+    tau_max           none        hard torque bound ±tau_max (N·m, > 0); none: unbounded
+    limit_weight      0           w_lim on joint-limit violation in the prediction (1/rad²)
+    max_iter          20          Gauss–Newton iterations per control step (integer >= 1)
+    cost              "joint_reference"  or "tip_target" (see above)
+    dtau_weight       0           w_Δτ on torque changes between steps (1/(N·m)²)
+    tau_reference     "zero"      τ_r: "zero" or "feedforward" (see above)
+    ================  ==========  ==========================================================
+
+    The prediction's step, gravity and friction are the scenario's: the kernel passes
+    ``[simulator].dt``, ``.gravity`` and ``.friction`` to the builder (as ``params["dt"]``,
+    ``["gravity"]``, ``["friction"]``); they are not ``[controller]`` keys.
+
+    Channels logged every frame:
+
+    * ``q_ref`` (rad) and ``error`` (q_r − q, rad), columns q1..qn — ``joint_reference``;
+      ``tip_ref`` (m) and ``tip_error`` (p* − p, m), columns x, y — ``tip_target``.
+    * ``solve_time`` (s): wall-clock time of this step's solve (volatile: differs between
+      re-runs; every other channel is bit-identical on the same machine).
+    * ``iterations``: Gauss–Newton iterations taken; ``cost``: J at the solution;
+      ``converged``: 1 if the solver met its convergence test, 0 if it stopped on
+      ``max_iter`` or could not make progress.
+    """
+
+    def __init__(
+        self,
+        model: ArmModel,
+        *,
+        dt: float,
+        reference: JointReference | None = None,
+        target: ArrayLike | None = None,
+        horizon: int = 6,
+        q_weight: ArrayLike = 10.0,
+        dq_weight: ArrayLike = 1.0,
+        tau_weight: ArrayLike = 0.001,
+        terminal_weight: ArrayLike = 50.0,
+        tau_max: ArrayLike | None = None,
+        limit_weight: ArrayLike = 0.0,
+        max_iter: int = 20,
+        cost: str = "joint_reference",
+        dtau_weight: ArrayLike = 0.0,
+        tau_reference: str = "zero",
+        gravity: ArrayLike = (0.0, 0.0),
+        friction: ArrayLike = 0.0,
+        task: Task | None = None,
+    ):
+        if cost == "joint_reference" and reference is None:
+            raise ValueError("cost 'joint_reference' needs a joint reference")
+        if cost == "tip_target" and target is None:
+            raise ValueError("cost 'tip_target' needs a target")
+        if tau_reference not in TAU_REFERENCES:
+            raise ValueError(
+                f"tau_reference must be one of {TAU_REFERENCES}, got {tau_reference!r}"
+            )
+        n = model.num_joints
+        self.model = model
+        self.dt = float(dt)
+        self.problem = MPCProblem(
+            model,
+            horizon=horizon,
+            dt=dt,
+            q_weight=q_weight,
+            dq_weight=dq_weight,
+            tau_weight=tau_weight,
+            terminal_weight=terminal_weight,
+            limit_weight=limit_weight,
+            dtau_weight=dtau_weight,
+            tau_max=tau_max,
+            cost=cost,
+            gravity=gravity,
+            friction=friction,
+            max_iter=max_iter,
+        )
+        self.cost_mode = cost
+        self.tau_reference = tau_reference
+        self.horizon = int(horizon)
+        self._Tr = np.zeros((self.horizon, n))
+        self._task = task
+        self._target = None if target is None else np.array(target, dtype=float).reshape(2)
+        self._retargeted = False
+        self._set_reference(reference, 0.0)
+        joints = tuple(f"q{i + 1}" for i in range(n))
+        info = {
+            "solve_time": ChannelInfo("s", "MPC solve time"),
+            "iterations": ChannelInfo("", "MPC iterations"),
+            "cost": ChannelInfo("", "MPC cost"),
+            "converged": ChannelInfo("", "MPC converged (1/0)"),
+        }
+        if cost == "joint_reference":
+            info = {
+                "q_ref": ChannelInfo("rad", "joint reference", joints),
+                "error": ChannelInfo("rad", "tracking error", joints),
+                **info,
+            }
+        else:
+            info = {
+                "tip_ref": ChannelInfo("m", "tip target", ("x", "y")),
+                "tip_error": ChannelInfo("m", "tip error", ("x", "y")),
+                **info,
+            }
+        self._channel_info = info
+        self._Qr = np.zeros((self.horizon + 1, n))
+        self._DQr = np.zeros((self.horizon + 1, n))
+        self.reset(Skeleton(model))
+        # One throw-away solve loads the compiled kernels now, so that the first logged
+        # solve_time measures the solve, not numba's cache.
+        self.problem.solve(np.zeros(n), np.zeros(n), self._warm, q_ref=self._Qr, dq_ref=self._DQr)
+
+    # ----------------------------------------------------------------------------------
+    # Reference handling
+    # ----------------------------------------------------------------------------------
+    def _set_reference(self, reference: JointReference | None, t0: float) -> None:
+        """Tabulate the reference on the control grid t0 + k·dt (the loop's own floats)."""
+        self._reference = reference
+        self._ref_t0 = t0
+        if reference is None:
+            self._table_q = self._table_dq = self._table_tau = None
+            return
+        count = math.ceil(reference.duration / self.dt) + 2
+        samples = [reference.sample(k * self.dt) for k in range(count)]
+        self._table_q = np.array([s[0] for s in samples], dtype=float)
+        # The last row lies past the reference's end: the final pose at rest, held for
+        # every later time.
+        self._table_dq = np.array([s[1] for s in samples], dtype=float)
+        self._table_tau = None
+        if self.tau_reference == "feedforward":
+            ddq = np.array([s[2] for s in samples], dtype=float)
+            ddq[-1] = 0.0
+            self._table_tau = rnea(
+                self.model, self._table_q, self._table_dq, ddq,
+                gravity=self.problem.gravity, friction=self.problem.friction,
+            )  # fmt: skip
+
+    def _fill_reference(self, t: float) -> None:
+        assert (
+            self._reference is not None and self._table_q is not None and self._table_dq is not None
+        )
+        local = t - self._ref_t0
+        k0 = round(local / self.dt)
+        N = self.horizon
+        if abs(k0 * self.dt - local) <= 1e-9 * max(1.0, abs(local)) and k0 >= 0:
+            last = self._table_q.shape[0] - 1
+            idx = np.minimum(np.arange(k0, k0 + N + 1), last)
+            np.take(self._table_q, idx, axis=0, out=self._Qr)
+            np.take(self._table_dq, idx, axis=0, out=self._DQr)
+            if self._table_tau is not None:
+                np.take(self._table_tau, idx[:-1], axis=0, out=self._Tr)
+            return
+        ddq = np.empty_like(self._Qr)
+        for k in range(N + 1):
+            self._Qr[k], self._DQr[k], ddq[k] = self._reference.sample(local + k * self.dt)
+        if self._table_tau is not None:
+            self._Tr[:] = rnea(
+                self.model, self._Qr[:-1], self._DQr[:-1], ddq[:-1],
+                gravity=self.problem.gravity, friction=self.problem.friction,
+            )  # fmt: skip
+
+    # ----------------------------------------------------------------------------------
+    # Controller protocol
+    # ----------------------------------------------------------------------------------
+    def reset(self, skeleton: Skeleton) -> None:
+        """Forget the previous solution; the first guess holds the pose against gravity.
+
+        After `set_target` (joint_reference), the reference toward the new target is
+        rebuilt from this state, starting at t = 0.
+        """
+        if self._retargeted and self._task is not None:
+            self._set_reference(self._task.joint_reference(skeleton, self.dt), 0.0)
+        hold = rnea(
+            self.model, skeleton.q, np.zeros(self.model.num_joints), np.zeros(self.model.num_joints),
+            gravity=self.problem.gravity, friction=self.problem.friction,
+        )  # fmt: skip
+        hold = np.clip(hold, -self.problem.tau_max, self.problem.tau_max)
+        self._warm = np.tile(hold, (self.horizon, 1))
+        # Before the first step the arm was (notionally) held still by ``hold``.
+        self._tau_prev: FloatArray = hold
+        self._result: SolveResult | None = None
+        self._fresh = False
+        self._q_last = skeleton.q.copy()
+        self._dq_last = skeleton.dq.copy()
+        self._t_last = 0.0
+        self._channels: dict[str, Any] = {}
+
+    def update(self, t: float, skeleton: Skeleton, dt: float) -> None:
+        """Shift the last solution one step earlier: the next solve's warm start."""
+        if self._fresh and self._result is not None:
+            self._tau_prev = self._result.tau[0].copy()
+            self._warm = shift_warm_start(self._result.tau)
+            self._fresh = False
+
+    def control(self, t: float, skeleton: Skeleton) -> FloatArray:
+        """Solve the horizon problem from the current state and return its first torque."""
+        start = time.perf_counter()
+        q = skeleton.q
+        dq = skeleton.dq
+        if self.cost_mode == "joint_reference":
+            self._fill_reference(t)
+        elif self.tau_reference == "feedforward":
+            zero = np.zeros(self.model.num_joints)
+            self._Tr[:] = rnea(self.model, q, zero, zero, gravity=self.problem.gravity)
+        result = self.solve_horizon(q, dq)
+        elapsed = time.perf_counter() - start
+        self._result = result
+        self._fresh = True
+        self._q_last, self._dq_last, self._t_last = q.copy(), dq.copy(), t
+        tau = result.tau[0].copy()
+        if self.cost_mode == "joint_reference":
+            self._channels = {"q_ref": self._Qr[0].copy(), "error": self._Qr[0] - q}
+        else:
+            assert self._target is not None
+            self._channels = {
+                "tip_ref": self._target.copy(),
+                "tip_error": self._target - skeleton.tip,
+            }
+        self._channels.update(
+            solve_time=elapsed,
+            iterations=float(result.iterations),
+            cost=result.cost,
+            converged=1.0 if result.converged else 0.0,
+        )
+        return tau
+
+    def solve_horizon(self, q: FloatArray, dq: FloatArray) -> SolveResult:
+        """The optimal torque sequence from (q, q̇) for the current reference or target,
+        starting from the warm start (subclasses may swap the solver, e.g. for benchmarks)."""
+        if self.cost_mode == "joint_reference":
+            return self.problem.solve(
+                q,
+                dq,
+                self._warm,
+                q_ref=self._Qr,
+                dq_ref=self._DQr,
+                tau_ref=self._Tr,
+                tau_prev=self._tau_prev,
+            )
+        return self.problem.solve(
+            q, dq, self._warm, target=self._target, tau_ref=self._Tr, tau_prev=self._tau_prev
+        )
+
+    @property
+    def horizon_reference(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """q_r, q̇_r at t + k·dt (k = 0..N) and τ_r (k = 0..N−1) of the step being solved."""
+        return self._Qr, self._DQr, self._Tr
+
+    @property
+    def previous_torque(self) -> FloatArray:
+        """τ_{−1}: the torque applied at the previous step (the holding torque at first)."""
+        return self._tau_prev
+
+    def log_channels(self) -> Mapping[str, ArrayLike]:
+        """q_ref/error (or tip_ref/tip_error), solve_time, iterations, cost, converged."""
+        return self._channels
+
+    def channel_info(self) -> Mapping[str, ChannelInfo]:
+        """Metadata of the channels of this cost mode."""
+        return self._channel_info
+
+    # ----------------------------------------------------------------------------------
+    # Extras
+    # ----------------------------------------------------------------------------------
+    @property
+    def solution(self) -> FloatArray | None:
+        """The last solve's torque sequence (N, n), or None before the first solve."""
+        return None if self._result is None else self._result.tau.copy()
+
+    @property
+    def last_result(self) -> SolveResult | None:
+        """The last solve: torques, predicted states, cost, iterations, status."""
+        return self._result
+
+    @property
+    def warm_start(self) -> FloatArray:
+        """The initial guess the next solve starts from (N, n)."""
+        return self._warm.copy()
+
+    def set_target(self, target: ArrayLike) -> None:
+        """Move the goal. ``tip_target``: immediately. ``joint_reference``: the task's
+        reference is rebuilt toward the new target from the last measured state."""
+        pos = np.array(target, dtype=float).reshape(2)
+        if self.cost_mode == "tip_target":
+            self._target = pos
+            return
+        if self._task is None:
+            raise ValueError("this MPC has no task to rebuild its joint reference from")
+        self._task = self._task.with_target(pos)
+        start = Skeleton(self.model, self._q_last, self._dq_last)
+        self._set_reference(self._task.joint_reference(start, self.dt), self._t_last)
+        self._retargeted = True
+
+
+def _problem(key: str, message: str) -> Problem:
+    return Problem(("controller", key), message)
+
+
+def build_mpc(
+    params: dict[str, Any],
+    skeleton: Skeleton,
+    task: Task,
+    *,
+    controller_class: type[JointSpaceMPC] = JointSpaceMPC,
+) -> JointSpaceMPC:
+    """The ``mpc`` builder: validate ``[controller]`` and build a `JointSpaceMPC`
+    (or a subclass, e.g. one that swaps `JointSpaceMPC.solve_horizon` for a benchmark)."""
+    p = structure(params, MPCParams, path=("controller",))
+    n = skeleton.num_joints
+    problems: list[Problem] = []
+    if p.horizon < 1:
+        problems.append(_problem("horizon", f"must be >= 1, got {p.horizon}"))
+    if p.max_iter < 1:
+        problems.append(_problem("max_iter", f"must be >= 1, got {p.max_iter}"))
+    if p.tau_reference not in TAU_REFERENCES:
+        problems.append(
+            _problem(
+                "tau_reference",
+                f"must be one of {', '.join(map(repr, TAU_REFERENCES))}, got {p.tau_reference!r}",
+            )
+        )
+    if p.cost not in COST_MODES:
+        problems.append(
+            _problem("cost", f"must be one of {', '.join(map(repr, COST_MODES))}, got {p.cost!r}")
+        )
+    if p.cost == "tip_target":
+        for key in ("q_weight", "terminal_weight"):
+            if not isinstance(getattr(p, key), float):
+                problems.append(
+                    _problem(
+                        key,
+                        "must be one number with cost = 'tip_target' (it weights the tip distance)",
+                    )
+                )
+    gains: dict[str, FloatArray] = {}
+    for key in (
+        "q_weight",
+        "dq_weight",
+        "tau_weight",
+        "terminal_weight",
+        "limit_weight",
+        "dtau_weight",
+    ):
+        try:
+            gains[key] = expand_gain(getattr(p, key), n, ("controller", key))
+        except ConfigError as exc:
+            problems += exc.problems
+    tau_max = None
+    if p.tau_max is not None:
+        try:
+            tau_max = expand_gain(p.tau_max, n, ("controller", "tau_max"))
+            if np.any(tau_max <= 0):
+                problems.append(_problem("tau_max", f"must be > 0, got {p.tau_max!r}"))
+        except ConfigError as exc:
+            problems += exc.problems
+    friction: ArrayLike = 0.0
+    if p.friction is not None:
+        try:
+            friction = expand_gain(p.friction, n, ("controller", "friction"))
+        except ConfigError as exc:
+            problems += exc.problems
+    if problems:
+        raise ConfigError(problems)
+    reference = target = None
+    if p.cost == "joint_reference":
+        reference = task.joint_reference(skeleton, p.dt)
+    else:
+        target = task.require_target()
+    return controller_class(
+        skeleton.model,
+        dt=p.dt,
+        reference=reference,
+        target=target,
+        horizon=p.horizon,
+        max_iter=p.max_iter,
+        cost=p.cost,
+        tau_reference=p.tau_reference,
+        tau_max=tau_max,
+        gravity=(0.0, 0.0) if p.gravity is None else p.gravity,
+        friction=friction,
+        task=task,
+        **gains,
+    )
