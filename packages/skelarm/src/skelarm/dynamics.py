@@ -205,42 +205,36 @@ def _step_kernel(P, q, dq, tau, dt, g, f_tip, friction, enforce, q_out, dq_out):
         dq_out[i] = v
 
 
-# Single-state entry points for the common case (no gravity, tip force or friction).
-# Fewer arguments make numba's dispatch measurably cheaper (~0.7 µs vs ~1.5 µs for 7
-# arrays), which is most of the cost of one call on a short arm.
+# Single-state entry points for the common case (no tip force, no friction). Each
+# call from Python pays numba's dispatch per argument, so these take as few arrays
+# as possible and write into an output the caller allocates (cheaper than returning
+# a new array from compiled code).
 @_jit
-def _rnea_free(P, q, dq, ddq):
-    tau = np.empty(q.shape[0])
+def _rnea_free(P, q, dq, ddq, tau):
     _rnea_kernel(P, q, dq, ddq, np.zeros(2), np.zeros(2), np.zeros(q.shape[0]), tau)
-    return tau
 
 
 @_jit
-def _rnea_gravity(P, q, dq, ddq, g):
-    tau = np.empty(q.shape[0])
+def _rnea_gravity(P, q, dq, ddq, g, tau):
     _rnea_kernel(P, q, dq, ddq, g, np.zeros(2), np.zeros(q.shape[0]), tau)
-    return tau
 
 
 @_jit
-def _mass_matrix_single(P, q):
-    M = np.empty((q.shape[0], q.shape[0]))
-    _mass_matrix_kernel(P, q, M)
-    return M
+def _bias_free(P, q, dq, h):
+    n = q.shape[0]
+    _rnea_kernel(P, q, dq, np.zeros(n), np.zeros(2), np.zeros(2), np.zeros(n), h)
 
 
 @_jit
-def _forward_dynamics_free(P, q, dq, tau):
-    ddq = np.empty(q.shape[0])
-    _forward_dynamics_kernel(P, q, dq, tau, np.zeros(2), np.zeros(2), np.zeros(q.shape[0]), ddq)
-    return ddq
+def _forward_dynamics_free(P, q, dq, tau, ddq):
+    n = q.shape[0]
+    _forward_dynamics_kernel(P, q, dq, tau, np.zeros(2), np.zeros(2), np.zeros(n), ddq)
 
 
 @_jit
-def _forward_dynamics_gravity(P, q, dq, tau, g):
-    ddq = np.empty(q.shape[0])
-    _forward_dynamics_kernel(P, q, dq, tau, g, np.zeros(2), np.zeros(q.shape[0]), ddq)
-    return ddq
+def _forward_dynamics_gravity(P, q, dq, tau, g, ddq):
+    n = q.shape[0]
+    _forward_dynamics_kernel(P, q, dq, tau, g, np.zeros(2), np.zeros(n), ddq)
 
 
 # Batched kernels: loop the single-state kernel over the flattened batch axis.
@@ -274,20 +268,21 @@ def _vector2(value: ArrayLike | None) -> FloatArray:
     return _ZERO2 if value is None else _state(value)
 
 
-def _is_state(model: ArmModel, *arrays: object) -> bool:
-    """Whether every argument is already an ndarray of shape (n,): the fast path."""
-    shape = model.state_shape
-    for a in arrays:  # noqa: SIM110 - a plain loop is the cheapest form on this hot path
-        if type(a) is not np.ndarray or a.shape != shape:
-            return False
-    return True
+_ZEROS: dict[int, FloatArray] = {}
 
 
-def _is_zero(value: object) -> bool:
-    return value is None or (type(value) in (float, int) and value == 0)
+def _zeros(n: int) -> FloatArray:
+    """A shared read-only zero vector of length n (no allocation on the hot path)."""
+    zeros = _ZEROS.get(n)
+    if zeros is None:
+        zeros = _ZEROS[n] = np.zeros(n)
+        zeros.flags.writeable = False
+    return zeros
 
 
 def _friction(model: ArmModel, friction: ArrayLike) -> FloatArray:
+    if friction is None or (type(friction) is float and friction == 0.0):
+        return _zeros(model.num_joints)
     array = np.asarray(friction, dtype=np.float64)
     if array.ndim == 0:
         return np.full(model.num_joints, float(array))
@@ -331,12 +326,25 @@ def rnea(
     friction: ArrayLike = 0.0,
 ) -> FloatArray:
     """Inverse dynamics: the joint torques τ = M q̈ + h − Jᵀ f_tip, shape (..., n)."""
-    if f_tip is None and _is_zero(friction) and _is_state(model, q, dq, ddq):
+    shape = model.state_shape
+    if (
+        f_tip is None
+        and (friction is None or (type(friction) is float and friction == 0.0))
+        and type(q) is np.ndarray
+        and type(dq) is np.ndarray
+        and type(ddq) is np.ndarray
+        and q.shape == shape
+        and dq.shape == shape
+        and ddq.shape == shape
+    ):
+        tau = np.empty(shape)
         if gravity is None:
-            return _rnea_free(model.packed, q, dq, ddq)  # type: ignore[no-any-return]
+            _rnea_free(model.packed, q, dq, ddq, tau)
+            return tau
         g = _state(gravity)
         if g.shape == (2,):
-            return _rnea_gravity(model.packed, q, dq, ddq, g)  # type: ignore[no-any-return]
+            _rnea_gravity(model.packed, q, dq, ddq, g, tau)
+            return tau
     q, dq, ddq = _state(q), _state(dq), _state(ddq)
     g, f = _vector2(gravity), _vector2(f_tip)
     mu = _friction(model, friction)
@@ -364,8 +372,18 @@ def bias_forces(
     friction: ArrayLike = 0.0,
 ) -> FloatArray:
     """h(q, q̇): Coriolis, centrifugal, gravity and friction torques, shape (..., n)."""
-    if gravity is None and _is_zero(friction) and _is_state(model, q, dq):
-        return _rnea_free(model.packed, q, dq, np.zeros(model.state_shape))  # type: ignore[no-any-return]
+    shape = model.state_shape
+    if (
+        gravity is None
+        and (friction is None or (type(friction) is float and friction == 0.0))
+        and type(q) is np.ndarray
+        and type(dq) is np.ndarray
+        and q.shape == shape
+        and dq.shape == shape
+    ):
+        h = np.empty(shape)
+        _bias_free(model.packed, q, dq, h)
+        return h
     q = _state(q)
     return rnea(model, q, dq, np.zeros(q.shape), gravity=gravity, friction=friction)
 
@@ -379,12 +397,13 @@ def gravity_torques(model: ArmModel, q: ArrayLike, gravity: ArrayLike) -> FloatA
 
 def mass_matrix(model: ArmModel, q: ArrayLike) -> FloatArray:
     """The joint-space inertia matrix M(q), shape (..., n, n); symmetric positive definite."""
-    if _is_state(model, q):
-        return _mass_matrix_single(model.packed, q)  # type: ignore[no-any-return]
-    q = _state(q)
     n = model.num_joints
-    if q.shape == (n,):
-        return _mass_matrix_single(model.packed, q)  # type: ignore[no-any-return]
+    if type(q) is not np.ndarray or q.dtype != np.float64:
+        q = _state(q)
+    if q.shape == model.state_shape:
+        M = np.empty((n, n))
+        _mass_matrix_kernel(model.packed, q, M)
+        return M
     batch, (qf,), _ = _flatten(model, [q], [])
     M = np.empty((qf.shape[0], n, n))
     _mass_matrix_batch(model.packed, qf, M)
@@ -401,12 +420,25 @@ def forward_dynamics(
     friction: ArrayLike = 0.0,
 ) -> FloatArray:
     """Joint accelerations q̈ = M⁻¹ (τ + Jᵀ f_tip − h), shape (..., n)."""
-    if f_tip is None and _is_zero(friction) and _is_state(model, q, dq, tau):
+    shape = model.state_shape
+    if (
+        f_tip is None
+        and (friction is None or (type(friction) is float and friction == 0.0))
+        and type(q) is np.ndarray
+        and type(dq) is np.ndarray
+        and type(tau) is np.ndarray
+        and q.shape == shape
+        and dq.shape == shape
+        and tau.shape == shape
+    ):
+        ddq = np.empty(shape)
         if gravity is None:
-            return _forward_dynamics_free(model.packed, q, dq, tau)  # type: ignore[no-any-return]
+            _forward_dynamics_free(model.packed, q, dq, tau, ddq)
+            return ddq
         g = _state(gravity)
         if g.shape == (2,):
-            return _forward_dynamics_gravity(model.packed, q, dq, tau, g)  # type: ignore[no-any-return]
+            _forward_dynamics_gravity(model.packed, q, dq, tau, g, ddq)
+            return ddq
     q, dq, tau = _state(q), _state(dq), _state(tau)
     g, f = _vector2(gravity), _vector2(f_tip)
     mu = _friction(model, friction)
@@ -462,7 +494,7 @@ def semi_implicit_euler_step(
     arrays of the right shapes (this is the hot path; no conversion happens here).
     """
     n = model.num_joints
-    mu = np.zeros(n) if friction is None else friction
+    mu = _zeros(n) if friction is None else friction
     q_out = np.empty(n)
     dq_out = np.empty(n)
     _step_kernel(model.packed, q, dq, tau, dt, gravity, f_tip, mu, enforce_limits, q_out, dq_out)
