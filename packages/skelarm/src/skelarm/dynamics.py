@@ -145,32 +145,51 @@ def _mass_matrix_kernel(P, q, M):
 
 
 @_jit
-def _cholesky_solve(M, b, out):
-    """Solve M x = b for symmetric positive definite M; M is overwritten by its factor."""
-    n = b.shape[0]
-    for j in range(n):
-        d = M[j, j]
+def _cholesky_factor(A, m):
+    """In-place lower Cholesky factor of the leading m×m block; False if not positive definite."""
+    for j in range(m):
+        d = A[j, j]
         for k in range(j):
-            d -= M[j, k] * M[j, k]
-        if d <= 0.0:
-            d = 1e-300  # a singular M (massless tip links) gives a non-finite q̈, caught upstream
+            d -= A[j, k] * A[j, k]
+        if not d > 0.0:
+            return False
         d = math.sqrt(d)
-        M[j, j] = d
-        for i in range(j + 1, n):
-            v = M[i, j]
+        A[j, j] = d
+        for i in range(j + 1, m):
+            v = A[i, j]
             for k in range(j):
-                v -= M[i, k] * M[j, k]
-            M[i, j] = v / d
-    for i in range(n):
+                v -= A[i, k] * A[j, k]
+            A[i, j] = v / d
+    return True
+
+
+@_jit
+def _cholesky_substitute(L, m, b, x):
+    """Solve L Lᵀ x = b with the factor from `_cholesky_factor` (leading m entries)."""
+    for i in range(m):
         v = b[i]
         for k in range(i):
-            v -= M[i, k] * out[k]
-        out[i] = v / M[i, i]
-    for i in range(n - 1, -1, -1):
-        v = out[i]
-        for k in range(i + 1, n):
-            v -= M[k, i] * out[k]
-        out[i] = v / M[i, i]
+            v -= L[i, k] * x[k]
+        x[i] = v / L[i, i]
+    for i in range(m - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, m):
+            v -= L[k, i] * x[k]
+        x[i] = v / L[i, i]
+
+
+@_jit
+def _cholesky_solve(M, b, out):
+    """Solve M x = b for symmetric positive definite M; M is overwritten by its factor.
+
+    A singular M (e.g. massless tip links) gives NaN, which the loop reports as a
+    divergence rather than returning a meaningless acceleration.
+    """
+    n = b.shape[0]
+    if _cholesky_factor(M, n):
+        _cholesky_substitute(M, n, b, out)
+    else:
+        out[:] = np.nan
 
 
 @_jit

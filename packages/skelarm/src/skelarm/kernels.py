@@ -25,11 +25,19 @@ com x, com y, q min, q max.
 | `mass_matrix_into` | P, q, M_out (n, n) |
 | `forward_dynamics_into` | P, q, dq, tau, gravity, f_tip, friction, ddq_out (n,) |
 | `step_into` | P, q, dq, tau, dt, gravity, f_tip, friction, enforce_limits, q_out, dq_out — one semi-implicit Euler step with hard stops |
-| `cholesky_solve` | M (n, n, overwritten by its factor), b (n,), x_out (n,) |
+| `cholesky_solve` | M (n, n, overwritten by its factor), b (n,), x_out (n,); NaN when M is not positive definite |
+| `cholesky_factor` | A (overwritten), m — lower factor of the leading m×m block; returns False if not positive definite |
+| `cholesky_substitute` | L, m, b, x_out — solve L Lᵀ x = b with that factor |
 """
 
 from skelarm.dynamics import (
+    _cholesky_factor as cholesky_factor,
+)
+from skelarm.dynamics import (
     _cholesky_solve as cholesky_solve,
+)
+from skelarm.dynamics import (
+    _cholesky_substitute as cholesky_substitute,
 )
 from skelarm.dynamics import (
     _forward_dynamics_kernel as forward_dynamics_into,
@@ -45,7 +53,9 @@ from skelarm.dynamics import (
 )
 
 __all__ = [
+    "cholesky_factor",
     "cholesky_solve",
+    "cholesky_substitute",
     "forward_dynamics_into",
     "mass_matrix_into",
     "rnea_into",

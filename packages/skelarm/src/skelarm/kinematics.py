@@ -11,7 +11,10 @@ Inverse kinematics lives in `skelarm.ik` and is re-exported here.
 
 from __future__ import annotations
 
+import math
+
 import attrs
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -106,8 +109,26 @@ def forward_kinematics(
     return Kinematics(angles=theta, joints=joints, tip=tip, coms=coms, jacobian=jac, **fields)
 
 
+@numba.njit(cache=True, nogil=True)
+def _tip_kernel(P, base_length, q, out):  # type: ignore[no-untyped-def]
+    theta = 0.0
+    x = base_length
+    y = 0.0
+    for i in range(q.shape[0]):
+        theta += q[i]
+        x += P[i, 0] * math.cos(theta)
+        y += P[i, 0] * math.sin(theta)
+    out[0] = x
+    out[1] = y
+
+
 def tip_position(model: ArmModel, q: ArrayLike) -> FloatArray:
     """Tip position (..., 2)."""
+    if type(q) is np.ndarray and q.shape == model.state_shape:
+        # One state (the per-step case in the loop): a compiled loop beats ~10 numpy calls.
+        out = np.empty(2)
+        _tip_kernel(model.packed, model.base_length, q, out)
+        return out
     q = np.asarray(q, dtype=np.float64)
     theta = np.cumsum(q, axis=-1)
     x = model.base_length + np.sum(model.lengths * np.cos(theta), axis=-1)

@@ -1,0 +1,115 @@
+"""Opening windows: `prepare_scenario` (a path or a scenario plus the seed scripts'
+overrides) and `launch` (open the window that fits, run the Qt event loop)."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from skelarm import Registry, Scenario, load_scenario, scenario_from_config
+from skelarm.scenario import merge_overrides
+
+__all__ = ["launch", "open_window", "prepare_scenario"]
+
+
+def prepare_scenario(
+    scenario_or_path: Scenario | str | Path,
+    *,
+    task: str | Path | dict[str, Any] | None = None,
+    controller: str | Path | dict[str, Any] | None = None,
+    initial: str | Path | dict[str, Any] | None = None,
+    pose: Sequence[float] | None = None,
+    enforce_limits: bool | None = None,
+    registry: Registry | None = None,
+) -> Scenario:
+    """Load a scenario (or re-derive a given one) with override files/tables, a pose
+    (degrees) and ``enforce_limits`` (False for ``--no-joint-limits``).
+
+    Overrides are merged into the config itself, so an exported recording carries
+    them and re-runs the same way. Raises `skelarm.ConfigError`.
+    """
+    limits = None if enforce_limits is None else {"enforce_limits": bool(enforce_limits)}
+    if isinstance(scenario_or_path, Scenario):
+        if (
+            task is None
+            and controller is None
+            and initial is None
+            and pose is None
+            and limits is None
+        ):
+            return scenario_or_path
+        base = scenario_or_path
+        config = merge_overrides(
+            base.config, task=task, controller=controller, initial=initial, pose=pose
+        )
+        source, reg = base.source, registry or base.registry
+    else:
+        path = Path(scenario_or_path)
+        scn = load_scenario(
+            path, task=task, controller=controller, initial=initial, pose=pose, registry=registry
+        )
+        if limits is None:
+            return scn
+        config, source, reg = scn.config, scn.source, scn.registry
+    config = copy.deepcopy(config)
+    if limits is not None:
+        config["simulator"] = {**config.get("simulator", {}), **limits}
+    return scenario_from_config(config, source=source, registry=reg)
+
+
+def open_window(
+    scenario: Scenario,
+    *,
+    kind: str = "auto",
+    show_com: bool = False,
+    speed: float = 1.0,
+    record: bool = True,
+) -> Any:
+    """Create (not show) the window for ``scenario``: ``kind`` is ``"simulator"``,
+    ``"sandbox"``, ``"inspector"`` or ``"auto"`` (the simulator for a controlled
+    scenario, the dynamics sandbox for a robot-only file)."""
+    from skelarm_gui.scene import ensure_application
+
+    ensure_application()
+    if kind == "auto":
+        controlled = scenario.task is not None and scenario.controller_config is not None
+        kind = "simulator" if controlled else "sandbox"
+    if kind == "simulator":
+        from skelarm_gui.simulator import SimulatorWindow
+
+        return SimulatorWindow(scenario, show_com=show_com, speed=speed, record=record)
+    if kind == "sandbox":
+        from skelarm_gui.sandbox import DynamicsSandbox
+
+        return DynamicsSandbox(scenario, show_com=show_com, speed=speed)
+    if kind == "inspector":
+        from skelarm_gui.inspector import KinematicsInspector
+
+        return KinematicsInspector(scenario, show_com=show_com)
+    raise ValueError(f"unknown window kind {kind!r} (simulator, sandbox, inspector, auto)")
+
+
+def launch(
+    scenario_or_path: Scenario | str | Path,
+    *,
+    show_com: bool = False,
+    speed: float = 1.0,
+    kind: str = "auto",
+    record: bool = True,
+    **overrides: Any,
+) -> int:
+    """Open the window that fits the scenario and run the Qt event loop until it closes.
+
+    ``overrides`` are those of `prepare_scenario` (``task``, ``controller``,
+    ``initial``, ``pose``, ``enforce_limits``, ``registry``). Returns the exit code.
+    Raises `skelarm.ConfigError` for a bad scenario (before any window opens).
+    """
+    scenario = prepare_scenario(scenario_or_path, **overrides)
+    from skelarm_gui.scene import ensure_application
+
+    app = ensure_application()
+    window = open_window(scenario, kind=kind, show_com=show_com, speed=speed, record=record)
+    window.show()
+    return int(app.exec())

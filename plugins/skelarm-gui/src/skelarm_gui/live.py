@@ -1,0 +1,331 @@
+"""What the live windows (scenario simulator, dynamics sandbox) share: a paced timer
+driving a `LiveSession`, the arm view with the drag spring, the pause / step / reset
+controls and keys, and a panel of live channel plots.
+
+Keys: Space pauses/resumes, → steps once while paused, Backspace resets.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QHBoxLayout,
+    QLabel,
+    QMainWindow,
+    QPushButton,
+    QSplitter,
+    QStatusBar,
+    QToolBar,
+    QVBoxLayout,
+    QWidget,
+)
+
+from skelarm import SimulationError
+from skelarm.recording import ChannelInfo
+from skelarm_gui.arm_view import ArmView
+from skelarm_gui.plots import ChannelPlot
+from skelarm_gui.scene import Scene, ViewBox
+from skelarm_gui.session import LiveSession, Pacer
+
+__all__ = ["LivePlots", "LiveWindow"]
+
+FloatArray = NDArray[np.float64]
+
+TICK_MS = 16  # ~60 Hz redraw; the plant runs as many steps per tick as real time needs
+
+
+class LivePlots(QWidget):
+    """A column of `ChannelPlot`s, each with a channel chooser, fed one sample per tick.
+
+    Args:
+        defaults: the channel initially shown in each plot (one plot per entry).
+        window: seconds of history shown.
+    """
+
+    def __init__(
+        self, defaults: Sequence[str], *, window: float = 5.0, parent: QWidget | None = None
+    ) -> None:
+        super().__init__(parent)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(4, 4, 4, 4)
+        self.plots: list[ChannelPlot] = []
+        self.choosers: list[QComboBox] = []
+        self._known: list[str] = []
+        for name in defaults:
+            chooser = QComboBox()
+            chooser.addItem(name)
+            chooser.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            plot = ChannelPlot(window=window)
+            chooser.currentTextChanged.connect(lambda _text, p=plot: p.clear())
+            layout.addWidget(chooser)
+            layout.addWidget(plot, 1)
+            self.plots.append(plot)
+            self.choosers.append(chooser)
+
+    def channels(self) -> list[str]:
+        """The channel shown in each plot."""
+        return [c.currentText() for c in self.choosers]
+
+    def choose(self, index: int, name: str) -> None:
+        """Show channel ``name`` in plot ``index``."""
+        chooser = self.choosers[index]
+        if chooser.findText(name) < 0:
+            chooser.addItem(name)
+        chooser.setCurrentText(name)
+
+    def feed(self, t: float, values: dict[str, tuple[FloatArray, ChannelInfo]]) -> None:
+        """Append the current value of each shown channel at time ``t`` (s)."""
+        names = sorted(values)
+        if names != self._known:
+            self._known = names
+            for chooser in self.choosers:
+                current = chooser.currentText()
+                chooser.blockSignals(True)
+                chooser.clear()
+                chooser.addItems(sorted(set(names) | {current}))
+                chooser.setCurrentText(current)
+                chooser.blockSignals(False)
+        for chooser, plot in zip(self.choosers, self.plots, strict=True):
+            name = chooser.currentText()
+            if name not in values:
+                continue
+            value, info = values[name]
+            plot.set_title(info.label or name)
+            plot.append(name, t, value, column_labels=info.columns, unit=info.unit)
+
+    def clear(self) -> None:
+        """Empty every plot (after a reset)."""
+        for plot in self.plots:
+            plot.clear()
+
+
+class LiveWindow(QMainWindow):
+    """Base of the live windows: subclasses set ``self.session``, build their panels,
+    and implement `make_scene` and `refresh_readouts`.
+
+    Args:
+        speed: real-time multiplier (2.0 runs twice as fast as the wall clock).
+        autostart: start the timer at once (tests pass False and call `advance`).
+    """
+
+    def __init__(self, session: LiveSession, *, speed: float = 1.0, autostart: bool = True) -> None:
+        super().__init__()
+        self.session = session
+        self.pacer = Pacer(session.simulation.dt, speed=speed)
+        self.running = True
+        self.show_com = False
+        self._last_wall: float | None = None
+        self.view = ArmView()
+        # The arm view holds the keyboard focus, so Space, arrows, Backspace and digits
+        # reach the shortcuts instead of being typed into a spin box.
+        self.view.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
+        self.view.pressed.connect(self._grab)
+        self.view.dragged.connect(self._grab)
+        self.view.released.connect(self._let_go)
+        self.timer = QTimer(self)
+        self.timer.setInterval(TICK_MS)
+        self.timer.timeout.connect(self._tick)
+
+        self.toolbar = QToolBar("controls")
+        self.toolbar.setMovable(False)
+        self.addToolBar(self.toolbar)
+        self.pause_button = self._button("Pause", self.toggle_pause, "Pause / resume (Space)")
+        self.step_button = self._button("Step", self.step_once, "One plant step while paused (→)")
+        self.reset_button = self._button(
+            "Reset", self.reset, "Back to the initial state (Backspace)"
+        )
+        self.step_button.setEnabled(False)
+        self.toolbar.addSeparator()
+        self.speed_box = self._spin(0.05, 10.0, speed, 0.25, " ×", "Simulation speed vs real time")
+        self.speed_box.valueChanged.connect(self._set_speed)
+        self._labelled("speed", self.speed_box)
+        self.stiffness_box = self._spin(
+            1.0, 1e5, session.spring.stiffness, 50.0, " N/m", "Stiffness of the drag spring"
+        )
+        self.stiffness_box.setDecimals(0)
+        self.stiffness_box.valueChanged.connect(self._set_stiffness)
+        self._labelled("drag spring", self.stiffness_box)
+        self.com_box = QCheckBox("COM")
+        self.com_box.setToolTip("Show the link centres of mass")
+        self.com_box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        self.com_box.toggled.connect(self._set_show_com)
+        self.toolbar.addWidget(self.com_box)
+
+        self.status_label = QLabel()
+        self.rtf_label = QLabel()
+        self.rtf_label.setMinimumWidth(120)
+        bar = QStatusBar()
+        bar.addWidget(self.status_label, 1)
+        bar.addPermanentWidget(self.rtf_label)
+        self.setStatusBar(bar)
+        self.message = ""  # the last notice (errors, recording state), shown in the status bar
+
+        self._shortcut(Qt.Key.Key_Space, self.toggle_pause)
+        self._shortcut(Qt.Key.Key_Right, self.step_once)
+        self._shortcut(Qt.Key.Key_Backspace, self.reset)
+        self.view.setFocus()
+        if autostart:
+            self.timer.start()
+
+    # -- widget helpers ------------------------------------------------------------
+    def _button(self, text: str, slot: object, tip: str) -> QPushButton:
+        button = QPushButton(text)
+        button.setToolTip(tip)
+        # Buttons must not take keyboard focus, or Space would click the focused button.
+        button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        button.clicked.connect(slot)
+        self.toolbar.addWidget(button)
+        return button
+
+    def _spin(
+        self, lo: float, hi: float, value: float, step: float, suffix: str, tip: str
+    ) -> QDoubleSpinBox:
+        box = QDoubleSpinBox()
+        box.setRange(lo, hi)
+        box.setValue(value)
+        box.setSingleStep(step)
+        box.setSuffix(suffix)
+        box.setToolTip(tip)
+        box.setKeyboardTracking(False)
+        box.editingFinished.connect(self.view.setFocus)  # give the keys back to the view
+        return box
+
+    def _labelled(self, text: str, widget: QWidget) -> None:
+        holder = QWidget()
+        row = QHBoxLayout(holder)
+        row.setContentsMargins(6, 0, 6, 0)
+        row.addWidget(QLabel(text))
+        row.addWidget(widget)
+        self.toolbar.addWidget(holder)
+
+    def _shortcut(self, key: Qt.Key, slot: object) -> QShortcut:
+        shortcut = QShortcut(QKeySequence(key), self)
+        shortcut.setContext(Qt.ShortcutContext.WindowShortcut)
+        shortcut.activated.connect(slot)
+        return shortcut
+
+    def central_splitter(self, side: QWidget | None) -> QSplitter:
+        """Arm view on the left, ``side`` (plots, sliders…) on the right."""
+        splitter = QSplitter(Qt.Orientation.Horizontal)
+        splitter.addWidget(self.view)
+        if side is not None:
+            splitter.addWidget(side)
+            splitter.setStretchFactor(0, 3)
+            splitter.setStretchFactor(1, 2)
+        self.setCentralWidget(splitter)
+        return splitter
+
+    # -- running -------------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.perf_counter()
+        elapsed = 0.0 if self._last_wall is None else now - self._last_wall
+        self._last_wall = now
+        if not self.running:
+            return
+        steps = self.pacer.due(elapsed)
+        self.advance(steps)
+        self.pacer.note(elapsed, steps)
+
+    def advance(self, steps: int) -> None:
+        """Run ``steps`` plant steps now and redraw (a divergence pauses with a message)."""
+        if steps > 0:
+            try:
+                self.session.step(steps)
+            except SimulationError as exc:
+                self.running = False
+                self.pause_button.setText("Resume")
+                self.message = f"stopped: {exc}"
+            self.after_steps()
+        self.refresh()
+
+    def after_steps(self) -> None:
+        """Hook after plant steps ran (subclasses feed plots)."""
+
+    def toggle_pause(self) -> None:
+        """Pause or resume."""
+        self.set_running(not self.running)
+
+    def set_running(self, running: bool) -> None:
+        """Resume (True) or pause (False)."""
+        self.running = running
+        self.pause_button.setText("Pause" if running else "Resume")
+        self.step_button.setEnabled(not running)
+        self.pacer.restart()
+        self._last_wall = None
+        self.refresh()
+
+    def step_once(self) -> None:
+        """One plant step (only while paused)."""
+        if not self.running:
+            self.advance(1)
+
+    def reset(self) -> None:
+        """Back to the initial state (the run stays paused or running as it was)."""
+        self.session.reset()  # type: ignore[attr-defined]
+        self.pacer.restart()
+        self.after_reset()
+        self.refresh()
+
+    def after_reset(self) -> None:
+        """Hook after a reset (subclasses clear plots)."""
+
+    def _set_speed(self, value: float) -> None:
+        self.pacer.speed = float(value)
+        self.pacer.restart()
+
+    def _set_stiffness(self, value: float) -> None:
+        self.session.spring.stiffness = float(value)
+
+    def _set_show_com(self, on: bool) -> None:
+        self.show_com = bool(on)
+        self.refresh()
+
+    # -- dragging ------------------------------------------------------------------
+    def _grab(self, point: FloatArray) -> None:
+        self.session.spring.hold(point)
+        self.refresh()
+
+    def _let_go(self, _point: FloatArray) -> None:
+        self.session.spring.release()
+        self.refresh()
+
+    # -- drawing -------------------------------------------------------------------
+    def fit_view(self, view: ViewBox) -> None:
+        """Set the arm view's world window."""
+        self.view.set_view_box(view)
+
+    def make_scene(self) -> Scene:
+        """The scene to draw now."""
+        raise NotImplementedError
+
+    def refresh_readouts(self) -> None:
+        """Update labels / status text."""
+
+    def refresh(self) -> None:
+        """Redraw the arm and the readouts."""
+        self.view.set_scene(self.make_scene())
+        rtf = self.pacer.rtf
+        if not self.running:
+            self.rtf_label.setText("paused")
+        else:
+            self.rtf_label.setText("RTF –" if rtf is None else f"RTF {rtf:.2f}×")
+        self.refresh_readouts()
+
+    def showEvent(self, event: object) -> None:  # Qt API name
+        """Focus the arm view when the window appears (the keys go to it)."""
+        super().showEvent(event)  # type: ignore[arg-type]
+        self.view.setFocus()
+
+    def closeEvent(self, event: object) -> None:  # Qt API name
+        """Stop the timer when the window closes."""
+        self.timer.stop()
+        super().closeEvent(event)  # type: ignore[arg-type]

@@ -1,0 +1,384 @@
+"""A lightweight time-series plot widget drawn with QPainter (QtCharts is not part of
+PySide6-Essentials).
+
+`ChannelPlot` shows one or more *series* against time on a shared y axis. A series is
+a label, a time vector (K,) and values (K,) or (K, m) — one line per column — with
+column names and a unit, which is exactly what a `StateLog` channel holds::
+
+    plot = ChannelPlot(title="joint torque")
+    plot.set_series("tau", log.time, log["tau"], column_labels=("q1", "q2"), unit="N·m")
+    plot.set_cursor(1.25)                  # the player's time cursor (None hides it)
+
+For live data, `append` adds samples and, with a ``window`` (s), only the last
+``window`` seconds are kept and shown (the x range scrolls)::
+
+    plot = ChannelPlot(window=5.0)
+    plot.append("error", t, [err_mm], column_labels=("tip",), unit="mm")
+
+The y range follows the visible data (autoscale, padded, never zero height); x covers
+every series (or the rolling window). A legend lists ``label column [unit]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from PySide6.QtCore import QPointF, QRectF, QSize, Qt
+from PySide6.QtGui import QColor, QFont, QFontMetricsF, QPainter, QPaintEvent, QPen, QPolygonF
+from PySide6.QtWidgets import QSizePolicy, QWidget
+
+from skelarm_gui.scene import nice_step
+
+__all__ = ["SERIES_COLORS", "ChannelPlot", "Series"]
+
+FloatArray = NDArray[np.float64]
+
+SERIES_COLORS = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#17becf",
+)
+"""Line colours, in the order columns are drawn (the matplotlib 'tab10' order)."""
+
+
+@attrs.define(eq=False)
+class Series:
+    """One plotted quantity: times (K,), values (K, m), column names and a unit."""
+
+    label: str
+    t: FloatArray
+    values: FloatArray
+    column_labels: tuple[str, ...] = ()
+    unit: str = ""
+
+    @property
+    def columns(self) -> int:
+        """Number of lines (m)."""
+        return int(self.values.shape[1])
+
+    def legend_entries(self) -> list[str]:
+        """One legend text per column: ``label column [unit]``."""
+        unit = f" [{self.unit}]" if self.unit else ""
+        if self.columns == 1 and not self.column_labels:
+            return [f"{self.label}{unit}"]
+        names = list(self.column_labels) + [
+            str(i + 1) for i in range(len(self.column_labels), self.columns)
+        ]
+        return [f"{self.label} {name}{unit}" for name in names[: self.columns]]
+
+
+def _as_columns(t: FloatArray, values: ArrayLike) -> FloatArray:
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim == 1:
+        v = v.reshape(-1, 1) if len(v) == len(t) else v.reshape(1, -1)
+    elif v.ndim > 2:
+        v = v.reshape(len(v), -1)
+    if len(v) != len(t):
+        raise ValueError(f"times have {len(t)} samples, values {len(v)}")
+    return v
+
+
+class ChannelPlot(QWidget):
+    """A time-series plot: several series on one y axis, a legend, a time cursor.
+
+    Args:
+        title: drawn at the top left (e.g. the channel's label).
+        window: with a value (s), only the last ``window`` seconds are kept and shown
+            (for `append`-ed live data); None shows everything.
+        max_points: `append` keeps at most this many samples per series.
+    """
+
+    def __init__(
+        self,
+        parent: QWidget | None = None,
+        *,
+        title: str = "",
+        window: float | None = None,
+        max_points: int = 20000,
+    ) -> None:
+        super().__init__(parent)
+        self._series: dict[str, Series] = {}
+        self._title = title
+        self._window = window
+        self._max_points = int(max_points)
+        self._cursor: float | None = None
+        self._y_limits: tuple[float, float] | None = None
+        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
+        self.setMinimumSize(160, 110)
+
+    # -- data ----------------------------------------------------------------------
+    def set_series(
+        self,
+        label: str,
+        t: ArrayLike,
+        values: ArrayLike,
+        column_labels: Sequence[str] = (),
+        unit: str = "",
+    ) -> None:
+        """Set (or replace) the series ``label``: times (K,) and values (K,) or (K, m)."""
+        times = np.asarray(t, dtype=np.float64).reshape(-1)
+        self._series[label] = Series(
+            label, times.copy(), _as_columns(times, values).copy(), tuple(column_labels), unit
+        )
+        self.update()
+
+    def append(
+        self,
+        label: str,
+        t: float,
+        value: ArrayLike,
+        column_labels: Sequence[str] = (),
+        unit: str = "",
+    ) -> None:
+        """Add one sample (a scalar or an (m,) row) at time ``t`` to the series ``label``
+        (created on first use); drops samples older than the rolling window."""
+        row = np.asarray(value, dtype=np.float64).reshape(1, -1)
+        series = self._series.get(label)
+        if series is None or series.columns != row.shape[1]:
+            series = Series(
+                label, np.empty(0), np.empty((0, row.shape[1])), tuple(column_labels), unit
+            )
+            self._series[label] = series
+        series.t = np.append(series.t, float(t))
+        series.values = np.vstack([series.values, row])
+        keep = len(series.t)
+        if self._window is not None:
+            keep = min(keep, int(np.count_nonzero(series.t >= float(t) - self._window)) + 1)
+        keep = min(keep, self._max_points)
+        if keep < len(series.t):
+            series.t, series.values = series.t[-keep:], series.values[-keep:]
+        self.update()
+
+    def remove_series(self, label: str) -> None:
+        """Drop the series ``label`` (no error when absent)."""
+        self._series.pop(label, None)
+        self.update()
+
+    def clear(self) -> None:
+        """Drop every series (the title, window and cursor stay)."""
+        self._series.clear()
+        self.update()
+
+    def series(self) -> dict[str, Series]:
+        """The plotted series by label (live objects: do not modify)."""
+        return dict(self._series)
+
+    # -- appearance ----------------------------------------------------------------
+    def set_title(self, title: str) -> None:
+        """The text at the top left."""
+        self._title = title
+        self.update()
+
+    def set_window(self, seconds: float | None) -> None:
+        """Rolling window length (s) for live data; None shows the whole series."""
+        self._window = seconds
+        self.update()
+
+    def set_cursor(self, t: float | None) -> None:
+        """Draw a vertical time cursor at ``t`` (s); None hides it."""
+        self._cursor = None if t is None else float(t)
+        self.update()
+
+    def set_y_limits(self, limits: tuple[float, float] | None) -> None:
+        """Fix the y range; None autoscale (the default)."""
+        self._y_limits = limits
+        self.update()
+
+    def sizeHint(self) -> QSize:
+        """A comfortable default size."""
+        return QSize(380, 170)
+
+    # -- ranges --------------------------------------------------------------------
+    def x_range(self) -> tuple[float, float]:
+        """The time range shown (s)."""
+        spans = [(s.t[0], s.t[-1]) for s in self._series.values() if len(s.t)]
+        if not spans:
+            return (0.0, self._window or 1.0)
+        lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
+        if self._window is not None:
+            lo = max(lo, hi - self._window)
+            hi = max(hi, lo + self._window)  # a window that is not full yet still scrolls from lo
+        if hi - lo < 1e-9:
+            hi = lo + 1.0
+        return (float(lo), float(hi))
+
+    def y_range(self) -> tuple[float, float]:
+        """The value range shown: the fixed limits, or the visible data padded by 8 %."""
+        if self._y_limits is not None:
+            return self._y_limits
+        lo_t, hi_t = self.x_range()
+        lows, highs = [], []
+        for s in self._series.values():
+            mask = (s.t >= lo_t) & (s.t <= hi_t)
+            v = s.values[mask]
+            v = v[np.isfinite(v)]
+            if v.size:
+                lows.append(float(v.min()))
+                highs.append(float(v.max()))
+        if not lows:
+            return (-1.0, 1.0)
+        lo, hi = min(lows), max(highs)
+        span = hi - lo
+        if span < 1e-12:
+            pad = max(abs(hi) * 0.1, 1e-3)
+            return (lo - pad, hi + pad)
+        return (lo - 0.08 * span, hi + 0.08 * span)
+
+    # -- drawing -------------------------------------------------------------------
+    def paintEvent(self, event: QPaintEvent) -> None:
+        """Draw frame, grid, ticks, lines, cursor and legend."""
+        painter = QPainter(self)
+        try:
+            self.paint(painter, QRectF(self.rect()))
+        finally:
+            painter.end()
+
+    def paint(self, painter: QPainter, rect: QRectF) -> None:
+        """Draw the plot into ``rect`` of any painter (also used for offscreen export)."""
+        painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+        painter.fillRect(rect, QColor("#ffffff"))
+        font = QFont(painter.font())
+        font.setPointSizeF(7.5)
+        painter.setFont(font)
+        metrics = QFontMetricsF(font)
+        (x0, x1), (y0, y1) = self.x_range(), self.y_range()
+        y_step = nice_step(y1 - y0, 4)
+        y_ticks = _ticks(y0, y1, y_step)
+        label_width = max(
+            (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
+        )
+        top = rect.top() + metrics.height() + 6
+        plot = QRectF(
+            rect.left() + label_width + 10,
+            top,
+            rect.width() - label_width - 18,
+            rect.bottom() - metrics.height() - 8 - top,
+        )
+        if plot.width() < 20 or plot.height() < 20:
+            return
+
+        def sx(t: FloatArray | float) -> FloatArray | float:
+            return plot.left() + (np.asarray(t) - x0) / (x1 - x0) * plot.width()
+
+        def sy(v: FloatArray | float) -> FloatArray | float:
+            return plot.bottom() - (np.asarray(v) - y0) / (y1 - y0) * plot.height()
+
+        grid = QPen(QColor("#eceff3"), 1.0)
+        text = QColor("#5f6672")
+        for v in y_ticks:
+            y = float(sy(v))
+            painter.setPen(grid)
+            painter.drawLine(QPointF(plot.left(), y), QPointF(plot.right(), y))
+            painter.setPen(text)
+            label = _fmt(v, y_step)
+            painter.drawText(
+                QPointF(
+                    plot.left() - 5 - metrics.horizontalAdvance(label), y + metrics.ascent() / 2 - 1
+                ),
+                label,
+            )
+        x_step = nice_step(x1 - x0, max(2, int(plot.width() / 70)))
+        for tick in _ticks(x0, x1, x_step):
+            x = float(sx(tick))
+            painter.setPen(grid)
+            painter.drawLine(QPointF(x, plot.top()), QPointF(x, plot.bottom()))
+            painter.setPen(text)
+            label = _fmt(tick, x_step)
+            half = metrics.horizontalAdvance(label) / 2
+            if x + half < plot.right() - metrics.horizontalAdvance(" s"):  # keep clear of the unit
+                painter.drawText(QPointF(x - half, rect.bottom() - 4), label)
+        painter.drawText(
+            QPointF(plot.right() - metrics.horizontalAdvance("s"), rect.bottom() - 4), "s"
+        )
+        if y0 < 0 < y1:
+            painter.setPen(QPen(QColor("#b9c0ca"), 1.0))
+            painter.drawLine(
+                QPointF(plot.left(), float(sy(0.0))), QPointF(plot.right(), float(sy(0.0)))
+            )
+        painter.setPen(QPen(QColor("#c4cad3"), 1.0))
+        painter.setBrush(Qt.BrushStyle.NoBrush)
+        painter.drawRect(plot)
+
+        painter.save()
+        painter.setClipRect(plot.adjusted(-1, -1, 1, 1))
+        legend: list[tuple[str, QColor]] = []
+        color_index = 0
+        for s in self._series.values():
+            for column, entry in zip(range(s.columns), s.legend_entries(), strict=True):
+                color = QColor(SERIES_COLORS[color_index % len(SERIES_COLORS)])
+                color_index += 1
+                legend.append((entry, color))
+                mask = (s.t >= x0 - 1e-12) & (s.t <= x1 + 1e-12)
+                t, v = s.t[mask], s.values[mask, column]
+                if len(t) < 1:
+                    continue
+                stride = max(1, len(t) // int(2 * plot.width()))  # ~2 points per pixel is plenty
+                px = np.asarray(sx(t[::stride]))
+                py = np.asarray(sy(np.clip(v[::stride], y0 - 1e6, y1 + 1e6)))
+                finite = np.isfinite(py)
+                pen = QPen(color, 1.6)
+                pen.setJoinStyle(Qt.PenJoinStyle.RoundJoin)
+                painter.setPen(pen)
+                painter.drawPolyline(
+                    QPolygonF([QPointF(a, b) for a, b in zip(px[finite], py[finite], strict=True)])
+                )
+        if self._cursor is not None and x0 <= self._cursor <= x1:
+            painter.setPen(QPen(QColor("#d62728"), 1.2, Qt.PenStyle.DashLine))
+            x = round(float(sx(self._cursor))) + 0.5  # on a pixel centre: a crisp line
+            painter.drawLine(QPointF(x, plot.top()), QPointF(x, plot.bottom()))
+        painter.restore()
+
+        painter.setPen(QColor("#222222"))
+        title_font = QFont(font)
+        title_font.setBold(True)
+        painter.setFont(title_font)
+        painter.drawText(QPointF(rect.left() + 6, rect.top() + metrics.ascent() + 2), self._title)
+        painter.setFont(font)
+        self._paint_legend(painter, plot, legend, metrics)
+
+    def _paint_legend(
+        self,
+        painter: QPainter,
+        plot: QRectF,
+        legend: list[tuple[str, QColor]],
+        metrics: QFontMetricsF,
+    ) -> None:
+        if not legend:
+            return
+        width = max(metrics.horizontalAdvance(text) for text, _ in legend) + 26
+        line = metrics.lineSpacing()
+        rows = min(len(legend), max(1, int((plot.height() - 8) / line)))
+        box = QRectF(plot.right() - width - 4, plot.top() + 4, width, rows * line + 6)
+        painter.setPen(QPen(QColor("#d5dae1"), 1.0))
+        painter.setBrush(QColor(255, 255, 255, 215))
+        painter.drawRoundedRect(box, 3, 3)
+        for i, (text, color) in enumerate(legend[:rows]):
+            y = box.top() + 3 + i * line + line / 2
+            painter.setPen(QPen(color, 2.2))
+            painter.drawLine(QPointF(box.left() + 5, y), QPointF(box.left() + 18, y))
+            painter.setPen(QColor("#333333"))
+            painter.drawText(QPointF(box.left() + 22, y + metrics.ascent() / 2 - 1), text)
+
+
+def _ticks(lo: float, hi: float, step: float) -> list[float]:
+    first = math.ceil(lo / step - 1e-9)
+    last = math.floor(hi / step + 1e-9)
+    return [k * step for k in range(first, last + 1)]
+
+
+def _fmt(value: float, step: float) -> str:
+    if abs(value) < step * 1e-6:
+        value = 0.0
+    if step >= 1000 or step < 1e-3:
+        return f"{value:.2g}"
+    decimals = max(0, -math.floor(math.log10(step) + 1e-9))
+    return f"{value:.{decimals}f}"

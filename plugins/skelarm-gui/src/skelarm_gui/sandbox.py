@@ -1,0 +1,134 @@
+"""`DynamicsSandbox`: the arm with zero joint torque, to feel its dynamics.
+
+Gravity and friction come from the robot file's ``[simulator]`` table (friction is
+adjustable live); left-drag pulls the tip with the spring; Space / → / Backspace as in
+the simulators. The readout shows kinetic, potential and total energy — with zero
+friction and no drag the total stays nearly constant (semi-implicit Euler), with
+friction it decays.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtWidgets import QDoubleSpinBox, QFormLayout, QLabel, QVBoxLayout, QWidget
+
+from skelarm import Scenario
+from skelarm.recording import ChannelInfo
+from skelarm_gui.live import LiveWindow
+from skelarm_gui.plots import ChannelPlot
+from skelarm_gui.scene import Scene, ViewBox
+from skelarm_gui.session import FreeMotionSession
+
+__all__ = ["DynamicsSandbox"]
+
+ENERGY = ChannelInfo(unit="J", label="energy", columns=("kinetic", "potential", "total"))
+
+
+class DynamicsSandbox(LiveWindow):
+    """Zero-torque arm with pause/step/reset, friction control and energy readouts.
+
+    Args:
+        scenario: a robot file loaded as a scenario (``[skeleton]``, ``[initial]``,
+            optional ``[simulator]``); task and controller are ignored.
+        show_com: draw the link centres of mass.
+        speed: real-time multiplier.
+        autostart: run the timer at once (tests pass False and drive `advance`).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        show_com: bool = False,
+        speed: float = 1.0,
+        autostart: bool = True,
+    ) -> None:
+        sim = scenario.simulator
+        session = FreeMotionSession(
+            scenario.skeleton,
+            gravity=sim.gravity,
+            friction=sim.friction,
+            enforce_limits=sim.enforce_limits,
+            dt=sim.dt,
+        )
+        super().__init__(session, speed=speed, autostart=autostart)
+        self.session: FreeMotionSession = session
+        name = Path(scenario.source).name if scenario.source else "robot"
+        self.setWindowTitle(f"skelarm dynamics sandbox — {name}")
+
+        panel = QWidget()
+        layout = QVBoxLayout(panel)
+        form = QFormLayout()
+        self.friction_box = QDoubleSpinBox()
+        self.friction_box.setRange(0.0, 100.0)
+        self.friction_box.setDecimals(3)
+        self.friction_box.setSingleStep(0.05)
+        self.friction_box.setSuffix(" N·m·s/rad")
+        self.friction_box.setKeyboardTracking(False)
+        self.friction_box.setValue(float(np.mean(session.friction)))
+        self.friction_box.setToolTip("Viscous friction on every joint")
+        self.friction_box.valueChanged.connect(self.set_friction)
+        form.addRow("joint friction", self.friction_box)
+        g = session.gravity
+        form.addRow("gravity", QLabel(f"({g[0]:.2f}, {g[1]:.2f}) m/s²"))
+        self.kinetic_label = QLabel()
+        self.potential_label = QLabel()
+        self.total_label = QLabel()
+        form.addRow("kinetic energy", self.kinetic_label)
+        form.addRow("potential energy", self.potential_label)
+        form.addRow("total", self.total_label)
+        layout.addLayout(form)
+        self.energy_plot = ChannelPlot(title="energy", window=10.0)
+        layout.addWidget(self.energy_plot, 1)
+        self.central_splitter(panel)
+        self.com_box.setChecked(show_com)
+        self.fit_view(ViewBox.fit(scenario.skeleton.model))
+        self.resize(1100, 620)
+        self.refresh()
+
+    def set_friction(self, value: float) -> None:
+        """Viscous joint friction (N·m·s/rad) on every joint, from now on."""
+        self.session.set_friction(float(value))
+        self.refresh()
+
+    def after_steps(self) -> None:
+        """Plot the energies."""
+        ke, pe = self.session.energies()
+        for name, value in zip(ENERGY.columns, (ke, pe, ke + pe), strict=True):
+            self.energy_plot.append(name, self.session.time, value, unit=ENERGY.unit)
+
+    def after_reset(self) -> None:
+        """Clear the energy plot."""
+        self.energy_plot.clear()
+
+    def make_scene(self) -> Scene:
+        """The arm, the drag spring and force, the trail and a HUD with time and energy."""
+        s = self.session
+        ke, pe = s.energies()
+        hud = [f"t = {s.time:7.3f} s", f"KE {ke:8.4f} J", f"E  {ke + pe:8.4f} J"]
+        if not self.running:
+            hud.append("paused")
+        return Scene.from_skeleton(
+            s.skeleton,
+            show_com=self.show_com,
+            tip_force=s.tip_force,
+            drag_anchor=s.spring.anchor,
+            trail=s.trail if len(s.trail) > 1 else None,
+            hud=hud,
+        )
+
+    def refresh_readouts(self) -> None:
+        """Energy labels and the status bar."""
+        ke, pe = self.session.energies()
+        self.kinetic_label.setText(f"{ke:.4f} J")
+        self.potential_label.setText(f"{pe:.4f} J")
+        self.total_label.setText(f"{ke + pe:.4f} J")
+        sk = self.session.skeleton
+        q = ", ".join(f"{v:.1f}" for v in np.rad2deg(sk.q))
+        notice = f" · {self.message}" if self.message else ""
+        self.status_label.setText(
+            f"t = {self.session.time:.3f} s  ·  q = ({q}) deg  ·  tip ({sk.tip[0]:.3f}, "
+            f"{sk.tip[1]:.3f}) m{notice}"
+        )

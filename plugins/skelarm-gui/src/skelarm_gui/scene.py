@@ -1,0 +1,574 @@
+"""Drawing an arm and its task overlay with QPainter — no widgets, no state.
+
+Every window of ``skelarm_gui`` (simulators, player, recorder, inspector, sandbox) and
+the offscreen video/screenshot export draw through this module, so an arm looks the
+same everywhere:
+
+* `Scene` — one frame to draw: the arm polyline, COM positions, the task `Overlay`
+  (targets and paths from the task plugin), an optional tip-force arrow, a trail of
+  recent tip positions and HUD text lines;
+* `ViewBox` — the world window (metres, y up), fitted to the arm's reach and the
+  overlay; `world_to_screen` / `screen_to_world` map between it and a pixel rectangle
+  keeping the aspect ratio;
+* `paint_scene(painter, rect, scene, view)` draws into any QPainter;
+  `render_scene(scene, view, width, height)` returns a QImage (for video export).
+
+Example::
+
+    scene = Scene.from_skeleton(skeleton, overlay=overlay, show_com=True)
+    view = ViewBox.fit(skeleton.model, overlay)
+    render_scene(scene, view, 800, 600).save("arm.png")
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtGui import (
+    QBrush,
+    QColor,
+    QFont,
+    QFontMetricsF,
+    QImage,
+    QPainter,
+    QPainterPath,
+    QPen,
+    QPolygonF,
+)
+from PySide6.QtWidgets import QApplication
+
+from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker
+
+__all__ = [
+    "Palette",
+    "Scene",
+    "ViewBox",
+    "color_of",
+    "ensure_application",
+    "nice_step",
+    "paint_scene",
+    "render_scene",
+    "screen_to_world",
+    "world_to_screen",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def _points(value: ArrayLike | None) -> FloatArray | None:
+    return None if value is None else np.asarray(value, dtype=np.float64).reshape(-1, 2)
+
+
+def _vector(value: ArrayLike | None) -> FloatArray | None:
+    return None if value is None else np.asarray(value, dtype=np.float64).reshape(2)
+
+
+@attrs.frozen
+class Palette:
+    """Colours and sizes of a drawing (one shared look; tweak a copy with ``attrs.evolve``)."""
+
+    background: str = "#f7f8fa"
+    grid_minor: str = "#e4e8ed"
+    grid_major: str = "#c8cfd9"
+    axis: str = "#9aa3b0"
+    tick_text: str = "#6b7480"
+    base: str = "#5b6270"
+    link: str = "#2f6db5"
+    link_outline: str = "#1d4a80"
+    joint_fill: str = "#ffffff"
+    joint_outline: str = "#1d4a80"
+    tip: str = "#e08a00"
+    com: str = "#222222"
+    force: str = "#d62728"
+    trail: str = "#e08a00"
+    hud_text: str = "#222222"
+    hud_background: str = "#e6ffffff"  # Qt reads 8-digit hex as #AARRGGBB
+    link_width_px: float = 11.0
+    joint_radius_px: float = 6.5
+
+
+DEFAULT_PALETTE = Palette()
+
+
+@attrs.frozen(eq=False)
+class Scene:
+    """One frame to draw.
+
+    Attributes:
+        points: the arm polyline (n+2, 2) in metres: origin, joints 1..n, tip
+            (`Skeleton.points`); the segment origin → joint 1 is the fixed base link.
+        coms: link centres of mass (n, 2), drawn when ``show_com`` is set.
+        show_com: draw the COM markers.
+        overlay: the task's targets and paths (`skelarm.Overlay`).
+        tip_force: force at the tip (2,) in N, drawn as a red arrow from the tip, or None.
+        force_scale: arrow length per newton (m/N).
+        drag_anchor: where the user holds the tip spring (m), drawn as a thin line to
+            the tip, or None.
+        trail: recent tip positions (K, 2), oldest first, drawn fading, or None.
+        hud: text lines drawn in the top-left corner.
+        highlight: an extra point to mark (m), e.g. an IK goal under the mouse, or None.
+    """
+
+    points: FloatArray = attrs.field(
+        converter=lambda v: np.asarray(v, dtype=np.float64).reshape(-1, 2)
+    )
+    coms: FloatArray | None = attrs.field(default=None, converter=_points)
+    show_com: bool = False
+    overlay: Overlay = attrs.field(factory=Overlay)
+    tip_force: FloatArray | None = attrs.field(default=None, converter=_vector)
+    force_scale: float = 0.01
+    drag_anchor: FloatArray | None = attrs.field(default=None, converter=_vector)
+    trail: FloatArray | None = attrs.field(default=None, converter=_points)
+    hud: Sequence[str] = ()
+    highlight: FloatArray | None = attrs.field(default=None, converter=_vector)
+
+    @classmethod
+    def from_skeleton(cls, skeleton: Skeleton, **fields: object) -> Scene:
+        """A scene of ``skeleton`` at its current state; ``fields`` are the other attributes."""
+        return cls(points=skeleton.points, coms=skeleton.com_positions, **fields)  # type: ignore[arg-type]
+
+    @property
+    def tip(self) -> FloatArray:
+        """The tip position (2,)."""
+        return self.points[-1]
+
+
+@attrs.frozen
+class ViewBox:
+    """A world window in metres (y up). `world_to_screen` keeps the aspect ratio, so the
+    window actually shown is this one grown along one axis to fit the pixel rectangle."""
+
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+
+    @property
+    def width(self) -> float:
+        """Width of the window (m)."""
+        return self.xmax - self.xmin
+
+    @property
+    def height(self) -> float:
+        """Height of the window (m)."""
+        return self.ymax - self.ymin
+
+    @property
+    def center(self) -> tuple[float, float]:
+        """Centre of the window (m)."""
+        return (0.5 * (self.xmin + self.xmax), 0.5 * (self.ymin + self.ymax))
+
+    @classmethod
+    def around(cls, points: ArrayLike, *, margin: float = 0.08) -> ViewBox:
+        """The bounding box of ``points`` (K, 2), grown by ``margin`` of its size on each side."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        pad = margin * max(float(np.max(hi - lo)), 1e-3)
+        return cls(float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad))
+
+    @classmethod
+    def fit(
+        cls,
+        model: ArmModel | Skeleton,
+        overlay: Overlay | None = None,
+        *,
+        extra_points: ArrayLike | None = None,
+        margin: float = 0.08,
+    ) -> ViewBox:
+        """A window holding every pose of the arm (the disc of its reach around joint 1,
+        and the base), every overlay target ring and path, and ``extra_points`` (K, 2)."""
+        arm = model.model if isinstance(model, Skeleton) else model
+        b = float(arm.base_length)
+        reach = arm.reach
+        points = [np.array([[b - reach, -reach], [b + reach, reach], [0.0, 0.0]])]
+        if overlay is not None:
+            for target in overlay.targets:
+                r = target.tolerance or 0.0
+                x, y = target.pos
+                points.append(np.array([[x - r, y - r], [x + r, y + r]]))
+            points += [
+                np.asarray(path.points).reshape(-1, 2) for path in overlay.paths if len(path.points)
+            ]
+        if extra_points is not None:
+            points.append(np.asarray(extra_points, dtype=np.float64).reshape(-1, 2))
+        return cls.around(np.concatenate(points), margin=margin)
+
+
+def _transform(view: ViewBox, rect: QRectF) -> tuple[float, float, float, float, float]:
+    """(scale px/m, world centre x, y, screen centre x, y)."""
+    scale = min(rect.width() / max(view.width, 1e-12), rect.height() / max(view.height, 1e-12))
+    cx, cy = view.center
+    return scale, cx, cy, rect.center().x(), rect.center().y()
+
+
+def world_to_screen(view: ViewBox, rect: QRectF, points: ArrayLike) -> FloatArray:
+    """Pixel coordinates (..., 2) of world points (..., 2) (m, y up) in ``rect`` (y down)."""
+    s, cx, cy, sx, sy = _transform(view, rect)
+    p = np.asarray(points, dtype=np.float64)
+    out = np.empty_like(p)
+    out[..., 0] = sx + s * (p[..., 0] - cx)
+    out[..., 1] = sy - s * (p[..., 1] - cy)
+    return out
+
+
+def screen_to_world(view: ViewBox, rect: QRectF, points: ArrayLike) -> FloatArray:
+    """World points (..., 2) (m) of pixel coordinates (..., 2) in ``rect`` (inverse of `world_to_screen`)."""
+    s, cx, cy, sx, sy = _transform(view, rect)
+    p = np.asarray(points, dtype=np.float64)
+    out = np.empty_like(p)
+    out[..., 0] = cx + (p[..., 0] - sx) / s
+    out[..., 1] = cy - (p[..., 1] - sy) / s
+    return out
+
+
+def visible_window(view: ViewBox, rect: QRectF) -> ViewBox:
+    """The world window actually shown in ``rect`` (``view`` grown to the rect's aspect)."""
+    corners = screen_to_world(
+        view, rect, [[rect.left(), rect.bottom()], [rect.right(), rect.top()]]
+    )
+    return ViewBox(corners[0, 0], corners[1, 0], corners[0, 1], corners[1, 1])
+
+
+def nice_step(span: float, target_lines: int = 8) -> float:
+    """A 1-2-5 × 10^k grid spacing giving about ``target_lines`` lines over ``span``."""
+    raw = max(span, 1e-12) / max(target_lines, 1)
+    exponent = math.floor(math.log10(raw))
+    for mantissa in (1.0, 2.0, 5.0, 10.0):
+        step = mantissa * 10.0**exponent
+        if step >= raw:
+            return step
+    return 10.0 ** (exponent + 1)  # pragma: no cover - the loop always returns
+
+
+def color_of(name: str | None, fallback: str = "purple") -> QColor:
+    """A QColor from a config colour (SVG name or #hex); unknown names give ``fallback``."""
+    color = QColor(name) if name else QColor()
+    return color if color.isValid() else QColor(fallback)
+
+
+def _qpoints(points: Iterable[Any]) -> list[QPointF]:
+    return [QPointF(float(x), float(y)) for x, y in points]
+
+
+def _tick_label(value: float, step: float) -> str:
+    decimals = max(0, -math.floor(math.log10(step) + 1e-9))
+    return f"{value:.{decimals}f}"
+
+
+def _paint_grid(painter: QPainter, rect: QRectF, view: ViewBox, palette: Palette) -> None:
+    shown = visible_window(view, rect)
+    step = nice_step(max(shown.width, shown.height), 16)
+    # Major lines at round values: 5 minor steps of 1 or 2 (×10^k), 2 steps of 5.
+    mantissa = round(step / 10.0 ** math.floor(math.log10(step) + 1e-9))
+    major = step * (2.0 if mantissa == 5 else 5.0)
+    font = QFont(painter.font())
+    font.setPointSizeF(7.5)
+    painter.setFont(font)
+    metrics = QFontMetricsF(font)
+
+    def lines(lo: float, hi: float, spacing: float) -> np.ndarray:
+        return np.arange(math.ceil(lo / spacing), math.floor(hi / spacing) + 1) * spacing
+
+    for spacing, color in ((step, palette.grid_minor), (major, palette.grid_major)):
+        painter.setPen(QPen(QColor(color), 1.0))
+        for x in lines(shown.xmin, shown.xmax, spacing):
+            sx = world_to_screen(view, rect, [x, 0.0])[0]
+            painter.drawLine(QPointF(sx, rect.top()), QPointF(sx, rect.bottom()))
+        for y in lines(shown.ymin, shown.ymax, spacing):
+            sy = world_to_screen(view, rect, [0.0, y])[1]
+            painter.drawLine(QPointF(rect.left(), sy), QPointF(rect.right(), sy))
+    # Axes through the origin, then tick labels along the bottom and left edges.
+    painter.setPen(QPen(QColor(palette.axis), 1.2))
+    ox, oy = world_to_screen(view, rect, [0.0, 0.0])
+    if rect.left() <= ox <= rect.right():
+        painter.drawLine(QPointF(ox, rect.top()), QPointF(ox, rect.bottom()))
+    if rect.top() <= oy <= rect.bottom():
+        painter.drawLine(QPointF(rect.left(), oy), QPointF(rect.right(), oy))
+    pixels = world_to_screen(view, rect, [step, 0])[0] - ox
+    label_step = step if pixels >= 40 else (step * 2.0 if 2 * pixels >= 40 else major)
+    painter.setPen(QColor(palette.tick_text))
+    for x in lines(shown.xmin, shown.xmax, label_step):
+        sx = world_to_screen(view, rect, [x, 0.0])[0]
+        text = _tick_label(x, label_step)
+        w = metrics.horizontalAdvance(text)
+        if rect.left() + 2 <= sx - w / 2 and sx + w / 2 <= rect.right() - 30:
+            painter.drawText(QPointF(sx - w / 2, rect.bottom() - 4), text)
+    for y in lines(shown.ymin, shown.ymax, label_step):
+        sy = world_to_screen(view, rect, [0.0, y])[1]
+        # y labels on the right edge: the top-left corner belongs to the HUD.
+        if rect.top() + metrics.height() <= sy <= rect.bottom() - metrics.height() - 4:
+            text = _tick_label(y, label_step)
+            x = rect.right() - metrics.horizontalAdvance(text) - 4
+            painter.drawText(QPointF(x, sy + metrics.ascent() / 2 - 1), text)
+    unit = "m"
+    painter.drawText(
+        QPointF(rect.right() - metrics.horizontalAdvance(unit) - 6, rect.bottom() - 4), unit
+    )
+
+
+def _paint_path(painter: QPainter, rect: QRectF, view: ViewBox, path: PathMarker) -> None:
+    pts = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
+    if len(pts) < 2:
+        return
+    pen = QPen(color_of(path.color, "gray"), 2.0)
+    pen.setCapStyle(Qt.PenCapStyle.RoundCap)
+    pen.setJoinStyle(Qt.PenJoinStyle.RoundJoin)
+    if path.style == "dashed":
+        pen.setStyle(Qt.PenStyle.DashLine)
+    painter.setPen(pen)
+    painter.setBrush(Qt.BrushStyle.NoBrush)
+    polygon = QPolygonF(_qpoints(world_to_screen(view, rect, pts)))
+    if path.closed:
+        painter.drawPolygon(polygon)
+    else:
+        painter.drawPolyline(polygon)
+
+
+def _paint_target(
+    painter: QPainter, rect: QRectF, view: ViewBox, target: TargetMarker, index: int
+) -> None:
+    color = color_of(target.color)
+    if not target.active:
+        color.setAlpha(150)
+    center = world_to_screen(view, rect, target.pos)
+    c = QPointF(center[0], center[1])
+    scale = _transform(view, rect)[0]
+    radius = max(scale * (target.tolerance or 0.0), 7.0)
+    pen = QPen(color, 2.2 if target.active else 1.6)
+    if not target.active:
+        pen.setStyle(Qt.PenStyle.DashLine)
+    painter.setPen(pen)
+    fill = QColor(color)
+    fill.setAlpha(40 if target.active else 0)
+    painter.setBrush(QBrush(fill))
+    painter.drawEllipse(c, radius, radius)
+    # A cross-hair marks the exact point inside the tolerance ring.
+    arm = min(radius, 6.0)
+    painter.setPen(QPen(color, 1.6))
+    painter.drawLine(QPointF(c.x() - arm, c.y()), QPointF(c.x() + arm, c.y()))
+    painter.drawLine(QPointF(c.x(), c.y() - arm), QPointF(c.x(), c.y() + arm))
+    label = target.label or (str(index + 1) if index >= 0 else None)
+    if label:
+        font = QFont(painter.font())
+        font.setPointSizeF(8.5)
+        font.setBold(target.active)
+        painter.setFont(font)
+        painter.setPen(color.darker(130))
+        painter.drawText(QPointF(c.x() + radius * 0.72 + 4, c.y() - radius * 0.72 - 3), label)
+
+
+def _paint_arm(
+    painter: QPainter, rect: QRectF, view: ViewBox, scene: Scene, palette: Palette
+) -> None:
+    pts = world_to_screen(view, rect, scene.points)
+    qp = _qpoints(pts)
+    width = palette.link_width_px
+    # The base: a hatched ground block under the origin and the fixed base link.
+    base_w, base_h = 2.6 * width, 1.2 * width
+    origin = qp[0]
+    painter.setPen(QPen(QColor(palette.base), 1.5))
+    painter.setBrush(QBrush(QColor(palette.base).lighter(175)))
+    block = QRectF(origin.x() - base_w / 2, origin.y() + width * 0.35, base_w, base_h)
+    painter.drawRoundedRect(block, 2.5, 2.5)
+    painter.setBrush(QBrush(QColor(palette.base), Qt.BrushStyle.BDiagPattern))
+    painter.drawRect(QRectF(block.left() - 4, block.bottom(), base_w + 8, 0.6 * width))
+    painter.setBrush(QBrush(QColor(palette.base)))
+    painter.drawEllipse(origin, width * 0.55, width * 0.55)
+    if np.hypot(*(pts[1] - pts[0])) > 0.5:
+        pen = QPen(QColor(palette.base), width, Qt.PenStyle.SolidLine, Qt.PenCapStyle.RoundCap)
+        painter.setPen(pen)
+        painter.drawLine(qp[0], qp[1])
+    # Links: an outline stroke under a lighter fill stroke reads as a solid bar.
+    links = QPainterPath(qp[1])
+    for p in qp[2:]:
+        links.lineTo(p)
+    painter.setBrush(Qt.BrushStyle.NoBrush)
+    for color, w in ((palette.link_outline, width + 2.5), (palette.link, width)):
+        pen = QPen(
+            QColor(color),
+            w,
+            Qt.PenStyle.SolidLine,
+            Qt.PenCapStyle.RoundCap,
+            Qt.PenJoinStyle.RoundJoin,
+        )
+        painter.setPen(pen)
+        painter.drawPath(links)
+    r = palette.joint_radius_px
+    painter.setPen(QPen(QColor(palette.joint_outline), 2.0))
+    painter.setBrush(QBrush(QColor(palette.joint_fill)))
+    for p in qp[1:-1]:
+        painter.drawEllipse(p, r, r)
+    painter.setBrush(QBrush(QColor(palette.tip)))
+    painter.setPen(QPen(QColor(palette.tip).darker(140), 1.8))
+    painter.drawEllipse(qp[-1], r * 0.9, r * 0.9)
+    if scene.show_com and scene.coms is not None:
+        _paint_coms(painter, world_to_screen(view, rect, scene.coms), palette)
+
+
+def _paint_coms(painter: QPainter, coms: FloatArray, palette: Palette) -> None:
+    # The usual centre-of-mass symbol: a circle with two opposite quadrants filled.
+    r = 5.0
+    for x, y in coms:
+        box = QRectF(x - r, y - r, 2 * r, 2 * r)
+        painter.setPen(QPen(QColor(palette.com), 1.2))
+        painter.setBrush(QBrush(QColor("white")))
+        painter.drawEllipse(box)
+        painter.setBrush(QBrush(QColor(palette.com)))
+        painter.setPen(Qt.PenStyle.NoPen)
+        painter.drawPie(box, 0, 90 * 16)
+        painter.drawPie(box, 180 * 16, 90 * 16)
+
+
+def _paint_trail(
+    painter: QPainter, rect: QRectF, view: ViewBox, trail: FloatArray, palette: Palette
+) -> None:
+    if len(trail) < 2:
+        return
+    pts = _qpoints(world_to_screen(view, rect, trail))
+    base = QColor(palette.trail)
+    count = len(pts) - 1
+    for i in range(count):
+        color = QColor(base)
+        color.setAlphaF(0.08 + 0.62 * (i + 1) / count)  # older segments fade out
+        painter.setPen(QPen(color, 2.0, Qt.PenStyle.SolidLine, Qt.PenCapStyle.RoundCap))
+        painter.drawLine(pts[i], pts[i + 1])
+
+
+def _paint_force(
+    painter: QPainter, rect: QRectF, view: ViewBox, scene: Scene, palette: Palette
+) -> None:
+    color = QColor(palette.force)
+    tip = world_to_screen(view, rect, scene.tip)
+    if scene.drag_anchor is not None:
+        anchor = world_to_screen(view, rect, scene.drag_anchor)
+        pen = QPen(color, 1.2, Qt.PenStyle.DotLine)
+        painter.setPen(pen)
+        painter.drawLine(QPointF(*tip), QPointF(*anchor))
+        painter.setBrush(Qt.BrushStyle.NoBrush)
+        painter.drawEllipse(QPointF(*anchor), 4.0, 4.0)
+    force = scene.tip_force
+    if force is None:
+        return
+    magnitude = float(np.hypot(*force))
+    if magnitude < 1e-9:
+        return
+    end = world_to_screen(view, rect, scene.tip + force * scene.force_scale)
+    vec = end - tip
+    length = float(np.hypot(*vec))
+    if length < 2.0:
+        return
+    direction = vec / length
+    normal = np.array([-direction[1], direction[0]])
+    head = min(12.0, 0.45 * length)
+    shaft_end = end - direction * head * 0.8
+    painter.setPen(QPen(color, 3.0, Qt.PenStyle.SolidLine, Qt.PenCapStyle.RoundCap))
+    painter.drawLine(QPointF(*tip), QPointF(*shaft_end))
+    painter.setPen(Qt.PenStyle.NoPen)
+    painter.setBrush(QBrush(color))
+    wing = head * 0.5
+    painter.drawPolygon(
+        QPolygonF(
+            _qpoints(
+                [
+                    end,
+                    end - direction * head + normal * wing,
+                    end - direction * head - normal * wing,
+                ]
+            )
+        )
+    )
+    font = QFont(painter.font())
+    font.setPointSizeF(8.5)
+    font.setBold(True)
+    painter.setFont(font)
+    painter.setPen(color.darker(120))
+    painter.drawText(QPointF(*(end + direction * 6 + np.array([4.0, 4.0]))), f"{magnitude:.1f} N")
+
+
+def _paint_highlight(painter: QPainter, rect: QRectF, view: ViewBox, point: FloatArray) -> None:
+    x, y = world_to_screen(view, rect, point)
+    pen = QPen(QColor("#d62728"), 1.5)
+    painter.setPen(pen)
+    painter.setBrush(Qt.BrushStyle.NoBrush)
+    painter.drawEllipse(QPointF(x, y), 8.0, 8.0)
+    painter.drawLine(QPointF(x - 12, y), QPointF(x + 12, y))
+    painter.drawLine(QPointF(x, y - 12), QPointF(x, y + 12))
+
+
+def _paint_hud(painter: QPainter, rect: QRectF, lines: Sequence[str], palette: Palette) -> None:
+    if not lines:
+        return
+    font = QFont("DejaVu Sans Mono")
+    font.setStyleHint(QFont.StyleHint.Monospace)
+    font.setPointSizeF(8.5)
+    painter.setFont(font)
+    metrics = QFontMetricsF(font)
+    width = max(metrics.horizontalAdvance(line) for line in lines) + 14
+    height = metrics.lineSpacing() * len(lines) + 10
+    box = QRectF(rect.left() + 8, rect.top() + 8, width, height)
+    painter.setPen(QPen(QColor(palette.grid_major), 1.0))
+    painter.setBrush(QBrush(QColor(palette.hud_background)))
+    painter.drawRoundedRect(box, 5, 5)
+    painter.setPen(QColor(palette.hud_text))
+    y = box.top() + 5 + metrics.ascent()
+    for line in lines:
+        painter.drawText(QPointF(box.left() + 7, y), line)
+        y += metrics.lineSpacing()
+
+
+def paint_scene(
+    painter: QPainter, rect: QRectF, scene: Scene, view: ViewBox, palette: Palette = DEFAULT_PALETTE
+) -> None:
+    """Draw ``scene`` into ``rect`` of ``painter``: background, metre grid, overlay paths
+    and targets, trail, base, links, joints, COMs, force arrow and HUD (in that order)."""
+    painter.save()
+    painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+    painter.setRenderHint(QPainter.RenderHint.TextAntialiasing, True)
+    painter.setClipRect(rect)
+    painter.fillRect(rect, QColor(palette.background))
+    _paint_grid(painter, rect, view, palette)
+    for path in scene.overlay.paths:
+        _paint_path(painter, rect, view, path)
+    targets = list(scene.overlay.targets)
+    # Inactive targets first, so the active ring is never hidden under a dashed one.
+    order = sorted(range(len(targets)), key=lambda i: targets[i].active)
+    for i in order:
+        _paint_target(painter, rect, view, targets[i], i if len(targets) > 1 else -1)
+    if scene.trail is not None:
+        _paint_trail(painter, rect, view, scene.trail, palette)
+    _paint_arm(painter, rect, view, scene, palette)
+    _paint_force(painter, rect, view, scene, palette)
+    if scene.highlight is not None:
+        _paint_highlight(painter, rect, view, scene.highlight)
+    _paint_hud(painter, rect, list(scene.hud), palette)
+    painter.restore()
+
+
+def ensure_application() -> QApplication:
+    """The running Qt application, or a new `QApplication` (text rendering needs one,
+    even offscreen; a widgets application so windows can be opened afterwards)."""
+    app = QApplication.instance()
+    if app is None:
+        app = QApplication([])
+    return app  # type: ignore[return-value]
+
+
+def render_scene(
+    scene: Scene, view: ViewBox, width: int, height: int, palette: Palette = DEFAULT_PALETTE
+) -> QImage:
+    """``scene`` drawn offscreen into a ``width`` × ``height`` RGB image (video frames, screenshots)."""
+    ensure_application()
+    image = QImage(int(width), int(height), QImage.Format.Format_RGB32)
+    image.fill(QColor(palette.background))
+    painter = QPainter(image)
+    try:
+        paint_scene(painter, QRectF(0, 0, width, height), scene, view, palette)
+    finally:
+        painter.end()
+    return image

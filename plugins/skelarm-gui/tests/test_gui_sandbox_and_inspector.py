@@ -1,0 +1,95 @@
+"""The dynamics sandbox (zero torque) and the kinematics inspector (sliders, IK)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QPoint, Qt
+
+from skelarm import forward_kinematics, load_scenario
+from skelarm_gui.inspector import KinematicsInspector
+from skelarm_gui.sandbox import DynamicsSandbox
+
+
+@pytest.fixture
+def sandbox(qtbot, robot_file):
+    window = DynamicsSandbox(load_scenario(robot_file), autostart=False)
+    qtbot.addWidget(window)
+    window.show()
+    window.set_running(False)
+    return window
+
+
+def test_sandbox_arm_falls_under_gravity_with_zero_torque(sandbox):
+    q0 = sandbox.session.skeleton.q.copy()
+    sandbox.advance(200)
+    assert np.all(sandbox.session.last_frame["tau"] == 0.0)
+    assert not np.allclose(sandbox.session.skeleton.q, q0)
+    ke, _ = sandbox.session.energies()
+    assert ke > 0.0
+
+
+def test_sandbox_friction_from_the_robot_file_and_changeable_live(sandbox):
+    assert sandbox.friction_box.value() == pytest.approx(0.05)
+    sandbox.advance(300)
+    lightly_damped = sandbox.session.energies()[0]
+    sandbox.reset()
+    sandbox.friction_box.setValue(5.0)
+    np.testing.assert_array_equal(sandbox.session.friction, [5.0, 5.0])
+    sandbox.advance(300)
+    assert sandbox.session.energies()[0] < lightly_damped
+
+
+def test_sandbox_without_friction_keeps_the_total_energy_nearly_constant(sandbox):
+    sandbox.friction_box.setValue(0.0)
+    e0 = sum(sandbox.session.energies())
+    sandbox.advance(150)  # 0.3 s: a free swing, before any joint reaches a hard stop
+    assert sandbox.session.energies()[0] > 0.5
+    assert sum(sandbox.session.energies()) == pytest.approx(e0, rel=0.02)
+    assert "J" in sandbox.total_label.text()
+
+
+def test_sandbox_step_and_reset(qtbot, sandbox):
+    sandbox.step_once()
+    assert sandbox.session.simulation.step_index == 1
+    sandbox.reset()
+    assert sandbox.session.time == 0.0
+
+
+@pytest.fixture
+def inspector(qtbot, robot_file):
+    window = KinematicsInspector(load_scenario(robot_file))
+    qtbot.addWidget(window)
+    window.show()
+    qtbot.waitExposed(window)
+    return window
+
+
+def test_inspector_sliders_pose_the_arm(inspector):
+    inspector.sliders[0].setValue(450)  # tenths of a degree
+    inspector.sliders[1].setValue(-300)
+    np.testing.assert_allclose(inspector.skeleton.q, np.deg2rad([45.0, -30.0]))
+    expected = forward_kinematics(inspector.skeleton.model, np.deg2rad([45.0, -30.0])).tip
+    assert f"{expected[0]:.4f}" in inspector.tip_label.text()
+
+
+@pytest.mark.parametrize("method", ["lm_sugihara", "sr_inverse", "nr"])
+def test_inspector_ik_moves_the_tip_to_the_point_and_updates_the_sliders(inspector, method):
+    inspector.method_box.setCurrentText(method)
+    result = inspector.solve_ik([0.2, 0.55])
+    assert result.success
+    np.testing.assert_allclose(inspector.skeleton.tip, [0.2, 0.55], atol=1e-5)
+    sliders = np.array([s.value() for s in inspector.sliders]) / 10.0
+    np.testing.assert_allclose(sliders, np.rad2deg(inspector.skeleton.q), atol=0.051)
+    assert method in inspector.ik_label.text()
+
+
+def test_inspector_click_in_the_view_solves_ik_to_the_clicked_point(qtbot, inspector):
+    goal = np.array([0.45, 0.3])
+    p = inspector.view.screen_at(goal)
+    qtbot.mouseClick(
+        inspector.view, Qt.MouseButton.LeftButton, pos=QPoint(round(p.x()), round(p.y()))
+    )
+    clicked = inspector.goal
+    assert np.linalg.norm(clicked - goal) < 0.01  # within a pixel or so
+    np.testing.assert_allclose(inspector.skeleton.tip, clicked, atol=1e-5)

@@ -1,0 +1,109 @@
+"""Pure drawing (`skelarm_gui.scene`) and the time-series plot widget."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QRectF
+from PySide6.QtGui import QColor
+
+from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker
+from skelarm_gui.plots import ChannelPlot
+from skelarm_gui.scene import (
+    Scene,
+    ViewBox,
+    nice_step,
+    render_scene,
+    screen_to_world,
+    world_to_screen,
+)
+
+MODEL = ArmModel.from_links([0.5, 0.4], [1.0, 0.8], [0.02, 0.01], base_length=0.1)
+
+
+def test_world_to_screen_keeps_aspect_puts_y_up_and_inverts_exactly():
+    view = ViewBox(-1.0, 1.0, -0.5, 0.5)
+    rect = QRectF(10, 20, 400, 400)
+    origin, right, up = world_to_screen(view, rect, [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    assert right[0] - origin[0] == pytest.approx(
+        origin[1] - up[1]
+    )  # same px per metre on both axes
+    assert up[1] < origin[1]  # y grows upwards on screen
+    assert tuple(origin) == (210.0, 220.0)  # the window's centre sits at the rect's centre
+    points = np.array([[0.3, -0.2], [-0.9, 0.45]])
+    np.testing.assert_allclose(
+        screen_to_world(view, rect, world_to_screen(view, rect, points)), points
+    )
+
+
+def test_fitted_view_holds_every_reachable_point_and_the_overlay():
+    overlay = Overlay(
+        targets=[TargetMarker((1.5, 0.2), tolerance=0.1)],
+        paths=[PathMarker([[0.0, -1.2], [0.2, -1.3]])],
+    )
+    view = ViewBox.fit(MODEL, overlay)
+    reach = MODEL.reach
+    assert view.xmin < 0.1 - reach and view.xmax > 1.6 and view.ymin < -1.3 and view.ymax > reach
+
+
+@pytest.mark.parametrize(("span", "expected"), [(2.0, 0.2), (0.9, 0.1), (7.0, 1.0), (0.03, 0.005)])
+def test_grid_step_is_a_round_1_2_5_value(span, expected):
+    assert nice_step(span, 10) == pytest.approx(expected)
+
+
+def _red_pixels(image) -> int:
+    red = 0
+    for y in range(image.height()):
+        for x in range(image.width()):
+            c = QColor(image.pixel(x, y))
+            red += c.red() - c.green() > 100 and c.red() - c.blue() > 100  # red, not the orange tip
+    return red
+
+
+def test_render_scene_draws_the_arm_and_a_red_force_arrow_only_when_a_force_is_set(qapp):
+    skeleton = Skeleton(MODEL, q=[0.4, 0.8])
+    view = ViewBox.fit(MODEL)
+    plain = render_scene(Scene.from_skeleton(skeleton), view, 240, 200)
+    pushed = render_scene(Scene.from_skeleton(skeleton, tip_force=[20.0, 0.0]), view, 240, 200)
+    assert (plain.width(), plain.height()) == (240, 200)
+    colors = {plain.pixel(x, y) for x in range(0, 240, 3) for y in range(0, 200, 3)}
+    assert len(colors) > 20  # background, grid, links, joints: not a blank image
+    assert _red_pixels(plain) == 0
+    assert _red_pixels(pushed) > 10
+
+
+def test_plot_series_with_columns_gives_one_legend_entry_per_column(qtbot):
+    plot = ChannelPlot()
+    qtbot.addWidget(plot)
+    t = np.linspace(0.0, 1.0, 11)
+    plot.set_series("tau", t, np.c_[t, -2 * t], column_labels=("q1", "q2"), unit="N·m")
+    series = plot.series()["tau"]
+    assert series.legend_entries() == ["tau q1 [N·m]", "tau q2 [N·m]"]
+    lo, hi = plot.y_range()
+    assert lo < -2.0 and hi > 1.0  # autoscale holds all data, padded
+    assert plot.x_range() == (0.0, 1.0)
+
+
+def test_plot_append_keeps_a_rolling_window(qtbot):
+    plot = ChannelPlot(window=2.0)
+    qtbot.addWidget(plot)
+    for k in range(101):
+        plot.append("err", 0.1 * k, [float(k)], unit="mm")
+    t = plot.series()["err"].t
+    assert t[-1] == pytest.approx(10.0)
+    assert t[0] >= 10.0 - 2.0 - 0.1 - 1e-9  # older samples are dropped
+    lo, hi = plot.x_range()
+    assert hi == pytest.approx(10.0) and hi - lo == pytest.approx(2.0)
+
+
+def test_plot_renders_lines_and_cursor(qtbot):
+    plot = ChannelPlot(title="torque")
+    qtbot.addWidget(plot)
+    plot.resize(300, 160)
+    t = np.linspace(0.0, 2.0, 200)
+    plot.set_series("tau", t, np.sin(3 * t), unit="N·m")
+    plot.set_cursor(1.0)
+    image = plot.grab().toImage()
+    colors = {image.pixel(x, y) for x in range(0, 300, 2) for y in range(0, 160, 2)}
+    assert len(colors) > 10
+    assert _red_pixels(image) > 3  # the red dashed cursor
