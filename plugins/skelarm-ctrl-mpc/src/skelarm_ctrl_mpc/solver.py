@@ -41,7 +41,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm import ArmModel
-from skelarm.dynamics import _forward_dynamics_kernel, _mass_matrix_kernel
+from skelarm.kernels import cholesky_factor as _cholesky_factor
+from skelarm.kernels import cholesky_substitute as _cholesky_substitute
+from skelarm.kernels import forward_dynamics_into as _forward_dynamics_kernel
+from skelarm.kernels import mass_matrix_into as _mass_matrix_kernel
 
 __all__ = ["COST_MODES", "MPCProblem", "SolveResult", "shift_warm_start"]
 
@@ -159,40 +162,6 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau):
         dtau[i, n + i] += friction[i]
         fx = fix
         fy = fiy
-
-
-@_jit
-def _cholesky_factor(A, m):
-    """In-place lower Cholesky factor of the leading m×m block; False if not positive definite."""
-    for j in range(m):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
-        if not d > 0.0:
-            return False
-        d = math.sqrt(d)
-        A[j, j] = d
-        for i in range(j + 1, m):
-            v = A[i, j]
-            for k in range(j):
-                v -= A[i, k] * A[j, k]
-            A[i, j] = v / d
-    return True
-
-
-@_jit
-def _cholesky_substitute(L, m, b, x):
-    """Solve L Lᵀ x = b with the factor from `_cholesky_factor` (leading m entries)."""
-    for i in range(m):
-        v = b[i]
-        for k in range(i):
-            v -= L[i, k] * x[k]
-        x[i] = v / L[i, i]
-    for i in range(m - 1, -1, -1):
-        v = x[i]
-        for k in range(i + 1, m):
-            v -= L[k, i] * x[k]
-        x[i] = v / L[i, i]
 
 
 @_jit
