@@ -131,9 +131,7 @@ class _Sampled:
         if times[k] == t or k == 0:
             return self.value[k], self.rate[k], self.accel[k]
         w = (t - times[k - 1]) / (times[k] - times[k - 1])
-        return tuple(
-            (1.0 - w) * a[k - 1] + w * a[k] for a in (self.value, self.rate, self.accel)
-        )
+        return tuple((1.0 - w) * a[k - 1] + w * a[k] for a in (self.value, self.rate, self.accel))
 
 
 @attrs.frozen(eq=False)
