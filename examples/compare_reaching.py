@@ -22,6 +22,7 @@ matplotlib.use("Agg")  # headless: the script only writes a file
 
 import matplotlib.pyplot as plt
 import numpy as np
+
 from skelarm import StateLog, load_scenario, run_metrics, run_scenario
 from skelarm_ctrl_reaching.metrics import tip_speed
 

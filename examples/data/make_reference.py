@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
 from skelarm import StateLog, run_scenario, scenario_from_config, tip_position
 
 HERE = Path(__file__).resolve().parent

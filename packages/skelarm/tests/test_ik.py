@@ -10,10 +10,11 @@ import math
 
 import numpy as np
 import pytest
-import skelarm.ik
-import skelarm.kinematics
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+
+import skelarm.ik
+import skelarm.kinematics
 from skelarm.ik import IK_METHODS, IK_STATUSES, IKResult, inverse_kinematics, two_link_ik
 from skelarm.kinematics import forward_kinematics, jacobian, tip_position
 from skelarm.model import ArmModel, Skeleton

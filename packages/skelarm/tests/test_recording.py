@@ -16,6 +16,7 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+
 from skelarm import recording
 from skelarm.model import ArmModel, Skeleton
 from skelarm.recording import (

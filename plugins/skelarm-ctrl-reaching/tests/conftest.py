@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from skelarm import ArmModel, Skeleton, Target, Task
 
 TARGET = (0.55, 1.21)

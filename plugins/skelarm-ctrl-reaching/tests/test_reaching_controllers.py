@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 import skelarm_ctrl_reaching.plugin as reaching_plugin
 from skelarm import (
     ConfigError,

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 import skelarm_ctrl_reaching.plugin as reaching_plugin
 import skelarm_tasks_reaching.plugin as tasks_plugin
 from skelarm import Registry, compare_logs, load_scenario, rerun_log, run_metrics, run_scenario

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from skelarm_tasks_tracking.curves import BUILTIN_CURVES, circle, ellipse, lemniscate, rose
 
 CURVES = {spec.name: spec for spec in BUILTIN_CURVES}

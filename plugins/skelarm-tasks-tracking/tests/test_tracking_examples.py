@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 import skelarm_ctrl_classic.plugin as classic
 import skelarm_tasks_reaching.plugin as reaching
 import skelarm_tasks_tracking.plugin as tracking

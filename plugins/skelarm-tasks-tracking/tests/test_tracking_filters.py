@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from skelarm import ConfigError
 from skelarm_tasks_tracking.filters import (
     FilterSettings,

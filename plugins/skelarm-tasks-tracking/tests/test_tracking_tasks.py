@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+
 import skelarm_ctrl_classic.plugin as classic
 import skelarm_tasks_reaching.plugin as reaching
 import skelarm_tasks_tracking.plugin as tracking

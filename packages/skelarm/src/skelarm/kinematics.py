@@ -110,7 +110,7 @@ def forward_kinematics(
 
 
 @numba.njit(cache=True, nogil=True)
-def _tip_kernel(P, base_length, q, out):  # type: ignore[no-untyped-def]
+def _tip_kernel(P, base_length, q, out):
     theta = 0.0
     x = base_length
     y = 0.0

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 import attrs
+
 from skelarm import Skeleton, Task
 from skelarm.config import (
     ConfigError,
@@ -24,7 +25,6 @@ from skelarm.config import (
     expand_gain,
     structure,
 )
-
 from skelarm_ctrl_reaching.controllers import (
     AdaptiveReferenceShaping,
     OnlineReferenceShaping,

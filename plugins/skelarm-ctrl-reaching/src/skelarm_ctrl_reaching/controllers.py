@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from skelarm import ChannelInfo, Skeleton
 
+from skelarm import ChannelInfo, Skeleton
 from skelarm_ctrl_reaching.endpoint import (
     ENDPOINT_CHANNELS,
     RATIO_CHANNEL,

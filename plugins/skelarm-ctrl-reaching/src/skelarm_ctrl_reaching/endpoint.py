@@ -19,6 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
 from skelarm import ChannelInfo, Controller, Skeleton
 
 __all__ = [

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
 from skelarm import ConfigError, StateLog, Task, active_target_index, multi_target_specs
 
 __all__ = [

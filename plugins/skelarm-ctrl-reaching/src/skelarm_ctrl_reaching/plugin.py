@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import skelarm
 from skelarm import ControllerSpec, MetricSpec
-
 from skelarm_ctrl_reaching.builders import (
     AdaptiveShapingParams,
     OnlineShapingParams,

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
 from skelarm import Skeleton
 from skelarm.config import ConfigError, Problem
 from skelarm.ik import IK_METHODS, inverse_kinematics

@@ -29,6 +29,7 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
+
 from skelarm.config import ConfigError, Positive, Problem, structure
 
 __all__ = [

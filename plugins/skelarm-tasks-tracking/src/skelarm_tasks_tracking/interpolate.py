@@ -23,6 +23,7 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import BarycentricInterpolator, CubicSpline
+
 from skelarm.config import ConfigError, Problem, structure
 
 __all__ = [

@@ -13,9 +13,9 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
+
 from skelarm import StateLog, Task
 from skelarm.kinematics import tip_position
-
 from skelarm_tasks_tracking.periodic import periodic_curve
 from skelarm_tasks_tracking.tracking import JOINT_CHANNEL, TIP_CHANNEL, recorded_reference
 

@@ -26,11 +26,11 @@ from collections.abc import Mapping
 import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
 from skelarm import CurveSpec, Overlay, PathMarker, SampledJointReference, Skeleton, Task
 from skelarm.config import ConfigError, Finite, Positive, Problem, Vec2, structure
 from skelarm.plugins import get_registry
 from skelarm_tasks_reaching.reference import joint_reference_from_tip_path, reference_grid
-
 from skelarm_tasks_tracking.common import check_ik_method, check_start, pose_at_tip
 from skelarm_tasks_tracking.curves import BUILTIN_CURVES
 
@@ -55,8 +55,8 @@ OVERLAY_POINTS = 360
 class _PeriodicKeys:
     curve: str
     period: Positive | None = None
-    loops: Positive = Positive(1.0)  # noqa: RUF009 (NewType, a plain value)
-    center: Vec2 = Vec2((0.0, 0.0))  # noqa: RUF009
+    loops: Positive = Positive(1.0)
+    center: Vec2 = Vec2((0.0, 0.0))
     start: str = "initial"
     ik_method: str = "lm_sugihara"
 

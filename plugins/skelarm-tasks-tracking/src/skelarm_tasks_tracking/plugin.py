@@ -10,7 +10,6 @@ from collections.abc import Sequence
 
 import skelarm
 from skelarm import CurveSpec, MetricSpec, TaskTypeSpec
-
 from skelarm_tasks_tracking import periodic, tracking
 from skelarm_tasks_tracking.curves import BUILTIN_CURVES
 from skelarm_tasks_tracking.metrics import TRACKING_TASK_TYPES, tracking_metrics

@@ -35,12 +35,12 @@ from typing import Any
 import attrs
 import numpy as np
 from numpy.typing import NDArray
+
 from skelarm import Overlay, PathMarker, SampledJointReference, Skeleton, Task
 from skelarm.config import ConfigError, FiniteList, Problem, structure
 from skelarm.kinematics import tip_position
 from skelarm.scenario import load_reference_log
 from skelarm_tasks_reaching.reference import joint_reference_from_tip_path, reference_grid
-
 from skelarm_tasks_tracking.common import check_ik_method, check_start, pose_at_tip
 from skelarm_tasks_tracking.filters import FilterSettings, apply_filter, parse_filter
 from skelarm_tasks_tracking.interpolate import InterpolatorSettings, interpolate, parse_interpolator
