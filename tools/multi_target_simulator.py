@@ -19,5 +19,6 @@ if __name__ == "__main__":
             description="Simulate a multi-target reaching scenario: open the interactive "
             "simulator, or run headless with --save LOG.",
             active=True,
+            example="examples/multi_target.toml",
         )
     )

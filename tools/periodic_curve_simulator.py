@@ -16,6 +16,7 @@ if __name__ == "__main__":
     sys.exit(
         run_simulator_script(
             prog="periodic_curve_simulator.py",
+            example="examples/ellipse.toml",
             description="Simulate a periodic-curve scenario (the tip traces a closed curve): "
             "open the interactive simulator, or run headless with --save LOG.",
         )

@@ -17,6 +17,7 @@ if __name__ == "__main__":
     sys.exit(
         run_simulator_script(
             prog="trajectory_tracking_simulator.py",
+            example="examples/track_recorded.toml",
             description="Simulate a trajectory-tracking scenario (follow a recorded run): "
             "open the interactive simulator, or run headless with --save LOG.",
         )

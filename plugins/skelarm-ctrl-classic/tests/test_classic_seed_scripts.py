@@ -150,8 +150,9 @@ def test_without_save_the_gui_gets_the_scenario_with_its_overrides(
 ) -> None:
     launched: list[Any] = []
 
-    def fake_launch(scenario: Any) -> int:
+    def fake_launch(scenario: Any, **options: Any) -> int:
         launched.append(scenario)
+        assert options == {"show_com": False, "speed": 1.0, "record": True}
         return 0
 
     monkeypatch.setattr(seedcli, "_launch_gui", lambda: fake_launch)

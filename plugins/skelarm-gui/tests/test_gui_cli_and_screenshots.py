@@ -3,6 +3,7 @@ window renders to a non-blank PNG."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 import numpy as np
@@ -11,6 +12,7 @@ from PySide6.QtGui import QImage
 
 import skelarm_gui
 from skelarm import StateLog, compare_logs, load_scenario, rerun_log
+from skelarm.seedcli import add_scenario_arguments, scenario_from_args
 from skelarm_gui import app, cli
 from skelarm_gui.inspector import KinematicsInspector
 from skelarm_gui.sandbox import DynamicsSandbox
@@ -34,7 +36,7 @@ def test_save_runs_headless_with_the_seed_flags_and_writes_a_rerunnable_log(
         ]
     )
     assert code == 0
-    assert "wrote" in capsys.readouterr().out
+    assert f"to {out}" in capsys.readouterr().out
     log = StateLog.load(out)
     assert len(log) == 251
     np.testing.assert_allclose(log["q"][0], np.deg2rad([20.0, 45.0]))
@@ -47,13 +49,12 @@ def test_task_and_controller_override_files_are_merged(registry, reach_file, tmp
     task.write_text("[task]\ntarget = [0.1, 0.7]\n", encoding="utf-8")
     controller = tmp_path / "ctrl.toml"
     controller.write_text('[controller]\ntype = "gui_spring"\nk = 80.0\n', encoding="utf-8")
-    parser = cli.argparse.ArgumentParser()
-    parser.add_argument("scenario")
-    cli.add_scenario_arguments(parser)
+    parser = argparse.ArgumentParser()
+    add_scenario_arguments(parser)
     args = parser.parse_args(
         [str(reach_file), "--task", str(task), "--controller", str(controller)]
     )
-    scenario = cli.scenario_from_args(args, args.scenario)
+    scenario = scenario_from_args(args)
     assert scenario.task.target.pos.tolist() == [0.1, 0.7]
     assert scenario.controller_config["k"] == 80.0
 

@@ -10,6 +10,7 @@ Every per-task simulator script takes the same arguments::
     --pose 20,45           start pose in degrees (wins over everything else)
     --no-joint-limits      joint limits do not act as hard stops ([simulator].enforce_limits = false)
     --duration S           run / motion length in s ([task].duration = S)
+    --show-com, --speed X, --no-record   window options (ignored with --save)
 
 Every override ends up in the scenario config, so the saved log embeds it and
 ``rerun``/``export`` reproduce the run. Without ``--save`` the script opens the
@@ -52,11 +53,14 @@ __all__ = [
     "EXIT_DIVERGED",
     "GUI_MISSING_MESSAGE",
     "add_scenario_arguments",
+    "add_simulator_arguments",
+    "add_view_arguments",
     "build_simulator_parser",
     "export_config_main",
     "format_metrics",
     "parse_pose",
     "run_headless",
+    "run_simulator_args",
     "run_simulator_script",
     "scenario_from_args",
 ]
@@ -107,13 +111,34 @@ def _index(text: str) -> int:
         ) from None
 
 
-def add_scenario_arguments(parser: argparse.ArgumentParser, *, active: bool = False) -> None:
-    """Add SCENARIO and the override flags (``--active`` too when ``active``) to ``parser``."""
-    parser.add_argument("scenario", metavar="SCENARIO", type=Path, help="scenario TOML file")
-    parser.add_argument(
-        "--controller", metavar="FILE", type=Path, help="override the [controller] table"
-    )
-    parser.add_argument("--task", metavar="FILE", type=Path, help="override the [task] table")
+def _positive_factor(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a speed factor, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"the speed must be a positive number, got {text!r}")
+    return value
+
+
+def add_scenario_arguments(
+    parser: argparse.ArgumentParser,
+    *,
+    active: bool = False,
+    controlled: bool = True,
+    metavar: str = "SCENARIO",
+) -> None:
+    """Add the scenario file and its override flags to ``parser``.
+
+    Always ``--initial``, ``--pose``, ``--no-joint-limits``; with ``controlled`` also
+    ``--controller``, ``--task`` and ``--duration``; with ``active`` also ``--active``.
+    """
+    parser.add_argument("scenario", metavar=metavar, type=Path, help="scenario TOML file")
+    if controlled:
+        parser.add_argument(
+            "--controller", metavar="FILE", type=Path, help="override the [controller] table"
+        )
+        parser.add_argument("--task", metavar="FILE", type=Path, help="override the [task] table")
     parser.add_argument("--initial", metavar="FILE", type=Path, help="override the [initial] table")
     parser.add_argument(
         "--pose", metavar="DEG,DEG", type=parse_pose, help="start pose in degrees, e.g. 20,45"
@@ -123,9 +148,13 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, active: bool = Fa
         action="store_true",
         help="joint limits are not hard stops in the dynamics (they still bound posing and IK)",
     )
-    parser.add_argument(
-        "--duration", metavar="S", type=_positive_seconds, help="run (and motion) length in seconds"
-    )
+    if controlled:
+        parser.add_argument(
+            "--duration",
+            metavar="S",
+            type=_positive_seconds,
+            help="run (and motion) length in seconds",
+        )
     if active:
         parser.add_argument(
             "--active",
@@ -135,18 +164,52 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, active: bool = Fa
         )
 
 
-def build_simulator_parser(
-    prog: str, description: str, *, active: bool = False
-) -> argparse.ArgumentParser:
-    """The parser of a per-task simulator script: scenario arguments plus ``--save``."""
-    parser = argparse.ArgumentParser(prog=prog, description=description)
+def add_view_arguments(parser: argparse.ArgumentParser, *, record: bool = True) -> None:
+    """The window options: ``--show-com``, ``--speed`` (and ``--no-record``)."""
+    parser.add_argument("--show-com", action="store_true", help="draw the link centres of mass")
+    parser.add_argument(
+        "--speed",
+        metavar="X",
+        type=_positive_factor,
+        default=1.0,
+        help="simulation speed relative to real time (default 1)",
+    )
+    if record:
+        parser.add_argument(
+            "--no-record", action="store_true", help="start the simulator with Record off"
+        )
+
+
+def add_simulator_arguments(parser: argparse.ArgumentParser, *, active: bool = False) -> None:
+    """Everything a per-task simulator takes: the scenario flags, the window options, ``--save``."""
     add_scenario_arguments(parser, active=active)
+    add_view_arguments(parser)
     parser.add_argument(
         "--save",
         metavar="LOG",
         type=Path,
         help="run headless and save the run log (.sklog.npz) instead of opening the GUI",
     )
+
+
+def build_simulator_parser(
+    prog: str, description: str, *, active: bool = False, example: str = "examples/reach.toml"
+) -> argparse.ArgumentParser:
+    """The parser of a per-task simulator script (see `add_simulator_arguments`)."""
+    epilog = (
+        "examples:\n"
+        f"  {prog} {example}                          # the interactive simulator\n"
+        f"  {prog} {example} --save run.sklog.npz     # headless, keep the log\n"
+        f"  {prog} {example} --pose 20,45 --controller examples/controllers/joint_pd.toml\n\n"
+        "exit codes: 0 ok, 1 the simulation diverged (frames so far saved), 2 bad input."
+    )
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description=description,
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_simulator_arguments(parser, active=active)
     return parser
 
 
@@ -177,12 +240,12 @@ def scenario_from_args(args: argparse.Namespace, *, registry: Registry | None = 
     path = Path(args.scenario)
     config = merge_overrides(
         load_toml(path),
-        task=args.task,
-        controller=args.controller,
+        task=getattr(args, "task", None),
+        controller=getattr(args, "controller", None),
         initial=args.initial,
         pose=args.pose,
     )
-    if args.duration is not None:
+    if getattr(args, "duration", None) is not None:
         _with_key(config, "task", "duration", float(args.duration))
     if getattr(args, "active", None) is not None:
         config = apply_active_target(config, args.active)
@@ -244,10 +307,18 @@ def run_simulator_script(
     prog: str,
     description: str,
     active: bool = False,
+    example: str = "examples/reach.toml",
     registry: Registry | None = None,
 ) -> int:
     """The whole of a per-task simulator script; returns its exit code."""
-    args = build_simulator_parser(prog, description, active=active).parse_args(argv)
+    parser = build_simulator_parser(prog, description, active=active, example=example)
+    args = parser.parse_args(argv)
+    return run_simulator_args(args, registry=registry)
+
+
+def run_simulator_args(args: argparse.Namespace, *, registry: Registry | None = None) -> int:
+    """Run parsed simulator arguments (`add_simulator_arguments`): headless with
+    ``--save``, else the interactive simulator; returns the exit code."""
     try:
         with _warnings_to_stderr():
             scenario = scenario_from_args(args, registry=registry)
@@ -263,7 +334,12 @@ def run_simulator_script(
     if launch is None:
         print(GUI_MISSING_MESSAGE, file=sys.stderr)
         return EXIT_BAD_INPUT
-    result = launch(scenario)
+    result = launch(
+        scenario,
+        show_com=args.show_com,
+        speed=args.speed,
+        record=not getattr(args, "no_record", False),
+    )
     return int(result) if isinstance(result, int) else 0
 
 

@@ -19,72 +19,18 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
-from skelarm import ConfigError, LogFormatError, Scenario, SimulationError, run_scenario
+from skelarm import ConfigError, LogFormatError
+from skelarm.seedcli import (
+    add_scenario_arguments,
+    add_view_arguments,
+    run_simulator_script,
+    scenario_from_args,
+)
 
-__all__ = ["add_scenario_arguments", "main", "parse_pose", "scenario_from_args", "simulator_main"]
+__all__ = ["main", "simulator_main"]
 
 SUBCOMMANDS = ("play", "inspect", "sandbox")
-
-
-def parse_pose(text: str) -> list[float]:
-    """``"20,45"`` → [20.0, 45.0] (degrees) for ``--pose``."""
-    try:
-        return [float(part) for part in text.replace(" ", "").split(",") if part]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--pose needs comma-separated angles in degrees, e.g. 20,45; got {text!r}"
-        ) from None
-
-
-def add_scenario_arguments(parser: argparse.ArgumentParser, *, controlled: bool = True) -> None:
-    """The seed scripts' flags: ``--initial``, ``--pose``, ``--no-joint-limits``,
-    ``--show-com``, ``--speed``; with ``controlled`` also ``--task``, ``--controller``,
-    ``--save``, ``--duration``, ``--no-record``."""
-    parser.add_argument("--initial", metavar="FILE", help="override [initial] from this TOML file")
-    parser.add_argument(
-        "--pose", type=parse_pose, metavar="A,B,…", help="initial joint angles (degrees)"
-    )
-    parser.add_argument(
-        "--no-joint-limits",
-        action="store_true",
-        help="joint limits constrain only posing/IK, not the dynamics",
-    )
-    parser.add_argument("--show-com", action="store_true", help="draw the link centres of mass")
-    parser.add_argument(
-        "--speed", type=float, default=1.0, help="simulation speed vs real time (default 1)"
-    )
-    if controlled:
-        parser.add_argument("--task", metavar="FILE", help="override [task] from this TOML file")
-        parser.add_argument(
-            "--controller", metavar="FILE", help="override [controller] from this TOML file"
-        )
-        parser.add_argument(
-            "--save",
-            metavar="LOG",
-            help="run headless (no window) and write the run log (.sklog.npz)",
-        )
-        parser.add_argument(
-            "--duration", type=float, help="run length for --save (s; default [task].duration)"
-        )
-        parser.add_argument(
-            "--no-record", action="store_true", help="start the simulator with Record off"
-        )
-
-
-def scenario_from_args(args: argparse.Namespace, path: str | Path) -> Scenario:
-    """The scenario at ``path`` with the overrides given on the command line."""
-    from skelarm_gui.app import prepare_scenario
-
-    return prepare_scenario(
-        path,
-        task=getattr(args, "task", None),
-        controller=getattr(args, "controller", None),
-        initial=args.initial,
-        pose=args.pose,
-        enforce_limits=False if args.no_joint_limits else None,
-    )
 
 
 def _fail(message: str) -> int:
@@ -97,29 +43,15 @@ def simulator_main(
 ) -> int:
     """``prog SCENARIO [flags]``: open the simulator, or with ``--save`` run headless.
 
-    The seed scripts in ``tools/`` can call this directly with their own ``prog``.
+    The same arguments and behaviour as the seed scripts in ``tools/``
+    (`skelarm.seedcli`), with ``--active`` for multi-target scenarios.
     """
-    parser = argparse.ArgumentParser(
-        prog=prog, description=description or "Open the interactive simulator of a scenario."
+    return run_simulator_script(
+        list(argv),
+        prog=prog,
+        description=description or "Open the interactive simulator of a scenario.",
+        active=True,
     )
-    parser.add_argument("scenario", help="scenario TOML file")
-    add_scenario_arguments(parser)
-    args = parser.parse_args(list(argv))
-    try:
-        scenario = scenario_from_args(args, args.scenario)
-        if args.save:
-            log = run_scenario(scenario, duration=args.duration)
-            path = log.save(args.save)
-            tip = log["tip"][-1]
-            print(f"wrote {path} ({len(log)} frames, final tip ({tip[0]:.4f}, {tip[1]:.4f}) m)")
-            return 0
-        from skelarm_gui.app import launch
-
-        return launch(scenario, show_com=args.show_com, speed=args.speed, record=not args.no_record)
-    except ConfigError as exc:
-        return _fail(str(exc))
-    except SimulationError as exc:
-        return _fail(str(exc))
 
 
 def _robot_main(argv: Sequence[str], kind: str) -> int:
@@ -130,13 +62,11 @@ def _robot_main(argv: Sequence[str], kind: str) -> int:
             "sandbox": "Dynamics sandbox: the arm under zero torque, with friction and energy readouts.",
         }[kind],
     )
-    parser.add_argument(
-        "robot", help="robot TOML file ([skeleton], [initial], optional [simulator])"
-    )
-    add_scenario_arguments(parser, controlled=False)
+    add_scenario_arguments(parser, controlled=False, metavar="ROBOT")
+    add_view_arguments(parser, record=False)
     args = parser.parse_args(list(argv))
     try:
-        scenario = scenario_from_args(args, args.robot)
+        scenario = scenario_from_args(args)
         from skelarm_gui.app import launch
 
         return launch(

@@ -15,27 +15,15 @@ __all__ = ["skelarm_commands"]
 
 
 def _configure(parser: argparse.ArgumentParser) -> None:
-    from skelarm_gui.cli import add_scenario_arguments
+    from skelarm.seedcli import add_simulator_arguments
 
-    parser.add_argument("scenario", help="scenario TOML file (a robot-only file opens the sandbox)")
-    add_scenario_arguments(parser)
+    add_simulator_arguments(parser, active=True)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from skelarm_gui.cli import simulator_main
+    from skelarm.seedcli import run_simulator_args
 
-    argv = [args.scenario]
-    for flag in ("task", "controller", "initial", "save", "duration"):
-        value = getattr(args, flag, None)
-        if value is not None:
-            argv += [f"--{flag}", str(value)]
-    if args.pose is not None:
-        argv += ["--pose", ",".join(str(v) for v in args.pose)]
-    for flag in ("no_joint_limits", "show_com", "no_record"):
-        if getattr(args, flag, False):
-            argv.append("--" + flag.replace("_", "-"))
-    argv += ["--speed", str(args.speed)]
-    return simulator_main(argv, prog="skelarm gui")
+    return run_simulator_args(args)
 
 
 @skelarm.hookimpl
