@@ -101,10 +101,14 @@ def test_circle_reference_goes_round_once_per_period_with_consistent_rates(
     )
 
 
-def test_start_on_path_poses_the_tip_on_the_curves_first_point(registry: Registry) -> None:
+def test_start_on_path_poses_the_tip_on_the_curves_first_point_moving_with_it(
+    registry: Registry,
+) -> None:
     on_path = scenario_from_config(_config(CIRCLE), registry=registry)
     np.testing.assert_allclose(on_path.skeleton.tip, [1.15, 0.6], atol=1e-9)
-    np.testing.assert_array_equal(on_path.skeleton.dq, 0.0)
+    # d/dt of c + R (cos θ, sin θ) at θ = 0 with θ = 2πt/T: R·2π/T·(0, 1).
+    speed = 0.25 * 2.0 * np.pi / 2.0
+    np.testing.assert_allclose(on_path.skeleton.tip_velocity, [0.0, speed], atol=1e-9)
     initial = scenario_from_config(_config({**CIRCLE, "start": "initial"}), registry=registry)
     np.testing.assert_allclose(np.rad2deg(initial.skeleton.q), [20.0, 60.0])
 

@@ -306,8 +306,10 @@ def _scenario_from_config(
             except ConfigError as exc:
                 raise exc.with_source(source) from None
             if pose is not None:
-                skeleton.set_pose(pose, source=f"{source or 'scenario'}: task start pose")
-                skeleton.dq = np.zeros(skeleton.num_joints)
+                # A task may start the arm moving (on a path already in motion): (q, dq).
+                q0, dq0 = pose if isinstance(pose, tuple) else (pose, None)
+                skeleton.set_pose(q0, source=f"{source or 'scenario'}: task start pose")
+                skeleton.dq = np.zeros(skeleton.num_joints) if dq0 is None else dq0
     scenario = Scenario(
         config=config,
         skeleton=skeleton,

@@ -90,8 +90,9 @@ class TaskTypeSpec:
             return the task, possibly completed (``attrs.evolve``).
         reference_builder: ``builder(task, skeleton, dt) -> JointReference`` for
             controllers that track a joint reference.
-        initial_pose: ``initial_pose(task, skeleton) -> q or None``: a pose (rad) to
-            start from instead of ``[initial]`` (e.g. on the path's first point).
+        initial_pose: ``initial_pose(task, skeleton) -> q, (q, dq) or None``: a pose
+            (rad), optionally with joint velocities (rad/s), to start from instead of
+            ``[initial]`` (e.g. on the path's first point, moving with it).
         overlay: ``overlay(task, skeleton) -> Overlay``: what viewers draw over the arm.
         requires_target: ``[task].target`` must be given.
     """

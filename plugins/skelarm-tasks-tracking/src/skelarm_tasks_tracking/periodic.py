@@ -9,7 +9,7 @@ Keys of ``[task]`` (besides the shared ``type`` and ``duration``):
 | ``period`` | duration / loops | time (s) of one trip round the curve |
 | ``loops`` | 1 | trips round the curve; with ``period`` given, ``duration`` defaults to loops × period |
 | ``center`` | ``[0, 0]`` | where the curve's origin sits (m) |
-| ``start`` | ``"initial"`` | ``"on_path"`` poses the arm on the curve's first point (θ = 0) before the run |
+| ``start`` | ``"initial"`` | ``"on_path"`` starts the arm on the curve's first point (θ = 0), moving with it |
 | ``ik_method`` | ``"lm_sugihara"`` | IK method that converts each sample to joint angles |
 
 The tip reference is p(t) = center + c(θ), θ = 2πt/period, with ṗ = c′(θ) ω and
@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from skelarm import CurveSpec, Overlay, PathMarker, SampledJointReference, Skeleton, Task
 from skelarm.config import ConfigError, Finite, Positive, Problem, Vec2, structure
+from skelarm.kinematics import jacobian
 from skelarm.plugins import get_registry
 from skelarm_tasks_reaching.reference import joint_reference_from_tip_path, reference_grid
 from skelarm_tasks_tracking.common import check_ik_method, check_start, pose_at_tip
@@ -168,13 +169,18 @@ def build_periodic_reference(task: Task, skeleton: Skeleton, dt: float) -> Sampl
     )
 
 
-def periodic_initial_pose(task: Task, skeleton: Skeleton) -> FloatArray | None:
-    """With ``start = "on_path"``, the pose (rad) that puts the tip on the curve at θ = 0."""
+def periodic_initial_pose(
+    task: Task, skeleton: Skeleton
+) -> tuple[FloatArray, FloatArray] | None:
+    """With ``start = "on_path"``, the state that puts the tip on the curve at θ = 0,
+    already moving along it: q by IK, q̇ = J⁺ ṗ(0) (so tracking starts without a jolt)."""
     curve = periodic_curve(task)
     if curve.start != "on_path":
         return None
-    p, _, _ = curve.path(np.zeros(1), curve.period_for(task.duration))
-    return pose_at_tip(skeleton, p[0], ik_method=curve.ik_method, what="the curve's first point")
+    p, dp, _ = curve.path(np.zeros(1), curve.period_for(task.duration))
+    q0 = pose_at_tip(skeleton, p[0], ik_method=curve.ik_method, what="the curve's first point")
+    dq0 = np.linalg.pinv(jacobian(skeleton.model, q0)) @ dp[0]
+    return q0, dq0
 
 
 def periodic_overlay(task: Task, skeleton: Skeleton) -> Overlay:
