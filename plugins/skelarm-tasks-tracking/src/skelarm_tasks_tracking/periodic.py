@@ -169,9 +169,7 @@ def build_periodic_reference(task: Task, skeleton: Skeleton, dt: float) -> Sampl
     )
 
 
-def periodic_initial_pose(
-    task: Task, skeleton: Skeleton
-) -> tuple[FloatArray, FloatArray] | None:
+def periodic_initial_pose(task: Task, skeleton: Skeleton) -> tuple[FloatArray, FloatArray] | None:
     """With ``start = "on_path"``, the state that puts the tip on the curve at θ = 0,
     already moving along it: q by IK, q̇ = J⁺ ṗ(0) (so tracking starts without a jolt)."""
     curve = periodic_curve(task)
