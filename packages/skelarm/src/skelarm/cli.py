@@ -704,7 +704,7 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "skelarm run examples/reach.toml --save reach.sklog.npz --duration 3 --pose 20,45",
         _cmd_run,
     )
-    add_scenario_arguments(run)
+    add_scenario_arguments(run, active=True)
     run.add_argument(
         "--dt",
         type=_positive_seconds,
@@ -809,6 +809,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         except KeyboardInterrupt:
             _error("interrupted")
             return 130
+        except BrokenPipeError:
+            # The reader went away (`skelarm info LOG | head`): not an error of ours.
+            # Point stdout at devnull so the interpreter's final flush stays quiet.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return EXIT_OK
 
 
 if __name__ == "__main__":

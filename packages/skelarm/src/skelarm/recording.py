@@ -188,6 +188,8 @@ class StateLog:
         self.producer: str = str(producer)
         self.created_at: str = _utc_now() if created_at is None else str(created_at)
         self.schema_version: int = SCHEMA_VERSION
+        self.path: Path | None = None
+        """The file this log was loaded from or last saved to (None: only in memory)."""
         self._infos: dict[str, ChannelInfo] = {}
         self._order: list[str] = []
         self._shapes: dict[str, tuple[int, ...]] = {}
@@ -465,6 +467,7 @@ class StateLog:
         }
         arrays[METADATA_KEY] = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
         _atomic_write(path, lambda stream: _write_archive(stream, arrays))
+        self.path = path
         return path
 
     @classmethod
@@ -477,6 +480,17 @@ class StateLog:
         """
         source = str(path)
         try:
+            with open(path, "rb") as handle:
+                magic = handle.read(6)
+        except OSError as exc:
+            raise LogFormatError(f"{source}: cannot read the log ({exc.strerror or exc})") from exc
+        # Decide what the file is before numpy does: for anything that is not an archive,
+        # np.load's own message talks about pickles, which is the wrong advice here.
+        if magic.startswith(b"\x93NUMPY"):
+            raise _not_a_log(source, "a single .npy array, not an .npz archive")
+        if not magic.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+            raise _not_a_log(source, "not an .npz archive")
+        try:
             npz = np.load(path, allow_pickle=False)
         except OSError as exc:
             raise LogFormatError(f"{source}: cannot read the log ({exc.strerror or exc})") from exc
@@ -487,7 +501,9 @@ class StateLog:
         if not isinstance(npz, np.lib.npyio.NpzFile):
             raise _not_a_log(source, "a single .npy array, not an .npz archive")
         with npz:
-            return cls._from_archive(npz, source)
+            log = cls._from_archive(npz, source)
+        log.path = Path(path)
+        return log
 
     @classmethod
     def _from_archive(cls, npz: np.lib.npyio.NpzFile, source: str) -> StateLog:

@@ -91,35 +91,52 @@ class Scenario:
             self._built = self.build_controller()
         return self._built
 
-    def build_controller(self, dt: float | None = None) -> Controller:
-        """A fresh controller from ``[controller]`` (at ``dt``, default ``[simulator].dt``)."""
+    def build_controller(
+        self,
+        dt: float | None = None,
+        *,
+        gravity: ArrayLike | None = None,
+        friction: ArrayLike | None = None,
+    ) -> Controller:
+        """A fresh controller from ``[controller]`` for a plant with this ``dt``,
+        ``gravity`` and ``friction`` (each defaulting to ``[simulator]``)."""
         if self.controller_config is None:
             raise ConfigError(
                 [Problem(("controller",), "is required for a controlled run")], self.source
             )
         if self.task is None:
             raise ConfigError([Problem(("task",), "is required for a controlled run")], self.source)
+        sim = self.simulator
         try:
             with use_registry(self.registry):
                 return build_controller(
                     self.controller_config,
                     skeleton=self.skeleton.clone(),
                     task=self.task,
-                    dt=self.simulator.dt if dt is None else dt,
-                    gravity=self.simulator.gravity,
-                    friction=self.simulator.friction,
+                    dt=sim.dt if dt is None else dt,
+                    gravity=sim.gravity if gravity is None else gravity,
+                    friction=sim.friction if friction is None else friction,
                     registry=self.registry,
                 )
         except ConfigError as exc:
             raise exc.with_source(self.source) from None
 
-    def take_controller(self, dt: float) -> Controller:
-        """The controller for a run at ``dt``: the one built at load time the first time
-        (if it matches ``dt``), a fresh one afterwards, so every run starts clean."""
+    def take_controller(
+        self, dt: float, *, gravity: ArrayLike | None = None, friction: ArrayLike | None = None
+    ) -> Controller:
+        """The controller for a run at ``dt`` (and ``gravity``/``friction`` when they
+        differ from ``[simulator]``): the one built at load time the first time, when it
+        was built for the same plant, a fresh one otherwise, so every run starts clean."""
         built, self._built = self._built, None
-        if built is not None and dt == self.simulator.dt:
+        sim = self.simulator
+        same_plant = (
+            dt == sim.dt
+            and (gravity is None or np.array_equal(gravity, sim.gravity))
+            and (friction is None or np.array_equal(friction, sim.friction))
+        )
+        if built is not None and same_plant:
             return built
-        return self.build_controller(dt)
+        return self.build_controller(dt, gravity=gravity, friction=friction)
 
 
 # --------------------------------------------------------------------------------------
@@ -270,7 +287,7 @@ def _scenario_from_config(
     problems = _check_top_level(config)
     skeleton = None
     try:
-        skeleton = skeleton_from_config(config)
+        skeleton = skeleton_from_config(config, source=source)
     except ConfigError as exc:
         problems += exc.problems
     simulator = Simulator()
@@ -481,7 +498,9 @@ def run_scenario(
     programmatic = controller
     if controller is None:
         # Built first: a missing [controller]/[task] is reported as such, not as a lookup of type None.
-        controller = scenario.take_controller(settings.dt)
+        controller = scenario.take_controller(
+            settings.dt, gravity=settings.gravity, friction=settings.friction
+        )
     extra = run_metadata(scenario, settings, programmatic_controller=programmatic)
     return simulate_controlled(
         scenario.skeleton,
@@ -500,21 +519,25 @@ def run_scenario(
 def _embedded_config(log: StateLog) -> dict[str, Any]:
     config = log.extra.get("source_config")
     run = log.extra.get("run", {})
+    source = str(log.path) if log.path is not None else None
     if not isinstance(config, Mapping):
         raise ConfigError(
-            "this log has no embedded scenario config (it was not produced by run_scenario)"
+            "this log has no embedded scenario config (it was not produced by run_scenario)",
+            source,
         )
     if "programmatic_controller" in run:
         raise ConfigError(
             f"this log was produced by a programmatic controller ({run['programmatic_controller']}); "
-            "it has no [controller] config to rebuild it from"
+            "it has no [controller] config to rebuild it from",
+            source,
         )
     return dict(config)
 
 
 def scenario_from_log(log: StateLog, *, registry: Registry | None = None) -> Scenario:
     """Rebuild the scenario a log was produced from (its embedded config)."""
-    return scenario_from_config(_embedded_config(log), source="embedded config", registry=registry)
+    source = f"{log.path} (embedded config)" if log.path is not None else "embedded config"
+    return scenario_from_config(_embedded_config(log), source=source, registry=registry)
 
 
 def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | None:

@@ -27,6 +27,7 @@ and key) or a missing GUI.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -327,6 +328,9 @@ def run_simulator_args(args: argparse.Namespace, *, registry: Registry | None = 
     except ConfigError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the reader of our output went away; the log is saved
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as exc:  # e.g. --save into a directory that cannot be written
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

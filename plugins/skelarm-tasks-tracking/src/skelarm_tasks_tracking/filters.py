@@ -28,7 +28,6 @@ from typing import Any
 import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 from skelarm.config import ConfigError, Positive, Problem, structure
 
@@ -81,12 +80,16 @@ def lowpass(values: ArrayLike, cutoff_hz: float, sample_rate: float) -> FloatArr
     b, a = [alpha], [1.0, alpha - 1.0]
     # Pad about three time constants so the edges settle like the interior.
     wanted = max(6, math.ceil(3.0 * sample_rate / (2.0 * math.pi * cutoff_hz)))
+    from scipy import signal  # imported here: scipy.signal costs ~2 s at start-up
+
     return np.asarray(signal.filtfilt(b, a, x, axis=0, padlen=_padlen(len(x), wanted)))
 
 
 def butterworth(values: ArrayLike, cutoff_hz: float, order: int, sample_rate: float) -> FloatArray:
     """Butterworth low-pass of ``order`` at ``cutoff_hz`` (Hz), forward and backward (zero phase)."""
     x = np.asarray(values, dtype=float)
+    from scipy import signal  # imported here: scipy.signal costs ~2 s at start-up
+
     sos = signal.butter(order, cutoff_hz, btype="low", fs=sample_rate, output="sos")
     wanted = max(3 * (2 * len(sos) + 1), math.ceil(2.0 * sample_rate / cutoff_hz))
     return np.asarray(signal.sosfiltfilt(sos, x, axis=0, padlen=_padlen(len(x), wanted)))
@@ -113,6 +116,8 @@ def savgol(values: ArrayLike, window: int, polyorder: int) -> FloatArray:
     """Savitzky–Golay smoothing (odd ``window`` > ``polyorder``); keeps polynomials of
     degree ≤ ``polyorder`` exactly, also at the ends (polynomial fit there)."""
     x = np.asarray(values, dtype=float)
+    from scipy import signal  # imported here: scipy.signal costs ~2 s at start-up
+
     return np.asarray(signal.savgol_filter(x, window, polyorder, axis=0, mode="interp"))
 
 

@@ -22,7 +22,6 @@ from typing import Any
 import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import BarycentricInterpolator, CubicSpline
 
 from skelarm.config import ConfigError, Problem, structure
 
@@ -84,6 +83,8 @@ def parse_interpolator(
 
 
 def _cubic_spline(times: FloatArray, values: FloatArray, query: FloatArray) -> Resampled:
+    from scipy.interpolate import CubicSpline  # lazily: keeps plugin loading fast
+
     spline = CubicSpline(times, values, axis=0, bc_type="natural")
     return spline(query), spline(query, 1), spline(query, 2)
 
@@ -104,6 +105,8 @@ def _lagrange(times: FloatArray, values: FloatArray, query: FloatArray, degree: 
     value, rate, accel = (np.empty((len(query), values.shape[1])) for _ in range(3))
     for start in np.unique(first):
         rows = first == start
+        from scipy.interpolate import BarycentricInterpolator
+
         polynomial = BarycentricInterpolator(
             times[start : start + count], values[start : start + count]
         )
