@@ -284,12 +284,17 @@ def _print_summary(summary: Mapping[str, Any]) -> None:
     if summary["final_tip"] is not None:
         rows.append(("final tip", f"{_fmt_vec(summary['final_tip'])} m"))
     _rows(rows)
-    metric_rows = _metrics_rows(summary["metrics"])
+    _print_metrics(summary)
+
+
+def _print_metrics(report: Mapping[str, Any]) -> None:
+    """The ``metrics`` block of a run summary or a log description."""
+    metric_rows = _metrics_rows(report["metrics"])
     if metric_rows:
         print("metrics")
         _rows(metric_rows, indent="  ")
-    elif summary["metrics_unavailable"]:
-        print(f"metrics     unavailable: {summary['metrics_unavailable']}")
+    elif report["metrics_unavailable"]:
+        print(f"metrics: unavailable ({report['metrics_unavailable']})")
 
 
 def _save(log: StateLog, path: Path) -> None:
@@ -593,12 +598,7 @@ def _cmd_info(args: argparse.Namespace, registry: Registry) -> int:
         rows = [(k, str(v)) for k, v in provenance.items() if k != "plugins"]
         rows += [(f"plugin {k}", str(v)) for k, v in plugins.items()]
         _rows(rows, indent="  ")
-    metric_rows = _metrics_rows(info["metrics"])
-    if metric_rows:
-        print("metrics")
-        _rows(metric_rows, indent="  ")
-    elif info["metrics_unavailable"]:
-        print(f"metrics: unavailable ({info['metrics_unavailable']})")
+    _print_metrics(info)
     return EXIT_OK
 
 

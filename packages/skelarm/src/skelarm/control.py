@@ -128,7 +128,7 @@ class _Sampled:
             zero = np.zeros_like(self.value[-1])
             return self.value[-1], zero, zero
         k = int(np.searchsorted(times, t))
-        if times[k] == t or k == 0:
+        if times[k] == t:
             return self.value[k], self.rate[k], self.accel[k]
         w = (t - times[k - 1]) / (times[k] - times[k - 1])
         return tuple((1.0 - w) * a[k - 1] + w * a[k] for a in (self.value, self.rate, self.accel))

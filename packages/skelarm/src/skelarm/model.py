@@ -240,7 +240,13 @@ class Skeleton:
         if self._kinematics is None:
             from skelarm.kinematics import forward_kinematics
 
-            self._kinematics = forward_kinematics(self.model, self._q, self._dq)
+            kinematics = forward_kinematics(self.model, self._q, self._dq)
+            # The cache is shared by clones and read by controllers: make it read-only,
+            # like q and dq, so an in-place edit cannot corrupt another reader.
+            for value in attrs.astuple(kinematics, recurse=False):
+                if isinstance(value, np.ndarray):
+                    value.flags.writeable = False
+            self._kinematics = kinematics
         return self._kinematics
 
     @property

@@ -133,9 +133,10 @@ class Simulation:
         self.controller.update(t, sk, self.dt)
         tau = np.asarray(self.controller.control(t, sk), dtype=np.float64)
         if tau.shape != (sk.num_joints,):
-            raise ValueError(
-                f"{type(self.controller).__name__}.control returned shape {tau.shape}, "
-                f"expected ({sk.num_joints},)"
+            raise self._fail(
+                f"{type(self.controller).__name__}.control returned a torque of shape "
+                f"{tau.shape}, expected ({sk.num_joints},)",
+                "tau",
             )
         if not np.all(np.isfinite(tau)):
             raise self._fail(f"the controller returned a non-finite torque {tau.tolist()}", "tau")
