@@ -54,6 +54,38 @@ def test_ik_recording_follows_the_dragged_tip_at_uniform_sample_times(arm):
     assert log.extra["recording"]["mode"] == "ik"
 
 
+@pytest.mark.parametrize("mode", ["ik", "dynamics"])
+def test_a_steady_drag_at_uneven_ticks_records_a_steady_tip_speed(arm, mode):
+    # 0.3 m/s in a fixed direction, fed at jittery ~60 Hz ticks (1 or 2 samples a tick
+    # at 100 Hz): every sample must be placed by its time, so the speed stays constant.
+    speed = 0.3
+    direction = np.array([-0.8, -0.6])
+    rng = np.random.default_rng(7)
+    ticks = rng.uniform(0.008, 0.026, size=40)
+    rec = TeachRecorder(arm, mode=mode, sample_rate=100.0, stiffness=1e5, friction=0.0)
+    rec.record()
+    start = arm.tip.copy()
+    rec.grab(start)
+    elapsed = 0.0
+    for tick in ticks:
+        elapsed += tick
+        rec.drag(start + speed * elapsed * direction)
+        rec.advance(tick)
+    rec.stop()
+    tip = rec.recorded("tip")
+    assert len(tip) == int(elapsed * 100.0 + 1e-9) + 1
+    expected = start + speed * (np.arange(len(tip)) / 100.0)[:, None] * direction
+    if mode == "ik":
+        np.testing.assert_allclose(tip, expected, atol=1e-6)
+        speeds = np.linalg.norm(np.diff(tip, axis=0), axis=1) * 100.0
+        np.testing.assert_allclose(speeds, speed, rtol=1e-3)
+    else:
+        # A stiff spring drags the tip after the cursor: once the start-up transient has
+        # passed, the tip speed is steady (no 1-or-2-samples-a-tick sawtooth).
+        speeds = np.linalg.norm(np.diff(tip, axis=0), axis=1) * 100.0
+        np.testing.assert_allclose(speeds[15:], speed, rtol=0.05)
+
+
 def test_ik_tip_keeps_its_grab_offset_to_the_cursor(arm):
     rec = TeachRecorder(arm, mode="ik")
     offset = np.array([0.05, -0.02])

@@ -23,6 +23,7 @@ per-step simulation loop relies on.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -332,6 +333,34 @@ def _flatten(
     return batch, joints, planes
 
 
+def _general_call(
+    kernel: Any,
+    batch_kernel: Any,
+    model: ArmModel,
+    states: tuple[ArrayLike, ArrayLike, ArrayLike],
+    gravity: ArrayLike | None,
+    f_tip: ArrayLike | None,
+    friction: ArrayLike,
+) -> FloatArray:
+    """Any-shape call of a (P, a, b, c, g, f_tip, friction, out) kernel: one state, or a
+    broadcast batch flattened for its batch twin. (The public functions handle the
+    common single-state case inline before getting here: that path is the hot one.)"""
+    a, b, c = (_state(x) for x in states)
+    g, f = _vector2(gravity), _vector2(f_tip)
+    mu = _friction(model, friction)
+    n = model.num_joints
+    if a.ndim == b.ndim == c.ndim == g.ndim == f.ndim == 1 and a.shape == b.shape == c.shape:
+        if a.shape[0] != n:
+            raise ValueError(f"q needs {n} values, got {a.shape[0]}")
+        out = np.empty(n)
+        kernel(model.packed, a, b, c, g, f, mu, out)
+        return out
+    batch, (a, b, c), (g, f) = _flatten(model, [a, b, c], [g, f])
+    out = np.empty_like(a)
+    batch_kernel(model.packed, a, b, c, g, f, mu, out)
+    return out.reshape(*batch, n)
+
+
 # --------------------------------------------------------------------------------------
 # Public API
 # --------------------------------------------------------------------------------------
@@ -364,23 +393,7 @@ def rnea(
         if g.shape == (2,):
             _rnea_gravity(model.packed, q, dq, ddq, g, tau)
             return tau
-    q, dq, ddq = _state(q), _state(dq), _state(ddq)
-    g, f = _vector2(gravity), _vector2(f_tip)
-    mu = _friction(model, friction)
-    if (
-        q.ndim == dq.ndim == ddq.ndim == 1
-        and g.ndim == f.ndim == 1
-        and q.shape == dq.shape == ddq.shape
-    ):
-        if q.shape[0] != model.num_joints:
-            raise ValueError(f"q needs {model.num_joints} values, got {q.shape[0]}")
-        tau = np.empty(model.num_joints)
-        _rnea_kernel(model.packed, q, dq, ddq, g, f, mu, tau)
-        return tau
-    batch, (q, dq, ddq), (g, f) = _flatten(model, [q, dq, ddq], [g, f])
-    tau = np.empty_like(q)
-    _rnea_batch(model.packed, q, dq, ddq, g, f, mu, tau)
-    return tau.reshape(*batch, model.num_joints)
+    return _general_call(_rnea_kernel, _rnea_batch, model, (q, dq, ddq), gravity, f_tip, friction)
 
 
 def bias_forces(
@@ -458,23 +471,15 @@ def forward_dynamics(
         if g.shape == (2,):
             _forward_dynamics_gravity(model.packed, q, dq, tau, g, ddq)
             return ddq
-    q, dq, tau = _state(q), _state(dq), _state(tau)
-    g, f = _vector2(gravity), _vector2(f_tip)
-    mu = _friction(model, friction)
-    if (
-        q.ndim == dq.ndim == tau.ndim == 1
-        and g.ndim == f.ndim == 1
-        and q.shape == dq.shape == tau.shape
-    ):
-        if q.shape[0] != model.num_joints:
-            raise ValueError(f"q needs {model.num_joints} values, got {q.shape[0]}")
-        ddq = np.empty(model.num_joints)
-        _forward_dynamics_kernel(model.packed, q, dq, tau, g, f, mu, ddq)
-        return ddq
-    batch, (q, dq, tau), (g, f) = _flatten(model, [q, dq, tau], [g, f])
-    ddq = np.empty_like(q)
-    _forward_dynamics_batch(model.packed, q, dq, tau, g, f, mu, ddq)
-    return ddq.reshape(*batch, model.num_joints)
+    return _general_call(
+        _forward_dynamics_kernel,
+        _forward_dynamics_batch,
+        model,
+        (q, dq, tau),
+        gravity,
+        f_tip,
+        friction,
+    )
 
 
 def kinetic_energy(model: ArmModel, q: ArrayLike, dq: ArrayLike) -> FloatArray | float:

@@ -14,7 +14,9 @@ and releases in metres, tests feed it positions directly) and advances in time:
   settles when released.
 
 Between two calls of `TeachRecorder.advance` the cursor is taken to move in a
-straight line, so a 60 Hz window still gives a smooth recording at any sample rate.
+straight line at constant speed: each plant step (and so each sample) places the
+cursor by its exact time, so a steady drag fed by an unevenly timed 60 Hz window
+records a steady speed at any sample rate.
 
 Recording: `TeachRecorder.record` arms the recorder; the clock starts when the tip is
 grabbed (or at once if it is already held), so the recording has no idle lead-in.
@@ -303,6 +305,8 @@ class TeachRecorder:
         self._samples = []
         self._start = self.skeleton.clone()
         self._steps_since_sample = 0
+        # The recording's clock starts now: sample k falls exactly k / sample_rate later.
+        self._owed = 0.0
         self._sample()
 
     def _sample(self) -> None:
@@ -326,14 +330,22 @@ class TeachRecorder:
     def advance(self, seconds: float) -> int:
         """Move on by ``seconds`` (the cursor sliding from where it was at the last call to
         where it is now), taking the samples that fall due; returns the steps taken."""
-        self._owed += max(float(seconds), 0.0)
+        seconds = max(float(seconds), 0.0)
+        before = self._owed  # time from the last step to the previous call
+        self._owed += seconds
         steps = int(self._owed / self.step_dt + 1e-9)
         self._owed -= steps * self.step_dt
         start = self._from
         end = self._cursor
         for j in range(1, steps + 1):
             if start is not None and end is not None:
-                self._step(start + (j / steps) * (end - start))
+                # Place the cursor by time, not by step count: step j falls
+                # j·step_dt − before after the previous call, and the cursor moved
+                # linearly from ``start`` (then) to ``end`` (now, ``seconds`` later).
+                # Spreading the motion evenly over the steps of a tick would make the
+                # speed depend on how many steps a tick happens to hold.
+                frac = 1.0 if seconds <= 0 else (j * self.step_dt - before) / seconds
+                self._step(start + min(max(frac, 0.0), 1.0) * (end - start))
             else:
                 self._step(None)
             if self.state == "recording":
