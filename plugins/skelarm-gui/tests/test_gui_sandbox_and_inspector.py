@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import tomli_w
 from PySide6.QtCore import QPoint, Qt
 
 from skelarm import forward_kinematics, load_scenario
@@ -93,3 +94,72 @@ def test_inspector_click_in_the_view_solves_ik_to_the_clicked_point(qtbot, inspe
     clicked = inspector.goal
     assert np.linalg.norm(clicked - goal) < 0.01  # within a pixel or so
     np.testing.assert_allclose(inspector.skeleton.tip, clicked, atol=1e-5)
+
+
+@pytest.fixture
+def three_joint_inspector(qtbot, tmp_path):
+    path = tmp_path / "three.toml"
+    link = {"length": 0.3, "mass": 0.5, "inertia": 0.01, "com": [0.15, 0.0]}
+    path.write_text(
+        tomli_w.dumps({"skeleton": {"link": [link, link, link]}, "initial": {"q": [20, 30, 40]}}),
+        encoding="utf-8",
+    )
+    window = KinematicsInspector(load_scenario(path))
+    qtbot.addWidget(window)
+    window.show()
+    return window
+
+
+def test_inspector_offers_nr_only_for_two_joint_arms(inspector, three_joint_inspector):
+    def offered(window: KinematicsInspector) -> list[str]:
+        return [window.method_box.itemText(i) for i in range(window.method_box.count())]
+
+    assert "nr" in offered(inspector)
+    assert "nr" not in offered(three_joint_inspector)
+    assert "lm_sugihara" in offered(three_joint_inspector)
+
+
+def test_inspector_shows_a_method_that_rejects_the_arm_in_the_last_solve_label(
+    three_joint_inspector,
+):
+    window = three_joint_inspector
+    window.method_box.addItem("nr")  # as if offered anyway: the error must not escape
+    window.method_box.setCurrentText("nr")
+    q_before = window.skeleton.q.copy()
+    assert window.solve_ik([0.3, 0.4]) is None
+    assert window.ik_label.text().startswith("nr: ")
+    assert len(window.ik_label.text()) > len("nr: ")
+    np.testing.assert_array_equal(window.skeleton.q, q_before)
+
+
+def test_enter_in_the_friction_box_hands_the_keys_back_to_the_shortcuts(qtbot, robot_file):
+    window = DynamicsSandbox(load_scenario(robot_file), autostart=False)
+    qtbot.addWidget(window)
+    with qtbot.waitActive(window):
+        window.show()
+        window.activateWindow()
+    window.friction_box.setFocus()
+    qtbot.waitUntil(window.friction_box.hasFocus)
+    window.friction_box.selectAll()
+    qtbot.keyClicks(window.friction_box, "0.2")
+    qtbot.keyClick(window.friction_box, Qt.Key.Key_Return)
+    assert window.friction_box.value() == pytest.approx(0.2)
+    assert window.view.hasFocus()
+    assert window.running
+    qtbot.keyClick(window.view, Qt.Key.Key_Space)  # reaches the pause shortcut
+    assert not window.running
+
+
+def test_a_divergence_pauses_with_step_enabled_and_reset_clears_the_message(sandbox):
+    sandbox.set_running(True)
+    sandbox.session.set_friction(float("nan"))  # the next step goes non-finite
+    sandbox.advance(3)
+    assert not sandbox.running
+    assert sandbox.message.startswith("stopped:")
+    assert sandbox.step_button.isEnabled()
+    assert sandbox.pause_button.text() == "Resume"
+    assert "stopped:" in sandbox.status_label.text()
+    sandbox.friction_box.setValue(0.1)
+    sandbox.reset()
+    assert sandbox.message == ""
+    assert "stopped:" not in sandbox.status_label.text()

@@ -16,6 +16,7 @@ from skelarm import (
     rerun_log,
     tip_position,
 )
+from skelarm_gui.session import MAX_RECORDING_TIME
 from skelarm_gui.simulator import SimulatorWindow
 
 
@@ -125,6 +126,47 @@ def test_recording_exports_a_log_that_loads_reruns_identically_and_exports_a_con
     assert scenario.task.target.pos.tolist() == [0.3, 0.6]
 
 
+def test_a_dragged_recording_reruns_bit_for_bit_and_says_it_is_reproducible(
+    qtbot, open_simulator, reach_file, registry, tmp_path
+):
+    window = open_simulator(reach_file)
+    window.advance(50)
+    window.session.spring.hold(window.session.skeleton.tip + np.array([0.1, -0.1]))
+    window.advance(100)
+    window.session.spring.release()
+    window.advance(50)
+    loaded = StateLog.load(window.export_to(tmp_path / "dragged.sklog.npz"))
+    assert np.any(loaded["f_ext"] != 0.0)  # the drag is in the log
+    interactive = loaded.extra["run"]["interactive"]
+    assert interactive["tip_force_applied"] is True
+    assert interactive["reproducible"] is True
+    assert compare_logs(loaded, rerun_log(loaded, registry=registry)) == []
+
+
+def test_a_recording_stops_at_its_length_limit_with_a_notice_and_stays_exportable(
+    qtbot, open_simulator, reach_file, registry, tmp_path
+):
+    window = open_simulator(reach_file)
+    session = window.session
+    assert session.max_recording_time == MAX_RECORDING_TIME
+    session.max_recording_time = 0.2  # 100 steps of 2 ms: frames t = 0 … 0.2 s
+    window.advance(150)
+    assert not session.recording
+    assert "limit" in window.message and "limit" in window.status_label.text()
+    assert "REC" not in window.status_label.text()
+    assert window.export_button.isEnabled()
+    window.advance(3000)  # the window stays open: the log no longer grows
+    assert len(session.simulation.log) <= 1001
+    loaded = StateLog.load(window.export_to(tmp_path / "capped.sklog.npz"))
+    assert len(loaded) == 101
+    assert loaded.time[-1] == pytest.approx(0.2)
+    assert compare_logs(loaded, rerun_log(loaded, registry=registry)) == []
+    window.reset()  # Record is still on: a new recording starts
+    assert session.recording and not session.has_recording
+    window.advance(5)
+    assert len(session.recorded_log()) == 5
+
+
 def test_record_off_disables_export_and_drops_the_frames(qtbot, open_simulator, reach_file):
     window = open_simulator(reach_file)
     window.advance(10)
@@ -153,6 +195,7 @@ def test_number_keys_retarget_an_endpoint_controller_and_the_arm_goes_there(
     window.advance(2000)
     status = session.status()
     assert status.target_label == "B"
+    assert window.status_label.text().count("target") == 1  # named once, not twice
     assert status.reached
     qtbot.keyClick(window, Qt.Key.Key_9)  # there is no ninth target: nothing happens
     assert session.active_index == 1
@@ -191,6 +234,24 @@ def test_switching_target_before_the_first_step_restarts_a_rerunnable_run(
     assert compare_logs(loaded, rerun_log(loaded, registry=registry), skip=("f_ext",)) == []
 
 
+def test_tip_error_is_its_own_channel_and_the_controllers_error_stays_plottable(
+    qtbot, open_simulator, multi_pd_file
+):
+    window = open_simulator(multi_pd_file)
+    window.advance(50)
+    channels = window.session.live_channels()
+    value, info = channels["tip_error"]
+    assert info.unit == "mm"
+    assert value[0] == pytest.approx(window.session.status().error * 1000.0)
+    # The tracker's own joint error (rad, one column per joint) is not replaced.
+    error, error_info = channels["error"]
+    assert error_info.unit == "rad"
+    np.testing.assert_array_equal(error, window.session.last_frame["error"])
+    window.plots.choose(2, "error")
+    window.advance(5)
+    assert window.plots.plots[2].series()["error"].columns == 2
+
+
 def test_status_shows_time_target_tip_error_and_reached(qtbot, open_simulator, reach_file):
     window = open_simulator(reach_file)
     window.advance(1500)
@@ -206,7 +267,7 @@ def test_live_plots_follow_the_chosen_channels(qtbot, open_simulator, reach_file
     window = open_simulator(reach_file)
     window.advance(20)
     window.advance(20)
-    assert window.plots.channels() == ["tau", "error", "tip_speed"]
+    assert window.plots.channels() == ["tau", "tip_error", "tip_speed"]
     tau_series = window.plots.plots[0].series()["tau"]
     assert tau_series.columns == 2
     np.testing.assert_array_equal(tau_series.values[-1], window.session.last_frame["tau"])

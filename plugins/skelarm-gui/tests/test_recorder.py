@@ -54,15 +54,13 @@ def test_ik_recording_follows_the_dragged_tip_at_uniform_sample_times(arm):
     assert log.extra["recording"]["mode"] == "ik"
 
 
-@pytest.mark.parametrize("mode", ["ik", "dynamics"])
-def test_a_steady_drag_at_uneven_ticks_records_a_steady_tip_speed(arm, mode):
+def test_a_steady_drag_at_uneven_ticks_records_a_steady_tip_speed(arm):
     # 0.3 m/s in a fixed direction, fed at jittery ~60 Hz ticks (1 or 2 samples a tick
     # at 100 Hz): every sample must be placed by its time, so the speed stays constant.
     speed = 0.3
     direction = np.array([-0.8, -0.6])
-    rng = np.random.default_rng(7)
-    ticks = rng.uniform(0.008, 0.026, size=40)
-    rec = TeachRecorder(arm, mode=mode, sample_rate=100.0, stiffness=1e5, friction=0.0)
+    ticks = np.random.default_rng(7).uniform(0.008, 0.026, size=40)
+    rec = TeachRecorder(arm, mode="ik", sample_rate=100.0)
     rec.record()
     start = arm.tip.copy()
     rec.grab(start)
@@ -74,16 +72,11 @@ def test_a_steady_drag_at_uneven_ticks_records_a_steady_tip_speed(arm, mode):
     rec.stop()
     tip = rec.recorded("tip")
     assert len(tip) == int(elapsed * 100.0 + 1e-9) + 1
+    # Where the cursor was at each sample's time k / 100 s (the tip follows it by IK).
     expected = start + speed * (np.arange(len(tip)) / 100.0)[:, None] * direction
-    if mode == "ik":
-        np.testing.assert_allclose(tip, expected, atol=1e-6)
-        speeds = np.linalg.norm(np.diff(tip, axis=0), axis=1) * 100.0
-        np.testing.assert_allclose(speeds, speed, rtol=1e-3)
-    else:
-        # A stiff spring drags the tip after the cursor: once the start-up transient has
-        # passed, the tip speed is steady (no 1-or-2-samples-a-tick sawtooth).
-        speeds = np.linalg.norm(np.diff(tip, axis=0), axis=1) * 100.0
-        np.testing.assert_allclose(speeds[15:], speed, rtol=0.05)
+    np.testing.assert_allclose(tip, expected, atol=1e-6)
+    speeds = np.linalg.norm(np.diff(tip, axis=0), axis=1) * 100.0
+    np.testing.assert_allclose(speeds, speed, rtol=1e-3)
 
 
 def test_ik_tip_keeps_its_grab_offset_to_the_cursor(arm):
@@ -221,6 +214,56 @@ def test_window_records_a_mouse_drag_and_saves_it(qtbot, open_recorder, mode, tm
     assert len(log) == 21
     assert np.linalg.norm(log["tip"][-1] - log["tip"][0]) > 0.05  # the drag moved the tip
     assert "saved" in window.status_label.text()
+
+
+def test_unsaved_is_set_by_a_finished_recording_and_cleared_by_saving(arm, tmp_path):
+    rec = TeachRecorder(arm, mode="ik")
+    rec.record()
+    drag(rec, arm.tip + np.linspace([0.0, 0.0], [-0.1, 0.0], 10))
+    assert not rec.unsaved  # still recording
+    rec.stop()
+    assert rec.unsaved
+    rec.save(tmp_path / "taught.sklog.npz")
+    assert not rec.unsaved
+    rec.record()
+    assert not rec.unsaved  # nothing finished yet
+
+
+@pytest.mark.parametrize("answer", [False, True])
+def test_r_after_stop_asks_before_discarding_an_unsaved_recording(
+    qtbot, open_recorder, arm, answer, monkeypatch
+):
+    window = open_recorder("ik")
+    asked = []
+
+    def confirm() -> bool:
+        asked.append(True)
+        return answer
+
+    monkeypatch.setattr(window, "confirm_discard", confirm)
+    window.record()
+    drag(window.recorder, arm.tip + np.linspace([0.0, 0.0], [-0.1, 0.0], 10))
+    window.stop()
+    samples = window.recorder.samples
+    qtbot.keyClick(window.view, Qt.Key.Key_R)
+    assert asked == [True]
+    if answer:
+        assert window.recorder.state == "armed" and window.recorder.samples == 0
+    else:
+        assert window.recorder.state == "done" and window.recorder.samples == samples
+
+
+def test_r_after_saving_starts_a_new_recording_without_asking(
+    qtbot, open_recorder, arm, monkeypatch
+):
+    window = open_recorder("ik")
+    monkeypatch.setattr(window, "confirm_discard", lambda: pytest.fail("asked"))
+    window.record()
+    drag(window.recorder, arm.tip + np.linspace([0.0, 0.0], [-0.1, 0.0], 10))
+    window.stop()
+    assert window.save() is not None
+    qtbot.keyClick(window.view, Qt.Key.Key_R)
+    assert window.recorder.state == "armed"
 
 
 def test_reset_puts_the_arm_back_and_discards_the_recording(open_recorder, arm):

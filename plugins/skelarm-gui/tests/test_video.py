@@ -131,3 +131,15 @@ def test_cli_reports_a_file_that_is_not_a_log_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "bad.sklog.npz" in err and "Traceback" not in err
     assert not (tmp_path / "x.gif").exists()
+
+
+def test_cli_export_into_a_missing_folder_fails_before_rendering(
+    reach_log_file, tmp_path, capsys, monkeypatch
+):
+    rendered = []
+    monkeypatch.setattr(player, "export_video", lambda *a, **k: rendered.append(a))
+    out = tmp_path / "no_such_folder" / "x.gif"
+    assert player.main([str(reach_log_file), "--export", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_folder" in err and "does not exist" in err and "Traceback" not in err
+    assert rendered == []

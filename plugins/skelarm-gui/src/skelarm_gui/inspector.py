@@ -29,12 +29,18 @@ from skelarm import IKResult, Scenario, Skeleton, inverse_kinematics
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.scene import Scene, ViewBox
 
-__all__ = ["IK_METHODS", "KinematicsInspector"]
+__all__ = ["IK_METHODS", "KinematicsInspector", "methods_for"]
 
 IK_METHODS = ("lm_sugihara", "lm", "sr_inverse", "pseudoinverse", "nr")
 """The numerical IK methods of `skelarm.inverse_kinematics` offered in the chooser."""
 
 SLIDER_STEPS_PER_DEGREE = 10
+
+
+def methods_for(num_joints: int) -> tuple[str, ...]:
+    """The IK methods that can solve an arm of ``num_joints`` joints: all of `IK_METHODS`,
+    except ``nr`` (Newton–Raphson needs a square Jacobian) unless there are exactly 2."""
+    return tuple(m for m in IK_METHODS if m != "nr" or num_joints == 2)
 
 
 class KinematicsInspector(QMainWindow):
@@ -87,12 +93,16 @@ class KinematicsInspector(QMainWindow):
         ik = QGroupBox("inverse kinematics (click or drag in the view)")
         ik_form = QFormLayout(ik)
         self.method_box = QComboBox()
-        self.method_box.addItems(IK_METHODS)
-        self.method_box.setToolTip("nr needs as many joints as task coordinates (2)")
+        self.method_box.addItems(methods_for(self.skeleton.num_joints))
+        self.method_box.setToolTip(
+            "nr (offered for 2-joint arms only) needs as many joints as task coordinates"
+        )
         ik_form.addRow("method", self.method_box)
         self.ik_label = QLabel("–")
         self.ik_label.setWordWrap(True)
-        ik_form.addRow("last solve", self.ik_label)
+        # A full-width row of its own: beside a form label the long text was clipped.
+        ik_form.addRow(QLabel("last solve"))
+        ik_form.addRow(self.ik_label)
         layout.addWidget(ik)
         self.tip_label = QLabel()
         font = self.tip_label.font()
@@ -124,11 +134,20 @@ class KinematicsInspector(QMainWindow):
         self._sync_sliders()
         self.refresh()
 
-    def solve_ik(self, point: ArrayLike) -> IKResult:
-        """Move the tip to ``point`` (m) by IK with the chosen method, from the current pose."""
+    def solve_ik(self, point: ArrayLike) -> IKResult | None:
+        """Move the tip to ``point`` (m) by IK with the chosen method, from the current pose.
+
+        Returns the result, or None when the method rejects the arm (the reason is shown
+        in the "last solve" label)."""
         self.goal = np.asarray(point, dtype=np.float64).reshape(2)
         method = self.method_box.currentText()
-        result = inverse_kinematics(self.skeleton, self.goal, method=method, q0=self.skeleton.q)
+        try:
+            result = inverse_kinematics(self.skeleton, self.goal, method=method, q0=self.skeleton.q)
+        except ValueError as exc:  # a method that cannot solve this arm: say so, keep the pose
+            self.last_result = None
+            self.ik_label.setText(f"{method}: {exc}")
+            self.refresh()
+            return None
         self.last_result = result
         self.skeleton.set_state(
             np.asarray(result.q, dtype=np.float64), np.zeros(self.skeleton.num_joints)

@@ -29,7 +29,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from skelarm import SimulationError
+from skelarm import Overlay, SimulationError
 from skelarm.recording import ChannelInfo
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
@@ -187,9 +187,18 @@ class LiveWindow(QMainWindow):
         return button
 
     def _spin(
-        self, lo: float, hi: float, value: float, step: float, suffix: str, tip: str
+        self,
+        lo: float,
+        hi: float,
+        value: float,
+        step: float,
+        suffix: str,
+        tip: str,
+        *,
+        decimals: int = 2,
     ) -> QDoubleSpinBox:
         box = QDoubleSpinBox()
+        box.setDecimals(decimals)  # before the value, which is rounded to the decimals
         box.setRange(lo, hi)
         box.setValue(value)
         box.setSingleStep(step)
@@ -241,9 +250,8 @@ class LiveWindow(QMainWindow):
             try:
                 self.session.step(steps)
             except SimulationError as exc:
-                self.running = False
-                self.pause_button.setText("Resume")
                 self.message = f"stopped: {exc}"
+                self.set_running(False)  # paused like the Pause button: Step works
             self.after_steps()
         self.refresh()
 
@@ -270,7 +278,9 @@ class LiveWindow(QMainWindow):
 
     def reset(self) -> None:
         """Back to the initial state (the run stays paused or running as it was)."""
-        self.session.reset()  # type: ignore[attr-defined]
+        self.session.reset()
+        if self.message.startswith("stopped:"):
+            self.message = ""  # the divergence is gone with the run it stopped
         self.pacer.restart()
         self.after_reset()
         self.refresh()
@@ -306,6 +316,22 @@ class LiveWindow(QMainWindow):
     def make_scene(self) -> Scene:
         """The scene to draw now."""
         raise NotImplementedError
+
+    def live_scene(self, hud: list[str], overlay: Overlay | None = None) -> Scene:
+        """The live arm with the drag spring and force, the trail, ``overlay`` and a HUD
+        of ``hud`` (+ "paused" while paused): what both live windows draw."""
+        s = self.session
+        if not self.running:
+            hud = [*hud, "paused"]
+        return Scene.from_skeleton(
+            s.skeleton,
+            overlay=overlay if overlay is not None else Overlay(),
+            show_com=self.show_com,
+            tip_force=s.tip_force,
+            drag_anchor=s.spring.anchor,
+            trail=s.trail if len(s.trail) > 1 else None,
+            hud=hud,
+        )
 
     def refresh_readouts(self) -> None:
         """Update labels / status text."""

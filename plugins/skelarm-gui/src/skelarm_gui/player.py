@@ -47,13 +47,14 @@ from PySide6.QtWidgets import (
 )
 
 from skelarm import ConfigError, LogFormatError, StateLog
+from skelarm_gui.argtypes import parse_number
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.player_timeline import SPEEDS, LogPlayback
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import ensure_application
 from skelarm_gui.video import DEFAULT_FPS, DEFAULT_SIZE, export_video, terminal_progress
 
-__all__ = ["ChannelPlots", "PlayerWindow", "build_parser", "main", "parse_number"]
+__all__ = ["ChannelPlots", "PlayerWindow", "build_parser", "main"]
 
 TICK_MS = 16
 MAX_TICK = 0.1  # s of wall time one tick may advance (a stalled window does not jump)
@@ -436,17 +437,6 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def parse_number(text: str, *, allow_zero: bool = False) -> float:
-    """An argparse ``type``: a finite number > 0 (>= 0 with ``allow_zero``)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value >= 0 if allow_zero else value > 0) or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be {'>=' if allow_zero else '>'} 0, got {text}")
-    return value
-
-
 def build_parser(prog: str = "skelarm-gui play") -> argparse.ArgumentParser:
     """The player's flags: LOG, ``--speed``, ``--show-com``, ``--export``, ``--fps``, ``--size``."""
     parser = argparse.ArgumentParser(
@@ -495,6 +485,12 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "skelarm-gui play") -
             f"{name}: --export needs a .mp4 or .gif file name, got {args.export!r}", file=sys.stderr
         )
         return 2
+    if args.export:
+        # Check where the video goes before rendering every frame only to fail at the end.
+        folder = Path(args.export).resolve().parent
+        if not folder.is_dir():
+            print(f"{name}: --export folder {folder} does not exist", file=sys.stderr)
+            return 2
     if args.export and _no_display() and "QT_QPA_PLATFORM" not in os.environ:
         # Export draws offscreen; without a display Qt must not try to open one.
         os.environ["QT_QPA_PLATFORM"] = "offscreen"

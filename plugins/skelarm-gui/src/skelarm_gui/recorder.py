@@ -41,6 +41,7 @@ from PySide6.QtWidgets import (
     QHBoxLayout,
     QLabel,
     QMainWindow,
+    QMessageBox,
     QPushButton,
     QSplitter,
     QStatusBar,
@@ -50,8 +51,8 @@ from PySide6.QtWidgets import (
 )
 
 from skelarm import ConfigError, Overlay, PathMarker
+from skelarm_gui.argtypes import parse_number
 from skelarm_gui.arm_view import ArmView
-from skelarm_gui.player import parse_number
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.recorder_session import (
     DEFAULT_DURATION,
@@ -191,10 +192,25 @@ class TeachRecorderWindow(QMainWindow):
 
     # -- actions -------------------------------------------------------------------
     def record(self) -> None:
-        """Arm the recorder (recording starts at the next grab)."""
+        """Arm the recorder (recording starts at the next grab); an unsaved recording is
+        only discarded once `confirm_discard` agrees."""
+        if self.recorder.unsaved and not self.confirm_discard():
+            return
         self.recorder.record()
         self.message = ""
         self.refresh()
+
+    def confirm_discard(self) -> bool:
+        """Ask whether to throw away the unsaved recording (True: go ahead)."""
+        answer = QMessageBox.question(
+            self,
+            "Discard the recording?",
+            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\n"
+            "Start a new one and discard it?",
+            QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
+            QMessageBox.StandardButton.Cancel,
+        )
+        return answer == QMessageBox.StandardButton.Discard
 
     def stop(self) -> None:
         """End the recording."""

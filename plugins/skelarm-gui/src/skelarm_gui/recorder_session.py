@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from skelarm import ChannelInfo, Simulation, Skeleton, StateLog, inverse_kinematics
 from skelarm.config import SimulatorConfig, load_toml, skeleton_from_config, structure
-from skelarm_gui.session import TipSpring, ZeroTorque
+from skelarm_gui.session import TipSpring, zero_torque_simulation
 
 __all__ = [
     "DEFAULT_DURATION",
@@ -199,17 +199,16 @@ class TeachRecorder:
         self._steps_since_sample = 0
         self._samples: list[dict[str, FloatArray]] = []
         self._start: Skeleton | None = None
+        self._saved = False
         self.spring.release()
 
     def _new_simulation(self, skeleton: Skeleton) -> Simulation:
-        return Simulation(
+        return zero_torque_simulation(
             skeleton,
-            ZeroTorque(skeleton.num_joints),
             dt=self.step_dt,
             gravity=self.gravity,
-            enforce_limits=self.enforce_limits,
             friction=self.friction,
-            record_external_force=True,
+            enforce_limits=self.enforce_limits,
             producer=RECORDER_PRODUCER,
         )
 
@@ -242,6 +241,12 @@ class TeachRecorder:
         if self.mode != "dynamics":
             return None
         return self.spring.force(self.skeleton.tip)
+
+    @property
+    def unsaved(self) -> bool:
+        """Whether a finished recording has not been saved: `record` (or `reset`) would
+        throw it away, so a window asks first."""
+        return self.state == "done" and bool(self._samples) and not self._saved
 
     @property
     def samples(self) -> int:
@@ -303,6 +308,7 @@ class TeachRecorder:
     def _begin(self) -> None:
         self.state = "recording"
         self._samples = []
+        self._saved = False
         self._start = self.skeleton.clone()
         self._steps_since_sample = 0
         # The recording's clock starts now: sample k falls exactly k / sample_rate later.
@@ -422,4 +428,6 @@ class TeachRecorder:
 
     def save(self, path: str | Path) -> Path:
         """Write the recording to ``path`` (a ``.sklog.npz``, atomically); returns it."""
-        return self.recorded_log().save(path)
+        written = self.recorded_log().save(path)
+        self._saved = True
+        return written

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtWidgets import QDoubleSpinBox, QFormLayout, QLabel, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QFormLayout, QLabel, QVBoxLayout, QWidget
 
 from skelarm import Scenario
 from skelarm.recording import ChannelInfo
@@ -61,14 +61,17 @@ class DynamicsSandbox(LiveWindow):
         panel = QWidget()
         layout = QVBoxLayout(panel)
         form = QFormLayout()
-        self.friction_box = QDoubleSpinBox()
-        self.friction_box.setRange(0.0, 100.0)
-        self.friction_box.setDecimals(3)
-        self.friction_box.setSingleStep(0.05)
-        self.friction_box.setSuffix(" N·m·s/rad")
-        self.friction_box.setKeyboardTracking(False)
-        self.friction_box.setValue(float(np.mean(session.friction)))
-        self.friction_box.setToolTip("Viscous friction on every joint")
+        # Built like the toolbar boxes: Enter hands the keys back to the arm view, so
+        # Space / Backspace reach the shortcuts instead of this box.
+        self.friction_box = self._spin(
+            0.0,
+            100.0,
+            float(np.mean(session.friction)),
+            0.05,
+            " N·m·s/rad",
+            "Viscous friction on every joint",
+            decimals=3,
+        )
         self.friction_box.valueChanged.connect(self.set_friction)
         form.addRow("joint friction", self.friction_box)
         g = session.gravity
@@ -108,16 +111,7 @@ class DynamicsSandbox(LiveWindow):
         s = self.session
         ke, pe = s.energies()
         hud = [f"t = {s.time:7.3f} s", f"KE {ke:8.4f} J", f"E  {ke + pe:8.4f} J"]
-        if not self.running:
-            hud.append("paused")
-        return Scene.from_skeleton(
-            s.skeleton,
-            show_com=self.show_com,
-            tip_force=s.tip_force,
-            drag_anchor=s.spring.anchor,
-            trail=s.trail if len(s.trail) > 1 else None,
-            hud=hud,
-        )
+        return self.live_scene(hud)
 
     def refresh_readouts(self) -> None:
         """Energy labels and the status bar."""

@@ -353,8 +353,20 @@ def _paint_target(
     painter.setPen(QPen(color, 1.6))
     painter.drawLine(QPointF(c.x() - arm, c.y()), QPointF(c.x() + arm, c.y()))
     painter.drawLine(QPointF(c.x(), c.y() - arm), QPointF(c.x(), c.y() + arm))
+
+
+def _paint_target_label(
+    painter: QPainter, rect: QRectF, view: ViewBox, target: TargetMarker, index: int
+) -> None:
+    # Drawn after the arm (see `paint_scene`): a link over the ring must not hide it.
     label = target.label or (str(index + 1) if index >= 0 else None)
     if label:
+        color = color_of(target.color)
+        if not target.active:
+            color.setAlpha(150)
+        center = world_to_screen(view, rect, target.pos)
+        c = QPointF(center[0], center[1])
+        radius = max(_transform(view, rect)[0] * (target.tolerance or 0.0), 7.0)
         font = QFont(painter.font())
         font.setPointSizeF(8.5)
         font.setBold(target.active)
@@ -526,7 +538,8 @@ def paint_scene(
     painter: QPainter, rect: QRectF, scene: Scene, view: ViewBox, palette: Palette = DEFAULT_PALETTE
 ) -> None:
     """Draw ``scene`` into ``rect`` of ``painter``: background, metre grid, overlay paths
-    and targets, trail, base, links, joints, COMs, force arrow and HUD (in that order)."""
+    and targets, trail, base, links, joints, COMs, force arrow, target labels (over the
+    arm, so it never hides them) and HUD (in that order)."""
     painter.save()
     painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
     painter.setRenderHint(QPainter.RenderHint.TextAntialiasing, True)
@@ -544,6 +557,8 @@ def paint_scene(
         _paint_trail(painter, rect, view, scene.trail, palette)
     _paint_arm(painter, rect, view, scene, palette)
     _paint_force(painter, rect, view, scene, palette)
+    for i in order:
+        _paint_target_label(painter, rect, view, targets[i], i if len(targets) > 1 else -1)
     if scene.highlight is not None:
         _paint_highlight(painter, rect, view, scene.highlight)
     _paint_hud(painter, rect, list(scene.hud), palette)

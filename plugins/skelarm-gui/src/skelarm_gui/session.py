@@ -59,6 +59,7 @@ from skelarm.recording import ChannelInfo
 from skelarm.scenario import resolve_run, run_metadata
 
 __all__ = [
+    "MAX_RECORDING_TIME",
     "PRODUCER",
     "FreeMotionSession",
     "LiveSession",
@@ -69,10 +70,14 @@ __all__ = [
     "ZeroTorque",
     "interactive_run_extra",
     "task_overlay",
+    "zero_torque_simulation",
 ]
 
 FloatArray = NDArray[np.float64]
 PRODUCER = "skelarm-gui"
+MAX_RECORDING_TIME = 600.0
+"""Longest simulator recording (s of simulated time): Record is on by default, and a
+window left open must not grow its log without bound."""
 
 
 class ZeroTorque(Controller):
@@ -84,6 +89,29 @@ class ZeroTorque(Controller):
     def control(self, t: float, skeleton: Skeleton) -> FloatArray:
         """Zero torque on every joint."""
         return self._zeros.copy()
+
+
+def zero_torque_simulation(
+    skeleton: Skeleton,
+    *,
+    dt: float,
+    gravity: ArrayLike,
+    friction: ArrayLike,
+    enforce_limits: bool,
+    producer: str = PRODUCER,
+) -> Simulation:
+    """A plant of ``skeleton`` (copied) under `ZeroTorque`, logging the tip force
+    ``f_ext``: the dynamics sandbox and the teach recorder's dynamics mode."""
+    return Simulation(
+        skeleton,
+        ZeroTorque(skeleton.num_joints),
+        dt=dt,
+        gravity=gravity,
+        enforce_limits=enforce_limits,
+        friction=friction,
+        record_external_force=True,
+        producer=producer,
+    )
 
 
 class _ShiftedClock(Controller):
@@ -288,6 +316,10 @@ class LiveSession:
         """The spring force the next step applies (N), or None."""
         return self.spring.force(self.skeleton.tip)
 
+    def reset(self) -> None:
+        """Back to the initial state at t = 0 (each kind of session defines it)."""
+        raise NotImplementedError
+
     def step(self, count: int = 1) -> None:
         """Advance ``count`` plant steps, the spring force recomputed every step."""
         sim = self.simulation
@@ -310,7 +342,7 @@ class LiveSession:
 
     def live_channels(self) -> dict[str, tuple[FloatArray, ChannelInfo]]:
         """The latest value of every plottable quantity: the logged channels (except
-        time) plus ``tip_speed`` (m/s) and, in subclasses, ``error`` (mm)."""
+        time) plus ``tip_speed`` (m/s) and, in subclasses, ``tip_error`` (mm)."""
         out: dict[str, tuple[FloatArray, ChannelInfo]] = {}
         for name, value in self.last_frame.items():
             if name != "time":
@@ -327,12 +359,21 @@ class ScenarioSession(LiveSession):
         scenario: the loaded scenario (needs ``[task]`` and ``[controller]``).
         record: keep every frame since the last reset for `recorded_log` / `export`.
         stiffness: drag spring stiffness (N/m).
+        max_recording_time: the recording stops by itself after this much simulated
+            time (s); the frames up to there stay exportable, and `take_notice` says so.
     """
 
     def __init__(
-        self, scenario: Scenario, *, record: bool = True, stiffness: float = 300.0
+        self,
+        scenario: Scenario,
+        *,
+        record: bool = True,
+        stiffness: float = 300.0,
+        max_recording_time: float = MAX_RECORDING_TIME,
     ) -> None:
         super().__init__(stiffness)
+        self.max_recording_time = float(max_recording_time)
+        self._notice: str | None = None
         if scenario.task is None or scenario.controller_config is None:
             raise ConfigError("the simulator needs a scenario with [task] and [controller] tables")
         self.base_config = copy.deepcopy(scenario.config)
@@ -362,6 +403,7 @@ class ScenarioSession(LiveSession):
             producer=PRODUCER,
         )
         self.recording = self.record_requested
+        self._capped: StateLog | None = None  # a recording stopped at the length limit
         self.started_at = _now()
         self.force_applied = False
         self.retargets: list[list[float]] = []
@@ -390,12 +432,41 @@ class ScenarioSession(LiveSession):
         self.record_requested = bool(on)
         if not on:
             self.recording = False
+            self._capped = None
             self.simulation.log = self.simulation.log.truncated(0)
             return "recording off"
         if self.simulation.step_index == 0:
             self.recording = True
             return "recording"
         return "recording starts at the next reset (Backspace)"
+
+    @property
+    def has_recording(self) -> bool:
+        """Whether there is something to export (a recording running, or one stopped at
+        the length limit)."""
+        return self._capped is not None or (self.recording and len(self.simulation.log) > 0)
+
+    def step(self, count: int = 1) -> None:
+        """As `LiveSession.step`; a recording reaching ``max_recording_time`` stops there
+        (its frames are kept for export) and leaves a notice for `take_notice`."""
+        super().step(count)
+        sim = self.simulation
+        limit = round(self.max_recording_time / sim.dt) + 1  # frames of t = 0 … limit
+        if self.recording and len(sim.log) > limit:
+            self._capped = sim.log.truncated(limit)
+            self.recording = False
+            sim.log = sim.log.truncated(0)
+            minutes = self.max_recording_time / 60.0
+            self._notice = (
+                f"recording stopped at its {minutes:g} min limit — Export… saves it, "
+                "Backspace starts a new one"
+            )
+
+    def take_notice(self) -> str | None:
+        """A message for the status bar since the last call (e.g. the recording stopped
+        at its length limit), or None."""
+        notice, self._notice = self._notice, None
+        return notice
 
     # -- targets -------------------------------------------------------------------
     @property
@@ -461,11 +532,17 @@ class ScenarioSession(LiveSession):
         return self.task.target
 
     def live_channels(self) -> dict[str, tuple[FloatArray, ChannelInfo]]:
-        """As `LiveSession.live_channels`, plus ``error`` (mm) to the current goal."""
+        """As `LiveSession.live_channels`, plus ``tip_error`` (mm) to the current goal.
+
+        Its own name, so a controller's ``error`` channel (e.g. a joint tracker's, in
+        rad) stays plottable next to it."""
         out = super().live_channels()
         error = self.status().error
         if error is not None:
-            out["error"] = (np.array([error * 1000.0]), ChannelInfo(unit="mm", label="tip error"))
+            out["tip_error"] = (
+                np.array([error * 1000.0]),
+                ChannelInfo(unit="mm", label="tip error"),
+            )
         return out
 
     # -- recording -----------------------------------------------------------------
@@ -474,18 +551,24 @@ class ScenarioSession(LiveSession):
 
         Raises ValueError when nothing is recorded.
         """
-        log = self.simulation.log
-        if not self.recording or len(log) == 0:
+        log = self._capped if self._capped is not None else self.simulation.log
+        if not self.has_recording:
             raise ValueError("nothing recorded yet (Record is off, or the run has not started)")
         copy_ = log.truncated(len(log))
+        end = float(copy_.time[-1])
+        # Only what happened within the recording (it may have stopped at its limit).
+        retargets = [list(r) for r in self.retargets if r[0] <= end]
+        forced = bool(np.any(copy_["f_ext"] != 0.0)) if "f_ext" in copy_.channels else False
         interactive = {
-            "tip_force_applied": self.force_applied,
-            "retargets": [list(r) for r in self.retargets],
-            "reproducible": not self.force_applied and not self.retargets,
+            "tip_force_applied": forced or (self._capped is None and self.force_applied),
+            "retargets": retargets,
+            # rerun_log replays the logged f_ext channel, so a drag re-runs exactly;
+            # only target switches are not part of the config.
+            "reproducible": not retargets,
             "note": (
                 "recorded in the skelarm-gui simulator; the user's tip force is the f_ext "
-                "channel and is not part of the config, so a re-run reproduces the run "
-                "without it (and without target switches)"
+                "channel, which a re-run replays, so the run re-runs bit for bit unless "
+                "the target was switched mid-run (retargets are not part of the config)"
             ),
         }
         copy_.extra = interactive_run_extra(
@@ -533,15 +616,12 @@ class FreeMotionSession(LiveSession):
     def reset(self) -> None:
         """Back to the initial pose, at rest, t = 0."""
         self.spring.release()
-        self.simulation = Simulation(
+        self.simulation = zero_torque_simulation(
             self.initial,
-            ZeroTorque(self.initial.num_joints),
             dt=self.dt,
             gravity=self.gravity,
-            enforce_limits=self.enforce_limits,
             friction=self._friction,
-            record_external_force=True,
-            producer=PRODUCER,
+            enforce_limits=self.enforce_limits,
         )
         self.last_frame = {}
         self.trail = []

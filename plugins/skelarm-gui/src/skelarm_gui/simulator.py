@@ -8,7 +8,8 @@ paths); number keys switch targets whenever the task has a ``targets`` list.
 Mouse and keys: left-drag pulls the tip with a spring (red arrow, stiffness in the
 toolbar); Space pause/resume; → one step while paused; Backspace reset; 1..9 choose
 the active target of a multi-target task. Record (on by default) keeps the run since
-the last reset; Export… writes it as a ``.sklog.npz``.
+the last reset, up to `skelarm_gui.session.MAX_RECORDING_TIME` of simulated time;
+Export… writes it as a ``.sklog.npz``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from skelarm_gui.session import ScenarioSession
 
 __all__ = ["DEFAULT_PLOTS", "SimulatorWindow"]
 
-DEFAULT_PLOTS = ("tau", "error", "tip_speed")
+DEFAULT_PLOTS = ("tau", "tip_error", "tip_speed")
 """Channels shown in the live plots at start (each plot has a chooser)."""
 
 
@@ -75,7 +76,8 @@ class SimulatorWindow(LiveWindow):
             box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
             box.setToolTip("Active target (keys 1..9)")
             for i, target in enumerate(session.targets):
-                box.addItem(f"{i + 1}: {target.label}" if target.label else f"target {i + 1}")
+                named = target.label and target.label != str(i + 1)  # not "2: 2"
+                box.addItem(f"{i + 1}: {target.label}" if named else f"target {i + 1}")
             box.setCurrentIndex(session.active_index or 0)
             box.activated.connect(self.retarget)
             self._labelled("target", box)
@@ -96,7 +98,8 @@ class SimulatorWindow(LiveWindow):
         if self.session.retarget(index):
             if self.target_box is not None:
                 self.target_box.setCurrentIndex(index)
-            self.message = f"target {index + 1}"
+            # The status text already names the active target: no second "target N".
+            self.message = ""
             self.refresh()
 
     def _set_recording(self, on: bool) -> None:
@@ -111,7 +114,7 @@ class SimulatorWindow(LiveWindow):
         return written
 
     def _export_dialog(self) -> None:
-        if not self.session.recording:
+        if not self.session.has_recording:
             self.message = "nothing to export: Record is off"
             self.refresh()
             return
@@ -129,8 +132,11 @@ class SimulatorWindow(LiveWindow):
 
     # -- hooks ---------------------------------------------------------------------
     def after_steps(self) -> None:
-        """Feed the live plots."""
+        """Feed the live plots; show the session's notices (the recording limit)."""
         self.plots.feed(self.session.time, self.session.live_channels())
+        notice = self.session.take_notice()
+        if notice is not None:
+            self.message = notice
 
     def after_reset(self) -> None:
         """Clear the plots; the recording restarts with the run."""
@@ -146,17 +152,7 @@ class SimulatorWindow(LiveWindow):
             hud.append(f"target {status.target_label}")
         if status.error is not None:
             hud.append(f"error {status.error * 1000:6.1f} mm" + (" ✓" if status.reached else ""))
-        if not self.running:
-            hud.append("paused")
-        return Scene.from_skeleton(
-            s.skeleton,
-            overlay=s.overlay,
-            show_com=self.show_com,
-            tip_force=s.tip_force,
-            drag_anchor=s.spring.anchor,
-            trail=s.trail if len(s.trail) > 1 else None,
-            hud=hud,
-        )
+        return self.live_scene(hud, s.overlay)
 
     def refresh_readouts(self) -> None:
         """Status bar: time, target, tip, error, reached; recording state; notices."""
@@ -164,4 +160,4 @@ class SimulatorWindow(LiveWindow):
         rec = " · ● REC" if self.session.recording else ""
         notice = f" · {self.message}" if self.message else ""
         self.status_label.setText(text + rec + notice)
-        self.export_button.setEnabled(self.session.recording)
+        self.export_button.setEnabled(self.session.has_recording)
