@@ -57,10 +57,9 @@ def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
     n = q.shape[0]
     # Forward pass: COM accelerations in the world frame. Gravity enters as a base
     # acceleration of -g, the usual RNEA trick.
-    ag = np.empty((n, 2))
-    r = np.empty((n, 2))
-    s = np.empty((n, 2))
-    alpha = np.empty(n)
+    # One work array (COM acceleration, joint-to-joint and joint-to-COM vectors,
+    # angular acceleration per link): allocations dominate the cost on short arms.
+    w = np.empty((n, 7))
     theta = 0.0
     omega = 0.0
     acc = 0.0
@@ -77,26 +76,26 @@ def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
         sx = P[i, 3] * c - P[i, 4] * sn
         sy = P[i, 3] * sn + P[i, 4] * c
         w2 = omega * omega
-        ag[i, 0] = apx - acc * sy - w2 * sx
-        ag[i, 1] = apy + acc * sx - w2 * sy
+        w[i, 0] = apx - acc * sy - w2 * sx
+        w[i, 1] = apy + acc * sx - w2 * sy
         apx += -acc * ry - w2 * rx
         apy += acc * rx - w2 * ry
-        r[i, 0] = rx
-        r[i, 1] = ry
-        s[i, 0] = sx
-        s[i, 1] = sy
-        alpha[i] = acc
+        w[i, 2] = rx
+        w[i, 3] = ry
+        w[i, 4] = sx
+        w[i, 5] = sy
+        w[i, 6] = acc
     # Backward pass: force f and moment m that link i-1 exerts on link i. The world
     # pushes on the tip with f_tip, i.e. a "child" force of -f_tip.
     fx = -f_tip[0]
     fy = -f_tip[1]
     m = 0.0
     for i in range(n - 1, -1, -1):
-        fix = P[i, 1] * ag[i, 0] + fx
-        fiy = P[i, 1] * ag[i, 1] + fy
-        dx = r[i, 0] - s[i, 0]
-        dy = r[i, 1] - s[i, 1]
-        m = P[i, 2] * alpha[i] + m + (s[i, 0] * fiy - s[i, 1] * fix) + (dx * fy - dy * fx)
+        fix = P[i, 1] * w[i, 0] + fx
+        fiy = P[i, 1] * w[i, 1] + fy
+        dx = w[i, 2] - w[i, 4]
+        dy = w[i, 3] - w[i, 5]
+        m = P[i, 2] * w[i, 6] + m + (w[i, 4] * fiy - w[i, 5] * fix) + (dx * fy - dy * fx)
         tau[i] = m + friction[i] * dq[i]
         fx = fix
         fy = fiy
@@ -105,10 +104,11 @@ def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
 @_jit
 def _mass_matrix_kernel(P, q, M):
     n = q.shape[0]
-    px = np.empty(n)
-    py = np.empty(n)
-    gx = np.empty(n)
-    gy = np.empty(n)
+    pos = np.empty((4, n))  # one allocation: joint x, joint y, COM x, COM y
+    px = pos[0]
+    py = pos[1]
+    gx = pos[2]
+    gy = pos[3]
     # Positions relative to joint 1: the mass matrix does not depend on the base.
     theta = 0.0
     x = 0.0
@@ -196,13 +196,12 @@ def _cholesky_solve(M, b, out):
 @_jit
 def _forward_dynamics_kernel(P, q, dq, tau, g, f_tip, friction, ddq):
     n = q.shape[0]
-    bias = np.empty(n)
-    _rnea_kernel(P, q, dq, np.zeros(n), g, f_tip, friction, bias)
+    rhs = np.empty(n)
+    _rnea_kernel(P, q, dq, np.zeros(n), g, f_tip, friction, rhs)  # the bias h
+    for i in range(n):
+        rhs[i] = tau[i] - rhs[i]
     M = np.empty((n, n))
     _mass_matrix_kernel(P, q, M)
-    rhs = np.empty(n)
-    for i in range(n):
-        rhs[i] = tau[i] - bias[i]
     _cholesky_solve(M, rhs, ddq)
 
 
