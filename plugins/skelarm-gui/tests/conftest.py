@@ -74,7 +74,8 @@ class HoldPD(Controller):
         q_r, dq_r, _ = self.reference.sample(t)
         self._q_ref = np.array(q_r)
         self._error = q_r - skeleton.q
-        return 400.0 * self._error + 40.0 * (dq_r - skeleton.dq)
+        # Gains the 2 ms semi-implicit step keeps stable on these light links (kd·dt/I < 1).
+        return 100.0 * self._error + 5.0 * (dq_r - skeleton.dq)
 
     def log_channels(self) -> dict[str, Any]:
         return {"q_ref": self._q_ref, "error": self._error}
@@ -223,3 +224,30 @@ def robot_file(tmp_path: Path) -> Path:
 
 
 IMAGES = Path(__file__).resolve().parents[3] / "docs" / "images"
+
+
+@pytest.fixture
+def registry_with():
+    """``registry_with(*specs)``: the test plugin plus extra `ControllerSpec`s, made the
+    default registry for the rest of the test."""
+    import contextlib
+
+    with contextlib.ExitStack() as stack:
+
+        def _make(*specs: ControllerSpec) -> Registry:
+            class Extra:
+                @skelarm.hookimpl
+                def skelarm_controllers(self) -> list[ControllerSpec]:
+                    return list(specs)
+
+            reg = Registry.from_plugins(GuiTestPlugin(), Extra(), strict=True)
+            stack.enter_context(skelarm.use_registry(reg))
+            return reg
+
+        yield _make
+
+
+@pytest.fixture
+def scenario_file(tmp_path: Path):
+    """``scenario_file(name, task, controller)``: `write_scenario` into the test's tmp dir."""
+    return lambda name, task, controller: write_scenario(tmp_path / name, task, controller)

@@ -49,9 +49,12 @@ def test_left_drag_pulls_the_tip_and_is_logged_as_the_f_ext_channel(
     free = open_simulator(reach_file)
     start = dragged.session.skeleton.tip.copy()
     grip = start + np.array([0.25, -0.25])
-    qtbot.mousePress(dragged.view, Qt.MouseButton.LeftButton, pos=_pixel(dragged, grip))
+    qtbot.mousePress(dragged.view, Qt.MouseButton.LeftButton, pos=_pixel(dragged, start))
+    assert dragged.session.grip.is_tip(dragged.session.skeleton)
+    np.testing.assert_allclose(dragged.session.tip_force, 0.0, atol=1e-9)  # slack at the press
+    qtbot.mouseMove(dragged.view, pos=_pixel(dragged, grip))
     anchor = dragged.session.spring.anchor.copy()
-    assert np.linalg.norm(anchor - grip) < 0.01  # the grip is where the mouse went down
+    assert np.linalg.norm(anchor - grip) < 0.01  # the anchor follows the mouse
     dragged.advance(150)
     free.advance(150)
     pulled, unpulled = dragged.session.skeleton.tip, free.session.skeleton.tip
@@ -73,8 +76,9 @@ def test_left_drag_pulls_the_tip_and_is_logged_as_the_f_ext_channel(
 def test_drag_spring_stiffness_comes_from_the_toolbar(qtbot, open_simulator, reach_file):
     window = open_simulator(reach_file)
     window.stiffness_box.setValue(50.0)
-    grip = window.session.skeleton.tip + np.array([0.1, 0.0])
-    qtbot.mousePress(window.view, Qt.MouseButton.LeftButton, pos=_pixel(window, grip))
+    tip = window.session.skeleton.tip.copy()
+    qtbot.mousePress(window.view, Qt.MouseButton.LeftButton, pos=_pixel(window, tip))
+    qtbot.mouseMove(window.view, pos=_pixel(window, tip + np.array([0.1, 0.0])))
     force = window.session.tip_force
     np.testing.assert_allclose(
         force, 50.0 * (window.session.spring.anchor - window.session.skeleton.tip)
@@ -131,9 +135,11 @@ def test_a_dragged_recording_reruns_bit_for_bit_and_says_it_is_reproducible(
 ):
     window = open_simulator(reach_file)
     window.advance(50)
-    window.session.spring.hold(window.session.skeleton.tip + np.array([0.1, -0.1]))
+    tip = window.session.skeleton.tip.copy()
+    assert window.session.grab(tip, 0.01)
+    window.session.drag(tip + np.array([0.1, -0.1]))
     window.advance(100)
-    window.session.spring.release()
+    window.session.release()
     window.advance(50)
     loaded = StateLog.load(window.export_to(tmp_path / "dragged.sklog.npz"))
     assert np.any(loaded["f_ext"] != 0.0)  # the drag is in the log
@@ -199,7 +205,8 @@ def test_number_keys_retarget_an_endpoint_controller_and_the_arm_goes_there(
     assert status.reached
     qtbot.keyClick(window, Qt.Key.Key_9)  # there is no ninth target: nothing happens
     assert session.active_index == 1
-    assert session.recorded_log().extra["run"]["interactive"]["retargets"] == [[0.2, 1.0]]
+    retargets = session.recorded_log().extra["run"]["interactive"]["retargets"]
+    assert retargets == [{"step": 100, "time": 0.2, "target": 1}]
 
 
 def test_number_key_rebuilds_a_joint_tracker_from_the_current_pose(

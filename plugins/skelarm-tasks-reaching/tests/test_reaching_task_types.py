@@ -199,3 +199,53 @@ def test_metrics_values_are_plain_python_types() -> None:
     metrics = reach_metrics(log, reach_task([3.0, 0.0], 0.5))
     for value in metrics.values():
         assert value is None or type(value) in (float, bool)
+
+
+def _reference(registry: Registry, **task: Any) -> Any:
+    scenario = scenario_from_config(
+        with_task(type="reaching", target=[0.55, 1.21], **task), registry=registry
+    )
+    assert scenario.task is not None
+    return registry.task_type("reaching").reference_builder(
+        scenario.task, scenario.skeleton, 0.002
+    ), scenario
+
+
+def test_a_plan_with_start_velocity_and_acceleration_starts_with_them_and_still_arrives(
+    registry: Registry,
+) -> None:
+    from skelarm import jacobian, jdot_qdot, tip_position
+
+    v0, a0 = [0.2, -0.15], [0.5, 0.3]
+    ref, scenario = _reference(registry, start_velocity=v0, start_acceleration=a0)
+    model = scenario.skeleton.model
+    q, dq, ddq = ref.value, ref.rate, ref.accel
+    np.testing.assert_allclose(jacobian(model, q[0]) @ dq[0], v0, atol=1e-9)
+    tip_acc = jacobian(model, q[0]) @ ddq[0] + jdot_qdot(model, q[0], dq[0])
+    np.testing.assert_allclose(tip_acc, a0, atol=1e-7)
+    np.testing.assert_allclose(tip_position(model, q[-1]), [0.55, 1.21], atol=1e-9)
+    assert np.allclose(dq[-1], 0.0, atol=1e-12)
+    # Consistent derivatives through the blend: finite differences of q match q̇.
+    np.testing.assert_allclose(np.gradient(q, 0.002, axis=0)[1:-1], dq[1:-1], atol=2e-5)
+
+
+def test_without_start_keys_the_plan_is_bit_identical_to_a_plan_from_rest(
+    registry: Registry,
+) -> None:
+    from skelarm_tasks_reaching.tasks import blended_path
+
+    plain, _ = _reference(registry)
+    zero, _ = _reference(registry, start_velocity=[0.0, 0.0], start_acceleration=[0.0, 0.0])
+    np.testing.assert_allclose(zero.value, plain.value, atol=1e-12)  # zero start: from rest
+    times = np.linspace(0.0, 1.0, 5)
+    p = np.ones((5, 2))
+    same = blended_path(p, 0 * p, 0 * p, times, 0.5, None, None)
+    assert all(np.array_equal(a, b) for a, b in zip(same, (p, 0 * p, 0 * p), strict=True))
+
+
+def test_start_keys_must_be_two_finite_numbers(registry: Registry) -> None:
+    with pytest.raises(ConfigError, match=r"\[task\]\.start_velocity.*two finite numbers"):
+        scenario_from_config(
+            with_task(type="reaching", target=[0.55, 1.21], start_velocity=[1.0, "x"]),
+            registry=registry,
+        )

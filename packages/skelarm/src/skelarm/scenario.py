@@ -566,6 +566,15 @@ def rerun_log(
     log: StateLog, *, registry: Registry | None = None, progress: ProgressCallback | None = None
 ) -> StateLog:
     """Re-simulate the run recorded in ``log`` from its embedded config and run parameters."""
+    run = log.extra.get("run", {})
+    interactive = run.get("interactive") if isinstance(run, Mapping) else None
+    if "tau_ext" in log.channels or (
+        isinstance(interactive, Mapping) and interactive.get("retargets")
+    ):
+        # A GUI recording with link pushes or target switches: replayed step by step.
+        from skelarm.interactive import replay_log
+
+        return replay_log(log, registry=registry, progress=progress)
     scenario = scenario_from_log(log, registry=registry)
     # A tip force applied during the recording (a GUI drag) is part of the run:
     # replay it so the re-run sees the same pushes.

@@ -64,12 +64,21 @@ def _base_channels(n: int) -> dict[str, ChannelInfo]:
 EXTERNAL_FORCE = ChannelInfo(unit="N", label="external tip force", columns=("fx", "fy"))
 
 
+def _external_torque(n: int) -> ChannelInfo:
+    columns = tuple(f"q{i + 1}" for i in range(n))
+    return ChannelInfo(
+        unit="N·m", label="external joint torque (a push on a link)", columns=columns
+    )
+
+
 class Simulation:
     """A controlled run advanced one step at a time (the GUI drives this directly;
     `simulate_controlled` runs it to the end).
 
     Works on a copy of ``skeleton``; ``self.skeleton`` is the live plant state.
-    With ``record_external_force`` every frame also logs the tip force ``f_ext``.
+    With ``record_external_force`` every frame also logs the tip force ``f_ext``; with
+    ``record_external_torque`` the external joint torque ``tau_ext`` (a push on a link,
+    see `skelarm.interactive`), which the plant adds to the controller's torque.
     """
 
     def __init__(
@@ -83,6 +92,7 @@ class Simulation:
         friction: ArrayLike = 0.0,
         extra: Mapping[str, Any] | None = None,
         record_external_force: bool = False,
+        record_external_torque: bool = False,
         producer: str = "skelarm",
     ):
         if not dt > 0:
@@ -94,6 +104,7 @@ class Simulation:
         self.enforce_limits = bool(enforce_limits)
         self.friction = _friction(skeleton.model, friction)
         self.record_external_force = record_external_force
+        self.record_external_torque = record_external_torque
         self._extra = dict(extra or {})
         self._producer = producer
         self.reset()
@@ -108,6 +119,8 @@ class Simulation:
         channels = _base_channels(self.skeleton.num_joints)
         if self.record_external_force:
             channels["f_ext"] = EXTERNAL_FORCE
+        if self.record_external_torque:
+            channels["tau_ext"] = _external_torque(self.skeleton.num_joints)
         channels.update(self.controller.channel_info())
         for name, info in channels.items():
             self.log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
@@ -128,7 +141,9 @@ class Simulation:
             log=self.log,
         )
 
-    def _control_and_record(self, f_tip: FloatArray | None) -> FloatArray:
+    def _control_and_record(
+        self, f_tip: FloatArray | None, tau_ext: FloatArray | None = None
+    ) -> FloatArray:
         t, sk = self.time, self.skeleton
         self.controller.update(t, sk, self.dt)
         tau = np.asarray(self.controller.control(t, sk), dtype=np.float64)
@@ -149,20 +164,24 @@ class Simulation:
         }
         if self.record_external_force:
             frame["f_ext"] = np.zeros(2) if f_tip is None else f_tip
+        if self.record_external_torque:
+            frame["tau_ext"] = np.zeros(sk.num_joints) if tau_ext is None else tau_ext
         frame.update(self.controller.log_channels())
         self.log.record(frame)
         return tau
 
-    def step(self, f_tip: ArrayLike | None = None) -> None:
-        """Control, record the frame, and integrate one step (with tip force ``f_tip`` in N)."""
+    def step(self, f_tip: ArrayLike | None = None, tau_ext: ArrayLike | None = None) -> None:
+        """Control, record the frame, and integrate one step (with tip force ``f_tip`` in N
+        and external joint torque ``tau_ext`` in N·m added to the controller's)."""
         force = None if f_tip is None else np.asarray(f_tip, dtype=np.float64).reshape(2)
-        tau = self._control_and_record(force)
+        push = None if tau_ext is None else np.asarray(tau_ext, dtype=np.float64).reshape(-1)
+        tau = self._control_and_record(force, push)
         sk = self.skeleton
         q, dq = semi_implicit_euler_step(
             sk.model,
             sk._q,
             sk._dq,
-            tau,
+            tau if push is None else tau + push,
             self.dt,
             gravity=self.gravity,
             f_tip=np.zeros(2) if force is None else force,
@@ -177,10 +196,11 @@ class Simulation:
         sk.set_state(q, dq)
         self.step_index += 1
 
-    def finish(self, f_tip: ArrayLike | None = None) -> StateLog:
+    def finish(self, f_tip: ArrayLike | None = None, tau_ext: ArrayLike | None = None) -> StateLog:
         """Record the final frame (state now, with the torque the controller would apply next)."""
         force = None if f_tip is None else np.asarray(f_tip, dtype=np.float64).reshape(2)
-        self._control_and_record(force)
+        push = None if tau_ext is None else np.asarray(tau_ext, dtype=np.float64).reshape(-1)
+        self._control_and_record(force, push)
         return self.log
 
 

@@ -76,6 +76,12 @@ class ArmView(QWidget):
         """The world point (m) under widget pixel (x, y)."""
         return screen_to_world(self._view, QRectF(self.rect()), np.array([x, y], dtype=np.float64))
 
+    def metres_per_pixel(self) -> float:
+        """The world length (m) of one pixel at the current zoom."""
+        a = self.world_at(0.0, 0.0)
+        b = self.world_at(1.0, 0.0)
+        return float(abs(b[0] - a[0]))
+
     def screen_at(self, point: ArrayLike) -> QPointF:
         """The widget pixel of a world point (m)."""
         x, y = world_to_screen(self._view, QRectF(self.rect()), np.asarray(point, dtype=np.float64))

@@ -8,7 +8,7 @@ Keys: Space pauses/resumes, → steps once while paused, Backspace resets.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,13 +34,19 @@ from skelarm.recording import ChannelInfo
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox
-from skelarm_gui.session import LiveSession, Pacer
+from skelarm_gui.session import LiveSession, Pacer, RunStopped
 
 __all__ = ["LivePlots", "LiveWindow"]
 
 FloatArray = NDArray[np.float64]
 
 TICK_MS = 16  # ~60 Hz redraw; the plant runs as many steps per tick as real time needs
+STEP_BUDGET = 0.012
+"""Wall time (s) a tick may spend stepping the plant: with a slow controller the run
+falls behind real time (the RTF label says by how much) while the window keeps
+redrawing and taking input at ≥ 30 per second."""
+PICK_RADIUS_PX = 14.0
+"""A left press grabs the arm only this close (pixels) to a link or the tip."""
 
 
 class LivePlots(QWidget):
@@ -117,9 +123,17 @@ class LiveWindow(QMainWindow):
         autostart: start the timer at once (tests pass False and call `advance`).
     """
 
-    def __init__(self, session: LiveSession, *, speed: float = 1.0, autostart: bool = True) -> None:
+    def __init__(
+        self,
+        session: LiveSession,
+        *,
+        speed: float = 1.0,
+        autostart: bool = True,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
         super().__init__()
         self.session = session
+        self.clock = clock  # wall clock of the pacing and the step budget (tests fake it)
         self.pacer = Pacer(session.simulation.dt, speed=speed)
         self.running = True
         self.show_com = False
@@ -129,7 +143,7 @@ class LiveWindow(QMainWindow):
         # reach the shortcuts instead of being typed into a spin box.
         self.view.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
         self.view.pressed.connect(self._grab)
-        self.view.dragged.connect(self._grab)
+        self.view.dragged.connect(self._drag)
         self.view.released.connect(self._let_go)
         self.timer = QTimer(self)
         self.timer.setInterval(TICK_MS)
@@ -235,25 +249,33 @@ class LiveWindow(QMainWindow):
 
     # -- running -------------------------------------------------------------------
     def _tick(self) -> None:
-        now = time.perf_counter()
+        now = self.clock()
         elapsed = 0.0 if self._last_wall is None else now - self._last_wall
         self._last_wall = now
         if not self.running:
             return
         steps = self.pacer.due(elapsed)
-        self.advance(steps)
-        self.pacer.note(elapsed, steps)
+        done = self.advance(steps, until=now + STEP_BUDGET)
+        # Only the steps that ran count: the RTF drops honestly when the budget ran out.
+        self.pacer.note(elapsed, done)
 
-    def advance(self, steps: int) -> None:
-        """Run ``steps`` plant steps now and redraw (a divergence pauses with a message)."""
+    def advance(self, steps: int, *, until: float | None = None) -> int:
+        """Run up to ``steps`` plant steps now (with ``until``, only while the wall clock
+        is before it) and redraw; returns the steps done. A divergence, a plugin's
+        exception or an absurd state pauses the run with a message."""
+        done = 0
         if steps > 0:
             try:
-                self.session.step(steps)
+                done = self.session.step(steps, until=until, clock=self.clock)
             except SimulationError as exc:
                 self.message = f"stopped: {exc}"
                 self.set_running(False)  # paused like the Pause button: Step works
+            except RunStopped as exc:
+                self.message = str(exc)
+                self.set_running(False)
             self.after_steps()
         self.refresh()
+        return done
 
     def after_steps(self) -> None:
         """Hook after plant steps ran (subclasses feed plots)."""
@@ -279,7 +301,7 @@ class LiveWindow(QMainWindow):
     def reset(self) -> None:
         """Back to the initial state (the run stays paused or running as it was)."""
         self.session.reset()
-        if self.message.startswith("stopped:"):
+        if self.message.startswith("stopped"):
             self.message = ""  # the divergence is gone with the run it stopped
         self.pacer.restart()
         self.after_reset()
@@ -301,11 +323,16 @@ class LiveWindow(QMainWindow):
 
     # -- dragging ------------------------------------------------------------------
     def _grab(self, point: FloatArray) -> None:
-        self.session.spring.hold(point)
+        # Only a press on the arm grabs it: a click elsewhere just focuses the view.
+        self.session.grab(point, self.view.metres_per_pixel() * PICK_RADIUS_PX)
+        self.refresh()
+
+    def _drag(self, point: FloatArray) -> None:
+        self.session.drag(point)
         self.refresh()
 
     def _let_go(self, _point: FloatArray) -> None:
-        self.session.spring.release()
+        self.session.release()
         self.refresh()
 
     # -- drawing -------------------------------------------------------------------
@@ -328,6 +355,7 @@ class LiveWindow(QMainWindow):
             overlay=overlay if overlay is not None else Overlay(),
             show_com=self.show_com,
             tip_force=s.tip_force,
+            force_point=s.grip_point,
             drag_anchor=s.spring.anchor,
             trail=s.trail if len(s.trail) > 1 else None,
             hud=hud,

@@ -106,7 +106,9 @@ class Scene:
         coms: link centres of mass (n, 2), drawn when ``show_com`` is set.
         show_com: draw the COM markers.
         overlay: the task's targets and paths (`skelarm.Overlay`).
-        tip_force: force at the tip (2,) in N, drawn as a red arrow from the tip, or None.
+        tip_force: the user's push (2,) in N, drawn as a red arrow from ``force_point``
+            (default the tip), or None.
+        force_point: where the push acts (m), e.g. the grabbed point of a link; None: the tip.
         force_scale: arrow length per newton (m/N).
         drag_anchor: where the user holds the tip spring (m), drawn as a thin line to
             the tip, or None.
@@ -122,6 +124,7 @@ class Scene:
     show_com: bool = False
     overlay: Overlay = attrs.field(factory=Overlay)
     tip_force: FloatArray | None = attrs.field(default=None, converter=_vector)
+    force_point: FloatArray | None = attrs.field(default=None, converter=_vector)
     force_scale: float = 0.01
     drag_anchor: FloatArray | None = attrs.field(default=None, converter=_vector)
     trail: FloatArray | None = attrs.field(default=None, converter=_points)
@@ -456,7 +459,8 @@ def _paint_force(
     painter: QPainter, rect: QRectF, view: ViewBox, scene: Scene, palette: Palette
 ) -> None:
     color = QColor(palette.force)
-    tip = world_to_screen(view, rect, scene.tip)
+    at = scene.tip if scene.force_point is None else scene.force_point
+    tip = world_to_screen(view, rect, at)
     if scene.drag_anchor is not None:
         anchor = world_to_screen(view, rect, scene.drag_anchor)
         pen = QPen(color, 1.2, Qt.PenStyle.DotLine)
@@ -470,7 +474,7 @@ def _paint_force(
     magnitude = float(np.hypot(*force))
     if magnitude < 1e-9:
         return
-    end = world_to_screen(view, rect, scene.tip + force * scene.force_scale)
+    end = world_to_screen(view, rect, at + force * scene.force_scale)
     vec = end - tip
     length = float(np.hypot(*vec))
     if length < 2.0:

@@ -3,7 +3,9 @@
 A window owns a session and calls `LiveSession.step` from a timer; everything that
 is not drawing lives here, so it is tested without a screen:
 
-* `TipSpring` — the left-drag spring: F = k (anchor − tip) at the tip while held;
+* `pick` / `Grip` — a left press grabs the arm only within a few pixels of a link (the
+  point nearest the mouse, the tip first); `TipSpring` — the drag spring F = k
+  (anchor − point) on the grabbed point while held (`LiveSession`);
 * `Pacer` — how many plant steps of ``dt`` a timer tick owes to keep up with real
   time × speed, and the measured real-time factor;
 * `ScenarioSession` — a scenario's controller driving the plant
@@ -13,19 +15,21 @@ is not drawing lives here, so it is tested without a screen:
   ``provenance``) so it replays, re-runs and exports like a headless log;
 * `FreeMotionSession` — the dynamics sandbox: the arm under zero torque.
 
-Retargeting (least surprise: the arm goes to the new target *from where it is now*):
-an endpoint controller (`skelarm.Retargetable`) just gets ``set_target``; any other
-controller is rebuilt from ``apply_active_target(config, i)`` with ``[initial]`` set
-to the current state, so a joint tracker plans a fresh reach from the current pose
-over the task's duration, its clock starting now. Before the first step the whole
-run simply restarts with the new target (and stays exactly re-runnable). A reset
-(Backspace) restarts from the scenario's initial state, keeping the chosen target.
+Retargeting (least surprise: the arm goes to the new target *from the motion it is in*)
+is `skelarm.interactive.retarget`: an endpoint controller just gets ``set_target``;
+any other controller is rebuilt from the current state, its plan starting with the
+tip's current velocity and acceleration, its clock starting now. The switch is
+logged (step, target) and `skelarm.rerun_log` replays it, so a recording with
+retargets re-runs bit for bit. Before the first step the whole run simply restarts
+with the new target. A reset (Backspace) restarts from the scenario's initial state,
+keeping the chosen target.
 """
 
 from __future__ import annotations
 
 import copy
 import importlib.metadata
+import time
 from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
@@ -39,9 +43,9 @@ from skelarm import (
     ConfigError,
     Controller,
     Overlay,
-    Retargetable,
     Scenario,
     Simulation,
+    SimulationError,
     Skeleton,
     StateLog,
     Target,
@@ -55,15 +59,19 @@ from skelarm import (
     scenario_from_config,
     tip_position,
 )
+from skelarm.interactive import point_force_torque, retarget
 from skelarm.recording import ChannelInfo
 from skelarm.scenario import resolve_run, run_metadata
 
 __all__ = [
+    "ABSURD_JOINT_SPEED",
     "MAX_RECORDING_TIME",
     "PRODUCER",
     "FreeMotionSession",
+    "Grip",
     "LiveSession",
     "Pacer",
+    "RunStopped",
     "ScenarioSession",
     "Status",
     "TipSpring",
@@ -110,31 +118,9 @@ def zero_torque_simulation(
         enforce_limits=enforce_limits,
         friction=friction,
         record_external_force=True,
+        record_external_torque=True,
         producer=producer,
     )
-
-
-class _ShiftedClock(Controller):
-    """A controller that was built mid-run: it sees time since ``t0`` (its own t = 0)."""
-
-    def __init__(self, inner: Controller, t0: float) -> None:
-        self.inner = inner
-        self.t0 = float(t0)
-
-    def reset(self, skeleton: Skeleton) -> None:
-        self.inner.reset(skeleton)
-
-    def update(self, t: float, skeleton: Skeleton, dt: float) -> None:
-        self.inner.update(t - self.t0, skeleton, dt)
-
-    def control(self, t: float, skeleton: Skeleton) -> FloatArray:
-        return self.inner.control(t - self.t0, skeleton)
-
-    def log_channels(self) -> Mapping[str, ArrayLike]:
-        return self.inner.log_channels()
-
-    def channel_info(self) -> Mapping[str, ChannelInfo]:
-        return self.inner.channel_info()
 
 
 @attrs.define
@@ -159,12 +145,68 @@ class TipSpring:
         self.anchor = None
 
 
+@attrs.frozen
+class Grip:
+    """Where the user holds the arm: ``distance`` (m) along link ``link`` (0-based)
+    from its joint. The last link's far end is the tip."""
+
+    link: int
+    distance: float
+
+    def point(self, skeleton: Skeleton) -> FloatArray:
+        """The grabbed point's world position (m) at the skeleton's pose."""
+        joints = skeleton.joint_positions
+        angle = float(np.sum(skeleton.q[: self.link + 1]))
+        return joints[self.link] + self.distance * np.array([np.cos(angle), np.sin(angle)])
+
+    def is_tip(self, skeleton: Skeleton) -> bool:
+        """Whether this is the tip (pushed through the kernel's tip force ``f_ext``)."""
+        n = skeleton.num_joints
+        return self.link == n - 1 and self.distance >= float(skeleton.model.lengths[-1])
+
+
+def pick(skeleton: Skeleton, point: ArrayLike, radius: float) -> Grip | None:
+    """The point of the arm within ``radius`` (m) of ``point``: the tip when it is within
+    reach, else the nearest point of a moving link; None when nothing is that close
+    (a click for focus, or on the fixed base, grabs nothing)."""
+    p = np.asarray(point, dtype=np.float64).reshape(2)
+    n = skeleton.num_joints
+    tip = skeleton.tip
+    lengths = skeleton.model.lengths
+    if np.hypot(*(p - tip)) <= radius:
+        return Grip(n - 1, float(lengths[-1]))
+    joints = skeleton.joint_positions
+    ends = np.vstack([joints[1:], tip[None, :]])
+    best: tuple[float, Grip] | None = None
+    for i in range(n):
+        a, b = joints[i], ends[i]
+        seg = b - a
+        length = float(lengths[i])
+        s = 0.0 if length <= 0 else float(np.clip(np.dot(p - a, seg) / length**2, 0.0, 1.0))
+        gap = float(np.hypot(*(p - (a + s * seg))))
+        if gap <= radius and (best is None or gap < best[0]):
+            best = (gap, Grip(i, s * length))
+    return None if best is None else best[1]
+
+
+class RunStopped(Exception):
+    """The live run cannot go on (a plugin raised, or the state left any physical range);
+    the message says why, for the status bar."""
+
+
+ABSURD_JOINT_SPEED = 500.0
+"""rad/s (≈ 80 revolutions per second): a joint faster than this means the run has
+left any physically sensible range (a diverging law or plant), so the window pauses."""
+
+
 class Pacer:
     """Real-time pacing: `due` turns elapsed wall time into a number of plant steps.
 
     Owed simulation time accumulates (× ``speed``) and is paid in whole steps of ``dt``;
-    at most ``max_lag`` seconds of wall time are owed at once, so a slow controller
-    (or a stall) makes the run slower than real time instead of freezing the window.
+    at most ``max_lag`` seconds of wall time are owed at once. A tick runs the steps
+    owed only while its wall-time budget lasts (`LiveWindow`); steps it could not run
+    are dropped, so a slow controller makes the run slower than real time (and
+    `rtf` says so) instead of freezing the window.
     `rtf` is the simulated time per wall time over the last ~0.5 s.
     """
 
@@ -263,7 +305,8 @@ def interactive_run_extra(
 
     The recorded frames 0..N−1 are exactly those of a headless run of duration
     (N−1)·dt (its last frame is the loop's final frame), so ``rerun_log`` reproduces
-    the recording: the logged tip force ``f_ext`` is replayed; target switches are not.
+    the recording: the logged pushes (``f_ext``, ``tau_ext``) and target switches
+    (``run.interactive.retargets``) are replayed (`skelarm.interactive.replay_log`).
     """
     settings = resolve_run(scenario, duration=max(frames - 1, 0) * scenario.simulator.dt)
     extra = run_metadata(scenario, settings)
@@ -285,16 +328,21 @@ def _now() -> str:
 
 
 class LiveSession:
-    """A plant advanced step by step with the drag spring at the tip.
+    """A plant advanced step by step, with the drag spring on the point the user grabbed.
 
     ``simulation`` is the live `skelarm.Simulation`; ``last_frame`` the most recent
-    recorded frame (for live plots); ``trail`` the recent tip positions.
+    recorded frame (for live plots); ``trail`` the recent tip positions; ``grip`` the
+    held point of the arm (`Grip`) or None. The spring force F = k (anchor − point)
+    acts at the tip through the kernel's tip force (``f_ext``), on any other point of a
+    link as its joint torque Jₚᵀ F (``tau_ext``, `skelarm.interactive.point_force_torque`);
+    both are logged, so a re-run replays the pushes exactly.
     """
 
     trail_length = 90
 
     def __init__(self, stiffness: float = 300.0) -> None:
         self.spring = TipSpring(stiffness)
+        self.grip: Grip | None = None
         self.simulation: Simulation
         self.last_frame: dict[str, FloatArray] = {}
         self.trail: list[FloatArray] = []
@@ -311,24 +359,98 @@ class LiveSession:
         """Simulation time (s)."""
         return self.simulation.time
 
+    # -- the drag spring -------------------------------------------------------------
+    def grab(self, point: ArrayLike, radius: float) -> bool:
+        """Hold the arm at the point within ``radius`` (m) of ``point`` (`pick`); False
+        (and nothing held) when the arm is not that close. The spring starts slack."""
+        self.grip = pick(self.skeleton, point, radius)
+        if self.grip is None:
+            self.spring.release()
+            return False
+        self.spring.hold(self.grip.point(self.skeleton))
+        return True
+
+    def drag(self, point: ArrayLike) -> None:
+        """Move the spring's anchor to ``point`` (m) while something is held."""
+        if self.grip is not None:
+            self.spring.hold(point)
+
+    def release(self) -> None:
+        """Let go."""
+        self.grip = None
+        self.spring.release()
+
+    @property
+    def grip_point(self) -> FloatArray | None:
+        """Where the held point is now (m), or None."""
+        return None if self.grip is None else self.grip.point(self.skeleton)
+
     @property
     def tip_force(self) -> FloatArray | None:
-        """The spring force the next step applies (N), or None."""
-        return self.spring.force(self.skeleton.tip)
+        """The spring force (N) the next step applies at `grip_point`, or None."""
+        point = self.grip_point
+        return None if point is None else self.spring.force(point)
 
+    def _push(self) -> tuple[FloatArray | None, FloatArray | None]:
+        """(tip force, joint torque) of the spring now; at most one is not None."""
+        force = self.tip_force
+        if force is None or self.grip is None:
+            return None, None
+        sk = self.skeleton
+        if self.grip.is_tip(sk):
+            return force, None
+        return None, point_force_torque(sk.model, sk.q, self.grip.link, self.grip.distance, force)
+
+    # -- running -----------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the initial state at t = 0 (each kind of session defines it)."""
         raise NotImplementedError
 
-    def step(self, count: int = 1) -> None:
-        """Advance ``count`` plant steps, the spring force recomputed every step."""
+    def describe_fault(self, exc: Exception) -> str:
+        """The status-bar message for an exception a step raised (a plugin's bug)."""
+        return f"stopped at t = {self.time:.3f} s: {type(exc).__name__}: {exc}"
+
+    def step(self, count: int = 1, *, until: float | None = None, clock: Any = None) -> int:
+        """Advance up to ``count`` plant steps (the spring force recomputed every step);
+        with ``until``, stop once ``clock()`` (default `time.perf_counter`) reaches it,
+        after at least one step. Returns the steps done.
+
+        Raises `skelarm.SimulationError` when the run diverges and `RunStopped` when a
+        plugin raises or a joint spins faster than `ABSURD_JOINT_SPEED`.
+        """
         sim = self.simulation
-        for _ in range(count):
-            force = self.spring.force(sim.skeleton.tip)
-            if force is not None:
-                self.force_applied = True
-            sim.step(force)
-        if count > 0 and len(sim.log):
+        now = clock or time.perf_counter
+        done = 0
+        try:
+            while done < count:
+                f_tip, tau_ext = self._push()
+                if f_tip is not None or tau_ext is not None:
+                    self.force_applied = True
+                sim.step(f_tip, tau_ext)
+                done += 1
+                fastest = float(np.max(np.abs(sim.skeleton.dq)))
+                if not fastest <= ABSURD_JOINT_SPEED:
+                    joint = int(np.argmax(np.abs(sim.skeleton.dq))) + 1
+                    speed = float(np.hypot(*sim.skeleton.tip_velocity))
+                    raise RunStopped(
+                        f"stopped at t = {self.time:.3f} s: joint {joint} spins at "
+                        f"{fastest:.3g} rad/s and the tip moves at {speed:.3g} m/s, beyond "
+                        f"any physical range (limit {ABSURD_JOINT_SPEED:g} rad/s) — "
+                        "Backspace resets"
+                    )
+                if until is not None and now() >= until:
+                    break
+        except (SimulationError, RunStopped):
+            raise
+        except Exception as exc:  # a plugin's bug: stop the run, name the plugin
+            raise RunStopped(self.describe_fault(exc)) from exc
+        finally:
+            self._after_steps(done)
+        return done
+
+    def _after_steps(self, done: int) -> None:
+        sim = self.simulation
+        if done > 0 and len(sim.log):
             self.last_frame = sim.log.frame(-1)
             self.trail.append(sim.skeleton.tip.copy())
             del self.trail[: -self.trail_length]
@@ -400,13 +522,14 @@ class ScenarioSession(LiveSession):
             enforce_limits=sim.enforce_limits,
             friction=sim.friction,
             record_external_force=True,
+            record_external_torque=True,
             producer=PRODUCER,
         )
         self.recording = self.record_requested
         self._capped: StateLog | None = None  # a recording stopped at the length limit
         self.started_at = _now()
         self.force_applied = False
-        self.retargets: list[list[float]] = []
+        self.retargets: list[dict[str, Any]] = []
         self.last_frame = {}
         self.trail = []
 
@@ -419,7 +542,7 @@ class ScenarioSession(LiveSession):
         config = self.base_config
         if self.active_index is not None:
             config = apply_active_target(config, self.active_index)
-        self.spring.release()
+        self.release()
         self._start(self._scenario_for(config))
 
     def set_recording(self, on: bool) -> str:
@@ -446,10 +569,15 @@ class ScenarioSession(LiveSession):
         the length limit)."""
         return self._capped is not None or (self.recording and len(self.simulation.log) > 0)
 
-    def step(self, count: int = 1) -> None:
+    def step(self, count: int = 1, *, until: float | None = None, clock: Any = None) -> int:
         """As `LiveSession.step`; a recording reaching ``max_recording_time`` stops there
         (its frames are kept for export) and leaves a notice for `take_notice`."""
-        super().step(count)
+        try:
+            return super().step(count, until=until, clock=clock)
+        finally:
+            self._cap_recording()
+
+    def _cap_recording(self) -> None:
         sim = self.simulation
         limit = round(self.max_recording_time / sim.dt) + 1  # frames of t = 0 … limit
         if self.recording and len(sim.log) > limit:
@@ -461,6 +589,15 @@ class ScenarioSession(LiveSession):
                 f"recording stopped at its {minutes:g} min limit — Export… saves it, "
                 "Backspace starts a new one"
             )
+
+    def describe_fault(self, exc: Exception) -> str:
+        """Names the controller and the plugin distribution that provides it."""
+        kind = self.scenario.controller_type
+        provider = self.registry.provider_of("controller", str(kind)) or "unknown plugin"
+        return (
+            f"stopped at t = {self.time:.3f} s: controller {kind!r} (plugin {provider}) raised "
+            f"{type(exc).__name__}: {exc} — Backspace resets"
+        )
 
     def take_notice(self) -> str | None:
         """A message for the status bar since the last call (e.g. the recording stopped
@@ -478,32 +615,26 @@ class ScenarioSession(LiveSession):
         """Make target ``index`` (0-based) active; False when there is no such target."""
         if self._targets is None or not 0 <= index < len(self._targets):
             return False
-        config = apply_active_target(self.base_config, index)
-        self.active_index = index
         sim = self.simulation
         if sim.step_index == 0:
+            self.active_index = index
+            config = apply_active_target(self.base_config, index)
             self._start(self._scenario_for(config))  # nothing ran yet: a clean new run
             return True
-        controller = sim.controller
-        inner = controller.inner if isinstance(controller, _ShiftedClock) else controller
-        if isinstance(inner, Retargetable):
-            inner.set_target(self._targets[index].pos.copy())
-            scenario = self._scenario_for(config)
-        else:
-            here = sim.skeleton
-            config = copy.deepcopy(config)
-            config["initial"] = {
-                "q": np.rad2deg(here.q).tolist(),
-                "dq": np.rad2deg(here.dq).tolist(),
-            }
-            scenario = self._scenario_for(config)
-            fresh = scenario.take_controller(sim.dt)
-            fresh.reset(here)
-            sim.controller = _ShiftedClock(fresh, sim.time)
+        previous = self.last_frame.get("dq", sim.skeleton.dq)
+        scenario = retarget(
+            sim,
+            self.base_config,
+            index,
+            previous_dq=previous,
+            registry=self.registry,
+            source=self.source,
+        )
+        self.active_index = index
         assert scenario.task is not None
         self.task = scenario.task
         self.overlay = task_overlay(scenario)
-        self.retargets.append([sim.time, float(index)])
+        self.retargets.append({"step": sim.step_index, "time": sim.time, "target": index})
         return True
 
     # -- readouts ------------------------------------------------------------------
@@ -557,18 +688,19 @@ class ScenarioSession(LiveSession):
         copy_ = log.truncated(len(log))
         end = float(copy_.time[-1])
         # Only what happened within the recording (it may have stopped at its limit).
-        retargets = [list(r) for r in self.retargets if r[0] <= end]
-        forced = bool(np.any(copy_["f_ext"] != 0.0)) if "f_ext" in copy_.channels else False
+        retargets = [dict(r) for r in self.retargets if r["time"] <= end]
+        pushed = [
+            bool(np.any(copy_[name] != 0.0)) for name in ("f_ext", "tau_ext") if name in copy_
+        ]
         interactive = {
-            "tip_force_applied": forced or (self._capped is None and self.force_applied),
+            "tip_force_applied": any(pushed) or (self._capped is None and self.force_applied),
             "retargets": retargets,
-            # rerun_log replays the logged f_ext channel, so a drag re-runs exactly;
-            # only target switches are not part of the config.
-            "reproducible": not retargets,
+            # rerun_log replays f_ext, tau_ext and the retargets (skelarm.interactive).
+            "reproducible": True,
             "note": (
-                "recorded in the skelarm-gui simulator; the user's tip force is the f_ext "
-                "channel, which a re-run replays, so the run re-runs bit for bit unless "
-                "the target was switched mid-run (retargets are not part of the config)"
+                "recorded in the skelarm-gui simulator; the user's pushes are the f_ext "
+                "(tip) and tau_ext (a point of a link) channels and the target switches "
+                "are listed in retargets: a re-run replays all of them, bit for bit"
             ),
         }
         copy_.extra = interactive_run_extra(
@@ -615,7 +747,7 @@ class FreeMotionSession(LiveSession):
 
     def reset(self) -> None:
         """Back to the initial pose, at rest, t = 0."""
-        self.spring.release()
+        self.release()
         self.simulation = zero_torque_simulation(
             self.initial,
             dt=self.dt,

@@ -14,6 +14,8 @@ Export… writes it as a ``.sklog.npz``.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 from PySide6.QtCore import Qt
@@ -40,6 +42,8 @@ class SimulatorWindow(LiveWindow):
         record: start with Record on.
         stiffness: drag spring stiffness (N/m).
         autostart: run the timer at once (tests pass False and drive `advance`).
+        paused: open paused (Space starts the run).
+        clock: the wall clock (s) of the pacing and the per-tick step budget.
     """
 
     def __init__(
@@ -51,9 +55,11 @@ class SimulatorWindow(LiveWindow):
         record: bool = True,
         stiffness: float = 300.0,
         autostart: bool = True,
+        paused: bool = False,
+        clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         session = ScenarioSession(scenario, record=record, stiffness=stiffness)
-        super().__init__(session, speed=speed, autostart=autostart)
+        super().__init__(session, speed=speed, autostart=autostart, clock=clock)
         self.session: ScenarioSession = session
         name = Path(scenario.source).name if scenario.source else "scenario"
         self.setWindowTitle(f"skelarm — {name} ({session.task.type}, {scenario.controller_type})")
@@ -90,6 +96,8 @@ class SimulatorWindow(LiveWindow):
         self.central_splitter(self.plots)
         self.fit_view(ViewBox.fit(scenario.skeleton.model, session.overlay))
         self.resize(1180, 680)
+        if paused:
+            self.set_running(False)
         self.refresh()
 
     # -- actions -------------------------------------------------------------------

@@ -9,7 +9,16 @@ key             default              meaning
 ``duration``    2.0                  motion time T (s): the reference arrives at T
 ``schedule``    ``minimum_jerk``     ``linear``, ``cubic``, ``quintic``, ``minimum_jerk``
 ``ik_method``   ``lm_sugihara``      IK method that converts the path to joint space
+``start_velocity``      (none)       tip velocity ``[vx, vy]`` (m/s) the motion starts with
+``start_acceleration``  (none)       tip acceleration ``[ax, ay]`` (m/s²) it starts with
 ==============  ===================  ====================================================
+
+Without the two ``start_*`` keys the plan starts from rest (the usual case). With them
+(the GUI writes them when the target is switched mid-motion, see
+`skelarm.interactive.retarget`) the path gets a blend term that starts with the given
+velocity and acceleration and fades to zero, with zero rate and acceleration, at
+T/2 (`blended_path`): the new plan continues the motion in progress, then the
+straight reach takes over and still ends exactly on the target at T.
 
 The joint reference (for joint trackers such as ``computed_torque``) is the straight
 tip path start → target timed by the schedule, converted with
@@ -49,6 +58,7 @@ from skelarm_tasks_reaching.schedules import check_schedule
 __all__ = [
     "MULTI_TARGET_REACHING",
     "REACHING",
+    "blended_path",
     "build_reaching_reference",
     "multi_target_overlay",
     "reaching_overlay",
@@ -58,8 +68,9 @@ __all__ = [
 ]
 
 DEFAULT_IK_METHOD = "lm_sugihara"
-_REACHING_KEYS = ("ik_method",)
-_MULTI_TARGET_KEYS = ("targets", "active", "ik_method")
+_START_KEYS = ("start_velocity", "start_acceleration")
+_REACHING_KEYS = ("ik_method", *_START_KEYS)
+_MULTI_TARGET_KEYS = ("targets", "active", "ik_method", *_START_KEYS)
 
 
 def _check_keys(task: Task, allowed: tuple[str, ...]) -> list[Problem]:
@@ -85,11 +96,26 @@ def _check_keys(task: Task, allowed: tuple[str, ...]) -> list[Problem]:
         problems.append(
             Problem(("task", "ik_method"), f"is {method!r}; valid: {', '.join(IK_METHODS)}")
         )
+    for key in _START_KEYS:
+        value = task.params.get(key)
+        if value is not None and _vector2(value) is None:
+            problems.append(
+                Problem(("task", key), f"must be [x, y] (two finite numbers), got {value!r}")
+            )
     try:
         check_schedule(task.schedule)
     except ConfigError as exc:
         problems += exc.problems
     return problems
+
+
+def _vector2(value: object) -> np.ndarray | None:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        return None
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        return None
+    array = np.array(value, dtype=np.float64)
+    return array if np.all(np.isfinite(array)) else None
 
 
 def validate_reaching(task: Task) -> Task:
@@ -128,6 +154,9 @@ def build_reaching_reference(task: Task, skeleton: Skeleton, dt: float) -> Sampl
     target = task.require_target()
     times = reference_grid(task.duration, dt)
     p, dp, ddp = straight_line_path(skeleton.tip, target, times, task.duration, task.schedule)
+    v0, a0 = (task.params.get(key) for key in _START_KEYS)
+    if v0 is not None or a0 is not None:
+        p, dp, ddp = blended_path(p, dp, ddp, times, task.duration / 2, v0, a0)
     return joint_reference_from_tip_path(
         skeleton,
         times,
@@ -137,6 +166,36 @@ def build_reaching_reference(task: Task, skeleton: Skeleton, dt: float) -> Sampl
         ik_method=str(task.params.get("ik_method", DEFAULT_IK_METHOD)),
         key_path=_target_path(task),
     )
+
+
+def blended_path(
+    p: np.ndarray,
+    dp: np.ndarray,
+    ddp: np.ndarray,
+    times: np.ndarray,
+    blend: float,
+    velocity: object,
+    acceleration: object,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The path (p, ṗ, p̈) plus c(t), the quintic with c(0) = 0, ċ(0) = velocity − ṗ(0),
+    c̈(0) = acceleration − p̈(0) and c = ċ = c̈ = 0 from ``blend`` (s) on: the sum starts
+    with the given velocity and acceleration (None: the path's own) and ends as the path."""
+    v = np.zeros(2) if velocity is None else np.asarray(velocity, dtype=np.float64) - dp[0]
+    a = np.zeros(2) if acceleration is None else np.asarray(acceleration, dtype=np.float64) - ddp[0]
+    u = np.clip(np.asarray(times, dtype=np.float64) / blend, 0.0, 1.0)[:, None]
+    inside = u < 1.0
+    u2, u3 = u * u, u * u * u
+    # Quintic Hermite basis: h1 has slope 1 at 0, h2 curvature 1; all else zero at 0 and 1.
+    h1 = u - 6 * u3 + 8 * u3 * u - 3 * u3 * u2
+    h1d = 1 - 18 * u2 + 32 * u3 - 15 * u3 * u
+    h1dd = -36 * u + 96 * u2 - 60 * u3
+    h2 = 0.5 * u2 - 1.5 * u3 + 1.5 * u3 * u - 0.5 * u3 * u2
+    h2d = u - 4.5 * u2 + 6 * u3 - 2.5 * u3 * u
+    h2dd = 1 - 9 * u + 18 * u2 - 10 * u3
+    c = v * blend * h1 + a * blend**2 * h2
+    dc = v * h1d + a * blend * h2d
+    ddc = v / blend * h1dd + a * h2dd
+    return p + c * inside, dp + dc * inside, ddp + ddc * inside
 
 
 def _target_path(task: Task) -> tuple[str | int, ...]:
