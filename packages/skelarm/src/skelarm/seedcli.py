@@ -10,7 +10,7 @@ Every per-task simulator script takes the same arguments::
     --pose 20,45           start pose in degrees (wins over everything else)
     --no-joint-limits      joint limits do not act as hard stops ([simulator].enforce_limits = false)
     --duration S           run / motion length in s ([task].duration = S)
-    --show-com, --speed X, --no-record   window options (ignored with --save)
+    --show-com, --speed X, --paused, --no-record   window options (ignored with --save)
 
 Every override ends up in the scenario config, so the saved log embeds it and
 ``rerun``/``export`` reproduce the run. Without ``--save`` the script opens the
@@ -166,7 +166,7 @@ def add_scenario_arguments(
 
 
 def add_view_arguments(parser: argparse.ArgumentParser, *, record: bool = True) -> None:
-    """The window options: ``--show-com``, ``--speed`` (and ``--no-record``)."""
+    """The window options: ``--show-com``, ``--speed``, ``--paused`` (and ``--no-record``)."""
     parser.add_argument("--show-com", action="store_true", help="draw the link centres of mass")
     parser.add_argument(
         "--speed",
@@ -174,6 +174,9 @@ def add_view_arguments(parser: argparse.ArgumentParser, *, record: bool = True) 
         type=_positive_factor,
         default=1.0,
         help="simulation speed relative to real time (default 1)",
+    )
+    parser.add_argument(
+        "--paused", action="store_true", help="open the window paused (Space starts the run)"
     )
     if record:
         parser.add_argument(
@@ -343,6 +346,7 @@ def run_simulator_args(args: argparse.Namespace, *, registry: Registry | None = 
         show_com=args.show_com,
         speed=args.speed,
         record=not getattr(args, "no_record", False),
+        paused=bool(getattr(args, "paused", False)),
     )
     return int(result) if isinstance(result, int) else 0
 

@@ -4,6 +4,7 @@ overrides) and `launch` (open the window that fits, run the Qt event loop)."""
 from __future__ import annotations
 
 import copy
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -66,6 +67,7 @@ def open_window(
     show_com: bool = False,
     speed: float = 1.0,
     record: bool = True,
+    paused: bool = False,
 ) -> Any:
     """Create (not show) the window for ``scenario``: ``kind`` is ``"simulator"``,
     ``"sandbox"``, ``"inspector"`` or ``"auto"`` (the simulator for a controlled
@@ -79,11 +81,13 @@ def open_window(
     if kind == "simulator":
         from skelarm_gui.simulator import SimulatorWindow
 
-        return SimulatorWindow(scenario, show_com=show_com, speed=speed, record=record)
+        return SimulatorWindow(
+            scenario, show_com=show_com, speed=speed, record=record, paused=paused
+        )
     if kind == "sandbox":
         from skelarm_gui.sandbox import DynamicsSandbox
 
-        return DynamicsSandbox(scenario, show_com=show_com, speed=speed)
+        return DynamicsSandbox(scenario, show_com=show_com, speed=speed, paused=paused)
     if kind == "inspector":
         from skelarm_gui.inspector import KinematicsInspector
 
@@ -98,18 +102,27 @@ def launch(
     speed: float = 1.0,
     kind: str = "auto",
     record: bool = True,
+    paused: bool = False,
     **overrides: Any,
 ) -> int:
     """Open the window that fits the scenario and run the Qt event loop until it closes.
 
     ``overrides`` are those of `prepare_scenario` (``task``, ``controller``,
-    ``initial``, ``pose``, ``enforce_limits``, ``registry``). Returns the exit code.
+    ``initial``, ``pose``, ``enforce_limits``, ``registry``). Returns the exit code:
+    2 (with a message on stderr saying how to run headless) when there is no display.
     Raises `skelarm.ConfigError` for a bad scenario (before any window opens).
     """
     scenario = prepare_scenario(scenario_or_path, **overrides)
-    from skelarm_gui.scene import ensure_application
+    from skelarm_gui.scene import DisplayUnavailable, ensure_application, require_display
 
+    try:
+        require_display()
+    except DisplayUnavailable as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
     app = ensure_application()
-    window = open_window(scenario, kind=kind, show_com=show_com, speed=speed, record=record)
+    window = open_window(
+        scenario, kind=kind, show_com=show_com, speed=speed, record=record, paused=paused
+    )
     window.show()
     return int(app.exec())

@@ -32,6 +32,27 @@ __all__ = ["main", "simulator_main"]
 
 SUBCOMMANDS = ("play", "inspect", "sandbox")
 
+USAGE = """\
+usage: skelarm-gui SCENARIO.toml [options]      open the interactive simulator
+       skelarm-gui play LOG.sklog.npz [options]  replay a run log (or --export a video)
+       skelarm-gui inspect ROBOT.toml            kinematics inspector (sliders, drag-to-IK)
+       skelarm-gui sandbox ROBOT.toml            the arm under zero torque, to feel its dynamics
+
+Simulator options (skelarm-gui SCENARIO.toml --help lists them all):
+  --task F --controller F --initial F   override tables from other TOML files
+  --pose 20,45          initial joint angles (degrees)
+  --speed X             simulation speed relative to real time
+  --paused              open paused (Space starts the run)
+  --no-record           start with Record off
+  --save OUT.sklog.npz  run headless (no window) and save the log
+
+Examples:
+  skelarm-gui examples/reach.toml
+  skelarm-gui examples/multi_target.toml --paused --speed 0.5
+  skelarm-gui play run.sklog.npz --export run.mp4
+
+In a window, press ? or F1 for the keys and mouse actions."""
+
 
 def _fail(message: str) -> int:
     print(f"skelarm-gui: {message}", file=sys.stderr)
@@ -100,8 +121,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args and args[0] == "run":  # ``skelarm-gui run SCENARIO`` reads naturally too
         args = args[1:]
     if not args or args[0] in ("-h", "--help"):
-        print(__doc__.strip())
+        print(USAGE, file=sys.stdout if args else sys.stderr)
         return 0 if args else 2
+    if args[0].endswith(".npz"):
+        return _fail(
+            f"{args[0]} is a run log, not a scenario: replay it with `skelarm-gui play {args[0]}`"
+        )
     return simulator_main(args)
 
 

@@ -35,6 +35,7 @@ from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox
 from skelarm_gui.session import LiveSession, Pacer, RunStopped
+from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
 __all__ = ["LivePlots", "LiveWindow"]
 
@@ -174,9 +175,11 @@ class LiveWindow(QMainWindow):
         self.com_box.toggled.connect(self._set_show_com)
         self.toolbar.addWidget(self.com_box)
 
-        self.status_label = QLabel()
+        # Elided, so no message can widen the window; the RTF keeps its own fixed slot.
+        self.status_label = ElidedLabel()
         self.rtf_label = QLabel()
-        self.rtf_label.setMinimumWidth(120)
+        self.rtf_label.setFixedWidth(96)
+        self.rtf_label.setAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
         bar = QStatusBar()
         bar.addWidget(self.status_label, 1)
         bar.addPermanentWidget(self.rtf_label)
@@ -211,24 +214,23 @@ class LiveWindow(QMainWindow):
         *,
         decimals: int = 2,
     ) -> QDoubleSpinBox:
-        box = QDoubleSpinBox()
+        # Arrow clicks, the wheel, Enter and Escape hand the keys back to the arm view.
+        box = ViewerSpinBox(self.view.setFocus)
         box.setDecimals(decimals)  # before the value, which is rounded to the decimals
         box.setRange(lo, hi)
         box.setValue(value)
         box.setSingleStep(step)
         box.setSuffix(suffix)
         box.setToolTip(tip)
-        box.setKeyboardTracking(False)
-        box.editingFinished.connect(self.view.setFocus)  # give the keys back to the view
         return box
 
-    def _labelled(self, text: str, widget: QWidget) -> None:
+    def _labelled(self, text: str, widget: QWidget, bar: QToolBar | None = None) -> None:
         holder = QWidget()
         row = QHBoxLayout(holder)
         row.setContentsMargins(6, 0, 6, 0)
         row.addWidget(QLabel(text))
         row.addWidget(widget)
-        self.toolbar.addWidget(holder)
+        (bar or self.toolbar).addWidget(holder)
 
     def _shortcut(self, key: Qt.Key, slot: object) -> QShortcut:
         shortcut = QShortcut(QKeySequence(key), self)

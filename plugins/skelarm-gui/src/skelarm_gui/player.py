@@ -51,7 +51,7 @@ from skelarm_gui.argtypes import parse_number
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.player_timeline import SPEEDS, LogPlayback
 from skelarm_gui.plots import ChannelPlot
-from skelarm_gui.scene import ensure_application
+from skelarm_gui.scene import DisplayUnavailable, ensure_application, require_display
 from skelarm_gui.video import DEFAULT_FPS, DEFAULT_SIZE, export_video, terminal_progress
 
 __all__ = ["ChannelPlots", "PlayerWindow", "build_parser", "main"]
@@ -521,6 +521,11 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "skelarm-gui play") -
             return 2
         print(f"wrote {info.path} ({info.frames} frames at {info.fps:g} fps, {info.seconds:.2f} s)")
         return 0
+    try:
+        require_display()
+    except DisplayUnavailable as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
     app = ensure_application()
     window = PlayerWindow(playback, speed=args.speed, show_com=args.show_com, name=path.name)
     if playback.overlay_note:

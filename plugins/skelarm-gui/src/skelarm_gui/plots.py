@@ -113,7 +113,7 @@ class ChannelPlot(QWidget):
         self._cursor: float | None = None
         self._y_limits: tuple[float, float] | None = None
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
-        self.setMinimumSize(160, 110)
+        self.setMinimumSize(160, 64)  # three stacked plots fit a 420 px tall window
 
     # -- data ----------------------------------------------------------------------
     def set_series(

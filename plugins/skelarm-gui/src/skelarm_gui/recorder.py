@@ -62,7 +62,13 @@ from skelarm_gui.recorder_session import (
     TeachRecorder,
     load_robot,
 )
-from skelarm_gui.scene import Scene, ViewBox, ensure_application
+from skelarm_gui.scene import (
+    DisplayUnavailable,
+    Scene,
+    ViewBox,
+    ensure_application,
+    require_display,
+)
 
 __all__ = ["TeachRecorderWindow", "build_parser", "main"]
 
@@ -419,6 +425,11 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "trajectory_recorder.
     try:
         recorder = build_recorder(args)
     except ConfigError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    try:
+        require_display()
+    except DisplayUnavailable as exc:
         print(str(exc), file=sys.stderr)
         return 2
     app = ensure_application()

@@ -35,6 +35,7 @@ class DynamicsSandbox(LiveWindow):
         show_com: draw the link centres of mass.
         speed: real-time multiplier.
         autostart: run the timer at once (tests pass False and drive `advance`).
+        paused: open paused (Space starts the run).
     """
 
     def __init__(
@@ -44,6 +45,7 @@ class DynamicsSandbox(LiveWindow):
         show_com: bool = False,
         speed: float = 1.0,
         autostart: bool = True,
+        paused: bool = False,
     ) -> None:
         sim = scenario.simulator
         session = FreeMotionSession(
@@ -89,6 +91,8 @@ class DynamicsSandbox(LiveWindow):
         self.com_box.setChecked(show_com)
         self.fit_view(ViewBox.fit(scenario.skeleton.model))
         self.resize(1100, 620)
+        if paused:
+            self.set_running(False)
         self.refresh()
 
     def set_friction(self, value: float) -> None:

@@ -23,6 +23,8 @@ Example::
 from __future__ import annotations
 
 import math
+import os
+import sys
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -46,6 +48,8 @@ from PySide6.QtWidgets import QApplication
 from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker
 
 __all__ = [
+    "NO_DISPLAY_MESSAGE",
+    "DisplayUnavailable",
     "Palette",
     "Scene",
     "ViewBox",
@@ -54,6 +58,7 @@ __all__ = [
     "nice_step",
     "paint_scene",
     "render_scene",
+    "require_display",
     "screen_to_world",
     "world_to_screen",
 ]
@@ -567,6 +572,32 @@ def paint_scene(
         _paint_highlight(painter, rect, view, scene.highlight)
     _paint_hud(painter, rect, list(scene.hud), palette)
     painter.restore()
+
+
+NO_DISPLAY_MESSAGE = """\
+skelarm-gui: no display to open a window on (neither DISPLAY nor WAYLAND_DISPLAY is set).
+The windows need a graphical session: run it on the desktop, or over SSH with `ssh -X`.
+Without a display:
+  skelarm run SCENARIO.toml                      # simulate and print the metrics
+  skelarm-gui SCENARIO.toml --save run.sklog.npz # the same run, saved as a log
+  skelarm-gui play run.sklog.npz --export run.mp4  # a video of a log (.mp4 or .gif)
+  QT_QPA_PLATFORM=offscreen skelarm-gui ...      # the window drawn off screen"""
+
+
+class DisplayUnavailable(RuntimeError):
+    """No display to open a window on; the message says how to run headless."""
+
+
+def require_display() -> None:
+    """Raise `DisplayUnavailable` when a window could not be shown: on Linux without
+    ``DISPLAY`` / ``WAYLAND_DISPLAY`` (and no ``QT_QPA_PLATFORM`` chosen), where Qt
+    would abort with a misleading "reinstall the application" message."""
+    if QApplication.instance() is not None or os.environ.get("QT_QPA_PLATFORM"):
+        return
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise DisplayUnavailable(NO_DISPLAY_MESSAGE)
 
 
 def ensure_application() -> QApplication:

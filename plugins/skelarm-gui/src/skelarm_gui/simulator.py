@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QCheckBox, QComboBox, QFileDialog, QPushButton
+from PySide6.QtWidgets import QCheckBox, QComboBox, QFileDialog, QPushButton, QToolBar
 
 from skelarm import Scenario
 from skelarm_gui.live import LivePlots, LiveWindow
@@ -63,21 +63,25 @@ class SimulatorWindow(LiveWindow):
         self.session: ScenarioSession = session
         name = Path(scenario.source).name if scenario.source else "scenario"
         self.setWindowTitle(f"skelarm — {name} ({session.task.type}, {scenario.controller_type})")
-        self.toolbar.addSeparator()
+        # A second row: the window stays usable down to 640 px wide, every control shown.
+        self.addToolBarBreak()
+        self.record_bar = QToolBar("recording")
+        self.record_bar.setMovable(False)
+        self.addToolBar(self.record_bar)
         self.record_box = QCheckBox("Record")
         self.record_box.setChecked(record)
         self.record_box.setToolTip("Keep the run since the last reset for Export…")
         self.record_box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         self.record_box.toggled.connect(self._set_recording)
-        self.toolbar.addWidget(self.record_box)
+        self.record_bar.addWidget(self.record_box)
         self.export_button = QPushButton("Export…")
         self.export_button.setToolTip("Save the recording as a .sklog.npz run log")
         self.export_button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         self.export_button.clicked.connect(self._export_dialog)
-        self.toolbar.addWidget(self.export_button)
+        self.record_bar.addWidget(self.export_button)
         self.target_box: QComboBox | None = None
         if session.targets is not None:
-            self.toolbar.addSeparator()
+            self.record_bar.addSeparator()
             box = QComboBox()
             box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
             box.setToolTip("Active target (keys 1..9)")
@@ -86,7 +90,7 @@ class SimulatorWindow(LiveWindow):
                 box.addItem(f"{i + 1}: {target.label}" if named else f"target {i + 1}")
             box.setCurrentIndex(session.active_index or 0)
             box.activated.connect(self.retarget)
-            self._labelled("target", box)
+            self._labelled("target", box, self.record_bar)
             self.target_box = box
         for digit in range(1, 10):
             self._shortcut(getattr(Qt.Key, f"Key_{digit}"), lambda d=digit: self.retarget(d - 1))

@@ -1,0 +1,128 @@
+"""Small widgets every window shares, built so the viewer's keys always reach the viewer
+and no text can resize a window.
+
+* `ViewerSpinBox` — a number box for toolbars and panels: clicking its arrows or
+  turning the wheel changes the value *without* keeping the keyboard focus (so Space
+  still pauses and Backspace still resets right after an arrow click); clicking into
+  its text takes the focus for typing, and Enter, Escape, Space or a click on the view
+  hands it back. Space is never typed into a number: it reaches the window's shortcut.
+* `ElidedLabel` — a one-line label for status text: a long text is cut with "…" to
+  the space it has (the whole text is its tooltip), and it never asks for more width,
+  so a long message (an export to a long path) cannot widen the window.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from PySide6.QtCore import QEvent, QSize, Qt
+from PySide6.QtGui import QKeyEvent, QMouseEvent, QPainter, QPaintEvent, QWheelEvent
+from PySide6.QtWidgets import QDoubleSpinBox, QLabel, QSizePolicy, QWidget
+
+__all__ = ["ElidedLabel", "ViewerSpinBox"]
+
+
+class ViewerSpinBox(QDoubleSpinBox):
+    """A `QDoubleSpinBox` that gives the keyboard back to ``home`` (the arm view) after
+    an arrow click, a wheel turn, Enter or Escape, and lets Space through to the window.
+
+    Args:
+        home: called to focus the widget that owns the keys (e.g. ``view.setFocus``).
+    """
+
+    def __init__(self, home: Callable[[], None], parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self._home = home
+        self._arrow_press = False
+        self.setFocusPolicy(Qt.FocusPolicy.ClickFocus)  # no Tab or wheel focus
+        self.setKeyboardTracking(False)
+        self.editingFinished.connect(self._give_back)
+
+    def _give_back(self) -> None:
+        if self.hasFocus():
+            self._home()
+
+    def _on_text(self, event: QMouseEvent) -> bool:
+        return self.lineEdit().geometry().contains(event.position().toPoint())
+
+    def mousePressEvent(self, event: QMouseEvent) -> None:  # Qt API name
+        """Arrow presses step the value; only a press on the text keeps the focus."""
+        self._arrow_press = not self._on_text(event)
+        super().mousePressEvent(event)
+
+    def mouseReleaseEvent(self, event: QMouseEvent) -> None:  # Qt API name
+        """After an arrow click the keys go straight back to the view."""
+        super().mouseReleaseEvent(event)
+        if self._arrow_press:
+            self._arrow_press = False
+            self._home()
+
+    def wheelEvent(self, event: QWheelEvent) -> None:  # Qt API name
+        """The wheel steps the value without taking the focus."""
+        super().wheelEvent(event)
+        self._give_back()
+
+    def keyPressEvent(self, event: QKeyEvent) -> None:  # Qt API name
+        """Escape hands the keys back (Enter does so through ``editingFinished``)."""
+        if event.key() == Qt.Key.Key_Escape:
+            self._home()
+            return
+        super().keyPressEvent(event)
+
+    def event(self, event: QEvent) -> bool:  # Qt API name
+        """Space is not part of a number: let it reach the window's shortcut."""
+        if (
+            event.type() == QEvent.Type.ShortcutOverride
+            and isinstance(event, QKeyEvent)
+            and event.key() == Qt.Key.Key_Space
+        ):
+            event.ignore()
+            self.interpretText()
+            self._home()
+            return True
+        return super().event(event)
+
+
+class ElidedLabel(QLabel):
+    """One line of text, elided to the width it is given; the full text is the tooltip."""
+
+    def __init__(self, text: str = "", parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self._full = ""
+        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
+        self.setText(text)
+
+    def setText(self, text: str) -> None:  # Qt API name
+        """Show ``text`` (elided when it does not fit)."""
+        if text == self._full:
+            return
+        self._full = text
+        self.setToolTip(text)
+        super().setText(text)
+
+    def text(self) -> str:  # Qt API name
+        """The whole text (not the elided one shown)."""
+        return self._full
+
+    def minimumSizeHint(self) -> QSize:  # Qt API name
+        """Any width will do: the text is elided."""
+        hint = super().minimumSizeHint()
+        return QSize(20, hint.height())
+
+    def sizeHint(self) -> QSize:  # Qt API name
+        """A modest width: the status bar gives the label whatever is left."""
+        hint = super().sizeHint()
+        return QSize(min(hint.width(), 200), hint.height())
+
+    def paintEvent(self, event: QPaintEvent) -> None:  # Qt API name
+        """Draw the text elided to the label's width."""
+        painter = QPainter(self)
+        try:
+            metrics = painter.fontMetrics()
+            rect = self.contentsRect()
+            shown = metrics.elidedText(self._full, Qt.TextElideMode.ElideMiddle, rect.width())
+            painter.drawText(
+                rect, int(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignVCenter), shown
+            )
+        finally:
+            painter.end()
