@@ -237,6 +237,8 @@ def test_tip_target_follows_a_moved_target() -> None:
         ({"tau_max": "big"}, "[controller].tau_max", "must be a number"),
         ({"cost": "energy"}, "[controller].cost", "must be one of"),
         ({"tau_reference": "gravity"}, "[controller].tau_reference", "must be one of"),
+        ({"solver": "dense"}, "[controller].solver", "must be one of 'condensed', 'riccati'"),
+        ({"solver": 1}, "[controller].solver", "must be a string"),
         ({"cost": "tip_target", "q_weight": [1.0, 2.0]}, "[controller].q_weight", "one number"),
         ({"horizont": 5}, "[controller]", "unknown key 'horizont'"),
     ],

@@ -3,7 +3,8 @@
 `JointSpaceMPC` optimises the torque sequence over a short horizon through the arm's
 own dynamics at every control step (see its docstring for the formulation, keys and
 channels); `MPCProblem` is the underlying finite-horizon problem and its compiled
-projected Gauss–Newton solver.
+projected Gauss–Newton solver; `solve_mpc` is that solver's compiled entry point for
+other ``numba.njit`` code (flat arrays and a preallocated workspace, see its docstring).
 """
 
 from skelarm_ctrl_mpc.controller import (
@@ -13,16 +14,29 @@ from skelarm_ctrl_mpc.controller import (
     MPCParams,
     build_mpc,
 )
-from skelarm_ctrl_mpc.solver import COST_MODES, MPCProblem, SolveResult, shift_warm_start
+from skelarm_ctrl_mpc.solver import (
+    COST_MODES,
+    SOLVERS,
+    MPCProblem,
+    SolveResult,
+    shift_into,
+    shift_warm_start,
+    solve_mpc,
+    workspace_size,
+)
 
 __all__ = [
     "COST_MODES",
     "DEFAULTS",
+    "SOLVERS",
     "VOLATILE_CHANNELS",
     "JointSpaceMPC",
     "MPCParams",
     "MPCProblem",
     "SolveResult",
     "build_mpc",
+    "shift_into",
     "shift_warm_start",
+    "solve_mpc",
+    "workspace_size",
 ]

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from skelarm import ArmModel, ChannelInfo, Controller, JointReference, Skeleton, rnea
 from skelarm.config import ConfigError, Gain, Positive, Problem, Vec2, expand_gain, structure
 from skelarm.task import Task
-from skelarm_ctrl_mpc.solver import COST_MODES, MPCProblem, SolveResult, shift_warm_start
+from skelarm_ctrl_mpc.solver import COST_MODES, SOLVERS, MPCProblem, SolveResult, shift_warm_start
 
 TAU_REFERENCES = ("zero", "feedforward")
 """The values of ``[controller].tau_reference``."""
@@ -49,6 +49,7 @@ class MPCParams:
     cost: str = "joint_reference"
     dtau_weight: Gain = Gain(0.0)
     tau_reference: str = "zero"
+    solver: str = "riccati"
     gravity: Vec2 | None = None
     friction: Gain | None = None
     dt: Positive = Positive(0.002)
@@ -66,6 +67,7 @@ DEFAULTS: dict[str, Any] = {
     "cost": "joint_reference",
     "dtau_weight": 0.0,
     "tau_reference": "zero",
+    "solver": "riccati",
 }
 """Every key's default (``tau_max = None``: no torque bound)."""
 
@@ -104,8 +106,9 @@ class JointSpaceMPC(Controller):
       effort beyond what the motion needs is penalised, so there is no sag.
 
     Solver: projected Gauss–Newton on the torque box (exact rollout Jacobians from
-    forward-mode RNEA derivatives, Cholesky of the reduced GN Hessian, Armijo
-    backtracking along the projected arc), compiled with numba. Warm start: the
+    forward-mode RNEA derivatives, the reduced GN system solved stage by stage by a
+    Riccati recursion — or, with ``solver = "condensed"``, by one dense Cholesky —
+    and Armijo backtracking along the projected arc), compiled with numba. Warm start: the
     previous solution shifted by one step, its last torque repeated; the first step
     starts from the torques that hold the initial pose against gravity.
 
@@ -125,6 +128,8 @@ class JointSpaceMPC(Controller):
     cost              "joint_reference"  or "tip_target" (see above)
     dtau_weight       0           w_Δτ on torque changes between steps (1/(N·m)²)
     tau_reference     "zero"      τ_r: "zero" or "feedforward" (see above)
+    solver            "riccati"   "riccati" (O(N n³) per iteration) or "condensed" (O(N³ n³));
+                                  both take the same steps to the same optimum
     ================  ==========  ==========================================================
 
     The prediction's step, gravity and friction are the scenario's: the kernel passes
@@ -160,6 +165,7 @@ class JointSpaceMPC(Controller):
         cost: str = "joint_reference",
         dtau_weight: ArrayLike = 0.0,
         tau_reference: str = "zero",
+        solver: str = "riccati",
         gravity: ArrayLike = (0.0, 0.0),
         friction: ArrayLike = 0.0,
         task: Task | None = None,
@@ -190,6 +196,7 @@ class JointSpaceMPC(Controller):
             gravity=gravity,
             friction=friction,
             max_iter=max_iter,
+            solver=solver,
         )
         self.cost_mode = cost
         self.tau_reference = tau_reference
@@ -435,6 +442,10 @@ def build_mpc(
                 f"must be one of {', '.join(map(repr, TAU_REFERENCES))}, got {p.tau_reference!r}",
             )
         )
+    if p.solver not in SOLVERS:
+        problems.append(
+            _problem("solver", f"must be one of {', '.join(map(repr, SOLVERS))}, got {p.solver!r}")
+        )
     if p.cost not in COST_MODES:
         problems.append(
             _problem("cost", f"must be one of {', '.join(map(repr, COST_MODES))}, got {p.cost!r}")
@@ -491,6 +502,7 @@ def build_mpc(
         max_iter=p.max_iter,
         cost=p.cost,
         tau_reference=p.tau_reference,
+        solver=p.solver,
         tau_max=tau_max,
         gravity=(0.0, 0.0) if p.gravity is None else p.gravity,
         friction=friction,

@@ -34,6 +34,7 @@ preallocated arrays owned by `MPCProblem`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import attrs
 import numba
@@ -46,7 +47,16 @@ from skelarm.kernels import cholesky_substitute as _cholesky_substitute
 from skelarm.kernels import forward_dynamics_into as _forward_dynamics_kernel
 from skelarm.kernels import mass_matrix_into as _mass_matrix_kernel
 
-__all__ = ["COST_MODES", "MPCProblem", "SolveResult", "shift_warm_start"]
+__all__ = [
+    "COST_MODES",
+    "SOLVERS",
+    "MPCProblem",
+    "SolveResult",
+    "shift_into",
+    "shift_warm_start",
+    "solve_mpc",
+    "workspace_size",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -55,6 +65,10 @@ COST_MODES = ("joint_reference", "tip_target")
 
 # Rows of the (6, n) weight table handed to the kernels.
 W_Q, W_DQ, W_TAU, W_TERMINAL, W_LIMIT, W_DTAU = range(6)
+
+SOLVERS = ("condensed", "riccati")
+"""The values of ``[controller].solver``, in the order of their numeric codes."""
+SOLVER_CONDENSED, SOLVER_RICCATI = range(2)
 
 STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_STALLED = 0, 1, 2
 _STATUS_NAMES = ("converged", "max_iter", "stalled")
@@ -441,6 +455,253 @@ def _gauss_newton_system(
 
 
 # --------------------------------------------------------------------------------------
+# Stage-wise linearisation, adjoint gradient and the Riccati step
+# --------------------------------------------------------------------------------------
+@_jit
+def _linearize(
+    mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g, friction,
+    A, B, lx, Wx, gu, qp,
+):  # fmt: skip
+    """Per-stage derivatives of the problem at U (the Riccati solver's input).
+
+    A[k] (2n, 2n), B[k] (2n, n): x_{k+1} = A x_k + B τ_k to first order (the
+    semi-implicit Euler step of the exact dynamics Jacobians); lx[k], Wx[k]: gradient
+    and GN Hessian of the state terms of stage k ≥ 1; gu[k]: gradient of stage k's
+    torque terms in τ_k (w_τ and the Δτ term with τ_{k−1}); qp[k]: the latter's
+    gradient in τ_{k−1} (k ≥ 1).
+    """
+    N, n = U.shape
+    Aq = np.empty((n, n))
+    Adq = np.empty((n, n))
+    Bm = np.empty((n, n))
+    for k in range(N + 1):
+        if k >= 1:
+            _stage_cost(
+                mode, k, N, P, base, w, Q[k], DQ[k], Qr[k], DQr[k], target, True, lx[k], Wx[k]
+            )
+        if k == N:
+            break
+        _dynamics_jacobians(P, Q[k], DQ[k], U[k], g, friction, Aq, Adq, Bm)
+        Ak = A[k]
+        Bk = B[k]
+        # q̇' = q̇ + dt (Aq q + Adq q̇ + M⁻¹ τ);  q' = q + dt q̇'.
+        for i in range(n):
+            for j in range(n):
+                Ak[n + i, j] = dt * Aq[i, j]
+                Ak[n + i, n + j] = dt * Adq[i, j]
+                Bk[n + i, j] = dt * Bm[i, j]
+            Ak[n + i, n + i] += 1.0
+            for j in range(2 * n):
+                Ak[i, j] = dt * Ak[n + i, j]
+            Ak[i, i] += 1.0
+            for j in range(n):
+                Bk[i, j] = dt * Bk[n + i, j]
+    for k in range(N):
+        for i in range(n):
+            v = 2.0 * w[W_TAU, i] * (U[k, i] - Tr[k, i])
+            qp[k, i] = 0.0
+            if k > 0 or has_prev:
+                d = 2.0 * w[W_DTAU, i] * (U[k, i] - (U[k - 1, i] if k > 0 else tau_prev[i]))
+                v += d
+                if k > 0:
+                    qp[k, i] = -d
+            gu[k, i] = v
+
+
+@_jit
+def _adjoint_gradient(A, B, lx, gu, qp, grad):
+    """∇J (N·n) from the stage derivatives by the adjoint recursion λ_k = lx_k + A_kᵀ λ_{k+1}."""
+    N, n = gu.shape
+    nx = 2 * n
+    lam = lx[N].copy()
+    nxt = np.empty(nx)
+    for k in range(N - 1, -1, -1):
+        Bk = B[k]
+        for i in range(n):
+            v = gu[k, i]
+            for r in range(nx):
+                v += Bk[r, i] * lam[r]
+            if k + 1 < N:
+                v += qp[k + 1, i]
+            grad[k * n + i] = v
+        if k >= 1:
+            Ak = A[k]
+            for c in range(nx):
+                v = lx[k, c]
+                for r in range(nx):
+                    v += Ak[r, c] * lam[r]
+                nxt[c] = v
+            lam[:] = nxt
+
+
+@_jit
+def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf):
+    """Backward Riccati pass of the Gauss–Newton subproblem with the fixed torques held.
+
+    The quadratic model of J in the step (δτ_k) with δx_{k+1} = A_k δx_k + B_k δτ_k,
+    δx_0 = 0, and δτ_{k,i} = 0 wherever ``free`` is 0 — the reduced system H_FF d_F =
+    −∇J_F of the condensed solver, solved stage by stage. The Δτ term couples δτ_k
+    with δτ_{k−1}, so the value function is kept over (δx_k, δp_k), δp_k = δτ_{k−1}:
+    V_k = ½[δx; δp]ᵀ[[Vxx, Vxp], [Vpx, Vpp]][δx; δp] + vxᵀδx + vpᵀδp. ``shift`` is added
+    to every free diagonal (= H_FF + shift·I). Gains: δτ_k = kf_k + Kx_k δx_k + Kp_k δp_k
+    (rows of fixed torques zero). Returns (ok, largest free diagonal of the Quu_k).
+    """
+    N, n = gu.shape
+    nx = 2 * n
+    Vxx = Wx[N].copy()
+    vx = lx[N].copy()
+    Vxp = np.zeros((nx, n))
+    Vpp = np.zeros((n, n))
+    vp = np.zeros(n)
+    VA = np.empty((nx, nx))
+    VB = np.empty((nx, n))
+    Qux = np.empty((n, nx))
+    Quu = np.empty((n, n))
+    qu = np.empty(n)
+    L = np.empty((n, n))
+    idx = np.empty(n, dtype=np.int64)
+    rhs = np.empty(n)
+    sol = np.empty(n)
+    D = np.empty(n)
+    scale = 0.0
+    for k in range(N - 1, -1, -1):
+        Ak = A[k]
+        Bk = B[k]
+        for r in range(nx):
+            for c in range(nx):
+                v = 0.0
+                for s in range(nx):
+                    v += Vxx[r, s] * Ak[s, c]
+                VA[r, c] = v
+            for c in range(n):
+                v = 0.0
+                for s in range(nx):
+                    v += Vxx[r, s] * Bk[s, c]
+                VB[r, c] = v
+        for i in range(n):
+            D[i] = 2.0 * w[W_DTAU, i] if (k > 0 or has_prev) else 0.0
+            for c in range(nx):
+                v = 0.0
+                for s in range(nx):
+                    v += Bk[s, i] * VA[s, c] + Vxp[s, i] * Ak[s, c]
+                Qux[i, c] = v
+            for j in range(n):
+                v = Vpp[i, j]
+                for s in range(nx):
+                    v += Bk[s, i] * (VB[s, j] + Vxp[s, j]) + Vxp[s, i] * Bk[s, j]
+                Quu[i, j] = v
+            Quu[i, i] += 2.0 * w[W_TAU, i] + D[i]
+            v = gu[k, i] + vp[i]
+            for s in range(nx):
+                v += Bk[s, i] * vx[s]
+            qu[i] = v
+        m = 0
+        for i in range(n):
+            if free[k * n + i]:
+                idx[m] = i
+                m += 1
+                scale = max(scale, Quu[i, i])
+        for x in range(m):
+            for y in range(m):
+                L[x, y] = Quu[idx[x], idx[y]]
+            L[x, x] += shift
+        if not _cholesky_factor(L, m):
+            return False, scale
+        # Gains (zero rows for the fixed torques).
+        for i in range(n):
+            kf[k, i] = 0.0
+            for c in range(nx):
+                Kx[k, i, c] = 0.0
+            for c in range(n):
+                Kp[k, i, c] = 0.0
+        for x in range(m):
+            rhs[x] = -qu[idx[x]]
+        _cholesky_substitute(L, m, rhs, sol)
+        for x in range(m):
+            kf[k, idx[x]] = sol[x]
+        if k == 0:
+            break  # δx_0 = 0 and δp_0 = 0: only the feed-forward step is needed
+        for c in range(nx):
+            for x in range(m):
+                rhs[x] = -Qux[idx[x], c]
+            _cholesky_substitute(L, m, rhs, sol)
+            for x in range(m):
+                Kx[k, idx[x], c] = sol[x]
+        for y in range(m):
+            # Q_up = −diag(D) on the free rows: column idx[y] of Kp is Quu_FF⁻¹ e_y D.
+            for x in range(m):
+                rhs[x] = D[idx[y]] if x == y else 0.0
+            _cholesky_substitute(L, m, rhs, sol)
+            for x in range(m):
+                Kp[k, idx[x], idx[y]] = sol[x]
+        # V_k from the optimal gains: Vxx = Qxx + Quxᵀ Kx, Vxp = Quxᵀ Kp,
+        # Vpp = diag(D) + Qupᵀ Kp, vx = qx + Quxᵀ kf, vp = qp + Qupᵀ kf.
+        Wk = Wx[k]
+        for r in range(nx):
+            for c in range(r, nx):
+                v = Wk[r, c]
+                for s in range(nx):
+                    v += Ak[s, r] * VA[s, c]
+                for x in range(m):
+                    v += Qux[idx[x], r] * Kx[k, idx[x], c]
+                Vxx[r, c] = v
+        for r in range(nx):
+            for c in range(r):
+                Vxx[r, c] = Vxx[c, r]
+        for r in range(nx):
+            v = lx[k, r]
+            for s in range(nx):
+                v += Ak[s, r] * vx[s]
+            for x in range(m):
+                v += Qux[idx[x], r] * kf[k, idx[x]]
+            VB[r, 0] = v  # new vx, kept aside until vx is no longer read
+            for c in range(n):
+                v = 0.0
+                for x in range(m):
+                    v += Qux[idx[x], r] * Kp[k, idx[x], c]
+                Vxp[r, c] = v
+        for r in range(nx):
+            vx[r] = VB[r, 0]
+        for i in range(n):
+            for j in range(n):
+                Vpp[i, j] = -D[i] * Kp[k, i, j] if free[k * n + i] else 0.0
+            Vpp[i, i] += D[i]
+            vp[i] = qp[k, i] - (D[i] * kf[k, i] if free[k * n + i] else 0.0)
+    return True, scale
+
+
+@_jit
+def _riccati_forward(A, B, Kx, Kp, kf, d):
+    """The step d (N·n) from the gains: δx_0 = 0, δτ_k = kf_k + Kx_k δx_k + Kp_k δτ_{k−1}."""
+    N, n = kf.shape
+    nx = 2 * n
+    dx = np.zeros(nx)
+    dxn = np.empty(nx)
+    dp = np.zeros(n)
+    du = np.empty(n)
+    for k in range(N):
+        for i in range(n):
+            v = kf[k, i]
+            for c in range(nx):
+                v += Kx[k, i, c] * dx[c]
+            for c in range(n):
+                v += Kp[k, i, c] * dp[c]
+            du[i] = v
+            d[k * n + i] = v
+        Ak = A[k]
+        Bk = B[k]
+        for r in range(nx):
+            v = 0.0
+            for c in range(nx):
+                v += Ak[r, c] * dx[c]
+            for c in range(n):
+                v += Bk[r, c] * du[c]
+            dxn[r] = v
+        dx[:] = dxn
+        dp[:] = du
+
+
+# --------------------------------------------------------------------------------------
 # The solver
 # --------------------------------------------------------------------------------------
 @_jit
@@ -455,121 +716,204 @@ def _project(U, lo, hi):
 
 
 @_jit
-def _solve(
-    mode,
-    P,
-    base,
-    w,
-    q0,
-    dq0,
-    Qr,
-    DQr,
-    Tr,
-    target,
-    tau_prev,
-    has_prev,
-    lo,
-    hi,
-    dt,
-    g,
-    friction,
-    max_iter,
-    U,
-    Q,
-    DQ,
-    Ut,
-    Qt,
-    DQt,
-    S,
-    grad,
-    H,
-    L,
-    d,
-    rhs,
-    sol,
-    free,
-):
-    """Minimise J over the box lo ≤ τ ≤ hi from the initial guess U (overwritten with the
-    solution; Q, DQ with its prediction). Returns (cost, iterations, status)."""
+def _next_shift(shift, scale):
+    """The Levenberg shift ladder: 0, then 10⁻¹² of the largest diagonal, ×100 per failure."""
+    return 1e-12 * (scale + 1e-300) if shift == 0.0 else shift * 100.0
+
+
+@_jit
+def _direction(
+    solver, mode, P, base, w, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, g, friction,
+    U, Q, DQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf,
+):  # fmt: skip
+    """One Gauss–Newton direction at U (with its rollout Q, DQ): the exact gradient
+    ``grad``, the active set (``free`` 0 where τ sits on a bound with the gradient
+    pushing outward), and the projected GN step ``d`` (zero on the active set).
+
+    Returns (number of free torques, ok): ok False if even the shifted GN Hessian
+    could not be factored. Both solvers compute the same step; ``solver`` picks how.
+    """
     N, n = U.shape
     m_all = N * n
+    if solver == SOLVER_CONDENSED:
+        _gauss_newton_system(
+            mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+            friction, True, S, grad, H,
+        )  # fmt: skip
+    else:
+        _linearize(
+            mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+            friction, A, B, lx, Wx, gu, qp,
+        )  # fmt: skip
+        _adjoint_gradient(A, B, lx, gu, qp, grad)
+    Uf = U.reshape(m_all)
+    m = 0
+    for a in range(m_all):
+        i = a % n
+        at_lo = Uf[a] <= lo[i] and grad[a] > 0.0
+        at_hi = Uf[a] >= hi[i] and grad[a] < 0.0
+        free[a] = 0 if (at_lo or at_hi) else 1
+        d[a] = 0.0
+        if free[a]:
+            idx[m] = a
+            m += 1
+    if m == 0:
+        return 0, True
+    # A tiny Levenberg shift rescues a singular GN Hessian (all torque weights zero
+    # and a saturated arm).
+    shift = 0.0
+    if solver == SOLVER_CONDENSED:
+        scale = 0.0
+        for x in range(m):
+            scale = max(scale, H[idx[x], idx[x]])
+        for _attempt in range(12):
+            for x in range(m):
+                for y in range(m):
+                    L[x, y] = H[idx[x], idx[y]]
+                L[x, x] += shift
+            if _cholesky_factor(L, m):
+                for x in range(m):
+                    rhs[x] = -grad[idx[x]]
+                _cholesky_substitute(L, m, rhs, sol)
+                for x in range(m):
+                    d[idx[x]] = sol[x]
+                return m, True
+            shift = _next_shift(shift, scale)
+        return m, False
+    for _attempt in range(12):
+        ok, scale = _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf)
+        if ok:
+            _riccati_forward(A, B, Kx, Kp, kf, d)
+            return m, True
+        shift = _next_shift(shift, scale)
+    return m, False
+
+
+def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tuple[int, int]:
+    """(float64 entries, int64 entries) of the ``work``/``iwork`` arrays `solve_mpc` needs."""
+    N, n = int(horizon), int(num_joints)
+    m, nx = N * n, 2 * n
+    floats = 3 * m + 2 * (N + 1) * n
+    if SOLVERS.index(solver) == SOLVER_CONDENSED:
+        floats += nx * m + 2 * m * m + 2 * m
+    else:
+        floats += N * nx * nx + N * nx * n + (N + 1) * nx + (N + 1) * nx * nx + 2 * N * n
+        floats += N * n * nx + N * n * n + N * n
+    return floats, 2 * m
+
+
+@_jit
+def _carve(work, at, size):
+    return work[at : at + size], at + size
+
+
+@_jit
+def _views(work, iwork, N, n, solver):
+    """The work arrays of one solve, carved from ``work``/``iwork`` (layout of `workspace_size`)."""
+    m_all = N * n
+    nx = 2 * n
+    at = 0
+    Ut, at = _carve(work, at, m_all)
+    Qt, at = _carve(work, at, (N + 1) * n)
+    DQt, at = _carve(work, at, (N + 1) * n)
+    grad, at = _carve(work, at, m_all)
+    d, at = _carve(work, at, m_all)
+    mc = m_all if solver == SOLVER_CONDENSED else 0  # the condensed solver's arrays
+    S, at = _carve(work, at, nx * mc)
+    H, at = _carve(work, at, mc * mc)
+    L, at = _carve(work, at, mc * mc)
+    rhs, at = _carve(work, at, mc)
+    sol, at = _carve(work, at, mc)
+    Nr = 0 if solver == SOLVER_CONDENSED else N  # the Riccati solver's stage arrays
+    Ns = Nr + 1 if Nr else 0
+    A, at = _carve(work, at, Nr * nx * nx)
+    B, at = _carve(work, at, Nr * nx * n)
+    lx, at = _carve(work, at, Ns * nx)
+    Wx, at = _carve(work, at, Ns * nx * nx)
+    gu, at = _carve(work, at, Nr * n)
+    qp, at = _carve(work, at, Nr * n)
+    Kx, at = _carve(work, at, Nr * n * nx)
+    Kp, at = _carve(work, at, Nr * n * n)
+    kf, at = _carve(work, at, Nr * n)
+    if at > work.shape[0] or 2 * m_all > iwork.shape[0]:
+        raise ValueError("solve_mpc: work arrays smaller than workspace_size(N, n, solver)")
+    return (
+        Ut.reshape((N, n)), Qt.reshape((N + 1, n)), DQt.reshape((N + 1, n)), grad, d,
+        S.reshape((nx, mc)), H.reshape((mc, mc)), L.reshape((mc, mc)), rhs, sol,
+        A.reshape((Nr, nx, nx)), B.reshape((Nr, nx, n)), lx.reshape((Ns, nx)),
+        Wx.reshape((Ns, nx, nx)), gu.reshape((Nr, n)), qp.reshape((Nr, n)),
+        Kx.reshape((Nr, n, nx)), Kp.reshape((Nr, n, n)), kf.reshape((Nr, n)),
+        iwork[:m_all], iwork[m_all : 2 * m_all],
+    )  # fmt: skip
+
+
+@_jit
+def solve_mpc(
+    P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+    tau_prev, U, Q, DQ, work, iwork,
+):  # fmt: skip
+    """Solve one MPC step in compiled code: minimise J over lo ≤ τ ≤ hi from the guess U.
+
+    The entry point for other ``numba.njit`` code (the compiled run loop) and the one
+    `MPCProblem.solve` calls. No allocation proportional to the problem, no Python,
+    nothing checked but the workspace size — pass float64 C-contiguous writable arrays
+    (int64 for ``iwork``). n joints, N = U.shape[0] steps:
+
+    * P (n, 7) ``model.packed``; base: ``model.base_length`` (float);
+    * weights (6, n): rows w_q, w_dq, w_τ, w_f, w_lim, w_Δτ (`MPCProblem.weights`);
+    * lo, hi (n,): the torque box (±inf: unbounded); gravity (2,); friction (n,);
+    * settings (5,) float64: [cost mode (0 joint_reference, 1 tip_target),
+      solver (0 condensed, 1 riccati), dt, max_iter, has_prev (1: τ_{−1} given)]
+      (`MPCProblem.settings`);
+    * q0, dq0 (n,): the measured state; Qr, DQr (N+1, n): the reference at t + k·dt;
+      Tr (N, n): the torque reference; target (2,): the tip target; tau_prev (n,): τ_{−1};
+    * U (N, n): in — the warm start (see `shift_into`), out — the solution (apply U[0]);
+    * Q, DQ (N+1, n): out — the predicted states under the solution;
+    * work (float64), iwork (int64): at least `workspace_size` (N, n, solver) entries.
+
+    Returns (cost J, iterations, status: 0 converged, 1 max_iter, 2 stalled). Bit-for-bit
+    deterministic: the same inputs give the same outputs.
+    """
+    N, n = U.shape
+    m_all = N * n
+    mode = int(settings[0])
+    solver = int(settings[1])
+    dt = settings[2]
+    max_iter = int(settings[3])
+    has_prev = settings[4] != 0.0
+    Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf, free, idx = _views(
+        work, iwork, N, n, solver
+    )
     _project(U, lo, hi)
-    _rollout(P, q0, dq0, U, dt, g, friction, Q, DQ)
-    cost = _total_cost(mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
+    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ)
+    cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
     status = STATUS_MAX_ITER
     iterations = 0
     Uf = U.reshape(m_all)
     Utf = Ut.reshape(m_all)
     while iterations < max_iter:
         iterations += 1
-        _gauss_newton_system(
-            mode,
-            P,
-            base,
-            w,
-            Q,
-            DQ,
-            Qr,
-            DQr,
-            target,
-            U,
-            Tr,
-            tau_prev,
-            has_prev,
-            dt,
-            g,
-            friction,
-            True,
-            S,
-            grad,
-            H,
-        )
-        # Variables on a bound whose gradient pushes further out stay fixed this step.
-        m = 0
-        for a in range(m_all):
-            i = a % n
-            at_lo = Uf[a] <= lo[i] and grad[a] > 0.0
-            at_hi = Uf[a] >= hi[i] and grad[a] < 0.0
-            if not (at_lo or at_hi):
-                free[m] = a
-                m += 1
+        m, ok = _direction(
+            solver, mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi,
+            dt, gravity, friction, U, Q, DQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
+            Wx, gu, qp, Kx, Kp, kf,
+        )  # fmt: skip
         if m == 0:
             status = STATUS_CONVERGED
             break
-        # Cholesky of H_FF; a tiny Levenberg shift rescues a singular GN Hessian (all
-        # torque weights zero and a saturated arm).
-        scale = 0.0
-        for x in range(m):
-            scale = max(scale, H[free[x], free[x]])
-        shift = 0.0
-        factored = False
-        for _attempt in range(12):
-            for x in range(m):
-                for y in range(m):
-                    L[x, y] = H[free[x], free[y]]
-                L[x, x] += shift
-            if _cholesky_factor(L, m):
-                factored = True
-                break
-            shift = 1e-12 * (scale + 1e-300) if shift == 0.0 else shift * 100.0
-        if not factored:
+        if not ok:
             status = STATUS_STALLED
             break
-        for x in range(m):
-            rhs[x] = -grad[free[x]]
-        _cholesky_substitute(L, m, rhs, sol)
-        for a in range(m_all):
-            d[a] = 0.0
         decrement = 0.0
-        for x in range(m):
-            d[free[x]] = sol[x]
-            decrement -= grad[free[x]] * sol[x]
+        for a in range(m_all):
+            decrement -= grad[a] * d[a]
         if decrement <= _DECREMENT_TOL * cost:
             status = STATUS_CONVERGED
             break
         # Backtracking along the projected arc clip(U + α d).
         alpha = 1.0
         accepted = False
+        trial = cost
         for _bt in range(_MAX_BACKTRACKS):
             for a in range(m_all):
                 Utf[a] = Uf[a] + alpha * d[a]
@@ -577,9 +921,9 @@ def _solve(
             slope = 0.0
             for a in range(m_all):
                 slope += grad[a] * (Utf[a] - Uf[a])
-            _rollout(P, q0, dq0, Ut, dt, g, friction, Qt, DQt)
+            _rollout(P, q0, dq0, Ut, dt, gravity, friction, Qt, DQt)
             trial = _total_cost(
-                mode, P, base, w, Qt, DQt, Qr, DQr, target, Ut, Tr, tau_prev, has_prev
+                mode, P, base, weights, Qt, DQt, Qr, DQr, target, Ut, Tr, tau_prev, has_prev
             )
             if trial <= cost + _ARMIJO * slope:
                 accepted = True
@@ -595,6 +939,39 @@ def _solve(
         DQ[:, :] = DQt
         cost = trial
     return cost, iterations, status
+
+
+@_jit
+def _step_at(
+    P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+    tau_prev, U, Q, DQ, work, iwork, grad_out, step_out, free_out,
+):  # fmt: skip
+    """The first Gauss–Newton direction `solve_mpc` would take at U (not projected):
+    gradient, step and active set, for tests and diagnostics. Returns ok."""
+    N, n = U.shape
+    solver = int(settings[1])
+    _, _, _, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf, free, idx = _views(
+        work, iwork, N, n, solver
+    )
+    _rollout(P, q0, dq0, U, settings[2], gravity, friction, Q, DQ)
+    _, ok = _direction(
+        solver, int(settings[0]), P, base, weights, Qr, DQr, Tr, target, tau_prev,
+        settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, grad, d, free,
+        S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf,
+    )  # fmt: skip
+    grad_out[:] = grad
+    step_out[:] = d
+    free_out[:] = free
+    return ok
+
+
+@_jit
+def shift_into(U):
+    """Shift the solution U (N, n) one step earlier in place, repeating its last row:
+    the warm start of the next control step (compiled twin of `shift_warm_start`)."""
+    N = U.shape[0]
+    for k in range(N - 1):
+        U[k, :] = U[k + 1, :]
 
 
 # --------------------------------------------------------------------------------------
@@ -631,8 +1008,10 @@ class MPCProblem:
 
     Weights are per joint, shape (n,) each (in ``tip_target`` mode ``q_weight`` and
     ``terminal_weight`` weight the tip distance and only their first entry is used).
-    ``tau_max`` (n,) or None (unbounded). The work arrays are allocated once here;
-    `solve` is the per-step call.
+    ``tau_max`` (n,) or None (unbounded). ``solver``: ``"riccati"`` (stage-wise, O(N n³)
+    per iteration) or ``"condensed"`` (dense (N n)² Hessian, O(N³ n³)); both take the
+    same projected Gauss–Newton steps. The work arrays are allocated once here; `solve`
+    is the per-step call, a thin wrapper of the compiled `solve_mpc`.
     """
 
     def __init__(
@@ -652,9 +1031,12 @@ class MPCProblem:
         gravity: ArrayLike = (0.0, 0.0),
         friction: ArrayLike = 0.0,
         max_iter: int = 20,
+        solver: str = "riccati",
     ):
         if cost not in COST_MODES:
             raise ValueError(f"cost must be one of {COST_MODES}, got {cost!r}")
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
         if horizon < 1 or max_iter < 1 or not dt > 0:
             raise ValueError("horizon and max_iter must be >= 1 and dt > 0")
         n = model.num_joints
@@ -663,14 +1045,15 @@ class MPCProblem:
         self.horizon = N
         self.dt = float(dt)
         self.cost_mode = cost
+        self.solver = solver
         self.max_iter = int(max_iter)
         self._mode = COST_MODES.index(cost)
-        self._P = np.ascontiguousarray(model.packed)
+        self._P = np.array(model.packed, dtype=np.float64)
         self._base = float(model.base_length)
         weights = [q_weight, dq_weight, tau_weight, terminal_weight, limit_weight, dtau_weight]
-        self.weights = np.ascontiguousarray(
-            np.stack([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in weights])
-        )
+        self.weights = np.stack(
+            [np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in weights]
+        ).astype(np.float64, order="C")
         if tau_max is None:
             self.tau_max = np.full(n, np.inf)
         else:
@@ -678,60 +1061,74 @@ class MPCProblem:
         self._lo = -self.tau_max
         self._hi = self.tau_max.copy()
         self.gravity = np.array(gravity, dtype=float).reshape(2)
-        self.friction = np.ascontiguousarray(
-            np.broadcast_to(np.asarray(friction, dtype=float), (n,))
+        self.friction = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (n,)))
+        self._settings = np.array(
+            [self._mode, SOLVERS.index(solver), self.dt, self.max_iter, 0.0], dtype=np.float64
         )
-        m = N * n
+        # Every array handed to the compiled solver is owned here: C-contiguous,
+        # writable float64, so numba compiles (or loads) exactly one specialisation.
+        self._q0 = np.zeros(n)
+        self._dq0 = np.zeros(n)
+        self._Qr = np.zeros((N + 1, n))
+        self._DQr = np.zeros((N + 1, n))
+        self._Tr = np.zeros((N, n))
+        self._target = np.zeros(2)
+        self._prev = np.zeros(n)
         self._U = np.zeros((N, n))
-        self._Ut = np.zeros((N, n))
         self._Q = np.zeros((N + 1, n))
         self._DQ = np.zeros((N + 1, n))
-        self._Qt = np.zeros((N + 1, n))
-        self._DQt = np.zeros((N + 1, n))
-        self._S = np.zeros((2 * n, m))
-        self._grad = np.zeros(m)
-        self._H = np.zeros((m, m))
-        self._L = np.zeros((m, m))
-        self._d = np.zeros(m)
-        self._rhs = np.zeros(m)
-        self._sol = np.zeros(m)
-        self._free = np.zeros(m, dtype=np.int64)
-        self._zero_ref = np.zeros((N + 1, n))
-        self._zero_tau = np.zeros((N, n))
-        self._zero_target = np.zeros(2)
-        self._no_prev = np.zeros(n)
+        floats, ints = workspace_size(N, n, solver)
+        self._work = np.zeros(floats)
+        self._iwork = np.zeros(ints, dtype=np.int64)
 
-    # The arguments every kernel call shares, normalised once per call.
-    def _inputs(
+    @property
+    def settings(self) -> FloatArray:
+        """The ``settings`` array of `solve_mpc` (mode, solver, dt, max_iter, has_prev = 0)."""
+        return self._settings.copy()
+
+    def _load(
         self,
+        q: ArrayLike,
+        dq: ArrayLike,
+        U: ArrayLike,
         q_ref: ArrayLike | None,
         dq_ref: ArrayLike | None,
         tau_ref: ArrayLike | None,
         target: ArrayLike | None,
         tau_prev: ArrayLike | None,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, bool]:
-        Qr = self._zero_ref if q_ref is None else np.ascontiguousarray(q_ref, dtype=np.float64)
-        DQr = self._zero_ref if dq_ref is None else np.ascontiguousarray(dq_ref, dtype=np.float64)
-        Tr = self._zero_tau if tau_ref is None else np.ascontiguousarray(tau_ref, dtype=np.float64)
-        tgt = (
-            self._zero_target if target is None else np.ascontiguousarray(target, dtype=np.float64)
-        )
-        prev = (
-            self._no_prev if tau_prev is None else np.ascontiguousarray(tau_prev, dtype=np.float64)
-        )
-        return Qr, DQr, Tr, tgt, prev, tau_prev is not None
+    ) -> None:
+        """Copy one call's inputs into the owned arrays (absent ones: zero)."""
+        self._q0[:] = q
+        self._dq0[:] = dq
+        self._U[:] = U
+        for buffer, value in (
+            (self._Qr, q_ref),
+            (self._DQr, dq_ref),
+            (self._Tr, tau_ref),
+            (self._target, target),
+            (self._prev, tau_prev),
+        ):
+            buffer[...] = 0.0 if value is None else value
+        self._settings[4] = 0.0 if tau_prev is None else 1.0
+
+    def _args(self) -> tuple[Any, ...]:
+        return (
+            self._P, self._base, self.weights, self._lo, self._hi, self.gravity, self.friction,
+            self._settings, self._q0, self._dq0, self._Qr, self._DQr, self._Tr, self._target,
+            self._prev, self._U, self._Q, self._DQ, self._work, self._iwork,
+        )  # fmt: skip
 
     def solve(
         self,
-        q: FloatArray,
-        dq: FloatArray,
-        warm_start: FloatArray,
+        q: ArrayLike,
+        dq: ArrayLike,
+        warm_start: ArrayLike,
         *,
-        q_ref: FloatArray | None = None,
-        dq_ref: FloatArray | None = None,
-        tau_ref: FloatArray | None = None,
-        target: FloatArray | None = None,
-        tau_prev: FloatArray | None = None,
+        q_ref: ArrayLike | None = None,
+        dq_ref: ArrayLike | None = None,
+        tau_ref: ArrayLike | None = None,
+        target: ArrayLike | None = None,
+        tau_prev: ArrayLike | None = None,
     ) -> SolveResult:
         """Optimal torques from state (q, q̇) starting from ``warm_start`` (N, n).
 
@@ -740,15 +1137,8 @@ class MPCProblem:
         ``target`` (2,) the tip target (``tip_target``); ``tau_prev`` the torque applied
         at the previous step (for ``dtau_weight``; None: no Δτ term at k = 0).
         """
-        Qr, DQr, Tr, tgt, prev, has_prev = self._inputs(q_ref, dq_ref, tau_ref, target, tau_prev)
-        self._U[:] = warm_start
-        cost, iterations, status = _solve(
-            self._mode, self._P, self._base, self.weights,
-            np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(dq, dtype=np.float64),
-            Qr, DQr, Tr, tgt, prev, has_prev, self._lo, self._hi, self.dt, self.gravity, self.friction,
-            self.max_iter, self._U, self._Q, self._DQ, self._Ut, self._Qt, self._DQt, self._S,
-            self._grad, self._H, self._L, self._d, self._rhs, self._sol, self._free,
-        )  # fmt: skip
+        self._load(q, dq, warm_start, q_ref, dq_ref, tau_ref, target, tau_prev)
+        cost, iterations, status = solve_mpc(*self._args())
         return SolveResult(
             tau=self._U.copy(),
             q=self._Q.copy(),
@@ -758,14 +1148,39 @@ class MPCProblem:
             status=_STATUS_NAMES[status],
         )
 
+    def gauss_newton_step(
+        self,
+        q: ArrayLike,
+        dq: ArrayLike,
+        U: ArrayLike,
+        *,
+        q_ref: ArrayLike | None = None,
+        dq_ref: ArrayLike | None = None,
+        tau_ref: ArrayLike | None = None,
+        target: ArrayLike | None = None,
+        tau_prev: ArrayLike | None = None,
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """The solver's first direction at U: (∇J, projected GN step, free mask), each (N, n).
+
+        The step solves H_FF d_F = −∇J_F with d = 0 on the active set (torques on a
+        bound whose gradient pushes outward), H the Gauss–Newton Hessian.
+        """
+        self._load(q, dq, U, q_ref, dq_ref, tau_ref, target, tau_prev)
+        m = self._U.size
+        grad, step, free = np.empty(m), np.empty(m), np.empty(m, dtype=np.int64)
+        if not _step_at(*self._args(), grad, step, free):
+            raise FloatingPointError("the Gauss-Newton Hessian could not be factored")
+        shape = self._U.shape
+        return grad.reshape(shape), step.reshape(shape), free.reshape(shape).astype(bool)
+
     def rollout(self, q: ArrayLike, dq: ArrayLike, U: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Predicted joint angles and velocities (N+1, n) under torques U (N, n)."""
         n = self.model.num_joints
         Q = np.empty((self.horizon + 1, n))
         DQ = np.empty((self.horizon + 1, n))
         _rollout(
-            self._P, np.asarray(q, dtype=float), np.asarray(dq, dtype=float),
-            np.ascontiguousarray(U, dtype=float), self.dt, self.gravity, self.friction, Q, DQ,
+            self._P, np.array(q, dtype=float), np.array(dq, dtype=float),
+            np.array(U, dtype=float), self.dt, self.gravity, self.friction, Q, DQ,
         )  # fmt: skip
         return Q, DQ
 
@@ -782,26 +1197,14 @@ class MPCProblem:
         tau_prev: ArrayLike | None = None,
     ) -> float:
         """J(U) from state (q, q̇)."""
-        U = np.ascontiguousarray(U, dtype=float)
-        Q, DQ = self.rollout(q, dq, U)
-        Qr, DQr, Tr, tgt, prev, has_prev = self._inputs(q_ref, dq_ref, tau_ref, target, tau_prev)
+        self._load(q, dq, U, q_ref, dq_ref, tau_ref, target, tau_prev)
+        Q, DQ = self.rollout(q, dq, self._U)
         return float(
             _total_cost(
-                self._mode,
-                self._P,
-                self._base,
-                self.weights,
-                Q,
-                DQ,
-                Qr,
-                DQr,
-                tgt,
-                U,
-                Tr,
-                prev,
-                has_prev,
+                self._mode, self._P, self._base, self.weights, Q, DQ, self._Qr, self._DQr,
+                self._target, self._U, self._Tr, self._prev, tau_prev is not None,
             )
-        )
+        )  # fmt: skip
 
     def cost_and_gradient(
         self,
@@ -816,34 +1219,25 @@ class MPCProblem:
         tau_prev: ArrayLike | None = None,
         hessian: bool = False,
     ) -> tuple[float, FloatArray, FloatArray | None]:
-        """J(U), its exact gradient (N, n) and, with ``hessian``, the GN Hessian (N·n, N·n)."""
-        U = np.ascontiguousarray(U, dtype=float)
-        Q, DQ = self.rollout(q, dq, U)
-        Qr, DQr, Tr, tgt, prev, has_prev = self._inputs(q_ref, dq_ref, tau_ref, target, tau_prev)
-        m = U.size
+        """J(U), its exact gradient (N, n) and, with ``hessian``, the GN Hessian (N·n, N·n).
+
+        The dense (condensed) construction, whatever ``solver`` is: the reference the
+        stage-wise solver is tested against.
+        """
+        cost = self.cost(
+            q, dq, U, q_ref=q_ref, dq_ref=dq_ref, tau_ref=tau_ref, target=target, tau_prev=tau_prev
+        )
+        Q, DQ = self.rollout(q, dq, self._U)
+        m = self._U.size
         grad = np.empty(m)
         H = np.empty((m, m))
         S = np.empty((2 * self.model.num_joints, m))
         _gauss_newton_system(
-            self._mode, self._P, self._base, self.weights, Q, DQ, Qr, DQr, tgt, U, Tr, prev, has_prev,
-            self.dt, self.gravity, self.friction, hessian, S, grad, H,
+            self._mode, self._P, self._base, self.weights, Q, DQ, self._Qr, self._DQr,
+            self._target, self._U, self._Tr, self._prev, tau_prev is not None, self.dt,
+            self.gravity, self.friction, hessian, S, grad, H,
         )  # fmt: skip
-        cost = _total_cost(
-            self._mode,
-            self._P,
-            self._base,
-            self.weights,
-            Q,
-            DQ,
-            Qr,
-            DQr,
-            tgt,
-            U,
-            Tr,
-            prev,
-            has_prev,
-        )
-        return float(cost), grad.reshape(U.shape), (H if hessian else None)
+        return cost, grad.reshape(self._U.shape), (H if hessian else None)
 
 
 def dynamics_jacobians(
