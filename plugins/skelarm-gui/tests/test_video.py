@@ -143,3 +143,56 @@ def test_cli_export_into_a_missing_folder_fails_before_rendering(
     err = capsys.readouterr().err
     assert "no_such_folder" in err and "does not exist" in err and "Traceback" not in err
     assert rendered == []
+
+
+def test_gif_frames_are_streamed_to_the_file_not_held(qapp, tmp_path, monkeypatch):
+    # Every frame must reach the file before the next one is drawn: count the frames
+    # alive at once by watching the file grow while the frames are produced.
+    import skelarm_gui.video as video
+
+    out = tmp_path / "stream.gif"
+    tmp = out.with_name(f".{out.name}.tmp")
+    sizes: list[int] = []
+    drawn: list[np.ndarray] = []
+    render = video.render_video_frames
+
+    def watched(*args, **kwargs):
+        for frame in render(*args, **kwargs):
+            sizes.append(tmp.stat().st_size if tmp.exists() else 0)
+            drawn.append(frame)
+            yield frame
+
+    monkeypatch.setattr(video, "render_video_frames", watched)
+    info = export_video(resting_log(1.0), out, fps=20, size=(64, 48))
+    assert info.frames == 21
+    assert sizes[2] < sizes[5] < sizes[-1]  # written as they came, not at the end
+    frames = iio.imread(out, index=None)
+    assert frames.shape[0] == 21 and frames.shape[1:3] == (48, 64)
+    # The changed rectangles, laid over the frames before, give back every picture.
+    decoded = frames[..., :3].astype(int)
+    error = np.abs(decoded - np.array(drawn, dtype=int))
+    assert error.max() <= 16  # palette rounding only: a misplaced rectangle would be ~100
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--fps", "100000", "--fps must be at most 120"),
+        ("--fps", "0", "must be > 0"),
+        ("--size", "100000x100000", "--size must be 16..4096"),
+        ("--size", "8x8", "--size must be 16..4096"),
+    ],
+)
+def test_absurd_fps_or_size_is_refused_before_anything_is_drawn(
+    qapp, reach_log_file, tmp_path, capsys, flag, value, message
+):
+    out = tmp_path / "x.gif"
+    with pytest.raises(SystemExit) as exit_info:
+        player.main([str(reach_log_file), "--export", str(out), flag, value])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+    with pytest.raises(ValueError, match="fps must be > 0 and at most"):
+        export_video(resting_log(), out, fps=1e6)
+    with pytest.raises(ValueError, match="16…4096 pixels a side"):
+        export_video(resting_log(), out, size=(50000, 50000))

@@ -52,7 +52,14 @@ from skelarm_gui.arm_view import ArmView
 from skelarm_gui.player_timeline import SPEEDS, LogPlayback
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import DisplayUnavailable, ensure_application, require_display
-from skelarm_gui.video import DEFAULT_FPS, DEFAULT_SIZE, export_video, terminal_progress
+from skelarm_gui.video import (
+    DEFAULT_FPS,
+    DEFAULT_SIZE,
+    MAX_FPS,
+    MAX_SIDE,
+    export_video,
+    terminal_progress,
+)
 
 __all__ = ["ChannelPlots", "PlayerWindow", "build_parser", "main"]
 
@@ -432,9 +439,18 @@ def _size(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(
             f"--size needs WIDTHxHEIGHT, e.g. 800x640; got {text!r}"
         ) from None
-    if width < 16 or height < 16:
-        raise argparse.ArgumentTypeError(f"--size must be at least 16x16, got {text!r}")
+    if not (16 <= width <= MAX_SIDE and 16 <= height <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(
+            f"--size must be 16..{MAX_SIDE} pixels a side, got {text!r}"
+        )
     return width, height
+
+
+def _fps(text: str) -> float:
+    value = parse_number(text)
+    if value > MAX_FPS:
+        raise argparse.ArgumentTypeError(f"--fps must be at most {MAX_FPS:g}, got {text}")
+    return value
 
 
 def build_parser(prog: str = "skelarm-gui play") -> argparse.ArgumentParser:
@@ -455,7 +471,7 @@ def build_parser(prog: str = "skelarm-gui play") -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--fps",
-        type=parse_number,
+        type=_fps,
         default=DEFAULT_FPS,
         help=f"video frames per second for --export (default {DEFAULT_FPS:g})",
     )

@@ -29,7 +29,7 @@ import math
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import attrs
 import numpy as np
@@ -43,6 +43,8 @@ from skelarm_gui.scene import ensure_application, render_scene
 __all__ = [
     "DEFAULT_FPS",
     "DEFAULT_SIZE",
+    "MAX_FPS",
+    "MAX_SIDE",
     "VIDEO_SUFFIXES",
     "VideoInfo",
     "export_video",
@@ -56,6 +58,10 @@ __all__ = [
 
 DEFAULT_FPS = 30.0
 DEFAULT_SIZE = (800, 640)
+MAX_FPS = 120.0
+"""Highest ``--fps`` accepted (GIF players cannot show more than 50)."""
+MAX_SIDE = 4096
+"""Largest frame width or height (px) accepted: 4K video and then some."""
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
 ProgressCallback = Callable[[int, int], None]
@@ -179,15 +185,18 @@ def export_video(
         progress: called as ``progress(done, total)`` after each frame.
 
     Raises:
-        ValueError: an unknown suffix, fps or speed <= 0, or a size below 16 px.
+        ValueError: an unknown suffix, fps outside (0, `MAX_FPS`], speed <= 0, or a
+            side outside 16…`MAX_SIDE` px (before anything is drawn or written).
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
         raise ValueError(f"--export needs a .mp4 or .gif file name, got {path.name!r}")
     width, height = (int(v) for v in size)
-    if width < 16 or height < 16:
-        raise ValueError(f"video size must be at least 16×16 pixels, got {width}×{height}")
+    if not (16 <= width <= MAX_SIDE and 16 <= height <= MAX_SIDE):
+        raise ValueError(f"video size must be 16…{MAX_SIDE} pixels a side, got {width}×{height}")
+    if not 0 < fps <= MAX_FPS:
+        raise ValueError(f"fps must be > 0 and at most {MAX_FPS:g}, got {fps:g}")
     if suffix == ".mp4":
         width, height = _even(width), _even(height)
     playback = source if isinstance(source, LogPlayback) else LogPlayback(source)
@@ -247,27 +256,57 @@ def _write_gif(
     fps: float,
     progress: ProgressCallback | None,
 ) -> None:
+    from PIL import GifImagePlugin, Image
+
+    # Streamed: each frame is encoded and written as it comes, so memory holds one
+    # frame and the previous one whatever the length (Pillow's save_all keeps every
+    # frame). Like Pillow's optimiser, a frame stores only the rectangle that changed
+    # since the previous one (disposal 1 keeps the rest); each rectangle gets its own
+    # palette (fast octree, no dithering: flat colours stay flat).
+    delays = gif_delays_ms(total, fps)
+    tmp = path.with_name(f".{path.name}.tmp")
+    previous: NDArray[np.uint8] | None = None
+    try:
+        with tmp.open("wb") as out:
+            for k, frame in enumerate(_reporting(frames, total, progress)):
+                if previous is None:
+                    x0, y0, crop = 0, 0, frame
+                    head = _quantized(Image.fromarray(frame))
+                    header, _ = GifImagePlugin.getheader(head, info={"loop": 0})
+                    for chunk in header:
+                        out.write(chunk)
+                else:
+                    x0, y0, crop = _changed(previous, frame)
+                image = _quantized(Image.fromarray(np.ascontiguousarray(crop)))
+                for chunk in GifImagePlugin.getdata(
+                    image,
+                    offset=(x0, y0),
+                    duration=delays[k],
+                    disposal=1,
+                    include_color_table=True,
+                ):
+                    out.write(chunk)
+                previous = frame
+            out.write(b";")  # the GIF trailer
+        tmp.replace(path)  # a half-written GIF never replaces a good one
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _quantized(image: Any) -> Any:
     from PIL import Image
 
-    # Pillow directly (it is imageio's GIF backend too): each frame is reduced to a
-    # palette image as it comes (1 byte per pixel held, not 3). Fast octree without
-    # dithering: ~10× quicker than median cut here, flat colours stay flat and the
-    # frame-to-frame deltas (what a GIF stores) stay small.
-    images = [
-        Image.fromarray(frame).quantize(
-            colors=255, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
-        )
-        for frame in _reporting(frames, total, progress)
-    ]
-    first, rest = images[0], images[1:]
-    tmp = path.with_name(f".{path.name}.tmp")
-    first.save(
-        tmp,
-        format="GIF",
-        save_all=True,
-        append_images=rest,
-        duration=gif_delays_ms(total, fps),
-        loop=0,
-        disposal=1,
-    )
-    tmp.replace(path)  # a half-written GIF never replaces a good one
+    return image.quantize(colors=255, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+
+
+def _changed(
+    previous: NDArray[np.uint8], frame: NDArray[np.uint8]
+) -> tuple[int, int, NDArray[np.uint8]]:
+    """(x, y, crop): the smallest rectangle of ``frame`` that differs from ``previous``
+    (one pixel when nothing changed: a GIF frame cannot be empty)."""
+    diff = np.any(previous != frame, axis=2)
+    rows, cols = np.flatnonzero(diff.any(axis=1)), np.flatnonzero(diff.any(axis=0))
+    if rows.size == 0:
+        return 0, 0, frame[:1, :1]
+    top, bottom, left, right = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    return int(left), int(top), frame[top:bottom, left:right]
