@@ -42,8 +42,12 @@ def _simulator(
     steps: int,
     *,
     drag: tuple[float, float] | None = None,
+    link: int | None = None,
     key: int | None = None,
     show_com: bool = False,
+    size: tuple[int, int] | None = None,
+    zoom: float | None = None,
+    help_panel: bool = False,
 ) -> None:
     window = SimulatorWindow(load_scenario(ROOT / scenario), autostart=False, show_com=show_com)
     window.set_running(False)
@@ -54,8 +58,21 @@ def _simulator(
             if key is not None:
                 window.retarget(key)
             if drag is not None:
-                window.session.spring.hold(window.session.skeleton.tip + np.asarray(drag))
+                sk = window.session.skeleton
+                # Grab the tip (or the middle of link ``link``) and pull it by ``drag``.
+                ends = [*sk.joint_positions, sk.tip]
+                at = sk.tip if link is None else 0.5 * (ends[link] + ends[link + 1])
+                window.session.grab(at, 0.01)
+                window.session.drag(at + np.asarray(drag))
         window.advance(8)
+    if size is not None:
+        window.resize(*size)
+    if zoom is not None:
+        window.show()
+        target = window.session.overlay.targets[0].pos
+        window.view.zoom(zoom, window.view.screen_at(target))
+    if help_panel:
+        window.toggle_help()
     _save(window, name)
 
 
@@ -64,6 +81,10 @@ def main() -> int:
     ensure_application()
     IMAGES.mkdir(parents=True, exist_ok=True)
     _simulator("examples/reach.toml", "simulator_reaching.png", 700, drag=(0.25, -0.3))
+    _simulator("examples/reach.toml", "simulator_link_push.png", 700, drag=(0.3, -0.2), link=0)
+    _simulator("examples/reach.toml", "simulator_zoomed.png", 1200, zoom=12.0)
+    _simulator("examples/multi_target.toml", "simulator_help.png", 200, help_panel=True)
+    _simulator("examples/multi_target.toml", "simulator_small_window.png", 600, size=(640, 420))
     _simulator("examples/multi_target.toml", "simulator_multi_target.png", 1200, key=1)
     _simulator("examples/ellipse.toml", "simulator_periodic_curve.png", 1500, show_com=True)
     _simulator("examples/track_recorded.toml", "simulator_trajectory_tracking.png", 800)
@@ -73,7 +94,9 @@ def main() -> int:
     sandbox.set_running(True)
     for k in range(150):
         if k == 100:
-            sandbox.session.spring.hold(sandbox.session.skeleton.tip + np.array([0.2, 0.15]))
+            tip = sandbox.session.skeleton.tip
+            sandbox.session.grab(tip, 0.01)
+            sandbox.session.drag(tip + np.array([0.2, 0.15]))
         sandbox.advance(8)
     _save(sandbox, "sandbox.png")
     inspector = KinematicsInspector(load_scenario(ROOT / "examples/reach_four_joint.toml"))

@@ -251,3 +251,14 @@ def registry_with():
 def scenario_file(tmp_path: Path):
     """``scenario_file(name, task, controller)``: `write_scenario` into the test's tmp dir."""
     return lambda name, task, controller: write_scenario(tmp_path / name, task, controller)
+
+
+@pytest.fixture(autouse=True)
+def _no_modal_questions(monkeypatch):
+    """Windows closed at teardown must not block on "unsaved recording" questions; the
+    tests of those questions patch the answer they need."""
+    from skelarm_gui.recorder import TeachRecorderWindow
+    from skelarm_gui.simulator import SimulatorWindow
+
+    monkeypatch.setattr(SimulatorWindow, "confirm_close", lambda self: "discard")
+    monkeypatch.setattr(TeachRecorderWindow, "confirm_discard", lambda self: True)

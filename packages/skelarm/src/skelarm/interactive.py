@@ -9,7 +9,8 @@ log, and `rerun_log` (through `replay_log`) applies them again at the same steps
   the controller's torque by the plant (`Simulation.step`'s ``tau_ext``);
 * **retargets** — switching the active target of a multi-target task mid-run
   (`retarget`), listed in ``extra["run"]["interactive"]["retargets"]`` as
-  ``{"step": k, "target": i}`` (applied before step k).
+  ``{"step": k, "target": i}`` (applied before step k); a loop of a periodic task
+  (`restart`) is listed there too, as ``{"step": k, "restart": true}``.
 
 A retarget keeps the motion smooth: an endpoint controller (`Retargetable`) just
 moves its goal; any other controller is rebuilt from the config with ``[task].active``
@@ -40,6 +41,7 @@ __all__ = [
     "ShiftedClock",
     "point_force_torque",
     "replay_log",
+    "restart",
     "retarget",
     "retargets_of",
 ]
@@ -128,12 +130,22 @@ def retarget(
     return scenario
 
 
-def retargets_of(log: StateLog, steps: int, targets: int) -> list[tuple[int, int]]:
-    """The validated ``(step, target)`` retargets of ``log`` (empty when it has none).
+def restart(simulation: Simulation, scenario: Any) -> None:
+    """Start ``scenario``'s task over now from the current state (a loop of a periodic
+    task): a fresh controller from its config, its clock starting now."""
+    fresh = scenario.take_controller(simulation.dt)
+    fresh.reset(simulation.skeleton)
+    simulation.controller = ShiftedClock(fresh, simulation.time)
+
+
+def retargets_of(log: StateLog, steps: int, targets: int) -> list[tuple[int, int | None]]:
+    """The validated ``(step, target)`` retargets of ``log`` (empty when it has none;
+    target None for a restart).
 
     Each entry of ``extra["run"]["interactive"]["retargets"]`` is ``{"step": k,
     "target": i}`` (or the older ``[time, i]``) with 0 < k <= ``steps`` and
-    0 <= i < ``targets``; anything else is a `ConfigError` naming the entry.
+    0 <= i < ``targets``, or ``{"step": k, "restart": true}``; anything else is a
+    `ConfigError` naming the entry.
     """
     run = log.extra.get("run", {})
     interactive = run.get("interactive", {}) if isinstance(run, Mapping) else {}
@@ -142,11 +154,17 @@ def retargets_of(log: StateLog, steps: int, targets: int) -> list[tuple[int, int
     if not isinstance(raw, list):
         raise ConfigError([Problem(path, f"must be a list, got {type(raw).__name__}")], "log")
     dt = run.get("dt") if isinstance(run, Mapping) else None
-    out: list[tuple[int, int]] = []
+    out: list[tuple[int, int | None]] = []
     for i, entry in enumerate(raw):
         step: Any
         target: Any
-        if isinstance(entry, Mapping):
+        if isinstance(entry, Mapping) and entry.get("restart") is True and "target" not in entry:
+            step = entry.get("step")
+            if isinstance(step, int) and not isinstance(step, bool) and 0 < step <= steps:
+                out.append((step, None))
+                continue
+            target = None
+        elif isinstance(entry, Mapping):
             step, target = entry.get("step"), entry.get("target")
         elif isinstance(entry, list) and len(entry) == 2 and isinstance(dt, float) and dt > 0:
             step, target = round(float(entry[0]) / dt), entry[1]
@@ -224,11 +242,14 @@ def replay_log(
     )
     report_every = max(1, steps // 100)
     for k in range(steps + 1):
-        if k in events:
+        event = events.get(k, -1)
+        if event is None:
+            restart(sim, scenario)
+        elif event >= 0:
             retarget(
                 sim,
                 scenario.config,
-                events[k],
+                event,
                 previous_dq=sim.log["dq"][-1],
                 registry=scenario.registry,
                 source=scenario.source,

@@ -347,6 +347,8 @@ def run_simulator_args(args: argparse.Namespace, *, registry: Registry | None = 
         speed=args.speed,
         record=not getattr(args, "no_record", False),
         paused=bool(getattr(args, "paused", False)),
+        # F5 in the window re-reads the scenario and override files.
+        reload=lambda: scenario_from_args(args, registry=registry),
     )
     return int(result) if isinstance(result, int) else 0
 

@@ -68,6 +68,7 @@ def open_window(
     speed: float = 1.0,
     record: bool = True,
     paused: bool = False,
+    reloader: Any = None,
 ) -> Any:
     """Create (not show) the window for ``scenario``: ``kind`` is ``"simulator"``,
     ``"sandbox"``, ``"inspector"`` or ``"auto"`` (the simulator for a controlled
@@ -82,7 +83,12 @@ def open_window(
         from skelarm_gui.simulator import SimulatorWindow
 
         return SimulatorWindow(
-            scenario, show_com=show_com, speed=speed, record=record, paused=paused
+            scenario,
+            show_com=show_com,
+            speed=speed,
+            record=record,
+            paused=paused,
+            reloader=reloader,
         )
     if kind == "sandbox":
         from skelarm_gui.sandbox import DynamicsSandbox
@@ -103,12 +109,15 @@ def launch(
     kind: str = "auto",
     record: bool = True,
     paused: bool = False,
+    reload: Any = None,
     **overrides: Any,
 ) -> int:
     """Open the window that fits the scenario and run the Qt event loop until it closes.
 
     ``overrides`` are those of `prepare_scenario` (``task``, ``controller``,
-    ``initial``, ``pose``, ``enforce_limits``, ``registry``). Returns the exit code:
+    ``initial``, ``pose``, ``enforce_limits``, ``registry``). ``reload`` builds the
+    scenario again for F5 (default: the same path and overrides, or the scenario's
+    file). Returns the exit code:
     2 (with a message on stderr saying how to run headless) when there is no display.
     Raises `skelarm.ConfigError` for a bad scenario (before any window opens).
     """
@@ -121,8 +130,20 @@ def launch(
         print(str(exc), file=sys.stderr)
         return 2
     app = ensure_application()
+    if reload is None and not isinstance(scenario_or_path, Scenario):
+        path = scenario_or_path
+
+        def reload() -> Scenario:
+            return prepare_scenario(path, **overrides)
+
     window = open_window(
-        scenario, kind=kind, show_com=show_com, speed=speed, record=record, paused=paused
+        scenario,
+        kind=kind,
+        show_com=show_com,
+        speed=speed,
+        record=record,
+        paused=paused,
+        reloader=reload,
     )
     window.show()
     return int(app.exec())

@@ -1,6 +1,11 @@
 """`ArmView`: the widget that shows a `Scene` and reports left-button mouse drags in
 world coordinates (metres, y up).
 
+Zoom and pan (every window): the wheel zooms about the point under the mouse, a drag
+with the right or middle button pans, and `fit` (key F in the windows) goes back to
+the window's fitted view (`set_view_box`). `set_help` lays a panel of key and mouse
+help over the picture (? or F1 in the windows).
+
 Every window shares it: the simulators turn a drag into a tip spring force, the
 kinematics inspector into an IK goal, the teach recorder into a recorded path::
 
@@ -17,7 +22,16 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from PySide6.QtCore import QPointF, QRectF, QSize, Qt, Signal
-from PySide6.QtGui import QMouseEvent, QPainter, QPaintEvent
+from PySide6.QtGui import (
+    QColor,
+    QFont,
+    QFontMetricsF,
+    QMouseEvent,
+    QPainter,
+    QPaintEvent,
+    QPen,
+    QWheelEvent,
+)
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from skelarm_gui.scene import Scene, ViewBox, paint_scene, screen_to_world, world_to_screen
@@ -37,7 +51,10 @@ class ArmView(QWidget):
         super().__init__(parent)
         self._scene: Scene | None = None
         self._view = ViewBox(-1.0, 1.0, -1.0, 1.0)
+        self._home = self._view
         self._dragging = False
+        self._panning: QPointF | None = None
+        self._help: list[str] = []
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(320, 260)
         self.setMouseTracking(False)
@@ -58,9 +75,49 @@ class ArmView(QWidget):
         return self._scene
 
     def set_view_box(self, view: ViewBox) -> None:
-        """The world window to show (kept fixed so the picture does not jump while the arm moves)."""
+        """The world window to show, and to go back to with `fit` (it stays fixed while
+        the arm moves, so the picture does not jump)."""
         self._view = view
+        self._home = view
         self.update()
+
+    def fit(self) -> None:
+        """Back to the view given to `set_view_box` (undo zoom and pan)."""
+        self._view = self._home
+        self.update()
+
+    def zoom(self, factor: float, at: QPointF | None = None) -> None:
+        """Magnify by ``factor`` (> 1 zooms in) keeping the world point under pixel ``at``
+        (default the centre) where it is."""
+        rect = QRectF(self.rect())
+        pixel = rect.center() if at is None else at
+        wx, wy = self.world_at(pixel.x(), pixel.y())
+        v = self._view
+        factor = float(np.clip(factor, 1e-3, 1e3))
+        self._view = ViewBox(
+            wx - (wx - v.xmin) / factor,
+            wx + (v.xmax - wx) / factor,
+            wy - (wy - v.ymin) / factor,
+            wy + (v.ymax - wy) / factor,
+        )
+        self.update()
+
+    def pan(self, dx: float, dy: float) -> None:
+        """Move the picture by (dx, dy) pixels (the world moves with the mouse)."""
+        m = self.metres_per_pixel()
+        v = self._view
+        self._view = ViewBox(v.xmin - dx * m, v.xmax - dx * m, v.ymin + dy * m, v.ymax + dy * m)
+        self.update()
+
+    def set_help(self, lines: list[str]) -> None:
+        """Show ``lines`` in a panel over the picture; an empty list hides it."""
+        self._help = list(lines)
+        self.update()
+
+    @property
+    def help_shown(self) -> bool:
+        """Whether the help panel is up."""
+        return bool(self._help)
 
     def view_box(self) -> ViewBox:
         """The world window shown."""
@@ -94,6 +151,8 @@ class ArmView(QWidget):
         try:
             if self._scene is not None:
                 paint_scene(painter, QRectF(self.rect()), self._scene, self._view)
+            if self._help:
+                _paint_help(painter, QRectF(self.rect()), self._help)
         finally:
             painter.end()
 
@@ -102,17 +161,33 @@ class ArmView(QWidget):
         return self.world_at(pos.x(), pos.y())
 
     def mousePressEvent(self, event: QMouseEvent) -> None:
-        """Left button: start a drag (``pressed``)."""
+        """Left button: start a drag (``pressed``); right or middle: start panning."""
         if event.button() == Qt.MouseButton.LeftButton:
             self._dragging = True
             self.pressed.emit(self._world(event))
             event.accept()
+        elif event.button() in (Qt.MouseButton.RightButton, Qt.MouseButton.MiddleButton):
+            self._panning = event.position()
+            self.setCursor(Qt.CursorShape.ClosedHandCursor)
+            event.accept()
         else:
             super().mousePressEvent(event)
 
+    def wheelEvent(self, event: QWheelEvent) -> None:
+        """Zoom about the point under the mouse (one notch: ×1.2)."""
+        notches = event.angleDelta().y() / 120.0
+        if notches:
+            self.zoom(1.2**notches, event.position())
+        event.accept()
+
     def mouseMoveEvent(self, event: QMouseEvent) -> None:
-        """While the left button is down: ``dragged``."""
-        if self._dragging:
+        """While the left button is down: ``dragged``; right/middle: pan."""
+        if self._panning is not None:
+            pos = event.position()
+            self.pan(pos.x() - self._panning.x(), pos.y() - self._panning.y())
+            self._panning = pos
+            event.accept()
+        elif self._dragging:
             self.dragged.emit(self._world(event))
             event.accept()
         else:
@@ -124,5 +199,44 @@ class ArmView(QWidget):
             self._dragging = False
             self.released.emit(self._world(event))
             event.accept()
+        elif self._panning is not None and event.button() in (
+            Qt.MouseButton.RightButton,
+            Qt.MouseButton.MiddleButton,
+        ):
+            self._panning = None
+            self.setCursor(Qt.CursorShape.CrossCursor)
+            event.accept()
         else:
             super().mouseReleaseEvent(event)
+
+
+def _paint_help(painter: QPainter, rect: QRectF, lines: list[str]) -> None:
+    """A centred panel of ``lines`` ("key\tmeaning" pairs, or plain headings)."""
+    font = QFont(painter.font())
+    font.setPointSizeF(9.0)
+    painter.setFont(font)
+    metrics = QFontMetricsF(font)
+    rows = [line.split("\t", 1) for line in lines]
+    key_w = max((metrics.horizontalAdvance(r[0]) for r in rows if len(r) == 2), default=0.0)
+    text_w = max(metrics.horizontalAdvance(r[-1]) for r in rows)
+    width = min(rect.width() - 20, key_w + text_w + 44)
+    height = min(rect.height() - 20, metrics.lineSpacing() * len(rows) + 24)
+    box = QRectF(rect.center().x() - width / 2, rect.center().y() - height / 2, width, height)
+    painter.setPen(QPen(QColor("#8a94a3"), 1.0))
+    painter.setBrush(QColor(255, 255, 255, 238))
+    painter.drawRoundedRect(box, 8, 8)
+    y = box.top() + 12 + metrics.ascent()
+    for row in rows:
+        if len(row) == 2:
+            painter.setPen(QColor("#1d4a80"))
+            painter.drawText(QPointF(box.left() + 16, y), row[0])
+            painter.setPen(QColor("#222222"))
+            painter.drawText(QPointF(box.left() + 28 + key_w, y), row[1])
+        else:
+            bold = QFont(font)
+            bold.setBold(True)
+            painter.setFont(bold)
+            painter.setPen(QColor("#222222"))
+            painter.drawText(QPointF(box.left() + 16, y), row[0])
+            painter.setFont(font)
+        y += metrics.lineSpacing()

@@ -95,6 +95,7 @@ def _robot_main(argv: Sequence[str], kind: str) -> int:
             kind="inspector" if kind == "inspect" else "sandbox",
             show_com=args.show_com,
             speed=args.speed,
+            paused=args.paused,
         )
     except ConfigError as exc:
         return _fail(str(exc))

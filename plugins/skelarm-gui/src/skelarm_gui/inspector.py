@@ -27,7 +27,7 @@ from PySide6.QtWidgets import (
 
 from skelarm import IKResult, Scenario, Skeleton, inverse_kinematics
 from skelarm_gui.arm_view import ArmView
-from skelarm_gui.scene import Scene, ViewBox
+from skelarm_gui.scene import Scene, ViewBox, wrapped_degrees
 
 __all__ = ["IK_METHODS", "KinematicsInspector", "methods_for"]
 
@@ -182,7 +182,7 @@ class KinematicsInspector(QMainWindow):
             label.setText(f"{value:8.2f}°")
         self.tip_label.setText(f"tip  x = {sk.tip[0]:.4f} m   y = {sk.tip[1]:.4f} m")
         hud = [f"tip ({sk.tip[0]:.3f}, {sk.tip[1]:.3f}) m"]
-        hud.append("q = (" + ", ".join(f"{v:.1f}" for v in np.rad2deg(sk.q)) + ") deg")
+        hud.append("q = (" + ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q)) + ") deg")
         self.view.set_scene(
             Scene.from_skeleton(sk, show_com=self.com_box.isChecked(), highlight=self.goal, hud=hud)
         )

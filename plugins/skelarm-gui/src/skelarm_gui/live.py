@@ -2,13 +2,17 @@
 driving a `LiveSession`, the arm view with the drag spring, the pause / step / reset
 controls and keys, and a panel of live channel plots.
 
-Keys: Space pauses/resumes, → steps once while paused, Backspace resets.
+Keys: Space pauses/resumes, → steps once while paused, Backspace resets, F fits the
+view, ? or F1 shows the help, Ctrl+P saves a screenshot, Ctrl+W / Ctrl+Q close.
+Mouse: left-drag on the arm pulls it, the wheel zooms, right or middle drag pans.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,8 +54,15 @@ PICK_RADIUS_PX = 14.0
 """A left press grabs the arm only this close (pixels) to a link or the tip."""
 
 
+def _stamp() -> str:
+    return datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
 class LivePlots(QWidget):
     """A column of `ChannelPlot`s, each with a channel chooser, fed one sample per tick.
+
+    Every channel fed is kept for the last ``window`` seconds, so choosing another
+    channel shows what is already recorded at once, not an empty plot.
 
     Args:
         defaults: the channel initially shown in each plot (one plot per entry).
@@ -64,15 +75,18 @@ class LivePlots(QWidget):
         super().__init__(parent)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(4, 4, 4, 4)
+        self.window = float(window)
         self.plots: list[ChannelPlot] = []
         self.choosers: list[QComboBox] = []
         self._known: list[str] = []
+        self._history: dict[str, tuple[list[float], list[FloatArray], ChannelInfo]] = {}
+        self._marker: tuple[float, str] | None = None
         for name in defaults:
             chooser = QComboBox()
             chooser.addItem(name)
             chooser.setFocusPolicy(Qt.FocusPolicy.NoFocus)
             plot = ChannelPlot(window=window)
-            chooser.currentTextChanged.connect(lambda _text, p=plot: p.clear())
+            chooser.currentTextChanged.connect(lambda text, p=plot: self._show(p, text))
             layout.addWidget(chooser)
             layout.addWidget(plot, 1)
             self.plots.append(plot)
@@ -89,8 +103,19 @@ class LivePlots(QWidget):
             chooser.addItem(name)
         chooser.setCurrentText(name)
 
+    def _show(self, plot: ChannelPlot, name: str) -> None:
+        plot.clear()
+        kept = self._history.get(name)
+        if kept is not None and kept[0]:
+            times, values, info = kept
+            plot.set_title(info.label or name)
+            plot.set_series(
+                name, times, np.array(values), column_labels=info.columns, unit=info.unit
+            )
+
     def feed(self, t: float, values: dict[str, tuple[FloatArray, ChannelInfo]]) -> None:
-        """Append the current value of each shown channel at time ``t`` (s)."""
+        """Append the current value of every channel at time ``t`` (s); the shown ones
+        are plotted."""
         names = sorted(values)
         if names != self._known:
             self._known = names
@@ -101,6 +126,17 @@ class LivePlots(QWidget):
                 chooser.addItems(sorted(set(names) | {current}))
                 chooser.setCurrentText(current)
                 chooser.blockSignals(False)
+        for name, (value, info) in values.items():
+            times, rows, _ = self._history.setdefault(name, ([], [], info))
+            if rows and np.shape(rows[-1]) != np.shape(value):
+                times.clear()
+                rows.clear()
+            times.append(float(t))
+            rows.append(np.array(value, dtype=np.float64))
+            drop = 0
+            while drop < len(times) - 1 and times[drop] < t - self.window:
+                drop += 1
+            del times[:drop], rows[:drop]
         for chooser, plot in zip(self.choosers, self.plots, strict=True):
             name = chooser.currentText()
             if name not in values:
@@ -109,8 +145,14 @@ class LivePlots(QWidget):
             plot.set_title(info.label or name)
             plot.append(name, t, value, column_labels=info.columns, unit=info.unit)
 
+    def set_marker(self, t: float | None, label: str = "") -> None:
+        """A labelled vertical line at ``t`` (s) on every plot (None removes it)."""
+        for plot in self.plots:
+            plot.set_marker(t, label)
+
     def clear(self) -> None:
-        """Empty every plot (after a reset)."""
+        """Empty every plot and the kept history (after a reset)."""
+        self._history.clear()
         for plot in self.plots:
             plot.clear()
 
@@ -189,9 +231,57 @@ class LiveWindow(QMainWindow):
         self._shortcut(Qt.Key.Key_Space, self.toggle_pause)
         self._shortcut(Qt.Key.Key_Right, self.step_once)
         self._shortcut(Qt.Key.Key_Backspace, self.reset)
+        self._shortcut(Qt.Key.Key_F, self.view.fit)
+        self._shortcut(Qt.Key.Key_Question, self.toggle_help)
+        self._shortcut(Qt.Key.Key_F1, self.toggle_help)
+        self._shortcut(Qt.Key.Key_Escape, self._escape)
+        for keys, slot in (
+            ("Ctrl+W", self.close),
+            ("Ctrl+Q", self.close),
+            ("Ctrl+P", self.save_screenshot),
+        ):
+            shortcut = QShortcut(QKeySequence(keys), self)
+            shortcut.activated.connect(slot)
         self.view.setFocus()
         if autostart:
             self.timer.start()
+
+    # -- help and capture ------------------------------------------------------------
+    def help_lines(self) -> list[str]:
+        """The help panel: "key\tmeaning" rows (subclasses add theirs)."""
+        return [
+            "Keys and mouse",
+            "Space\tpause / resume",
+            "→\tone plant step (while paused)",
+            "Backspace\treset to the initial state",
+            "left-drag on the arm\tpull the grabbed point with a spring",
+            "wheel\tzoom about the mouse",
+            "right / middle drag\tpan",
+            "F\tfit the view to the task again",
+            "Ctrl+P\tsave a screenshot of the window (PNG)",
+            "? or F1\tthis help (Esc hides it)",
+            "Ctrl+W, Ctrl+Q\tclose the window",
+        ]
+
+    def _escape(self) -> None:
+        # Esc hides the help and, from a spin box being typed in, hands the keys back.
+        self.view.set_help([])
+        self.view.setFocus()
+
+    def toggle_help(self) -> None:
+        """Show or hide the help panel over the view."""
+        self.view.set_help([] if self.view.help_shown else self.help_lines())
+
+    def save_screenshot(self, path: str | Path | None = None) -> Path:
+        """Save the whole window as a PNG (default ``skelarm-<time>.png`` in the current
+        directory); returns the path and says so in the status bar."""
+        target = Path(path) if path is not None else Path(f"skelarm-{_stamp()}.png")
+        if not self.grab().save(str(target)):
+            self.message = f"screenshot failed: cannot write {target}"
+        else:
+            self.message = f"screenshot saved to {target}"
+        self.refresh()
+        return target
 
     # -- widget helpers ------------------------------------------------------------
     def _button(self, text: str, slot: object, tip: str) -> QPushButton:

@@ -16,7 +16,9 @@ For live data, `append` adds samples and, with a ``window`` (s), only the last
     plot.append("error", t, [err_mm], column_labels=("tip",), unit="mm")
 
 The y range follows the visible data (autoscale, padded, never zero height); x covers
-every series (or the rolling window). A legend lists ``label column [unit]``.
+every series (or the rolling window). A legend in the header, next to the title (never
+over the data), lists ``label column [unit]``. `set_marker` draws a labelled vertical
+line (e.g. the end of the task).
 """
 
 from __future__ import annotations
@@ -111,6 +113,7 @@ class ChannelPlot(QWidget):
         self._window = window
         self._max_points = int(max_points)
         self._cursor: float | None = None
+        self._marker: tuple[float, str] | None = None
         self._y_limits: tuple[float, float] | None = None
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(160, 64)  # three stacked plots fit a 420 px tall window
@@ -188,6 +191,12 @@ class ChannelPlot(QWidget):
         self._cursor = None if t is None else float(t)
         self.update()
 
+    def set_marker(self, t: float | None, label: str = "") -> None:
+        """Draw a grey dashed vertical line at ``t`` (s) labelled ``label`` (e.g. "task
+        end"); None removes it."""
+        self._marker = None if t is None else (float(t), label)
+        self.update()
+
     def set_y_limits(self, limits: tuple[float, float] | None) -> None:
         """Fix the y range; None autoscale (the default)."""
         self._y_limits = limits
@@ -256,7 +265,11 @@ class ChannelPlot(QWidget):
         label_width = max(
             (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
         )
-        top = rect.top() + metrics.height() + 6
+        legend = self._legend()
+        # The legend sits in the header next to the title, never over the data.
+        header = self._legend_layout(painter, rect, legend, metrics)
+        rows = 1 + max((row for row, _ in header), default=0)
+        top = rect.top() + rows * metrics.lineSpacing() + 6
         plot = QRectF(
             rect.left() + label_width + 10,
             top,
@@ -310,13 +323,11 @@ class ChannelPlot(QWidget):
 
         painter.save()
         painter.setClipRect(plot.adjusted(-1, -1, 1, 1))
-        legend: list[tuple[str, QColor]] = []
         color_index = 0
         for s in self._series.values():
-            for column, entry in zip(range(s.columns), s.legend_entries(), strict=True):
+            for column in range(s.columns):
                 color = QColor(SERIES_COLORS[color_index % len(SERIES_COLORS)])
                 color_index += 1
-                legend.append((entry, color))
                 mask = (s.t >= x0 - 1e-12) & (s.t <= x1 + 1e-12)
                 t, v = s.t[mask], s.values[mask, column]
                 if len(t) < 1:
@@ -331,6 +342,12 @@ class ChannelPlot(QWidget):
                 painter.drawPolyline(
                     QPolygonF([QPointF(a, b) for a, b in zip(px[finite], py[finite], strict=True)])
                 )
+        if self._marker is not None and x0 <= self._marker[0] <= x1:
+            painter.setPen(QPen(QColor("#7a8291"), 1.2, Qt.PenStyle.DashDotLine))
+            x = round(float(sx(self._marker[0]))) + 0.5
+            painter.drawLine(QPointF(x, plot.top()), QPointF(x, plot.bottom()))
+            painter.setPen(QColor("#5f6672"))
+            painter.drawText(QPointF(x + 3, plot.top() + metrics.ascent() + 2), self._marker[1])
         if self._cursor is not None and x0 <= self._cursor <= x1:
             painter.setPen(QPen(QColor("#d62728"), 1.2, Qt.PenStyle.DashLine))
             x = round(float(sx(self._cursor))) + 0.5  # on a pixel centre: a crisp line
@@ -343,30 +360,42 @@ class ChannelPlot(QWidget):
         painter.setFont(title_font)
         painter.drawText(QPointF(rect.left() + 6, rect.top() + metrics.ascent() + 2), self._title)
         painter.setFont(font)
-        self._paint_legend(painter, plot, legend, metrics)
+        line = metrics.lineSpacing()
+        for (row, x), (text, color) in zip(header, legend, strict=True):
+            y = rect.top() + 2 + row * line + line / 2
+            painter.setPen(QPen(color, 2.2))
+            painter.drawLine(QPointF(x, y), QPointF(x + 13, y))
+            painter.setPen(QColor("#333333"))
+            painter.drawText(QPointF(x + 17, y + metrics.ascent() / 2 - 1), text)
 
-    def _paint_legend(
+    def _legend(self) -> list[tuple[str, QColor]]:
+        """(text, colour) of every line, in drawing order."""
+        entries = [e for s in self._series.values() for e in s.legend_entries()]
+        return [
+            (text, QColor(SERIES_COLORS[i % len(SERIES_COLORS)])) for i, text in enumerate(entries)
+        ]
+
+    def _legend_layout(
         self,
         painter: QPainter,
-        plot: QRectF,
+        rect: QRectF,
         legend: list[tuple[str, QColor]],
         metrics: QFontMetricsF,
-    ) -> None:
-        if not legend:
-            return
-        width = max(metrics.horizontalAdvance(text) for text, _ in legend) + 26
-        line = metrics.lineSpacing()
-        rows = min(len(legend), max(1, int((plot.height() - 8) / line)))
-        box = QRectF(plot.right() - width - 4, plot.top() + 4, width, rows * line + 6)
-        painter.setPen(QPen(QColor("#d5dae1"), 1.0))
-        painter.setBrush(QColor(255, 255, 255, 215))
-        painter.drawRoundedRect(box, 3, 3)
-        for i, (text, color) in enumerate(legend[:rows]):
-            y = box.top() + 3 + i * line + line / 2
-            painter.setPen(QPen(color, 2.2))
-            painter.drawLine(QPointF(box.left() + 5, y), QPointF(box.left() + 18, y))
-            painter.setPen(QColor("#333333"))
-            painter.drawText(QPointF(box.left() + 22, y + metrics.ascent() / 2 - 1), text)
+    ) -> list[tuple[int, float]]:
+        """(row, x) of each legend entry: right of the title on the first header line,
+        wrapping onto more lines (at most 3) when the plot is narrow."""
+        title_font = QFont(painter.font())
+        title_font.setBold(True)
+        title_end = rect.left() + 6 + QFontMetricsF(title_font).horizontalAdvance(self._title)
+        row, x = 0, title_end + 14
+        out = []
+        for text, _ in legend:
+            width = metrics.horizontalAdvance(text) + 17
+            if x + width > rect.right() - 6 and x > rect.left() + 20 and row < 2:
+                row, x = row + 1, rect.left() + 6
+            out.append((row, x))
+            x += width + 12
+        return out
 
 
 def _ticks(lo: float, hi: float, step: float) -> list[float]:

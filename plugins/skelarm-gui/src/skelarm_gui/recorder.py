@@ -69,6 +69,7 @@ from skelarm_gui.scene import (
     ensure_application,
     require_display,
 )
+from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
 __all__ = ["TeachRecorderWindow", "build_parser", "main"]
 
@@ -126,16 +127,14 @@ class TeachRecorderWindow(QMainWindow):
         self.stiffness_box: QDoubleSpinBox | None = None
         if recorder.mode == "dynamics":
             self.toolbar.addSeparator()
-            box = QDoubleSpinBox()
+            box = ViewerSpinBox(self.view.setFocus)  # arrow clicks give the keys back
             box.setRange(1.0, 1e5)
             box.setDecimals(0)
             box.setSingleStep(50.0)
             box.setSuffix(" N/m")
             box.setValue(recorder.spring.stiffness)
             box.setToolTip("Stiffness of the drag spring")
-            box.setKeyboardTracking(False)
             box.valueChanged.connect(self._set_stiffness)
-            box.editingFinished.connect(self.view.setFocus)
             holder = QWidget()
             row = QHBoxLayout(holder)
             row.setContentsMargins(6, 0, 6, 0)
@@ -165,7 +164,7 @@ class TeachRecorderWindow(QMainWindow):
         splitter.setStretchFactor(1, 2)
         self.setCentralWidget(splitter)
 
-        self.status_label = QLabel()
+        self.status_label = ElidedLabel()  # a long path cannot widen the window
         bar = QStatusBar()
         bar.addWidget(self.status_label, 1)
         self.setStatusBar(bar)
@@ -211,8 +210,7 @@ class TeachRecorderWindow(QMainWindow):
         answer = QMessageBox.question(
             self,
             "Discard the recording?",
-            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\n"
-            "Start a new one and discard it?",
+            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\nDiscard it?",
             QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
             QMessageBox.StandardButton.Cancel,
         )
@@ -245,7 +243,10 @@ class TeachRecorderWindow(QMainWindow):
         return path
 
     def reset(self) -> None:
-        """Arm back to the start; the recording is discarded."""
+        """Arm back to the start; an unsaved recording is only discarded once
+        `confirm_discard` agrees."""
+        if self.recorder.unsaved and not self.confirm_discard():
+            return
         self.recorder.reset()
         self.message = ""
         self.refresh()
@@ -347,7 +348,10 @@ class TeachRecorderWindow(QMainWindow):
         self.view.setFocus()
 
     def closeEvent(self, event: object) -> None:  # Qt API name
-        """Stop the timer with the window."""
+        """Ask before an unsaved recording goes with the window; stop the timer."""
+        if self.recorder.unsaved and not self.confirm_discard():
+            event.ignore()  # type: ignore[attr-defined]
+            return
         self.timer.stop()
         super().closeEvent(event)  # type: ignore[arg-type]
 

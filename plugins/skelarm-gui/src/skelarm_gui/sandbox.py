@@ -18,7 +18,7 @@ from skelarm import Scenario
 from skelarm.recording import ChannelInfo
 from skelarm_gui.live import LiveWindow
 from skelarm_gui.plots import ChannelPlot
-from skelarm_gui.scene import Scene, ViewBox
+from skelarm_gui.scene import Scene, ViewBox, wrapped_degrees
 from skelarm_gui.session import FreeMotionSession
 
 __all__ = ["DynamicsSandbox"]
@@ -124,7 +124,7 @@ class DynamicsSandbox(LiveWindow):
         self.potential_label.setText(f"{pe:.4f} J")
         self.total_label.setText(f"{ke + pe:.4f} J")
         sk = self.session.skeleton
-        q = ", ".join(f"{v:.1f}" for v in np.rad2deg(sk.q))
+        q = ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q))
         notice = f" · {self.message}" if self.message else ""
         self.status_label.setText(
             f"t = {self.session.time:.3f} s  ·  q = ({q}) deg  ·  tip ({sk.tip[0]:.3f}, "

@@ -22,6 +22,7 @@ Example::
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import sys
@@ -61,6 +62,7 @@ __all__ = [
     "require_display",
     "screen_to_world",
     "world_to_screen",
+    "wrapped_degrees",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -120,6 +122,8 @@ class Scene:
         trail: recent tip positions (K, 2), oldest first, drawn fading, or None.
         hud: text lines drawn in the top-left corner.
         highlight: an extra point to mark (m), e.g. an IK goal under the mouse, or None.
+        limits: joint limits (n, 2) in rad, relative to the link before; each joint
+            whose range is narrower than a full turn gets a thin arc showing it.
     """
 
     points: FloatArray = attrs.field(
@@ -135,10 +139,13 @@ class Scene:
     trail: FloatArray | None = attrs.field(default=None, converter=_points)
     hud: Sequence[str] = ()
     highlight: FloatArray | None = attrs.field(default=None, converter=_vector)
+    limits: FloatArray | None = attrs.field(default=None, converter=_points)
 
     @classmethod
     def from_skeleton(cls, skeleton: Skeleton, **fields: object) -> Scene:
-        """A scene of ``skeleton`` at its current state; ``fields`` are the other attributes."""
+        """A scene of ``skeleton`` at its current state (with its joint limits);
+        ``fields`` are the other attributes."""
+        fields.setdefault("limits", skeleton.model.limits)
         return cls(points=skeleton.points, coms=skeleton.com_positions, **fields)  # type: ignore[arg-type]
 
     @property
@@ -254,6 +261,13 @@ def nice_step(span: float, target_lines: int = 8) -> float:
     return 10.0 ** (exponent + 1)  # pragma: no cover - the loop always returns
 
 
+def wrapped_degrees(angles: ArrayLike) -> FloatArray:
+    """Angles (rad) as degrees in (−180, 180], as a user reads them."""
+    a = np.asarray(angles, dtype=np.float64)
+    d = np.rad2deg(np.arctan2(np.sin(a), np.cos(a)))
+    return np.where(d <= -180.0, d + 360.0, d)
+
+
 def color_of(name: str | None, fallback: str = "purple") -> QColor:
     """A QColor from a config colour (SVG name or #hex); unknown names give ``fallback``."""
     color = QColor(name) if name else QColor()
@@ -306,18 +320,29 @@ def _paint_grid(painter: QPainter, rect: QRectF, view: ViewBox, palette: Palette
         text = _tick_label(x, label_step)
         w = metrics.horizontalAdvance(text)
         if rect.left() + 2 <= sx - w / 2 and sx + w / 2 <= rect.right() - 30:
-            painter.drawText(QPointF(sx - w / 2, rect.bottom() - 4), text)
+            _label(painter, QPointF(sx - w / 2, rect.bottom() - 4), text, metrics, palette)
     for y in lines(shown.ymin, shown.ymax, label_step):
         sy = world_to_screen(view, rect, [0.0, y])[1]
         # y labels on the right edge: the top-left corner belongs to the HUD.
         if rect.top() + metrics.height() <= sy <= rect.bottom() - metrics.height() - 4:
             text = _tick_label(y, label_step)
             x = rect.right() - metrics.horizontalAdvance(text) - 4
-            painter.drawText(QPointF(x, sy + metrics.ascent() / 2 - 1), text)
+            _label(painter, QPointF(x, sy + metrics.ascent() / 2 - 1), text, metrics, palette)
     unit = "m"
     painter.drawText(
         QPointF(rect.right() - metrics.horizontalAdvance(unit) - 6, rect.bottom() - 4), unit
     )
+
+
+def _label(
+    painter: QPainter, at: QPointF, text: str, metrics: QFontMetricsF, palette: Palette
+) -> None:
+    """A tick label on a patch of background, so no grid line strikes it through."""
+    box = QRectF(
+        at.x() - 2, at.y() - metrics.ascent(), metrics.horizontalAdvance(text) + 4, metrics.height()
+    )
+    painter.fillRect(box, QColor(palette.background))
+    painter.drawText(at, text)
 
 
 def _paint_path(painter: QPainter, rect: QRectF, view: ViewBox, path: PathMarker) -> None:
@@ -364,7 +389,12 @@ def _paint_target(
 
 
 def _paint_target_label(
-    painter: QPainter, rect: QRectF, view: ViewBox, target: TargetMarker, index: int
+    painter: QPainter,
+    rect: QRectF,
+    view: ViewBox,
+    target: TargetMarker,
+    index: int,
+    avoid: FloatArray | None = None,
 ) -> None:
     # Drawn after the arm (see `paint_scene`): a link over the ring must not hide it.
     label = target.label or (str(index + 1) if index >= 0 else None)
@@ -380,7 +410,26 @@ def _paint_target_label(
         font.setBold(target.active)
         painter.setFont(font)
         painter.setPen(color.darker(130))
-        painter.drawText(QPointF(c.x() + radius * 0.72 + 4, c.y() - radius * 0.72 - 3), label)
+        metrics = QFontMetricsF(font)
+        w, h = metrics.horizontalAdvance(label), metrics.ascent()
+        # Of the four diagonal spots around the ring, the one farthest from the paths
+        # and the arm (``avoid``, pixels): the label never sits on the planned path.
+        d = radius * 0.72
+        spots = [
+            QPointF(c.x() + d + 4, c.y() - d - 3),
+            QPointF(c.x() - d - 4 - w, c.y() - d - 3),
+            QPointF(c.x() + d + 4, c.y() + d + h + 1),
+            QPointF(c.x() - d - 4 - w, c.y() + d + h + 1),
+        ]
+        best = spots[0]
+        if avoid is not None and len(avoid):
+
+            def clearance(p: QPointF) -> float:
+                centre = np.array([p.x() + w / 2, p.y() - h / 2])
+                return float(np.min(np.hypot(*(avoid - centre).T)))
+
+            best = max(spots, key=clearance)
+        painter.drawText(best, label)
 
 
 def _paint_arm(
@@ -419,6 +468,8 @@ def _paint_arm(
         )
         painter.setPen(pen)
         painter.drawPath(links)
+    if scene.limits is not None:
+        _paint_limits(painter, scene, pts)
     r = palette.joint_radius_px
     painter.setPen(QPen(QColor(palette.joint_outline), 2.0))
     painter.setBrush(QBrush(QColor(palette.joint_fill)))
@@ -429,6 +480,32 @@ def _paint_arm(
     painter.drawEllipse(qp[-1], r * 0.9, r * 0.9)
     if scene.show_com and scene.coms is not None:
         _paint_coms(painter, world_to_screen(view, rect, scene.coms), palette)
+
+
+def _paint_limits(painter: QPainter, scene: Scene, pts: FloatArray) -> None:
+    # Joint i's range as an arc around it, measured from the direction of the link
+    # before (the x axis for joint 1); the current link direction sits inside it.
+    assert scene.limits is not None
+    radius = 20.0
+    pen = QPen(QColor("#8a6d3b"), 1.6)
+    pen.setCapStyle(Qt.PenCapStyle.FlatCap)
+    for i, (lo, hi) in enumerate(scene.limits):
+        if hi - lo >= 2 * math.pi - 1e-9 or i + 1 >= len(pts):
+            continue
+        before = scene.points[i + 1] - scene.points[i]
+        base = 0.0 if np.hypot(*before) < 1e-12 else math.atan2(before[1], before[0])
+        c = QPointF(*pts[i + 1])
+        box = QRectF(c.x() - radius, c.y() - radius, 2 * radius, 2 * radius)
+        painter.setPen(pen)
+        painter.setBrush(Qt.BrushStyle.NoBrush)
+        start = math.degrees(base + lo)
+        painter.drawArc(box, round(start * 16), round(math.degrees(hi - lo) * 16))
+        for edge in (lo, hi):  # short ticks mark the hard stops
+            a = base + edge
+            d = np.array([math.cos(a), -math.sin(a)])
+            painter.drawLine(
+                QPointF(*(pts[i + 1] + d * (radius - 4))), QPointF(*(pts[i + 1] + d * (radius + 4)))
+            )
 
 
 def _paint_coms(painter: QPainter, coms: FloatArray, palette: Palette) -> None:
@@ -543,6 +620,22 @@ def _paint_hud(painter: QPainter, rect: QRectF, lines: Sequence[str], palette: P
         y += metrics.lineSpacing()
 
 
+def _avoid_points(rect: QRectF, view: ViewBox, scene: Scene) -> FloatArray:
+    """Pixels along the overlay paths and the arm, sampled every few pixels."""
+    polylines = [np.asarray(p.points, dtype=np.float64).reshape(-1, 2) for p in scene.overlay.paths]
+    polylines.append(scene.points)
+    out = []
+    for line in polylines:
+        if len(line) == 0:
+            continue
+        px = world_to_screen(view, rect, line)
+        out.append(px[:1])
+        for a, b in itertools.pairwise(px):
+            count = max(1, int(np.hypot(*(b - a)) / 4))
+            out.append(a + (b - a) * np.linspace(0, 1, count + 1)[1:, None])
+    return np.concatenate(out) if out else np.empty((0, 2))
+
+
 def paint_scene(
     painter: QPainter, rect: QRectF, scene: Scene, view: ViewBox, palette: Palette = DEFAULT_PALETTE
 ) -> None:
@@ -566,8 +659,9 @@ def paint_scene(
         _paint_trail(painter, rect, view, scene.trail, palette)
     _paint_arm(painter, rect, view, scene, palette)
     _paint_force(painter, rect, view, scene, palette)
+    avoid = _avoid_points(rect, view, scene)
     for i in order:
-        _paint_target_label(painter, rect, view, targets[i], i if len(targets) > 1 else -1)
+        _paint_target_label(painter, rect, view, targets[i], i if len(targets) > 1 else -1, avoid)
     if scene.highlight is not None:
         _paint_highlight(painter, rect, view, scene.highlight)
     _paint_hud(painter, rect, list(scene.hud), palette)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import importlib.metadata
+import os
 import time
 from collections.abc import Mapping
 from datetime import UTC, datetime
@@ -59,7 +60,7 @@ from skelarm import (
     scenario_from_config,
     tip_position,
 )
-from skelarm.interactive import point_force_torque, retarget
+from skelarm.interactive import ShiftedClock, point_force_torque, restart, retarget
 from skelarm.recording import ChannelInfo
 from skelarm.scenario import resolve_run, run_metadata
 
@@ -67,6 +68,7 @@ __all__ = [
     "ABSURD_JOINT_SPEED",
     "MAX_RECORDING_TIME",
     "PRODUCER",
+    "RECOVERY_KEEP",
     "FreeMotionSession",
     "Grip",
     "LiveSession",
@@ -77,6 +79,7 @@ __all__ = [
     "TipSpring",
     "ZeroTorque",
     "interactive_run_extra",
+    "recovery_dir",
     "task_overlay",
     "zero_torque_simulation",
 ]
@@ -428,6 +431,7 @@ class LiveSession:
                     self.force_applied = True
                 sim.step(f_tip, tau_ext)
                 done += 1
+                self._each_step()
                 fastest = float(np.max(np.abs(sim.skeleton.dq)))
                 if not fastest <= ABSURD_JOINT_SPEED:
                     joint = int(np.argmax(np.abs(sim.skeleton.dq))) + 1
@@ -447,6 +451,9 @@ class LiveSession:
         finally:
             self._after_steps(done)
         return done
+
+    def _each_step(self) -> None:
+        """Hook after every plant step (a looping task starts over exactly at its end)."""
 
     def _after_steps(self, done: int) -> None:
         sim = self.simulation
@@ -530,6 +537,9 @@ class ScenarioSession(LiveSession):
         self.started_at = _now()
         self.force_applied = False
         self.retargets: list[dict[str, Any]] = []
+        self.task_started = 0.0  # when the current plan's clock started (a rebuild resets it)
+        self.loop = getattr(self, "loop", False)  # start a periodic task over at its end
+        self._saved_frames = 0  # frames of the recording at its last export
         self.last_frame = {}
         self.trail = []
 
@@ -634,8 +644,35 @@ class ScenarioSession(LiveSession):
         assert scenario.task is not None
         self.task = scenario.task
         self.overlay = task_overlay(scenario)
+        if isinstance(sim.controller, ShiftedClock):
+            self.task_started = sim.controller.t0
         self.retargets.append({"step": sim.step_index, "time": sim.time, "target": index})
         return True
+
+    # -- the task's end --------------------------------------------------------------
+    @property
+    def task_end(self) -> float:
+        """When the current plan ends (s of session time): the task's duration after
+        the plan's clock started (a retarget of a tracker restarts it)."""
+        return self.task_started + float(self.task.duration)
+
+    @property
+    def periodic(self) -> bool:
+        """Whether the task repeats (a periodic curve): it can be looped."""
+        return "period" in self.task.params
+
+    def _each_step(self) -> None:
+        if self.loop and self.periodic and self.time >= self.task_end - 1e-9:
+            self.loop_task()
+
+    def loop_task(self) -> None:
+        """Start the task over now, from the motion in progress (a periodic task's
+        reference repeats): the controller is rebuilt from the run's config, its clock
+        starting now; logged like a retarget, so a re-run replays it."""
+        sim = self.simulation
+        restart(sim, self.scenario)
+        self.task_started = sim.time
+        self.retargets.append({"step": sim.step_index, "time": sim.time, "restart": True})
 
     # -- readouts ------------------------------------------------------------------
     def status(self) -> Status:
@@ -710,7 +747,45 @@ class ScenarioSession(LiveSession):
 
     def export(self, path: str | Path) -> Path:
         """Save the recording as a ``.sklog.npz`` (atomic); returns the path written."""
-        return self.recorded_log().save(path)
+        log = self.recorded_log()
+        written = log.save(path)
+        self._saved_frames = len(log)
+        return written
+
+    @property
+    def unsaved_time(self) -> float:
+        """Simulated seconds of recording not exported yet (0 when none)."""
+        if not self.has_recording:
+            return 0.0
+        log = self._capped if self._capped is not None else self.simulation.log
+        if len(log) == self._saved_frames or len(log) == 0:
+            return 0.0
+        return float(log.time[-1])
+
+    def keep_for_recovery(self, minimum: float = 1.0) -> Path | None:
+        """Before the recording is dropped (reset, Record off): save an unsaved one of at
+        least ``minimum`` simulated seconds to `recovery_dir` (the newest
+        `RECOVERY_KEEP` are kept); returns its path, or None."""
+        if self.unsaved_time < minimum:
+            return None
+        folder = recovery_dir()
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"recording-{datetime.now(UTC).strftime('%Y%m%d-%H%M%S-%f')}.sklog.npz"
+        written = self.recorded_log().save(path)
+        for old in sorted(folder.glob("recording-*.sklog.npz"))[:-RECOVERY_KEEP]:
+            old.unlink(missing_ok=True)
+        return written
+
+
+RECOVERY_KEEP = 5
+"""How many dropped recordings `ScenarioSession.keep_for_recovery` keeps."""
+
+
+def recovery_dir() -> Path:
+    """Where dropped recordings are kept: ``$XDG_CACHE_HOME/skelarm-gui/recovered``
+    (default ``~/.cache/skelarm-gui/recovered``)."""
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "skelarm-gui" / "recovered"
 
 
 def _targets_of(task: Task | None) -> list[Target] | None:

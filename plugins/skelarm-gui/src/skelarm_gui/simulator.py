@@ -5,11 +5,16 @@ Nothing here depends on the task type: what is drawn comes from the task plugin'
 overlay (targets with tolerance rings, inactive targets dashed, curves, reference
 paths); number keys switch targets whenever the task has a ``targets`` list.
 
-Mouse and keys: left-drag pulls the tip with a spring (red arrow, stiffness in the
-toolbar); Space pause/resume; → one step while paused; Backspace reset; 1..9 choose
-the active target of a multi-target task. Record (on by default) keeps the run since
-the last reset, up to `skelarm_gui.session.MAX_RECORDING_TIME` of simulated time;
-Export… writes it as a ``.sklog.npz``.
+Mouse and keys (? or F1 shows them): left-drag on the arm pulls the grabbed point with
+a spring (red arrow, stiffness in the toolbar); the wheel zooms, a right/middle drag
+pans, F fits; Space pause/resume; → one step while paused; Backspace reset; 1..9
+choose the active target of a multi-target task; F5 reloads the scenario; Ctrl+P
+screenshot; Ctrl+W/Ctrl+Q close. Record (on by default) keeps the run since the last
+reset, up to `skelarm_gui.session.MAX_RECORDING_TIME` of simulated time; Export…
+writes it as a ``.sklog.npz``, Video… as an MP4/GIF. An unsaved recording is never
+lost silently: closing asks, and a reset or Record off first keeps it (≥ 1 s) in
+`skelarm_gui.session.recovery_dir`. The task's end is marked on the plots and the
+view; a periodic task can *loop*.
 """
 
 from __future__ import annotations
@@ -19,12 +24,19 @@ from collections.abc import Callable
 from pathlib import Path
 
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QCheckBox, QComboBox, QFileDialog, QPushButton, QToolBar
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QFileDialog,
+    QMessageBox,
+    QPushButton,
+    QToolBar,
+)
 
-from skelarm import Scenario
+from skelarm import ConfigError, Scenario, load_scenario
 from skelarm_gui.live import LivePlots, LiveWindow
 from skelarm_gui.scene import Scene, ViewBox
-from skelarm_gui.session import ScenarioSession
+from skelarm_gui.session import Pacer, ScenarioSession
 
 __all__ = ["DEFAULT_PLOTS", "SimulatorWindow"]
 
@@ -44,6 +56,8 @@ class SimulatorWindow(LiveWindow):
         autostart: run the timer at once (tests pass False and drive `advance`).
         paused: open paused (Space starts the run).
         clock: the wall clock (s) of the pacing and the per-tick step budget.
+        reloader: builds the scenario again from its files (F5); default: reload
+            ``scenario.source`` as it is now.
     """
 
     def __init__(
@@ -57,6 +71,7 @@ class SimulatorWindow(LiveWindow):
         autostart: bool = True,
         paused: bool = False,
         clock: Callable[[], float] = time.perf_counter,
+        reloader: Callable[[], Scenario] | None = None,
     ) -> None:
         session = ScenarioSession(scenario, record=record, stiffness=stiffness)
         super().__init__(session, speed=speed, autostart=autostart, clock=clock)
@@ -79,6 +94,18 @@ class SimulatorWindow(LiveWindow):
         self.export_button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         self.export_button.clicked.connect(self._export_dialog)
         self.record_bar.addWidget(self.export_button)
+        self.video_button = QPushButton("Video…")
+        self.video_button.setToolTip("Save the recording as an MP4 or GIF video")
+        self.video_button.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        self.video_button.clicked.connect(self._video_dialog)
+        self.record_bar.addWidget(self.video_button)
+        self.loop_box: QCheckBox | None = None
+        if session.periodic:
+            self.loop_box = QCheckBox("loop")
+            self.loop_box.setToolTip("Start the periodic task over at its end instead of stopping")
+            self.loop_box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            self.loop_box.toggled.connect(self._set_loop)
+            self.record_bar.addWidget(self.loop_box)
         self.target_box: QComboBox | None = None
         if session.targets is not None:
             self.record_bar.addSeparator()
@@ -94,6 +121,8 @@ class SimulatorWindow(LiveWindow):
             self.target_box = box
         for digit in range(1, 10):
             self._shortcut(getattr(Qt.Key, f"Key_{digit}"), lambda d=digit: self.retarget(d - 1))
+        self._shortcut(Qt.Key.Key_F5, self.reload)
+        self.reloader = reloader
         self.com_box.setChecked(show_com)
 
         self.plots = LivePlots(DEFAULT_PLOTS)
@@ -103,6 +132,49 @@ class SimulatorWindow(LiveWindow):
         if paused:
             self.set_running(False)
         self.refresh()
+
+    # -- help, reload ------------------------------------------------------------------
+    def help_lines(self) -> list[str]:
+        """The live windows' keys plus the simulator's own."""
+        extra = [
+            "1 … 9\tmake that target active (multi-target tasks)",
+            "F5\treload the scenario from its file(s)",
+            "Record / Export… / Video…\tkeep the run; save it as a log / a video",
+        ]
+        if self.loop_box is not None:
+            extra.append("loop\tstart the periodic task over at its end")
+        return [*super().help_lines(), *extra]
+
+    def reload(self) -> bool:
+        """Read the scenario again (after editing its file) and restart with it; a bad
+        file leaves the current run as it is and says why. Returns whether it reloaded."""
+        try:
+            if self.reloader is not None:
+                scenario = self.reloader()
+            elif self.session.source:
+                scenario = load_scenario(self.session.source, registry=self.session.registry)
+            else:
+                self.message = "nothing to reload: this scenario has no file"
+                self.refresh()
+                return False
+            kept = self.session.keep_for_recovery()
+            fresh = ScenarioSession(
+                scenario,
+                record=self.session.record_requested,
+                stiffness=self.session.spring.stiffness,
+            )
+        except (ConfigError, OSError) as exc:
+            self.message = f"reload failed: {exc}"
+            self.refresh()
+            return False
+        fresh.loop = self.session.loop
+        self.session = fresh
+        self.pacer = Pacer(fresh.simulation.dt, speed=self.pacer.speed)
+        self.plots.clear()
+        self.fit_view(ViewBox.fit(scenario.skeleton.model, fresh.overlay))
+        self.message = "reloaded" + (f" (previous recording kept in {kept})" if kept else "")
+        self.refresh()
+        return True
 
     # -- actions -------------------------------------------------------------------
     def retarget(self, index: int) -> None:
@@ -114,9 +186,73 @@ class SimulatorWindow(LiveWindow):
             self.message = ""
             self.refresh()
 
+    def _set_loop(self, on: bool) -> None:
+        self.session.loop = bool(on)
+
     def _set_recording(self, on: bool) -> None:
+        kept = None if on else self.session.keep_for_recovery()
         self.message = self.session.set_recording(on)
+        if kept is not None:
+            self.message += f" — the recording is kept in {kept}"
         self.refresh()
+
+    def reset(self) -> None:
+        """As `LiveWindow.reset`; an unsaved recording (≥ 1 s) is kept for recovery first."""
+        kept = self.session.keep_for_recovery()
+        super().reset()
+        if kept is not None:
+            self.message = f"reset — the previous recording is kept in {kept}"
+            self.refresh()
+
+    def confirm_close(self) -> str:
+        """Ask what to do with an unsaved recording: "save", "discard" or "cancel"."""
+        box = QMessageBox(self)
+        box.setWindowTitle("Unsaved recording")
+        box.setText(
+            f"The recording ({self.session.unsaved_time:.1f} s) is not exported. "
+            "Save it before closing?"
+        )
+        save = box.addButton("Export…", QMessageBox.ButtonRole.AcceptRole)
+        discard = box.addButton("Discard", QMessageBox.ButtonRole.DestructiveRole)
+        box.addButton(QMessageBox.StandardButton.Cancel)
+        box.exec()
+        clicked = box.clickedButton()
+        return "save" if clicked is save else "discard" if clicked is discard else "cancel"
+
+    def closeEvent(self, event: object) -> None:  # Qt API name
+        """Ask before an unsaved recording of ≥ 1 s is thrown away with the window."""
+        if self.session.unsaved_time >= 1.0:
+            answer = self.confirm_close()
+            if answer == "save":
+                self._export_dialog()
+            if answer == "cancel" or (answer == "save" and self.session.unsaved_time > 0):
+                event.ignore()  # type: ignore[attr-defined]
+                return
+        super().closeEvent(event)
+
+    def export_video_to(self, path: str | Path) -> Path:
+        """Write the recording as a video (``.mp4`` or ``.gif``); returns the path."""
+        from skelarm_gui.video import export_video
+
+        info = export_video(self.session.recorded_log(), path)
+        self.message = f"saved {info.path} ({info.frames} frames)"
+        self.refresh()
+        return info.path
+
+    def _video_dialog(self) -> None:
+        if not self.session.has_recording:
+            self.message = "nothing to save: Record is off"
+            self.refresh()
+            return
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Save a video of the recording", "run.mp4", "Videos (*.mp4 *.gif)"
+        )
+        if path:
+            try:
+                self.export_video_to(path)
+            except (OSError, ValueError) as exc:
+                self.message = f"video failed: {exc}"
+                self.refresh()
 
     def export_to(self, path: str | Path) -> Path:
         """Write the recording to ``path`` (a ``.sklog.npz``); returns the path."""
@@ -144,9 +280,12 @@ class SimulatorWindow(LiveWindow):
 
     # -- hooks ---------------------------------------------------------------------
     def after_steps(self) -> None:
-        """Feed the live plots; show the session's notices (the recording limit)."""
-        self.plots.feed(self.session.time, self.session.live_channels())
-        notice = self.session.take_notice()
+        """Feed the live plots; mark the task's end; show the session's notices (the
+        recording limit)."""
+        s = self.session
+        self.plots.feed(s.time, s.live_channels())
+        self.plots.set_marker(s.task_end, "task end")
+        notice = s.take_notice()
         if notice is not None:
             self.message = notice
 
@@ -164,6 +303,8 @@ class SimulatorWindow(LiveWindow):
             hud.append(f"target {status.target_label}")
         if status.error is not None:
             hud.append(f"error {status.error * 1000:6.1f} mm" + (" ✓" if status.reached else ""))
+        if s.time >= s.task_end:
+            hud.append(f"task ended at {s.task_end:.2f} s — holding")
         return self.live_scene(hud, s.overlay)
 
     def refresh_readouts(self) -> None:
@@ -173,3 +314,4 @@ class SimulatorWindow(LiveWindow):
         notice = f" · {self.message}" if self.message else ""
         self.status_label.setText(text + rec + notice)
         self.export_button.setEnabled(self.session.has_recording)
+        self.video_button.setEnabled(self.session.has_recording)
