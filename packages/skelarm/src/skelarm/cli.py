@@ -90,7 +90,10 @@ def _positive_seconds(text: str) -> float:
 def run_arguments(args: argparse.Namespace) -> dict[str, Any]:
     """The keyword arguments for `run_scenario` given by ``skelarm run``'s own flags (``--dt``);
     the other overrides are merged into the scenario config by `scenario_from_args`."""
-    return {"dt": args.dt} if args.dt is not None else {}
+    arguments: dict[str, Any] = {"dt": args.dt} if args.dt is not None else {}
+    if getattr(args, "python_loop", False):
+        arguments["python_loop"] = True
+    return arguments
 
 
 # --------------------------------------------------------------------------------------
@@ -710,6 +713,14 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         type=_positive_seconds,
         metavar="S",
         help="integration step in seconds (default: [simulator].dt)",
+    )
+    run.add_argument(
+        "--python-loop",
+        action="store_true",
+        help=(
+            "run the Python reference loop even when the controller offers a compiled law "
+            "(same results, slower; the log's run.loop says which loop ran)"
+        ),
     )
     _add_output_flags(run)
 

@@ -6,7 +6,8 @@ A controller is driven by the simulation loop once per step, always in this orde
     tau = controller.control(t, skeleton)  # the joint torques to apply now, shape (n,)
 
 with ``skeleton`` posed at the current state. ``reset(skeleton)`` is called once before
-the first step; `log_channels` is read right after `control` and its values are
+the first step; a controller whose `compiled_law` returns a law is run by the compiled
+loop instead (the same law, the same order, one compiled call for the whole run); `log_channels` is read right after `control` and its values are
 recorded in the frame, with the metadata `channel_info` declares.
 
 Joint trackers read a `JointReference` — q_r(t), q̇_r(t), q̈_r(t) — which a task type
@@ -16,7 +17,7 @@ builds; `SampledJointReference` is the usual one: samples on a uniform time grid
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import attrs
 import numpy as np
@@ -24,6 +25,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from skelarm.model import Skeleton
 from skelarm.recording import ChannelInfo
+
+if TYPE_CHECKING:
+    from skelarm.compiled import CompiledLaw
 
 __all__ = [
     "Controller",
@@ -62,6 +66,15 @@ class Controller:
     def channel_info(self) -> Mapping[str, ChannelInfo]:
         """Metadata of the logged channels (defaults to the class attribute ``channels``)."""
         return self.channels
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """The controller's law as a `skelarm.compiled.CompiledLaw`, or None (the default).
+
+        Called after `reset`. A controller that returns one is run by the compiled
+        whole-run loop (`skelarm.compiled.run_compiled`); None selects the Python loop,
+        which then resets the controller again. See ``docs/plugins.md``, "Compiled laws".
+        """
+        return None
 
 
 @runtime_checkable

@@ -479,8 +479,12 @@ def run_scenario(
     controller: Controller | None = None,
     external_force: ArrayLike | None = None,
     progress: ProgressCallback | None = None,
+    python_loop: bool = False,
 ) -> StateLog:
     """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
+
+    A controller with a compiled law runs as one compiled call; ``python_loop=True``
+    forces the Python reference loop (same results; ``run.loop`` in the log says which).
 
     With ``controller`` given, that (programmatic) controller runs instead of the
     ``[controller]`` table; such a log has no controller config to re-run from.
@@ -513,6 +517,7 @@ def run_scenario(
         extra=extra,
         external_force=external_force,
         progress=progress,
+        python_loop=python_loop,
     )
 
 

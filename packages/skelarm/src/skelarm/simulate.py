@@ -196,8 +196,14 @@ def simulate_controlled(
     extra: Mapping[str, Any] | None = None,
     external_force: ArrayLike | None = None,
     progress: ProgressCallback | None = None,
+    python_loop: bool = False,
 ) -> StateLog:
     """Run ``controller`` on a copy of ``skeleton`` for ``duration`` seconds.
+
+    When the controller offers a compiled law (`Controller.compiled_law`) the whole run
+    is one compiled call (`skelarm.compiled.run_compiled`, the same results); with
+    ``python_loop`` (or without such a law) it is this module's Python loop. The log's
+    ``extra["run"]["loop"]`` says which ran: ``"compiled"`` or ``"python"``.
 
     Returns the `StateLog` of round(duration/dt) + 1 frames. ``external_force``, one
     tip force [fx, fy] (N) per step (a final extra row is allowed and used for the
@@ -213,6 +219,30 @@ def simulate_controlled(
             raise ValueError(
                 f"external_force needs shape ({steps}, 2) or ({steps + 1}, 2), got {forces.shape}"
             )
+    extra = dict(extra or {})
+    extra["run"] = dict(extra.get("run", {}))
+    if not python_loop and type(controller).compiled_law is not Controller.compiled_law:
+        work = skeleton.clone()
+        controller.reset(work)
+        law = controller.compiled_law()
+        if law is not None:
+            from skelarm.compiled import run_compiled
+
+            extra["run"]["loop"] = "compiled"
+            return run_compiled(
+                work,
+                controller,
+                law,
+                steps=steps,
+                dt=dt,
+                gravity=gravity,
+                enforce_limits=enforce_limits,
+                friction=friction,
+                extra=extra,
+                forces=forces,
+                progress=progress,
+            )
+    extra["run"]["loop"] = "python"
     sim = Simulation(
         skeleton,
         controller,

@@ -26,6 +26,8 @@ model always matches the simulated arm. ``joint_pd`` receives and ignores them.
 
 ID and h are computed by the recursive Newton–Euler algorithm: computed torque is a
 single ``rnea(q, q̇, q̈_r + Kd ė + Kp e)`` call, which equals M(q)(…) + h(q, q̇).
+Each law is one compiled function (`skelarm_ctrl_classic.laws`) that both the Python
+`control` and the compiled whole-run loop call (`JointTracker.compiled_law`).
 
 Channels logged every frame: ``q_ref`` (q_r, rad) and ``error`` (e = q_r − q, rad),
 columns q1..qn.
@@ -40,9 +42,16 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm import ChannelInfo, Controller, JointReference, Skeleton, rnea
+from skelarm import ChannelInfo, Controller, JointReference, Skeleton
+from skelarm.compiled import CompiledLaw, joint_reference_table, no_update
 from skelarm.config import Gain, Positive, Vec2, expand_gain, structure
 from skelarm.task import Task
+from skelarm_ctrl_classic.laws import (
+    WORK_PER_JOINT,
+    computed_torque_law,
+    inverse_dynamics_pd_law,
+    joint_pd_law,
+)
 
 __all__ = [
     "ComputedTorque",
@@ -104,8 +113,11 @@ class ComputedTorqueParams(TrackerParams):
 class JointTracker(Controller):
     """Shared machinery of the joint trackers: the reference, gains, model terms, channels.
 
-    Subclasses implement `torque` from the current state and reference sample.
+    Subclasses name their compiled law (``law``, from `skelarm_ctrl_classic.laws`); both
+    the Python `control` and the compiled run call it (`compiled_law`).
     """
+
+    law: Any = None
 
     def __init__(
         self,
@@ -131,38 +143,40 @@ class JointTracker(Controller):
             "q_ref": ChannelInfo(unit="rad", label="joint reference", columns=columns),
             "error": ChannelInfo(unit="rad", label="joint tracking error", columns=columns),
         }
-        self._q_ref = np.zeros(num_joints)
-        self._error = np.zeros(num_joints)
+        # A sampled reference is the law's table; any other is sampled in Python per
+        # call into a one-row table (then only the Python loop can run it).
+        table = joint_reference_table(reference)
+        self._sampled = table is not None
+        self._compiled = CompiledLaw(
+            self.law,
+            no_update,
+            params=np.concatenate([self.kp, self.kd, self.gravity, self.friction]),
+            state=np.zeros(1),
+            channels=self._channels,
+            reference=table if table is not None else np.zeros((1, 1 + 3 * num_joints)),
+            work=np.zeros(WORK_PER_JOINT * num_joints + 2),
+            num_joints=num_joints,
+        )
 
     def channel_info(self) -> Mapping[str, ChannelInfo]:
         """``q_ref`` and ``error`` (rad, columns q1..qn)."""
         return self._channels
 
+    def compiled_law(self) -> CompiledLaw | None:
+        """The tracker's law with its gains and reference table (None: reference not sampled)."""
+        return self._compiled if self._sampled else None
+
     def control(self, t: float, skeleton: Skeleton) -> FloatArray:
         """Torques (N·m) from the reference sample at ``t`` and the state of ``skeleton``."""
-        q_r, dq_r, ddq_r = self.reference.sample(t)
-        q, dq = skeleton.q, skeleton.dq
-        e = q_r - q
-        de = dq_r - dq
-        self._q_ref = q_r
-        self._error = e
-        return self.torque(skeleton, q_r, dq_r, ddq_r, e, de)
-
-    def torque(
-        self,
-        skeleton: Skeleton,
-        q_r: FloatArray,
-        dq_r: FloatArray,
-        ddq_r: FloatArray,
-        e: FloatArray,
-        de: FloatArray,
-    ) -> FloatArray:
-        """The control law (subclasses)."""
-        raise NotImplementedError
+        if not self._sampled:
+            row = self._compiled.reference
+            row[0, 0] = t
+            row[0, 1:] = np.concatenate(self.reference.sample(t))
+        return self._compiled.control(t, skeleton.model.packed, skeleton.q, skeleton.dq)
 
     def log_channels(self) -> Mapping[str, ArrayLike]:
         """The reference and the error of the last `control` call."""
-        return {"q_ref": self._q_ref, "error": self._error}
+        return self._compiled.channel_values()
 
 
 class JointPD(JointTracker):
@@ -171,17 +185,7 @@ class JointPD(JointTracker):
     Keys: kp 300 N·m/rad, kd 40 N·m·s/rad (scalar or per joint). Channels q_ref, error.
     """
 
-    def torque(
-        self,
-        skeleton: Skeleton,
-        q_r: FloatArray,
-        dq_r: FloatArray,
-        ddq_r: FloatArray,
-        e: FloatArray,
-        de: FloatArray,
-    ) -> FloatArray:
-        """τ = Kp e + Kd ė."""
-        return self.kp * e + self.kd * de
+    law = staticmethod(joint_pd_law)
 
 
 class InverseDynamicsFeedforwardPD(JointTracker):
@@ -192,48 +196,18 @@ class InverseDynamicsFeedforwardPD(JointTracker):
     kd 20 N·m·s/rad, gravity, friction. Channels q_ref, error.
     """
 
-    def torque(
-        self,
-        skeleton: Skeleton,
-        q_r: FloatArray,
-        dq_r: FloatArray,
-        ddq_r: FloatArray,
-        e: FloatArray,
-        de: FloatArray,
-    ) -> FloatArray:
-        """τ = ID(q_r, q̇_r, q̈_r) + Kp e + Kd ė."""
-        feedforward = rnea(
-            skeleton.model, q_r, dq_r, ddq_r, gravity=self.gravity, friction=self.friction
-        )
-        return feedforward + self.kp * e + self.kd * de
+    law = staticmethod(inverse_dynamics_pd_law)
 
 
 class ComputedTorque(JointTracker):
     """``computed_torque``: τ = M(q)(q̈_r + Kd ė + Kp e) + h(q, q̇).
 
     Linearises the arm: with an exact model the error obeys ë + Kd ė + Kp e = 0 for each
-    joint. Keys: kp 200 1/s², kd 30 1/s, gravity, friction. Channels q_ref, error.
+    joint. Computed as one ``rnea(q, q̇, q̈_r + Kd ė + Kp e)``. Keys: kp 200 1/s², kd 30 1/s,
+    gravity, friction. Channels q_ref, error.
     """
 
-    def torque(
-        self,
-        skeleton: Skeleton,
-        q_r: FloatArray,
-        dq_r: FloatArray,
-        ddq_r: FloatArray,
-        e: FloatArray,
-        de: FloatArray,
-    ) -> FloatArray:
-        """τ = rnea(q, q̇, q̈_r + Kd ė + Kp e) = M(q)(…) + h(q, q̇)."""
-        command = ddq_r + self.kd * de + self.kp * e
-        return rnea(
-            skeleton.model,
-            skeleton.q,
-            skeleton.dq,
-            command,
-            gravity=self.gravity,
-            friction=self.friction,
-        )
+    law = staticmethod(computed_torque_law)
 
 
 TrackerT = TypeVar("TrackerT", bound="JointTracker")

@@ -14,14 +14,14 @@ Every law drives the tip through F = k (p_eq − p) − D ṗ, τ = Jᵀ F − c
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm import ChannelInfo, Skeleton
+from skelarm import ChannelInfo
+from skelarm_ctrl_reaching import laws
 from skelarm_ctrl_reaching.endpoint import (
     ENDPOINT_CHANNELS,
     RATIO_CHANNEL,
@@ -43,44 +43,11 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-DEGENERATE_DISTANCE = 1e-9
-"""Distances (m) at or below this count as zero in the ratio rules (no reach to shape)."""
-
-
-# --------------------------------------------------------------------------------------
-# Pure laws
-# --------------------------------------------------------------------------------------
-def stiffness_ramp(t: float, k0: float, alpha: float) -> float:
-    """k(t) = k0 [1 − (1 + αt + α²t²/2) e^(−αt)] (N/m), and 0 for t ≤ 0.
-
-    The stiffness of a critically shaped third-order rise: k(0) = k̇(0) = k̈(0) = 0,
-    k → k0 as t → ∞ (Sekimoto & Arimoto 2006).
-    """
-    if t <= 0.0:
-        return 0.0
-    at = alpha * t
-    return k0 * (1.0 - (1.0 + at + 0.5 * at * at) * math.exp(-at))
-
-
-def position_dependent_ratio(d: float, a: float) -> float:
-    """r = clip(½ (√((d − 1)² + 4a) − (d − 1)), 0, 1): the positive root of r² + (d − 1) r = a.
-
-    ``d`` is the remaining fraction of the reach (1 at the start, 0 at the target):
-    r = √a at d = 1 (a gentle start) and r = 1 at d = 0.
-    """
-    b = d - 1.0
-    return min(max(0.5 * (math.sqrt(b * b + 4.0 * a) - b), 0.0), 1.0)
-
-
-def adaptive_ratio(remaining: float, span: float, epsilon: float) -> float:
-    """r = clip(1 − (1 − ε) rem/span, ε, 1), and 1 when span ≤ 1e-9 m.
-
-    ``remaining`` = ‖target − p‖, ``span`` = ‖target − p_a‖ with p_a the apparent
-    initial point: r = ε at the start of a reach, rising to 1 at the target.
-    """
-    if span <= DEGENERATE_DISTANCE:
-        return 1.0
-    return min(max(1.0 - (1.0 - epsilon) * remaining / span, epsilon), 1.0)
+# The pure rules are the compiled laws' own (callable from Python with floats).
+DEGENERATE_DISTANCE = laws.DEGENERATE_DISTANCE
+stiffness_ramp = laws.stiffness_ramp
+position_dependent_ratio = laws.position_dependent_ratio
+adaptive_ratio = laws.adaptive_ratio
 
 
 # --------------------------------------------------------------------------------------
@@ -96,6 +63,9 @@ class VirtualSpringDamper(EndpointController):
     A retarget only moves the target.
     """
 
+    law = staticmethod(laws.virtual_spring_damper_law)
+    update_law = staticmethod(laws.retarget_update)
+
     def __init__(
         self,
         target: ArrayLike,
@@ -108,9 +78,8 @@ class VirtualSpringDamper(EndpointController):
         self.k_task = float(k_task)
         self.d_task = float(d_task)
 
-    def stiffness(self, t: float) -> float:
-        """k = k_task (N/m)."""
-        return self.k_task
+    def _constants(self) -> list[float]:
+        return [self.k_task, self.d_task]
 
     def damping(self) -> float:
         """D = d_task (N·s/m)."""
@@ -134,6 +103,8 @@ class TimeVaryingStiffness(EndpointController):
         **ENDPOINT_CHANNELS,
         "stiffness": ChannelInfo(unit="N/m", label="endpoint stiffness k(t)"),
     }
+    law = staticmethod(laws.time_varying_stiffness_law)
+    update_law = staticmethod(laws.time_varying_stiffness_update)
 
     def __init__(
         self,
@@ -148,28 +119,21 @@ class TimeVaryingStiffness(EndpointController):
         self.k0 = float(k0)
         self.alpha = float(alpha)
         self.zeta1 = float(zeta1)
-        self.start_time = 0.0
-        self._stiffness = 0.0
 
-    def stiffness(self, t: float) -> float:
-        """k(t − t_r) (N/m), t_r the start of the current reach (0 unless retargeted)."""
-        k = stiffness_ramp(t - self.start_time, self.k0, self.alpha)
-        self._stiffness = k
-        return k
+    def _constants(self) -> list[float]:
+        return [self.k0, self.alpha, self.zeta1]
+
+    def _initial_state(self, tip: FloatArray) -> list[float]:
+        return [0.0]  # the ramp starts at t = 0
+
+    @property
+    def start_time(self) -> float:
+        """t_r, the start of the current reach (s; 0 unless retargeted)."""
+        return float(self._compiled.state[1]) if self._compiled is not None else 0.0
 
     def damping(self) -> float:
         """D = ζ1·k0 (N·s/m)."""
         return self.zeta1 * self.k0
-
-    def _initialize(self, skeleton: Skeleton) -> None:
-        self.start_time = 0.0
-
-    def _restart(self, t: float, skeleton: Skeleton) -> None:
-        self.start_time = t
-
-    def log_channels(self) -> Mapping[str, ArrayLike]:
-        """``endpoint``, ``equilibrium`` and ``stiffness``."""
-        return {**super().log_channels(), "stiffness": self._stiffness}
 
 
 class OnlineReferenceShaping(ShapingController):
@@ -187,13 +151,14 @@ class OnlineReferenceShaping(ShapingController):
     A retarget keeps the lag states, so p_eq moves on continuously toward the new goal.
     """
 
+    update_law = staticmethod(laws.online_shaping_update)
+
     def __init__(self, target: ArrayLike, *, r: float = 0.5, **shared: Any):
         super().__init__(target, **shared)
         self.r = float(r)
 
-    def shaping_ratio(self, t: float, tip: FloatArray, dt: float) -> float:
-        """The constant ``r``."""
-        return self.r
+    def _shaping_constants(self) -> list[float]:
+        return [self.r]
 
 
 class PositionDependentShaping(ShapingController):
@@ -209,28 +174,19 @@ class PositionDependentShaping(ShapingController):
     A retarget makes the tip at the first step after it the new p0 (the lags keep their state).
     """
 
+    update_law = staticmethod(laws.position_dependent_shaping_update)
+
     def __init__(self, target: ArrayLike, *, a: float = 0.01, **shared: Any):
         super().__init__(target, **shared)
         self.a = float(a)
-        self.start_point = np.full(2, np.nan)
 
-    def remaining_fraction(self, tip: FloatArray) -> float:
-        """d = ‖target − p‖ / ‖target − p0‖ (0 when the reach has no length)."""
-        span = float(np.linalg.norm(self._target - self.start_point))
-        if span <= DEGENERATE_DISTANCE:
-            return 0.0
-        return float(np.linalg.norm(self._target - tip)) / span
+    def _shaping_constants(self) -> list[float]:
+        return [self.a]
 
-    def shaping_ratio(self, t: float, tip: FloatArray, dt: float) -> float:
-        """r from the remaining fraction d of the reach."""
-        return position_dependent_ratio(self.remaining_fraction(tip), self.a)
-
-    def _initialize(self, skeleton: Skeleton) -> None:
-        super()._initialize(skeleton)
-        self.start_point = skeleton.tip.copy()
-
-    def _restart(self, t: float, skeleton: Skeleton) -> None:
-        self.start_point = skeleton.tip.copy()
+    @property
+    def start_point(self) -> FloatArray:
+        """p0, the tip where the current reach started (m)."""
+        return self._law().state[6:8].copy()
 
 
 class AdaptiveReferenceShaping(ShapingController):
@@ -255,6 +211,8 @@ class AdaptiveReferenceShaping(ShapingController):
             unit="m", label="apparent initial point p_a", columns=("x", "y")
         ),
     }
+    law = staticmethod(laws.adaptive_shaping_law)
+    update_law = staticmethod(laws.adaptive_shaping_update)
 
     def __init__(
         self, target: ArrayLike, *, epsilon: float = 0.01, t_adapt: float = 5.0, **shared: Any
@@ -262,28 +220,15 @@ class AdaptiveReferenceShaping(ShapingController):
         super().__init__(target, **shared)
         self.epsilon = float(epsilon)
         self.t_adapt = float(t_adapt)
-        self.apparent_initial = np.full(2, np.nan)
 
-    def shaping_ratio(self, t: float, tip: FloatArray, dt: float) -> float:
-        """r from rem/span, after the rapid and before the slow adaptation of p_a."""
-        remaining = float(np.linalg.norm(self._target - tip))
-        span = float(np.linalg.norm(self._target - self.apparent_initial))
-        if span > DEGENERATE_DISTANCE and remaining > span:
-            self.apparent_initial = tip.copy()
-            span = remaining
-        r = adaptive_ratio(remaining, span, self.epsilon)
-        self.apparent_initial = (
-            self.apparent_initial + dt * (tip - self.apparent_initial) / self.t_adapt
-        )
-        return r
+    def _shaping_constants(self) -> list[float]:
+        return [self.epsilon, self.t_adapt]
 
-    def _initialize(self, skeleton: Skeleton) -> None:
-        super()._initialize(skeleton)
-        self.apparent_initial = skeleton.tip.copy()
-
-    def _restart(self, t: float, skeleton: Skeleton) -> None:
-        self.apparent_initial = skeleton.tip.copy()
+    @property
+    def apparent_initial(self) -> FloatArray:
+        """p_a, the apparent initial point (m), as of the last update."""
+        return self._law().state[6:8].copy()
 
     def log_channels(self) -> Mapping[str, ArrayLike]:
         """``endpoint``, ``equilibrium``, ``ratio`` and ``apparent_initial``."""
-        return {**super().log_channels(), "apparent_initial": self.apparent_initial.copy()}
+        return {**super().log_channels(), "apparent_initial": self.apparent_initial}

@@ -6,8 +6,9 @@ All five reaching controllers apply the same virtual spring-damper at the tip::
     τ = Jᵀ F − c_joint q̇
 
 and differ only in how the equilibrium point p_eq, the stiffness k and the damping D
-are chosen. `EndpointController` implements that law, the target, retargeting and the
-``endpoint`` / ``equilibrium`` channels once; subclasses supply p_eq, k and D.
+are chosen. `EndpointController` implements the target, retargeting and the
+``endpoint`` / ``equilibrium`` channels once; each subclass names its compiled law
+(`skelarm_ctrl_reaching.laws`), which the Python loop and the compiled run both call.
 `ShapingController` adds the two cascaded first-order lags that turn a shaped goal
 into a smoothly moving equilibrium point (Seto & Sugihara). Gravity is not
 compensated: these laws model the arm as a human would drive it, through a spring.
@@ -16,11 +17,14 @@ compensated: these laws model the arm as a human would drive it, through a sprin
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm import ChannelInfo, Controller, Skeleton
+from skelarm.compiled import CompiledLaw, tip_jacobian
+from skelarm_ctrl_reaching import laws
 
 __all__ = [
     "ENDPOINT_CHANNELS",
@@ -58,11 +62,23 @@ def endpoint_torque(
 
     ``jac`` is the endpoint Jacobian (2, n), ``tip`` the tip position p (m), ``dq`` the
     joint velocities (rad/s), ``stiffness`` k (N/m), ``damping`` D (N·s/m) and ``c_joint``
-    the joint damping (N·m·s/rad), shape (n,).
+    the joint damping (N·m·s/rad), shape (n,). (The compiled laws' own function,
+    `skelarm_ctrl_reaching.laws.endpoint_force_torque`.)
     """
-    tip_velocity = jac @ dq
-    force = stiffness * (p_eq - tip) - damping * tip_velocity
-    return jac.T @ force - c_joint * dq
+    dq = np.ascontiguousarray(dq, dtype=np.float64)
+    tau = np.empty(dq.shape[0])
+    laws.endpoint_force_torque(
+        np.ascontiguousarray(jac, dtype=np.float64),
+        np.ascontiguousarray(tip, dtype=np.float64),
+        dq,
+        float(p_eq[0]),
+        float(p_eq[1]),
+        float(stiffness),
+        float(damping),
+        np.ascontiguousarray(np.broadcast_to(c_joint, dq.shape), dtype=np.float64),
+        tau,
+    )
+    return tau
 
 
 def _point(value: ArrayLike, what: str) -> FloatArray:
@@ -77,23 +93,25 @@ def _point(value: ArrayLike, what: str) -> FloatArray:
 class EndpointController(Controller):
     """Base of the reaching controllers: the tip spring-damper law toward an equilibrium point.
 
-    Subclasses override `equilibrium` (p_eq at the current step), `stiffness` (k at
-    control time t) and `damping` (D), and advance their own state in `_advance`,
-    which `update` calls once per step. ``set_target`` moves the goal live; the
-    subclass's `_restart` hook runs at the next `update` (the first step of the new
-    reach, when the current tip is known).
+    Each subclass names its compiled ``law`` and ``update`` (`skelarm_ctrl_reaching.laws`),
+    its constants (`_constants`) and its initial state (`_initial_state`); `reset` packs
+    them into a `CompiledLaw`, which the Python `update`/`control` and the compiled run
+    (`compiled_law`) both call. ``set_target`` moves the goal live; the law's own restart
+    rule runs at the next update (the first step of the new reach, when the tip is known).
 
     Logs ``endpoint`` (tip p, m) and ``equilibrium`` (p_eq, m).
     """
 
     channels: Mapping[str, ChannelInfo] = ENDPOINT_CHANNELS
+    law: Any = staticmethod(laws.virtual_spring_damper_law)
+    update_law: Any = staticmethod(laws.retarget_update)
+    state_size = 1
+    """Length of the law's state: the retarget flag, then the subclass's own."""
 
     def __init__(self, target: ArrayLike, *, c_joint: ArrayLike = 0.0):
         self._target = _point(target, "target")
         self.c_joint = np.array(c_joint, dtype=np.float64)
-        self._restart_pending = False
-        self._endpoint = np.full(2, np.nan)
-        self._equilibrium = self._target.copy()
+        self._compiled: CompiledLaw | None = None
 
     # -- the goal --------------------------------------------------------------------
     @property
@@ -102,69 +120,68 @@ class EndpointController(Controller):
         return self._target.copy()
 
     def set_target(self, target: ArrayLike) -> None:
-        """Aim at ``target`` (m) from now on; what else restarts is the subclass's `_restart`."""
+        """Aim at ``target`` (m) from now on; what else restarts is the law's restart rule."""
         self._target = _point(target, "target")
-        self._restart_pending = True
+        if self._compiled is not None:
+            self._compiled.params[1:3] = self._target
+            self._compiled.state[0] = 1.0
 
     # -- what subclasses provide -----------------------------------------------------
-    def equilibrium(self) -> FloatArray:
-        """The equilibrium point p_eq (m) for this step (default: the target)."""
-        return self._target
-
-    def stiffness(self, t: float) -> float:
-        """The endpoint stiffness k (N/m) at control time ``t``."""
+    def _constants(self) -> list[float]:
+        """The law's constants after [base, target, c_joint] in ``params``."""
         raise NotImplementedError
 
-    def damping(self) -> float:
-        """The endpoint damping D (N·s/m)."""
-        raise NotImplementedError
-
-    def _initialize(self, skeleton: Skeleton) -> None:
-        """Set the internal state from the arm at rest before the first step."""
-
-    def _restart(self, t: float, skeleton: Skeleton) -> None:
-        """Begin a new reach at time ``t`` from the current tip after a retarget."""
-
-    def _advance(self, t: float, skeleton: Skeleton, dt: float) -> None:
-        """Advance the internal state by one step."""
+    def _initial_state(self, tip: FloatArray) -> list[float]:
+        """The law's state after the retarget flag, with the arm at rest at ``tip``."""
+        return []
 
     # -- the loop --------------------------------------------------------------------
     def reset(self, skeleton: Skeleton) -> None:
         """Start from ``skeleton``'s state, aiming at the current target."""
-        self._restart_pending = False
-        self._initialize(skeleton)
+        model = skeleton.model
+        n = model.num_joints
+        c_joint = np.broadcast_to(self.c_joint, (n,))
+        tip, jac = np.empty(2), np.empty((2, n))
+        tip_jacobian(model.packed, float(model.base_length), skeleton.q, tip, jac)
+        channels = self.channel_info()
+        self._compiled = CompiledLaw(
+            self.law,
+            self.update_law,
+            params=[model.base_length, *self._target, *c_joint, *self._constants()],
+            state=[0.0, *self._initial_state(tip)],
+            channels=channels,
+            work=np.zeros(laws.work_size(n)),
+            num_joints=n,
+        )
+        self._compiled.chan[:2] = np.nan  # nothing logged before the first control
+        self._compiled.chan[2:4] = self._target
+
+    def _law(self) -> CompiledLaw:
+        if self._compiled is None:
+            raise RuntimeError(f"{type(self).__name__}.reset(skeleton) must be called first")
+        return self._compiled
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """The law, its constants and its state (as of `reset`)."""
+        return self._law()
 
     def update(self, t: float, skeleton: Skeleton, dt: float) -> None:
-        """Advance the controller's state once per step (a pending retarget first)."""
-        if self._restart_pending:
-            self._restart_pending = False
-            self._restart(t, skeleton)
-        self._advance(t, skeleton, dt)
+        """Advance the law's state once per step (a pending retarget first)."""
+        self._law().advance(t, dt, skeleton.model.packed, skeleton.q, skeleton.dq)
 
     def control(self, t: float, skeleton: Skeleton) -> FloatArray:
         """τ = Jᵀ (k (p_eq − p) − D J q̇) − c_joint q̇ at the current state."""
-        tip = skeleton.tip
-        p_eq = self.equilibrium()
-        tau = endpoint_torque(
-            skeleton.jacobian(),
-            tip,
-            skeleton.dq,
-            p_eq,
-            self.stiffness(t),
-            self.damping(),
-            self.c_joint,
-        )
-        self._endpoint = tip.copy()
-        self._equilibrium = p_eq.copy()
-        return tau
+        return self._law().control(t, skeleton.model.packed, skeleton.q, skeleton.dq)
 
     def log_channels(self) -> Mapping[str, ArrayLike]:
-        """``endpoint`` and ``equilibrium`` as of the last `control`."""
-        return {"endpoint": self._endpoint, "equilibrium": self._equilibrium}
+        """``endpoint`` and ``equilibrium`` (and the law's own) as of the last `control`."""
+        if self._compiled is None:
+            return {"endpoint": np.full(2, np.nan), "equilibrium": self._target.copy()}
+        return self._compiled.channel_values()
 
 
 class CascadedLags:
-    """Two first-order lags in series, advanced by forward Euler.
+    """Two first-order lags in series, advanced by forward Euler (the laws' `lag_step`).
 
     One step, z first, then p_s from the new z::
 
@@ -185,8 +202,7 @@ class CascadedLags:
 
     def advance(self, u: FloatArray, dt: float) -> FloatArray:
         """One step toward the input ``u``; returns the new output p_s."""
-        self.z = self.z + dt * (u - self.z) / self.t1
-        self.p_s = self.p_s + dt * (self.z - self.p_s) / self.t2
+        laws.lag_step(self.z, self.p_s, float(u[0]), float(u[1]), self.t1, self.t2, float(dt))
         return self.p_s
 
 
@@ -196,13 +212,15 @@ class ShapingController(EndpointController):
     ``shared`` keyword arguments of the subclasses: ``k_task`` (150 N/m), ``d_task``
     (25 N·s/m), ``t1``, ``t2`` (0.2 s) and ``c_joint`` (0 N·m·s/rad).
 
-    Each `update`: r = `shaping_ratio` (the subclass's rule, which may advance its own
-    state), then the lags advance on u = r·target + (1 − r)·p; p_eq = p_s. With r < 1
-    the goal starts near the tip, so the arm starts gently. `reset` sets z = p_s = p.
+    Each update: r = the subclass's ratio rule (which may advance its own state), then
+    the lags advance on u = r·target + (1 − r)·p; p_eq = p_s. With r < 1 the goal
+    starts near the tip, so the arm starts gently. `reset` sets z = p_s = p.
     Logs ``ratio`` (r) besides ``endpoint`` and ``equilibrium``.
     """
 
     channels: Mapping[str, ChannelInfo] = {**ENDPOINT_CHANNELS, **RATIO_CHANNEL}
+    law: Any = staticmethod(laws.shaping_law)
+    state_size = 8
 
     def __init__(
         self,
@@ -217,35 +235,29 @@ class ShapingController(EndpointController):
         super().__init__(target, c_joint=c_joint)
         self.k_task = float(k_task)
         self.d_task = float(d_task)
-        self.lags = CascadedLags(t1, t2)
-        self.ratio = np.nan
+        self.t1 = float(t1)
+        self.t2 = float(t2)
 
-    def shaping_ratio(self, t: float, tip: FloatArray, dt: float) -> float:
-        """The ratio r in [0, 1] for this step (called once per `update`, before the lags)."""
+    def _shaping_constants(self) -> list[float]:
+        """The ratio rule's constants (after k_task, d_task, t1, t2)."""
         raise NotImplementedError
 
-    def equilibrium(self) -> FloatArray:
-        """p_eq = p_s, the output of the second lag."""
-        return self.lags.p_s
+    def _constants(self) -> list[float]:
+        return [self.k_task, self.d_task, self.t1, self.t2, *self._shaping_constants()]
 
-    def stiffness(self, t: float) -> float:
-        """k = k_task (N/m)."""
-        return self.k_task
+    def _initial_state(self, tip: FloatArray) -> list[float]:
+        # z = p_s = p; r not yet computed; p0 / p_a = p.
+        return [*tip, *tip, np.nan, *tip]
 
     def damping(self) -> float:
         """D = d_task (N·s/m)."""
         return self.d_task
 
-    def _initialize(self, skeleton: Skeleton) -> None:
-        self.lags.reset(skeleton.tip)
-        self.ratio = np.nan
-
-    def _advance(self, t: float, skeleton: Skeleton, dt: float) -> None:
-        tip = skeleton.tip
-        r = self.shaping_ratio(t, tip, dt)
-        self.ratio = r
-        self.lags.advance(r * self._target + (1.0 - r) * tip, dt)
+    @property
+    def ratio(self) -> float:
+        """r of the last update (NaN before the first)."""
+        return float(self._compiled.state[5]) if self._compiled is not None else np.nan
 
     def log_channels(self) -> Mapping[str, ArrayLike]:
-        """``endpoint``, ``equilibrium`` and ``ratio``."""
+        """``endpoint``, ``equilibrium`` (last `control`) and ``ratio`` (last update)."""
         return {**super().log_channels(), "ratio": self.ratio}

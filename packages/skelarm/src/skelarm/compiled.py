@@ -1,0 +1,502 @@
+"""Compiled runs: a controller's law as compiled functions, and the whole run in one call.
+
+A controller that offers a `CompiledLaw` (from `Controller.compiled_law`) is run by
+`run_compiled`: reference sampling, the law, the dynamics, the integrator, the hard
+stops, the finite checks and the recording happen in one numba-compiled loop, with
+the same arithmetic, in the same order, as the Python loop of `skelarm.simulate`.
+
+The protocol (see ``docs/plugins.md``, "Compiled laws") is two module-level
+``@numba.njit`` functions over flat float64 arrays, with these exact signatures::
+
+    law(t, P, q, dq, params, state, ref, work, tau_out, chan_out)      # the torque now
+    update(t, dt, P, q, dq, params, state, ref, work)                  # advance state
+
+``P`` is `ArmModel.packed` (n, 7, read-only), ``q``/``dq`` the arm state (read-only),
+``params`` the law's constants, ``state`` its mutable state (advanced by ``update``),
+``ref`` a 2-D table (the sampled reference, `joint_reference_table`), ``work`` scratch
+space; the law writes τ into ``tau_out`` (n,) and the logged channels, flattened in
+the order of `CompiledLaw.channels`, into ``chan_out``. Neither function may allocate
+per call nor keep anything outside these arrays: a batched loop calls them per arm.
+
+The loop is compiled once (cached on disk) for every law: laws reach it as numba
+first-class functions (``numba.types.FunctionType``) of the signatures above, so a
+new law compiles only itself.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import attrs
+import numba
+import numpy as np
+from numba import types
+from numba.experimental.function_type import _get_wrapper_address
+from numpy.typing import NDArray
+
+from skelarm.dynamics import _friction, _step_kernel
+from skelarm.kinematics import _tip_kernel
+from skelarm.recording import ChannelInfo
+
+__all__ = [
+    "LAW_SIGNATURE",
+    "UPDATE_SIGNATURE",
+    "CompiledLaw",
+    "compiled_function",
+    "joint_reference_table",
+    "no_update",
+    "run_compiled",
+    "sample_joint_reference",
+    "tip_jacobian",
+]
+
+FloatArray = NDArray[np.float64]
+
+_vector = types.Array(types.float64, 1, "C")
+_table = types.Array(types.float64, 2, "C")
+_model = types.Array(types.float64, 2, "C", readonly=True)
+_state = types.Array(types.float64, 1, "C", readonly=True)
+
+LAW_SIGNATURE = types.void(
+    types.float64, _model, _state, _state, _vector, _vector, _table, _vector, _vector, _vector
+)
+"""law(t, P, q, dq, params, state, ref, work, tau_out, chan_out)."""
+
+UPDATE_SIGNATURE = types.void(
+    types.float64, types.float64, _model, _state, _state, _vector, _vector, _table, _vector
+)
+"""update(t, dt, P, q, dq, params, state, ref, work)."""
+
+_LAW = types.FunctionType(LAW_SIGNATURE)
+_UPDATE = types.FunctionType(UPDATE_SIGNATURE)
+
+compiled_function = numba.njit(cache=True, nogil=True)
+"""The decorator for law and update functions (and the helpers they call)."""
+
+
+@compiled_function
+def no_update(t, dt, P, q, dq, params, state, ref, work):
+    """The ``update`` of a law without internal state."""
+
+
+# --------------------------------------------------------------------------------------
+# Helpers for laws
+# --------------------------------------------------------------------------------------
+@compiled_function
+def sample_joint_reference(ref, t, q_r, dq_r, ddq_r):
+    """Write (q_r, q̇_r, q̈_r) at ``t`` from a `joint_reference_table` into the outputs.
+
+    Exactly `SampledJointReference.sample`: the first sample before the first time,
+    the last value at rest after the last, a sample itself on a sample time, linear
+    interpolation between samples (same expression, same rounding).
+    """
+    n = q_r.shape[0]
+    last = ref.shape[0] - 1
+    if t <= ref[0, 0]:
+        row = 0
+    elif t > ref[last, 0]:
+        for i in range(n):
+            q_r[i] = ref[last, 1 + i]
+            dq_r[i] = 0.0
+            ddq_r[i] = 0.0
+        return
+    else:
+        lo = 0  # binary search: the first index with time >= t (numpy's searchsorted)
+        hi = last
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if ref[mid, 0] < t:
+                lo = mid + 1
+            else:
+                hi = mid
+        row = lo
+        if ref[row, 0] != t:
+            w = (t - ref[row - 1, 0]) / (ref[row, 0] - ref[row - 1, 0])
+            for i in range(n):
+                q_r[i] = (1.0 - w) * ref[row - 1, 1 + i] + w * ref[row, 1 + i]
+                dq_r[i] = (1.0 - w) * ref[row - 1, 1 + n + i] + w * ref[row, 1 + n + i]
+                ddq_r[i] = (1.0 - w) * ref[row - 1, 1 + 2 * n + i] + w * ref[row, 1 + 2 * n + i]
+            return
+    for i in range(n):
+        q_r[i] = ref[row, 1 + i]
+        dq_r[i] = ref[row, 1 + n + i]
+        ddq_r[i] = ref[row, 1 + 2 * n + i]
+
+
+@compiled_function
+def tip_jacobian(P, base_length, q, tip, jac):
+    """Tip position (2,) and endpoint Jacobian (2, n) of the chain, in one pass.
+
+    The sums run in the order of `skelarm.forward_kinematics` (segments summed from
+    the base, then offset by it), so the tip agrees with ``Skeleton.tip``.
+    """
+    n = q.shape[0]
+    theta = 0.0
+    sx = 0.0
+    sy = 0.0
+    for i in range(n):
+        jac[0, i] = base_length + sx if i else base_length  # joint i, turned below
+        jac[1, i] = 0.0 + sy if i else 0.0
+        theta += q[i]
+        sx += P[i, 0] * math.cos(theta)
+        sy += P[i, 0] * math.sin(theta)
+    x = base_length + sx
+    y = 0.0 + sy
+    for i in range(n):
+        px = jac[0, i]
+        jac[0, i] = -(y - jac[1, i])
+        jac[1, i] = x - px
+    tip[0] = x
+    tip[1] = y
+
+
+def joint_reference_table(reference: Any) -> FloatArray | None:
+    """A sampled joint reference as the table [t, q_r (n), q̇_r (n), q̈_r (n)] per row,
+    the ``ref`` a law samples with `sample_joint_reference`; None for other references."""
+    from skelarm.control import SampledJointReference
+
+    if not isinstance(reference, SampledJointReference):
+        return None
+    times = reference.times.reshape(-1, 1)
+    return np.ascontiguousarray(
+        np.hstack([times, reference.value, reference.rate, reference.accel])
+    )
+
+
+# --------------------------------------------------------------------------------------
+# The protocol object
+# --------------------------------------------------------------------------------------
+class _Function:
+    """A compiled function as a numba first-class function value.
+
+    Passing a dispatcher where a ``FunctionType`` is expected makes numba look its
+    compiled address up on every call (~100 µs); this holds the address once.
+    """
+
+    def __init__(self, dispatcher: Any, signature: Any) -> None:
+        self.dispatcher = dispatcher  # keeps the compiled code alive
+        self._address = _get_wrapper_address(dispatcher, signature)
+        self._numba_type_ = types.FunctionType(signature)
+
+    def __wrapper_address__(self) -> int:
+        return self._address
+
+
+def _channel_layout(channels: Mapping[str, ChannelInfo]) -> tuple[tuple[str, int, int, bool], ...]:
+    layout = []
+    start = 0
+    for name, info in channels.items():
+        width = len(info.columns) or 1
+        layout.append((name, start, width, not info.columns))
+        start += width
+    return tuple(layout)
+
+
+def _writable(value: Any, ndim: int) -> FloatArray:
+    array = np.array(value, dtype=np.float64, order="C", ndmin=ndim)
+    if array.ndim != ndim:
+        raise ValueError(f"a compiled law's array needs {ndim} dimensions, got {array.ndim}")
+    return array
+
+
+@attrs.define(eq=False)
+class CompiledLaw:
+    """A controller's law as compiled functions and the flat arrays they work on.
+
+    ``law`` and ``update`` are ``@compiled_function`` (numba) functions of
+    `LAW_SIGNATURE` / `UPDATE_SIGNATURE`; ``params``, ``state``, ``reference`` and
+    ``work`` are the controller's own arrays (``state`` is advanced in place, by the
+    compiled loop and by `advance` alike); ``channels`` declares the logged channels in
+    the order the law writes them (a channel without columns is one scalar).
+
+    The controller's Python `control`/`update` should call `control`/`advance`, so the
+    Python loop and the compiled loop run the same law.
+    """
+
+    law: Any
+    update: Any
+    params: FloatArray = attrs.field(converter=lambda v: _writable(v, 1))
+    state: FloatArray = attrs.field(converter=lambda v: _writable(v, 1))
+    channels: Mapping[str, ChannelInfo] = attrs.field(factory=dict)
+    reference: FloatArray = attrs.field(
+        factory=lambda: np.zeros((1, 1)), converter=lambda v: _writable(v, 2)
+    )
+    work: FloatArray = attrs.field(factory=lambda: np.zeros(1), converter=lambda v: _writable(v, 1))
+    num_joints: int = attrs.field(kw_only=True)
+    tau: FloatArray = attrs.field(init=False)
+    chan: FloatArray = attrs.field(init=False)
+    layout: tuple[tuple[str, int, int, bool], ...] = attrs.field(init=False)
+
+    def __attrs_post_init__(self) -> None:
+        self.layout = _channel_layout(self.channels)
+        width = sum(w for _, _, w, _ in self.layout)
+        self.tau = np.zeros(self.num_joints)
+        self.chan = np.zeros(max(width, 1))
+        # Compile (or load from the cache) for exactly the protocol's signatures, once.
+        self.law.compile(LAW_SIGNATURE)
+        self.update.compile(UPDATE_SIGNATURE)
+
+    @property
+    def channel_width(self) -> int:
+        """Total number of logged values per frame."""
+        return sum(w for _, _, w, _ in self.layout)
+
+    def functions(self) -> tuple[_Function, _Function]:
+        """(law, update) as first-class function values for a compiled loop."""
+        return _Function(self.law, LAW_SIGNATURE), _Function(self.update, UPDATE_SIGNATURE)
+
+    def control(self, t: float, P: FloatArray, q: FloatArray, dq: FloatArray) -> FloatArray:
+        """τ at time ``t`` (a new array) from the read-only state ``q``, ``dq``."""
+        self.law(
+            t, P, q, dq, self.params, self.state, self.reference, self.work, self.tau, self.chan
+        )
+        return self.tau.copy()
+
+    def advance(self, t: float, dt: float, P: FloatArray, q: FloatArray, dq: FloatArray) -> None:
+        """One ``update`` of the state."""
+        self.update(t, dt, P, q, dq, self.params, self.state, self.reference, self.work)
+
+    def channel_values(self) -> dict[str, Any]:
+        """The channels the last `control` wrote, by name (copies)."""
+        chan = self.chan
+        return {
+            name: float(chan[start]) if scalar else chan[start : start + width].copy()
+            for name, start, width, scalar in self.layout
+        }
+
+
+# --------------------------------------------------------------------------------------
+# The loop
+# --------------------------------------------------------------------------------------
+_LOOP_SIGNATURE = types.UniTuple(types.int64, 2)(
+    _LAW,
+    _UPDATE,
+    _model,  # P
+    types.float64,  # base length
+    types.float64,  # dt
+    _vector,  # gravity (2,)
+    _vector,  # friction (n,)
+    types.boolean,  # enforce limits
+    _table,  # forces (rows, 2): step k pushes with row k when k < rows, else zero
+    types.int64,  # first step of this call
+    types.int64,  # one past the last step of this call
+    types.int64,  # steps of the whole run (the final frame is recorded at k = steps)
+    _vector,  # params
+    _vector,  # state
+    _table,  # reference
+    _vector,  # work
+    _vector,  # q (advanced in place)
+    _vector,  # dq
+    _vector,  # out: time (steps + 1,)
+    _table,  # out: q
+    _table,  # out: dq
+    _table,  # out: tau
+    _table,  # out: tip
+    _table,  # out: f_ext (steps + 1, 2), or (0, 2) when not recorded
+    _table,  # out: controller channels (steps + 1, width)
+    _table,  # out: the offending values on failure: tau, q, dq (3, n)
+)
+
+
+@numba.njit(_LOOP_SIGNATURE, cache=True, nogil=True)
+def _run_loop(
+    law,
+    update,
+    P,
+    base_length,
+    dt,
+    gravity,
+    friction,
+    enforce,
+    forces,
+    k_start,
+    k_stop,
+    steps,
+    params,
+    state,
+    ref,
+    work,
+    q,
+    dq,
+    out_t,
+    out_q,
+    out_dq,
+    out_tau,
+    out_tip,
+    out_f,
+    out_chan,
+    failed,
+):
+    """Steps k_start ≤ k < k_stop (plus the final frame when k_stop = steps).
+
+    Returns (0, k) on success, (1, k) for a non-finite torque at step k (not recorded),
+    (2, k) for a non-finite state after integrating step k (frame k recorded).
+    Same order as `Simulation.step`: update, control, check τ, record, integrate, check.
+    """
+    n = q.shape[0]
+    tau = np.empty(n)
+    chan = np.empty(out_chan.shape[1])
+    f_tip = np.zeros(2)
+    q_next = np.empty(n)
+    dq_next = np.empty(n)
+    tip = np.empty(2)
+    record_force = out_f.shape[0] > 0
+    end = k_stop + 1 if k_stop == steps else k_stop
+    for k in range(k_start, end):
+        t = k * dt
+        update(t, dt, P, q, dq, params, state, ref, work)
+        law(t, P, q, dq, params, state, ref, work, tau, chan)
+        for i in range(n):
+            if not math.isfinite(tau[i]):
+                failed[0, :] = tau
+                return 1, k
+        if k < forces.shape[0]:
+            f_tip[0] = forces[k, 0]
+            f_tip[1] = forces[k, 1]
+        else:
+            f_tip[0] = 0.0
+            f_tip[1] = 0.0
+        out_t[k] = t
+        out_q[k, :] = q
+        out_dq[k, :] = dq
+        out_tau[k, :] = tau
+        _tip_kernel(P, base_length, q, tip)
+        out_tip[k, :] = tip
+        if record_force:
+            out_f[k, :] = f_tip
+        out_chan[k, :] = chan
+        if k == steps:
+            break  # the final frame: recorded, not integrated
+        _step_kernel(P, q, dq, tau, dt, gravity, f_tip, friction, enforce, q_next, dq_next)
+        for i in range(n):
+            if not (math.isfinite(q_next[i]) and math.isfinite(dq_next[i])):
+                failed[1, :] = q_next
+                failed[2, :] = dq_next
+                return 2, k
+        q[:] = q_next
+        dq[:] = dq_next
+    return 0, k_stop
+
+
+def run_compiled(
+    skeleton: Any,
+    controller: Any,
+    law: CompiledLaw,
+    *,
+    steps: int,
+    dt: float,
+    gravity: Any,
+    enforce_limits: bool,
+    friction: Any,
+    extra: Mapping[str, Any] | None,
+    forces: FloatArray | None,
+    progress: Any = None,
+) -> Any:
+    """Run ``law`` (offered by ``controller``, already reset on ``skeleton``) for
+    ``steps`` steps plus the final frame; the `StateLog` the Python loop would record.
+
+    Raises `SimulationError` (naming time and step, carrying the frames so far) when
+    the torque or the state becomes non-finite, with the Python loop's message.
+    """
+    from skelarm.recording import StateLog
+    from skelarm.simulate import EXTERNAL_FORCE, SimulationError, _base_channels
+
+    model = skeleton.model
+    n = model.num_joints
+    P = model.packed
+    q = np.array(skeleton.q, dtype=np.float64)
+    dq = np.array(skeleton.dq, dtype=np.float64)
+    frames = steps + 1
+    out = {
+        "time": np.empty(frames),
+        "q": np.empty((frames, n)),
+        "dq": np.empty((frames, n)),
+        "tau": np.empty((frames, n)),
+        "tip": np.empty((frames, 2)),
+    }
+    record_force = forces is not None
+    f_out = np.empty((frames, 2)) if record_force else np.empty((0, 2))
+    chan_out = np.empty((frames, max(law.channel_width, 1)))
+    failed = np.zeros((3, n))
+    force_table = (
+        np.array(forces, dtype=np.float64, order="C") if record_force else np.empty((0, 2))
+    )
+    law_fn, update_fn = law.functions()
+    arguments = (
+        P,
+        float(model.base_length),
+        float(dt),
+        np.array(gravity, dtype=np.float64).reshape(2),
+        np.array(_friction(model, friction), dtype=np.float64),
+        bool(enforce_limits),
+        force_table,
+    )
+    chunk = steps if progress is None else max(1, steps // 20)
+    k = 0
+    code = 0
+    while True:
+        stop = min(k + chunk, steps)
+        code, k = _run_loop(
+            law_fn,
+            update_fn,
+            *arguments,
+            k,
+            stop,
+            steps,
+            law.params,
+            law.state,
+            law.reference,
+            law.work,
+            q,
+            dq,
+            out["time"],
+            out["q"],
+            out["dq"],
+            out["tau"],
+            out["tip"],
+            f_out,
+            chan_out,
+            failed,
+        )
+        if code or stop >= steps:
+            break
+        if progress is not None:
+            progress(stop, steps)
+    recorded = {1: k, 2: k + 1}.get(code, frames)
+    channels: dict[str, FloatArray] = {name: out[name][:recorded] for name in out}
+    infos = _base_channels(n)
+    if record_force:
+        channels["f_ext"] = f_out[:recorded]
+        infos["f_ext"] = EXTERNAL_FORCE
+    for name, start, width, scalar in law.layout:
+        values = chan_out[:recorded, start : start + width]
+        channels[name] = values[:, 0] if scalar else values
+    infos.update(controller.channel_info())
+    log = StateLog.from_channels(
+        channels if recorded else {}, geometry=model.to_dict(), extra=extra
+    )
+    for name, info in infos.items():
+        log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
+    if code:
+        t = k * dt
+        if code == 1:
+            message = f"the controller returned a non-finite torque {failed[0].tolist()}"
+            quantity = "tau"
+        else:
+            message = (
+                "the state became non-finite after integrating "
+                f"(q = {failed[1].tolist()}, dq = {failed[2].tolist()})"
+            )
+            quantity = "state"
+        raise SimulationError(
+            f"simulation diverged at t = {t:.6g} s (step {k}): {message}",
+            time=t,
+            step=k,
+            quantity=quantity,
+            log=log,
+        )
+    if progress is not None:
+        progress(steps, steps)
+    return log

@@ -1,0 +1,187 @@
+"""The compiled whole-run loop (`skelarm.compiled`) against the Python loop, through a
+third-party controller that offers a compiled law (``skelarm_compiled_plugin.py``)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pytest
+
+from skelarm import (
+    Controller,
+    SimulationError,
+    compare_logs,
+    rerun_log,
+    run_scenario,
+    scenario_from_config,
+    simulate_controlled,
+)
+from skelarm.compiled import sample_joint_reference, tip_jacobian
+from skelarm.control import SampledJointReference
+from skelarm.kinematics import forward_kinematics
+from skelarm.model import ArmModel, Skeleton
+from skelarm.testing import RegistryFactory
+
+PLUGIN_PATH = Path(__file__).with_name("skelarm_compiled_plugin.py")
+
+
+def _load_plugin() -> ModuleType:
+    name = "skelarm_compiled_plugin"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, PLUGIN_PATH)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+@pytest.fixture
+def registry(skelarm_registry: RegistryFactory, testplugin: ModuleType) -> Any:
+    return skelarm_registry(testplugin, _load_plugin())
+
+
+def _config(make_config: Any, **controller: Any) -> dict[str, Any]:
+    config = make_config()
+    config["controller"] = {"type": "spring_compiled", **controller}
+    return config
+
+
+def _both(config: dict[str, Any], registry: Any, **kwargs: Any) -> tuple[Any, Any]:
+    compiled = run_scenario(scenario_from_config(config, registry=registry), **kwargs)
+    python = run_scenario(
+        scenario_from_config(config, registry=registry), python_loop=True, **kwargs
+    )
+    return compiled, python
+
+
+def test_a_third_party_compiled_law_runs_compiled_and_matches_the_python_loop(
+    registry: Any, make_config: Any
+) -> None:
+    compiled, python = _both(_config(make_config), registry)
+    assert compiled.extra["run"]["loop"] == "compiled"
+    assert python.extra["run"]["loop"] == "python"
+    assert compare_logs(compiled, python) == []
+    assert len(compiled) == 101
+    # The update ran once per frame before the law; the scalar channel is a scalar.
+    np.testing.assert_array_equal(compiled["steps"], np.arange(1, 102))
+    assert compiled.info("goal").columns == ("q1", "q2")
+    assert compiled.channels == python.channels
+
+
+def test_each_path_reruns_bit_identically(registry: Any, make_config: Any) -> None:
+    config = _config(make_config)
+    scenario = scenario_from_config(config, registry=registry)
+    first, second = run_scenario(scenario), run_scenario(scenario)
+    assert compare_logs(first, second) == []
+    assert compare_logs(rerun_log(first, registry=registry), first) == []
+
+
+@pytest.mark.parametrize(
+    ("keys", "quantity", "step", "frames"),
+    [({"nan_at": 0.1}, "tau", 50, 50), ({"blow_up_at": 0.1}, "state", 50, 51)],
+)
+def test_divergence_raises_like_the_python_loop(
+    registry: Any, make_config: Any, keys: dict[str, float], quantity: str, step: int, frames: int
+) -> None:
+    errors = []
+    for python_loop in (False, True):
+        scenario = scenario_from_config(_config(make_config, **keys), registry=registry)
+        with pytest.raises(SimulationError) as caught:
+            run_scenario(scenario, python_loop=python_loop, enforce_limits=False)
+        errors.append(caught.value)
+    compiled, python = errors
+    assert str(compiled) == str(python)
+    assert f"(step {step})" in str(compiled)
+    assert (compiled.quantity, compiled.step, compiled.time) == (quantity, step, python.time)
+    assert len(compiled.log) == len(python.log) == frames
+    assert compare_logs(compiled.log, python.log) == []
+
+
+def test_an_external_tip_force_acts_and_is_logged_on_the_compiled_path(
+    registry: Any, make_config: Any
+) -> None:
+    config = _config(make_config)
+    steps = 100
+    push = np.zeros((steps + 1, 2))
+    push[20:60] = [3.0, -2.0]
+    push[steps] = [1.0, 1.0]  # the final frame's row is logged, never integrated
+    compiled, python = _both(config, registry, external_force=push)
+    assert compiled.extra["run"]["loop"] == "compiled"
+    assert compare_logs(compiled, python) == []
+    np.testing.assert_array_equal(compiled["f_ext"], push)
+    unpushed = run_scenario(scenario_from_config(config, registry=registry))
+    assert not np.array_equal(unpushed["q"], compiled["q"])
+    # rerun_log replays the recorded pushes (through the compiled loop).
+    assert compare_logs(rerun_log(compiled, registry=registry), compiled) == []
+
+
+def test_progress_is_reported_and_does_not_change_the_run(registry: Any, make_config: Any) -> None:
+    config = _config(make_config)
+    calls: list[tuple[int, int]] = []
+    with_progress = run_scenario(
+        scenario_from_config(config, registry=registry), progress=lambda d, t: calls.append((d, t))
+    )
+    plain = run_scenario(scenario_from_config(config, registry=registry))
+    assert compare_logs(with_progress, plain) == []
+    assert calls[-1] == (100, 100)
+    assert [d for d, _ in calls] == sorted(d for d, _ in calls)
+
+
+def test_a_controller_without_a_compiled_law_runs_the_python_loop(
+    plugin_registry: Any, make_config: Any
+) -> None:
+    log = run_scenario(scenario_from_config(make_config(), registry=plugin_registry))
+    assert log.extra["run"]["loop"] == "python"
+
+
+def test_a_compiled_law_returning_none_falls_back_to_the_python_loop() -> None:
+    class Declines(Controller):
+        resets = 0
+
+        def reset(self, skeleton: Skeleton) -> None:
+            self.resets += 1
+
+        def compiled_law(self) -> None:
+            return None
+
+        def control(self, t: float, skeleton: Skeleton) -> np.ndarray:
+            return np.zeros(skeleton.num_joints)
+
+    arm = Skeleton(ArmModel.from_links([1.0, 0.8], [1.0, 0.8], [0.1, 0.05]))
+    controller = Declines()
+    log = simulate_controlled(arm, controller, duration=0.01, dt=0.002)
+    assert log.extra["run"]["loop"] == "python"
+    assert len(log) == 6
+
+
+def test_sample_joint_reference_is_the_python_sampler_bit_for_bit() -> None:
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.001, 0.01, 40))
+    values = [rng.normal(size=(40, 3)) for _ in range(3)]
+    reference = SampledJointReference(times, *values)
+    table = np.ascontiguousarray(np.column_stack([times, *values]))
+    probes = np.concatenate([times, rng.uniform(times[0] - 0.05, times[-1] + 0.05, 200)])
+    out = [np.empty(3) for _ in range(3)]
+    for t in probes:
+        sample_joint_reference(table, float(t), *out)
+        for got, expected in zip(out, reference.sample(float(t)), strict=True):
+            np.testing.assert_array_equal(got, expected)
+
+
+def test_tip_jacobian_matches_forward_kinematics() -> None:
+    model = ArmModel.from_links(
+        [1.0, 0.8, 0.5], [1.0, 0.8, 0.3], [0.1, 0.05, 0.02], base_length=0.2
+    )
+    rng = np.random.default_rng(5)
+    for q in rng.uniform(-2.0, 2.0, (50, 3)):
+        tip, jac = np.empty(2), np.empty((2, 3))
+        tip_jacobian(model.packed, model.base_length, q, tip, jac)
+        kin = forward_kinematics(model, q)
+        np.testing.assert_array_equal(tip, kin.tip)
+        np.testing.assert_allclose(jac, kin.jacobian, atol=1e-15)
