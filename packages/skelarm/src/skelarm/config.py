@@ -30,10 +30,14 @@ from cattrs.errors import (
 from skelarm.model import ArmModel, Skeleton
 
 __all__ = [
+    "INTEGRATORS",
+    "LIMIT_MODELS",
     "ConfigError",
     "Finite",
     "Gain",
     "InitialConfig",
+    "IntegratorName",
+    "LimitModel",
     "LinkConfig",
     "NonNegative",
     "Positive",
@@ -169,6 +173,15 @@ Gain = NewType("Gain", object)
 """A non-negative gain: one number for every joint, or a list with one per joint."""
 FiniteList = NewType("FiniteList", tuple)
 """A list of finite numbers."""
+IntegratorName = NewType("IntegratorName", str)
+"""One of `INTEGRATORS`."""
+LimitModel = NewType("LimitModel", str)
+"""One of `LIMIT_MODELS`."""
+
+INTEGRATORS = ("semi_implicit_euler", "rk4")
+"""``[simulator].integrator`` values (`skelarm.integrators` implements them)."""
+LIMIT_MODELS = ("clamp", "constraint")
+"""``[simulator].limits`` values: how an enforced joint limit acts."""
 
 
 def _finite(value: Any, _: Any = None) -> float:
@@ -240,6 +253,16 @@ def _strict_int(value: Any, _: Any = None) -> int:
     return value
 
 
+def _one_of(names: tuple[str, ...]) -> Any:
+    def hook(value: Any, _: Any = None) -> str:
+        if not isinstance(value, str) or value not in names:
+            valid = ", ".join(repr(name) for name in names)
+            raise _ValueProblem(f"must be one of {valid}, got {_describe(value)}")
+        return value
+
+    return hook
+
+
 def _make_converter() -> cattrs.Converter:
     conv = cattrs.Converter(detailed_validation=True, forbid_extra_keys=True)
     for tp, hook in [
@@ -249,6 +272,8 @@ def _make_converter() -> cattrs.Converter:
         (Vec2, _vec2),
         (Gain, _gain),
         (FiniteList, _finite_list),
+        (IntegratorName, _one_of(INTEGRATORS)),
+        (LimitModel, _one_of(LIMIT_MODELS)),
         (float, _finite),
         (bool, _strict_bool),
         (str, _strict_str),
@@ -376,13 +401,16 @@ class InitialConfig:
 @attrs.frozen
 class SimulatorConfig:
     """The ``[simulator]`` table: step (s), hard stops, gravity (m/s²), viscous friction,
-    and an optional run length (s) that differs from the task's duration."""
+    an optional run length (s) that differs from the task's duration, the integrator
+    and how enforced limits act (`skelarm.integrators`)."""
 
     dt: Positive = Positive(0.002)
     enforce_limits: bool = True
     gravity: Vec2 = Vec2((0.0, 0.0))
     friction: Gain = Gain(0.0)
     duration: Positive | None = None
+    integrator: IntegratorName = IntegratorName("semi_implicit_euler")
+    limits: LimitModel = LimitModel("clamp")
 
 
 # Aliases accepted in a link table: alias -> (canonical key, index in the pair)

@@ -28,6 +28,9 @@ com x, com y, q min, q max.
 | `cholesky_solve` | M (n, n, overwritten by its factor), b (n,), x_out (n,); NaN when M is not positive definite |
 | `cholesky_factor` | A (overwritten), m — lower factor of the leading m×m block; returns False if not positive definite |
 | `cholesky_substitute` | L, m, b, x_out — solve L Lᵀ x = b with that factor |
+| `plant_step` | P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out — one step with the `[simulator]` integrator and limit model as integer codes (`skelarm.integrators`) |
+| `constrained_forward_dynamics` | as `forward_dynamics_into`, with joints resting on a stop held by unilateral constraints |
+| `impact` | P, q, dq — removes the velocity into the stops q is on by an inelastic impulse (dq overwritten); True if one was applied |
 """
 
 from skelarm.dynamics import (
@@ -51,13 +54,17 @@ from skelarm.dynamics import (
 from skelarm.dynamics import (
     _step_kernel as step_into,
 )
+from skelarm.integrators import constrained_forward_dynamics, impact, plant_step
 
 __all__ = [
     "cholesky_factor",
     "cholesky_solve",
     "cholesky_substitute",
+    "constrained_forward_dynamics",
     "forward_dynamics_into",
+    "impact",
     "mass_matrix_into",
+    "plant_step",
     "rnea_into",
     "step_into",
 ]

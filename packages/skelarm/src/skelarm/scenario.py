@@ -7,7 +7,8 @@ controller type, and reports every problem of the file in one `ConfigError`.
 
 * ``source_config`` — the config exactly as loaded, with override files merged in
   and reference samples inlined (so nothing outside the log is needed later);
-* ``run`` — the resolved duration, dt, gravity, enforce_limits, friction, …;
+* ``run`` — the resolved duration, dt, gravity, enforce_limits, friction, integrator,
+  limits, …;
 * ``provenance`` — versions of skelarm, the plugin distributions used, numpy, scipy.
 
 ``rerun_log`` rebuilds the scenario from a log and runs it again (bit-identical for
@@ -63,6 +64,10 @@ __all__ = [
 ]
 
 LEGACY_KEYS = ("base_length", "link")
+RUN_ARGUMENTS = ("duration", "dt", "gravity", "enforce_limits", "friction", "integrator", "limits")
+"""The ``run`` metadata keys `rerun_log` passes back to `run_scenario` (older logs lack
+the last two: their runs used the defaults)."""
+SIMULATOR_DEFAULTS = {"integrator": "semi_implicit_euler", "limits": "clamp"}
 
 
 @attrs.define(eq=False)
@@ -391,6 +396,8 @@ class RunSettings:
     gravity: np.ndarray
     enforce_limits: bool
     friction: Any
+    integrator: str = "semi_implicit_euler"
+    limits: str = "clamp"
 
     @property
     def steps(self) -> int:
@@ -406,6 +413,8 @@ def resolve_run(
     gravity: ArrayLike | None = None,
     enforce_limits: bool | None = None,
     friction: ArrayLike | None = None,
+    integrator: str | None = None,
+    limits: str | None = None,
 ) -> RunSettings:
     """The run parameters of ``scenario``, each overridden when given."""
     sim = scenario.simulator
@@ -425,6 +434,8 @@ def resolve_run(
         gravity=sim.gravity if gravity is None else np.array(gravity, dtype=float).reshape(2),
         enforce_limits=sim.enforce_limits if enforce_limits is None else bool(enforce_limits),
         friction=sim.friction if friction is None else friction,
+        integrator=sim.integrator if integrator is None else integrator,
+        limits=sim.limits if limits is None else limits,
     )
 
 
@@ -447,6 +458,8 @@ def run_metadata(
         "gravity": [float(v) for v in settings.gravity],
         "enforce_limits": settings.enforce_limits,
         "friction": _plain(settings.friction),
+        "integrator": settings.integrator,
+        "limits": settings.limits,
         "task_type": scenario.task.type if scenario.task else "",
         "started_at": datetime.now(UTC).isoformat(timespec="seconds"),
     }
@@ -479,6 +492,8 @@ def run_scenario(
     controller: Controller | None = None,
     external_force: ArrayLike | None = None,
     progress: ProgressCallback | None = None,
+    integrator: str | None = None,
+    limits: str | None = None,
 ) -> StateLog:
     """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
 
@@ -494,6 +509,8 @@ def run_scenario(
         gravity=gravity,
         enforce_limits=enforce_limits,
         friction=friction,
+        integrator=integrator,
+        limits=limits,
     )
     programmatic = controller
     if controller is None:
@@ -513,6 +530,8 @@ def run_scenario(
         extra=extra,
         external_force=external_force,
         progress=progress,
+        integrator=settings.integrator,
+        limits=settings.limits,
     )
 
 
@@ -555,11 +574,7 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
 
 def _run_arguments(log: StateLog) -> dict[str, Any]:
     run = log.extra.get("run", {})
-    return {
-        key: run[key]
-        for key in ("duration", "dt", "gravity", "enforce_limits", "friction")
-        if key in run
-    }
+    return {key: run[key] for key in RUN_ARGUMENTS if key in run}
 
 
 def rerun_log(
@@ -633,6 +648,10 @@ def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
     simulator = dict(config.get("simulator", {}))
     for key in ("dt", "gravity", "enforce_limits", "friction"):
         if key in run:
+            simulator[key] = run[key]
+    for key, default in SIMULATOR_DEFAULTS.items():
+        # Added only when not the default, so default runs export as they always did.
+        if key in run and (run[key] != default or key in simulator):
             simulator[key] = run[key]
     # A run longer or shorter than its task keeps the task's own timing (the reference
     # is planned over [task].duration) and records the run length in [simulator].

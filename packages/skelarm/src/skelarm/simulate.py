@@ -2,7 +2,8 @@
 
 Each step k (t = k·dt), in this order: ``controller.update(t, sk, dt)``;
 ``tau = controller.control(t, sk)``; the frame (t, q, q̇, τ, tip, controller
-channels) is recorded; the plant advances one semi-implicit Euler step. After the
+channels) is recorded; the plant advances one step (semi-implicit Euler by default,
+or RK4; limits as clamps or constraints: `skelarm.integrators`). After the
 last step a final frame records the state at t_end with the torque the controller
 would apply next, so a run of ``round(duration / dt)`` steps has that many + 1 frames.
 
@@ -19,7 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm.control import Controller
-from skelarm.dynamics import _friction, semi_implicit_euler_step
+from skelarm.dynamics import _friction
+from skelarm.integrators import NO_LIMITS, advance, integrator_code, limits_code
 from skelarm.kinematics import tip_position
 from skelarm.model import Skeleton
 from skelarm.recording import ChannelInfo, StateLog
@@ -70,6 +72,8 @@ class Simulation:
 
     Works on a copy of ``skeleton``; ``self.skeleton`` is the live plant state.
     With ``record_external_force`` every frame also logs the tip force ``f_ext``.
+    ``integrator`` (``"semi_implicit_euler"`` or ``"rk4"``) and ``limits``
+    (``"clamp"`` or ``"constraint"``, when ``enforce_limits``) pick the plant step.
     """
 
     def __init__(
@@ -84,9 +88,21 @@ class Simulation:
         extra: Mapping[str, Any] | None = None,
         record_external_force: bool = False,
         producer: str = "skelarm",
+        integrator: str = "semi_implicit_euler",
+        limits: str = "clamp",
     ):
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
+        try:
+            self._integrator_code = integrator_code(integrator)
+            self._limits_code = limits_code(limits)
+        except ValueError:
+            raise ValueError(
+                f"unknown integrator {integrator!r} or limits {limits!r} "
+                "(integrator: semi_implicit_euler, rk4; limits: clamp, constraint)"
+            ) from None
+        self.integrator = integrator
+        self.limits = limits
         self.initial = skeleton.clone()
         self.controller = controller
         self.dt = float(dt)
@@ -158,7 +174,7 @@ class Simulation:
         force = None if f_tip is None else np.asarray(f_tip, dtype=np.float64).reshape(2)
         tau = self._control_and_record(force)
         sk = self.skeleton
-        q, dq = semi_implicit_euler_step(
+        q, dq = advance(
             sk.model,
             sk._q,
             sk._dq,
@@ -167,7 +183,8 @@ class Simulation:
             gravity=self.gravity,
             f_tip=np.zeros(2) if force is None else force,
             friction=self.friction,
-            enforce_limits=self.enforce_limits,
+            integrator=self._integrator_code,
+            limits=self._limits_code if self.enforce_limits else NO_LIMITS,
         )
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise self._fail(
@@ -196,6 +213,8 @@ def simulate_controlled(
     extra: Mapping[str, Any] | None = None,
     external_force: ArrayLike | None = None,
     progress: ProgressCallback | None = None,
+    integrator: str = "semi_implicit_euler",
+    limits: str = "clamp",
 ) -> StateLog:
     """Run ``controller`` on a copy of ``skeleton`` for ``duration`` seconds.
 
@@ -203,6 +222,7 @@ def simulate_controlled(
     tip force [fx, fy] (N) per step (a final extra row is allowed and used for the
     last frame), is applied during the run and logged as ``f_ext``.
     ``progress(done, total)`` is called now and then with the number of steps done.
+    ``integrator`` and ``limits`` pick the plant step (see `Simulation`).
     Raises `SimulationError` (carrying the frames so far) when the run diverges.
     """
     steps = step_count(duration, dt)
@@ -222,6 +242,8 @@ def simulate_controlled(
         friction=friction,
         extra=extra,
         record_external_force=forces is not None,
+        integrator=integrator,
+        limits=limits,
     )
     report_every = max(1, steps // 100)
     for k in range(steps):

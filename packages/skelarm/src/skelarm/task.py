@@ -190,8 +190,9 @@ def task_duration_given(table: Mapping[str, Any]) -> bool:
 @attrs.frozen(eq=False)
 class Simulator:
     """The ``[simulator]`` table: step ``dt`` (s), hard stops, gravity (m/s²), friction
-    (N·m·s/rad), and ``duration``: the run length when it should differ from the task's
-    (None: run for ``[task].duration``)."""
+    (N·m·s/rad), ``duration``: the run length when it should differ from the task's
+    (None: run for ``[task].duration``), the ``integrator`` and how enforced
+    ``limits`` act (see `skelarm.integrators`)."""
 
     dt: float = 0.002
     enforce_limits: bool = True
@@ -200,6 +201,8 @@ class Simulator:
     )
     friction: float | tuple[float, ...] = 0.0
     duration: float | None = None
+    integrator: str = "semi_implicit_euler"
+    limits: str = "clamp"
 
 
 def parse_simulator(table: Any, num_joints: int | None = None) -> Simulator:
@@ -215,7 +218,15 @@ def parse_simulator(table: Any, num_joints: int | None = None) -> Simulator:
                 )
             ]
         )
-    return Simulator(parsed.dt, parsed.enforce_limits, parsed.gravity, friction, parsed.duration)  # type: ignore[arg-type]
+    return Simulator(
+        parsed.dt,
+        parsed.enforce_limits,
+        parsed.gravity,
+        friction,  # type: ignore[arg-type]
+        parsed.duration,
+        parsed.integrator,
+        parsed.limits,
+    )
 
 
 # --------------------------------------------------------------------------------------

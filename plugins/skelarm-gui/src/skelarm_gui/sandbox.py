@@ -1,7 +1,7 @@
 """`DynamicsSandbox`: the arm with zero joint torque, to feel its dynamics.
 
-Gravity and friction come from the robot file's ``[simulator]`` table (friction is
-adjustable live); left-drag pulls the tip with the spring; Space / → / Backspace as in
+Gravity, friction, the integrator and the limit model come from the robot file's
+``[simulator]`` table (friction is adjustable live); left-drag pulls the tip with the spring; Space / → / Backspace as in
 the simulators. The readout shows kinetic, potential and total energy — with zero
 friction and no drag the total stays nearly constant (semi-implicit Euler), with
 friction it decays.
@@ -52,6 +52,8 @@ class DynamicsSandbox(LiveWindow):
             friction=sim.friction,
             enforce_limits=sim.enforce_limits,
             dt=sim.dt,
+            integrator=sim.integrator,
+            limits=sim.limits,
         )
         super().__init__(session, speed=speed, autostart=autostart)
         self.session: FreeMotionSession = session

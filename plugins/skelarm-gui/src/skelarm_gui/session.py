@@ -99,6 +99,8 @@ def zero_torque_simulation(
     friction: ArrayLike,
     enforce_limits: bool,
     producer: str = PRODUCER,
+    integrator: str = "semi_implicit_euler",
+    limits: str = "clamp",
 ) -> Simulation:
     """A plant of ``skeleton`` (copied) under `ZeroTorque`, logging the tip force
     ``f_ext``: the dynamics sandbox and the teach recorder's dynamics mode."""
@@ -111,6 +113,8 @@ def zero_torque_simulation(
         friction=friction,
         record_external_force=True,
         producer=producer,
+        integrator=integrator,
+        limits=limits,
     )
 
 
@@ -401,6 +405,8 @@ class ScenarioSession(LiveSession):
             friction=sim.friction,
             record_external_force=True,
             producer=PRODUCER,
+            integrator=sim.integrator,
+            limits=sim.limits,
         )
         self.recording = self.record_requested
         self._capped: StateLog | None = None  # a recording stopped at the length limit
@@ -604,11 +610,15 @@ class FreeMotionSession(LiveSession):
         enforce_limits: bool = True,
         dt: float = 0.002,
         stiffness: float = 300.0,
+        integrator: str = "semi_implicit_euler",
+        limits: str = "clamp",
     ) -> None:
         super().__init__(stiffness)
         self.initial = skeleton.clone()
         self.gravity = np.array(gravity, dtype=np.float64).reshape(2)
         self.enforce_limits = enforce_limits
+        self.integrator = integrator
+        self.limits = limits
         self.dt = float(dt)
         self._friction: ArrayLike = friction
         self.reset()
@@ -622,6 +632,8 @@ class FreeMotionSession(LiveSession):
             gravity=self.gravity,
             friction=self._friction,
             enforce_limits=self.enforce_limits,
+            integrator=self.integrator,
+            limits=self.limits,
         )
         self.last_frame = {}
         self.trail = []
