@@ -185,3 +185,20 @@ def test_tip_jacobian_matches_forward_kinematics() -> None:
         kin = forward_kinematics(model, q)
         np.testing.assert_array_equal(tip, kin.tip)
         np.testing.assert_allclose(jac, kin.jacobian, atol=1e-15)
+
+
+@pytest.mark.parametrize("integrator", ["semi_implicit_euler", "rk4"])
+@pytest.mark.parametrize("limits", ["clamp", "constraint"])
+def test_both_plant_options_run_bit_identically_on_both_paths(
+    registry: Any, make_config: Any, integrator: str, limits: str
+) -> None:
+    # A goal far past the stops: the arm runs into them and is held there.
+    config = _config(make_config, offset=4.0, k=50.0)
+    compiled, python = _both(config, registry, integrator=integrator, limits=limits)
+    assert compiled.extra["run"]["loop"] == "compiled"
+    assert compare_logs(compiled, python) == []
+    model = scenario_from_config(config, registry=registry).skeleton.model
+    assert np.any(
+        np.isclose(compiled["q"], model.limits[:, 1])
+        | np.isclose(compiled["q"], model.limits[:, 0])
+    )

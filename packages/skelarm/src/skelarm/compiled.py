@@ -36,7 +36,8 @@ from numba import types
 from numba.experimental.function_type import _get_wrapper_address
 from numpy.typing import NDArray
 
-from skelarm.dynamics import _friction, _step_kernel
+from skelarm.dynamics import _friction
+from skelarm.integrators import plant_step
 from skelarm.kinematics import _tip_kernel
 from skelarm.recording import ChannelInfo
 
@@ -278,7 +279,8 @@ _LOOP_SIGNATURE = types.UniTuple(types.int64, 2)(
     types.float64,  # dt
     _vector,  # gravity (2,)
     _vector,  # friction (n,)
-    types.boolean,  # enforce limits
+    types.int64,  # integrator code (skelarm.integrators)
+    types.int64,  # limits code
     _table,  # forces (rows, 2): step k pushes with row k when k < rows, else zero
     types.int64,  # first step of this call
     types.int64,  # one past the last step of this call
@@ -309,7 +311,8 @@ def _run_loop(
     dt,
     gravity,
     friction,
-    enforce,
+    integrator,
+    limits,
     forces,
     k_start,
     k_stop,
@@ -369,7 +372,7 @@ def _run_loop(
         out_chan[k, :] = chan
         if k == steps:
             break  # the final frame: recorded, not integrated
-        _step_kernel(P, q, dq, tau, dt, gravity, f_tip, friction, enforce, q_next, dq_next)
+        plant_step(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_next, dq_next)
         for i in range(n):
             if not (math.isfinite(q_next[i]) and math.isfinite(dq_next[i])):
                 failed[1, :] = q_next
@@ -388,7 +391,8 @@ def run_compiled(
     steps: int,
     dt: float,
     gravity: Any,
-    enforce_limits: bool,
+    integrator: int,
+    limits: int,
     friction: Any,
     extra: Mapping[str, Any] | None,
     forces: FloatArray | None,
@@ -396,6 +400,8 @@ def run_compiled(
 ) -> Any:
     """Run ``law`` (offered by ``controller``, already reset on ``skeleton``) for
     ``steps`` steps plus the final frame; the `StateLog` the Python loop would record.
+    ``integrator`` and ``limits`` are the plant step's kernel codes
+    (`skelarm.integrators.integrator_code`, `limits_code`; `NO_LIMITS` for no stops).
 
     Raises `SimulationError` (naming time and step, carrying the frames so far) when
     the torque or the state becomes non-finite, with the Python loop's message.
@@ -430,7 +436,8 @@ def run_compiled(
         float(dt),
         np.array(gravity, dtype=np.float64).reshape(2),
         np.array(_friction(model, friction), dtype=np.float64),
-        bool(enforce_limits),
+        int(integrator),
+        int(limits),
         force_table,
     )
     chunk = steps if progress is None else max(1, steps // 20)
