@@ -185,6 +185,18 @@ class _Function:
         return self._address
 
 
+_FUNCTIONS: dict[tuple[int, bool], _Function] = {}
+
+
+def _function(dispatcher: Any, signature: Any) -> _Function:
+    """The `_Function` of a dispatcher, made once per process (the lookup costs ~0.1 ms)."""
+    key = (id(dispatcher), signature is LAW_SIGNATURE)
+    value = _FUNCTIONS.get(key)
+    if value is None or value.dispatcher is not dispatcher:
+        value = _FUNCTIONS[key] = _Function(dispatcher, signature)
+    return value
+
+
 def _channel_layout(channels: Mapping[str, ChannelInfo]) -> tuple[tuple[str, int, int, bool], ...]:
     layout = []
     start = 0
@@ -246,7 +258,7 @@ class CompiledLaw:
 
     def functions(self) -> tuple[_Function, _Function]:
         """(law, update) as first-class function values for a compiled loop."""
-        return _Function(self.law, LAW_SIGNATURE), _Function(self.update, UPDATE_SIGNATURE)
+        return _function(self.law, LAW_SIGNATURE), _function(self.update, UPDATE_SIGNATURE)
 
     def control(self, t: float, P: FloatArray, q: FloatArray, dq: FloatArray) -> FloatArray:
         """τ at time ``t`` (a new array) from the read-only state ``q``, ``dq``."""
