@@ -186,8 +186,13 @@ def pinocchio_loop(scenario: Scenario) -> Callable[[], FloatArray]:
                     if span > 1e-9 and remaining > span:
                         anchor = tip.copy()
                         span = remaining
-                    r = 1.0 if span <= 1e-9 else min(
-                        max(1.0 - (1.0 - params.epsilon) * remaining / span, params.epsilon), 1.0
+                    r = (
+                        1.0
+                        if span <= 1e-9
+                        else min(
+                            max(1.0 - (1.0 - params.epsilon) * remaining / span, params.epsilon),
+                            1.0,
+                        )
                     )
                     anchor = anchor + dt * (tip - anchor) / params.t_adapt
                 u = r * goal + (1.0 - r) * tip
@@ -213,9 +218,7 @@ def _cpu(fn: Callable[[], Any]) -> tuple[float, Any]:
     return time.thread_time() - start, value
 
 
-def bench_row(
-    scenario_name: str, controller: str, repeats: int
-) -> dict[str, Any] | str:
+def bench_row(scenario_name: str, controller: str, repeats: int) -> dict[str, Any] | str:
     path = EXAMPLES / SCENARIOS[scenario_name]
     table = override(scenario_name, controller)
     try:
@@ -235,9 +238,7 @@ def bench_row(
         t_pin, _ = _cpu(pin_run)
         fresh = load_scenario(path, controller=table)
         t_run, _ = _cpu(lambda fresh=fresh: run_scenario(fresh))
-        t_total, _ = _cpu(
-            lambda: run_metrics(run_scenario(load_scenario(path, controller=table)))
-        )
+        t_total, _ = _cpu(lambda: run_metrics(run_scenario(load_scenario(path, controller=table))))
         runs.append(t_run)
         totals.append(t_total)
         pins.append(t_pin)
