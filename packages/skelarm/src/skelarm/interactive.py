@@ -239,6 +239,8 @@ def replay_log(
         extra=run_metadata(scenario, settings),
         record_external_force=forces is not None,
         record_external_torque=torques is not None,
+        integrator=settings.integrator,
+        limits=settings.limits,
     )
     report_every = max(1, steps // 100)
     for k in range(steps + 1):

@@ -2,7 +2,8 @@
 
 Each step k (t = k·dt), in this order: ``controller.update(t, sk, dt)``;
 ``tau = controller.control(t, sk)``; the frame (t, q, q̇, τ, tip, controller
-channels) is recorded; the plant advances one semi-implicit Euler step. After the
+channels) is recorded; the plant advances one step (semi-implicit Euler by default,
+or RK4; limits as clamps or constraints: `skelarm.integrators`). After the
 last step a final frame records the state at t_end with the torque the controller
 would apply next, so a run of ``round(duration / dt)`` steps has that many + 1 frames.
 
@@ -19,7 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm.control import Controller
-from skelarm.dynamics import _friction, semi_implicit_euler_step
+from skelarm.dynamics import _friction
+from skelarm.integrators import NO_LIMITS, advance, integrator_code, limits_code
 from skelarm.kinematics import tip_position
 from skelarm.model import Skeleton
 from skelarm.recording import ChannelInfo, StateLog
@@ -61,6 +63,18 @@ def _base_channels(n: int) -> dict[str, ChannelInfo]:
     }
 
 
+def plant_codes(integrator: str, limits: str) -> tuple[int, int]:
+    """The kernel codes of an integrator and a limit model (`skelarm.integrators`);
+    ValueError naming both when either is unknown."""
+    try:
+        return integrator_code(integrator), limits_code(limits)
+    except ValueError:
+        raise ValueError(
+            f"unknown integrator {integrator!r} or limits {limits!r} "
+            "(integrator: semi_implicit_euler, rk4; limits: clamp, constraint)"
+        ) from None
+
+
 EXTERNAL_FORCE = ChannelInfo(unit="N", label="external tip force", columns=("fx", "fy"))
 
 
@@ -79,6 +93,8 @@ class Simulation:
     With ``record_external_force`` every frame also logs the tip force ``f_ext``; with
     ``record_external_torque`` the external joint torque ``tau_ext`` (a push on a link,
     see `skelarm.interactive`), which the plant adds to the controller's torque.
+    ``integrator`` (``"semi_implicit_euler"`` or ``"rk4"``) and ``limits``
+    (``"clamp"`` or ``"constraint"``, when ``enforce_limits``) pick the plant step.
     """
 
     def __init__(
@@ -94,9 +110,14 @@ class Simulation:
         record_external_force: bool = False,
         record_external_torque: bool = False,
         producer: str = "skelarm",
+        integrator: str = "semi_implicit_euler",
+        limits: str = "clamp",
     ):
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
+        self._integrator_code, self._limits_code = plant_codes(integrator, limits)
+        self.integrator = integrator
+        self.limits = limits
         self.initial = skeleton.clone()
         self.controller = controller
         self.dt = float(dt)
@@ -177,7 +198,7 @@ class Simulation:
         push = None if tau_ext is None else np.asarray(tau_ext, dtype=np.float64).reshape(-1)
         tau = self._control_and_record(force, push)
         sk = self.skeleton
-        q, dq = semi_implicit_euler_step(
+        q, dq = advance(
             sk.model,
             sk._q,
             sk._dq,
@@ -186,7 +207,8 @@ class Simulation:
             gravity=self.gravity,
             f_tip=np.zeros(2) if force is None else force,
             friction=self.friction,
-            enforce_limits=self.enforce_limits,
+            integrator=self._integrator_code,
+            limits=self._limits_code if self.enforce_limits else NO_LIMITS,
         )
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise self._fail(
@@ -216,13 +238,22 @@ def simulate_controlled(
     extra: Mapping[str, Any] | None = None,
     external_force: ArrayLike | None = None,
     progress: ProgressCallback | None = None,
+    integrator: str = "semi_implicit_euler",
+    limits: str = "clamp",
+    python_loop: bool = False,
 ) -> StateLog:
     """Run ``controller`` on a copy of ``skeleton`` for ``duration`` seconds.
+
+    When the controller offers a compiled law (`Controller.compiled_law`) the whole run
+    is one compiled call (`skelarm.compiled.run_compiled`, the same results); with
+    ``python_loop`` (or without such a law) it is this module's Python loop. The log's
+    ``extra["run"]["loop"]`` says which ran: ``"compiled"`` or ``"python"``.
 
     Returns the `StateLog` of round(duration/dt) + 1 frames. ``external_force``, one
     tip force [fx, fy] (N) per step (a final extra row is allowed and used for the
     last frame), is applied during the run and logged as ``f_ext``.
     ``progress(done, total)`` is called now and then with the number of steps done.
+    ``integrator`` and ``limits`` pick the plant step (see `Simulation`).
     Raises `SimulationError` (carrying the frames so far) when the run diverges.
     """
     steps = step_count(duration, dt)
@@ -233,6 +264,32 @@ def simulate_controlled(
             raise ValueError(
                 f"external_force needs shape ({steps}, 2) or ({steps + 1}, 2), got {forces.shape}"
             )
+    integrator_id, limits_id = plant_codes(integrator, limits)
+    extra = dict(extra or {})
+    extra["run"] = dict(extra.get("run", {}))
+    if not python_loop and type(controller).compiled_law is not Controller.compiled_law:
+        work = skeleton.clone()
+        controller.reset(work)
+        law = controller.compiled_law()
+        if law is not None:
+            from skelarm.compiled import run_compiled
+
+            extra["run"]["loop"] = "compiled"
+            return run_compiled(
+                work,
+                controller,
+                law,
+                steps=steps,
+                dt=dt,
+                gravity=gravity,
+                integrator=integrator_id,
+                limits=limits_id if enforce_limits else NO_LIMITS,
+                friction=friction,
+                extra=extra,
+                forces=forces,
+                progress=progress,
+            )
+    extra["run"]["loop"] = "python"
     sim = Simulation(
         skeleton,
         controller,
@@ -242,6 +299,8 @@ def simulate_controlled(
         friction=friction,
         extra=extra,
         record_external_force=forces is not None,
+        integrator=integrator,
+        limits=limits,
     )
     report_every = max(1, steps // 100)
     for k in range(steps):
