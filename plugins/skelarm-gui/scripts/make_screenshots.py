@@ -23,6 +23,9 @@ from skelarm_gui.sandbox import DynamicsSandbox
 from skelarm_gui.scene import ensure_application
 from skelarm_gui.simulator import SimulatorWindow
 
+# The pictures are all this script keeps: closing must not ask about the recordings.
+SimulatorWindow.confirm_close = lambda self: "discard"  # type: ignore[method-assign]
+
 ROOT = Path(__file__).resolve().parents[3]
 IMAGES = ROOT / "docs" / "images"
 

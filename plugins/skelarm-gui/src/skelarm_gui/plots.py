@@ -347,7 +347,11 @@ class ChannelPlot(QWidget):
             x = round(float(sx(self._marker[0]))) + 0.5
             painter.drawLine(QPointF(x, plot.top()), QPointF(x, plot.bottom()))
             painter.setPen(QColor("#5f6672"))
-            painter.drawText(QPointF(x + 3, plot.top() + metrics.ascent() + 2), self._marker[1])
+            label = self._marker[1]
+            width = metrics.horizontalAdvance(label)
+            # Right of the line, or left of it when it would run off the plot.
+            lx = x + 3 if x + 3 + width <= plot.right() - 2 else x - 3 - width
+            painter.drawText(QPointF(lx, plot.top() + metrics.ascent() + 2), label)
         if self._cursor is not None and x0 <= self._cursor <= x1:
             painter.setPen(QPen(QColor("#d62728"), 1.2, Qt.PenStyle.DashLine))
             x = round(float(sx(self._cursor))) + 0.5  # on a pixel centre: a crisp line
