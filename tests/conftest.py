@@ -126,7 +126,7 @@ def run_command() -> RunCommand:
 @pytest.fixture(scope="session")
 def command_pool() -> Iterator[ThreadPoolExecutor]:
     """Threads to run independent subprocesses side by side (each one spends most of its
-    time importing numpy/scipy/numba, so running them in parallel saves wall time).
+    time importing numpy/numba, so running them in parallel saves wall time).
     Submit work in the order it depends on: a task may wait on one submitted before it."""
     with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 1)) as pool:
         yield pool

@@ -114,6 +114,17 @@ def check_export(result: subprocess.CompletedProcess[str], cwd: Path) -> None:
     assert edited["simulator"]["dt"] == REACH["simulator"]["dt"]
 
 
+def check_plot(result: subprocess.CompletedProcess[str], cwd: Path) -> None:
+    assert result.stdout.strip() == "wrote reach.png"
+    assert (cwd / "reach.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def check_export_data(result: subprocess.CompletedProcess[str], cwd: Path) -> None:
+    assert result.stdout.strip() == f"wrote reach.csv ({REACH_FRAMES} rows, 13 columns)"
+    header = (cwd / "reach.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert header.startswith("time,q1,q2,dq1,dq2,tau1,tau2,tip_x,tip_y")
+
+
 def check_mpc_run(result: subprocess.CompletedProcess[str], cwd: Path) -> None:
     _assert_reach_summary(result.stdout, "mpc")
 
@@ -161,6 +172,10 @@ CHECKS: dict[str, Expected] = {
     "uv run skelarm export-config reach.sklog.npz -o edited.toml": Expected(
         check_export, REACHING, (SAVE,)
     ),
+    "uv run skelarm plot reach.sklog.npz -o reach.png": Expected(check_plot, REACHING, (SAVE,)),
+    "uv run skelarm export-data reach.sklog.npz -o reach.csv": Expected(
+        check_export_data, REACHING, (SAVE,)
+    ),
     "uv run skelarm run examples/reach.toml --controller examples/controllers/mpc.toml": Expected(
         check_mpc_run, REACHING
     ),
@@ -169,7 +184,7 @@ CHECKS: dict[str, Expected] = {
 }
 
 SKIPS = {
-    "uv run pytest": "runs this very test suite (it would recurse)",
+    "uv run --group dev pytest": "runs this very test suite (it would recurse)",
     "uv run skelarm-gui": "opens an interactive Qt window (GUI); headless runs are tested here",
 }
 

@@ -34,7 +34,10 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from skelarm.about import version_text
 from skelarm.config import ConfigError
+from skelarm.datacommands import COMMANDS as DATA_COMMANDS
+from skelarm.datacommands import add_commands as add_data_commands
 from skelarm.plugins import RUNTIME_PROVIDER, PluginInfo, Registry, get_registry
 from skelarm.recording import LogFormatError, StateLog
 from skelarm.scenario import (
@@ -64,7 +67,7 @@ EXIT_OK = 0
 EXIT_RUN_FAILED = 1
 EXIT_USAGE = 2
 
-BUILTIN_COMMANDS = ("run", "rerun", "export-config", "validate", "plugins", "info")
+BUILTIN_COMMANDS = ("run", "rerun", "export-config", "validate", "plugins", "info", *DATA_COMMANDS)
 
 Handler = Callable[[argparse.Namespace, Registry], int]
 
@@ -679,8 +682,6 @@ def _add_plugin_commands(subparsers: Any, registry: Registry) -> None:
 
 def build_parser(registry: Registry) -> argparse.ArgumentParser:
     """The ``skelarm`` argument parser, with the subcommands of ``registry``'s plugins."""
-    from skelarm import __version__
-
     parser = argparse.ArgumentParser(
         prog="skelarm",
         description="Simulate and control planar robot arms.",
@@ -694,7 +695,7 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"skelarm {__version__}")
+    parser.add_argument("--version", action="version", version=version_text())
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = _subparser(
@@ -770,6 +771,7 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
     info.add_argument("log", metavar="LOG", type=Path, help="a .sklog.npz file")
     info.add_argument("--json", action="store_true", help="print as JSON")
 
+    add_data_commands(subparsers, _subparser)  # examples, export-data, plot
     _add_plugin_commands(subparsers, registry)
     return parser
 
@@ -783,10 +785,14 @@ def _show_warning(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``skelarm`` command with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    if arguments == ["--version"]:  # answered from package metadata: no plugin is loaded
+        print(version_text())
+        return EXIT_OK
     registry = get_registry()
     parser = build_parser(registry)
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(arguments)
     except SystemExit as exc:  # argparse: --help / --version (0) or a usage error (2)
         return (
             exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_USAGE)

@@ -66,7 +66,7 @@ import tomllib
 import zipfile
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path, PurePath
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import attrs
 import numpy as np
@@ -74,6 +74,9 @@ import tomli_w
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm.model import ArmModel, Skeleton
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "METADATA_KEY",
@@ -394,6 +397,17 @@ class StateLog:
         self._shapes = {name: arrays[name].shape[1:] for name in self._order}
         self._buffers = {name: arrays[name] for name in self._order}
         self._len = self._capacity = frames
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The log as a `pandas.DataFrame`: one row per frame, one column per channel column.
+
+        Columns are named like ``time``, ``q1``, ``dq2``, ``tau1``, ``tip_x`` (the rules
+        are in `skelarm.logdata`); ``df.attrs["units"]`` maps each column to its unit.
+        Needs pandas: ``pip install "skelarm[data]"``.
+        """
+        from skelarm.logdata import to_pandas
+
+        return to_pandas(self)
 
     def truncated(self, n: int) -> StateLog:
         """A copy holding the first ``n`` frames (0 <= n <= len), with the same metadata."""

@@ -8,7 +8,7 @@ controller type, and reports every problem of the file in one `ConfigError`.
 * ``source_config`` — the config exactly as loaded, with override files merged in
   and reference samples inlined (so nothing outside the log is needed later);
 * ``run`` — the resolved duration, dt, gravity, enforce_limits, friction, …;
-* ``provenance`` — versions of skelarm, the plugin distributions used, numpy, scipy.
+* ``provenance`` — versions of skelarm, the plugin distributions used, numpy, numba.
 
 ``rerun_log`` rebuilds the scenario from a log and runs it again (bit-identical for
 deterministic controllers); ``export_scenario_toml`` writes the embedded config back
@@ -364,9 +364,7 @@ def _provenance(scenario: Scenario) -> dict[str, Any]:
             plugins[provider] = (
                 scenario.registry.distributions.get(provider) or _version(provider) or "unknown"
             )
-    packages = {
-        name: _version(name) or "unknown" for name in ("skelarm", "numpy", "scipy", "numba")
-    }
+    packages = {name: _version(name) or "unknown" for name in ("skelarm", "numpy", "numba")}
     return {**packages, "plugins": plugins}
 
 

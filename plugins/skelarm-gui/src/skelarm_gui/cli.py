@@ -8,6 +8,7 @@
     skelarm-gui play LOG [player options]       # the log player (skelarm_gui.player)
     skelarm-gui inspect ROBOT.toml [--initial F] [--pose ...] [--show-com]
     skelarm-gui sandbox ROBOT.toml [--initial F] [--pose ...] [--no-joint-limits] [--show-com] [--speed X]
+    skelarm-gui --version                       # this and the kernel's versions, the plugins
 
 ``SCENARIO`` opens the simulator (any controlled task type; a robot-only file opens
 the sandbox). ``--save`` runs the scenario headless like ``skelarm run`` and writes
@@ -93,6 +94,13 @@ def _play_main(argv: Sequence[str]) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``skelarm-gui`` (see the module docstring)."""
     args = list(sys.argv[1:] if argv is None else argv)
+    if args == ["--version"]:
+        from importlib.metadata import version
+
+        from skelarm.about import version_text
+
+        print(f"skelarm-gui {version('skelarm-gui')}\n{version_text()}")
+        return 0
     if args and args[0] == "play":
         return _play_main(args[1:])
     if args and args[0] in ("inspect", "sandbox"):

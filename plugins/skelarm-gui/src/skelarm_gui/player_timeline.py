@@ -22,24 +22,19 @@ installed (or has no task, like a teach recording) plays without one;
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from skelarm import (
-    ConfigError,
     LogFormatError,
-    Overlay,
     Registry,
     Skeleton,
     StateLog,
-    TargetMarker,
-    Task,
-    get_registry,
     tip_position,
 )
-from skelarm.scenario import task_from_log
+from skelarm.overlays import log_overlay
 from skelarm_gui.scene import Scene, ViewBox
 
 __all__ = ["SPEEDS", "LogPlayback", "log_overlay"]
@@ -55,46 +50,6 @@ _TIME_TOLERANCE = 1e-9
 _MAX_TRAIL_POINTS = 240
 # The longest force arrow, as a fraction of the arm's reach.
 _ARROW_FRACTION = 0.3
-
-
-def log_overlay(
-    log: StateLog, skeleton: Skeleton, registry: Registry | None = None
-) -> tuple[Task | None, Overlay, str | None]:
-    """The task of ``log``'s embedded config, its overlay on ``skeleton`` (the arm at
-    the first frame) and a note for the user when no overlay can be drawn (None when
-    all went well or the log simply has no task)."""
-    config = log.extra.get("source_config")
-    if not isinstance(config, Mapping) or not isinstance(config.get("task"), Mapping):
-        return None, Overlay(), None
-    registry = registry or get_registry()
-    task_type = config["task"].get("type")
-    if task_type not in registry.task_types:
-        return (
-            None,
-            Overlay(),
-            f"no task overlay: task type {task_type!r} is not installed (install its plugin)",
-        )
-    try:
-        task = task_from_log(log, registry=registry)
-    except ConfigError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid [task]"
-        return None, Overlay(), f"no task overlay: {first}"
-    if task is None:  # pragma: no cover - the config has a [task] table
-        return None, Overlay(), None
-    spec = registry.task_types[task.type]
-    if spec.overlay is not None:
-        try:
-            return task, spec.overlay(task, skeleton.clone()), None
-        except Exception as exc:  # a plugin's drawing bug must not stop playback
-            return task, Overlay(), f"no task overlay: the {task.type!r} overlay failed ({exc})"
-    if task.target is not None:
-        t = task.target
-        return (
-            task,
-            Overlay(targets=[TargetMarker(tuple(t.pos), t.tolerance, t.color, t.label)]),
-            None,
-        )
-    return task, Overlay(), None
 
 
 class LogPlayback:
