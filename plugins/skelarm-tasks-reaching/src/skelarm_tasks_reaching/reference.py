@@ -175,7 +175,9 @@ def joint_reference_from_tip_path(
         skeleton: the arm; its current pose seeds the IK of the first sample.
         times: sample times (K,) in s, increasing (use `reference_grid` so the
             simulation loop lands exactly on samples).
-        p, dp, ddp: tip position (m), velocity (m/s) and acceleration (m/s²), each (K, 2).
+        p: tip positions (m), shape (K, 2).
+        dp: tip velocities (m/s), shape (K, 2).
+        ddp: tip accelerations (m/s²), shape (K, 2).
         ik_method: IK method that polishes each sample (see `skelarm.inverse_kinematics`).
         key_path: where an unreachable path is reported (e.g. ``("task", "target")``).
         path_tolerance: largest tip miss (m) accepted at a sample.

@@ -1,0 +1,281 @@
+"""Run every fenced shell and Python block of one Markdown file, in order, in one directory.
+
+    python tests/snippets.py DOC.md WORKDIR        # exit 0 when every block ran as written
+
+The test `tests/test_doc_snippets.py` calls this once per documentation file, in a
+scratch directory holding copies of ``examples/`` and ``tools/`` (the paths the docs
+use), so the blocks of one page build on each other's files as a reader's shell does.
+
+What runs:
+
+* ``sh``/``bash``/``shell`` blocks line by line (a trailing ``\\`` joins lines), and the
+  ``$ ``-prompt lines of ``console`` blocks (their other lines are output);
+* ``python`` blocks, all of one file in one shared namespace, in document order
+  (a tutorial's later blocks use the earlier ones' names);
+* nothing else (``text``, ``toml``…), no block that only includes a file
+  (``--8<-- "path"``, the site's snippet includes: that file is tested where it
+  lives), and no block preceded by a ``<!-- not-run: reason -->`` line: the
+  deliberately non-runnable blocks.
+
+How a command line runs, as a user's would with skelarm installed:
+
+* ``uv run [--group G …] CMD`` is ``CMD`` in this environment (no nested ``uv``);
+* ``skelarm …``, ``python -m skelarm …``, ``python SCRIPT.py …`` and a headless
+  ``skelarm-gui … --save``/``play … --export`` run in this process (the same entry
+  points the console scripts call; one process keeps the compiled kernels warm, which
+  keeps the whole suite of snippets quick);
+* a command that opens a window (other ``skelarm-gui`` lines, the ``tools/`` simulator
+  scripts without ``--save``) runs offscreen for `GUI_SECONDS`: still running then
+  counts as success, an earlier non-zero exit as a failure;
+* ``pip install …`` is skipped (the environment has every distribution; the wheels
+  themselves are checked by ``.ci/check-wheels``), and ``pytest`` is not started from
+  inside the test suite;
+* anything else (pipes, ``&&``, variables, ``cp``…) runs in ``bash -e``.
+
+A command must exit 0, unless its comment says ``(exits N)``; then it must exit N.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import io
+import os
+import re
+import runpy
+import shlex
+import subprocess
+import sys
+import traceback
+from collections.abc import Iterator
+from pathlib import Path
+
+GUI_SECONDS = 6.0
+SHELL_LANGUAGES = ("sh", "bash", "shell")
+FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
+NOT_RUN = re.compile(r"<!--\s*not-run:\s*(\S[^>]*?)\s*-->\s*$")
+EXPECTED_EXIT = re.compile(r"\(exits (\d+)\)")
+SHELL_SYNTAX = re.compile(r"[|&;<>$`()]|^\w+=|\s\w+=\S")
+
+
+class SnippetError(Exception):
+    """A block did not run as written; the message says where and how."""
+
+
+def blocks(text: str) -> Iterator[tuple[int, str, str, str | None]]:
+    """``(line, language, body, not-run reason or None)`` of each fenced block."""
+    for match in FENCE.finditer(text):
+        line = text.count("\n", 0, match.start()) + 1
+        before = text[: match.start()].rstrip("\n").rsplit("\n", 1)[-1]
+        reason = NOT_RUN.search(before)
+        yield line, match.group(1), match.group(2), reason.group(1) if reason else None
+
+
+def command_lines(language: str, body: str) -> Iterator[str]:
+    """The commands of a shell or console block, continuation lines joined."""
+    lines = body.splitlines()
+    if language == "console":
+        lines = [line[2:] for line in lines if line.startswith("$ ")]
+    pending = ""
+    for line in lines:
+        if line.rstrip().endswith("\\"):
+            pending += line.rstrip()[:-1] + " "
+            continue
+        command = (pending + line).strip()
+        pending = ""
+        if command and not command.startswith("#"):
+            yield command
+
+
+def _strip_uv(words: list[str]) -> list[str]:
+    if words[:2] != ["uv", "run"]:
+        return words
+    words = words[2:]
+    while words and words[0].startswith("--"):
+        flag = words.pop(0)
+        if "=" not in flag and flag in ("--group", "--with", "--extra", "--package", "--project"):
+            words.pop(0)
+    return words
+
+
+def _expand(words: list[str], cwd: Path) -> list[str]:
+    out: list[str] = []
+    for word in words:
+        matches = sorted(glob.glob(word, root_dir=cwd)) if any(c in word for c in "*?[") else []
+        out.extend(matches or [word])
+    return out
+
+
+@contextlib.contextmanager
+def _argv(argv: list[str]) -> Iterator[None]:
+    saved = sys.argv
+    sys.argv = argv
+    try:
+        yield
+    finally:
+        sys.argv = saved
+
+
+def _in_process(words: list[str]) -> int:
+    """Run a console script or script file in this process; returns its exit code."""
+    try:
+        if words[0] == "skelarm":
+            from skelarm.cli import main
+
+            return main(words[1:])
+        if words[:3] == ["python", "-m", "skelarm"]:
+            from skelarm.cli import main
+
+            return main(words[3:])
+        if words[0] == "skelarm-gui":
+            from skelarm_gui.cli import main as gui_main
+
+            return gui_main(words[1:])
+        if words[0] == "python" and words[1].endswith(".py"):
+            with _argv(words[1:]):
+                runpy.run_path(words[1], run_name="__main__")
+            return 0
+    except SystemExit as exc:
+        code = exc.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
+    raise AssertionError(words)
+
+
+def _opens_window(words: list[str]) -> bool:
+    if "--save" in words or "--export" in words or "--help" in words or "--version" in words:
+        return False
+    if words[0] == "skelarm-gui" or words[:2] == ["skelarm", "gui"]:
+        return True
+    return len(words) > 1 and words[0] == "python" and words[1].startswith("tools/")
+
+
+SHELL_PRELUDE = r"""
+uv() {
+    [ "$1" = run ] || { echo "snippets: only 'uv run' is supported here" >&2; return 2; }
+    shift
+    while [ "${1#--}" != "$1" ]; do
+        case "$1" in --group|--with|--extra|--package|--project) shift 2 ;; *) shift ;; esac
+    done
+    "$@"
+}
+pip() { [ "$1" = install ] && { echo "snippets: pip install skipped"; return 0; }; command pip "$@"; }
+"""
+
+
+def run_command(command: str, cwd: Path) -> tuple[int, str]:
+    """Run one command line; returns its exit code and what it printed."""
+    code_part = re.sub(r"\s+#.*$", "", command)
+    words = shlex.split(code_part) if not SHELL_SYNTAX.search(code_part) else None
+    if words is not None:
+        words = _expand(_strip_uv(words), cwd)
+        if not words:
+            return 0, ""
+        if words[0] == "pip" or words[:3] == ["python", "-m", "pip"]:
+            return 0, "(pip install skipped: every distribution is installed here)"
+        if words[0] == "pytest":
+            return 0, "(pytest is not started from inside the test suite)"
+        if _opens_window(words):
+            return _run_window(words, cwd)
+        if words[0] in ("skelarm", "skelarm-gui") or (
+            words[0] == "python"
+            and len(words) > 1
+            and (words[1].endswith(".py") or words[1] == "-m")
+        ):
+            if words[0] == "python" and words[1] == "-m" and words[2:3] != ["skelarm"]:
+                words = [sys.executable, *words[1:]]
+            else:
+                out = io.StringIO()
+                with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+                    code = _in_process(words)
+                return code, out.getvalue()
+        return _subprocess(["bash", "-c", shlex.join(words)], cwd)
+    return _subprocess(["bash", "-e", "-o", "pipefail", "-c", SHELL_PRELUDE + command], cwd)
+
+
+def _environment() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env["QT_QPA_PLATFORM"] = "offscreen"
+    return env
+
+
+def _subprocess(argv: list[str], cwd: Path) -> tuple[int, str]:
+    result = subprocess.run(
+        argv, cwd=cwd, env=_environment(), capture_output=True, text=True, timeout=600, check=False
+    )
+    return result.returncode, result.stdout + result.stderr
+
+
+def _run_window(words: list[str], cwd: Path) -> tuple[int, str]:
+    if words[0] == "python":
+        words = [sys.executable, *words[1:]]
+    elif words[0] == "skelarm-gui":
+        words = [sys.executable, "-m", "skelarm_gui.cli", *words[1:]]
+    else:
+        words = [sys.executable, "-m", "skelarm", *words[1:]]
+    try:
+        return _subprocess_limited(words, cwd)
+    except subprocess.TimeoutExpired:
+        return 0, f"(window open after {GUI_SECONDS} s: ok)"
+
+
+def _subprocess_limited(argv: list[str], cwd: Path) -> tuple[int, str]:
+    result = subprocess.run(
+        argv,
+        cwd=cwd,
+        env=_environment(),
+        capture_output=True,
+        text=True,
+        timeout=GUI_SECONDS,
+        check=False,
+    )
+    return result.returncode, result.stdout + result.stderr
+
+
+def run_document(doc: Path, workdir: Path) -> list[str]:
+    """Run every block of ``doc`` in ``workdir``; returns one line per block run."""
+    os.chdir(workdir)
+    namespace: dict[str, object] = {"__name__": "__snippet__"}
+    report = []
+    for line, language, body, reason in blocks(doc.read_text(encoding="utf-8")):
+        where = f"{doc.name}:{line}"
+        if reason is not None:
+            report.append(f"{where}: not run ({reason})")
+            continue
+        if body.strip() and all(s.startswith("--8<--") for s in body.strip().splitlines()):
+            report.append(f"{where}: includes {body.strip()}")
+            continue
+        if language == "python":
+            try:
+                exec(compile(body, where, "exec"), namespace)
+            except Exception:
+                raise SnippetError(
+                    f"{where}: the Python block raised\n{traceback.format_exc()}"
+                ) from None
+            report.append(f"{where}: python ok")
+        elif language in (*SHELL_LANGUAGES, "console"):
+            for command in command_lines(language, body):
+                expected = EXPECTED_EXIT.search(command)
+                want = int(expected.group(1)) if expected else 0
+                code, output = run_command(command, workdir)
+                if code != want:
+                    raise SnippetError(
+                        f"{where}: `{command}` exited {code} (expected {want}):\n{output}"
+                    )
+                report.append(f"{where}: `{command}` ok")
+    return report
+
+
+def main(argv: list[str]) -> int:
+    doc, workdir = Path(argv[0]).resolve(), Path(argv[1]).resolve()
+    try:
+        for line in run_document(doc, workdir):
+            print(line)
+    except SnippetError as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
