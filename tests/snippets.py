@@ -235,6 +235,7 @@ def _subprocess_limited(argv: list[str], cwd: Path) -> tuple[int, str]:
 def run_document(doc: Path, workdir: Path) -> list[str]:
     """Run every block of ``doc`` in ``workdir``; returns one line per block run."""
     os.chdir(workdir)
+    os.environ["QT_QPA_PLATFORM"] = "offscreen"  # Python blocks that draw need no display
     namespace: dict[str, object] = {"__name__": "__snippet__"}
     report = []
     for line, language, body, reason in blocks(doc.read_text(encoding="utf-8")):

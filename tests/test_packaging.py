@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from skelarm import load_scenario
-from skelarm.examples import PATTERNS, example_names, example_path, examples_dir
+from skelarm.examples import example_names, example_path, examples_dir
 from skelarm.testing import CliResult
 
 REPO = Path(__file__).resolve().parents[1]
@@ -70,7 +70,7 @@ def test_the_example_names_cover_the_shipped_patterns() -> None:
     )
     assert "data/reach_reference.sklog.npz" in names
     assert not any(name.endswith(".py") for name in names)
-    assert PATTERNS == ("*.toml", "controllers/*.toml", "tasks/*.toml", "data/*.sklog.npz")
+    assert "robots/two_link.toml" in names and "initial/elbow_up.toml" in names
     assert example_path("reach.toml") == examples_dir() / "reach.toml"
 
 

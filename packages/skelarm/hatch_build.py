@@ -14,7 +14,14 @@ from typing import Any
 from hatchling.builders.hooks.plugin.interface import BuildHookInterface
 
 # Keep in step with `skelarm.examples.PATTERNS` (a test compares the built wheel).
-PATTERNS = ("*.toml", "controllers/*.toml", "tasks/*.toml", "data/*.sklog.npz")
+PATTERNS = (
+    "*.toml",
+    "controllers/*.toml",
+    "tasks/*.toml",
+    "initial/*.toml",
+    "robots/*.toml",
+    "data/*.sklog.npz",
+)
 
 
 class ExamplesHook(BuildHookInterface):  # type: ignore[type-arg]

@@ -21,7 +21,14 @@ from pathlib import Path
 
 __all__ = ["PATTERNS", "example_names", "example_path", "examples_dir"]
 
-PATTERNS = ("*.toml", "controllers/*.toml", "tasks/*.toml", "data/*.sklog.npz")
+PATTERNS = (
+    "*.toml",
+    "controllers/*.toml",
+    "tasks/*.toml",
+    "initial/*.toml",
+    "robots/*.toml",
+    "data/*.sklog.npz",
+)
 """Which files of the examples directory are examples (the build hook ships the same)."""
 
 _HERE = Path(__file__).resolve().parent

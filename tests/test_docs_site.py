@@ -1,0 +1,62 @@
+"""The docs site covers the code: every public name, every module, every page in the nav.
+
+`mkdocs build --strict` (in .ci/run) checks links, includes and that every API
+reference resolves; these tests check that nothing is left out of it.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import yaml
+
+import skelarm
+
+REPO = Path(__file__).resolve().parents[1]
+DOCS = REPO / "docs"
+PROSE = [p for p in DOCS.rglob("*.md") if "reference" not in p.parts]
+
+
+def _nav_pages(node: object) -> list[str]:
+    if isinstance(node, str):
+        return [node]
+    if isinstance(node, list):
+        return [page for item in node for page in _nav_pages(item)]
+    if isinstance(node, dict):
+        return [page for value in node.values() for page in _nav_pages(value)]
+    return []
+
+
+def _config() -> dict[str, object]:
+    class Loader(yaml.SafeLoader):
+        pass
+
+    # mkdocs.yml may use !!python/name tags (e.g. for a slugify function): read past them.
+    Loader.add_multi_constructor("tag:yaml.org,2002:python/", lambda *_: None)
+    return dict(yaml.load((REPO / "mkdocs.yml").read_text(encoding="utf-8"), Loader=Loader))
+
+
+def test_every_page_is_in_the_nav_and_every_nav_entry_exists() -> None:
+    nav = _nav_pages(_config()["nav"])
+    pages = sorted(p.relative_to(DOCS).as_posix() for p in DOCS.rglob("*.md"))
+    assert sorted(nav) == pages
+
+
+def test_every_public_kernel_name_is_described_in_the_prose_docs() -> None:
+    text = "\n".join(p.read_text(encoding="utf-8") for p in PROSE)
+    public = [n for n in skelarm.__all__ if not n.startswith("_") and n != "kernels"]
+    missing = [n for n in public if not re.search(rf"\b{re.escape(n)}\b", text)]
+    assert not missing, f"public names no docs page mentions: {missing}"
+
+
+def test_the_api_reference_covers_every_kernel_module_and_every_plugin() -> None:
+    text = "\n".join(p.read_text(encoding="utf-8") for p in (DOCS / "reference").glob("*.md"))
+    referenced = set(re.findall(r"^::: ([\w.]+)", text, re.MULTILINE))
+    kernel = REPO / "packages" / "skelarm" / "src" / "skelarm"
+    modules = {f"skelarm.{p.stem}" for p in kernel.glob("*.py") if p.stem != "__init__"}
+    modules -= {"skelarm.__main__"}
+    modules |= {"skelarm.examples"}
+    packages = {p.name for p in (REPO / "plugins").glob("*/src/*") if (p / "__init__.py").exists()}
+    missing = sorted((modules | packages | {"skelarm"}) - referenced)
+    assert not missing, f"no API reference for {missing}"
