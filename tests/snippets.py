@@ -1,10 +1,12 @@
 """Run every fenced shell and Python block of one Markdown file, in order, in one directory.
 
-    python tests/snippets.py DOC.md WORKDIR        # exit 0 when every block ran as written
+    python tests/snippets.py REPORT.json DOC.md WORKDIR [DOC.md WORKDIR ...]
 
-The test `tests/test_doc_snippets.py` calls this once per documentation file, in a
-scratch directory holding copies of ``examples/`` and ``tools/`` (the paths the docs
-use), so the blocks of one page build on each other's files as a reader's shell does.
+The test `tests/test_doc_snippets.py` gives each documentation file its own scratch
+directory holding copies of ``examples/`` and ``tools/`` (the paths the docs use), so
+the blocks of one page build on each other's files as a reader's shell does. One
+process runs several files one after the other (the compiled kernels load once) and
+writes ``{doc: null or what failed}`` to REPORT.json.
 
 What runs:
 
@@ -40,6 +42,7 @@ from __future__ import annotations
 import contextlib
 import glob
 import io
+import json
 import os
 import re
 import runpy
@@ -247,8 +250,13 @@ def run_document(doc: Path, workdir: Path) -> list[str]:
             report.append(f"{where}: includes {body.strip()}")
             continue
         if language == "python":
+            # A real file per block: tracebacks show its lines, and numba's on-disk
+            # cache (``njit(cache=True)`` in a block) needs a source file to sit by.
+            source = workdir / "snippets" / f"{doc.stem}_line{line}.py"
+            source.parent.mkdir(exist_ok=True)
+            source.write_text(body, encoding="utf-8")
             try:
-                exec(compile(body, where, "exec"), namespace)
+                exec(compile(body, str(source), "exec"), namespace)
             except Exception:
                 raise SnippetError(
                     f"{where}: the Python block raised\n{traceback.format_exc()}"
@@ -268,13 +276,19 @@ def run_document(doc: Path, workdir: Path) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-    doc, workdir = Path(argv[0]).resolve(), Path(argv[1]).resolve()
-    try:
-        for line in run_document(doc, workdir):
-            print(line)
-    except SnippetError as exc:
-        print(exc, file=sys.stderr)
-        return 1
+    report_path = Path(argv[0]).resolve()
+    pairs = [Path(arg).resolve() for arg in argv[1:]]  # before any block changes directory
+    results: dict[str, str | None] = {}
+    for doc, workdir in zip(pairs[::2], pairs[1::2], strict=True):
+        try:
+            for line in run_document(doc, workdir):
+                print(line, flush=True)
+            results[str(doc)] = None
+        except SnippetError as exc:
+            results[str(doc)] = str(exc)
+        except BaseException:  # a block that exits the interpreter or worse: report it
+            results[str(doc)] = f"{doc.name}: {traceback.format_exc()}"
+    report_path.write_text(json.dumps(results, indent=2), encoding="utf-8")
     return 0
 
 

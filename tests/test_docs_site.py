@@ -60,3 +60,13 @@ def test_the_api_reference_covers_every_kernel_module_and_every_plugin() -> None
     packages = {p.name for p in (REPO / "plugins").glob("*/src/*") if (p / "__init__.py").exists()}
     missing = sorted((modules | packages | {"skelarm"}) - referenced)
     assert not missing, f"no API reference for {missing}"
+
+
+def test_every_snippet_include_is_intact_and_names_a_file() -> None:
+    # A formatter that rewrites `--8<-- "path"` leaves text mkdocs no longer includes.
+    for page in DOCS.rglob("*.md"):
+        for line in page.read_text(encoding="utf-8").splitlines():
+            if "8<" in line or "8 <" in line:
+                match = re.fullmatch(r'--8<-- "([^"]+)"', line)
+                assert match, f"{page.name}: not a snippet include: {line!r}"
+                assert (REPO / match.group(1)).is_file(), f"{page.name}: no file {match.group(1)}"

@@ -1,0 +1,114 @@
+"""Every fenced shell and Python block of the docs runs as written.
+
+Collects README.md, docs/**/*.md, every distribution's README and the plugin
+example's README, and runs each file's blocks in order (`tests/snippets.py` says how
+a command line runs) in a scratch directory holding copies of ``examples/`` and
+``tools/``: the shell blocks of one page share that directory, as a reader's shell
+does, and its Python blocks share one namespace. A block that is deliberately not
+runnable is preceded by ``<!-- not-run: reason -->``; there are few, and every one
+must give a reason. Two runner processes share the files (each keeps the compiled
+kernels warm across its files).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from concurrent.futures import Executor
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+RUNNER = REPO / "tests" / "snippets.py"
+sys.path.insert(0, str(RUNNER.parent))
+import snippets  # noqa: E402
+
+DOCS = sorted(
+    {
+        REPO / "README.md",
+        *REPO.glob("docs/**/*.md"),
+        *REPO.glob("packages/*/README.md"),
+        *REPO.glob("plugins/*/README.md"),
+        REPO / "examples" / "plugin-example" / "README.md",
+    }
+)
+MAX_NOT_RUN = 12  # "few": raise only with a reason in the reviewed docs
+
+
+def _name(doc: Path) -> str:
+    return doc.relative_to(REPO).as_posix()
+
+
+def _runnable(doc: Path) -> bool:
+    return any(
+        lang in ("python", "console", *snippets.SHELL_LANGUAGES) and reason is None
+        for _, lang, _, reason in snippets.blocks(doc.read_text(encoding="utf-8"))
+    )
+
+
+def _workdir(root: Path, doc: Path) -> Path:
+    work = root / _name(doc).replace("/", "__")
+    if doc.parent.name == "plugin-example":  # its README runs from the package itself
+        shutil.copytree(doc.parent, work, ignore=shutil.ignore_patterns("__pycache__"))
+        return work
+    shutil.copytree(
+        REPO / "examples",
+        work / "examples",
+        ignore=shutil.ignore_patterns("plugin-example", "__pycache__", "*.pyc"),
+    )
+    shutil.copytree(REPO / "tools", work / "tools", ignore=shutil.ignore_patterns("__pycache__"))
+    return work
+
+
+WORKERS = 2  # processes; each runs its share of the files one after the other
+
+
+@pytest.fixture(scope="module")
+def results(
+    tmp_path_factory: pytest.TempPathFactory, command_pool: Executor
+) -> dict[str, str | None]:
+    """{doc: None when every block ran, else what failed}, for every runnable doc."""
+    root = tmp_path_factory.mktemp("snippets")
+    docs = [doc for doc in DOCS if _runnable(doc)]
+    # Largest first, dealt round-robin: the workers finish at about the same time.
+    docs.sort(key=lambda doc: -len(doc.read_text(encoding="utf-8")))
+    shares = [docs[i::WORKERS] for i in range(WORKERS)]
+
+    def run(index: int, share: list[Path]) -> dict[str, str | None]:
+        report = root / f"report{index}.json"
+        argv = [sys.executable, str(RUNNER), str(report)]
+        for doc in share:
+            argv += [str(doc), str(_workdir(root, doc))]
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=3600, check=False)
+        if not report.exists():
+            return {str(doc): f"the runner died:\n{done.stderr[-4000:]}" for doc in share}
+        found: dict[str, str | None] = json.loads(report.read_text(encoding="utf-8"))
+        return found
+
+    futures = [command_pool.submit(run, i, share) for i, share in enumerate(shares) if share]
+    merged: dict[str, str | None] = {}
+    for future in futures:
+        merged.update(future.result())
+    return merged
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=_name)
+def test_every_block_of_the_doc_runs(doc: Path, results: dict[str, str | None]) -> None:
+    if not _runnable(doc):
+        pytest.skip(f"{_name(doc)} has no runnable block")
+    failure = results[str(doc)]
+    assert failure is None, failure
+
+
+def test_not_run_blocks_are_few_and_give_a_reason() -> None:
+    marked = []
+    for doc in DOCS:
+        text = doc.read_text(encoding="utf-8")
+        marked += [f"{_name(doc)}:{line}" for line, _, _, reason in snippets.blocks(text) if reason]
+        assert text.count("not-run:") == sum(1 for *_, r in snippets.blocks(text) if r), (
+            f"{_name(doc)}: a not-run marker that is not right before a block"
+        )
+    assert len(marked) <= MAX_NOT_RUN, marked
