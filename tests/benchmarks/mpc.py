@@ -13,10 +13,21 @@ and the final tip error:
 * ``L-BFGS-B (exact grad)`` — the alternative design considered: the compiled cost and
   exact gradient of `MPCProblem` handed to scipy's L-BFGS-B (``maxiter`` 20).
 
-Every variant warm-starts from the shifted previous solution. Usage::
+Every variant warm-starts from the shifted previous solution.
 
-    uv run python tests/benchmarks/mpc.py            # the full table
-    uv run python tests/benchmarks/mpc.py --quick    # skip the slow baseline
+Then the solver table (issue 16): the two Gauss–Newton solvers, ``riccati`` (stage-wise,
+the default) and ``condensed`` (dense Hessian), on 2, 4 and 8 joints (the seed reach,
+the four-joint reach, an eight-link arm) × horizons 10/20/30/50/100 at dt 0.01, with
+``examples/controllers/mpc.toml``'s weights. Each row runs the reach closed loop with the
+Riccati solver; at every step it times the Riccati solve and, on a sample of the steps
+(every one while the condensed solver is cheap), the condensed solve of the very same
+problem right before or after it (alternating), in CPU time of this thread
+(``time.thread_time``: the machine is shared). Medians per step; the cost gap between the
+two solutions is printed as a check. Usage::
+
+    uv run python tests/benchmarks/mpc.py            # everything (~3 min)
+    uv run python tests/benchmarks/mpc.py --quick    # no FD baseline, smaller samples (~1 min)
+    uv run python tests/benchmarks/mpc.py --table    # only the solver table
 """
 
 from __future__ import annotations
@@ -24,6 +35,11 @@ from __future__ import annotations
 import argparse
 import copy
 import functools
+import importlib.util
+import math
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -43,7 +59,7 @@ from skelarm import (
     scenario_from_config,
 )
 from skelarm.config import load_toml
-from skelarm_ctrl_mpc import JointSpaceMPC, SolveResult
+from skelarm_ctrl_mpc import JointSpaceMPC, MPCProblem, SolveResult
 from skelarm_ctrl_mpc.controller import build_mpc
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -221,13 +237,207 @@ def check_same_cost() -> float:
     return gap
 
 
+# --------------------------------------------------------------------------------------
+# The solver table: riccati vs condensed on the same problems
+# --------------------------------------------------------------------------------------
+CONTROLLER = load_toml(ROOT / "examples" / "controllers" / "mpc.toml")["controller"]
+HORIZONS = (10, 20, 30, 50, 100)
+TARGETS = {(2, 100): 1.0, (4, 50): 2.0, (8, 30): 5.0}
+"""Median solve-time targets (ms) of issue 16, by (joints, horizon)."""
+
+
+def _eight_link_arm() -> dict[str, Any]:
+    """The eight-joint row's scenario: eight equal links reaching across the plane."""
+    config = copy.deepcopy(load_toml(ROOT / "examples" / "reach_four_joint.toml"))
+    link = {"length": 0.22, "mass": 0.5, "inertia": 0.004, "com": [0.11, 0.0]}
+    config["skeleton"] = {"base_length": 0.1, "link": [dict(link) for _ in range(8)]}
+    config["initial"] = {"q": [20.0, 20.0, 15.0, 15.0, 10.0, 10.0, 5.0, 5.0]}
+    config["task"]["target"] = {"pos": [0.3, 1.2], "tolerance": 0.02}
+    return config
+
+
+ARMS = {
+    2: lambda: load_toml(REACH),
+    4: lambda: load_toml(ROOT / "examples" / "reach_four_joint.toml"),
+    8: _eight_link_arm,
+}
+
+
+BEFORE_COMMIT = "96dd834ece667ff3c2be014e506cf6de216c4e2f"
+"""The last commit of main before issue 16: its condensed solver is "today's"."""
+
+
+def _solver_before() -> Any:
+    """The solver module as it was at `BEFORE_COMMIT` (from git), or None without git."""
+    path = "plugins/skelarm-ctrl-mpc/src/skelarm_ctrl_mpc/solver.py"
+    try:
+        source = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{BEFORE_COMMIT}:{path}"],
+            check=True, capture_output=True, text=True,
+        ).stdout  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    # A fixed path, so numba's cache serves the next run too.
+    file = Path(tempfile.gettempdir()) / f"skelarm_mpc_solver_{BEFORE_COMMIT}.py"
+    if not file.exists() or file.read_text() != source:
+        file.write_text(source)
+    spec = importlib.util.spec_from_file_location(file.stem, file)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[file.stem] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+BEFORE = _solver_before()
+
+
+class TimedMPC(JointSpaceMPC):
+    """Runs the Riccati solver; times it, and the condensed solver on the same problem."""
+
+    budget = 1.5  # CPU seconds per row for the condensed solver
+    with_before = False  # also time the solver as it was before issue 16 (every step)
+
+    def reset(self, skeleton: Skeleton) -> None:
+        """Start a row: fresh timings and a condensed twin of the problem."""
+        super().reset(skeleton)
+        pb = self.problem
+        w = pb.weights
+        self.dense = MPCProblem(
+            self.model, horizon=pb.horizon, dt=pb.dt, q_weight=w[0], dq_weight=w[1],
+            tau_weight=w[2], terminal_weight=w[3], limit_weight=w[4], dtau_weight=w[5],
+            tau_max=None if np.all(np.isinf(pb.tau_max)) else pb.tau_max, cost=pb.cost_mode,
+            gravity=pb.gravity, friction=pb.friction, max_iter=pb.max_iter, solver="condensed",
+        )  # fmt: skip
+        self.times: dict[str, list[float]] = {"riccati": [], "condensed": [], "before": []}
+        self.before = None
+        if BEFORE is not None and self.with_before:
+            self.before = BEFORE.MPCProblem(
+                self.model, horizon=pb.horizon, dt=pb.dt, q_weight=w[0], dq_weight=w[1],
+                tau_weight=w[2], terminal_weight=w[3], limit_weight=w[4], dtau_weight=w[5],
+                tau_max=None if np.all(np.isinf(pb.tau_max)) else pb.tau_max,
+                cost=pb.cost_mode, gravity=pb.gravity, friction=pb.friction,
+                max_iter=pb.max_iter,
+            )  # fmt: skip
+        self.gaps: list[float] = []
+        self.iterations: list[int] = []
+        self.stride = 1
+        self.steps = 0
+
+    def solve_horizon(self, q: FloatArray, dq: FloatArray) -> SolveResult:
+        """The Riccati solution (applied); the condensed one on sampled steps (timed only)."""
+        Qr, DQr, Tr = self.horizon_reference
+        kw = dict(q_ref=Qr, dq_ref=DQr, tau_ref=Tr, tau_prev=self.previous_torque)
+        warm = self.warm_start
+        sample = self.steps % self.stride == 0
+        dense_first = sample and len(self.times["condensed"]) % 2 == 1
+        if dense_first:
+            dense = self._timed("condensed", q, dq, warm, kw)
+        result = self._timed("riccati", q, dq, warm, kw)
+        if sample and not dense_first:
+            dense = self._timed("condensed", q, dq, warm, kw)
+        if self.before is not None:
+            before = self._timed("before", q, dq, warm, kw)
+            self.gaps.append(abs(before.cost - result.cost) / abs(before.cost))
+        if sample:
+            self.gaps.append(abs(dense.cost - result.cost) / abs(dense.cost))
+            # Spread the condensed budget over the run's ~200 steps.
+            spent = sum(self.times["condensed"])
+            self.stride = max(
+                1, math.ceil(spent / len(self.times["condensed"]) * 200 / self.budget)
+            )
+        self.iterations.append(result.iterations)
+        self.steps += 1
+        return result
+
+    def _timed(
+        self, solver: str, q: FloatArray, dq: FloatArray, warm: FloatArray, kw: dict[str, Any]
+    ) -> SolveResult:
+        problem = {"riccati": self.problem, "condensed": self.dense, "before": self.before}[solver]
+        start = time.thread_time()
+        result = problem.solve(q, dq, warm, **kw)
+        self.times[solver].append(time.thread_time() - start)
+        return result
+
+
+def solver_row(joints: int, horizon: int) -> dict[str, Any]:
+    """One (joints, horizon) cell of the table for both solvers."""
+    config = copy.deepcopy(ARMS[joints]())
+    config["controller"] = {**CONTROLLER, "horizon": horizon}
+    config["simulator"]["dt"] = 0.01
+    scenario = scenario_from_config(config, registry=_registry_with("timed", TimedMPC))
+    controller = scenario.controller
+    assert isinstance(controller, TimedMPC)
+    run_scenario(scenario)
+    times = controller.times
+    return {
+        "joints": joints,
+        "N": horizon,
+        "riccati": 1e3 * float(np.median(times["riccati"])),
+        "condensed": 1e3 * float(np.median(times["condensed"])),
+        "before": 1e3 * float(np.median(times["before"])) if times["before"] else math.nan,
+        "samples": (len(times["riccati"]), len(times["condensed"])),
+        "gap": max(controller.gaps),
+        "iters": float(np.mean(controller.iterations)),
+    }
+
+
+def solver_table(quick: bool) -> None:
+    """Print the joints × horizon table of median solve times for both solvers."""
+    TimedMPC.budget = 0.5 if quick else 1.5
+    solver_row(2, 10)  # load the compiled kernels once
+    rows = {(j, N): solver_row(j, N) for j in ARMS for N in HORIZONS}
+    print()
+    print("median solve per step (ms), dt 0.01, examples/controllers/mpc.toml weights:")
+    print("riccati / condensed; samples riccati/condensed; max |J_r - J_c| / J_c; mean iterations")
+    header = f"{'joints':>6} " + "".join(f"{'h' + str(N):>22}" for N in HORIZONS)
+    print(header)
+    print("-" * len(header))
+    for j in ARMS:
+        cells = "".join(
+            f"{rows[j, N]['riccati']:>10.3f} / {rows[j, N]['condensed']:<9.3f}" for N in HORIZONS
+        )
+        print(f"{j:>6} {cells}")
+    print()
+    for (j, N), r in rows.items():
+        print(
+            f"  {j} joints h{N:<3}: samples {r['samples'][0]}/{r['samples'][1]}, "
+            f"cost gap {r['gap']:.1e}, iterations {r['iters']:.2f}, "
+            f"speed-up {r['condensed'] / r['riccati']:.1f}x"
+        )
+    print()
+    for (j, N), target in TARGETS.items():
+        got = rows[j, N]["riccati"]
+        verdict = "met" if got <= target else "MISSED"
+        print(f"target {j} joints h{N}: {got:.3f} ms <= {target} ms: {verdict}")
+    growth = rows[2, 100]["riccati"] / rows[2, 50]["riccati"]
+    print(f"linear growth, 2 joints h100/h50: {growth:.2f}x (target <= 2.5x)")
+    TimedMPC.with_before = True
+    seed = [solver_row(2, 6) for _ in range(3)]
+    TimedMPC.with_before = False
+    ric = float(np.median([r["riccati"] for r in seed]))
+    den = float(np.median([r["condensed"] for r in seed]))
+    before = float(np.median([r["before"] for r in seed]))
+    print(
+        f"seed reach h6 (3 runs x 201 steps): riccati {ric:.4f} ms, condensed {den:.4f} ms, "
+        f"before issue 16 ({BEFORE_COMMIT[:7]}) {before:.4f} ms; riccati / before "
+        f"{ric / before:.2f} (target <= 1), riccati / condensed {ric / den:.2f}"
+    )
+
+
 def main() -> None:
     """Print the benchmark table."""
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--quick", action="store_true", help="skip the finite-difference baseline")
+    parser.add_argument(
+        "--quick", action="store_true", help="skip the finite-difference baseline, smaller samples"
+    )
+    parser.add_argument("--table", action="store_true", help="only the riccati/condensed table")
     args = parser.parse_args()
+    if args.table:
+        solver_table(args.quick)
+        return
 
     print(f"baseline cost == MPCProblem cost: max relative gap {check_same_cost():.1e}")
     run("warm-up", REGISTRY, horizon=6, dt=0.01)  # load the compiled kernels once
@@ -271,6 +481,7 @@ def main() -> None:
             f"solve, {naive['wall_s'] / ours['wall_s']:.0f}x wall; final error {ours['error_mm']:.3f} mm "
             f"vs {naive['error_mm']:.3f} mm"
         )
+    solver_table(args.quick)
 
 
 if __name__ == "__main__":

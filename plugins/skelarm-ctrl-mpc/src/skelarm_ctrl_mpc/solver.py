@@ -41,7 +41,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm import ArmModel
+from skelarm import ArmModel, forward_dynamics
 from skelarm.kernels import cholesky_factor as _cholesky_factor
 from skelarm.kernels import cholesky_substitute as _cholesky_substitute
 from skelarm.kernels import forward_dynamics_into as _forward_dynamics_kernel
@@ -87,25 +87,49 @@ _jit = numba.njit(cache=True, nogil=True)
 # Dynamics derivatives
 # --------------------------------------------------------------------------------------
 @_jit
-def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau):
+def _derivative_scratch(n):
+    """Floats of `_rnea_derivatives`' scratch."""
+    return 6 * n + 12 * n * n + 16 * n
+
+
+@_jit
+def _derivative_views(tmp, n):
+    """`_rnea_derivatives`' work arrays carved from ``tmp`` (`_derivative_scratch` (n) floats).
+
+    Carved once per linearisation, not per stage: a reshape costs as much as a stage's
+    arithmetic on a two-link arm.
+    """
+    T = 2 * n
+    return (
+        tmp[: 6 * n].reshape((3, n, 2)),
+        tmp[6 * n : 6 * n + 6 * n * T].reshape((3, n, 2, T)),
+        tmp[6 * n + 6 * n * T : 6 * n + 6 * n * T + 8 * T].reshape((8, T)),
+    )
+
+
+@_jit
+def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
     """∂τ/∂(q, q̇) of the planar RNEA at fixed q̈ (forward mode), dtau shape (n, 2n).
 
     Mirrors `skelarm.dynamics._rnea_kernel` line by line (with f_tip = 0); every
     scalar carries a tangent row over the 2n directions (q_1…q_n, q̇_1…q̇_n).
+    ``views``: `_derivative_views` (no allocation: it dominates on short arms).
     """
     n = q.shape[0]
     T = 2 * n
-    ag = np.empty((n, 2))
-    dag = np.zeros((n, 2, T))
-    r = np.empty((n, 2))
-    dr = np.zeros((n, 2, T))
-    s = np.empty((n, 2))
-    ds = np.zeros((n, 2, T))
-    alpha = np.empty(n)
-    dtheta = np.zeros(T)
-    domega = np.zeros(T)
-    dw2 = np.empty(T)
-    dap = np.zeros((2, T))
+    vals, tangents, acc_t = views
+    ag = vals[0]
+    r = vals[1]
+    s = vals[2]
+    # Every tangent entry is written before it is read; the accumulators start at 0.
+    dag = tangents[0]
+    dr = tangents[1]
+    ds = tangents[2]
+    acc_t[:, :] = 0.0
+    dtheta = acc_t[0]
+    domega = acc_t[1]
+    dw2 = acc_t[2]
+    dap = acc_t[3:5]
     theta = 0.0
     omega = 0.0
     acc = 0.0
@@ -142,12 +166,11 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau):
         r[i, 1] = ry
         s[i, 0] = sx
         s[i, 1] = sy
-        alpha[i] = acc
     fx = 0.0
     fy = 0.0
-    dfx = np.zeros(T)
-    dfy = np.zeros(T)
-    dm = np.zeros(T)
+    dfx = acc_t[5]
+    dfy = acc_t[6]
+    dm = acc_t[7]
     for i in range(n - 1, -1, -1):
         mass = P[i, 1]
         fix = mass * ag[i, 0] + fx
@@ -179,19 +202,38 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau):
 
 
 @_jit
-def _dynamics_jacobians(P, q, dq, tau, g, friction, Aq, Adq, B):
-    """∂q̈/∂q (Aq), ∂q̈/∂q̇ (Adq), ∂q̈/∂τ = M⁻¹ (B) of forward dynamics, each (n, n)."""
+def _jacobian_scratch(n):
+    """Floats of `_dynamics_jacobians`' scratch."""
+    return 3 * n * n + 2 * n + _derivative_scratch(n)
+
+
+@_jit
+def _jacobian_views(tmp, n):
+    """`_dynamics_jacobians`' work arrays carved from ``tmp`` (`_jacobian_scratch` (n) floats)."""
+    return (
+        tmp[: n * n].reshape((n, n)),
+        tmp[n * n : 3 * n * n].reshape((n, 2 * n)),
+        tmp[3 * n * n : 3 * n * n + n],
+        tmp[3 * n * n + n : 3 * n * n + 2 * n],
+        _derivative_views(tmp[3 * n * n + 2 * n :], n),
+    )
+
+
+@_jit
+def _dynamics_jacobians(P, q, dq, ddq, g, friction, Aq, Adq, B, views):
+    """∂q̈/∂q (Aq), ∂q̈/∂q̇ (Adq), ∂q̈/∂τ = M⁻¹ (B) of forward dynamics at (q, q̇) and its
+    acceleration q̈ (from the rollout), each (n, n); ``views``: `_jacobian_views`.
+    """
     n = q.shape[0]
-    ddq = np.empty(n)
-    _forward_dynamics_kernel(P, q, dq, tau, g, np.zeros(2), friction, ddq)
-    # M q̈ + h(q, q̇) = τ holds identically, so ∂q̈/∂x = −M⁻¹ ∂ID/∂x at the current q̈.
-    dtau = np.empty((n, 2 * n))
-    _rnea_derivatives(P, q, dq, ddq, g, friction, dtau)
-    M = np.empty((n, n))
+    M, dtau, b, x, derivative_views = views
     _mass_matrix_kernel(P, q, M)
-    _cholesky_factor(M, n)
-    b = np.empty(n)
-    x = np.empty(n)
+    if not _cholesky_factor(M, n):
+        Aq[:, :] = np.nan
+        Adq[:, :] = np.nan
+        B[:, :] = np.nan
+        return
+    # M q̈ + h(q, q̇) = τ holds identically, so ∂q̈/∂x = −M⁻¹ ∂ID/∂x at the current q̈.
+    _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, derivative_views)
     for j in range(3 * n):
         for i in range(n):
             if j < 2 * n:
@@ -212,16 +254,17 @@ def _dynamics_jacobians(P, q, dq, tau, g, friction, Aq, Adq, B):
 # Rollout and cost
 # --------------------------------------------------------------------------------------
 @_jit
-def _rollout(P, q0, dq0, U, dt, g, friction, Q, DQ):
-    """Predicted states Q, DQ (N+1, n) under U; the same arithmetic as the plant's step."""
+def _rollout(P, q0, dq0, U, dt, g, friction, Q, DQ, DDQ):
+    """Predicted states Q, DQ (N+1, n) and accelerations DDQ (N, n) under U; the same
+    arithmetic as the plant's step."""
     n = q0.shape[0]
     N = U.shape[0]
     zero2 = np.zeros(2)
-    ddq = np.empty(n)
     for i in range(n):
         Q[0, i] = q0[i]
         DQ[0, i] = dq0[i]
     for k in range(N):
+        ddq = DDQ[k]
         _forward_dynamics_kernel(P, Q[k], DQ[k], U[k], g, zero2, friction, ddq)
         for i in range(n):
             v = DQ[k, i] + ddq[i] * dt
@@ -351,6 +394,7 @@ def _gauss_newton_system(
     w,
     Q,
     DQ,
+    DDQ,
     Qr,
     DQr,
     target,
@@ -365,14 +409,18 @@ def _gauss_newton_system(
     S,
     grad,
     H,
+    jtmp,
 ):
     """Exact gradient ``grad`` (N·n) of J at U and, if asked, the GN Hessian ``H``.
+
+    DDQ (N, n): the rollout's accelerations; jtmp: `_jacobian_scratch` (n) floats.
 
     S (2n, N·n) holds ∂x_k/∂U stage by stage: S_{k+1} = A_k S_k + B_k E_k, where only
     the first n·k columns of S_k are non-zero (τ_j for j ≥ k cannot affect x_k).
     """
     N, n = U.shape
     m_all = N * n
+    jviews = _jacobian_views(jtmp, n)
     gx = np.empty(2 * n)
     Wx = np.empty((2 * n, 2 * n))
     T = np.empty((2 * n, m_all))
@@ -411,7 +459,7 @@ def _gauss_newton_system(
                         H[a, b] += v
         if k == N:
             break
-        _dynamics_jacobians(P, Q[k], DQ[k], U[k], g, friction, Aq, Adq, B)
+        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, Aq, Adq, B, jviews)
         for a in range(m):
             # Column a of S_{k+1}: q̇' = q̇ + dt (Aq q + Adq q̇);  q' = q + dt q̇'.
             for i in range(n):
@@ -459,8 +507,8 @@ def _gauss_newton_system(
 # --------------------------------------------------------------------------------------
 @_jit
 def _linearize(
-    mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g, friction,
-    A, B, lx, Wx, gu, qp,
+    mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g, friction,
+    A, B, lx, Wx, gu, qp, tmp,
 ):  # fmt: skip
     """Per-stage derivatives of the problem at U (the Riccati solver's input).
 
@@ -471,9 +519,10 @@ def _linearize(
     gradient in τ_{k−1} (k ≥ 1).
     """
     N, n = U.shape
-    Aq = np.empty((n, n))
-    Adq = np.empty((n, n))
-    Bm = np.empty((n, n))
+    Aq = tmp[: n * n].reshape((n, n))
+    Adq = tmp[n * n : 2 * n * n].reshape((n, n))
+    Bm = tmp[2 * n * n : 3 * n * n].reshape((n, n))
+    jviews = _jacobian_views(tmp[3 * n * n :], n)
     for k in range(N + 1):
         if k >= 1:
             _stage_cost(
@@ -481,7 +530,7 @@ def _linearize(
             )
         if k == N:
             break
-        _dynamics_jacobians(P, Q[k], DQ[k], U[k], g, friction, Aq, Adq, Bm)
+        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, Aq, Adq, Bm, jviews)
         Ak = A[k]
         Bk = B[k]
         # q̇' = q̇ + dt (Aq q + Adq q̇ + M⁻¹ τ);  q' = q + dt q̇'.
@@ -509,12 +558,13 @@ def _linearize(
 
 
 @_jit
-def _adjoint_gradient(A, B, lx, gu, qp, grad):
+def _adjoint_gradient(A, B, lx, gu, qp, grad, tmp):
     """∇J (N·n) from the stage derivatives by the adjoint recursion λ_k = lx_k + A_kᵀ λ_{k+1}."""
     N, n = gu.shape
     nx = 2 * n
-    lam = lx[N].copy()
-    nxt = np.empty(nx)
+    lam = tmp[:nx]
+    nxt = tmp[nx : 2 * nx]
+    lam[:] = lx[N]
     for k in range(N - 1, -1, -1):
         Bk = B[k]
         for i in range(n):
@@ -535,7 +585,7 @@ def _adjoint_gradient(A, B, lx, gu, qp, grad):
 
 
 @_jit
-def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf):
+def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp):
     """Backward Riccati pass of the Gauss–Newton subproblem with the fixed torques held.
 
     The quadratic model of J in the step (δτ_k) with δx_{k+1} = A_k δx_k + B_k δτ_k,
@@ -545,24 +595,43 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     V_k = ½[δx; δp]ᵀ[[Vxx, Vxp], [Vpx, Vpp]][δx; δp] + vxᵀδx + vpᵀδp. ``shift`` is added
     to every free diagonal (= H_FF + shift·I). Gains: δτ_k = kf_k + Kx_k δx_k + Kp_k δp_k
     (rows of fixed torques zero). Returns (ok, largest free diagonal of the Quu_k).
+    Temporaries live in ``tmp`` (`_SCRATCH` floats) and ``itmp`` (n ints).
     """
     N, n = gu.shape
     nx = 2 * n
-    Vxx = Wx[N].copy()
-    vx = lx[N].copy()
-    Vxp = np.zeros((nx, n))
-    Vpp = np.zeros((n, n))
-    vp = np.zeros(n)
-    VA = np.empty((nx, nx))
-    VB = np.empty((nx, n))
-    Qux = np.empty((n, nx))
-    Quu = np.empty((n, n))
-    qu = np.empty(n)
-    L = np.empty((n, n))
-    idx = np.empty(n, dtype=np.int64)
-    rhs = np.empty(n)
-    sol = np.empty(n)
-    D = np.empty(n)
+    at = 0
+    Vxx, at = _carve(tmp, at, nx * nx)
+    Vxx = Vxx.reshape((nx, nx))
+    VA, at = _carve(tmp, at, nx * nx)
+    VA = VA.reshape((nx, nx))
+    Vxp, at = _carve(tmp, at, nx * n)
+    Vxp = Vxp.reshape((nx, n))
+    VB, at = _carve(tmp, at, nx * n)
+    VB = VB.reshape((nx, n))
+    Qux, at = _carve(tmp, at, n * nx)
+    Qux = Qux.reshape((n, nx))
+    Vpp, at = _carve(tmp, at, n * n)
+    Vpp = Vpp.reshape((n, n))
+    Quu, at = _carve(tmp, at, n * n)
+    Quu = Quu.reshape((n, n))
+    L, at = _carve(tmp, at, n * n)
+    L = L.reshape((n, n))
+    vx, at = _carve(tmp, at, nx)
+    vp, at = _carve(tmp, at, n)
+    qu, at = _carve(tmp, at, n)
+    rhs, at = _carve(tmp, at, n)
+    sol, at = _carve(tmp, at, n)
+    D, at = _carve(tmp, at, n)
+    idx = itmp[:n]
+    Vxx[:, :] = Wx[N]
+    vx[:] = lx[N]
+    Vxp[:, :] = 0.0
+    Vpp[:, :] = 0.0
+    vp[:] = 0.0
+    # Without a Δτ weight the (δx, δp) coupling is identically zero: skip its terms.
+    coupled = False
+    for i in range(n):
+        coupled = coupled or w[W_DTAU, i] != 0.0
     scale = 0.0
     for k in range(N - 1, -1, -1):
         Ak = A[k]
@@ -583,12 +652,18 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
             for c in range(nx):
                 v = 0.0
                 for s in range(nx):
-                    v += Bk[s, i] * VA[s, c] + Vxp[s, i] * Ak[s, c]
+                    v += Bk[s, i] * VA[s, c]
+                if coupled:
+                    for s in range(nx):
+                        v += Vxp[s, i] * Ak[s, c]
                 Qux[i, c] = v
             for j in range(n):
                 v = Vpp[i, j]
                 for s in range(nx):
-                    v += Bk[s, i] * (VB[s, j] + Vxp[s, j]) + Vxp[s, i] * Bk[s, j]
+                    v += Bk[s, i] * VB[s, j]
+                if coupled:
+                    for s in range(nx):
+                        v += Bk[s, i] * Vxp[s, j] + Vxp[s, i] * Bk[s, j]
                 Quu[i, j] = v
             Quu[i, i] += 2.0 * w[W_TAU, i] + D[i]
             v = gu[k, i] + vp[i]
@@ -627,7 +702,7 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
             _cholesky_substitute(L, m, rhs, sol)
             for x in range(m):
                 Kx[k, idx[x], c] = sol[x]
-        for y in range(m):
+        for y in range(m if coupled else 0):
             # Q_up = −diag(D) on the free rows: column idx[y] of Kp is Quu_FF⁻¹ e_y D.
             for x in range(m):
                 rhs[x] = D[idx[y]] if x == y else 0.0
@@ -655,7 +730,7 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
             for x in range(m):
                 v += Qux[idx[x], r] * kf[k, idx[x]]
             VB[r, 0] = v  # new vx, kept aside until vx is no longer read
-            for c in range(n):
+            for c in range(n if coupled else 0):
                 v = 0.0
                 for x in range(m):
                     v += Qux[idx[x], r] * Kp[k, idx[x], c]
@@ -671,14 +746,16 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
 
 
 @_jit
-def _riccati_forward(A, B, Kx, Kp, kf, d):
+def _riccati_forward(A, B, Kx, Kp, kf, d, tmp):
     """The step d (N·n) from the gains: δx_0 = 0, δτ_k = kf_k + Kx_k δx_k + Kp_k δτ_{k−1}."""
     N, n = kf.shape
     nx = 2 * n
-    dx = np.zeros(nx)
-    dxn = np.empty(nx)
-    dp = np.zeros(n)
-    du = np.empty(n)
+    dx = tmp[:nx]
+    dxn = tmp[nx : 2 * nx]
+    dp = tmp[2 * nx : 2 * nx + n]
+    du = tmp[2 * nx + n : 2 * nx + 2 * n]
+    dx[:] = 0.0
+    dp[:] = 0.0
     for k in range(N):
         for i in range(n):
             v = kf[k, i]
@@ -724,7 +801,8 @@ def _next_shift(shift, scale):
 @_jit
 def _direction(
     solver, mode, P, base, w, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, g, friction,
-    U, Q, DQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf,
+    U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp,
+    itmp,
 ):  # fmt: skip
     """One Gauss–Newton direction at U (with its rollout Q, DQ): the exact gradient
     ``grad``, the active set (``free`` 0 where τ sits on a bound with the gradient
@@ -737,15 +815,15 @@ def _direction(
     m_all = N * n
     if solver == SOLVER_CONDENSED:
         _gauss_newton_system(
-            mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
-            friction, True, S, grad, H,
+            mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+            friction, True, S, grad, H, tmp,
         )  # fmt: skip
     else:
         _linearize(
-            mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
-            friction, A, B, lx, Wx, gu, qp,
+            mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+            friction, A, B, lx, Wx, gu, qp, tmp,
         )  # fmt: skip
-        _adjoint_gradient(A, B, lx, gu, qp, grad)
+        _adjoint_gradient(A, B, lx, gu, qp, grad, tmp)
     Uf = U.reshape(m_all)
     m = 0
     for a in range(m_all):
@@ -781,9 +859,11 @@ def _direction(
             shift = _next_shift(shift, scale)
         return m, False
     for _attempt in range(12):
-        ok, scale = _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf)
+        ok, scale = _riccati_backward(
+            w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
+        )
         if ok:
-            _riccati_forward(A, B, Kx, Kp, kf, d)
+            _riccati_forward(A, B, Kx, Kp, kf, d, tmp)
             return m, True
         shift = _next_shift(shift, scale)
     return m, False
@@ -793,13 +873,20 @@ def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tu
     """(float64 entries, int64 entries) of the ``work``/``iwork`` arrays `solve_mpc` needs."""
     N, n = int(horizon), int(num_joints)
     m, nx = N * n, 2 * n
-    floats = 3 * m + 2 * (N + 1) * n
+    floats = 5 * m + 2 * (N + 1) * n + _scratch_size(n)
     if SOLVERS.index(solver) == SOLVER_CONDENSED:
         floats += nx * m + 2 * m * m + 2 * m
     else:
         floats += N * nx * nx + N * nx * n + (N + 1) * nx + (N + 1) * nx * nx + 2 * N * n
         floats += N * n * nx + N * n * n + N * n
-    return floats, 2 * m
+    return floats, 2 * m + n
+
+
+@_jit
+def _scratch_size(n):
+    """Floats of the per-iteration temporaries: the Riccati passes' (`_riccati_backward`),
+    or the linearisation's (three n×n Jacobians and `_jacobian_scratch`)."""
+    return max(17 * n * n + 8 * n, 3 * n * n + _jacobian_scratch(n))
 
 
 @_jit
@@ -816,6 +903,8 @@ def _views(work, iwork, N, n, solver):
     Ut, at = _carve(work, at, m_all)
     Qt, at = _carve(work, at, (N + 1) * n)
     DQt, at = _carve(work, at, (N + 1) * n)
+    DDQ, at = _carve(work, at, m_all)
+    DDQt, at = _carve(work, at, m_all)
     grad, at = _carve(work, at, m_all)
     d, at = _carve(work, at, m_all)
     mc = m_all if solver == SOLVER_CONDENSED else 0  # the condensed solver's arrays
@@ -835,7 +924,8 @@ def _views(work, iwork, N, n, solver):
     Kx, at = _carve(work, at, Nr * n * nx)
     Kp, at = _carve(work, at, Nr * n * n)
     kf, at = _carve(work, at, Nr * n)
-    if at > work.shape[0] or 2 * m_all > iwork.shape[0]:
+    tmp, at = _carve(work, at, _scratch_size(n))
+    if at > work.shape[0] or 2 * m_all + n > iwork.shape[0]:
         raise ValueError("solve_mpc: work arrays smaller than workspace_size(N, n, solver)")
     return (
         Ut.reshape((N, n)), Qt.reshape((N + 1, n)), DQt.reshape((N + 1, n)), grad, d,
@@ -843,7 +933,8 @@ def _views(work, iwork, N, n, solver):
         A.reshape((Nr, nx, nx)), B.reshape((Nr, nx, n)), lx.reshape((Ns, nx)),
         Wx.reshape((Ns, nx, nx)), gu.reshape((Nr, n)), qp.reshape((Nr, n)),
         Kx.reshape((Nr, n, nx)), Kp.reshape((Nr, n, n)), kf.reshape((Nr, n)),
-        iwork[:m_all], iwork[m_all : 2 * m_all],
+        tmp, iwork[:m_all], iwork[m_all : 2 * m_all], iwork[2 * m_all : 2 * m_all + n],
+        DDQ.reshape((N, n)), DDQt.reshape((N, n)),
     )  # fmt: skip
 
 
@@ -881,11 +972,11 @@ def solve_mpc(
     dt = settings[2]
     max_iter = int(settings[3])
     has_prev = settings[4] != 0.0
-    Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf, free, idx = _views(
-        work, iwork, N, n, solver
-    )
+    views = _views(work, iwork, N, n, solver)
+    Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[:19]
+    tmp, free, idx, itmp, DDQ, DDQt = views[19:]
     _project(U, lo, hi)
-    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ)
+    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ)
     cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
     status = STATUS_MAX_ITER
     iterations = 0
@@ -895,8 +986,8 @@ def solve_mpc(
         iterations += 1
         m, ok = _direction(
             solver, mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi,
-            dt, gravity, friction, U, Q, DQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
-            Wx, gu, qp, Kx, Kp, kf,
+            dt, gravity, friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
+            Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
         )  # fmt: skip
         if m == 0:
             status = STATUS_CONVERGED
@@ -921,7 +1012,7 @@ def solve_mpc(
             slope = 0.0
             for a in range(m_all):
                 slope += grad[a] * (Utf[a] - Uf[a])
-            _rollout(P, q0, dq0, Ut, dt, gravity, friction, Qt, DQt)
+            _rollout(P, q0, dq0, Ut, dt, gravity, friction, Qt, DQt, DDQt)
             trial = _total_cost(
                 mode, P, base, weights, Qt, DQt, Qr, DQr, target, Ut, Tr, tau_prev, has_prev
             )
@@ -937,6 +1028,7 @@ def solve_mpc(
         U[:, :] = Ut
         Q[:, :] = Qt
         DQ[:, :] = DQt
+        DDQ[:, :] = DDQt
         cost = trial
     return cost, iterations, status
 
@@ -950,14 +1042,14 @@ def _step_at(
     gradient, step and active set, for tests and diagnostics. Returns ok."""
     N, n = U.shape
     solver = int(settings[1])
-    _, _, _, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf, free, idx = _views(
-        work, iwork, N, n, solver
-    )
-    _rollout(P, q0, dq0, U, settings[2], gravity, friction, Q, DQ)
+    views = _views(work, iwork, N, n, solver)
+    grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[3:19]
+    tmp, free, idx, itmp, DDQ, _ = views[19:]
+    _rollout(P, q0, dq0, U, settings[2], gravity, friction, Q, DQ, DDQ)
     _, ok = _direction(
         solver, int(settings[0]), P, base, weights, Qr, DQr, Tr, target, tau_prev,
-        settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, grad, d, free,
-        S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf,
+        settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, grad, d, free,
+        S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
     )  # fmt: skip
     grad_out[:] = grad
     step_out[:] = d
@@ -1175,14 +1267,21 @@ class MPCProblem:
 
     def rollout(self, q: ArrayLike, dq: ArrayLike, U: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Predicted joint angles and velocities (N+1, n) under torques U (N, n)."""
+        Q, DQ, _ = self._predict(q, dq, U)
+        return Q, DQ
+
+    def _predict(
+        self, q: ArrayLike, dq: ArrayLike, U: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         n = self.model.num_joints
         Q = np.empty((self.horizon + 1, n))
         DQ = np.empty((self.horizon + 1, n))
+        DDQ = np.empty((self.horizon, n))
         _rollout(
             self._P, np.array(q, dtype=float), np.array(dq, dtype=float),
-            np.array(U, dtype=float), self.dt, self.gravity, self.friction, Q, DQ,
+            np.array(U, dtype=float), self.dt, self.gravity, self.friction, Q, DQ, DDQ,
         )  # fmt: skip
-        return Q, DQ
+        return Q, DQ, DDQ
 
     def cost(
         self,
@@ -1227,15 +1326,16 @@ class MPCProblem:
         cost = self.cost(
             q, dq, U, q_ref=q_ref, dq_ref=dq_ref, tau_ref=tau_ref, target=target, tau_prev=tau_prev
         )
-        Q, DQ = self.rollout(q, dq, self._U)
+        Q, DQ, DDQ = self._predict(q, dq, self._U)
         m = self._U.size
+        n = self.model.num_joints
         grad = np.empty(m)
         H = np.empty((m, m))
-        S = np.empty((2 * self.model.num_joints, m))
+        S = np.empty((2 * n, m))
         _gauss_newton_system(
-            self._mode, self._P, self._base, self.weights, Q, DQ, self._Qr, self._DQr,
+            self._mode, self._P, self._base, self.weights, Q, DQ, DDQ, self._Qr, self._DQr,
             self._target, self._U, self._Tr, self._prev, tau_prev is not None, self.dt,
-            self.gravity, self.friction, hessian, S, grad, H,
+            self.gravity, self.friction, hessian, S, grad, H, np.empty(_jacobian_scratch(n)),
         )  # fmt: skip
         return cost, grad.reshape(self._U.shape), (H if hessian else None)
 
@@ -1251,10 +1351,12 @@ def dynamics_jacobians(
     """(∂q̈/∂q, ∂q̈/∂q̇, ∂q̈/∂τ) of forward dynamics at one state, each (n, n)."""
     n = model.num_joints
     out = (np.empty((n, n)), np.empty((n, n)), np.empty((n, n)))
+    mu = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (n,)))
+    ddq = np.asarray(forward_dynamics(model, q, dq, tau, gravity, friction=mu), dtype=float)
     _dynamics_jacobians(
-        np.ascontiguousarray(model.packed), np.asarray(q, dtype=float), np.asarray(dq, dtype=float),
-        np.asarray(tau, dtype=float), np.array(gravity, dtype=float).reshape(2),
-        np.ascontiguousarray(np.broadcast_to(np.asarray(friction, dtype=float), (n,))), *out,
+        np.array(model.packed, dtype=float), np.array(q, dtype=float), np.array(dq, dtype=float),
+        ddq, np.array(gravity, dtype=float).reshape(2), mu, *out,
+        _jacobian_views(np.empty(_jacobian_scratch(n)), n),
     )  # fmt: skip
     return out
 
@@ -1271,8 +1373,9 @@ def rnea_derivatives(
     n = model.num_joints
     out = np.empty((n, 2 * n))
     _rnea_derivatives(
-        np.ascontiguousarray(model.packed), np.asarray(q, dtype=float), np.asarray(dq, dtype=float),
-        np.asarray(ddq, dtype=float), np.array(gravity, dtype=float).reshape(2),
-        np.ascontiguousarray(np.broadcast_to(np.asarray(friction, dtype=float), (n,))), out,
+        np.array(model.packed, dtype=float), np.array(q, dtype=float), np.array(dq, dtype=float),
+        np.array(ddq, dtype=float), np.array(gravity, dtype=float).reshape(2),
+        np.array(np.broadcast_to(np.asarray(friction, dtype=float), (n,))), out,
+        _derivative_views(np.empty(_derivative_scratch(n)), n),
     )  # fmt: skip
     return out
