@@ -341,11 +341,9 @@ class TimedMPC(JointSpaceMPC):
             self.gaps.append(abs(before.cost - result.cost) / abs(before.cost))
         if sample:
             self.gaps.append(abs(dense.cost - result.cost) / abs(dense.cost))
-            # Spread the condensed budget over the run's ~200 steps.
-            spent = sum(self.times["condensed"])
-            self.stride = max(
-                1, math.ceil(spent / len(self.times["condensed"]) * 200 / self.budget)
-            )
+            # Spread the condensed budget over the run's ~200 steps; at least 3 samples.
+            each = sum(self.times["condensed"]) / len(self.times["condensed"])
+            self.stride = min(66, max(1, math.ceil(each * 200 / self.budget)))
         self.iterations.append(result.iterations)
         self.steps += 1
         return result
