@@ -270,7 +270,7 @@ def test_solve_mpc_runs_inside_compiled_code_bit_for_bit() -> None:
         inputs["tau_prev"],
     )
     taus = np.empty((steps, 3))
-    _compiled_loop(*p._args(), steps, p.dt, taus)
+    _compiled_loop(*p.solver_arguments(), steps, p.dt, taus)
     np.testing.assert_array_equal(taus, np.array(expected))
 
 

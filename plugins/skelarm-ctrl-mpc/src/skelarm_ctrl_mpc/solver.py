@@ -1203,7 +1203,10 @@ class MPCProblem:
             buffer[...] = 0.0 if value is None else value
         self._settings[4] = 0.0 if tau_prev is None else 1.0
 
-    def _args(self) -> tuple[Any, ...]:
+    def solver_arguments(self) -> tuple[Any, ...]:
+        """The 20 arguments of `solve_mpc` for this problem — the arrays themselves, not
+        copies: fill q0, dq0 (8, 9), Qr, DQr, Tr, target, tau_prev (10–14) and U (15) in
+        place, read U, Q, DQ (15–17) after the call. For compiled callers."""
         return (
             self._P, self._base, self.weights, self._lo, self._hi, self.gravity, self.friction,
             self._settings, self._q0, self._dq0, self._Qr, self._DQr, self._Tr, self._target,
@@ -1230,7 +1233,7 @@ class MPCProblem:
         at the previous step (for ``dtau_weight``; None: no Δτ term at k = 0).
         """
         self._load(q, dq, warm_start, q_ref, dq_ref, tau_ref, target, tau_prev)
-        cost, iterations, status = solve_mpc(*self._args())
+        cost, iterations, status = solve_mpc(*self.solver_arguments())
         return SolveResult(
             tau=self._U.copy(),
             q=self._Q.copy(),
@@ -1260,7 +1263,7 @@ class MPCProblem:
         self._load(q, dq, U, q_ref, dq_ref, tau_ref, target, tau_prev)
         m = self._U.size
         grad, step, free = np.empty(m), np.empty(m), np.empty(m, dtype=np.int64)
-        if not _step_at(*self._args(), grad, step, free):
+        if not _step_at(*self.solver_arguments(), grad, step, free):
             raise FloatingPointError("the Gauss-Newton Hessian could not be factored")
         shape = self._U.shape
         return grad.reshape(shape), step.reshape(shape), free.reshape(shape).astype(bool)
