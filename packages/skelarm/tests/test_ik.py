@@ -405,3 +405,66 @@ def test_two_link_ik_rejects_other_arms_and_elbows() -> None:
         two_link_ik(arm([1.0, 1.0, 1.0]), [1.0, 1.0])
     with pytest.raises(ValueError, match="elbow must be 'up' or 'down'"):
         two_link_ik(arm([1.0, 1.0]), [1.0, 1.0], elbow="left")
+
+
+# -- IK along a path: one compiled call --------------------------------------------------
+def _circle_path(center, radius, count, dt):
+    times = np.arange(count) * dt
+    w = 2.0
+    phase = w * times
+    p = np.column_stack([center[0] + radius * np.cos(phase), center[1] + radius * np.sin(phase)])
+    dp = np.column_stack([-radius * w * np.sin(phase), radius * w * np.cos(phase)])
+    ddp = -(w**2) * (p - np.asarray(center))
+    return times, p, dp, ddp
+
+
+@pytest.mark.parametrize("method", ["lm_sugihara", "sr_inverse", "pseudoinverse"])
+def test_ik_along_a_path_is_the_per_sample_loop_bit_for_bit(method) -> None:
+    model = ArmModel.from_links([0.45, 0.4, 0.3], [1.0, 1.0, 1.0], [0.01, 0.01, 0.01])
+    times, p, dp, ddp = _circle_path((0.5, 0.4), 0.15, 300, 0.01)
+    start = inverse_kinematics(model, p[0], q0=[0.3, 0.6, 0.4], tolerance=1e-12).q
+    solved = skelarm.ik.inverse_kinematics_along_path(
+        model, times, p, dp, ddp, start, method=method, tolerance=1e-11, damping=1e-9
+    )
+    assert solved.failed is None
+    q = np.empty((300, 3))
+    guess = start
+    for k in range(300):
+        if k > 0:
+            h = float(times[k] - times[k - 1])
+            guess = skelarm.ik._predict(
+                model.packed, q[k - 1], h, dp[k - 1], ddp[k - 1], dp[k], ddp[k]
+            )
+        result = inverse_kinematics(
+            model, p[k], method=method, q0=guess, tolerance=1e-11, damping=1e-9
+        )
+        q[k] = result.q
+        assert solved.residual_norm[k] == result.residual_norm
+    assert solved.q.tobytes() == q.tobytes()
+    assert not solved.q.flags.writeable
+
+
+def test_ik_along_a_path_stops_at_the_first_sample_out_of_reach() -> None:
+    model = ArmModel.from_links([1.0, 0.8], [1.0, 0.8], [0.1, 0.05])
+    times = np.linspace(0.0, 1.0, 51)
+    p = np.column_stack([0.5 + 2.0 * times, np.full(51, 0.3)])  # leaves the 1.8 m reach
+    dp = np.column_stack([np.full(51, 2.0), np.zeros(51)])
+    solved = skelarm.ik.inverse_kinematics_along_path(
+        model, times, p, dp, np.zeros((51, 2)), [0.0, 1.0], path_tolerance=1e-6
+    )
+    reach = np.hypot(p[:, 0], p[:, 1]) <= 1.8
+    assert solved.failed == int(np.argmin(reach))
+    assert solved.residual_norm[solved.failed] > 1e-6
+    assert np.all(solved.residual_norm[: solved.failed] <= 1e-6)
+
+
+def test_ik_along_a_path_rejects_what_inverse_kinematics_rejects() -> None:
+    model = ArmModel.from_links([1.0, 0.8, 0.5], [1.0, 0.8, 0.5], [0.1, 0.05, 0.02])
+    times, p, dp, ddp = _circle_path((0.5, 0.4), 0.15, 5, 0.01)
+    with pytest.raises(ValueError, match="'nr'"):
+        skelarm.ik.inverse_kinematics_along_path(model, times, p, dp, ddp, [0, 0, 0], method="nr")
+    with pytest.raises(ValueError, match="q0 needs 3"):
+        skelarm.ik.inverse_kinematics_along_path(model, times, p, dp, ddp, [0, 0])
+    p[2] = np.nan
+    with pytest.raises(ValueError, match="target must be 2 finite numbers"):
+        skelarm.ik.inverse_kinematics_along_path(model, times, p, dp, ddp, [0.1, 0.2, 0.3])

@@ -13,6 +13,7 @@ from skelarm import (
     SampledJointReference,
     Skeleton,
     forward_kinematics,
+    inverse_kinematics,
     jacobian,
     tip_position,
 )
@@ -138,3 +139,37 @@ def test_single_joint_arm_is_rejected() -> None:
     p, dp, ddp = straight_line_path(skeleton.tip, [1.0, 0.0], times, 1.0, "linear")
     with pytest.raises(ConfigError, match="at least 2 joints"):
         joint_reference_from_tip_path(skeleton, times, p, dp, ddp)
+
+
+def python_loop_positions(
+    skeleton: Skeleton, times: np.ndarray, p: np.ndarray, dp: np.ndarray, ddp: np.ndarray
+) -> np.ndarray:
+    """The reference positions as they were built before the loop was compiled: one
+    `inverse_kinematics` call per sample, warm-started by the flow prediction. The oracle
+    the compiled loop must match bit for bit."""
+    from skelarm.ik import _predict
+
+    model = skeleton.model
+    q = np.empty((times.shape[0], model.num_joints))
+    guess = np.array(skeleton.q, dtype=np.float64)
+    for k in range(times.shape[0]):
+        if k > 0:
+            h = float(times[k] - times[k - 1])
+            guess = _predict(model.packed, q[k - 1], h, dp[k - 1], ddp[k - 1], dp[k], ddp[k])
+        result = inverse_kinematics(model, p[k], q0=guess, tolerance=1e-11, damping=1e-12)
+        assert result.residual_norm <= 1e-6
+        q[k] = result.q
+    return q
+
+
+@pytest.mark.parametrize(
+    ("make", "target"),
+    [(two_link, [0.55, 1.21]), (two_link, [1.6, -0.3]), (four_link, [0.2, 0.85])],
+)
+def test_compiled_reference_positions_are_the_python_loops_bit_for_bit(
+    make: Callable[[], Skeleton], target: list[float]
+) -> None:
+    skeleton = make()
+    times, p, dp, ddp, ref = reach(skeleton, target)
+    expected = python_loop_positions(skeleton, times, p, dp, ddp)
+    assert ref.q.tobytes() == expected.tobytes()

@@ -75,7 +75,9 @@ __all__ = [
     "IK_STATUSES",
     "SINGULAR_NUDGE",
     "IKResult",
+    "PathIKResult",
     "inverse_kinematics",
+    "inverse_kinematics_along_path",
     "two_link_ik",
 ]
 
@@ -398,6 +400,195 @@ def _solve_kernel(P, base, target, q, method, max_iterations, tol, step_tol, dam
         if q[i] == P[i, Q_MIN] or q[i] == P[i, Q_MAX]:
             on_limit += 1
     return res, iterations, status, on_limit
+
+
+# --------------------------------------------------------------------------------------
+# IK along a tip path: one compiled call for every sample
+# --------------------------------------------------------------------------------------
+# Regularisation of JJᵀ (m²) in the pseudoinverse flow, so that a pose exactly on a
+# singularity gives a finite rate; far below JJᵀ of any pose a path can be followed through.
+_FLOW_EPSILON = 1e-12
+
+
+@_jit
+def _pinv_rate(P, q, v, out):
+    """out = J⁺(q) v = Jᵀ (JJᵀ)⁻¹ v for one pose, in closed form."""
+    n = q.shape[0]
+    jx = np.empty(n)
+    jy = np.empty(n)
+    theta = 0.0
+    for i in range(n):
+        theta += q[i]
+        jx[i] = P[i, LENGTH] * math.cos(theta)
+        jy[i] = P[i, LENGTH] * math.sin(theta)
+    # Column i of J is the tip relative to joint i turned +90°: a suffix sum of segments.
+    rx = 0.0
+    ry = 0.0
+    for i in range(n - 1, -1, -1):
+        rx += jx[i]
+        ry += jy[i]
+        jx[i] = -ry
+        jy[i] = rx
+    a = _FLOW_EPSILON
+    b = 0.0
+    c = _FLOW_EPSILON
+    for i in range(n):
+        a += jx[i] * jx[i]
+        b += jx[i] * jy[i]
+        c += jy[i] * jy[i]
+    det = a * c - b * b
+    w0 = (c * v[0] - b * v[1]) / det
+    w1 = (a * v[1] - b * v[0]) / det
+    for i in range(n):
+        out[i] = jx[i] * w0 + jy[i] * w1
+
+
+@_jit
+def _predict(P, q, h, v0, a0, v1, a1):
+    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t0, t0 + h] from q.
+
+    ṗ at the midpoint comes from the cubic Hermite interpolant of ṗ through its end
+    values and slopes (p̈): accurate to O(h⁴), like the RK4 step itself.
+    """
+    vm = 0.5 * (v0 + v1) + 0.125 * h * (a0 - a1)
+    n = q.shape[0]
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    _pinv_rate(P, q, v0, k1)
+    _pinv_rate(P, q + 0.5 * h * k1, vm, k2)
+    _pinv_rate(P, q + 0.5 * h * k2, vm, k3)
+    _pinv_rate(P, q + h * k3, v1, k4)
+    return q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@_jit
+def _path_kernel(
+    P,
+    base,
+    times,
+    p,
+    dp,
+    ddp,
+    method,
+    max_iterations,
+    tol,
+    step_tol,
+    damping,
+    path_tol,
+    q,
+    residual,
+):
+    """IK of every sample of a tip path into q (K, n), q[0] holding the start pose.
+
+    Sample k > 0 starts from sample k − 1 advanced along the pseudoinverse flow
+    (`_predict`). Returns (k, status) of the first sample whose residual exceeds
+    ``path_tol`` or whose IK failed on non-finite input (status −1), else (−1, 0).
+    """
+    for k in range(times.shape[0]):
+        if k > 0:
+            q[k] = _predict(
+                P, q[k - 1], times[k] - times[k - 1], dp[k - 1], ddp[k - 1], dp[k], ddp[k]
+            )
+        res, _, status, _ = _solve_kernel(
+            P, base, p[k], q[k], method, max_iterations, tol, step_tol, damping
+        )
+        residual[k] = res
+        if status < 0 or not res <= path_tol:
+            return k, status
+    return -1, 0
+
+
+@attrs.frozen(eq=False)
+class PathIKResult:
+    """Outcome of `inverse_kinematics_along_path`.
+
+    Attributes:
+        q: joint angles (rad) per sample, shape (K, n); rows after ``failed`` are unset.
+        residual_norm: ‖p_k − tip(q_k)‖ (m) per sample, shape (K,), likewise.
+        failed: the first sample missed by more than ``path_tolerance`` (None: none was).
+    """
+
+    q: FloatArray
+    residual_norm: FloatArray
+    failed: int | None
+
+
+def inverse_kinematics_along_path(
+    model: ArmModel,
+    times: ArrayLike,
+    p: ArrayLike,
+    dp: ArrayLike,
+    ddp: ArrayLike,
+    q0: ArrayLike,
+    *,
+    method: str = "lm_sugihara",
+    max_iterations: int = 100,
+    tolerance: float = 1e-6,
+    step_tolerance: float = 1e-9,
+    damping: float = 1e-3,
+    path_tolerance: float = math.inf,
+) -> PathIKResult:
+    """`inverse_kinematics` at every sample of a tip path p(t), in one compiled call.
+
+    Sample 0 starts from ``q0``; sample k from sample k − 1 advanced one RK4 step along
+    the pseudoinverse flow q̇ = J⁺(q) ṗ(t) (ṗ = ``dp``, p̈ = ``ddp`` give its Hermite
+    midpoint), so IK only polishes a pose already on the path and the samples stay on
+    one smooth branch of solutions. Stops at the first sample missed by more than
+    ``path_tolerance`` (m). ``times`` (K,), ``p``/``dp``/``ddp`` (K, 2); the other
+    keywords are those of `inverse_kinematics`.
+
+    Raises:
+        ValueError: as `inverse_kinematics` (including a prediction that is not finite,
+            reported as a bad start pose).
+    """
+    code = _METHOD_CODES.get(method)
+    if code is None:
+        raise ValueError(f"unknown IK method {method!r}; valid methods: {', '.join(IK_METHODS)}")
+    n = model.num_joints
+    if code == _NR and n != 2:
+        raise ValueError(
+            f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
+            f"this arm has {n} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
+        )
+    # Fresh writable C-contiguous float64 arrays: one compiled specialisation for all callers.
+    t = np.array(times, dtype=np.float64).reshape(-1)
+    count = t.shape[0]
+    tips, rates, accels = (np.array(v, dtype=np.float64).reshape(count, 2) for v in (p, dp, ddp))
+    q = np.empty((count, n))
+    start = np.array(q0, dtype=np.float64).reshape(-1)
+    if start.shape[0] != n:
+        _raise_bad_input(tips[0] if count else (0.0, 0.0), q0, n)
+    if max_iterations < 0 or tolerance < 0 or step_tolerance < 0 or damping < 0:
+        raise ValueError(
+            "IK max_iterations, tolerance, step_tolerance and damping must be >= 0, got "
+            f"{max_iterations}, {tolerance}, {step_tolerance}, {damping}"
+        )
+    residual = np.empty(count)
+    if count:
+        q[0] = start
+    failed, status = _path_kernel(
+        model.packed,
+        model.base_length,
+        t,
+        tips,
+        rates,
+        accels,
+        code,
+        int(max_iterations),
+        float(tolerance),
+        float(step_tolerance),
+        float(damping),
+        float(path_tolerance),
+        q,
+        residual,
+    )
+    if status < 0:
+        _raise_bad_input(tips[failed], q[failed], n)
+    q.flags.writeable = False
+    residual.flags.writeable = False
+    return PathIKResult(q, residual, None if failed < 0 else int(failed))
 
 
 # --------------------------------------------------------------------------------------

@@ -23,6 +23,7 @@ replaces the whole table, since the old type's keys mean nothing to the new one.
 from __future__ import annotations
 
 import copy
+import functools
 import importlib.metadata
 import os
 import tempfile
@@ -349,7 +350,10 @@ def _scenario_from_config(
 # --------------------------------------------------------------------------------------
 # Running and reproducing
 # --------------------------------------------------------------------------------------
+@functools.cache
 def _version(distribution: str) -> str | None:
+    # Cached: reading distribution metadata costs ~0.6 ms a name, and installed versions
+    # do not change while a process runs.
     try:
         return importlib.metadata.version(distribution)
     except importlib.metadata.PackageNotFoundError:

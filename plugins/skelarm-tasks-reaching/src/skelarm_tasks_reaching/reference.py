@@ -7,6 +7,7 @@ path uses (reaching here; curves and recorded tip paths in skelarm-tasks-trackin
   of that sample: the previous sample advanced one step along the pseudoinverse flow
   q̇ = J⁺(q) ṗ(t) with RK4. The prediction is already on the path to ~1e-12 m, so IK only
   polishes it (0–1 iterations) and the samples lie on one smooth branch of solutions.
+  All samples are one compiled call (`skelarm.ik.inverse_kinematics_along_path`).
 * **rates** — q̇_r = J⁺ ṗ with J⁺ = Jᵀ(JJᵀ)⁻¹ (the inverse of J for a two-joint arm).
 * **accelerations** — the exact time derivative of J⁺ṗ along the flow:
 
@@ -23,16 +24,13 @@ No finite differences of samples are involved: ṗ and p̈ come from the path it
 
 from __future__ import annotations
 
-import math
-
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm import SampledJointReference, Skeleton, forward_kinematics, jacobian, jdot_qdot
 from skelarm.config import ConfigError, Problem
-from skelarm.ik import inverse_kinematics
-from skelarm.model import LENGTH, ArmModel
+from skelarm.ik import inverse_kinematics_along_path
+from skelarm.model import ArmModel
 from skelarm_tasks_reaching.schedules import evaluate_schedule
 
 __all__ = [
@@ -82,59 +80,6 @@ def straight_line_path(
     s, ds, dds = evaluate_schedule(schedule, np.asarray(times, dtype=np.float64).reshape(-1), T)
     d = b - a
     return a + s[:, None] * d, ds[:, None] * d, dds[:, None] * d
-
-
-@numba.njit(cache=True, nogil=True)
-def _pinv_rate(P, q, v, out):  # type: ignore[no-untyped-def,unused-ignore]
-    """out = J⁺(q) v = Jᵀ (JJᵀ)⁻¹ v for one pose (P = ArmModel.packed), in closed form."""
-    n = q.shape[0]
-    jx = np.empty(n)
-    jy = np.empty(n)
-    theta = 0.0
-    for i in range(n):
-        theta += q[i]
-        jx[i] = P[i, LENGTH] * math.cos(theta)
-        jy[i] = P[i, LENGTH] * math.sin(theta)
-    # Column i of J is the tip relative to joint i turned +90°: a suffix sum of segments.
-    rx = 0.0
-    ry = 0.0
-    for i in range(n - 1, -1, -1):
-        rx += jx[i]
-        ry += jy[i]
-        jx[i] = -ry
-        jy[i] = rx
-    a = _EPSILON
-    b = 0.0
-    c = _EPSILON
-    for i in range(n):
-        a += jx[i] * jx[i]
-        b += jx[i] * jy[i]
-        c += jy[i] * jy[i]
-    det = a * c - b * b
-    w0 = (c * v[0] - b * v[1]) / det
-    w1 = (a * v[1] - b * v[0]) / det
-    for i in range(n):
-        out[i] = jx[i] * w0 + jy[i] * w1
-
-
-@numba.njit(cache=True, nogil=True)
-def _predict(P, q, h, v0, a0, v1, a1):  # type: ignore[no-untyped-def,unused-ignore]
-    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t0, t0 + h] from q (P = ArmModel.packed).
-
-    ṗ at the midpoint comes from the cubic Hermite interpolant of ṗ through its end
-    values and slopes (p̈): accurate to O(h⁴), like the RK4 step itself.
-    """
-    vm = 0.5 * (v0 + v1) + 0.125 * h * (a0 - a1)
-    n = q.shape[0]
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    _pinv_rate(P, q, v0, k1)
-    _pinv_rate(P, q + 0.5 * h * k1, vm, k2)
-    _pinv_rate(P, q + 0.5 * h * k2, vm, k3)
-    _pinv_rate(P, q + h * k3, v1, k4)
-    return q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def _solve2(A: FloatArray, b: FloatArray) -> FloatArray:
@@ -209,30 +154,27 @@ def joint_reference_from_tip_path(
                 )
             ]
         )
-    q = np.empty((count, n))
-    packed = model.packed
-    guess = np.array(skeleton.q, dtype=np.float64)
-    for k in range(count):
-        if k > 0:
-            guess = _predict(
-                packed, q[k - 1], float(t[k] - t[k - 1]), V[k - 1], A[k - 1], V[k], A[k]
-            )
-        try:
-            result = inverse_kinematics(
-                model,
-                P[k],
-                method=ik_method,
-                q0=guess,
-                tolerance=_IK_TOLERANCE,
-                damping=_IK_DAMPING,
-            )
-        except ValueError as exc:
-            raise ConfigError(
-                [Problem(key_path, f"cannot be converted to joint space: {exc}")]
-            ) from None
-        if not result.residual_norm <= path_tolerance:
-            raise _unreachable(key_path, float(t[k]), P[k], result.residual_norm)
-        q[k] = result.q
+    try:
+        solved = inverse_kinematics_along_path(
+            model,
+            t,
+            P,
+            V,
+            A,
+            skeleton.q,
+            method=ik_method,
+            tolerance=_IK_TOLERANCE,
+            damping=_IK_DAMPING,
+            path_tolerance=path_tolerance,
+        )
+    except ValueError as exc:
+        raise ConfigError(
+            [Problem(key_path, f"cannot be converted to joint space: {exc}")]
+        ) from None
+    if solved.failed is not None:
+        k = solved.failed
+        raise _unreachable(key_path, float(t[k]), P[k], float(solved.residual_norm[k]))
+    q = solved.q
     dq, ddq = _rates(model, q, V, A)
     if not (np.all(np.isfinite(dq)) and np.all(np.isfinite(ddq))):
         bad = int(np.flatnonzero(~np.all(np.isfinite(dq) & np.isfinite(ddq), axis=1))[0])
