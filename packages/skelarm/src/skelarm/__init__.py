@@ -9,91 +9,221 @@ registries through which every task type and controller arrives.
     >>> log = run_scenario(load_scenario("examples/reach.toml"))  # doctest: +SKIP
     >>> log["tip"][-1]  # doctest: +SKIP
 
-``import skelarm`` never imports Qt; the GUI is the ``skelarm-gui`` plugin.
+``import skelarm`` never imports Qt (the GUI is the ``skelarm-gui`` plugin) and imports
+nothing heavy: each name below is imported from its module on first access, and the
+compiled kernels import numba only when one is first called (`skelarm.lazyjit`).
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-from skelarm import kernels
-from skelarm.config import ConfigError
-from skelarm.control import (
-    Controller,
-    JointReference,
-    Retargetable,
-    SampledJointReference,
-    SampledTaskReference,
-)
-from skelarm.dynamics import (
-    bias_forces,
-    forward_dynamics,
-    gravity_torques,
-    kinetic_energy,
-    mass_matrix,
-    potential_energy,
-    rnea,
-)
-from skelarm.hookspecs import hookimpl
-from skelarm.kinematics import (
-    IKResult,
-    Kinematics,
-    forward_kinematics,
-    inverse_kinematics,
-    jacobian,
-    jdot_qdot,
-    tip_position,
-    two_link_ik,
-)
-from skelarm.model import ArmModel, JointLimitWarning, Skeleton
-from skelarm.plugins import (
-    Registry,
-    build_controller,
-    controller_types,
-    get_registry,
-    reference_builders,
-    register_controller,
-    register_reference_builder,
-    register_task_type,
-    task_types,
-    use_registry,
-)
-from skelarm.recording import ChannelInfo, LogFormatError, StateLog
-from skelarm.scenario import (
-    Scenario,
-    compare_logs,
-    export_scenario_toml,
-    load_reference_log,
-    load_scenario,
-    rerun_log,
-    run_metrics,
-    run_scenario,
-    scenario_from_config,
-    scenario_from_log,
-)
-from skelarm.simulate import Simulation, SimulationError, simulate_controlled
-from skelarm.specs import (
-    CommandSpec,
-    ControllerSpec,
-    CurveSpec,
-    MetricSpec,
-    Overlay,
-    PathMarker,
-    ReferenceBuilderSpec,
-    TargetMarker,
-    TaskTypeSpec,
-)
-from skelarm.task import (
-    Simulator,
-    Target,
-    Task,
-    active_target_index,
-    apply_active_target,
-    multi_target_specs,
-)
+import importlib
+from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from skelarm import kernels
+    from skelarm.config import (
+        ConfigError,
+    )
+    from skelarm.control import (
+        Controller,
+        JointReference,
+        Retargetable,
+        SampledJointReference,
+        SampledTaskReference,
+    )
+    from skelarm.dynamics import (
+        bias_forces,
+        forward_dynamics,
+        gravity_torques,
+        kinetic_energy,
+        mass_matrix,
+        potential_energy,
+        rnea,
+    )
+    from skelarm.hookspecs import (
+        hookimpl,
+    )
+    from skelarm.kinematics import (
+        IKResult,
+        Kinematics,
+        forward_kinematics,
+        inverse_kinematics,
+        jacobian,
+        jdot_qdot,
+        tip_position,
+        two_link_ik,
+    )
+    from skelarm.model import (
+        ArmModel,
+        JointLimitWarning,
+        Skeleton,
+    )
+    from skelarm.plugins import (
+        Registry,
+        build_controller,
+        controller_types,
+        get_registry,
+        reference_builders,
+        register_controller,
+        register_reference_builder,
+        register_task_type,
+        task_types,
+        use_registry,
+    )
+    from skelarm.recording import (
+        ChannelInfo,
+        LogFormatError,
+        StateLog,
+    )
+    from skelarm.scenario import (
+        Scenario,
+        compare_logs,
+        export_scenario_toml,
+        load_reference_log,
+        load_scenario,
+        rerun_log,
+        run_metrics,
+        run_scenario,
+        scenario_from_config,
+        scenario_from_log,
+    )
+    from skelarm.simulate import (
+        Simulation,
+        SimulationError,
+        simulate_controlled,
+    )
+    from skelarm.specs import (
+        CommandSpec,
+        ControllerSpec,
+        CurveSpec,
+        MetricSpec,
+        Overlay,
+        PathMarker,
+        ReferenceBuilderSpec,
+        TargetMarker,
+        TaskTypeSpec,
+    )
+    from skelarm.task import (
+        Simulator,
+        Target,
+        Task,
+        active_target_index,
+        apply_active_target,
+        multi_target_specs,
+    )
+
+# Public name → the module it lives in, imported on first access (PEP 562).
+_LAZY: dict[str, tuple[str, ...]] = {
+    "skelarm.config": ("ConfigError",),
+    "skelarm.control": (
+        "Controller",
+        "JointReference",
+        "Retargetable",
+        "SampledJointReference",
+        "SampledTaskReference",
+    ),
+    "skelarm.dynamics": (
+        "bias_forces",
+        "forward_dynamics",
+        "gravity_torques",
+        "kinetic_energy",
+        "mass_matrix",
+        "potential_energy",
+        "rnea",
+    ),
+    "skelarm.hookspecs": ("hookimpl",),
+    "skelarm.kinematics": (
+        "IKResult",
+        "Kinematics",
+        "forward_kinematics",
+        "inverse_kinematics",
+        "jacobian",
+        "jdot_qdot",
+        "tip_position",
+        "two_link_ik",
+    ),
+    "skelarm.model": (
+        "ArmModel",
+        "JointLimitWarning",
+        "Skeleton",
+    ),
+    "skelarm.plugins": (
+        "Registry",
+        "build_controller",
+        "controller_types",
+        "get_registry",
+        "reference_builders",
+        "register_controller",
+        "register_reference_builder",
+        "register_task_type",
+        "task_types",
+        "use_registry",
+    ),
+    "skelarm.recording": (
+        "ChannelInfo",
+        "LogFormatError",
+        "StateLog",
+    ),
+    "skelarm.scenario": (
+        "Scenario",
+        "compare_logs",
+        "export_scenario_toml",
+        "load_reference_log",
+        "load_scenario",
+        "rerun_log",
+        "run_metrics",
+        "run_scenario",
+        "scenario_from_config",
+        "scenario_from_log",
+    ),
+    "skelarm.simulate": (
+        "Simulation",
+        "SimulationError",
+        "simulate_controlled",
+    ),
+    "skelarm.specs": (
+        "CommandSpec",
+        "ControllerSpec",
+        "CurveSpec",
+        "MetricSpec",
+        "Overlay",
+        "PathMarker",
+        "ReferenceBuilderSpec",
+        "TargetMarker",
+        "TaskTypeSpec",
+    ),
+    "skelarm.task": (
+        "Simulator",
+        "Target",
+        "Task",
+        "active_target_index",
+        "apply_active_target",
+        "multi_target_specs",
+    ),
+}
+_MODULE_OF = {name: module for module, names in _LAZY.items() for name in names}
+_MODULE_OF["kernels"] = "skelarm.kernels"
 
 try:
     __version__ = version("skelarm")
 except PackageNotFoundError:  # running from a source tree without installing
     __version__ = "0.0.0"
+
+
+def __getattr__(name: str) -> Any:
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'skelarm' has no attribute {name!r}")
+    imported = importlib.import_module(module)
+    value = imported if name == "kernels" else getattr(imported, name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "ArmModel",

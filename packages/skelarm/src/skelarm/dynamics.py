@@ -25,10 +25,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skelarm.lazyjit import kernel
 from skelarm.model import ArmModel
 
 __all__ = [
@@ -46,7 +46,7 @@ FloatArray = NDArray[np.float64]
 _ZERO2 = np.zeros(2)
 _ZERO2.flags.writeable = False
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = kernel  # numba.njit(cache=True, nogil=True), compiled on first use
 
 
 # --------------------------------------------------------------------------------------

@@ -64,10 +64,10 @@ import math
 from typing import Any
 
 import attrs
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skelarm.lazyjit import kernel
 from skelarm.model import LENGTH, Q_MAX, Q_MIN, ArmModel, Skeleton
 
 __all__ = [
@@ -131,7 +131,7 @@ class IKResult:
 # --------------------------------------------------------------------------------------
 # Compiled kernel. P is ArmModel.packed: [l, m, I, cx, cy, qmin, qmax] per link.
 # --------------------------------------------------------------------------------------
-_jit = numba.njit(cache=True, nogil=True)
+_jit = kernel  # numba.njit(cache=True, nogil=True), compiled on first use
 
 
 @_jit

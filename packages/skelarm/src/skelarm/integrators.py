@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -53,6 +52,7 @@ from skelarm.dynamics import (
     _rnea_kernel,
     _step_kernel,
 )
+from skelarm.lazyjit import kernel
 from skelarm.model import ArmModel
 
 __all__ = [
@@ -83,7 +83,7 @@ CONSTRAINT = 2
 FloatArray = NDArray[np.float64]
 _MAX_PIVOTS = 64  # Murty's method needs a handful of pivots on these sizes; a cap for safety
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = kernel  # numba.njit(cache=True, nogil=True), compiled on first use
 
 
 def integrator_code(name: str) -> int:

@@ -33,6 +33,7 @@ com x, com y, q min, q max.
 | `impact` | P, q, dq — removes the velocity into the stops q is on by an inelastic impulse (dq overwritten); True if one was applied |
 """
 
+from skelarm import lazyjit
 from skelarm.dynamics import (
     _cholesky_factor as cholesky_factor,
 )
@@ -55,6 +56,11 @@ from skelarm.dynamics import (
     _step_kernel as step_into,
 )
 from skelarm.integrators import constrained_forward_dynamics, impact, plant_step
+
+# Kernels are compiled lazily (`skelarm.lazyjit`); code importing this module calls
+# them from its own numba functions, which needs the real dispatchers (this replaces
+# the names above too).
+lazyjit.materialize()
 
 __all__ = [
     "cholesky_factor",

@@ -14,10 +14,10 @@ from __future__ import annotations
 import math
 
 import attrs
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skelarm.lazyjit import kernel
 from skelarm.model import ArmModel
 
 __all__ = [
@@ -109,7 +109,7 @@ def forward_kinematics(
     return Kinematics(angles=theta, joints=joints, tip=tip, coms=coms, jacobian=jac, **fields)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel  # numba.njit(cache=True, nogil=True), compiled on first use
 def _tip_kernel(P, base_length, q, out):
     theta = 0.0
     x = base_length

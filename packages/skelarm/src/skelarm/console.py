@@ -1,0 +1,25 @@
+"""The ``skelarm`` console script: answers ``--version`` at once, else runs `skelarm.cli`.
+
+``skelarm --version`` must not pay for numpy, the plugin registry (which imports every
+plugin) or numba; `skelarm.cli` imports all of those, so this module stands in front of it.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+__all__ = ["main"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``skelarm`` command (see `skelarm.cli.main`); returns the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args == ["--version"]:
+        from skelarm import __version__
+
+        print(f"skelarm {__version__}")
+        return 0
+    from skelarm.cli import main as cli_main
+
+    return cli_main(args)

@@ -1,0 +1,97 @@
+"""Compiled kernels that cost nothing until one is called.
+
+Importing numba takes ~0.5–1 s, which commands such as ``skelarm --version``,
+``plugins`` or ``validate`` never need. So the kernel modules mark their functions with
+`kernel` instead of ``numba.njit``: each stays a plain function behind a small proxy
+until the first call of any kernel from Python (or `materialize`). Then numba is
+imported once, every marked function becomes ``numba.njit(cache=True, nogil=True)``
+of itself, and the proxies are replaced by those dispatchers in the globals of every
+module that holds one — numba resolves a kernel's callees from its globals when it
+compiles it, and Python callers then call the dispatcher directly, at no extra cost.
+Nothing is compiled here: each dispatcher compiles (or loads from the on-disk cache)
+the signatures it is called with, so a run compiles only what it calls.
+
+Code outside skelarm that wants the kernels inside its own ``numba.njit`` functions
+imports `skelarm.kernels`, which materializes them on import.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["LazyKernel", "kernel", "materialize", "materialized"]
+
+_pending: list[LazyKernel] = []
+_jit: Callable[[Callable[..., Any]], Any] | None = None  # numba.njit(...) once materialized
+
+
+class LazyKernel:
+    """A function to be compiled by numba on first use; calls and attributes go to the
+    dispatcher (``py_func`` is the Python function)."""
+
+    def __init__(self, func: Callable[..., Any]) -> None:
+        self.py_func = func
+        self.dispatcher: Any = None
+        self.__name__ = func.__name__
+        self.__qualname__ = func.__qualname__
+        self.__module__ = func.__module__
+        self.__doc__ = func.__doc__
+        self.__wrapped__ = func
+
+    def __call__(self, *args: Any) -> Any:
+        if self.dispatcher is None:
+            materialize()
+        return self.dispatcher(*args)
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "dispatcher":  # not set yet (during __init__)
+            raise AttributeError(name)
+        if self.dispatcher is None:
+            materialize()
+        return getattr(self.dispatcher, name)
+
+    def __repr__(self) -> str:
+        state = "compiled" if self.dispatcher is not None else "not yet compiled"
+        return f"<kernel {self.__module__}.{self.__qualname__} ({state})>"
+
+
+def kernel(func: Callable[..., Any]) -> Any:
+    """Mark ``func`` as a numba kernel (``njit(cache=True, nogil=True)``), compiled lazily.
+
+    Once kernels are materialized this is ``numba.njit`` itself.
+    """
+    if _jit is not None:
+        return _jit(func)
+    proxy = LazyKernel(func)
+    _pending.append(proxy)
+    return proxy
+
+
+def materialized() -> bool:
+    """Whether numba has been imported and the kernels turned into dispatchers."""
+    return _jit is not None
+
+
+def materialize() -> None:
+    """Import numba and turn every pending kernel into its dispatcher (idempotent)."""
+    global _jit
+    if _jit is not None:
+        return
+    import numba
+
+    jit = numba.njit(cache=True, nogil=True)
+    for proxy in _pending:
+        proxy.dispatcher = jit(proxy.py_func)
+    # Replace the proxies wherever a module holds one: in the kernel modules themselves
+    # and in every module that imported a kernel by name.
+    for module in list(sys.modules.values()):
+        namespace = getattr(module, "__dict__", None)
+        if not isinstance(namespace, dict):
+            continue
+        for name, value in list(namespace.items()):
+            if type(value) is LazyKernel:
+                namespace[name] = value.dispatcher
+    _pending.clear()
+    _jit = jit

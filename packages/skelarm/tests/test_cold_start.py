@@ -1,0 +1,124 @@
+"""A cold start pays only for what it uses: the quick commands never import numba,
+``import skelarm`` is light but keeps every public name, kernels compile on first call."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import skelarm
+
+ROBOT = """
+[skeleton]
+[[skeleton.link]]
+length = 0.5
+mass = 1.0
+inertia = 0.01
+[[skeleton.link]]
+length = 0.4
+mass = 0.8
+inertia = 0.01
+"""
+
+
+def _python(code: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=False,
+        env={**os.environ, **(env or {})},
+    )
+
+
+def _numba_after(argv: list[str], env: dict[str, str] | None = None) -> tuple[bool, str]:
+    """Run ``skelarm ARGV`` in a fresh interpreter; was numba imported, and its stdout."""
+    code = (
+        "import sys, json, io, contextlib\n"
+        "from skelarm.console import main\n"
+        "out = io.StringIO()\n"
+        "with contextlib.redirect_stdout(out):\n"
+        "    try:\n"
+        f"        main({argv!r})\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "print(json.dumps(['numba' in sys.modules, out.getvalue()]))\n"
+    )
+    result = _python(code, env)
+    assert result.returncode == 0, result.stderr
+    imported, stdout = json.loads(result.stdout.splitlines()[-1])
+    return imported, stdout
+
+
+def test_version_imports_neither_numba_nor_numpy_nor_the_plugins() -> None:
+    result = _python(
+        "import sys\nfrom skelarm.console import main\nmain(['--version'])\n"
+        "print(sorted(m for m in ('numba', 'numpy', 'pluggy') if m in sys.modules))"
+    )
+    assert result.stdout.splitlines() == [f"skelarm {skelarm.__version__}", "[]"]
+
+
+# The MPC plugin's solver module imports numba when the plugin is loaded (every command
+# but --version loads all plugins); that import belongs to that plugin, so these checks
+# of the kernel and the other plugins leave it out.
+WITHOUT_MPC = {"SKELARM_DISABLE_PLUGINS": "ctrl_mpc"}
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["plugins"], ["run", "--help"]])
+def test_quick_commands_do_not_import_numba(argv: list[str]) -> None:
+    imported, stdout = _numba_after(argv, WITHOUT_MPC)
+    assert stdout.strip()
+    assert not imported
+
+
+def test_validate_does_not_import_numba_when_nothing_needs_computing(tmp_path: Path) -> None:
+    robot = tmp_path / "robot.toml"
+    robot.write_text(ROBOT, encoding="utf-8")
+    broken = tmp_path / "broken.toml"
+    broken.write_text(ROBOT.replace("mass = 1.0", "mass = -1.0"), encoding="utf-8")
+    imported, stdout = _numba_after(["validate", str(robot), str(broken)], WITHOUT_MPC)
+    assert f"{robot}: ok (robot only)" in stdout
+    assert "[skeleton.link][0].mass must be >= 0" in stdout
+    assert not imported
+
+
+def test_import_skelarm_is_light_and_every_public_name_is_importable() -> None:
+    code = (
+        "import sys, skelarm\n"
+        "light = 'numba' not in sys.modules and 'skelarm.scenario' not in sys.modules\n"
+        "names = [getattr(skelarm, name) for name in skelarm.__all__]\n"
+        "missing = [n for n in skelarm.__all__ if n not in dir(skelarm)]\n"
+        "print(light, len(names) == len(skelarm.__all__), missing)\n"
+    )
+    result = _python(code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["True", "True", "[]"]
+
+
+def test_an_unknown_attribute_is_still_an_attribute_error() -> None:
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        skelarm.nope  # noqa: B018
+
+
+def test_kernels_become_numba_dispatchers_on_first_call_and_callers_see_them() -> None:
+    code = (
+        "import sys, numpy as np\n"
+        "from skelarm import ArmModel, forward_dynamics\n"
+        "import skelarm.dynamics as d\n"
+        "before = 'numba' in sys.modules, type(d._rnea_kernel).__name__\n"
+        "m = ArmModel.from_links([1.0, 0.5], [1.0, 1.0], [0.1, 0.1])\n"
+        "forward_dynamics(m, np.zeros(2), np.zeros(2), np.ones(2))\n"
+        "import skelarm.integrators as i\n"
+        "after = 'numba' in sys.modules, type(d._rnea_kernel).__name__, type(i._step_kernel).__name__\n"
+        "print(before, after)\n"
+    )
+    result = _python(code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == (
+        "(False, 'LazyKernel') (True, 'CPUDispatcher', 'CPUDispatcher')"
+    )
