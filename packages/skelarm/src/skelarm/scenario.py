@@ -498,8 +498,12 @@ def run_scenario(
     progress: ProgressCallback | None = None,
     integrator: str | None = None,
     limits: str | None = None,
+    python_loop: bool = False,
 ) -> StateLog:
     """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
+
+    A controller with a compiled law runs as one compiled call; ``python_loop=True``
+    forces the Python reference loop (same results; ``run.loop`` in the log says which).
 
     With ``controller`` given, that (programmatic) controller runs instead of the
     ``[controller]`` table; such a log has no controller config to re-run from.
@@ -536,6 +540,7 @@ def run_scenario(
         progress=progress,
         integrator=settings.integrator,
         limits=settings.limits,
+        python_loop=python_loop,
     )
 
 
