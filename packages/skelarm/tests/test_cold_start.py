@@ -63,15 +63,15 @@ def test_version_imports_neither_numba_nor_numpy_nor_the_plugins() -> None:
     assert result.stdout.splitlines() == [f"skelarm {skelarm.__version__}", "[]"]
 
 
-# The MPC plugin's solver module imports numba when the plugin is loaded (every command
-# but --version loads all plugins); that import belongs to that plugin, so these checks
-# of the kernel and the other plugins leave it out.
-WITHOUT_MPC = {"SKELARM_DISABLE_PLUGINS": "ctrl_mpc"}
+# Every command but --version loads all plugins. The controller plugins import numba
+# when loaded (their compiled laws are decorated at import: skelarm.compiled, and the
+# MPC solver); these checks are of the kernel, the task plugins and the GUI plugin.
+WITHOUT_NUMBA_PLUGINS = {"SKELARM_DISABLE_PLUGINS": "ctrl_mpc,ctrl_classic,ctrl_reaching"}
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["plugins"], ["run", "--help"]])
 def test_quick_commands_do_not_import_numba(argv: list[str]) -> None:
-    imported, stdout = _numba_after(argv, WITHOUT_MPC)
+    imported, stdout = _numba_after(argv, WITHOUT_NUMBA_PLUGINS)
     assert stdout.strip()
     assert not imported
 
@@ -81,7 +81,7 @@ def test_validate_does_not_import_numba_when_nothing_needs_computing(tmp_path: P
     robot.write_text(ROBOT, encoding="utf-8")
     broken = tmp_path / "broken.toml"
     broken.write_text(ROBOT.replace("mass = 1.0", "mass = -1.0"), encoding="utf-8")
-    imported, stdout = _numba_after(["validate", str(robot), str(broken)], WITHOUT_MPC)
+    imported, stdout = _numba_after(["validate", str(robot), str(broken)], WITHOUT_NUMBA_PLUGINS)
     assert f"{robot}: ok (robot only)" in stdout
     assert "[skeleton.link][0].mass must be >= 0" in stdout
     assert not imported

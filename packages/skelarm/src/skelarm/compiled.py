@@ -25,6 +25,7 @@ new law compiles only itself.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -36,6 +37,7 @@ from numba import types
 from numba.experimental.function_type import _get_wrapper_address
 from numpy.typing import NDArray
 
+from skelarm import lazyjit
 from skelarm.dynamics import _friction
 from skelarm.integrators import plant_step
 from skelarm.kinematics import _tip_kernel
@@ -314,7 +316,16 @@ _LOOP_SIGNATURE = types.UniTuple(types.int64, 2)(
 )
 
 
-@numba.njit(_LOOP_SIGNATURE, cache=True, nogil=True)
+@functools.cache
+def _compiled_loop() -> Any:
+    """The run loop, compiled for `_LOOP_SIGNATURE` (or loaded from numba's cache) on the
+    first compiled run: importing this module — which every plugin with a compiled law
+    does, for ``skelarm --help`` too — compiles nothing."""
+    # The kernels the loop calls must be numba dispatchers, not lazy proxies, by now.
+    lazyjit.materialize()
+    return numba.njit(_LOOP_SIGNATURE, cache=True, nogil=True)(_run_loop)
+
+
 def _run_loop(
     law,
     update,
@@ -457,7 +468,7 @@ def run_compiled(
     code = 0
     while True:
         stop = min(k + chunk, steps)
-        code, k = _run_loop(
+        code, k = _compiled_loop()(
             law_fn,
             update_fn,
             *arguments,
