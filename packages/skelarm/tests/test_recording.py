@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from skelarm import recording
+from skelarm import recording, saving
 from skelarm.model import ArmModel, Skeleton
 from skelarm.recording import (
     METADATA_KEY,
@@ -465,7 +465,7 @@ def test_a_crash_at_the_rename_leaves_the_old_file(
     def no_rename(src: Any, dst: Any) -> None:
         raise OSError("disk gone")
 
-    monkeypatch.setattr(recording.os, "replace", no_rename)
+    monkeypatch.setattr(saving.os, "replace", no_rename)
     with pytest.raises(OSError, match="disk gone"):
         small_log(5).save(path)
     assert path.read_bytes() == before

@@ -37,6 +37,7 @@ import numpy as np
 from skelarm.config import ConfigError
 from skelarm.plugins import RUNTIME_PROVIDER, PluginInfo, Registry, get_registry
 from skelarm.recording import LogFormatError, StateLog
+from skelarm.saving import SaveRefusedError
 from skelarm.scenario import (
     export_scenario_toml,
     load_scenario,
@@ -300,6 +301,8 @@ def _print_metrics(report: Mapping[str, Any]) -> None:
 def _save(log: StateLog, path: Path) -> None:
     try:
         log.save(path)
+    except SaveRefusedError as exc:
+        raise _InputError(str(exc)) from exc
     except (OSError, TypeError, ValueError) as exc:
         raise _InputError(f"cannot save the log to {path}: {exc}") from exc
 
@@ -398,8 +401,10 @@ def _cmd_rerun(args: argparse.Namespace, registry: Registry) -> int:
 def _cmd_export_config(args: argparse.Namespace, registry: Registry) -> int:
     log = _load_log(args.log)
     try:
-        path = export_scenario_toml(log, args.output)
-    except OSError as exc:
+        path = export_scenario_toml(log, args.output, force=args.force)
+    except SaveRefusedError as exc:
+        raise _InputError(str(exc)) from exc
+    except (OSError, ValueError) as exc:
         raise _InputError(f"cannot write {args.output}: {exc}") from exc
     print(f"wrote {path}")
     return EXIT_OK
@@ -740,6 +745,9 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
     )
     export.add_argument(
         "-o", "--output", type=Path, required=True, metavar="FILE", help="TOML file to write"
+    )
+    export.add_argument(
+        "--force", action="store_true", help="replace FILE if it already exists (never by default)"
     )
 
     validate = _subparser(

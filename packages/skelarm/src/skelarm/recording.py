@@ -47,9 +47,10 @@ Nothing in the file is pickled and `StateLog.load` reads it with
 TOML, hence limited to strings, numbers, booleans, datetimes, lists and tables:
 numpy scalars and arrays are converted to plain numbers and (nested) lists on save,
 tuples to lists, paths to strings, and **keys whose value is None are dropped** (TOML
-has no null; None inside a list is rejected). Saves are atomic: the archive is written
-to a temporary file in the target directory, flushed, fsynced and renamed over the
-target, so a crash leaves either the old file or the new one.
+has no null; None inside a list is rejected). Saves go through `skelarm.saving.save_file`:
+atomic (a temporary file in the target directory, flushed, fsynced and renamed over the
+target, so a crash leaves either the old file or the new one), regular files only, and
+an existing file is replaced only when it is a skelarm log.
 
 Older schema versions are upgraded on load through `MIGRATIONS`; a file from a newer
 schema fails with a `LogFormatError` saying so.
@@ -57,11 +58,8 @@ schema fails with a `LogFormatError` saying so.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import datetime as _dt
-import os
-import tempfile
 import tomllib
 import zipfile
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -74,6 +72,7 @@ import tomli_w
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm.model import ArmModel, Skeleton
+from skelarm.saving import LOG, save_file
 
 __all__ = [
     "METADATA_KEY",
@@ -454,21 +453,27 @@ class StateLog:
         document["extra"] = _toml_data(self.extra, "extra")
         return document
 
-    def save(self, path: str | Path) -> Path:
-        """Write the log to exactly ``path`` (atomically) and return it as a Path.
+    def save(self, path: str | Path, *, force: bool = False) -> Path:
+        """Write the log to ``path`` atomically and return the path written.
 
-        Raises TypeError/ValueError (before touching the disk) when ``extra`` or
-        ``geometry`` holds something TOML cannot store.
+        The save follows `skelarm.saving.save_file`: only a regular file is written (a
+        symlink is followed to one), and an existing file is replaced only when it is a
+        skelarm log, or with ``force``.
+
+        Raises:
+            TypeError/ValueError: ``extra`` or ``geometry`` holds something TOML cannot
+                store (before touching the disk).
+            SaveRefusedError: the path is a special file or an existing non-log.
+            OSError: the write failed (the old file is untouched).
         """
-        path = Path(path)
         text = tomli_w.dumps(self._metadata())
         arrays: dict[str, np.ndarray] = {
             name: np.ascontiguousarray(self[name]) for name in self._order
         }
         arrays[METADATA_KEY] = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
-        _atomic_write(path, lambda stream: _write_archive(stream, arrays))
-        self.path = path
-        return path
+        written = save_file(path, lambda stream: _write_archive(stream, arrays), LOG, force=force)
+        self.path = written
+        return written
 
     @classmethod
     def load(cls, path: str | Path) -> StateLog:
@@ -716,47 +721,3 @@ def _write_archive(stream: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
         for name, array in arrays.items():
             with archive.open(f"{name}.npy", mode="w", force_zip64=True) as member:
                 np.lib.format.write_array(member, array, allow_pickle=False)
-
-
-def _current_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
-    """Write a file through ``write`` so that ``path`` is either old or complete-new.
-
-    The data goes to a temporary file in the same directory (so the final rename
-    stays on one filesystem and is atomic), is flushed and fsynced, then replaces
-    ``path``. On any error the temporary file is removed and ``path`` is untouched.
-    """
-    directory = path.parent
-    fd, temp_name = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            write(stream)
-            stream.flush()
-            os.fsync(stream.fileno())
-        # mkstemp creates the file 0600; give the log the permissions a plain open() would.
-        mode = path.stat().st_mode & 0o777 if path.exists() else 0o666 & ~_current_umask()
-        os.chmod(temp_name, mode)
-        os.replace(temp_name, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(temp_name)
-        raise
-    _fsync_directory(directory)
-
-
-def _fsync_directory(directory: Path) -> None:
-    """Persist the rename itself (POSIX); best effort where directories cannot be opened."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        with contextlib.suppress(OSError):
-            os.fsync(fd)
-    finally:
-        os.close(fd)

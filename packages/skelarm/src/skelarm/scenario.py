@@ -23,8 +23,7 @@ from __future__ import annotations
 
 import copy
 import importlib.metadata
-import os
-import tempfile
+import tomllib
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -40,6 +39,7 @@ from skelarm.control import Controller
 from skelarm.model import Skeleton
 from skelarm.plugins import Registry, build_controller, get_registry, use_registry
 from skelarm.recording import LogFormatError, StateLog
+from skelarm.saving import CONFIG, save_text
 from skelarm.simulate import ProgressCallback, simulate_controlled, step_count
 from skelarm.task import Simulator, Task, parse_simulator, parse_task, task_duration_given
 
@@ -622,11 +622,17 @@ def compare_logs(
     return differences
 
 
-def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
+def export_scenario_toml(log: StateLog, path: str | Path, *, force: bool = False) -> Path:
     """Write the log's embedded config, with its run parameters, as an editable scenario file.
 
     ``load_scenario`` on the result followed by ``run_scenario`` reproduces the run.
-    The write is atomic.
+    The write is atomic (`skelarm.saving.save_text`) and never replaces an existing file
+    unless ``force`` (scenario files are edited by hand); the text is read back before
+    it is written, so a log whose config TOML cannot hold fails without writing anything.
+
+    Raises:
+        skelarm.saving.SaveRefusedError: ``path`` exists (without ``force``) or is not a regular file.
+        ValueError: the embedded config cannot be written as TOML that reads back equal.
     """
     config = _embedded_config(log)
     run = _run_arguments(log)
@@ -643,14 +649,34 @@ def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
         simulator.pop("duration", None)
     config["simulator"] = simulator
     provenance = log.extra.get("provenance", {})
+    # The producer and version are the log's own strings: keep them on their comment line.
+    producer = _comment_text(log.producer)
+    version = _comment_text(str(provenance.get("skelarm", "?")))
     header = (
         f"# Scenario exported from a skelarm run log on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n"
-        f"# Produced by {log.producer} (skelarm {provenance.get('skelarm', '?')}); edit freely and run with\n"
-        f"#   skelarm run {Path(path).name}\n\n"
+        f"# Produced by {producer} (skelarm {version}); edit freely and run with\n"
+        f"#   skelarm run {_comment_text(Path(path).name)}\n\n"
     )
-    ordered = {key: config[key] for key in (*SECTIONS, *LEGACY_KEYS) if key in config}
-    text = header + tomlio.dumps(_plain_tree(ordered))
-    return _atomic_write_text(Path(path), text)
+    ordered = _plain_tree({key: config[key] for key in (*SECTIONS, *LEGACY_KEYS) if key in config})
+    try:
+        body = tomlio.dumps(ordered)
+        text = header + body
+        # Compared as text, so NaN reads back as "the same" NaN.
+        readable = tomlio.dumps(tomllib.loads(text)) == body
+    except (TypeError, ValueError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(
+            f"the config embedded in the log cannot be written as TOML: {exc}"
+        ) from exc
+    if not readable:
+        raise ValueError("the config embedded in the log does not read back equal from TOML")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return save_text(path, text, CONFIG, force=force, force_hint=" (or pass --force)")
+
+
+def _comment_text(text: str) -> str:
+    """``text`` safe inside a one-line TOML comment (no control characters)."""
+    return "".join(char if char.isprintable() else "?" for char in text)
 
 
 def _plain_tree(value: Any) -> Any:
@@ -659,21 +685,6 @@ def _plain_tree(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_plain_tree(v) for v in value]
     return _plain(value)
-
-
-def _atomic_write_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temp, path)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def load_reference_log(

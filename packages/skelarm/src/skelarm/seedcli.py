@@ -38,6 +38,7 @@ from typing import Any
 from skelarm.config import ConfigError, load_toml
 from skelarm.plugins import Registry
 from skelarm.recording import LogFormatError, StateLog
+from skelarm.saving import free_path
 from skelarm.scenario import (
     Scenario,
     export_scenario_toml,
@@ -368,14 +369,23 @@ def export_config_main(argv: Sequence[str] | None = None) -> int:
         "-o",
         metavar="FILE",
         type=Path,
-        help="TOML file to write (default: LOG with .toml)",
+        help="TOML file to write (default: LOG with .toml, or the first free NAME-1.toml… "
+        "when that exists)",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="replace FILE if it exists (only with --output)"
     )
     args = parser.parse_args(argv)
-    output = args.output or _default_output(args.log)
+    # A default name the user did not choose never replaces a file: take a free one.
+    output = args.output or free_path(_default_output(args.log))
+    if args.output is None and output != _default_output(args.log):
+        print(
+            f"note: {_default_output(args.log)} exists; writing {output} instead", file=sys.stderr
+        )
     try:
         log = StateLog.load(args.log)
-        export_scenario_toml(log, output)
-    except (LogFormatError, ConfigError) as exc:
+        export_scenario_toml(log, output, force=args.force and args.output is not None)
+    except (LogFormatError, ConfigError, ValueError) as exc:
         message = str(exc)
         if isinstance(exc, ConfigError) and not exc.source:
             message = f"{args.log}: {message}"

@@ -8,6 +8,7 @@ Floats are written with ``repr`` so they read back bit for bit.
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -59,6 +60,8 @@ def _scalar(value: Any) -> str:
         return repr(value)
     if isinstance(value, str):
         return _string(value)
+    if isinstance(value, _dt.datetime | _dt.date | _dt.time):
+        return value.isoformat()  # TOML's offset/local date-time, date and time literals
     raise TypeError(f"cannot write {type(value).__name__} value {value!r} as TOML")
 
 
