@@ -3,6 +3,15 @@
 ``skelarm.testing`` gives every test an empty default plugin registry (nothing is
 loaded from installed entry points implicitly) and the ``skelarm_registry`` /
 ``skelarm_cli`` fixtures; ``pytester`` lets tests run pytest on generated test files.
+
+Hypothesis runs without its wall-clock checks (no deadline, no "generation is slow"
+health check): tests carry no wall-clock bounds, and on a busy shared machine those
+checks fail tests that are correct.
 """
 
+from hypothesis import HealthCheck, settings
+
 pytest_plugins = ["skelarm.testing", "pytester"]
+
+settings.register_profile("skelarm", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("skelarm")

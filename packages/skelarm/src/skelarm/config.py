@@ -27,9 +27,16 @@ from cattrs.errors import (
     IterableValidationNote,
 )
 
+from skelarm import tomlio
 from skelarm.model import ArmModel, Skeleton
 
 __all__ = [
+    "MAX_DEPTH",
+    "MAX_LENGTH",
+    "MAX_LINKS",
+    "MAX_LOG_VALUES",
+    "MAX_PROBLEMS",
+    "MAX_STEPS",
     "ConfigError",
     "Finite",
     "Gain",
@@ -46,8 +53,10 @@ __all__ = [
     "expand_gain",
     "format_path",
     "load_toml",
+    "run_length_problems",
     "skeleton_from_config",
     "structure",
+    "values_per_step",
 ]
 
 KeyPath = tuple[str | int, ...]
@@ -57,6 +66,21 @@ SECTIONS = ("skeleton", "initial", "task", "simulator", "controller")
 
 INJECTED_CONTROLLER_KEYS = ("dt", "gravity", "friction")
 """Keys the kernel copies from ``[simulator]`` into every controller's params."""
+
+# Bounds that keep a config from exhausting memory or time before anything runs. Each
+# is far beyond any real arm or run, and each is reported as a `Problem` at its key.
+MAX_STEPS = 2_000_000
+"""Most integration steps in one run (``duration / dt``): 4000 s at dt = 2 ms."""
+MAX_LOG_VALUES = 100_000_000
+"""Most numbers one run may record (frames × values per frame, about 800 MB)."""
+MAX_LINKS = 1000
+"""Most links in ``[skeleton]``."""
+MAX_LENGTH = 1000.0
+"""Longest link or base (m); lengths beyond it break the solvers' tolerances."""
+MAX_DEPTH = 32
+"""Deepest nesting of tables and arrays in a config or log metadata."""
+MAX_PROBLEMS = 100
+"""Most problems one `ConfigError` keeps; the rest are counted (``ConfigError.more``)."""
 
 
 # --------------------------------------------------------------------------------------
@@ -118,10 +142,15 @@ class ConfigError(ValueError):
     ``reach.toml: [skeleton.link][1].mass must be >= 0, got -1.0``.
     """
 
-    def __init__(self, problems: Iterable[Problem] | str, source: str | None = None):
+    def __init__(
+        self, problems: Iterable[Problem] | str, source: str | None = None, *, more: int = 0
+    ):
         if isinstance(problems, str):
             problems = [Problem((), problems)]
-        self.problems: tuple[Problem, ...] = tuple(problems)
+        problems = list(problems)
+        # Keep the first `MAX_PROBLEMS`; the rest are only counted (``more``).
+        self.more = more + max(0, len(problems) - MAX_PROBLEMS)
+        self.problems: tuple[Problem, ...] = tuple(problems[:MAX_PROBLEMS])
         self.source = source
         super().__init__(str(self))
 
@@ -131,18 +160,22 @@ class ConfigError(ValueError):
         for problem in self.problems:
             text = str(problem) if problem.path else problem.message
             lines.append(prefix + text)
+        if self.more:
+            lines.append(f"{prefix}... and {self.more} more problems (fix the ones above first)")
         return "\n".join(lines)
 
     def with_source(self, source: str | None) -> ConfigError:
         """The same problems, attributed to ``source`` (unless already attributed)."""
         if self.source or not source:
             return self
-        return ConfigError(self.problems, source)
+        return ConfigError(self.problems, source, more=self.more)
 
     def under(self, prefix: KeyPath) -> ConfigError:
         """The same problems with their key paths nested under ``prefix``."""
         return ConfigError(
-            [Problem(prefix + p.path, p.message) for p in self.problems], self.source
+            [Problem(prefix + p.path, p.message) for p in self.problems],
+            self.source,
+            more=self.more,
         )
 
 
@@ -330,7 +363,11 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:
         with path.open("rb") as handle:
-            return tomllib.load(handle)
+            data = tomllib.load(handle)
+    except RecursionError:
+        raise ConfigError(
+            f"nests arrays or tables too deeply (at most {MAX_DEPTH} levels)", str(path)
+        ) from None
     except FileNotFoundError:
         raise ConfigError("file not found", str(path)) from None
     except IsADirectoryError:
@@ -339,6 +376,12 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"is not valid TOML: {exc}", str(path)) from None
     except UnicodeDecodeError:
         raise ConfigError("is not valid TOML: not UTF-8 text", str(path)) from None
+    deep = tomlio.too_deep(data, MAX_DEPTH)
+    if deep is not None:
+        raise ConfigError(
+            [Problem(deep, f"nests more than {MAX_DEPTH} levels of arrays or tables")], str(path)
+        )
+    return data
 
 
 # --------------------------------------------------------------------------------------
@@ -432,10 +475,14 @@ def _skeleton_table(config: Mapping[str, Any]) -> tuple[Any, KeyPath]:
 
 def _outermost(problems: list[Problem]) -> list[Problem]:
     """Drop problems nested under (or equal to) a path already reported: one cause, one line."""
+    # A set of reported paths, so each problem costs its depth, not the number kept.
     kept: list[Problem] = []
+    reported: set[KeyPath] = set()
     for problem in problems:
-        if not any(problem.path[: len(k.path)] == k.path for k in kept):
+        path = problem.path
+        if not any(path[:depth] in reported for depth in range(len(path) + 1)):
             kept.append(problem)
+            reported.add(path)
     return kept
 
 
@@ -449,6 +496,12 @@ def skeleton_config(config: Mapping[str, Any], *, source: str | None = None) -> 
     if isinstance(table, Mapping):
         table = dict(table)
         links = table.get("link")
+        if isinstance(links, list) and len(links) > MAX_LINKS:
+            # Checked before anything per link: a huge list is one problem, found at once.
+            raise ConfigError(
+                [Problem((*path, "link"), f"has {len(links)} links, at most {MAX_LINKS} allowed")],
+                source,
+            )
         if isinstance(links, list):
             table["link"] = [
                 _canonical_link(link, (*path, "link", i), problems) for i, link in enumerate(links)
@@ -465,10 +518,88 @@ def skeleton_config(config: Mapping[str, Any], *, source: str | None = None) -> 
         problems += exc.problems
     if parsed is not None and not parsed.link:
         problems.append(Problem((*path, "link"), "must list at least one link"))
+    if parsed is not None:
+        problems += _physical_problems(parsed, path)
     if problems:
         raise ConfigError(_outermost(problems), source)
     assert parsed is not None
     return parsed
+
+
+def _physical_problems(parsed: SkeletonConfig, path: KeyPath) -> list[Problem]:
+    """What the types cannot say: sizes the solvers handle, a mass matrix that inverts."""
+    problems = []
+    if parsed.base_length > MAX_LENGTH:
+        problems.append(
+            Problem(
+                (*path, "base_length"), f"must be <= {MAX_LENGTH:g} m, got {parsed.base_length!r}"
+            )
+        )
+    for i, link in enumerate(parsed.link):
+        where = (*path, "link", i)
+        if link.length > MAX_LENGTH:
+            problems.append(
+                Problem((*where, "length"), f"must be <= {MAX_LENGTH:g} m, got {link.length!r}")
+            )
+        if link.mass == 0 and link.inertia == 0:
+            # Nothing for the joint to accelerate: the mass matrix would be singular.
+            problems.append(
+                Problem(where, "has zero mass and zero inertia; give it a mass or an inertia > 0")
+            )
+    return problems
+
+
+def run_length_problems(
+    duration: Any,
+    dt: Any,
+    values_per_step: int,
+    *,
+    duration_path: KeyPath,
+    dt_path: KeyPath,
+) -> list[Problem]:
+    """Whether a run of ``duration`` s at step ``dt`` s is one skelarm will simulate.
+
+    The one bound on run length, used by scenario loading, overrides and re-runs: at
+    least one step shorter than the run, at most `MAX_STEPS` steps, and at most
+    `MAX_LOG_VALUES` recorded numbers (``values_per_step`` per frame). Values that are
+    not positive finite numbers are left to the type checks (no problem here).
+    """
+    numbers = []
+    for value in (duration, dt):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return []
+        if not (math.isfinite(value) and value > 0):
+            return []
+        numbers.append(float(value))
+    duration, dt = numbers
+    if dt >= duration:
+        return [
+            Problem(dt_path, f"must be smaller than the run duration ({duration!r} s), got {dt!r}")
+        ]
+    steps = duration / dt
+    if steps > MAX_STEPS:
+        return [
+            Problem(
+                duration_path,
+                f"is {duration:g} s at dt = {dt:g} s, {steps:.3g} steps; at most "
+                f"{MAX_STEPS:,} steps per run (shorten the run or raise dt)",
+            )
+        ]
+    if steps * max(values_per_step, 1) > MAX_LOG_VALUES:
+        return [
+            Problem(
+                duration_path,
+                f"is {duration:g} s at dt = {dt:g} s: the log would hold "
+                f"{steps * values_per_step:.3g} numbers, at most {MAX_LOG_VALUES:,}",
+            )
+        ]
+    return []
+
+
+def values_per_step(num_joints: int) -> int:
+    """Numbers a run records per frame, estimated: time, q, dq, tau, tip and as many again
+    for a controller's own channels (references, errors)."""
+    return 2 * (1 + 3 * num_joints + 2)
 
 
 def model_from_config(parsed: SkeletonConfig) -> ArmModel:

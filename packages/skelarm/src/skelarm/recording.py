@@ -60,6 +60,8 @@ from __future__ import annotations
 
 import copy
 import datetime as _dt
+import math
+import os
 import tomllib
 import zipfile
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -71,6 +73,7 @@ import numpy as np
 import tomli_w
 from numpy.typing import ArrayLike, NDArray
 
+from skelarm import tomlio
 from skelarm.model import ArmModel, Skeleton
 from skelarm.saving import LOG, save_file
 
@@ -496,25 +499,19 @@ class StateLog:
         if not magic.startswith((b"PK\x03\x04", b"PK\x05\x06")):
             raise _not_a_log(source, "not an .npz archive")
         try:
-            npz = np.load(path, allow_pickle=False)
+            archive = _Archive(path, source)
         except OSError as exc:
             raise LogFormatError(f"{source}: cannot read the log ({exc.strerror or exc})") from exc
-        except Exception as exc:
-            # Garbage bytes, pickles and broken archives surface as assorted numpy and
-            # zipfile exceptions; all mean the same thing to the user.
-            raise _not_a_log(source, exc) from exc
-        if not isinstance(npz, np.lib.npyio.NpzFile):
-            raise _not_a_log(source, "a single .npy array, not an .npz archive")
-        with npz:
-            log = cls._from_archive(npz, source)
+        with archive:
+            log = cls._from_archive(archive, source)
         log.path = Path(path)
         return log
 
     @classmethod
-    def _from_archive(cls, npz: np.lib.npyio.NpzFile, source: str) -> StateLog:
-        metadata = _parse_metadata(_member(npz, METADATA_KEY, source, "metadata"), source)
+    def _from_archive(cls, archive: _Archive, source: str) -> StateLog:
+        metadata = _parse_metadata(archive.read(METADATA_KEY, "metadata"), source)
         version = metadata["schema_version"]
-        arrays: RawArrays = _LazyMembers(npz, source)
+        arrays: RawArrays = _LazyMembers(archive)
         while version < SCHEMA_VERSION:
             metadata, arrays = MIGRATIONS[version](metadata, arrays)
             version = metadata["schema_version"]
@@ -616,35 +613,137 @@ def _not_a_log(source: str, reason: str | BaseException) -> LogFormatError:
     return LogFormatError(f"{source}: not a skelarm log ({reason})")
 
 
-def _member(npz: np.lib.npyio.NpzFile, key: str, source: str, what: str) -> Any:
-    """Read one archive member, turning every decoding failure into a `LogFormatError`."""
-    if key not in npz.files:
-        raise _not_a_log(source, f"no {what} member {key!r}")
-    try:
-        return npz[key]
-    except Exception as exc:
-        # CRC errors, truncated members, object (pickled) arrays, absurd headers…:
-        # numpy and zipfile raise many exception types for a corrupt member.
-        raise _not_a_log(source, f"{what} {key!r} is unreadable: {exc}") from exc
+MAX_METADATA_BYTES = 16 * 2**20
+"""Largest metadata member a log may have (its TOML text)."""
+MAX_MEMBERS = 10_000
+"""Most members (channels + metadata) a log archive may have."""
+MAX_METADATA_DEPTH = 32
+"""Deepest nesting of tables and arrays in the metadata."""
+
+
+class _Archive:
+    """A log's zip archive, checked before any member is read.
+
+    The format is uncompressed, so every member must be stored (a compressed member is
+    refused: inflating one is how a 1 MB file asks for gigabytes), each member's declared
+    size must fit in the file, and an array's header must declare no more bytes than its
+    member holds. Reading therefore never allocates more than the file's size.
+    """
+
+    def __init__(self, path: str | Path, source: str) -> None:
+        self.source = source
+        size = os.stat(path).st_size
+        try:
+            self._zip = zipfile.ZipFile(path)
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError) as exc:
+            raise _not_a_log(source, exc) from exc
+        try:
+            self.members = self._check(self._zip.infolist(), size)
+        except BaseException:
+            self._zip.close()
+            raise
+
+    def _check(self, infos: list[zipfile.ZipInfo], size: int) -> dict[str, zipfile.ZipInfo]:
+        if len(infos) > MAX_MEMBERS:
+            raise _not_a_log(self.source, f"{len(infos)} members, at most {MAX_MEMBERS}")
+        members: dict[str, zipfile.ZipInfo] = {}
+        total = 0
+        for info in infos:
+            if not info.filename.endswith(".npy"):
+                continue  # np.savez writes only .npy members; anything else is not ours
+            name = info.filename[: -len(".npy")]
+            if name in members:
+                raise _not_a_log(self.source, f"member {info.filename!r} appears twice")
+            if info.compress_type != zipfile.ZIP_STORED:
+                raise _not_a_log(
+                    self.source,
+                    f"member {info.filename!r} is compressed; skelarm logs are uncompressed",
+                )
+            if info.file_size != info.compress_size:
+                raise _not_a_log(self.source, f"member {info.filename!r} has inconsistent sizes")
+            total += info.file_size
+            if total > size:
+                raise _not_a_log(
+                    self.source,
+                    f"its members declare {total} bytes, more than the file's {size}",
+                )
+            members[name] = info
+        metadata = members.get(METADATA_KEY)
+        if metadata is not None and metadata.file_size > MAX_METADATA_BYTES:
+            raise _not_a_log(
+                self.source,
+                f"metadata of {metadata.file_size} bytes, at most {MAX_METADATA_BYTES}",
+            )
+        return members
+
+    def __enter__(self) -> _Archive:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._zip.close()
+
+    def read(self, name: str, what: str) -> NDArray[Any]:
+        """Member ``name`` as an array (a `LogFormatError` for anything wrong with it)."""
+        info = self.members.get(name)
+        if info is None:
+            raise _not_a_log(self.source, f"no {what} member {name!r}")
+        try:
+            with self._zip.open(info) as stream:
+                return _read_npy(stream, info.file_size)
+        except LogFormatError:
+            raise
+        except Exception as exc:
+            # CRC errors, truncated members, absurd headers: numpy and zipfile raise
+            # many exception types for a corrupt member; all mean the same here.
+            raise _not_a_log(self.source, f"{what} {name!r} is unreadable: {exc}") from exc
+
+
+class _MemberError(ValueError):
+    pass
+
+
+def _read_npy(stream: IO[bytes], member_size: int) -> NDArray[Any]:
+    """Read one ``.npy`` member, refusing object arrays and headers larger than the data."""
+    fmt = np.lib.format
+    version = fmt.read_magic(stream)
+    if version == (1, 0):
+        shape, fortran, dtype = fmt.read_array_header_1_0(stream)
+    elif version == (2, 0):
+        shape, fortran, dtype = fmt.read_array_header_2_0(stream)
+    else:
+        raise _MemberError(f".npy format version {version} is not supported")
+    if dtype.hasobject:
+        raise _MemberError("holds Python objects (a pickle); logs hold numbers only")
+    count = math.prod(shape)  # exact: Python integers, no overflow
+    nbytes = count * dtype.itemsize
+    if nbytes > member_size:
+        raise _MemberError(
+            f"its header declares shape {shape} ({nbytes} bytes) in a member of {member_size}"
+        )
+    data = stream.read(nbytes)
+    if len(data) != nbytes:
+        raise _MemberError(f"truncated: {len(data)} of {nbytes} bytes")
+    stream.read()  # to the end, so zipfile checks the member's CRC
+    array = np.frombuffer(data, dtype=dtype, count=count)
+    return array.reshape(shape, order="F" if fortran else "C")
 
 
 class _LazyMembers(Mapping[str, Any]):
     """The archive's arrays by name, read (and checked) only when asked for."""
 
-    def __init__(self, npz: np.lib.npyio.NpzFile, source: str) -> None:
-        self._npz = npz
-        self._source = source
+    def __init__(self, archive: _Archive) -> None:
+        self._archive = archive
 
     def __getitem__(self, key: str) -> Any:
-        if key == METADATA_KEY or key not in self._npz.files:
+        if key == METADATA_KEY or key not in self._archive.members:
             raise KeyError(key)
-        return _member(self._npz, key, self._source, "channel")
+        return self._archive.read(key, "channel")
 
     def __contains__(self, key: object) -> bool:
-        return key != METADATA_KEY and key in self._npz.files
+        return key != METADATA_KEY and key in self._archive.members
 
     def __iter__(self) -> Iterator[str]:
-        return (key for key in self._npz.files if key != METADATA_KEY)
+        return (key for key in self._archive.members if key != METADATA_KEY)
 
     def __len__(self) -> int:
         return sum(1 for _ in self)
@@ -660,6 +759,12 @@ def _parse_metadata(raw: Any, source: str) -> dict[str, Any]:
         document = tomllib.loads(raw.tobytes().decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise bad(f"metadata is not valid TOML: {exc}") from exc
+    except RecursionError:
+        raise bad(f"metadata nests more than {MAX_METADATA_DEPTH} levels") from None
+    deep = tomlio.too_deep(document, MAX_METADATA_DEPTH)
+    if deep is not None:
+        where = ".".join(str(part) for part in deep)
+        raise bad(f"metadata nests more than {MAX_METADATA_DEPTH} levels (at {where})")
     version = document.get("schema_version")
     if version is None:
         raise bad("metadata has no 'schema_version'")

@@ -34,7 +34,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from skelarm import tomlio
-from skelarm.config import SECTIONS, ConfigError, Problem, load_toml, skeleton_from_config
+from skelarm.config import (
+    SECTIONS,
+    ConfigError,
+    Problem,
+    load_toml,
+    run_length_problems,
+    skeleton_from_config,
+    values_per_step,
+)
 from skelarm.control import Controller
 from skelarm.model import Skeleton
 from skelarm.plugins import Registry, build_controller, get_registry, use_registry
@@ -257,6 +265,29 @@ def _parse_task(
     return (None if problems else task), problems
 
 
+def _run_length_problems(
+    config: Mapping[str, Any], simulator: Simulator, skeleton: Skeleton | None, task: Task | None
+) -> list[Problem]:
+    """`run_length_problems` of the run this config describes (the task's raw duration
+    before it is parsed, its parsed one after)."""
+    duration: Any
+    if simulator.duration is not None:
+        duration, where = simulator.duration, ("simulator", "duration")
+    elif task is not None:
+        duration, where = task.duration, ("task", "duration")
+    else:
+        table = config.get("task")
+        duration = table.get("duration") if isinstance(table, Mapping) else None
+        where = ("task", "duration")
+    return run_length_problems(
+        duration,
+        simulator.dt,
+        values_per_step(skeleton.num_joints if skeleton else 1),
+        duration_path=where,
+        dt_path=("simulator", "dt"),
+    )
+
+
 def scenario_from_config(
     config: Mapping[str, Any],
     *,
@@ -297,8 +328,13 @@ def _scenario_from_config(
         )
     except ConfigError as exc:
         problems += exc.problems
-    task, task_problems = _parse_task(config, registry, base)
+    # Bound the run before a task type plans a reference over it (sizes come from here).
+    length_problems = _run_length_problems(config, simulator, skeleton, None)
+    problems += length_problems
+    task, task_problems = (None, []) if length_problems else _parse_task(config, registry, base)
     problems += task_problems
+    if task is not None and not length_problems:
+        problems += _run_length_problems(config, simulator, skeleton, task)
     controller_config = config.get("controller")
     if controller_config is not None:
         if not isinstance(controller_config, Mapping):
@@ -419,6 +455,15 @@ def resolve_run(
             )
         duration = scenario.task.duration
     step_count(duration, dt)  # validates both
+    problems = run_length_problems(
+        duration,
+        dt,
+        values_per_step(scenario.skeleton.num_joints),
+        duration_path=("simulator", "duration"),
+        dt_path=("simulator", "dt"),
+    )
+    if problems:
+        raise ConfigError(problems, scenario.source)
     return RunSettings(
         duration=float(duration),
         dt=dt,

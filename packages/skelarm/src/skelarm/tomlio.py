@@ -1,4 +1,4 @@
-"""Writing TOML that people edit: numbers in arrays stay on one line.
+"""Writing TOML that people edit (numbers in arrays stay on one line); bounding what is read.
 
 `tomli_w` puts every array item on its own line, which turns ``q = [34.4, 57.3]``
 into four lines; exported scenarios are meant to be read and edited, so this writer
@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["dumps"]
+__all__ = ["dumps", "too_deep"]
 
 WIDTH = 100
 _BARE_KEY = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
@@ -121,3 +121,21 @@ def dumps(data: Mapping[str, Any]) -> str:
     _write_table(data, "", out, None)
     text = "\n".join(out).lstrip("\n")
     return text + "\n"
+
+
+def too_deep(data: Any, max_depth: int) -> tuple[str | int, ...] | None:
+    """The key path of the first value nested more than ``max_depth`` tables/arrays deep
+    (None when there is none). Iterative, so any depth is checked without recursion."""
+    stack: list[tuple[Any, tuple[str | int, ...]]] = [(data, ())]
+    while stack:
+        value, path = stack.pop()
+        if isinstance(value, Mapping):
+            items: Any = value.items()
+        elif isinstance(value, list | tuple):
+            items = enumerate(value)
+        else:
+            continue
+        if len(path) >= max_depth:
+            return path
+        stack.extend((item, (*path, key)) for key, item in items)
+    return None
