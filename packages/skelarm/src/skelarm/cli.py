@@ -10,8 +10,9 @@
     skelarm info reach.sklog.npz
 
 Exit codes: 0 success; 1 the run failed (diverged, a re-run differs from its
-recording, a plugin command failed); 2 bad usage or bad input (unknown option,
-malformed scenario, unreadable log).
+recording, plugin code raised, a plugin command failed); 2 bad usage or bad input
+(unknown option, malformed scenario, unreadable log, a refused save); 130 interrupted
+(Ctrl-C; with ``--save`` the frames simulated so far are saved).
 
 Every command works on the default plugin registry (`skelarm.get_registry`), so the
 installed plugins — narrowed by ``SKELARM_LOAD_PLUGINS`` / ``SKELARM_DISABLE_PLUGINS``
@@ -35,6 +36,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from skelarm.config import ConfigError
+from skelarm.faults import PluginError
 from skelarm.plugins import RUNTIME_PROVIDER, PluginInfo, Registry, get_registry
 from skelarm.recording import LogFormatError, StateLog
 from skelarm.saving import SaveRefusedError
@@ -43,15 +45,17 @@ from skelarm.scenario import (
     load_scenario,
     rerun_differences,
     rerun_log,
+    rerun_standard,
     run_metrics,
     run_scenario,
     task_from_log,
 )
 from skelarm.seedcli import add_scenario_arguments, scenario_from_args
-from skelarm.simulate import SimulationError
+from skelarm.simulate import RunInterrupted, SimulationError
 from skelarm.task import Task
 
 __all__ = [
+    "EXIT_INTERRUPTED",
     "EXIT_OK",
     "EXIT_RUN_FAILED",
     "EXIT_USAGE",
@@ -64,6 +68,7 @@ __all__ = [
 EXIT_OK = 0
 EXIT_RUN_FAILED = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 BUILTIN_COMMANDS = ("run", "rerun", "export-config", "validate", "plugins", "info")
 
@@ -315,6 +320,15 @@ def _report_divergence(exc: SimulationError, save: Path | None) -> int:
     return EXIT_RUN_FAILED
 
 
+def _report_interrupt(exc: RunInterrupted, save: Path | None) -> int:
+    if save is not None and len(exc.log):
+        _save(exc.log, save)
+        _error(f"interrupted; saved the {len(exc.log)} frames simulated so far to {save}")
+    else:
+        _error("interrupted")
+    return EXIT_INTERRUPTED
+
+
 def _finish_run(
     log: StateLog,
     task: Task | None,
@@ -350,6 +364,8 @@ def _cmd_run(args: argparse.Namespace, registry: Registry) -> int:
             log = run_scenario(scenario, progress=bar, **run_arguments(args))
     except SimulationError as exc:
         return _report_divergence(exc, args.save)
+    except RunInterrupted as exc:
+        return _report_interrupt(exc, args.save)
     summary = _finish_run(log, scenario.task, time.perf_counter() - start, args, registry)
     if args.json:
         _print_json(summary)
@@ -371,22 +387,23 @@ def _cmd_rerun(args: argparse.Namespace, registry: Registry) -> int:
             log = rerun_log(recorded, registry=registry, progress=bar)
     except SimulationError as exc:
         return _report_divergence(exc, args.save)
+    except RunInterrupted as exc:
+        return _report_interrupt(exc, args.save)
     task = task_from_log(recorded, registry=registry)
     label = f"{args.log} (embedded config)"
     summary = _finish_run(log, task, time.perf_counter() - start, args, registry, label)
     code = EXIT_OK
     if args.check:
-        differences = rerun_differences(recorded, log)
+        differences = rerun_differences(recorded, log, registry=registry)
         summary["check"] = {"identical": not differences, "differences": differences}
-        run = recorded.extra.get("run", {})
-        skipped = list(run.get("volatile_channels", []))
+        exact, skipped = rerun_standard(recorded, registry=registry)
         if not args.json:
             if differences:
                 print(f"re-run DIFFERS from the recording {args.log}:")
                 for line in differences:
                     print(f"  {line}")
             elif not args.quiet:
-                standard = "bit for bit" if run.get("deterministic", True) else "within tolerance"
+                standard = "bit for bit" if exact else "within tolerance"
                 note = f" (skipping volatile channels {', '.join(skipped)})" if skipped else ""
                 print(f"re-run matches the recording {standard}{note}")
         code = EXIT_RUN_FAILED if differences else EXIT_OK
@@ -648,7 +665,15 @@ def _plugin_handler(name: str, spec: Any, provider: str | None) -> Handler:
                 f"skelarm {name}: the command (from {provider}) failed: {type(exc).__name__}: {exc}"
             )
             return EXIT_RUN_FAILED
-        return EXIT_OK if code is None else int(code)
+        if code is None:
+            return EXIT_OK
+        if isinstance(code, bool) or not isinstance(code, int):
+            _error(
+                f"skelarm {name}: the command (from {provider}) returned {code!r}, "
+                "not an exit code (an int or None)"
+            )
+            return EXIT_RUN_FAILED
+        return code
 
     return handler
 
@@ -814,9 +839,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         except _InputError as exc:
             _error(str(exc))
             return EXIT_USAGE
+        except PluginError as exc:
+            _error(str(exc))
+            return EXIT_RUN_FAILED
         except KeyboardInterrupt:
             _error("interrupted")
-            return 130
+            return EXIT_INTERRUPTED
         except BrokenPipeError:
             # The reader went away (`skelarm info LOG | head`): not an error of ours.
             # Point stdout at devnull so the interpreter's final flush stays quiet.

@@ -198,7 +198,7 @@ class Registry:
                 continue
             try:
                 plugin = ep.load()
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:  # sys.exit() at import must not exit us
                 registry._failed(ep.name, dist, version, exc)
                 continue
             registry.add_plugin(plugin, name=ep.name, distribution=dist, version=version)
@@ -225,6 +225,13 @@ class Registry:
         except Exception as exc:
             self._failed(name, distribution, version, exc)
             return self.plugins[-1]
+        try:
+            # A misspelled hook (skelarm_controler) would otherwise be ignored silently.
+            self.manager.check_pending()
+        except pluggy.PluginValidationError as exc:
+            self.manager.unregister(plugin)
+            self._failed(name, distribution, version, exc)
+            return self.plugins[-1]
         staged: list[tuple[str, Any]] = []
         try:
             for hook_name in hookspecs.HOOK_NAMES:
@@ -235,7 +242,7 @@ class Registry:
                     result = impl.function()
                     staged += [(hook_name, record) for record in self._check(hook_name, result)]
             provides = self._commit(staged, distribution or name)
-        except Exception as exc:  # a duplicate name included: report, skip, go on
+        except (Exception, SystemExit) as exc:  # a duplicate name included: report, skip, go on
             self.manager.unregister(plugin)
             self._failed(name, distribution, version, exc)
             return self.plugins[-1]

@@ -38,12 +38,15 @@ from skelarm.config import (
     SECTIONS,
     ConfigError,
     Problem,
+    SimulatorConfig,
     load_toml,
     run_length_problems,
     skeleton_from_config,
+    structure,
     values_per_step,
 )
 from skelarm.control import Controller
+from skelarm.faults import PluginError, culprit
 from skelarm.model import Skeleton
 from skelarm.plugins import Registry, build_controller, get_registry, use_registry
 from skelarm.recording import LogFormatError, StateLog
@@ -61,6 +64,7 @@ __all__ = [
     "merge_overrides",
     "rerun_differences",
     "rerun_log",
+    "rerun_standard",
     "resolve_run",
     "run_metadata",
     "run_metrics",
@@ -128,6 +132,11 @@ class Scenario:
                 )
         except ConfigError as exc:
             raise exc.with_source(self.source) from None
+        except Exception as exc:
+            if culprit(exc) == "unknown":
+                raise
+            kind = self.controller_config.get("type")
+            raise PluginError(f"building the controller {kind!r}", exc, source=self.source) from exc
 
     def take_controller(
         self, dt: float, *, gravity: ArrayLike | None = None, friction: ArrayLike | None = None
@@ -301,8 +310,17 @@ def scenario_from_config(
     something up (a curve, say) sees the same plugins as the scenario.
     """
     registry = registry or get_registry()
-    with use_registry(registry):
-        return _scenario_from_config(config, source=source, base_dir=base_dir, registry=registry)
+    try:
+        with use_registry(registry):
+            return _scenario_from_config(
+                config, source=source, base_dir=base_dir, registry=registry
+            )
+    except (ConfigError, PluginError):
+        raise
+    except Exception as exc:  # task hooks, builders, curves: plugin code
+        if culprit(exc) == "unknown":
+            raise  # every frame is the kernel's: our bug, keep its traceback
+        raise PluginError("loading the scenario", exc, source=source) from exc
 
 
 def _scenario_from_config(
@@ -570,6 +588,9 @@ def _embedded_config(log: StateLog) -> dict[str, Any]:
             "this log has no embedded scenario config (it was not produced by run_scenario)",
             source,
         )
+    if not isinstance(run, Mapping):
+        raise ConfigError([Problem(("run",), "must be a table")], _run_source(log))
+    _refuse_named_files(config, source)
     if "programmatic_controller" in run:
         raise ConfigError(
             f"this log was produced by a programmatic controller ({run['programmatic_controller']}); "
@@ -577,6 +598,28 @@ def _embedded_config(log: StateLog) -> dict[str, Any]:
             source,
         )
     return dict(config)
+
+
+def _refuse_named_files(config: Mapping[str, Any], source: str | None) -> None:
+    """A log's config must be self-contained: never open a file a (possibly hostile) log
+    names. Logs written by skelarm embed the samples of a ``[task].file`` instead."""
+    task = config.get("task")
+    if isinstance(task, Mapping) and "file" in task:
+        raise ConfigError(
+            [
+                Problem(
+                    ("task", "file"),
+                    f"names a file ({task['file']!r}); a log's config must embed its samples, "
+                    "and skelarm does not open files a log names. To use that file, export the "
+                    "config (skelarm export-config) and run it",
+                )
+            ],
+            f"{source} (embedded config)" if source else "embedded config",
+        )
+
+
+def _run_source(log: StateLog) -> str:
+    return f"{log.path} (embedded run parameters)" if log.path else "embedded run parameters"
 
 
 def scenario_from_log(log: StateLog, *, registry: Registry | None = None) -> Scenario:
@@ -590,6 +633,7 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
     config = log.extra.get("source_config")
     if not isinstance(config, Mapping) or "task" not in config:
         return None
+    _refuse_named_files(config, str(log.path) if log.path is not None else None)
     registry = registry or get_registry()
     with use_registry(registry):
         task, problems = _parse_task(copy.deepcopy(dict(config)), registry, None)
@@ -599,12 +643,32 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
 
 
 def _run_arguments(log: StateLog) -> dict[str, Any]:
+    """The embedded run parameters, validated like a ``[simulator]`` table (key paths
+    ``[run].dt`` …): a log is a file from anywhere, and these size the re-run."""
     run = log.extra.get("run", {})
-    return {
-        key: run[key]
-        for key in ("duration", "dt", "gravity", "enforce_limits", "friction")
-        if key in run
-    }
+    source = _run_source(log)
+    if not isinstance(run, Mapping):
+        raise ConfigError([Problem(("run",), "must be a table")], source)
+    keys = ("duration", "dt", "gravity", "enforce_limits", "friction")
+    given = {key: run[key] for key in keys if key in run}
+    parsed = structure(given, SimulatorConfig, path=("run",), source=source)
+    problems = []
+    joints = len(log.geometry.get("links", [])) if isinstance(log.geometry, Mapping) else 1
+    if isinstance(parsed.friction, tuple) and len(parsed.friction) != joints:
+        problems.append(
+            Problem(("run", "friction"), f"needs one value or {joints}, got {len(parsed.friction)}")
+        )
+    if parsed.duration is not None:
+        problems += run_length_problems(
+            parsed.duration,
+            parsed.dt,
+            values_per_step(joints),
+            duration_path=("run", "duration"),
+            dt_path=("run", "dt"),
+        )
+    if problems:
+        raise ConfigError(problems, source)
+    return given
 
 
 def rerun_log(
@@ -612,18 +676,47 @@ def rerun_log(
 ) -> StateLog:
     """Re-simulate the run recorded in ``log`` from its embedded config and run parameters."""
     scenario = scenario_from_log(log, registry=registry)
+    arguments = _run_arguments(log)
     # A tip force applied during the recording (a GUI drag) is part of the run:
     # replay it so the re-run sees the same pushes.
     force = log["f_ext"] if "f_ext" in log.channels else None
-    return run_scenario(scenario, progress=progress, external_force=force, **_run_arguments(log))
+    if force is not None:
+        steps = resolve_run(scenario, **arguments).steps
+        if force.shape not in ((steps, 2), (steps + 1, 2)) or not np.all(np.isfinite(force)):
+            raise ConfigError(
+                f"channel 'f_ext' must hold {steps + 1} finite [fx, fy] rows for a re-run of "
+                f"{steps} steps, got shape {force.shape}",
+                _run_source(log),
+            )
+    return run_scenario(scenario, progress=progress, external_force=force, **arguments)
 
 
-def rerun_differences(recorded: StateLog, rerun: StateLog) -> list[str]:
-    """How a re-run differs from its recording, by the standard its controller promises:
-    bit for bit (ignoring declared volatile channels) when deterministic, else closely."""
-    run = recorded.extra.get("run", {})
-    skip = list(run.get("volatile_channels", []))
-    if run.get("deterministic", True):
+def rerun_standard(
+    recorded: StateLog, *, registry: Registry | None = None
+) -> tuple[bool, list[str]]:
+    """How `rerun_differences` compares a re-run: (bit for bit?, channels skipped).
+
+    Both come from the installed controller's spec, never from the log being checked
+    (a log cannot loosen its own check); a log without a ``[controller]`` is compared
+    bit for bit on every channel.
+    """
+    config = recorded.extra.get("source_config")
+    table = config.get("controller") if isinstance(config, Mapping) else None
+    kind = table.get("type") if isinstance(table, Mapping) else None
+    if not isinstance(kind, str):
+        return True, []
+    spec = (registry or get_registry()).controller(kind)
+    return spec.deterministic, list(spec.volatile_channels)
+
+
+def rerun_differences(
+    recorded: StateLog, rerun: StateLog, *, registry: Registry | None = None
+) -> list[str]:
+    """How a re-run differs from its recording, by the standard its controller promises
+    (`rerun_standard`): bit for bit, ignoring the controller's volatile channels, when
+    it is deterministic, else closely."""
+    exact, skip = rerun_standard(recorded, registry=registry)
+    if exact:
         return compare_logs(recorded, rerun, skip=skip)
     return compare_logs(recorded, rerun, skip=skip, rtol=1e-6, atol=1e-9)
 

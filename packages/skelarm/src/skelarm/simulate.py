@@ -24,7 +24,14 @@ from skelarm.kinematics import tip_position
 from skelarm.model import Skeleton
 from skelarm.recording import ChannelInfo, StateLog
 
-__all__ = ["Simulation", "SimulationError", "simulate_controlled", "step_count"]
+__all__ = [
+    "ControllerError",
+    "RunInterrupted",
+    "Simulation",
+    "SimulationError",
+    "simulate_controlled",
+    "step_count",
+]
 
 FloatArray = NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]
@@ -38,6 +45,26 @@ class SimulationError(RuntimeError):
         self.time = time
         self.step = step
         self.quantity = quantity
+        self.log = log
+
+
+class ControllerError(SimulationError):
+    """The controller (plugin code) raised or returned something unusable mid-run.
+
+    ``plugin`` names the controller's class and module; ``log`` holds the frames
+    recorded before the fault, as for any `SimulationError`.
+    """
+
+    def __init__(self, message: str, *, plugin: str, **kwargs: Any):
+        super().__init__(message, **kwargs)
+        self.plugin = plugin
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run; ``log`` holds the frames recorded so far (still a KeyboardInterrupt)."""
+
+    def __init__(self, log: StateLog):
+        super().__init__()
         self.log = log
 
 
@@ -128,10 +155,33 @@ class Simulation:
             log=self.log,
         )
 
+    def _plugin_fault(self, doing: str, exc: Exception) -> ControllerError:
+        kind = type(self.controller)
+        plugin = f"{kind.__qualname__} ({kind.__module__})"
+        t = self.time
+        return ControllerError(
+            f"the controller {plugin} failed at t = {t:.6g} s (step {self.step_index}) "
+            f"{doing}: {type(exc).__name__}: {exc}",
+            plugin=plugin,
+            time=t,
+            step=self.step_index,
+            quantity="controller",
+            log=self.log,
+        )
+
     def _control_and_record(self, f_tip: FloatArray | None) -> FloatArray:
         t, sk = self.time, self.skeleton
-        self.controller.update(t, sk, self.dt)
-        tau = np.asarray(self.controller.control(t, sk), dtype=np.float64)
+        # Plugin code runs here: any exception it raises becomes a ControllerError that
+        # names it and keeps the frames (a partly recorded frame is not counted).
+        try:
+            self.controller.update(t, sk, self.dt)
+            raw = self.controller.control(t, sk)
+        except Exception as exc:
+            raise self._plugin_fault("computing the torque", exc) from exc
+        try:
+            tau = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise self._plugin_fault(f"returning the torque {raw!r}", exc) from exc
         if tau.shape != (sk.num_joints,):
             raise self._fail(
                 f"{type(self.controller).__name__}.control returned a torque of shape "
@@ -149,8 +199,11 @@ class Simulation:
         }
         if self.record_external_force:
             frame["f_ext"] = np.zeros(2) if f_tip is None else f_tip
-        frame.update(self.controller.log_channels())
-        self.log.record(frame)
+        try:
+            frame.update(self.controller.log_channels())
+            self.log.record(frame)
+        except Exception as exc:
+            raise self._plugin_fault("logging its channels", exc) from exc
         return tau
 
     def step(self, f_tip: ArrayLike | None = None) -> None:
@@ -203,7 +256,9 @@ def simulate_controlled(
     tip force [fx, fy] (N) per step (a final extra row is allowed and used for the
     last frame), is applied during the run and logged as ``f_ext``.
     ``progress(done, total)`` is called now and then with the number of steps done.
-    Raises `SimulationError` (carrying the frames so far) when the run diverges.
+    Raises `SimulationError` (carrying the frames so far) when the run diverges,
+    `ControllerError` (a SimulationError) when the controller raises or returns garbage,
+    and `RunInterrupted` (a KeyboardInterrupt with the frames so far) on Ctrl-C.
     """
     steps = step_count(duration, dt)
     forces = None
@@ -224,10 +279,13 @@ def simulate_controlled(
         record_external_force=forces is not None,
     )
     report_every = max(1, steps // 100)
-    for k in range(steps):
-        sim.step(None if forces is None else forces[k])
-        if progress is not None and (k + 1) % report_every == 0:
-            progress(k + 1, steps)
+    try:
+        for k in range(steps):
+            sim.step(None if forces is None else forces[k])
+            if progress is not None and (k + 1) % report_every == 0:
+                progress(k + 1, steps)
+    except KeyboardInterrupt:
+        raise RunInterrupted(sim.log) from None
     final_force = None if forces is None or forces.shape[0] == steps else forces[steps]
     log = sim.finish(final_force)
     if progress is not None:
