@@ -332,3 +332,27 @@ def test_dropping_nested_problems_is_linear() -> None:
         for n in (500, 1000)
     ]
     assert counts[1] <= 2.2 * max(counts[0], 1)
+
+
+def test_validate_json_reports_problems_for_scripts(
+    plugin_registry: Registry,
+    skelarm_cli: Cli,
+    scenario_file: Path,
+    make_config: MakeConfig,
+    write_toml: Callable[..., Path],
+) -> None:
+    import json
+
+    config = make_config()
+    config["skeleton"]["link"][1]["mass"] = -1.0
+    bad = write_toml("bad.toml", config)
+    result = skelarm_cli("validate", "--json", scenario_file, bad)
+    assert result.exit_code == 2
+    report = json.loads(result.stdout)
+    assert report["valid"] is False
+    good, broken = report["files"]
+    assert good["ok"] and good["task"] == "goal_pose" and good["controller"] == "pd_test"
+    assert broken["ok"] is False and broken["file"] == str(bad)
+    assert broken["problems"] == [
+        {"path": "[skeleton.link][1].mass", "message": "must be >= 0, got -1.0"}
+    ]

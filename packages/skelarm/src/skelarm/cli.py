@@ -35,7 +35,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from skelarm.config import ConfigError
+from skelarm.config import ConfigError, format_path
 from skelarm.faults import PluginError
 from skelarm.plugins import RUNTIME_PROVIDER, PluginInfo, Registry, get_registry
 from skelarm.recording import LogFormatError, StateLog
@@ -427,27 +427,49 @@ def _cmd_export_config(args: argparse.Namespace, registry: Registry) -> int:
     return EXIT_OK
 
 
+def _validate_file(path: Path, registry: Registry) -> dict[str, Any]:
+    """One file's validation result, as `validate --json` reports it."""
+    result: dict[str, Any] = {"file": str(path), "ok": True, "problems": [], "warnings": []}
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            scenario = load_scenario(path, registry=registry)
+    except ConfigError as exc:
+        exc = exc.with_source(exc.source or str(path))
+        result["ok"] = False
+        result["problems"] = [
+            {"path": format_path(p.path) if p.path else "", "message": p.message}
+            for p in exc.problems
+        ]
+        result["more_problems"] = exc.more
+        result["text"] = str(exc)
+        return result
+    result["task"] = scenario.task.type if scenario.task is not None else None
+    result["controller"] = scenario.controller_type
+    result["warnings"] = [str(warning.message) for warning in caught]
+    return result
+
+
 def _cmd_validate(args: argparse.Namespace, registry: Registry) -> int:
-    bad = 0
-    for path in args.files:
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                scenario = load_scenario(path, registry=registry)
-        except ConfigError as exc:
-            bad += 1
-            source = exc.source or str(path)
-            print(str(exc.with_source(source)))
+    results = [_validate_file(path, registry) for path in args.files]
+    bad = sum(not result["ok"] for result in results)
+    if args.json:
+        _print_json({"valid": not bad, "files": results})
+        return EXIT_USAGE if bad else EXIT_OK
+    for result in results:
+        path = result["file"]
+        if not result["ok"]:
+            print(result["text"])
             continue
         parts = []
-        if scenario.task is not None:
-            parts.append(f"task {scenario.task.type}")
-        if scenario.controller_type is not None:
-            parts.append(f"controller {scenario.controller_type}")
+        if result["task"] is not None:
+            parts.append(f"task {result['task']}")
+        if result["controller"] is not None:
+            parts.append(f"controller {result['controller']}")
         detail = f" ({', '.join(parts)})" if parts else " (robot only)"
         print(f"{path}: ok{detail}")
-        for warning in caught:
-            print(f"{path}: warning: {warning.message}")
+        for warning in result["warnings"]:
+            print(f"{path}: warning: {warning}")
     if len(args.files) > 1:
         print(
             f"{bad} of {len(args.files)} files have problems"
@@ -783,6 +805,11 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         _cmd_validate,
     )
     validate.add_argument("files", metavar="FILE", type=Path, nargs="+", help="scenario TOML files")
+    validate.add_argument(
+        "--json",
+        action="store_true",
+        help="print {valid, files: [{file, ok, problems: [{path, message}], warnings, ...}]}",
+    )
 
     plugins = _subparser(
         subparsers,
