@@ -24,8 +24,12 @@ from skelarm.dynamics import (
 )
 from skelarm.kinematics import jacobian, tip_position
 from skelarm.model import ArmModel
+from skelarm.testing import missing_tool
 
-pin = pytest.importorskip("pinocchio")
+try:
+    import pinocchio as pin
+except ImportError:
+    missing_tool("Pinocchio (the dynamics oracle) is not installed")
 
 FloatArray = NDArray[np.float64]
 SPEC_TOLERANCE = 1e-9  # SPEC §5: agreement with Pinocchio to 1e-9

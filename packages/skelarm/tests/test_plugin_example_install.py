@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from skelarm.testing import missing_tool
+
 REPO = Path(__file__).resolve().parents[3]
 EXAMPLE = REPO / "examples" / "plugin-example"
 
@@ -29,7 +31,7 @@ EXAMPLE = REPO / "examples" / "plugin-example"
 def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     uv = shutil.which("uv")
     if uv is None:
-        pytest.skip("uv is not installed")
+        missing_tool("uv is not installed")
     root = tmp_path_factory.mktemp("venv") / "env"
     env = {**os.environ, "VIRTUAL_ENV": str(root)}
     steps = [
@@ -48,7 +50,7 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for step in steps:
         done = subprocess.run(step, capture_output=True, text=True, env=env, timeout=300)
         if done.returncode != 0:
-            pytest.skip(f"cannot build the environment offline: {done.stderr.strip()[-300:]}")
+            missing_tool(f"cannot build the environment offline: {done.stderr.strip()[-300:]}")
     (site_packages,) = root.glob("lib/python*/site-packages")
     # Dependencies come from this environment, after the new one's own packages.
     (site_packages / "borrowed_dependencies.pth").write_text(

@@ -169,8 +169,13 @@ def test_rerun_of_a_saved_log_is_bit_identical_for_deterministic_controllers(
     registry = Registry.from_plugins(testplugin, strict=True)
     try:
         log = run_scenario(scenario_from_config(config, registry=registry))
-    except SimulationError:
-        return  # a random stiff gain may blow up; reproduction of a diverged run is not the point
+    except SimulationError as diverged:
+        # A random stiff gain may blow up: then the re-run must blow up identically.
+        with pytest.raises(SimulationError) as again:
+            run_scenario(scenario_from_config(config, registry=registry))
+        assert (again.value.step, again.value.quantity) == (diverged.step, diverged.quantity)
+        assert diverged.log.channels_equal(again.value.log)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         saved = StateLog.load(log.save(Path(tmp) / "run.sklog.npz"))
     again = rerun_log(saved, registry=registry)

@@ -44,8 +44,9 @@ Example, in a plugin's ``tests/test_my_controller.py``::
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterator
-from typing import Protocol
+from typing import NoReturn, Protocol
 
 import attrs
 import pytest
@@ -56,6 +57,7 @@ __all__ = [
     "CliResult",
     "RegistryFactory",
     "build_registry",
+    "missing_tool",
     "skelarm_cli",
     "skelarm_empty_registry",
     "skelarm_registry",
@@ -92,6 +94,17 @@ def build_registry(*plugins: object, strict: bool = True) -> Registry:
         if not isinstance(plugin, str):
             registry.add_plugin(plugin)
     return registry
+
+
+def missing_tool(reason: str) -> NoReturn:
+    """Skip a test whose tool (an oracle, uv, a network) is missing — except in CI.
+
+    With ``CI=true`` in the environment the test fails instead: in CI every test must
+    run, so a missing tool is a broken pipeline, not a reason to pass silently.
+    """
+    if os.environ.get("CI", "").lower() in ("true", "1", "yes"):
+        pytest.fail(f"{reason} (CI=true: tests may not skip)", pytrace=False)
+    pytest.skip(reason, allow_module_level=True)
 
 
 @pytest.fixture(autouse=True)
