@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -123,3 +124,36 @@ def test_every_task_type_with_hostile_keys(plugins: Registry, data: st.DataObjec
     value = data.draw(hostile_values, label="value")
     config["task"][key] = value
     load_or_config_error(config, EXAMPLES, plugins)
+
+
+NAMED_ATTACKS = [
+    (
+        "reach.toml",
+        ("controller",),
+        {"type": "mpc", "horizon": 2**63 - 1},
+        "[controller].horizon must be 1..10000",
+    ),
+    (
+        "reach.toml",
+        ("controller",),
+        {"type": "mpc", "max_iter": 10**12},
+        "[controller].max_iter must be 1..10000",
+    ),
+    ("ellipse.toml", ("task", "loops"), 1e12, "at most 2,000,000 steps per run"),
+    ("ellipse.toml", ("task", "period"), 1e300, "at most 2,000,000 steps per run"),
+    (
+        "ellipse.toml",
+        ("task", "period"),
+        1e-300,
+        "[simulator].dt must be smaller than the run duration",
+    ),
+]
+
+
+@pytest.mark.parametrize(("file", "path", "value", "message"), NAMED_ATTACKS)
+def test_the_issues_named_values_are_config_errors(
+    plugins: Registry, file: str, path: tuple[str, ...], value: Any, message: str
+) -> None:
+    config = replaced(tomllib.loads((EXAMPLES / file).read_text()), path, value)
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        scenario_from_config(config, source="attack.toml", base_dir=EXAMPLES, registry=plugins)

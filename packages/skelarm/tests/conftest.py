@@ -93,6 +93,16 @@ def write_toml(tmp_path: Path) -> Callable[..., Path]:
 
 
 @pytest.fixture
+def saved_log(plugin_registry: Registry, scenario_file: Path, tmp_path: Path) -> Path:
+    """`BASE_CONFIG` run by ``skelarm run --save``: ``run.sklog.npz`` in the tmp dir."""
+    from skelarm.cli import main
+
+    path = tmp_path / "run.sklog.npz"
+    assert main(["run", str(scenario_file), "--save", str(path), "--quiet"]) == 0
+    return path
+
+
+@pytest.fixture
 def scenario_file(write_toml: Callable[..., Path]) -> Path:
     """`BASE_CONFIG` written as ``scenario.toml``."""
     return write_toml("scenario.toml", BASE_CONFIG)

@@ -164,15 +164,6 @@ def test_a_clamped_initial_pose_is_a_one_line_warning(
 
 
 # -- rerun ---------------------------------------------------------------------------------
-@pytest.fixture
-def saved_log(
-    plugin_registry: Registry, skelarm_cli: Cli, scenario_file: Path, tmp_path: Path
-) -> Path:
-    path = tmp_path / "run.sklog.npz"
-    assert skelarm_cli("run", scenario_file, "--save", path, "--quiet").exit_code == 0
-    return path
-
-
 def test_rerun_check_exits_0_when_the_rerun_matches(
     skelarm_cli: Cli, saved_log: Path, tmp_path: Path
 ) -> None:

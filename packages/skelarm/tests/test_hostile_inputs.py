@@ -145,15 +145,6 @@ def test_metadata_nested_deeper_than_the_bound_is_refused_with_its_key(tmp_path:
     expect_refused(path, "nests more than 32 levels (at extra.bomb.0.0")
 
 
-@pytest.fixture
-def saved_log(
-    plugin_registry: Registry, skelarm_cli: Cli, scenario_file: Path, tmp_path: Path
-) -> Path:
-    path = tmp_path / "run.sklog.npz"
-    assert skelarm_cli("run", scenario_file, "--save", path, "--quiet").exit_code == 0
-    return path
-
-
 @pytest.mark.parametrize("command", ["info", "rerun", "export-config"])
 def test_every_log_command_refuses_a_bomb_with_exit_2(
     skelarm_cli: Cli, plugin_registry: Registry, tmp_path: Path, command: str

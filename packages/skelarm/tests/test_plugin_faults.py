@@ -257,15 +257,6 @@ def test_ctrl_c_during_run_save_keeps_what_was_simulated(
 
 
 # -- hostile logs at run time --------------------------------------------------------------------
-@pytest.fixture
-def saved_log(
-    plugin_registry: Registry, skelarm_cli: Cli, scenario_file: Path, tmp_path: Path
-) -> Path:
-    path = tmp_path / "run.sklog.npz"
-    assert skelarm_cli("run", scenario_file, "--save", path, "--quiet").exit_code == 0
-    return path
-
-
 def _tampered(log: StateLog, path: Path, **channels: np.ndarray) -> Path:
     arrays = {name: np.array(log[name]) for name in log.channels}
     arrays.update(channels)

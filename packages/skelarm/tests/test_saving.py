@@ -49,15 +49,6 @@ def small_log(frames: int = 3) -> StateLog:
     return log
 
 
-@pytest.fixture
-def saved_log(
-    plugin_registry: Registry, skelarm_cli: Cli, scenario_file: Path, tmp_path: Path
-) -> Path:
-    path = tmp_path / "run.sklog.npz"
-    assert skelarm_cli("run", scenario_file, "--save", path, "--quiet").exit_code == 0
-    return path
-
-
 # -- special files ---------------------------------------------------------------------------
 def test_run_save_onto_a_fifo_is_refused_and_the_fifo_stays(
     skelarm_cli: Cli, plugin_registry: Registry, scenario_file: Path, tmp_path: Path

@@ -30,6 +30,11 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
+MAX_HORIZON = 10_000
+"""Longest prediction horizon (steps) the builder accepts."""
+MAX_ITER = 10_000
+"""Most Gauss–Newton iterations per control step the builder accepts."""
+
 VOLATILE_CHANNELS = ("solve_time",)
 """Channels that hold wall-clock measurements (differ between otherwise identical runs)."""
 
@@ -431,10 +436,11 @@ def build_mpc(
     p = structure(params, MPCParams, path=("controller",))
     n = skeleton.num_joints
     problems: list[Problem] = []
-    if p.horizon < 1:
-        problems.append(_problem("horizon", f"must be >= 1, got {p.horizon}"))
-    if p.max_iter < 1:
-        problems.append(_problem("max_iter", f"must be >= 1, got {p.max_iter}"))
+    # Upper bounds too: the solver allocates per horizon step (2**63 - 1 would not fit).
+    if not 1 <= p.horizon <= MAX_HORIZON:
+        problems.append(_problem("horizon", f"must be 1..{MAX_HORIZON}, got {p.horizon}"))
+    if not 1 <= p.max_iter <= MAX_ITER:
+        problems.append(_problem("max_iter", f"must be 1..{MAX_ITER}, got {p.max_iter}"))
     if p.tau_reference not in TAU_REFERENCES:
         problems.append(
             _problem(
