@@ -437,10 +437,14 @@ def build_mpc(
     n = skeleton.num_joints
     problems: list[Problem] = []
     # Upper bounds too: the solver allocates per horizon step (2**63 - 1 would not fit).
-    if not 1 <= p.horizon <= MAX_HORIZON:
-        problems.append(_problem("horizon", f"must be 1..{MAX_HORIZON}, got {p.horizon}"))
-    if not 1 <= p.max_iter <= MAX_ITER:
-        problems.append(_problem("max_iter", f"must be 1..{MAX_ITER}, got {p.max_iter}"))
+    for key, value, most in (
+        ("horizon", p.horizon, MAX_HORIZON),
+        ("max_iter", p.max_iter, MAX_ITER),
+    ):
+        if value < 1:
+            problems.append(_problem(key, f"must be >= 1, got {value}"))
+        elif value > most:
+            problems.append(_problem(key, f"must be <= {most}, got {value}"))
     if p.tau_reference not in TAU_REFERENCES:
         problems.append(
             _problem(
