@@ -75,6 +75,7 @@ nav:
   - Run logs: logs.md
   - Reproduction: reproduction.md
   - Command line: cli.md
+  - Reliability: reliability.md
   - GUI:
       - Simulators: gui.md
       - Player and teach recorder: gui_player_recorder.md

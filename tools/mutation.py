@@ -40,152 +40,172 @@ class Mutant:
     equivalent: bool = False
 
 
+CLI = f"{KT}/test_cli.py"
+HOSTILE = f"{KT}/test_hostile_inputs.py"
+SAVING = f"{KT}/test_saving.py"
+FAULTS = f"{KT}/test_plugin_faults.py"
+EDGES = f"{KT}/test_run_edges.py"
+CLASSIC = "plugins/skelarm-ctrl-classic"
+REACHING = "plugins/skelarm-tasks-reaching"
+TRACKING = "plugins/skelarm-tasks-tracking"
+
+
+def _m(
+    src: str, file: str, old: str, new: str, tests: tuple[str, ...], note: str, **kw: bool
+) -> Mutant:
+    return Mutant(src, file, old, new, tests, note, **kw)
+
+
 MUTANTS = [
-    Mutant(
+    # Equivalent: semi-implicit Euler integrates q from the new dq, so a non-finite dq
+    # always makes q non-finite too (or is zeroed by the hard stop); no test can tell.
+    _m(
         KERNEL,
         "skelarm/simulate.py",
         "np.all(np.isfinite(q)) and np.all(np.isfinite(dq))",
         "np.all(np.isfinite(q))",
-        (f"{KT}/test_run_edges.py",),
+        (EDGES,),
         "state check ignores dq",
+        equivalent=True,
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/simulate.py",
         "if not np.all(np.isfinite(tau)):",
         "if False:",
-        (f"{KT}/test_cli.py", f"{KT}/test_scenario.py"),
+        (f"{CLI}::test_a_diverging_run_exits_1_and_saves_the_frames_so_far",),
         "no non-finite torque check",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/simulate.py",
         "final_force = None if forces is None or forces.shape[0] == steps else forces[steps]",
         "final_force = None",
-        (f"{KT}/test_run_edges.py",),
+        (EDGES,),
         "last f_ext row dropped",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/simulate.py",
         "    return round(duration / dt)",
         "    return int(duration / dt)",
-        (f"{KT}/test_scenario.py", f"{KT}/test_cli.py"),
+        (f"{KT}/test_scenario.py", EDGES),
         "step count floors",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/recording.py",
         "if version > SCHEMA_VERSION:",
         "if version >= SCHEMA_VERSION:",
-        (f"{KT}/test_run_edges.py",),
+        (EDGES,),
         "newest schema refused",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/recording.py",
         "if info.compress_type != zipfile.ZIP_STORED:",
         "if False:",
-        (f"{KT}/test_hostile_inputs.py",),
+        (HOSTILE,),
         "compressed members accepted",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/recording.py",
         "if nbytes > member_size:",
         "if False:",
-        (f"{KT}/test_hostile_inputs.py",),
+        (HOSTILE,),
         "npy header size not checked",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/saving.py",
         "os.chmod(temp, mode if mode is not None else 0o666 & ~_current_umask())",
         "os.chmod(temp, 0o600)",
-        (f"{KT}/test_saving.py",),
+        (SAVING,),
         "saved files 0600",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/saving.py",
         "if not stat.S_ISREG(info.st_mode):",
         "if False:",
-        (f"{KT}/test_saving.py",),
+        (SAVING,),
         "special files replaced",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/saving.py",
         "if not force and not kind.recognise(target):",
         "if False:",
-        (f"{KT}/test_saving.py",),
+        (SAVING,),
         "any file replaced",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/saving.py",
         "if match is None or _pid_running(int(match.group(1))):",
         "if True:",
-        (f"{KT}/test_saving.py",),
+        (SAVING,),
         "stale temporaries kept",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/config.py",
         "if dt >= duration:",
         "if dt > duration:",
-        (f"{KT}/test_hostile_inputs.py",),
+        (HOSTILE,),
         "dt == duration accepted",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/config.py",
         "if link.mass == 0 and link.inertia == 0:",
         "if link.mass == 0 and link.inertia == 0 and i == 0:",
-        (f"{KT}/test_hostile_inputs.py",),
+        (HOSTILE,),
         "massless link only checked first",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/config.py",
         "    if steps > MAX_STEPS:",
         "    if steps > 10 * MAX_STEPS:",
-        (f"{KT}/test_hostile_inputs.py",),
+        (HOSTILE,),
         "step bound 10x looser",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/config.py",
         "if link.length > MAX_LENGTH:",
         "if link.length > 1e9:",
-        (f"{KT}/test_hostile_inputs.py",),
+        (HOSTILE,),
         "length bound loose",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/scenario.py",
         "    exact, skip = rerun_standard(recorded, registry=registry)",
-        '    run = recorded.extra.get("run", {}); exact, skip = run.get("deterministic", True), run.get("volatile_channels", [])',
-        (f"{KT}/test_plugin_faults.py",),
+        '    run = recorded.extra.get("run", {}); exact, skip = run.get("deterministic", True), '
+        'run.get("volatile_channels", [])',
+        (FAULTS,),
         "rerun --check trusts the log",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/scenario.py",
         "    _refuse_named_files(config, source)\n",
         "\n",
-        (f"{KT}/test_plugin_faults.py",),
+        (FAULTS,),
         "log may name a file",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/cli.py",
         "        if isinstance(code, bool) or not isinstance(code, int):",
         "        if False:",
-        (f"{KT}/test_plugin_faults.py",),
+        (f"{FAULTS}::test_a_command_returning_a_non_int_is_reported",),
         "non-int command result",
     ),
-    Mutant(
+    _m(
         KERNEL,
         "skelarm/kinematics.py",
         "    y = np.sum(model.lengths * np.sin(theta), axis=-1)",
@@ -193,44 +213,52 @@ MUTANTS = [
         (f"{KT}/test_dynamics_oracle.py",),
         "tip y uses cos",
     ),
-    Mutant(
-        "plugins/skelarm-tasks-reaching/src",
+    _m(
+        f"{REACHING}/src",
         "skelarm_tasks_reaching/reference.py",
         "    if model.num_joints > 2:",
         "    if model.num_joints > 3:",
-        ("plugins/skelarm-tasks-reaching/tests",),
+        (f"{REACHING}/tests/test_reaching_three_joint.py",),
         "IK null-space acceleration term skipped on 3 joints",
     ),
-    Mutant(
-        "plugins/skelarm-ctrl-classic/src",
-        "skelarm_ctrl_classic/controllers.py",
-        "        return self.kp * e + self.kd * de",
-        "        return self.kp * e - self.kd * de",
-        ("plugins/skelarm-ctrl-classic/tests",),
-        "PD damping sign flipped",
+    _m(
+        f"{CLASSIC}/src",
+        "skelarm_ctrl_classic/laws.py",
+        "        tau[i] = params[i] * work[3 * n + i] + params[n + i] * work[4 * n + i]",
+        "        tau[i] = params[i] * work[3 * n + i] - params[n + i] * work[4 * n + i]",
+        (f"{CLASSIC}/tests/test_classic_controllers.py",),
+        "joint PD damping sign flipped",
     ),
-    Mutant(
-        "plugins/skelarm-ctrl-classic/src",
-        "skelarm_ctrl_classic/controllers.py",
-        "        command = ddq_r + self.kd * de + self.kp * e",
-        "        command = self.kd * de + self.kp * e",
-        ("plugins/skelarm-ctrl-classic/tests",),
-        "computed torque without the reference acceleration",
+    _m(
+        f"{CLASSIC}/src",
+        "skelarm_ctrl_classic/laws.py",
+        "command[i] = work[2 * n + i] + params[n + i] * work[4 * n + i]",
+        "command[i] = params[n + i] * work[4 * n + i]",
+        (f"{CLASSIC}/tests/test_classic_controllers.py",),
+        "computed torque drops the reference acceleration",
     ),
-    Mutant(
-        "plugins/skelarm-tasks-tracking/src",
+    _m(
+        f"{CLASSIC}/src",
+        "skelarm_ctrl_classic/laws.py",
+        "        e = q_r[i] - q[i]",
+        "        e = q[i] - q_r[i]",
+        (f"{CLASSIC}/tests/test_classic_controllers.py",),
+        "joint error sign flipped",
+    ),
+    _m(
+        f"{TRACKING}/src",
         "skelarm_tasks_tracking/filters.py",
         "alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz / sample_rate)",
         "alpha = 1.0 - math.exp(-math.pi * cutoff_hz / sample_rate)",
-        ("plugins/skelarm-tasks-tracking/tests/test_tracking_filter_edges.py",),
+        (f"{TRACKING}/tests/test_tracking_filter_edges.py",),
         "low-pass cutoff halved",
     ),
-    Mutant(
-        "plugins/skelarm-tasks-tracking/src",
+    _m(
+        f"{TRACKING}/src",
         "skelarm_tasks_tracking/filters.py",
         "settings.cutoff_hz >= sample_rate / 2",
         "settings.cutoff_hz > sample_rate / 2",
-        ("plugins/skelarm-tasks-tracking/tests/test_tracking_filter_edges.py",),
+        (f"{TRACKING}/tests/test_tracking_filter_edges.py",),
         "cutoff at Nyquist accepted",
     ),
 ]

@@ -347,3 +347,35 @@ def test_export_config_writes_datetimes_in_the_config(saved_log: Path, tmp_path:
     log.extra["source_config"]["task"]["note_time"] = stamp
     path = export_scenario_toml(log, tmp_path / "e.toml")
     assert tomllib.loads(path.read_text())["task"]["note_time"] == stamp
+
+
+# -- export-data and plot replace only their own kind ---------------------------------------
+def test_export_data_replaces_a_table_and_refuses_anything_else(
+    skelarm_cli: Cli, saved_log: Path, tmp_path: Path
+) -> None:
+    table = tmp_path / "run.csv"
+    assert skelarm_cli("export-data", saved_log, "-o", table).exit_code == 0
+    first = table.read_text()
+    assert first.startswith("time,")
+    assert skelarm_cli("export-data", saved_log, "-o", table).exit_code == 0  # a table over a table
+    notes = tmp_path / "notes.csv"
+    notes.write_text("dear diary, today I ran a robot\n")
+    result = skelarm_cli("export-data", saved_log, "-o", notes)
+    assert result.exit_code != 0
+    assert "it exists and is not a data table" in result.stderr
+    assert notes.read_text() == "dear diary, today I ran a robot\n"
+
+
+def test_plot_replaces_a_figure_and_refuses_a_log(
+    skelarm_cli: Cli, saved_log: Path, tmp_path: Path
+) -> None:
+    pytest.importorskip("matplotlib")
+    figure = tmp_path / "run.png"
+    assert skelarm_cli("plot", saved_log, "-o", figure).exit_code == 0
+    assert skelarm_cli("plot", saved_log, "-o", figure).exit_code == 0  # a figure over a figure
+    not_a_figure = tmp_path / "log.png"
+    not_a_figure.write_bytes(saved_log.read_bytes())  # a log that happens to end in .png
+    result = skelarm_cli("plot", saved_log, "-o", not_a_figure)
+    assert result.exit_code != 0
+    assert "it exists and is not a figure" in result.stderr
+    assert not_a_figure.read_bytes() == saved_log.read_bytes()
