@@ -23,6 +23,7 @@ from skelarm.examples import example_names, examples_dir
 from skelarm.logdata import FORMATS, MissingExtraError, table_columns, write_bytes, write_table
 from skelarm.plugins import Registry
 from skelarm.recording import LogFormatError, StateLog
+from skelarm.saving import CONFIG
 
 __all__ = ["COMMANDS", "add_commands"]
 
@@ -67,7 +68,8 @@ def _cmd_examples(args: argparse.Namespace, registry: Registry) -> int:
     for name in names:
         target = destination / name
         target.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes(target, (source / name).read_bytes())
+        # Any existing file there has these very bytes (checked above): replacing is safe.
+        write_bytes(target, (source / name).read_bytes(), CONFIG, force=True)
     print(f"copied {len(names)} examples to {destination}")
     print(f"try: skelarm run {destination / 'reach.toml'}")
     return EXIT_OK

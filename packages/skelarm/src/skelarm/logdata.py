@@ -19,12 +19,13 @@ from __future__ import annotations
 import io
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from skelarm.recording import StateLog, _atomic_write
+from skelarm.recording import StateLog
+from skelarm.saving import TABLE, FileKind, save_bytes, save_file
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -52,13 +53,11 @@ def require(module: str, extra: str, purpose: str) -> Any:
         ) from None
 
 
-def write_bytes(path: Path, payload: bytes) -> None:
-    """Write ``payload`` to ``path`` atomically (the kernel's one safe-save helper)."""
-
-    def write(stream: IO[bytes]) -> None:
-        stream.write(payload)
-
-    _atomic_write(path, write)
+def write_bytes(path: Path, payload: bytes, kind: FileKind = TABLE, *, force: bool = False) -> None:
+    """Write ``payload`` to ``path`` through the kernel's one safe-save helper
+    (`skelarm.saving.save_bytes`: atomic, regular files only, and an existing file is
+    replaced only when it is of ``kind``, or with ``force``)."""
+    save_bytes(path, payload, kind, force=force)
 
 
 def _joint_names(columns: tuple[str, ...]) -> bool:
@@ -166,5 +165,5 @@ def write_table(log: StateLog, path: str | Path) -> Path:
     table = pyarrow.Table.from_arrays(
         [pyarrow.array(data[:, k]) for k in range(len(names))], schema=pyarrow.schema(fields)
     )
-    _atomic_write(path, lambda stream: parquet.write_table(table, stream))
+    save_file(path, lambda stream: parquet.write_table(table, stream), TABLE)
     return path

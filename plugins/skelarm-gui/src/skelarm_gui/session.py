@@ -63,6 +63,7 @@ from skelarm import (
 from skelarm.interactive import ShiftedClock, point_force_torque, restart, retarget
 from skelarm.recording import ChannelInfo
 from skelarm.scenario import resolve_run, run_metadata
+from skelarm.simulate import ControllerError
 
 __all__ = [
     "ABSURD_JOINT_SPEED",
@@ -448,6 +449,9 @@ class LiveSession:
                     )
                 if until is not None and now() >= until:
                     break
+        except ControllerError as exc:  # the kernel caught a plugin's bug: name it
+            cause = exc.__cause__ if isinstance(exc.__cause__, Exception) else exc
+            raise RunStopped(self.describe_fault(cause)) from exc
         except (SimulationError, RunStopped):
             raise
         except Exception as exc:  # a plugin's bug: stop the run, name the plugin
