@@ -68,7 +68,11 @@ LEGACY_KEYS = ("base_length", "link")
 @attrs.define(eq=False)
 class Scenario:
     """A loaded scenario: the arm at its initial state, the task, the simulator
-    settings and the ``[controller]`` table, plus the config they came from."""
+    settings and the ``[controller]`` table, plus the config they came from.
+
+    Picklable (to send to another process or a cluster): it travels as its config
+    and is rebuilt there with that process's default registry, as `rerun_log` does.
+    """
 
     config: dict[str, Any]
     skeleton: Skeleton
@@ -137,6 +141,16 @@ class Scenario:
         if built is not None and same_plant:
             return built
         return self.build_controller(dt, gravity=gravity, friction=friction)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # The registry holds plugin modules, which cannot be pickled; a scenario is
+        # fully described by its config, so it travels as that and is rebuilt through
+        # the receiving process's registry (a cluster worker's installed plugins).
+        return (_unpickle_scenario, (self.config, self.source))
+
+
+def _unpickle_scenario(config: dict[str, Any], source: str | None) -> Scenario:
+    return scenario_from_config(config, source=source)
 
 
 # --------------------------------------------------------------------------------------

@@ -1,0 +1,43 @@
+"""skelarm-study: parameter studies of skelarm scenarios.
+
+A study file names a base scenario and the values to vary (config key paths such as
+``controller.kp``) as a grid, zipped lists or seeded random samples; every run is a
+scenario run exactly as ``run_scenario`` runs it, with the joint trackers batched into
+one compiled loop over all arms. Results are one row per run (a pandas DataFrame,
+Parquet or CSV), on this machine or a Dask cluster::
+
+    import skelarm_study
+
+    table = skelarm_study.run_study("examples/study.toml", output="results.parquet")
+    skelarm_study.plot_study(table, "reach.final_tip_error", "error.png")
+
+The command line is ``skelarm study`` (docs/studies.md).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from skelarm_study.execute import run_study
+from skelarm_study.keypaths import KeyPathError, parse_key_path
+from skelarm_study.store import read_table, write_table
+from skelarm_study.studyfile import Study, load_study, study_from_config
+
+__all__ = [
+    "KeyPathError",
+    "Study",
+    "load_study",
+    "parse_key_path",
+    "plot_study",
+    "read_table",
+    "run_study",
+    "study_from_config",
+    "write_table",
+]
+
+
+def plot_study(*args: Any, **kwargs: Any) -> Any:
+    """`skelarm_study.plot.plot_study` (imports matplotlib only when called)."""
+    from skelarm_study.plot import plot_study as plot
+
+    return plot(*args, **kwargs)

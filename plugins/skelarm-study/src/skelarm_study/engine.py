@@ -1,0 +1,80 @@
+"""Running a chunk of a study's runs in this process: batched where possible, else singly.
+
+`run_chunk` is the unit of work everywhere — called in-process for a local study and
+sent to Dask workers otherwise — so a table is the same wherever its chunks ran.
+Runs whose controllers the batched loop knows (`skelarm_study.batch`) and that share
+the joint count, controller type and step count run together in one compiled loop
+over all their arms; every other run goes through `run_scenario`, one at a time.
+Either way a run's log is the one `run_scenario` gives for that run alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from skelarm.plugins import Registry, get_registry
+from skelarm.recording import StateLog
+from skelarm.scenario import Scenario, run_scenario
+from skelarm.simulate import SimulationError
+from skelarm_study.references import study_registry
+from skelarm_study.rows import OK, make_row, status_diverged, status_error
+from skelarm_study.studyfile import Study
+
+__all__ = ["log_path", "run_chunk", "run_single"]
+
+Outcome = tuple[str, StateLog | None]
+"""A run's status and its log (complete when ok, partial when it diverged)."""
+
+
+def run_single(scenario: Scenario) -> Outcome:
+    """Run one scenario with `run_scenario`; divergence and errors become a status."""
+    try:
+        return OK, run_scenario(scenario)
+    except SimulationError as exc:
+        return status_diverged(exc.time), exc.log
+    except Exception as exc:  # a failing run is recorded, the others go on
+        return status_error(exc), None
+
+
+def log_path(directory: str | Path, run: int) -> Path:
+    """Where ``--save-logs`` keeps run ``run``'s log."""
+    return Path(directory) / f"run-{run:06d}.sklog.npz"
+
+
+def run_chunk(
+    study: Study,
+    runs: Sequence[int],
+    *,
+    save_logs: str | Path | None = None,
+    log_runs: frozenset[int] | None = None,
+    batched: bool = True,
+    scenarios: Mapping[int, Scenario] | None = None,
+    registry: Registry | None = None,
+) -> list[dict[str, Any]]:
+    """The rows of ``runs`` (in that order).
+
+    ``scenarios`` are already built scenarios to reuse (a local study built them all
+    to check them); the others are built here. ``save_logs`` keeps the finished runs'
+    logs in that directory (only those in ``log_runs``, when given).
+    """
+    base = registry or get_registry()
+    registry = study_registry(base)
+    built = {
+        run: (scenarios[run] if scenarios and run in scenarios else study.scenario(run, registry=registry))
+        for run in runs
+    }
+    outcomes: dict[int, Outcome] = {}
+    for run in runs:
+        if run not in outcomes:
+            outcomes[run] = run_single(built[run])
+    rows = []
+    for run in runs:
+        status, log = outcomes[run]
+        if save_logs is not None and log is not None and status == OK:
+            if log_runs is None or run in log_runs:
+                log.save(log_path(save_logs, run))
+        repeat = study.repeat(run) if study.repeats > 1 else None
+        rows.append(make_row(run, study.values(run), repeat, status, log, registry))
+    return rows

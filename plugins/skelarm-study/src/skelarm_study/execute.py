@@ -1,0 +1,155 @@
+"""`run_study`: check every run, run the chunks here or on a Dask cluster, gather the table.
+
+Order of work: every run's scenario is built first (so every bad value is reported
+before anything runs); finished rows of an interrupted study are read back
+(``resume``); the remaining runs are cut into chunks, and each chunk is run by
+`skelarm_study.engine.run_chunk` — in this process, or on the workers of a Dask
+cluster (``workers=N`` starts a local one, ``scheduler="tcp://host:8786"`` joins a
+running one). Chunks are saved as they finish, and the table is sorted by run, so it
+is the same table, row for row, wherever and in whatever order the chunks ran.
+
+Workers build the scenarios from the study (plain data) with their own installed
+plugins; a registry passed here is used by the local path only.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from skelarm.plugins import Registry, get_registry
+from skelarm_study.engine import run_chunk
+from skelarm_study.references import study_registry
+from skelarm_study.store import ResultStore, rows_to_table
+from skelarm_study.studyfile import Study, load_study
+
+__all__ = ["DEFAULT_CHUNK", "chunks", "run_study"]
+
+DEFAULT_CHUNK = 256
+"""Runs per chunk: enough arms to fill a batched loop, few enough to lose little on a kill."""
+
+Progress = Callable[[int, int], None]
+
+
+def chunks(runs: Sequence[int], size: int) -> list[list[int]]:
+    """``runs`` cut into consecutive pieces of at most ``size``."""
+    return [list(runs[i : i + size]) for i in range(0, len(runs), size)]
+
+
+def run_study(
+    study: Study | str | Path,
+    *,
+    output: str | Path | None = None,
+    resume: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    chunk_size: int | None = None,
+    save_logs: str | Path | None = None,
+    log_runs: Iterable[int] | None = None,
+    batched: bool = True,
+    progress: Progress | None = None,
+    registry: Registry | None = None,
+) -> pd.DataFrame:
+    """Run every run of ``study`` (a `Study` or a study file) and return the results table.
+
+    ``output`` (``.parquet`` or ``.csv``) is written atomically at the end, with the
+    finished chunks kept beside it meanwhile so that ``resume=True`` continues an
+    interrupted study. ``save_logs`` keeps each finished run's ``.sklog.npz`` there
+    (only the runs in ``log_runs``, when given). ``batched=False`` runs every run
+    singly (the reference path the batched loop is checked against).
+    ``progress(done, total)`` is called as chunks finish.
+    Raises `ConfigError` (naming the study file and key) before running anything.
+    """
+    if not isinstance(study, Study):
+        study = load_study(study)
+    if workers is not None and scheduler is not None:
+        raise ValueError("give workers (a local cluster) or scheduler (a running one), not both")
+    base = registry or get_registry()
+    built = study.check(registry=study_registry(base))
+    store = ResultStore(study, output) if output is not None else None
+    done = store.start(resume=resume) if store is not None else {}
+    pending = [run for run in range(len(study)) if run not in done]
+    total = len(study)
+    if progress is not None:
+        progress(len(done), total)
+    selected = None if log_runs is None else frozenset(log_runs)
+    options: dict[str, Any] = {"save_logs": save_logs, "log_runs": selected, "batched": batched}
+    if save_logs is not None:
+        Path(save_logs).mkdir(parents=True, exist_ok=True)
+    rows = dict(done)
+    if workers is None and scheduler is None:
+        size = chunk_size or DEFAULT_CHUNK
+        scenarios = dict(enumerate(built))
+        results: Iterator[list[dict[str, Any]]] = (
+            run_chunk(study, chunk, scenarios=scenarios, registry=base, **options)
+            for chunk in chunks(pending, size)
+        )
+        _gather(results, rows, store, progress, total)
+    else:
+        del built  # workers build their own
+        with _dask_client(workers, scheduler) as client:
+            count = workers or max(1, len(client.scheduler_info().get("workers", {})))
+            size = chunk_size or max(1, min(DEFAULT_CHUNK, math.ceil(len(pending) / (4 * count))))
+            _gather(_on_cluster(client, study, chunks(pending, size), options), rows, store,
+                    progress, total)
+    table = rows_to_table(study, rows.values())
+    if store is not None:
+        store.finish(table)
+    return table
+
+
+def _gather(
+    results: Iterable[list[dict[str, Any]]],
+    rows: dict[int, dict[str, Any]],
+    store: ResultStore | None,
+    progress: Progress | None,
+    total: int,
+) -> None:
+    for chunk_rows in results:
+        if store is not None:
+            store.add(chunk_rows)
+        for row in chunk_rows:
+            rows[row["run"]] = row
+        if progress is not None:
+            progress(len(rows), total)
+
+
+@contextmanager
+def _dask_client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        with Client(scheduler) as client:
+            yield client
+        return
+    with (
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client
+
+
+def _on_cluster(
+    client: Any, study: Study, pieces: list[list[int]], options: dict[str, Any]
+) -> Iterator[list[dict[str, Any]]]:
+    from dask.distributed import as_completed
+
+    shared = client.scatter(study, broadcast=True)
+    futures = [client.submit(run_chunk, shared, piece, pure=False, **options) for piece in pieces]
+    try:
+        for future in as_completed(futures):
+            yield future.result()
+    finally:
+        client.cancel(futures)

@@ -1,0 +1,99 @@
+"""Config key paths: ``"controller.kp"``, ``"task.target.pos"``, ``"skeleton.link.1.mass"``.
+
+A key path names one value of a scenario config by its dotted keys. A segment that is
+a whole number indexes a list, counting from **1** as a TOML reader counts the
+``[[skeleton.link]]`` tables (``skeleton.link.1`` is the first link, ``initial.q.2``
+the second joint angle). Setting a value replaces what is there; the key path must
+lead through tables and lists that the base config has, and only the last key may
+be new (``controller.kd`` when the base ``[controller]`` leaves it at its default).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, MutableMapping, Sequence
+from typing import Any
+
+__all__ = ["KeyPathError", "get_value", "parse_key_path", "set_value", "with_values"]
+
+Segment = str | int
+"""A table key, or a 0-based list index (parsed from a 1-based number)."""
+
+
+class KeyPathError(ValueError):
+    """A key path that does not name a value of the config (the message says why).
+
+    ``key`` is the key path text, when known."""
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+def parse_key_path(text: str) -> tuple[Segment, ...]:
+    """``"skeleton.link.1.mass"`` → ``("skeleton", "link", 0, "mass")``."""
+    if not isinstance(text, str) or not text:
+        raise KeyPathError("a key path is a non-empty string such as 'controller.kp'")
+    segments: list[Segment] = []
+    for part in text.split("."):
+        if not part:
+            raise KeyPathError(f"{text!r} has an empty segment")
+        if part.isdigit():
+            index = int(part)
+            if index < 1:
+                raise KeyPathError(f"{text!r}: list positions count from 1, got {part}")
+            segments.append(index - 1)
+        else:
+            segments.append(part)
+    if not isinstance(segments[0], str):
+        raise KeyPathError(f"{text!r} must start with a section name such as 'controller'")
+    return tuple(segments)
+
+
+def _describe(segments: Sequence[Segment]) -> str:
+    return ".".join(str(s + 1) if isinstance(s, int) else s for s in segments)
+
+
+def _child(node: Any, segment: Segment, done: Sequence[Segment], *, last: bool) -> Any:
+    where = _describe(done) or "the config"
+    if isinstance(segment, int):
+        if not isinstance(node, list):
+            raise KeyPathError(f"{where} is not a list, so it has no position {segment + 1}")
+        if segment >= len(node):
+            raise KeyPathError(f"{where} has {len(node)} entries, not {segment + 1}")
+        return node[segment]
+    if not isinstance(node, Mapping):
+        kind = "a list (use a position such as .1)" if isinstance(node, list) else "not a table"
+        raise KeyPathError(f"{where} is {kind}, so it has no key {segment!r}")
+    if segment not in node and not last:
+        raise KeyPathError(f"{where} has no table {segment!r}")
+    return node.get(segment)
+
+
+def get_value(config: Mapping[str, Any], path: Sequence[Segment]) -> Any:
+    """The value at ``path`` (None when only its last key is absent)."""
+    node: Any = config
+    for i, segment in enumerate(path):
+        node = _child(node, segment, path[:i], last=i == len(path) - 1)
+    return node
+
+
+def set_value(config: MutableMapping[str, Any], path: Sequence[Segment], value: Any) -> None:
+    """Set the value at ``path`` in place (raises `KeyPathError` if the path is not there)."""
+    parent: Any = config
+    for i, segment in enumerate(path[:-1]):
+        parent = _child(parent, segment, path[:i], last=False)
+    last = path[-1]
+    _child(parent, last, path[:-1], last=True)  # checks the parent's kind and the index
+    parent[last] = copy.deepcopy(value)
+
+
+def with_values(config: Mapping[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
+    """A deep copy of ``config`` with each key path of ``values`` set, in order."""
+    out = copy.deepcopy(dict(config))
+    for text, value in values.items():
+        try:
+            set_value(out, parse_key_path(text), value)
+        except KeyPathError as exc:
+            raise KeyPathError(str(exc), text) from None
+    return out

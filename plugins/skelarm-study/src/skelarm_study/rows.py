@@ -1,0 +1,123 @@
+"""One result row per run: varied values, status, the plugins' metrics, the final state.
+
+Columns (in this order in the table):
+
+* ``run`` — the run's number (0-based; the repeats of a variant are adjacent);
+* one column per varied key path, named by it (``controller.kp``), holding the value
+  (a list for a vector value such as ``task.target.pos``);
+* ``repeat`` — only when the study has ``repeats > 1``;
+* ``status`` — ``ok``, ``diverged at t = … s`` or ``error: …``;
+* every metric the run's metric plugins compute, named as ``skelarm run`` prints them
+  (``reach.final_tip_error``); empty for a run that did not finish;
+* ``final.q1`` … ``final.qn``, ``final.dq1`` … ``final.dqn``, ``final.tip_x``,
+  ``final.tip_y`` — the last recorded frame (for a diverged run, the last finite one).
+
+Rows are plain Python values (floats, ints, bools, strings, lists, None), so a row
+survives JSON, pickle and Parquet unchanged and a table gathered from a cluster is
+the table a local run gives.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from skelarm.plugins import Registry
+from skelarm.recording import StateLog
+from skelarm.scenario import run_metrics
+
+__all__ = ["OK", "final_state", "make_row", "plain", "status_diverged", "status_error"]
+
+OK = "ok"
+
+
+def status_diverged(time: float) -> str:
+    """The status of a run that diverged at ``time`` (s)."""
+    return f"diverged at t = {time:.6g} s"
+
+
+def status_error(exc: BaseException) -> str:
+    """The status of a run that failed with ``exc``."""
+    return f"error: {type(exc).__name__}: {exc}"
+
+
+def plain(value: Any) -> Any:
+    """Numbers and arrays as plain Python floats, ints, bools and lists."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    return value
+
+
+def final_state(log: StateLog) -> dict[str, float]:
+    """``final.q1``…, ``final.dq1``…, ``final.tip_x``, ``final.tip_y`` of the last frame."""
+    if len(log) == 0:
+        return {}
+    q, dq, tip = log["q"][-1], log["dq"][-1], log["tip"][-1]
+    row = {f"final.q{i + 1}": float(v) for i, v in enumerate(q)}
+    row.update({f"final.dq{i + 1}": float(v) for i, v in enumerate(dq)})
+    row["final.tip_x"], row["final.tip_y"] = float(tip[0]), float(tip[1])
+    return row
+
+
+def make_row(
+    run: int,
+    values: Mapping[str, Any],
+    repeat: int | None,
+    status: str,
+    log: StateLog | None,
+    registry: Registry,
+) -> dict[str, Any]:
+    """The row of one run (``log`` is the finished or partial log, or None)."""
+    row: dict[str, Any] = {"run": run, **{k: plain(v) for k, v in values.items()}}
+    if repeat is not None:
+        row["repeat"] = repeat
+    row["status"] = status
+    if log is not None and status == OK:
+        try:
+            metrics = run_metrics(log, registry=registry)
+        except Exception as exc:  # a failing metric plugin is recorded, the study goes on
+            row["status"] = f"error: a metric plugin failed: {type(exc).__name__}: {exc}"
+        else:
+            for group, named in metrics.items():
+                for name, value in named.items():
+                    row[f"{group}.{name}"] = plain(value)
+    if log is not None:
+        row.update(final_state(log))
+    return row
+
+
+def column_order(study_keys: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """run, key paths, repeat, status, metrics (first-seen order), final state."""
+    head = ["run", *study_keys]
+    if any("repeat" in row for row in rows):
+        head.append("repeat")
+    head.append("status")
+    seen: dict[str, None] = {}
+    finals: dict[str, None] = {}
+    for row in rows:
+        for name in row:
+            if name in head:
+                continue
+            (finals if name.startswith("final.") else seen).setdefault(name, None)
+    return [*head, *seen, *sorted(finals, key=_final_key)]
+
+
+def _final_key(name: str) -> tuple[int, int, str]:
+    tail = name.removeprefix("final.")
+    for rank, prefix in enumerate(("q", "dq")):
+        number = tail.removeprefix(prefix)
+        if number != tail and number.isdigit():
+            return (rank, int(number), "")
+    return (2, 0, tail)
+
+
+def is_missing(value: Any) -> bool:
+    """None or NaN (an empty cell)."""
+    return value is None or (isinstance(value, float) and math.isnan(value))

@@ -1,0 +1,392 @@
+"""The study file: a base scenario and the variants to run of it.
+
+::
+
+    scenario = "reach.toml"          # a scenario file (relative to this file), or a
+                                     # [scenario] table holding [scenario.skeleton] …
+    repeats = 1                      # run every variant this many times (column "repeat")
+
+    [grid]                           # every combination (cartesian product), first key slowest
+    "controller.kp" = [100.0, 200.0]
+    "task.target.pos" = [[0.55, 1.21], [0.5, 1.0]]
+
+    [zip]                            # lists of one length, taken side by side
+    "controller.kd" = [20.0, 30.0]
+    "simulator.dt" = [0.002, 0.001]
+
+    [random]                         # seeded samples
+    samples = 100
+    seed = 7
+    "skeleton.link.2.mass" = { uniform = [0.5, 1.5] }
+    "initial.q" = { normal = [[30.0, 60.0], [2.0, 2.0]] }   # mean, std (element-wise)
+    "controller.type" = { choice = ["joint_pd", "computed_torque"] }
+
+    [controllers.joint_pd]           # the [controller] table a varied controller.type gets
+    kp = 300.0
+
+The blocks combine as a product: every grid point × every zip row × every random
+sample × every repeat. Key paths are those of `skelarm_study.keypaths` (list positions
+count from 1). Every problem — a bad key path, a value the scenario rejects in any
+variant — is one `ConfigError` naming this file and the key, raised by `load_study`
+(key paths and block shapes) or `Study.check` (every variant built) before anything runs.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import attrs
+import numpy as np
+
+from skelarm.config import ConfigError, Problem, load_toml
+from skelarm.plugins import Registry
+from skelarm.scenario import Scenario, scenario_from_config
+from skelarm_study.keypaths import KeyPathError, parse_key_path, set_value, with_values
+
+__all__ = ["Study", "load_study", "study_from_config"]
+
+TOP_LEVEL = ("scenario", "repeats", "description", "grid", "zip", "random", "controllers")
+DISTRIBUTIONS = ("uniform", "normal", "choice")
+MAX_LISTED = 20
+"""Problems listed in one error before the rest are counted."""
+
+
+def _quoted(key: str) -> str:
+    return json.dumps(key)  # how TOML writes a dotted key: "controller.kp"
+
+
+@attrs.frozen(eq=False)
+class Study:
+    """A parsed study: the base scenario config, the varied key paths and every variant.
+
+    Plain data (picklable; what a cluster worker receives). ``variants[i]`` maps each
+    key path to its value in variant ``i``; ``origins`` maps each key path to the study
+    file table that sets it (``"grid"``, ``"zip"``, ``"random"``).
+    """
+
+    source: str
+    base: dict[str, Any]
+    base_dir: str | None
+    keys: tuple[str, ...]
+    origins: dict[str, str]
+    variants: tuple[dict[str, Any], ...]
+    repeats: int = 1
+    controllers: dict[str, dict[str, Any]] = attrs.field(factory=dict)
+    description: str = ""
+
+    def __len__(self) -> int:
+        """Number of runs: variants × repeats."""
+        return len(self.variants) * self.repeats
+
+    def values(self, run: int) -> dict[str, Any]:
+        """The varied values of run ``run`` (0-based; the repeats of a variant are adjacent)."""
+        return self.variants[run // self.repeats]
+
+    def repeat(self, run: int) -> int:
+        """Which repeat (0-based) of its variant run ``run`` is."""
+        return run % self.repeats
+
+    def config(self, run: int) -> dict[str, Any]:
+        """The scenario config of run ``run``: the base with the run's values set.
+
+        A varied ``controller.type`` first replaces the whole ``[controller]`` table by
+        ``[controllers.<type>]`` (or by the type alone, i.e. its defaults), as an
+        override file that changes the type does; other ``controller.*`` keys follow.
+        """
+        values = self.values(run)
+        config = copy.deepcopy(self.base)
+        kind = values.get("controller.type")
+        if kind is not None:
+            config["controller"] = {**copy.deepcopy(self.controllers.get(kind, {})), "type": kind}
+        return with_values(config, {k: v for k, v in values.items() if k != "controller.type"})
+
+    def scenario(self, run: int, *, registry: Registry | None = None) -> Scenario:
+        """Run ``run``'s `Scenario`; its problems are a `ConfigError` naming the study file
+        and the varied key that caused them."""
+        try:
+            config = self.config(run)
+        except KeyPathError as exc:
+            raise ConfigError([self._key_problem(run, exc)], self.source) from None
+        try:
+            return scenario_from_config(
+                config, source=self._run_source(run), base_dir=self.base_dir, registry=registry
+            )
+        except ConfigError as exc:
+            raise ConfigError(
+                [self._value_problem(run, problem) for problem in exc.problems], self.source
+            ) from None
+
+    def check(self, *, registry: Registry | None = None) -> list[Scenario]:
+        """Build every run's scenario; one `ConfigError` listing every problem found."""
+        scenarios: list[Scenario] = []
+        problems: list[Problem] = []
+        for run in range(len(self)):
+            try:
+                scenarios.append(self.scenario(run, registry=registry))
+            except ConfigError as exc:
+                problems += [p for p in exc.problems if p not in problems]
+        if problems:
+            raise ConfigError(_capped(problems), self.source)
+        return scenarios
+
+    @property
+    def fingerprint(self) -> str:
+        """A digest of what the study runs (base, variants, controller tables): a resumed
+        study must be the same study."""
+        text = json.dumps(
+            [self.base, list(self.variants), self.repeats, self.controllers],
+            sort_keys=True,
+            default=repr,
+        )
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    # -- error attribution ----------------------------------------------------------------
+    def _run_source(self, run: int) -> str:
+        return f"{self.source} (run {run})"
+
+    def _describe_run(self, run: int) -> str:
+        values = ", ".join(f"{k} = {v!r}" for k, v in self.values(run).items())
+        return f"run {run}" + (f" ({values})" if values else "")
+
+    def _key_problem(self, run: int, exc: KeyPathError) -> Problem:
+        if exc.key in self.origins:
+            return Problem((self.origins[exc.key], _quoted(exc.key)), f"(run {run}): {exc}")
+        return Problem((), f"{self._describe_run(run)}: {exc}")
+
+    def _value_problem(self, run: int, problem: Problem) -> Problem:
+        """Attribute a scenario problem to the varied key whose path it lies on."""
+        for key in self.keys:
+            path = parse_key_path(key)
+            prefix = min(len(path), len(problem.path))
+            if prefix and tuple(problem.path[:prefix]) == tuple(path[:prefix]):
+                value = self.values(run)[key]
+                return Problem(
+                    (self.origins[key], _quoted(key)),
+                    f"= {value!r} (run {run}): {problem if problem.path else problem.message}",
+                )
+        text = str(problem) if problem.path else problem.message
+        return Problem((), f"{self._describe_run(run)}: {text}")
+
+
+def _capped(problems: list[Problem]) -> list[Problem]:
+    if len(problems) <= MAX_LISTED:
+        return problems
+    rest = len(problems) - MAX_LISTED
+    return [*problems[:MAX_LISTED], Problem((), f"… and {rest} more problem(s)")]
+
+
+# --------------------------------------------------------------------------------------
+# Parsing
+# --------------------------------------------------------------------------------------
+def load_study(path: str | Path) -> Study:
+    """Read a study file (see the module docstring); `ConfigError` names the file and key."""
+    path = Path(path)
+    return study_from_config(load_toml(path), source=str(path), base_dir=path.parent)
+
+
+def study_from_config(
+    data: Mapping[str, Any], *, source: str = "study", base_dir: str | Path | None = None
+) -> Study:
+    """A `Study` from a parsed study mapping; ``base_dir`` resolves ``scenario = "FILE"``."""
+    problems: list[Problem] = []
+    for key in data:
+        if key not in TOP_LEVEL:
+            problems.append(Problem((key,), f"is not a study key (valid: {', '.join(TOP_LEVEL)})"))
+    base, scenario_dir = _base_scenario(data, base_dir, problems)
+    repeats = _whole_number(data.get("repeats", 1), ("repeats",), problems, minimum=1)
+    blocks: list[list[dict[str, Any]]] = []
+    origins: dict[str, str] = {}
+    for name, parse in (("grid", _grid), ("zip", _zipped), ("random", _random)):
+        table = data.get(name)
+        if table is None:
+            continue
+        if not isinstance(table, Mapping):
+            problems.append(Problem((name,), "must be a table"))
+            continue
+        rows = parse(table, problems)
+        for key in table:
+            if name == "random" and key in ("samples", "seed"):
+                continue
+            if key in origins:
+                problems.append(
+                    Problem((name, _quoted(key)), f"is also varied in [{origins[key]}]")
+                )
+            origins.setdefault(key, name)
+        blocks.append(rows)
+    controllers = _controller_tables(data.get("controllers", {}), problems)
+    if problems:
+        raise ConfigError(problems, source)
+    variants = tuple(
+        {k: v for part in combination for k, v in part.items()}
+        for combination in itertools.product(*blocks)
+    )
+    keys = tuple(origins)
+    study = Study(
+        source=source,
+        base=base,
+        base_dir=None if scenario_dir is None else str(scenario_dir),
+        keys=keys,
+        origins=origins,
+        variants=variants,
+        repeats=repeats,
+        controllers=controllers,
+        description=str(data.get("description", "")),
+    )
+    _check_key_paths(study)
+    return study
+
+
+def _base_scenario(
+    data: Mapping[str, Any], base_dir: str | Path | None, problems: list[Problem]
+) -> tuple[dict[str, Any], Path | None]:
+    given = data.get("scenario")
+    here = Path(base_dir) if base_dir is not None else None
+    if isinstance(given, str):
+        path = Path(given) if here is None else here / given
+        try:
+            return load_toml(path), path.parent
+        except ConfigError as exc:
+            problems.append(Problem(("scenario",), f"= {given!r}: {exc}"))
+            return {}, None
+    if isinstance(given, Mapping):
+        return copy.deepcopy(dict(given)), here
+    problems.append(
+        Problem(("scenario",), "is required: a scenario file name or a [scenario] table")
+    )
+    return {}, None
+
+
+def _whole_number(value: Any, path: tuple[str, ...], problems: list[Problem], minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        problems.append(Problem(path, f"must be a whole number >= {minimum}, got {value!r}"))
+        return minimum
+    return value
+
+
+def _value_list(table: Mapping[str, Any], key: str, block: str, problems: list[Problem]) -> list:
+    values = table[key]
+    if not isinstance(values, list) or not values:
+        problems.append(Problem((block, _quoted(key)), "must be a non-empty list of values"))
+        return []
+    return values
+
+
+def _grid(table: Mapping[str, Any], problems: list[Problem]) -> list[dict[str, Any]]:
+    keys = list(table)
+    lists = [_value_list(table, key, "grid", problems) for key in keys]
+    return [dict(zip(keys, point, strict=True)) for point in itertools.product(*lists)]
+
+
+def _zipped(table: Mapping[str, Any], problems: list[Problem]) -> list[dict[str, Any]]:
+    keys = list(table)
+    lists = [_value_list(table, key, "zip", problems) for key in keys]
+    lengths = {len(values) for values in lists if values}
+    if len(lengths) > 1:
+        detail = ", ".join(f"{k}: {len(v)}" for k, v in zip(keys, lists, strict=True))
+        problems.append(Problem(("zip",), f"lists must have one length, got {detail}"))
+        return []
+    return [dict(zip(keys, row, strict=True)) for row in zip(*lists, strict=True)]
+
+
+def _random(table: Mapping[str, Any], problems: list[Problem]) -> list[dict[str, Any]]:
+    samples = _whole_number(table.get("samples"), ("random", "samples"), problems, minimum=1)
+    seed = _whole_number(table.get("seed", 0), ("random", "seed"), problems, minimum=0)
+    rng = np.random.default_rng(seed)
+    columns: dict[str, list[Any]] = {}
+    for key, spec in table.items():
+        if key in ("samples", "seed"):
+            continue
+        where = ("random", _quoted(key))
+        drawn = _draw(spec, samples, rng, where, problems)
+        if drawn is not None:
+            columns[key] = drawn
+    return [{key: values[i] for key, values in columns.items()} for i in range(samples)]
+
+
+def _draw(
+    spec: Any, samples: int, rng: np.random.Generator, where: tuple[str, str], problems: list
+) -> list[Any] | None:
+    if not isinstance(spec, Mapping) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
+        problems.append(
+            Problem(where, "must be one of { uniform = [low, high] }, { normal = [mean, std] }, "
+                    "{ choice = [a, b, …] }")
+        )
+        return None
+    kind, args = next(iter(spec.items()))
+    if kind == "choice":
+        if not isinstance(args, list) or not args:
+            problems.append(Problem((*where, "choice"), "must be a non-empty list"))
+            return None
+        picks = rng.integers(len(args), size=samples)
+        return [copy.deepcopy(args[int(i)]) for i in picks]
+    try:
+        a, b = (np.array(v, dtype=np.float64) for v in args)
+        if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise ValueError
+    except (TypeError, ValueError):
+        problems.append(
+            Problem((*where, kind), "must be two finite numbers (or two lists of one length)")
+        )
+        return None
+    if kind == "uniform" and not np.all(a <= b):
+        problems.append(Problem((*where, kind), "needs low <= high"))
+        return None
+    if kind == "normal" and not np.all(b >= 0):
+        problems.append(Problem((*where, kind), "needs std >= 0"))
+        return None
+    size = (samples, *a.shape)
+    values = rng.uniform(a, b, size=size) if kind == "uniform" else rng.normal(a, b, size=size)
+    return [v.tolist() for v in values]  # plain floats and lists: TOML-, JSON-, pickle-clean
+
+
+def _controller_tables(tables: Any, problems: list[Problem]) -> dict[str, dict[str, Any]]:
+    if not isinstance(tables, Mapping):
+        problems.append(Problem(("controllers",), "must be a table of [controllers.<type>] tables"))
+        return {}
+    out = {}
+    for kind, table in tables.items():
+        if not isinstance(table, Mapping):
+            problems.append(Problem(("controllers", kind), "must be a table"))
+        elif "type" in table and table["type"] != kind:
+            problems.append(Problem(("controllers", kind, "type"), f"must be {kind!r} or absent"))
+        else:
+            out[str(kind)] = {k: v for k, v in table.items() if k != "type"}
+    return out
+
+
+def _check_key_paths(study: Study) -> None:
+    """Every key path must lead somewhere in the base config (found before building anything)."""
+    problems: list[Problem] = []
+    for key in study.keys:
+        where = (study.origins[key], _quoted(key))
+        try:
+            path = parse_key_path(key)
+            if key == "controller.type":
+                continue
+            probe = copy.deepcopy(study.base)
+            if path[0] == "controller" and "controller.type" in study.keys:
+                continue  # the table depends on the varied type: checked per run
+            set_value(probe, path, None)
+        except KeyPathError as exc:
+            problems.append(Problem(where, str(exc)))
+    if problems:
+        raise ConfigError(problems, study.source)
+
+
+def study_rows_preview(study: Study, limit: int | None = None) -> list[dict[str, Any]]:
+    """The runs as rows of {run, key paths…, repeat}, for ``--dry-run``."""
+    count = len(study) if limit is None else min(limit, len(study))
+    rows = []
+    for run in range(count):
+        row: dict[str, Any] = {"run": run, **study.values(run)}
+        if study.repeats > 1:
+            row["repeat"] = study.repeat(run)
+        rows.append(row)
+    return rows
+

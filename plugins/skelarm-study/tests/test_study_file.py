@@ -1,0 +1,159 @@
+"""Study files: the blocks, key paths and every error naming the study file and the key."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from skelarm import Registry
+from skelarm.config import ConfigError
+from skelarm_study import KeyPathError, load_study, parse_key_path, study_from_config
+from skelarm_study.keypaths import get_value, with_values
+
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
+
+
+@pytest.fixture
+def study(base: dict[str, Any]) -> Any:
+    """study(**blocks): a study of the short reach, as if read from s.toml."""
+    return lambda **blocks: study_from_config({"scenario": base, **blocks}, source="s.toml")
+
+
+def test_the_issue_example_beside_reach_toml_gives_four_runs(plugins: Registry) -> None:
+    s = load_study(EXAMPLES / "study.toml")
+    assert len(s) == 4
+    assert s.keys == ("controller.kp", "task.target.pos")
+    assert [s.values(i) for i in range(4)] == [
+        {"controller.kp": 100.0, "task.target.pos": [0.55, 1.21]},
+        {"controller.kp": 100.0, "task.target.pos": [0.5, 1.0]},
+        {"controller.kp": 200.0, "task.target.pos": [0.55, 1.21]},
+        {"controller.kp": 200.0, "task.target.pos": [0.5, 1.0]},
+    ]
+    scenarios = s.check()
+    assert scenarios[1].controller_config["kp"] == 100.0
+    np.testing.assert_array_equal(scenarios[1].task.target.pos, [0.5, 1.0])
+    assert scenarios[1].controller_config["kd"] == 30.0  # the base's other keys stay
+
+
+def test_key_paths_count_list_positions_from_one(base: dict[str, Any]) -> None:
+    assert parse_key_path("skeleton.link.2.mass") == ("skeleton", "link", 1, "mass")
+    config = with_values(base, {"skeleton.link.2.mass": 3.0, "initial.q.1": 10.0})
+    assert config["skeleton"]["link"][1]["mass"] == 3.0
+    assert config["initial"]["q"] == [10.0, 57.3]
+    assert get_value(config, parse_key_path("controller.kd")) == 30.0
+    with pytest.raises(KeyPathError, match="count from 1"):
+        parse_key_path("skeleton.link.0.mass")
+
+
+def test_grid_zip_and_random_combine_as_a_product_with_repeats(study: Any) -> None:
+    s = study(
+        grid={"controller.kp": [100.0, 200.0]},
+        zip={"controller.kd": [20.0, 30.0, 40.0], "simulator.dt": [0.002, 0.001, 0.0005]},
+        random={"samples": 2, "seed": 3, "skeleton.link.2.mass": {"uniform": [0.5, 1.5]}},
+        repeats=2,
+    )
+    assert len(s) == 2 * 3 * 2 * 2
+    assert s.values(0) == s.values(1)  # repeats are adjacent
+    assert (s.repeat(0), s.repeat(1)) == (0, 1)
+    assert s.values(0)["controller.kd"] == 20.0 and s.values(0)["simulator.dt"] == 0.002
+    assert s.values(4)["controller.kd"] == 30.0 and s.values(4)["simulator.dt"] == 0.001
+    masses = {s.values(i)["skeleton.link.2.mass"] for i in range(len(s))}
+    assert len(masses) == 2 and all(0.5 <= m <= 1.5 for m in masses)
+    again = study(
+        random={"samples": 2, "seed": 3, "skeleton.link.2.mass": {"uniform": [0.5, 1.5]}}
+    )
+    assert {v["skeleton.link.2.mass"] for v in again.variants} == masses  # seeded
+
+
+def test_random_normal_and_choice_draw_vectors_and_values(study: Any) -> None:
+    s = study(
+        random={
+            "samples": 50,
+            "seed": 1,
+            "initial.q": {"normal": [[30.0, 60.0], [1.0, 0.0]]},
+            "controller.kp": {"choice": [100.0, 300.0]},
+        }
+    )
+    q = np.array([v["initial.q"] for v in s.variants])
+    assert q.shape == (50, 2) and np.all(q[:, 1] == 60.0) and abs(q[:, 0].mean() - 30.0) < 1.0
+    assert {v["controller.kp"] for v in s.variants} == {100.0, 300.0}
+
+
+def test_a_varied_controller_type_takes_its_own_table(plugins: Registry, study: Any) -> None:
+    s = study(
+        grid={"controller.type": ["joint_pd", "computed_torque"], "controller.kd": [10.0]},
+        controllers={"joint_pd": {"kp": 500.0}},
+    )
+    first, second = s.check()
+    assert first.controller_config == {"type": "joint_pd", "kp": 500.0, "kd": 10.0}
+    assert second.controller_config == {"type": "computed_torque", "kd": 10.0}
+
+
+@pytest.mark.parametrize(
+    ("blocks", "where", "message"),
+    [
+        ({"grid": {"skeleton.link.3.mass": [1.0]}}, '[grid]."skeleton.link.3.mass"', "has 2 entries"),
+        ({"grid": {"skeleton.links.1.mass": [1.0]}}, '[grid]."skeleton.links.1.mass"', "no table 'links'"),
+        ({"grid": {"controller.kp": 5.0}}, '[grid]."controller.kp"', "non-empty list"),
+        ({"zip": {"controller.kp": [1.0], "controller.kd": [1.0, 2.0]}}, "zip lists", "one length"),
+        ({"random": {"controller.kp": {"uniform": [1.0, 2.0]}}}, "[random].samples", "whole number"),
+        ({"random": {"samples": 2, "controller.kp": {"gauss": [1, 2]}}}, '[random]."controller.kp"', "one of"),
+        ({"random": {"samples": 2, "controller.kp": {"uniform": [3.0, 2.0]}}}, '[random."controller.kp"].uniform', "low <= high"),
+        ({"grid": {"controller.kp": [1.0]}, "zip": {"controller.kp": [2.0]}}, '[zip]."controller.kp"', "also varied"),
+        ({"repeats": 0}, "repeats", ">= 1"),
+        ({"sweep": {}}, "sweep", "not a study key"),
+    ],
+)
+def test_bad_study_files_name_the_file_and_the_key(
+    study: Any, blocks: dict[str, Any], where: str, message: str | None
+) -> None:
+    with pytest.raises(ConfigError) as info:
+        study(**blocks)
+    text = str(info.value)
+    assert text.startswith("s.toml: ")
+    assert where in text
+    if message is not None:
+        assert message in text
+
+
+def test_bad_values_are_found_in_every_run_before_anything_runs(
+    plugins: Registry, study: Any
+) -> None:
+    s = study(grid={"controller.kp": [100.0, -1.0, -2.0], "skeleton.link.1.mass": [1.0]})
+    with pytest.raises(ConfigError) as info:
+        s.check()
+    lines = str(info.value).splitlines()
+    assert len(lines) == 2
+    assert all(line.startswith('s.toml: [grid]."controller.kp" = -') for line in lines)
+    assert "(run 1)" in lines[0] and "[controller].kp" in lines[0]
+
+
+def test_an_unknown_last_key_is_reported_by_the_scenario_it_reaches(
+    plugins: Registry, study: Any
+) -> None:
+    with pytest.raises(ConfigError, match=r's\.toml: \[grid\]\."controller\.kpp" = 1\.0 \(run 0\): .*kpp'):
+        study(grid={"controller.kpp": [1.0]}).check()
+
+
+def test_an_unreachable_target_is_blamed_on_the_target_key(plugins: Registry, study: Any) -> None:
+    s = study(grid={"task.target.pos": [[0.55, 1.21], [5.0, 5.0]]})
+    with pytest.raises(ConfigError, match=r'\[grid\]\."task\.target\.pos" = \[5\.0, 5\.0\] \(run 1\)'):
+        s.check()
+
+
+def test_missing_scenario_file_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text('scenario = "nope.toml"\n[grid]\n"controller.kp" = [1.0]\n')
+    with pytest.raises(ConfigError, match=r"s\.toml: scenario = 'nope\.toml'.*file not found"):
+        load_study(path)
+
+
+def test_studies_pickle(study: Any) -> None:
+    s = study(grid={"controller.kp": [1.0, 2.0]})
+    again = pickle.loads(pickle.dumps(s))
+    assert again.variants == s.variants and again.fingerprint == s.fingerprint
