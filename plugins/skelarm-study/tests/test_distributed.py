@@ -1,0 +1,78 @@
+"""The same table wherever the chunks run: a Dask cluster, and a study killed and resumed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+import tomli_w
+
+from skelarm import Registry
+from skelarm_study import read_table, run_study, study_from_config
+
+PLUGIN_NAMES = "tasks_reaching,ctrl_classic"
+
+
+def _study_file(path: Path, base: dict[str, Any], runs: int) -> Path:
+    kps = [100.0 + 10.0 * i for i in range(runs)]
+    data = {
+        "scenario": base,
+        "grid": {"controller.kp": kps, "controller.type": ["joint_pd", "computed_torque"]},
+    }
+    path.write_text(tomli_w.dumps(data))
+    return path
+
+
+def test_a_local_dask_cluster_gives_the_local_table_row_for_row(
+    plugins: Registry, base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The workers load their plugins from entry points: the same ones as this test's registry.
+    monkeypatch.setenv("SKELARM_LOAD_PLUGINS", PLUGIN_NAMES)
+    study = study_from_config(
+        {
+            "scenario": base,
+            "grid": {
+                "controller.type": ["joint_pd", "inverse_dynamics_pd", "computed_torque"],
+                "controller.kp": [100.0],
+            },
+        },
+        source="s.toml",
+    )
+    local = run_study(study)
+    on_cluster = run_study(study, workers=2, chunk_size=1)
+    pd.testing.assert_frame_equal(on_cluster, local)
+
+
+def _parts(output: Path) -> list[Path]:
+    return sorted(output.with_name(output.name + ".parts").glob("part-*.json"))
+
+
+def test_resume_after_a_kill_gives_the_full_table_once(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    base["task"]["duration"] = 0.1
+    study_path = _study_file(tmp_path / "s.toml", base, runs=10)
+    output = tmp_path / "r.parquet"
+    env = {**os.environ, "SKELARM_LOAD_PLUGINS": f"{PLUGIN_NAMES},study"}
+    command = [sys.executable, "-m", "skelarm.cli", "study", str(study_path), "-o", str(output)]
+    process = subprocess.Popen([*command, "--chunk-size", "1", "-q"], env=env)
+    while not _parts(output) and process.poll() is None:
+        time.sleep(0.01)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert process.returncode == -signal.SIGKILL, "the study finished before it could be killed"
+    finished = len(_parts(output))
+    assert 0 < finished < 20 and not output.exists()
+    resumed = subprocess.run([*command, "--resume", "-q"], env=env, check=False)
+    assert resumed.returncode == 0
+    table = read_table(output)
+    assert list(table["run"]) == list(range(20))  # every run once, none missing
+    fresh = run_study(study_path)
+    pd.testing.assert_frame_equal(table, fresh, check_like=False)

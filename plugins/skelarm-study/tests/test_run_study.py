@@ -1,0 +1,104 @@
+"""Running studies: each run equals run_scenario alone, failures are rows, results files."""
+
+from __future__ import annotations
+
+import math
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from skelarm import Registry
+from skelarm.recording import StateLog
+from skelarm.scenario import compare_logs, rerun_differences, rerun_log, run_metrics, run_scenario
+from skelarm_study import read_table, run_study, study_from_config
+from skelarm_study.engine import log_path
+
+
+@pytest.fixture
+def make_study(base: dict[str, Any]) -> Any:
+    return lambda **blocks: study_from_config({"scenario": base, **blocks}, source="s.toml")
+
+
+def test_every_row_holds_what_run_scenario_gives_for_that_run_alone(
+    plugins: Registry, make_study: Any, tmp_path: Path
+) -> None:
+    study = make_study(
+        grid={"controller.kp": [100.0, 200.0], "task.target.pos": [[0.55, 1.21], [0.5, 1.0]]}
+    )
+    table = run_study(study, batched=False, save_logs=tmp_path)
+    assert list(table["run"]) == [0, 1, 2, 3]
+    assert list(table.columns[:4]) == ["run", "controller.kp", "task.target.pos", "status"]
+    for run in range(4):
+        alone = run_scenario(study.scenario(run))
+        row = table.iloc[run]
+        assert row["status"] == "ok"
+        assert row["controller.kp"] == study.values(run)["controller.kp"]
+        for group, metrics in run_metrics(alone).items():
+            for name, value in metrics.items():
+                assert row[f"{group}.{name}"] == value
+        q, dq, tip = alone["q"][-1], alone["dq"][-1], alone["tip"][-1]
+        assert [row["final.q1"], row["final.q2"]] == q.tolist()
+        assert [row["final.dq1"], row["final.dq2"]] == dq.tolist()
+        assert [row["final.tip_x"], row["final.tip_y"]] == tip.tolist()
+        kept = StateLog.load(log_path(tmp_path, run))
+        assert compare_logs(alone, kept) == []
+        assert rerun_differences(kept, rerun_log(kept)) == []
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+def test_a_diverging_run_is_recorded_and_the_others_go_on(
+    plugins: Registry, make_study: Any
+) -> None:
+    study = make_study(
+        grid={
+            "controller.type": ["joint_pd"],
+            "simulator.enforce_limits": [False],
+            "controller.kp": [300.0, 1e200, 200.0],
+        }
+    )
+    table = run_study(study, batched=False)
+    assert list(table["status"][[0, 2]]) == ["ok", "ok"]
+    assert table["status"][1].startswith("diverged at t = ")
+    assert math.isnan(table["reach.final_tip_error"][1])
+    assert table["reach.final_tip_error"][0] >= 0.0
+
+
+def test_results_are_written_as_parquet_or_csv(
+    plugins: Registry, make_study: Any, tmp_path: Path
+) -> None:
+    study = make_study(grid={"controller.kp": [100.0, 200.0]})
+    table = run_study(study, output=tmp_path / "r.parquet", batched=False)
+    pd.testing.assert_frame_equal(read_table(tmp_path / "r.parquet"), table)
+    assert not (tmp_path / "r.parquet.parts").exists()
+    run_study(study, output=tmp_path / "r.csv", batched=False)
+    csv = read_table(tmp_path / "r.csv")
+    assert list(csv.columns) == list(table.columns)
+    np.testing.assert_array_equal(csv["final.q1"], table["final.q1"])
+
+
+def test_results_and_scenarios_pickle(plugins: Registry, make_study: Any) -> None:
+    study = make_study(grid={"controller.kp": [100.0]})
+    table = run_study(study, batched=False)
+    pd.testing.assert_frame_equal(pickle.loads(pickle.dumps(table)), table)
+    scenario = study.scenario(0)
+    again = pickle.loads(pickle.dumps(scenario))
+    assert compare_logs(run_scenario(scenario), run_scenario(again)) == []
+
+
+def test_resume_refuses_another_study_and_a_restart_without_resume(
+    plugins: Registry, make_study: Any, tmp_path: Path
+) -> None:
+    from skelarm.config import ConfigError
+    from skelarm_study.store import ResultStore
+
+    study = make_study(grid={"controller.kp": [100.0, 200.0]})
+    ResultStore(study, tmp_path / "r.parquet").start(resume=False)
+    with pytest.raises(ConfigError, match="--resume"):
+        run_study(study, output=tmp_path / "r.parquet")
+    other = make_study(grid={"controller.kp": [300.0]})
+    with pytest.raises(ConfigError, match="different study"):
+        run_study(other, output=tmp_path / "r.parquet", resume=True)
