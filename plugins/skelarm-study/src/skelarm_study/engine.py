@@ -66,6 +66,10 @@ def run_chunk(
         for run in runs
     }
     outcomes: dict[int, Outcome] = {}
+    if batched:
+        from skelarm_study.batch import run_batched
+
+        outcomes.update(run_batched(built))
     for run in runs:
         if run not in outcomes:
             outcomes[run] = run_single(built[run])
