@@ -303,10 +303,10 @@ def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.Argument
 def test_cli_docs_cover_every_skelarm_subcommand_and_flag(skelarm_registry: Any) -> None:
     from skelarm.cli import build_parser
 
-    registry = skelarm_registry(*REACHING, "tasks_tracking", "gui")
+    registry = skelarm_registry(*REACHING, "tasks_tracking", "gui", "study")
     text = CLI_DOCS.read_text(encoding="utf-8")
     subcommands = _subcommands(build_parser(registry))
-    assert {"run", "rerun", "export-config", "validate", "plugins", "info", "gui"} <= set(
+    assert {"run", "rerun", "export-config", "validate", "plugins", "info", "gui", "study"} <= set(
         subcommands
     )
     missing = []

@@ -58,8 +58,18 @@ def test_every_kernel_matches_the_single_arm_kernel_bit_for_bit(n: int) -> None:
     )
     q_next, dq_next = np.empty((n, count)), np.empty((n, count))
     batched.step_soa(
-        P, _soa(q), _soa(dq), _soa(tau), dt, _soa(g), _soa(f), _soa(mu), enforce, work,
-        q_next, dq_next,
+        P,
+        _soa(q),
+        _soa(dq),
+        _soa(tau),
+        dt,
+        _soa(g),
+        _soa(f),
+        _soa(mu),
+        enforce,
+        work,
+        q_next,
+        dq_next,
     )
     tip = np.empty((2, count))
     batched.tip_soa(P, np.array([arm.base_length for arm in arms]), _soa(q), tip)
@@ -94,7 +104,13 @@ def test_a_singular_arm_gives_nan_and_leaves_the_others_alone() -> None:
     assert np.all(np.isnan(acc[:, 1]))
     one = np.empty(2)
     kernels.forward_dynamics_into(
-        good.packed, q[:, 0].copy(), np.zeros(2), np.ones(2), np.zeros(2), np.zeros(2),
-        np.zeros(2), one,
+        good.packed,
+        q[:, 0].copy(),
+        np.zeros(2),
+        np.ones(2),
+        np.zeros(2),
+        np.zeros(2),
+        np.zeros(2),
+        one,
     )
     np.testing.assert_array_equal(acc[:, 0], one)

@@ -102,3 +102,81 @@ def test_resume_refuses_another_study_and_a_restart_without_resume(
     other = make_study(grid={"controller.kp": [300.0]})
     with pytest.raises(ConfigError, match="different study"):
         run_study(other, output=tmp_path / "r.parquet", resume=True)
+
+
+LAW_GRID = {
+    "controller.type": ["joint_pd", "inverse_dynamics_pd", "computed_torque"],
+    "controller.kp": [150.0, 400.0],
+    "task.target.pos": [[0.55, 1.21], [0.6, 1.1]],
+}
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+def test_batched_runs_equal_single_runs_bit_for_bit_for_every_tracker(
+    plugins: Registry, make_study: Any
+) -> None:
+    from skelarm_study.batch import run_batched
+    from skelarm_study.engine import run_single
+
+    study = make_study(
+        grid=LAW_GRID,
+        zip={
+            "simulator.gravity": [[0.0, -9.81], [0.0, 0.0]],
+            "simulator.friction": [0.05, 0.0],
+            "skeleton.link.2.mass": [0.8, 1.3],
+            "simulator.enforce_limits": [True, False],
+        },
+    )
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    batched = run_batched(scenarios)
+    assert sorted(batched) == list(range(len(study)))  # every tracker run was batched
+    for run in range(len(study)):
+        status, log = run_single(study.scenario(run))
+        assert batched[run][0] == status == "ok"
+        assert log is not None
+        assert compare_logs(log, batched[run][1]) == [], study.values(run)
+        for name in log.channels:
+            assert batched[run][1].info(name) == log.info(name)
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+def test_batched_divergence_keeps_the_frames_and_time_of_the_single_run(
+    plugins: Registry, make_study: Any
+) -> None:
+    from skelarm_study.batch import run_batched
+    from skelarm_study.engine import run_single
+
+    study = make_study(
+        grid={
+            "controller.type": ["joint_pd", "inverse_dynamics_pd", "computed_torque"],
+            "controller.kp": [1e200, 100.0, 1e300],
+            "simulator.enforce_limits": [False],
+        }
+    )
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    batched = run_batched(scenarios)
+    for run in range(len(study)):
+        status, log = run_single(study.scenario(run))
+        assert batched[run][0] == status
+        assert log is not None
+        assert compare_logs(log, batched[run][1]) == []
+    assert sum(batched[run][0] != "ok" for run in batched) >= 3
+
+
+def test_the_batched_table_equals_the_single_table(plugins: Registry, make_study: Any) -> None:
+    study = make_study(grid=LAW_GRID)
+    pd.testing.assert_frame_equal(run_study(study), run_study(study, batched=False))
+
+
+def test_skelarm_study_is_run_study_imported_on_call(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    import tomli_w
+
+    import skelarm
+
+    path = tmp_path / "s.toml"
+    path.write_text(tomli_w.dumps({"scenario": base, "grid": {"controller.kp": [100.0, 200.0]}}))
+    table = skelarm.study(path)
+    assert isinstance(table, pd.DataFrame)
+    pd.testing.assert_frame_equal(table, run_study(path))

@@ -14,7 +14,6 @@ from skelarm.config import ConfigError
 from skelarm_study import KeyPathError, load_study, parse_key_path, study_from_config
 from skelarm_study.keypaths import get_value, with_values
 
-
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 
 
@@ -64,9 +63,7 @@ def test_grid_zip_and_random_combine_as_a_product_with_repeats(study: Any) -> No
     assert s.values(4)["controller.kd"] == 30.0 and s.values(4)["simulator.dt"] == 0.001
     masses = {s.values(i)["skeleton.link.2.mass"] for i in range(len(s))}
     assert len(masses) == 2 and all(0.5 <= m <= 1.5 for m in masses)
-    again = study(
-        random={"samples": 2, "seed": 3, "skeleton.link.2.mass": {"uniform": [0.5, 1.5]}}
-    )
+    again = study(random={"samples": 2, "seed": 3, "skeleton.link.2.mass": {"uniform": [0.5, 1.5]}})
     assert {v["skeleton.link.2.mass"] for v in again.variants} == masses  # seeded
 
 
@@ -97,14 +94,38 @@ def test_a_varied_controller_type_takes_its_own_table(plugins: Registry, study: 
 @pytest.mark.parametrize(
     ("blocks", "where", "message"),
     [
-        ({"grid": {"skeleton.link.3.mass": [1.0]}}, '[grid]."skeleton.link.3.mass"', "has 2 entries"),
-        ({"grid": {"skeleton.links.1.mass": [1.0]}}, '[grid]."skeleton.links.1.mass"', "no table 'links'"),
+        (
+            {"grid": {"skeleton.link.3.mass": [1.0]}},
+            '[grid]."skeleton.link.3.mass"',
+            "has 2 entries",
+        ),
+        (
+            {"grid": {"skeleton.links.1.mass": [1.0]}},
+            '[grid]."skeleton.links.1.mass"',
+            "no table 'links'",
+        ),
         ({"grid": {"controller.kp": 5.0}}, '[grid]."controller.kp"', "non-empty list"),
         ({"zip": {"controller.kp": [1.0], "controller.kd": [1.0, 2.0]}}, "zip lists", "one length"),
-        ({"random": {"controller.kp": {"uniform": [1.0, 2.0]}}}, "[random].samples", "whole number"),
-        ({"random": {"samples": 2, "controller.kp": {"gauss": [1, 2]}}}, '[random]."controller.kp"', "one of"),
-        ({"random": {"samples": 2, "controller.kp": {"uniform": [3.0, 2.0]}}}, '[random."controller.kp"].uniform', "low <= high"),
-        ({"grid": {"controller.kp": [1.0]}, "zip": {"controller.kp": [2.0]}}, '[zip]."controller.kp"', "also varied"),
+        (
+            {"random": {"controller.kp": {"uniform": [1.0, 2.0]}}},
+            "[random].samples",
+            "whole number",
+        ),
+        (
+            {"random": {"samples": 2, "controller.kp": {"gauss": [1, 2]}}},
+            '[random]."controller.kp"',
+            "one of",
+        ),
+        (
+            {"random": {"samples": 2, "controller.kp": {"uniform": [3.0, 2.0]}}},
+            '[random."controller.kp"].uniform',
+            "low <= high",
+        ),
+        (
+            {"grid": {"controller.kp": [1.0]}, "zip": {"controller.kp": [2.0]}},
+            '[zip]."controller.kp"',
+            "also varied",
+        ),
         ({"repeats": 0}, "repeats", ">= 1"),
         ({"sweep": {}}, "sweep", "not a study key"),
     ],
@@ -136,13 +157,17 @@ def test_bad_values_are_found_in_every_run_before_anything_runs(
 def test_an_unknown_last_key_is_reported_by_the_scenario_it_reaches(
     plugins: Registry, study: Any
 ) -> None:
-    with pytest.raises(ConfigError, match=r's\.toml: \[grid\]\."controller\.kpp" = 1\.0 \(run 0\): .*kpp'):
+    with pytest.raises(
+        ConfigError, match=r's\.toml: \[grid\]\."controller\.kpp" = 1\.0 \(run 0\): .*kpp'
+    ):
         study(grid={"controller.kpp": [1.0]}).check()
 
 
 def test_an_unreachable_target_is_blamed_on_the_target_key(plugins: Registry, study: Any) -> None:
     s = study(grid={"task.target.pos": [[0.55, 1.21], [5.0, 5.0]]})
-    with pytest.raises(ConfigError, match=r'\[grid\]\."task\.target\.pos" = \[5\.0, 5\.0\] \(run 1\)'):
+    with pytest.raises(
+        ConfigError, match=r'\[grid\]\."task\.target\.pos" = \[5\.0, 5\.0\] \(run 1\)'
+    ):
         s.check()
 
 

@@ -160,8 +160,26 @@ __all__ = [
     "scenario_from_config",
     "scenario_from_log",
     "simulate_controlled",
+    "study",
     "task_types",
     "tip_position",
     "two_link_ik",
     "use_registry",
 ]
+
+
+def study(study_file: object, **options: object) -> object:
+    """Run a study file and return its results table (a pandas DataFrame).
+
+    Studies are the skelarm-study distribution (``pip install skelarm-study``); this is
+    ``skelarm_study.run_study(study_file, **options)`` (its keywords: ``output``,
+    ``resume``, ``workers``, ``scheduler``, ``save_logs``, …), imported only when called,
+    so ``import skelarm`` loads neither the plugin nor pandas nor Dask.
+    """
+    try:
+        from skelarm_study import run_study
+    except ImportError as exc:
+        raise ImportError(
+            "skelarm.study needs the skelarm-study distribution: pip install skelarm-study"
+        ) from exc
+    return run_study(study_file, **options)  # type: ignore[arg-type]

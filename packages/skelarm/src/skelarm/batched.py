@@ -62,7 +62,7 @@ class Workspace(NamedTuple):
 
 
 @_jit
-def workspace(n, B):  # type: ignore[no-untyped-def]
+def workspace(n, B):
     """The scratch arrays for ``B`` arms of ``n`` joints (allocate once per batch)."""
     return Workspace(
         np.empty((n, 7, B)),
@@ -77,7 +77,7 @@ def workspace(n, B):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def rnea_soa(P, q, dq, ddq, g, f_tip, friction, work, tau):  # type: ignore[no-untyped-def]
+def rnea_soa(P, q, dq, ddq, g, f_tip, friction, work, tau):
     """Inverse dynamics of every arm (as ``kernels.rnea_into``)."""
     n, B = q.shape
     w = work.links
@@ -133,7 +133,7 @@ def rnea_soa(P, q, dq, ddq, g, f_tip, friction, work, tau):  # type: ignore[no-u
 
 
 @_jit
-def mass_matrix_soa(P, q, work, M):  # type: ignore[no-untyped-def]
+def mass_matrix_soa(P, q, work, M):
     """The mass matrix of every arm (as ``kernels.mass_matrix_into``)."""
     n, B = q.shape
     pos = work.points
@@ -181,7 +181,7 @@ def mass_matrix_soa(P, q, work, M):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _cholesky_solve_soa(M, b, ok, x):  # type: ignore[no-untyped-def]
+def _cholesky_solve_soa(M, b, ok, x):
     """Solve M x = b per arm (M overwritten by its factor); NaN where M is not positive definite."""
     n, B = b.shape
     for a in range(B):
@@ -219,7 +219,7 @@ def _cholesky_solve_soa(M, b, ok, x):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def forward_dynamics_soa(P, q, dq, tau, g, f_tip, friction, work, ddq):  # type: ignore[no-untyped-def]
+def forward_dynamics_soa(P, q, dq, tau, g, f_tip, friction, work, ddq):
     """q̈ of every arm (as ``kernels.forward_dynamics_into``)."""
     n, B = q.shape
     rhs = work.rhs
@@ -232,7 +232,7 @@ def forward_dynamics_soa(P, q, dq, tau, g, f_tip, friction, work, ddq):  # type:
 
 
 @_jit
-def step_soa(P, q, dq, tau, dt, g, f_tip, friction, enforce, work, q_out, dq_out):  # type: ignore[no-untyped-def]
+def step_soa(P, q, dq, tau, dt, g, f_tip, friction, enforce, work, q_out, dq_out):
     """One semi-implicit Euler step with hard stops for every arm (as ``kernels.step_into``)."""
     n, B = q.shape
     ddq = work.ddq
@@ -253,7 +253,7 @@ def step_soa(P, q, dq, tau, dt, g, f_tip, friction, enforce, work, q_out, dq_out
 
 
 @_jit
-def tip_soa(P, base_length, q, tip):  # type: ignore[no-untyped-def]
+def tip_soa(P, base_length, q, tip):
     """The tip position of every arm (as `skelarm.kinematics.tip_position` on one state)."""
     n, B = q.shape
     for a in range(B):

@@ -56,8 +56,11 @@ def _known_laws() -> dict[type, int]:
         )
     except ImportError:  # without skelarm-ctrl-classic every run goes the single way
         return {}
-    return {JointPD: JOINT_PD, InverseDynamicsFeedforwardPD: INVERSE_DYNAMICS_PD,
-            ComputedTorque: COMPUTED_TORQUE}
+    return {
+        JointPD: JOINT_PD,
+        InverseDynamicsFeedforwardPD: INVERSE_DYNAMICS_PD,
+        ComputedTorque: COMPUTED_TORQUE,
+    }
 
 
 LAWS = _known_laws()
@@ -76,7 +79,7 @@ def law_of(controller: Controller) -> int | None:
 # The compiled loop
 # --------------------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
-def _sample(times, values, count, t, pointer, out_value, out_rate, out_accel, rate, accel, a):  # type: ignore[no-untyped-def]
+def _sample(times, values, count, t, pointer, out_value, out_rate, out_accel, rate, accel, a):
     """The reference of arm ``a`` at ``t`` into column ``a`` (as `SampledJointReference.sample`)."""
     n = out_value.shape[0]
     last = count - 1
@@ -110,7 +113,7 @@ def _sample(times, values, count, t, pointer, out_value, out_rate, out_accel, ra
 
 
 @numba.njit(cache=True, nogil=True)
-def _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd, tau):  # type: ignore[no-untyped-def]
+def _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd, tau):
     n, B = q.shape
     for i in range(n):
         for a in range(B):
@@ -133,7 +136,7 @@ def _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd,
 
 
 @numba.njit(cache=True, nogil=True)
-def _record(k, a0, alive, t, q, dq, tau, tip, qr, e, T, Q, DQ, TAU, TIP, QREF, ERR):  # type: ignore[no-untyped-def]
+def _record(k, a0, alive, t, q, dq, tau, tip, qr, e, T, Q, DQ, TAU, TIP, QREF, ERR):
     n, B = q.shape
     for a in range(B):
         if alive[a]:
@@ -149,16 +152,45 @@ def _record(k, a0, alive, t, q, dq, tau, tip, qr, e, T, Q, DQ, TAU, TIP, QREF, E
 
 
 @numba.njit(cache=True, nogil=True)
-def _torque_ok(tau, a):  # type: ignore[no-untyped-def]
+def _torque_ok(tau, a):
+    ok = True  # (numba: no generator expressions, so no all())
     for i in range(tau.shape[0]):
-        if not math.isfinite(tau[i, a]):
-            return False
-    return True
+        ok = ok and math.isfinite(tau[i, a])
+    return ok
 
 
 @numba.njit(cache=True, nogil=True)
-def _run_block(law, P, base, q0, dq0, kp, kd, cg, cmu, pg, pmu, dt, enforce,
-               rt, rv, rr, ra, rk, steps, a0, T, Q, DQ, TAU, TIP, QREF, ERR, frames, failed):  # type: ignore[no-untyped-def]
+def _run_block(
+    law,
+    P,
+    base,
+    q0,
+    dq0,
+    kp,
+    kd,
+    cg,
+    cmu,
+    pg,
+    pmu,
+    dt,
+    enforce,
+    rt,
+    rv,
+    rr,
+    ra,
+    rk,
+    steps,
+    a0,
+    T,
+    Q,
+    DQ,
+    TAU,
+    TIP,
+    QREF,
+    ERR,
+    frames,
+    failed,
+):
     n, _, B = P.shape
     work = workspace(n, B)
     q, dq = q0.copy(), dq0.copy()
@@ -201,8 +233,37 @@ def _run_block(law, P, base, q0, dq0, kp, kd, cg, cmu, pg, pmu, dt, enforce,
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _run_trackers(law, P, base, q0, dq0, kp, kd, cg, cmu, pg, pmu, dt, enforce,
-                  rt, rv, rr, ra, rk, steps, block, T, Q, DQ, TAU, TIP, QREF, ERR, frames, failed):  # type: ignore[no-untyped-def]
+def _run_trackers(
+    law,
+    P,
+    base,
+    q0,
+    dq0,
+    kp,
+    kd,
+    cg,
+    cmu,
+    pg,
+    pmu,
+    dt,
+    enforce,
+    rt,
+    rv,
+    rr,
+    ra,
+    rk,
+    steps,
+    block,
+    T,
+    Q,
+    DQ,
+    TAU,
+    TIP,
+    QREF,
+    ERR,
+    frames,
+    failed,
+):
     A = P.shape[2]
     blocks = (A + block - 1) // block
     for b in numba.prange(blocks):
@@ -222,8 +283,22 @@ def _run_trackers(law, P, base, q0, dq0, kp, kd, cg, cmu, pg, pmu, dt, enforce,
             np.ascontiguousarray(pmu[:, a0:a1]),
             dt[a0:a1].copy(),
             enforce[a0:a1].copy(),
-            rt[a0:a1], rv[a0:a1], rr[a0:a1], ra[a0:a1], rk[a0:a1],
-            steps, a0, T, Q, DQ, TAU, TIP, QREF, ERR, frames, failed,
+            rt[a0:a1],
+            rv[a0:a1],
+            rr[a0:a1],
+            ra[a0:a1],
+            rk[a0:a1],
+            steps,
+            a0,
+            T,
+            Q,
+            DQ,
+            TAU,
+            TIP,
+            QREF,
+            ERR,
+            frames,
+            failed,
         )
 
 
@@ -237,7 +312,9 @@ class _Arm:
     def __init__(self, scenario: Scenario) -> None:
         self.settings: RunSettings = resolve_run(scenario)
         s = self.settings
-        self.controller: Any = scenario.take_controller(s.dt, gravity=s.gravity, friction=s.friction)
+        self.controller: Any = scenario.take_controller(
+            s.dt, gravity=s.gravity, friction=s.friction
+        )
         self.law = law_of(self.controller)
         self.extra = run_metadata(scenario, s)
         self.simulation = Simulation(
@@ -295,16 +372,51 @@ def _run_group(arms: list[_Arm], steps: int) -> list[tuple[str, StateLog]]:
     TIP = np.empty((count, frames_max, 2))
     frames = np.zeros(count, dtype=np.int64)
     failed = np.zeros(count, dtype=np.int64)
-    _run_trackers(law, P, base, q0, dq0, kp, kd, cg, cmu, pg, pmu, dt, enforce,
-                  rt, rv, rr, ra, rk, steps, BLOCK, T, Q, DQ, TAU, TIP, QREF, ERR, frames, failed)
+    _run_trackers(
+        law,
+        P,
+        base,
+        q0,
+        dq0,
+        kp,
+        kd,
+        cg,
+        cmu,
+        pg,
+        pmu,
+        dt,
+        enforce,
+        rt,
+        rv,
+        rr,
+        ra,
+        rk,
+        steps,
+        BLOCK,
+        T,
+        Q,
+        DQ,
+        TAU,
+        TIP,
+        QREF,
+        ERR,
+        frames,
+        failed,
+    )
     outcomes = []
     for a, arm in enumerate(arms):
         kept = int(frames[a])
         step = int(failed[a])
         status = OK if step < 0 else status_diverged(step * arm.settings.dt)
-        channels = {"time": T[a, :kept], "q": Q[a, :kept], "dq": DQ[a, :kept],
-                    "tau": TAU[a, :kept], "tip": TIP[a, :kept], "q_ref": QREF[a, :kept],
-                    "error": ERR[a, :kept]}
+        channels = {
+            "time": T[a, :kept],
+            "q": Q[a, :kept],
+            "dq": DQ[a, :kept],
+            "tau": TAU[a, :kept],
+            "tip": TIP[a, :kept],
+            "q_ref": QREF[a, :kept],
+            "error": ERR[a, :kept],
+        }
         outcomes.append((status, _log(arm, channels)))
     return outcomes
 

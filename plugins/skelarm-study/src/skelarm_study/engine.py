@@ -62,7 +62,11 @@ def run_chunk(
     base = registry or get_registry()
     registry = study_registry(base)
     built = {
-        run: (scenarios[run] if scenarios and run in scenarios else study.scenario(run, registry=registry))
+        run: (
+            scenarios[run]
+            if scenarios and run in scenarios
+            else study.scenario(run, registry=registry)
+        )
         for run in runs
     }
     outcomes: dict[int, Outcome] = {}
@@ -76,9 +80,9 @@ def run_chunk(
     rows = []
     for run in runs:
         status, log = outcomes[run]
-        if save_logs is not None and log is not None and status == OK:
-            if log_runs is None or run in log_runs:
-                log.save(log_path(save_logs, run))
+        wanted = log_runs is None or run in log_runs
+        if save_logs is not None and log is not None and status == OK and wanted:
+            log.save(log_path(save_logs, run))
         repeat = study.repeat(run) if study.repeats > 1 else None
         rows.append(make_row(run, study.values(run), repeat, status, log, registry))
     return rows

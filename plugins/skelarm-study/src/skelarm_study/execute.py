@@ -96,8 +96,13 @@ def run_study(
         with _dask_client(workers, scheduler) as client:
             count = workers or max(1, len(client.scheduler_info().get("workers", {})))
             size = chunk_size or max(1, min(DEFAULT_CHUNK, math.ceil(len(pending) / (4 * count))))
-            _gather(_on_cluster(client, study, chunks(pending, size), options), rows, store,
-                    progress, total)
+            _gather(
+                _on_cluster(client, study, chunks(pending, size), options),
+                rows,
+                store,
+                progress,
+                total,
+            )
     table = rows_to_table(study, rows.values())
     if store is not None:
         store.finish(table)

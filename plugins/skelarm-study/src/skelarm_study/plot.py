@@ -25,9 +25,7 @@ def check_plot_available() -> None:
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        raise ImportError(
-            "plots need matplotlib: pip install 'skelarm-study[plot]'"
-        ) from None
+        raise ImportError("plots need matplotlib: pip install 'skelarm-study[plot]'") from None
 
 
 def varied_columns(table: pd.DataFrame, study: Study | None = None) -> list[str]:
@@ -62,8 +60,8 @@ def plot_study(
     import matplotlib.pyplot as plt
 
     if metric not in table.columns:
-        numeric = [c for c in table.columns if c not in ("run", "status", "repeat")]
-        raise ValueError(f"no column {metric!r} in the results (columns: {', '.join(numeric)})")
+        names = [c for c in table.columns if c not in ("run", "status", "repeat")]
+        raise ValueError(f"no column {metric!r} in the results (columns: {', '.join(names)})")
     keys = varied_columns(table, study)
     if len(keys) not in (1, 2):
         raise ValueError(
@@ -76,7 +74,9 @@ def plot_study(
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
     if len(keys) == 1:
         levels = _levels(table[keys[0]])
-        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in table[keys[0]])
+        numeric = all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in table[keys[0]]
+        )
         x: Any = [float(v) for v in levels] if numeric else np.arange(len(levels))
         y = [means.get(level, np.nan) for level in levels]
         ax.plot(x, y, marker="o")

@@ -37,7 +37,7 @@ import copy
 import hashlib
 import itertools
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -314,8 +314,11 @@ def _draw(
 ) -> list[Any] | None:
     if not isinstance(spec, Mapping) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
         problems.append(
-            Problem(where, "must be one of { uniform = [low, high] }, { normal = [mean, std] }, "
-                    "{ choice = [a, b, …] }")
+            Problem(
+                where,
+                "must be one of { uniform = [low, high] }, { normal = [mean, std] }, "
+                "{ choice = [a, b, …] }",
+            )
         )
         return None
     kind, args = next(iter(spec.items()))
@@ -389,4 +392,3 @@ def study_rows_preview(study: Study, limit: int | None = None) -> list[dict[str,
             row["repeat"] = study.repeat(run)
         rows.append(row)
     return rows
-

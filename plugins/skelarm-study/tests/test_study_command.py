@@ -1,0 +1,94 @@
+"""``skelarm study``: dry run, results files, logs that re-run, plots, errors."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from skelarm.testing import RegistryFactory
+from skelarm_study import read_table
+from skelarm_study.plot import plot_study
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
+
+
+@pytest.fixture
+def cli(skelarm_registry: RegistryFactory, skelarm_cli: Any) -> Any:
+    skelarm_registry("tasks_reaching", "ctrl_classic", "study")
+    return skelarm_cli
+
+
+@pytest.fixture
+def example(tmp_path: Path) -> Path:
+    """examples/study.toml beside a copy of reach.toml shortened to 0.2 s."""
+    text = (EXAMPLES / "reach.toml").read_text().replace("duration = 2.0 ", "duration = 0.2 ")
+    (tmp_path / "reach.toml").write_text(text)
+    shutil.copy(EXAMPLES / "study.toml", tmp_path / "study.toml")
+    return tmp_path / "study.toml"
+
+
+def test_dry_run_lists_the_four_runs_of_the_example(cli: Any, example: Path) -> None:
+    result = cli("study", example, "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].endswith("study.toml: 4 run(s)")
+    assert "controller.kp" in lines[1] and "task.target.pos" in lines[1]
+    assert len(lines) == 6
+
+
+def test_study_writes_the_table_and_logs_that_rerun(
+    cli: Any, example: Path, tmp_path: Path
+) -> None:
+    output = tmp_path / "results.parquet"
+    logs = tmp_path / "logs"
+    result = cli("study", example, "-o", output, "--save-logs", logs, "--log-runs", "1-2")
+    assert result.exit_code == 0, result.stderr
+    assert "4 run(s): 4 ok, 0 not ok" in result.stdout
+    table = read_table(output)
+    assert list(table["run"]) == [0, 1, 2, 3] and set(table["status"]) == {"ok"}
+    assert "reach.final_tip_error" in table.columns
+    assert sorted(p.name for p in logs.iterdir()) == [
+        "run-000001.sklog.npz",
+        "run-000002.sklog.npz",
+    ]
+    check = cli("rerun", logs / "run-000001.sklog.npz", "--check", "--quiet")
+    assert check.exit_code == 0, check.stdout + check.stderr
+
+
+def test_csv_output_and_a_heatmap(cli: Any, example: Path, tmp_path: Path) -> None:
+    output = tmp_path / "results.csv"
+    result = cli("study", example, "-o", output, "--plot", "reach.final_tip_error", "-q")
+    assert result.exit_code == 0, result.stderr
+    picture = tmp_path / "results.reach.final_tip_error.png"
+    assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(pd.read_csv(output)) == 4
+
+
+def test_a_one_dimensional_sweep_is_a_line(tmp_path: Path) -> None:
+    import matplotlib.image
+
+    table = pd.DataFrame(
+        {
+            "run": [0, 1, 2],
+            "controller.kp": [1.0, 2.0, 3.0],
+            "status": ["ok", "ok", "diverged"],
+            "m": [0.5, 0.25, 9.0],
+        }
+    )
+    path = plot_study(table, "m", tmp_path / "line.png")
+    assert matplotlib.image.imread(path).shape[2] in (3, 4)
+    with pytest.raises(ValueError, match="no column 'nope'"):
+        plot_study(table, "nope", tmp_path / "x.png")
+
+
+def test_bad_study_is_exit_2_naming_file_and_key(cli: Any, tmp_path: Path) -> None:
+    shutil.copy(EXAMPLES / "reach.toml", tmp_path / "reach.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('scenario = "reach.toml"\n[grid]\n"controller.kp" = [100.0, -5.0]\n')
+    result = cli("study", bad, "--dry-run")
+    assert result.exit_code == 2
+    assert f'{bad}: [grid]."controller.kp" = -5.0 (run 1)' in result.stderr
