@@ -47,19 +47,23 @@ def test_every_kernel_matches_the_single_arm_kernel_bit_for_bit(n: int) -> None:
     dt = rng.uniform(0.0005, 0.01, count)
     enforce = rng.integers(0, 2, count).astype(bool)
     work = batched.workspace(n, count)
+    c, s = np.empty((n, count)), np.empty((n, count))
+    batched.link_angles_soa(_soa(q), c, s)
 
     out = np.empty((n, count))
-    batched.rnea_soa(P, _soa(q), _soa(dq), _soa(ddq), _soa(g), _soa(f), _soa(mu), work, out)
+    batched.rnea_soa(P, c, s, _soa(dq), _soa(ddq), _soa(g), _soa(f), _soa(mu), work, out)
     M = np.empty((n, n, count))
-    batched.mass_matrix_soa(P, _soa(q), work, M)
+    batched.mass_matrix_soa(P, c, s, work, M)
     acc = np.empty((n, count))
     batched.forward_dynamics_soa(
-        P, _soa(q), _soa(dq), _soa(tau), _soa(g), _soa(f), _soa(mu), work, acc
+        P, c, s, _soa(dq), _soa(tau), _soa(g), _soa(f), _soa(mu), work, acc
     )
     q_next, dq_next = np.empty((n, count)), np.empty((n, count))
     batched.step_soa(
         P,
         _soa(q),
+        c,
+        s,
         _soa(dq),
         _soa(tau),
         dt,
@@ -72,7 +76,7 @@ def test_every_kernel_matches_the_single_arm_kernel_bit_for_bit(n: int) -> None:
         dq_next,
     )
     tip = np.empty((2, count))
-    batched.tip_soa(P, np.array([arm.base_length for arm in arms]), _soa(q), tip)
+    batched.tip_soa(P, np.array([arm.base_length for arm in arms]), c, s, tip)
 
     for a, arm in enumerate(arms):
         one = np.empty(n)
@@ -100,7 +104,10 @@ def test_a_singular_arm_gives_nan_and_leaves_the_others_alone() -> None:
     zeros = np.zeros((2, 2))
     acc = np.empty((2, 2))
     work = batched.workspace(2, 2)
-    batched.forward_dynamics_soa(P, q, zeros, np.ones((2, 2)), zeros, zeros, zeros, work, acc)
+    batched.link_angles_soa(q, work.cos, work.sin)
+    batched.forward_dynamics_soa(
+        P, work.cos, work.sin, zeros, np.ones((2, 2)), zeros, zeros, zeros, work, acc
+    )
     assert np.all(np.isnan(acc[:, 1]))
     one = np.empty(2)
     kernels.forward_dynamics_into(

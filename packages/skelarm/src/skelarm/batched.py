@@ -19,11 +19,17 @@ For ``numba.njit`` code only (nothing is checked). Shapes, for n joints and B ar
 
 | kernel | arguments (outputs last) |
 |---|---|
-| `rnea_soa` | P, q, dq, ddq, gravity, f_tip, friction, work, tau_out |
-| `mass_matrix_soa` | P, q, work, M_out (n, n, B) |
-| `forward_dynamics_soa` | P, q, dq, tau, gravity, f_tip, friction, work, ddq_out |
-| `step_soa` | P, q, dq, tau, dt, gravity, f_tip, friction, enforce, work, q_out, dq_out |
-| `tip_soa` | P, base_length (B,), q, tip_out (2, B) |
+| `link_angles_soa` | q, cos_out (n, B), sin_out (n, B) — of the absolute link angles |
+| `rnea_soa` | P, cos, sin, dq, ddq, gravity, f_tip, friction, work, tau_out |
+| `mass_matrix_soa` | P, cos, sin, work, M_out (n, n, B) |
+| `forward_dynamics_soa` | P, cos, sin, dq, tau, gravity, f_tip, friction, work, ddq_out |
+| `step_soa` | P, q, cos, sin, dq, tau, dt, gravity, f_tip, friction, enforce, work, q_out, dq_out |
+| `tip_soa` | P, base_length (B,), cos, sin, tip_out (2, B) |
+
+The kernels take the cosines and sines of the link angles (`link_angles_soa`) rather
+than q: within one step the law, the bias forces, the mass matrix and the tip all need
+the same angles, which are then computed once — the same values the single-arm
+kernels compute each time, so the results stay bit-identical.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from numpy.typing import NDArray
 __all__ = [
     "Workspace",
     "forward_dynamics_soa",
+    "link_angles_soa",
     "mass_matrix_soa",
     "rnea_soa",
     "step_soa",
@@ -59,6 +66,8 @@ class Workspace(NamedTuple):
     zero: NDArray[np.float64]  # (n, B): zeros (q̈ = 0 for the bias forces)
     ddq: NDArray[np.float64]  # (n, B): q̈
     ok: NDArray[np.bool_]  # (B,): the mass matrix was positive definite
+    cos: NDArray[np.float64]  # (n, B): cos of the absolute link angles q1 + … + qi
+    sin: NDArray[np.float64]  # (n, B): their sines
 
 
 @_jit
@@ -73,29 +82,46 @@ def workspace(n, B):
         np.zeros((n, B)),
         np.empty((n, B)),
         np.empty(B, dtype=np.bool_),
+        np.empty((n, B)),
+        np.empty((n, B)),
     )
 
 
 @_jit
-def rnea_soa(P, q, dq, ddq, g, f_tip, friction, work, tau):
-    """Inverse dynamics of every arm (as ``kernels.rnea_into``)."""
+def link_angles_soa(q, c, s):
+    """cos and sin of every arm's absolute link angles θ_i = q_1 + … + q_i, into ``c``, ``s``.
+
+    The kernels below take these instead of q: the law, the bias forces, the mass
+    matrix and the tip of one state all need the same angles, so one step computes
+    them once (the same θ, summed in the same order, so the same values)."""
     n, B = q.shape
+    for a in range(B):
+        theta = 0.0
+        for i in range(n):
+            theta += q[i, a]
+            c[i, a] = math.cos(theta)
+            s[i, a] = math.sin(theta)
+
+
+@_jit
+def rnea_soa(P, cq, sq, dq, ddq, g, f_tip, friction, work, tau):
+    """Inverse dynamics of every arm (as ``kernels.rnea_into``) at the state whose link
+    angles have cosines ``cq`` and sines ``sq`` (`link_angles_soa`)."""
+    n, B = dq.shape
     w = work.links
     s = work.sums
-    theta, omega, acc, apx, apy = s[0], s[1], s[2], s[3], s[4]
+    omega, acc, apx, apy = s[1], s[2], s[3], s[4]
     for a in range(B):
-        theta[a] = 0.0
         omega[a] = 0.0
         acc[a] = 0.0
         apx[a] = -g[0, a]
         apy[a] = -g[1, a]
     for i in range(n):
         for a in range(B):
-            theta[a] += q[i, a]
             omega[a] += dq[i, a]
             acc[a] += ddq[i, a]
-            c = math.cos(theta[a])
-            sn = math.sin(theta[a])
+            c = cq[i, a]
+            sn = sq[i, a]
             rx = P[i, 0, a] * c
             ry = P[i, 0, a] * sn
             sx = P[i, 3, a] * c - P[i, 4, a] * sn
@@ -133,22 +159,21 @@ def rnea_soa(P, q, dq, ddq, g, f_tip, friction, work, tau):
 
 
 @_jit
-def mass_matrix_soa(P, q, work, M):
-    """The mass matrix of every arm (as ``kernels.mass_matrix_into``)."""
-    n, B = q.shape
+def mass_matrix_soa(P, cq, sq, work, M):
+    """The mass matrix of every arm (as ``kernels.mass_matrix_into``), from the link
+    angles' cosines and sines."""
+    n, B = cq.shape
     pos = work.points
     px, py, gx, gy = pos[0], pos[1], pos[2], pos[3]
     s = work.sums
-    theta, x, y = s[0], s[1], s[2]
+    x, y = s[1], s[2]
     for a in range(B):
-        theta[a] = 0.0
         x[a] = 0.0
         y[a] = 0.0
     for i in range(n):
         for a in range(B):
-            theta[a] += q[i, a]
-            c = math.cos(theta[a])
-            sn = math.sin(theta[a])
+            c = cq[i, a]
+            sn = sq[i, a]
             px[i, a] = x[a]
             py[i, a] = y[a]
             gx[i, a] = x[a] + P[i, 3, a] * c - P[i, 4, a] * sn
@@ -219,24 +244,26 @@ def _cholesky_solve_soa(M, b, ok, x):
 
 
 @_jit
-def forward_dynamics_soa(P, q, dq, tau, g, f_tip, friction, work, ddq):
-    """q̈ of every arm (as ``kernels.forward_dynamics_into``)."""
-    n, B = q.shape
+def forward_dynamics_soa(P, cq, sq, dq, tau, g, f_tip, friction, work, ddq):
+    """q̈ of every arm (as ``kernels.forward_dynamics_into``), from the link angles'
+    cosines and sines."""
+    n, B = dq.shape
     rhs = work.rhs
-    rnea_soa(P, q, dq, work.zero, g, f_tip, friction, work, rhs)  # the bias h
+    rnea_soa(P, cq, sq, dq, work.zero, g, f_tip, friction, work, rhs)  # the bias h
     for i in range(n):
         for a in range(B):
             rhs[i, a] = tau[i, a] - rhs[i, a]
-    mass_matrix_soa(P, q, work, work.mass)
+    mass_matrix_soa(P, cq, sq, work, work.mass)
     _cholesky_solve_soa(work.mass, rhs, work.ok, ddq)
 
 
 @_jit
-def step_soa(P, q, dq, tau, dt, g, f_tip, friction, enforce, work, q_out, dq_out):
-    """One semi-implicit Euler step with hard stops for every arm (as ``kernels.step_into``)."""
+def step_soa(P, q, cq, sq, dq, tau, dt, g, f_tip, friction, enforce, work, q_out, dq_out):
+    """One semi-implicit Euler step with hard stops for every arm (as ``kernels.step_into``);
+    ``cq``, ``sq`` are the link angles' cosines and sines at ``q``."""
     n, B = q.shape
     ddq = work.ddq
-    forward_dynamics_soa(P, q, dq, tau, g, f_tip, friction, work, ddq)
+    forward_dynamics_soa(P, cq, sq, dq, tau, g, f_tip, friction, work, ddq)
     for i in range(n):
         for a in range(B):
             v = dq[i, a] + ddq[i, a] * dt[a]
@@ -253,15 +280,14 @@ def step_soa(P, q, dq, tau, dt, g, f_tip, friction, enforce, work, q_out, dq_out
 
 
 @_jit
-def tip_soa(P, base_length, q, tip):
-    """The tip position of every arm (as `skelarm.kinematics.tip_position` on one state)."""
-    n, B = q.shape
+def tip_soa(P, base_length, cq, sq, tip):
+    """The tip position of every arm (as `skelarm.kinematics.tip_position` on one state),
+    from the link angles' cosines and sines."""
+    n, B = cq.shape
     for a in range(B):
         tip[0, a] = base_length[a]
         tip[1, a] = 0.0
-    for a in range(B):
-        theta = 0.0
-        for i in range(n):
-            theta += q[i, a]
-            tip[0, a] += P[i, 0, a] * math.cos(theta)
-            tip[1, a] += P[i, 0, a] * math.sin(theta)
+    for i in range(n):
+        for a in range(B):
+            tip[0, a] += P[i, 0, a] * cq[i, a]
+            tip[1, a] += P[i, 0, a] * sq[i, a]

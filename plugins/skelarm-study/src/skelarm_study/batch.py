@@ -27,19 +27,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
 
-from skelarm.batched import rnea_soa, step_soa, tip_soa, workspace
+from skelarm.batched import link_angles_soa, rnea_soa, step_soa, tip_soa, workspace
 from skelarm.control import Controller, SampledJointReference
 from skelarm.recording import StateLog
 from skelarm.scenario import RunSettings, Scenario, resolve_run, run_metadata
 from skelarm.simulate import Simulation
 from skelarm_study.rows import OK, status_diverged
 
-__all__ = ["BLOCK", "LAWS", "law_of", "run_batched"]
+__all__ = ["BLOCK", "LAWS", "Group", "batch_groups", "law_of", "pack", "run_batched", "run_group"]
 
 BLOCK = 128
 """Arms per block: a block's (n, B) arrays stay in the L1/L2 cache; blocks run in parallel."""
@@ -79,41 +79,42 @@ def law_of(controller: Controller) -> int | None:
 # The compiled loop
 # --------------------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
-def _sample(times, values, count, t, pointer, out_value, out_rate, out_accel, rate, accel, a):
-    """The reference of arm ``a`` at ``t`` into column ``a`` (as `SampledJointReference.sample`)."""
+def _sample(times, values, rate, accel, count, t, pointer, out_value, out_rate, out_accel, a):
+    """Arm ``a``'s reference at ``t`` into column ``a`` (as `SampledJointReference.sample`);
+    the reference arrays are (K, …, B): sample k of every arm side by side."""
     n = out_value.shape[0]
     last = count - 1
-    if t <= times[0]:
+    if t <= times[0, a]:
         for i in range(n):
-            out_value[i, a] = values[0, i]
-            out_rate[i, a] = rate[0, i]
-            out_accel[i, a] = accel[0, i]
+            out_value[i, a] = values[0, i, a]
+            out_rate[i, a] = rate[0, i, a]
+            out_accel[i, a] = accel[0, i, a]
         return
-    if t > times[last]:
+    if t > times[last, a]:
         for i in range(n):
-            out_value[i, a] = values[last, i]
+            out_value[i, a] = values[last, i, a]
             out_rate[i, a] = 0.0
             out_accel[i, a] = 0.0
         return
     k = pointer[a]  # the first sample time >= t (t only grows, so it only moves on)
-    while times[k] < t:
+    while times[k, a] < t:
         k += 1
     pointer[a] = k
-    if times[k] == t:
+    if times[k, a] == t:
         for i in range(n):
-            out_value[i, a] = values[k, i]
-            out_rate[i, a] = rate[k, i]
-            out_accel[i, a] = accel[k, i]
+            out_value[i, a] = values[k, i, a]
+            out_rate[i, a] = rate[k, i, a]
+            out_accel[i, a] = accel[k, i, a]
         return
-    w = (t - times[k - 1]) / (times[k] - times[k - 1])
+    w = (t - times[k - 1, a]) / (times[k, a] - times[k - 1, a])
     for i in range(n):
-        out_value[i, a] = (1.0 - w) * values[k - 1, i] + w * values[k, i]
-        out_rate[i, a] = (1.0 - w) * rate[k - 1, i] + w * rate[k, i]
-        out_accel[i, a] = (1.0 - w) * accel[k - 1, i] + w * accel[k, i]
+        out_value[i, a] = (1.0 - w) * values[k - 1, i, a] + w * values[k, i, a]
+        out_rate[i, a] = (1.0 - w) * rate[k - 1, i, a] + w * rate[k, i, a]
+        out_accel[i, a] = (1.0 - w) * accel[k - 1, i, a] + w * accel[k, i, a]
 
 
 @numba.njit(cache=True, nogil=True)
-def _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd, tau):
+def _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd, cr, sr, tau):
     n, B = q.shape
     for i in range(n):
         for a in range(B):
@@ -124,31 +125,34 @@ def _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd,
             for a in range(B):
                 tau[i, a] = kp[i, a] * e[i, a] + kd[i, a] * de[i, a]
     elif law == INVERSE_DYNAMICS_PD:
-        rnea_soa(P, qr, dqr, ddqr, cg, zero2, cmu, work, tau)
+        link_angles_soa(qr, cr, sr)
+        rnea_soa(P, cr, sr, dqr, ddqr, cg, zero2, cmu, work, tau)
         for i in range(n):
             for a in range(B):
                 tau[i, a] = tau[i, a] + kp[i, a] * e[i, a] + kd[i, a] * de[i, a]
-    else:
+    else:  # computed torque, at the state's own link angles (work.cos, work.sin)
         for i in range(n):
             for a in range(B):
                 cmd[i, a] = ddqr[i, a] + kd[i, a] * de[i, a] + kp[i, a] * e[i, a]
-        rnea_soa(P, q, dq, cmd, cg, zero2, cmu, work, tau)
+        rnea_soa(P, work.cos, work.sin, dq, cmd, cg, zero2, cmu, work, tau)
 
 
 @numba.njit(cache=True, nogil=True)
-def _record(k, a0, alive, t, q, dq, tau, tip, qr, e, T, Q, DQ, TAU, TIP, QREF, ERR):
+def _record(k, a0, t, q, dq, tau, tip, qr, e, T, Q, DQ, TAU, TIP, QREF, ERR):
+    # Frame k of every arm of the block, side by side (a stopped arm's are never read).
     n, B = q.shape
     for a in range(B):
-        if alive[a]:
-            T[a0 + a, k] = t[a]
-            TIP[a0 + a, k, 0] = tip[0, a]
-            TIP[a0 + a, k, 1] = tip[1, a]
-            for i in range(n):
-                Q[a0 + a, k, i] = q[i, a]
-                DQ[a0 + a, k, i] = dq[i, a]
-                TAU[a0 + a, k, i] = tau[i, a]
-                QREF[a0 + a, k, i] = qr[i, a]
-                ERR[a0 + a, k, i] = e[i, a]
+        T[k, a0 + a] = t[a]
+    for j in range(2):
+        for a in range(B):
+            TIP[k, j, a0 + a] = tip[j, a]
+    for i in range(n):
+        for a in range(B):
+            Q[k, i, a0 + a] = q[i, a]
+            DQ[k, i, a0 + a] = dq[i, a]
+            TAU[k, i, a0 + a] = tau[i, a]
+            QREF[k, i, a0 + a] = qr[i, a]
+            ERR[k, i, a0 + a] = e[i, a]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -198,24 +202,28 @@ def _run_block(
     qr, dqr, ddqr = np.empty((n, B)), np.empty((n, B)), np.empty((n, B))
     e, de, cmd, tau = np.empty((n, B)), np.empty((n, B)), np.empty((n, B)), np.empty((n, B))
     tip, t = np.empty((2, B)), np.empty(B)
+    cr, sr = np.empty((n, B)), np.empty((n, B))
     zero2 = np.zeros((2, B))
     pointer = np.zeros(B, dtype=np.int64)
     alive = np.ones(B, dtype=np.bool_)
     for k in range(steps + 1):
         for a in range(B):
             t[a] = k * dt[a]
-            _sample(rt[a], rv[a], rk[a], t[a], pointer, qr, dqr, ddqr, rr[a], ra[a], a)
-        _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd, tau)
+            _sample(rt, rv, rr, ra, rk[a], t[a], pointer, qr, dqr, ddqr, a)
+        link_angles_soa(q, work.cos, work.sin)  # once per step: law, tip and dynamics share them
+        _law(law, P, q, dq, qr, dqr, ddqr, kp, kd, cg, zero2, cmu, work, e, de, cmd, cr, sr, tau)
         for a in range(B):
             if alive[a] and not _torque_ok(tau, a):  # diverged at step k: frames 0..k-1 kept
                 alive[a] = False
                 frames[a0 + a] = k
                 failed[a0 + a] = k
-        tip_soa(P, base, q, tip)
-        _record(k, a0, alive, t, q, dq, tau, tip, qr, e, T, Q, DQ, TAU, TIP, QREF, ERR)
+        tip_soa(P, base, work.cos, work.sin, tip)
+        _record(k, a0, t, q, dq, tau, tip, qr, e, T, Q, DQ, TAU, TIP, QREF, ERR)
         if k == steps:
             break
-        step_soa(P, q, dq, tau, dt, pg, zero2, pmu, enforce, work, q_next, dq_next)
+        step_soa(
+            P, q, work.cos, work.sin, dq, tau, dt, pg, zero2, pmu, enforce, work, q_next, dq_next
+        )
         for a in range(B):
             if alive[a]:
                 for i in range(n):
@@ -283,10 +291,10 @@ def _run_trackers(
             np.ascontiguousarray(pmu[:, a0:a1]),
             dt[a0:a1].copy(),
             enforce[a0:a1].copy(),
-            rt[a0:a1],
-            rv[a0:a1],
-            rr[a0:a1],
-            ra[a0:a1],
+            np.ascontiguousarray(rt[:, a0:a1]),
+            np.ascontiguousarray(rv[:, :, a0:a1]),
+            np.ascontiguousarray(rr[:, :, a0:a1]),
+            np.ascontiguousarray(ra[:, :, a0:a1]),
             rk[a0:a1],
             steps,
             a0,
@@ -335,87 +343,120 @@ def _stack(rows: list[np.ndarray]) -> np.ndarray:
 
 
 def _padded(rows: list[np.ndarray], length: int) -> np.ndarray:
-    out = np.empty((len(rows), length, *rows[0].shape[1:]))
+    """Per-arm sample arrays (K_a, …) as one (K, …, arms) array (padded by the last sample)."""
+    out = np.empty((length, *rows[0].shape[1:], len(rows)))
     for a, row in enumerate(rows):
-        out[a, : len(row)] = row
-        out[a, len(row) :] = row[-1]
+        out[: len(row), ..., a] = row
+        out[len(row) :, ..., a] = row[-1]
     return out
 
 
-def _run_group(arms: list[_Arm], steps: int) -> list[tuple[str, StateLog]]:
-    law = arms[0].law
+class Group(NamedTuple):
+    """One batch: the arguments of `_run_trackers`, inputs then outputs, every array
+    with the arm axis last (``Q[:, :, a]`` is run ``a``'s q channel, frames first)."""
+
+    law: int
+    P: np.ndarray
+    base: np.ndarray
+    q0: np.ndarray
+    dq0: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    cg: np.ndarray
+    cmu: np.ndarray
+    pg: np.ndarray
+    pmu: np.ndarray
+    dt: np.ndarray
+    enforce: np.ndarray
+    rt: np.ndarray
+    rv: np.ndarray
+    rr: np.ndarray
+    ra: np.ndarray
+    rk: np.ndarray
+    steps: int
+    block: int
+    T: np.ndarray
+    Q: np.ndarray
+    DQ: np.ndarray
+    TAU: np.ndarray
+    TIP: np.ndarray
+    QREF: np.ndarray
+    ERR: np.ndarray
+    frames: np.ndarray
+    failed: np.ndarray
+
+
+def pack(arms: list[_Arm], steps: int) -> Group:
+    """The arrays of one batch of arms sharing law, joint count and step count."""
     n = arms[0].n
     sims = [arm.simulation for arm in arms]
     refs = [arm.controller.reference for arm in arms]
-    P = _stack([sim.initial.model.packed for sim in sims])
-    base = np.array([sim.initial.model.base_length for sim in sims], dtype=np.float64)
-    q0 = _stack([sim.initial.q for sim in sims])
-    dq0 = _stack([sim.initial.dq for sim in sims])
-    kp = _stack([arm.controller.kp for arm in arms])
-    kd = _stack([arm.controller.kd for arm in arms])
-    cg = _stack([arm.controller.gravity for arm in arms])
-    cmu = _stack([arm.controller.friction for arm in arms])
-    pg = _stack([sim.gravity for sim in sims])
-    pmu = _stack([sim.friction for sim in sims])
-    dt = np.array([sim.dt for sim in sims], dtype=np.float64)
-    enforce = np.array([sim.enforce_limits for sim in sims], dtype=np.bool_)
     length = max(len(ref.times) for ref in refs)
-    rt = _padded([np.asarray(ref.times) for ref in refs], length)
-    rv = _padded([np.asarray(ref.value) for ref in refs], length)
-    rr = _padded([np.asarray(ref.rate) for ref in refs], length)
-    ra = _padded([np.asarray(ref.accel) for ref in refs], length)
-    rk = np.array([len(ref.times) for ref in refs], dtype=np.int64)
     count, frames_max = len(arms), steps + 1
-    T = np.empty((count, frames_max))
-    Q, DQ, TAU = (np.empty((count, frames_max, n)) for _ in range(3))
-    QREF, ERR = np.empty((count, frames_max, n)), np.empty((count, frames_max, n))
-    TIP = np.empty((count, frames_max, 2))
-    frames = np.zeros(count, dtype=np.int64)
-    failed = np.zeros(count, dtype=np.int64)
-    _run_trackers(
-        law,
-        P,
-        base,
-        q0,
-        dq0,
-        kp,
-        kd,
-        cg,
-        cmu,
-        pg,
-        pmu,
-        dt,
-        enforce,
-        rt,
-        rv,
-        rr,
-        ra,
-        rk,
-        steps,
-        BLOCK,
-        T,
-        Q,
-        DQ,
-        TAU,
-        TIP,
-        QREF,
-        ERR,
-        frames,
-        failed,
+    return Group(
+        law=int(arms[0].law),  # type: ignore[arg-type]
+        P=_stack([sim.initial.model.packed for sim in sims]),
+        base=np.array([sim.initial.model.base_length for sim in sims], dtype=np.float64),
+        q0=_stack([sim.initial.q for sim in sims]),
+        dq0=_stack([sim.initial.dq for sim in sims]),
+        kp=_stack([arm.controller.kp for arm in arms]),
+        kd=_stack([arm.controller.kd for arm in arms]),
+        cg=_stack([arm.controller.gravity for arm in arms]),
+        cmu=_stack([arm.controller.friction for arm in arms]),
+        pg=_stack([sim.gravity for sim in sims]),
+        pmu=_stack([sim.friction for sim in sims]),
+        dt=np.array([sim.dt for sim in sims], dtype=np.float64),
+        enforce=np.array([sim.enforce_limits for sim in sims], dtype=np.bool_),
+        rt=_padded([np.asarray(ref.times) for ref in refs], length),
+        rv=_padded([np.asarray(ref.value) for ref in refs], length),
+        rr=_padded([np.asarray(ref.rate) for ref in refs], length),
+        ra=_padded([np.asarray(ref.accel) for ref in refs], length),
+        rk=np.array([len(ref.times) for ref in refs], dtype=np.int64),
+        steps=steps,
+        block=BLOCK,
+        T=np.empty((frames_max, count)),
+        Q=np.empty((frames_max, n, count)),
+        DQ=np.empty((frames_max, n, count)),
+        TAU=np.empty((frames_max, n, count)),
+        TIP=np.empty((frames_max, 2, count)),
+        QREF=np.empty((frames_max, n, count)),
+        ERR=np.empty((frames_max, n, count)),
+        frames=np.zeros(count, dtype=np.int64),
+        failed=np.zeros(count, dtype=np.int64),
     )
+
+
+def run_group(group: Group) -> None:
+    """Run one batch (the compiled loop; fills the group's outputs)."""
+    _run_trackers(*group)
+
+
+def _run_group(arms: list[_Arm], steps: int) -> list[tuple[str, StateLog]]:
+    group = pack(arms, steps)
+    run_group(group)
+    T, Q, DQ, TAU, TIP, QREF, ERR = (
+        group.T,
+        group.Q,
+        group.DQ,
+        group.TAU,
+        group.TIP,
+        group.QREF,
+        group.ERR,
+    )
+    frames, failed = group.frames, group.failed
     outcomes = []
     for a, arm in enumerate(arms):
         kept = int(frames[a])
         step = int(failed[a])
         status = OK if step < 0 else status_diverged(step * arm.settings.dt)
         channels = {
-            "time": T[a, :kept],
-            "q": Q[a, :kept],
-            "dq": DQ[a, :kept],
-            "tau": TAU[a, :kept],
-            "tip": TIP[a, :kept],
-            "q_ref": QREF[a, :kept],
-            "error": ERR[a, :kept],
+            "time": T[:kept, a],
+            "q": Q[:kept, :, a],
+            "dq": DQ[:kept, :, a],
+            "tau": TAU[:kept, :, a],
+            "tip": TIP[:kept, :, a],
+            "q_ref": QREF[:kept, :, a],
+            "error": ERR[:kept, :, a],
         }
         outcomes.append((status, _log(arm, channels)))
     return outcomes
@@ -432,25 +473,30 @@ def _log(arm: _Arm, channels: Mapping[str, np.ndarray]) -> StateLog:
     return log
 
 
-def run_batched(scenarios: Mapping[int, Scenario]) -> dict[int, tuple[str, StateLog | None]]:
-    """Run every batchable scenario of ``scenarios`` (by run number) in the batched loop;
-    returns {run: (status, log)} for those (the others are left to the single path)."""
-    groups: dict[tuple[int, int, int], list[tuple[int, _Arm]]] = {}
+def batch_groups(scenarios: Mapping[int, Scenario]) -> list[tuple[list[int], list[_Arm]]]:
+    """The batchable scenarios (by run number) grouped by (law, joint count, step count)."""
+    groups: dict[tuple[int, int, int], tuple[list[int], list[_Arm]]] = {}
     for run, scenario in scenarios.items():
         try:
-            law = law_of(scenario.controller)
-            if law is None:
+            if law_of(scenario.controller) is None:
                 continue
             arm = _Arm(scenario)
         except Exception:  # whatever stops a run here is the single path's to report
             continue
         if arm.law is None:
             continue
-        key = (arm.law, arm.n, arm.settings.steps)
-        groups.setdefault(key, []).append((run, arm))
+        runs, arms = groups.setdefault((arm.law, arm.n, arm.settings.steps), ([], []))
+        runs.append(run)
+        arms.append(arm)
+    return list(groups.values())
+
+
+def run_batched(scenarios: Mapping[int, Scenario]) -> dict[int, tuple[str, StateLog | None]]:
+    """Run every batchable scenario of ``scenarios`` (by run number) in the batched loop;
+    returns {run: (status, log)} for those (the others are left to the single path)."""
     outcomes: dict[int, tuple[str, StateLog | None]] = {}
-    for (_, _, steps), members in groups.items():
-        results = _run_group([arm for _, arm in members], steps)
-        for (run, _), outcome in zip(members, results, strict=True):
+    for runs, arms in batch_groups(scenarios):
+        results = _run_group(arms, arms[0].settings.steps)
+        for run, outcome in zip(runs, results, strict=True):
             outcomes[run] = outcome
     return outcomes
