@@ -91,10 +91,10 @@ def bench_arms(arms: int, steps: int, repeats: int) -> None:
     study = _study(arms, steps)
     scenarios = dict(enumerate(study.check()))
     [(_, members)] = batch_groups(scenarios)
-    group = pack(members, steps)
+    group = pack(members)
     dt = float(group.dt[0])
     numba.set_num_threads(1)
-    run_group(group)  # compile / load from the cache
+    run_group(group, threads=1)  # compile / load from the cache
     model = mujoco.MjModel.from_xml_string(MJCF.format(dt=dt))
     data = mujoco.MjData(model)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -106,7 +106,7 @@ def bench_arms(arms: int, steps: int, repeats: int) -> None:
     ours, theirs = [], []
     for _ in range(repeats):
         start = time.thread_time()
-        run_group(group)
+        run_group(group, threads=1)
         ours.append(time.thread_time() - start)
         start = time.thread_time()
         rollout.rollout(model, data, initial, controls)

@@ -130,6 +130,7 @@ def test_batched_runs_equal_single_runs_bit_for_bit_for_every_tracker(
     scenarios = {run: study.scenario(run) for run in range(len(study))}
     batched = run_batched(scenarios)
     assert sorted(batched) == list(range(len(study)))  # every tracker run was batched
+    assert all(log.extra["run"]["loop"] == "batched" for _, log in batched.values())
     for run in range(len(study)):
         status, log = run_single(study.scenario(run))
         assert batched[run][0] == status == "ok"
@@ -180,3 +181,42 @@ def test_skelarm_study_is_run_study_imported_on_call(
     table = skelarm.study(path)
     assert isinstance(table, pd.DataFrame)
     pd.testing.assert_frame_equal(table, run_study(path))
+
+
+ENDPOINT_LAWS = [
+    "virtual_spring_damper",
+    "time_varying_stiffness",
+    "position_dependent_shaping",
+    "adaptive_shaping",
+    "online_shaping",
+]
+
+
+@pytest.mark.parametrize(
+    ("integrator", "limits"), [("semi_implicit_euler", "clamp"), ("rk4", "constraint")]
+)
+def test_every_controller_type_batched_or_single_equals_its_single_run(
+    skelarm_registry: Any, make_study: Any, integrator: str, limits: str
+) -> None:
+    from skelarm_study.batch import run_batched
+    from skelarm_study.engine import run_chunk, run_single
+
+    skelarm_registry("tasks_reaching", "ctrl_classic", "ctrl_reaching", "ctrl_mpc")
+    types = ["joint_pd", "inverse_dynamics_pd", "computed_torque", *ENDPOINT_LAWS, "mpc"]
+    study = make_study(
+        grid={
+            "controller.type": types,
+            "simulator.integrator": [integrator],
+            "simulator.limits": [limits],
+        }
+    )
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    batched = run_batched(scenarios)
+    assert set(batched) == set(range(len(types) - 1))  # all but mpc offer a compiled law
+    rows = run_chunk(study, list(range(len(study))))
+    for run in range(len(study)):
+        status, alone = run_single(study.scenario(run))
+        assert status == "ok" and alone is not None
+        if run in batched:
+            assert compare_logs(alone, batched[run][1]) == [], types[run]
+        assert rows[run]["final.q1"] == alone["q"][-1][0]
