@@ -226,7 +226,7 @@ class _Arm:
             integrator=s.integrator,
             limits=s.limits,
         )
-        self.law = self.controller.compiled_law()
+        self.law: Any = self.controller.compiled_law()  # a CompiledLaw (None: single path)
         integrator, limits = plant_codes(s.integrator, s.limits)
         self.codes = (integrator, limits if s.enforce_limits else NO_LIMITS)
         self.n = scenario.skeleton.num_joints

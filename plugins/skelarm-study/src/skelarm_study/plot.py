@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -73,7 +73,7 @@ def plot_study(
     means = frame.groupby(keys, sort=False)["value"].mean()
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
     if len(keys) == 1:
-        levels = _levels(table[keys[0]])
+        levels = _levels(list(table[keys[0]]))
         numeric = all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in table[keys[0]]
         )
@@ -86,9 +86,10 @@ def plot_study(
         ax.set_ylabel(metric)
         ax.grid(True, alpha=0.3)
     else:
-        rows, cols = _levels(table[keys[0]]), _levels(table[keys[1]])
+        rows, cols = _levels(list(table[keys[0]])), _levels(list(table[keys[1]]))
         grid = np.full((len(rows), len(cols)), np.nan)
-        for (a, b), value in means.items():
+        for key, value in means.items():
+            a, b = cast(tuple[str, str], key)  # a two-level group key
             grid[rows.index(a), cols.index(b)] = value
         image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right")
