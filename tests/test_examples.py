@@ -27,9 +27,7 @@ REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO / "examples"
 TOOLS = REPO / "tools"
 
-# Study files (skelarm-study) sit beside the scenarios they vary; they are not scenarios.
-STUDIES = ("study.toml",)
-SCENARIOS = sorted(p for p in EXAMPLES.glob("*.toml") if p.name not in STUDIES)
+SCENARIOS = sorted(EXAMPLES.glob("*.toml"))
 CONTROLLER_OVERRIDES = sorted((EXAMPLES / "controllers").glob("*.toml"))
 TASK_OVERRIDES = sorted((EXAMPLES / "tasks").glob("*.toml"))
 

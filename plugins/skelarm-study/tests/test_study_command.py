@@ -14,6 +14,12 @@ from skelarm_study import read_table
 from skelarm_study.plot import plot_study
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
+ISSUE_STUDY = """\
+scenario = "reach.toml"
+[grid]
+"controller.kp" = [100.0, 200.0]
+"task.target.pos" = [[0.55, 1.21], [0.5, 1.0]]
+"""
 
 
 @pytest.fixture
@@ -24,10 +30,10 @@ def cli(skelarm_registry: RegistryFactory, skelarm_cli: Any) -> Any:
 
 @pytest.fixture
 def example(tmp_path: Path) -> Path:
-    """examples/study.toml beside a copy of reach.toml shortened to 0.2 s."""
+    """The issue's study file, verbatim, beside a copy of reach.toml shortened to 0.2 s."""
     text = (EXAMPLES / "reach.toml").read_text().replace("duration = 2.0 ", "duration = 0.2 ")
     (tmp_path / "reach.toml").write_text(text)
-    shutil.copy(EXAMPLES / "study.toml", tmp_path / "study.toml")
+    (tmp_path / "study.toml").write_text(ISSUE_STUDY)
     return tmp_path / "study.toml"
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +24,17 @@ def study(base: dict[str, Any]) -> Any:
     return lambda **blocks: study_from_config({"scenario": base, **blocks}, source="s.toml")
 
 
-def test_the_issue_example_beside_reach_toml_gives_four_runs(plugins: Registry) -> None:
-    s = load_study(EXAMPLES / "study.toml")
+@pytest.mark.parametrize("where", ["shipped", "beside reach.toml"])
+def test_the_issue_example_gives_four_runs(plugins: Registry, tmp_path: Path, where: str) -> None:
+    path = EXAMPLES / "studies" / "reach_gains.toml"
+    if where == "beside reach.toml":  # the issue's text, verbatim
+        shutil.copy(EXAMPLES / "reach.toml", tmp_path / "reach.toml")
+        path = tmp_path / "study.toml"
+        path.write_text(
+            'scenario = "reach.toml"\n[grid]\n"controller.kp" = [100.0, 200.0]\n'
+            '"task.target.pos" = [[0.55, 1.21], [0.5, 1.0]]\n'
+        )
+    s = load_study(path)
     assert len(s) == 4
     assert s.keys == ("controller.kp", "task.target.pos")
     assert [s.values(i) for i in range(4)] == [

@@ -8,7 +8,7 @@ Parquet or CSV), on this machine or a Dask cluster::
 
     import skelarm_study
 
-    table = skelarm_study.run_study("examples/study.toml", output="results.parquet")
+    table = skelarm_study.run_study("examples/studies/reach_gains.toml", output="results.parquet")
     skelarm_study.plot_study(table, "reach.final_tip_error", "error.png")
 
 The command line is ``skelarm study`` (docs/studies.md).

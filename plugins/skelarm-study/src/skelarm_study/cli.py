@@ -12,9 +12,9 @@ __all__ = ["configure", "parse_runs", "run"]
 
 EXAMPLES = """\
 examples:
-  skelarm study examples/study.toml --dry-run
-  skelarm study examples/study.toml -o results.parquet
-  skelarm study examples/study.toml -o results.csv --workers 2 --plot reach.final_tip_error
+  skelarm study examples/studies/reach_gains.toml --dry-run
+  skelarm study examples/studies/reach_gains.toml -o results.parquet
+  skelarm study examples/studies/reach_gains.toml -o results.csv --workers 2 --plot reach.final_tip_error
   skelarm study sweep.toml -o sweep.parquet --resume        # after Ctrl-C or a kill
   skelarm study sweep.toml -o sweep.parquet --scheduler tcp://10.0.0.5:8786
   skelarm study sweep.toml -o sweep.parquet --save-logs logs/ --log-runs 0,10-19
