@@ -74,7 +74,7 @@ def test_csv_output_and_a_heatmap(cli: Any, example: Path, tmp_path: Path) -> No
     assert len(pd.read_csv(output)) == 4
 
 
-def test_a_one_dimensional_sweep_is_a_line(tmp_path: Path) -> None:
+def test_a_one_dimensional_sweep_is_a_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import matplotlib.image
 
     table = pd.DataFrame(
@@ -87,6 +87,19 @@ def test_a_one_dimensional_sweep_is_a_line(tmp_path: Path) -> None:
     )
     path = plot_study(table, "m", tmp_path / "line.png")
     assert matplotlib.image.imread(path).shape[2] in (3, 4)
+    # A filtered table (index 0, 2) plots its own rows: both points, not one and a gap.
+    import matplotlib.axes
+
+    drawn: list[Any] = []
+    plot = matplotlib.axes.Axes.plot
+
+    def spy(self: Any, x: Any, y: Any, **kw: Any) -> Any:
+        drawn.append(list(y))
+        return plot(self, x, y, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", spy)
+    plot_study(table.iloc[[0, 2]].assign(status="ok"), "m", tmp_path / "sub.png")
+    assert drawn == [[0.5, 9.0]]
     with pytest.raises(ValueError, match="no column 'nope'"):
         plot_study(table, "nope", tmp_path / "x.png")
 

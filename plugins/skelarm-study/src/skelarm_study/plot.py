@@ -67,6 +67,7 @@ def plot_study(
         raise ValueError(
             f"a plot shows a 1-D sweep or a 2-D grid; this study varies {len(keys)} key(s)"
         )
+    table = table.reset_index(drop=True)  # a filtered table: rows by position, not label
     frame = pd.DataFrame({k: [_label(v) for v in table[k]] for k in keys})
     ok = table["status"] == "ok"
     frame["value"] = pd.to_numeric(table[metric].where(ok), errors="coerce").astype(float)
