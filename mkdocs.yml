@@ -77,6 +77,7 @@ nav:
   - Reproduction: reproduction.md
   - Studies: studies.md
   - Command line: cli.md
+  - Reliability: reliability.md
   - GUI:
       - Simulators: gui.md
       - Player and teach recorder: gui_player_recorder.md

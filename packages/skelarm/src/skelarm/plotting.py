@@ -23,6 +23,7 @@ from skelarm.logdata import require, table_columns, write_bytes
 from skelarm.overlays import log_overlay
 from skelarm.plugins import Registry
 from skelarm.recording import StateLog
+from skelarm.saving import FIGURE
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -223,5 +224,5 @@ def save_plot(figure: Figure, path: str | Path, *, dpi: int = 120) -> Path:
         )
     buffer = io.BytesIO()
     figure.savefig(buffer, format=suffix[1:], dpi=dpi)
-    write_bytes(path, buffer.getvalue())
+    write_bytes(path, buffer.getvalue(), FIGURE)  # replaces only a figure
     return path

@@ -25,8 +25,7 @@ from __future__ import annotations
 import copy
 import functools
 import importlib.metadata
-import os
-import tempfile
+import tomllib
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -37,11 +36,23 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from skelarm import tomlio
-from skelarm.config import SECTIONS, ConfigError, Problem, load_toml, skeleton_from_config
+from skelarm.config import (
+    SECTIONS,
+    ConfigError,
+    Problem,
+    SimulatorConfig,
+    load_toml,
+    run_length_problems,
+    skeleton_from_config,
+    structure,
+    values_per_step,
+)
 from skelarm.control import Controller
+from skelarm.faults import PluginError, culprit
 from skelarm.model import Skeleton
 from skelarm.plugins import Registry, build_controller, get_registry, use_registry
 from skelarm.recording import LogFormatError, StateLog
+from skelarm.saving import CONFIG, save_text
 from skelarm.simulate import ProgressCallback, simulate_controlled, step_count
 from skelarm.task import Simulator, Task, parse_simulator, parse_task, task_duration_given
 
@@ -55,6 +66,7 @@ __all__ = [
     "merge_overrides",
     "rerun_differences",
     "rerun_log",
+    "rerun_standard",
     "resolve_run",
     "run_metadata",
     "run_metrics",
@@ -130,6 +142,11 @@ class Scenario:
                 )
         except ConfigError as exc:
             raise exc.with_source(self.source) from None
+        except Exception as exc:
+            if culprit(exc) == "unknown":
+                raise
+            kind = self.controller_config.get("type")
+            raise PluginError(f"building the controller {kind!r}", exc, source=self.source) from exc
 
     def take_controller(
         self, dt: float, *, gravity: ArrayLike | None = None, friction: ArrayLike | None = None
@@ -277,6 +294,29 @@ def _parse_task(
     return (None if problems else task), problems
 
 
+def _run_length_problems(
+    config: Mapping[str, Any], simulator: Simulator, skeleton: Skeleton | None, task: Task | None
+) -> list[Problem]:
+    """`run_length_problems` of the run this config describes (the task's raw duration
+    before it is parsed, its parsed one after)."""
+    duration: Any
+    if simulator.duration is not None:
+        duration, where = simulator.duration, ("simulator", "duration")
+    elif task is not None:
+        duration, where = task.duration, ("task", "duration")
+    else:
+        table = config.get("task")
+        duration = table.get("duration") if isinstance(table, Mapping) else None
+        where = ("task", "duration")
+    return run_length_problems(
+        duration,
+        simulator.dt,
+        values_per_step(skeleton.num_joints if skeleton else 1),
+        duration_path=where,
+        dt_path=("simulator", "dt"),
+    )
+
+
 def scenario_from_config(
     config: Mapping[str, Any],
     *,
@@ -290,8 +330,17 @@ def scenario_from_config(
     something up (a curve, say) sees the same plugins as the scenario.
     """
     registry = registry or get_registry()
-    with use_registry(registry):
-        return _scenario_from_config(config, source=source, base_dir=base_dir, registry=registry)
+    try:
+        with use_registry(registry):
+            return _scenario_from_config(
+                config, source=source, base_dir=base_dir, registry=registry
+            )
+    except (ConfigError, PluginError):
+        raise
+    except Exception as exc:  # task hooks, builders, curves: plugin code
+        if culprit(exc) == "unknown":
+            raise  # every frame is the kernel's: our bug, keep its traceback
+        raise PluginError("loading the scenario", exc, source=source) from exc
 
 
 def _scenario_from_config(
@@ -317,8 +366,13 @@ def _scenario_from_config(
         )
     except ConfigError as exc:
         problems += exc.problems
-    task, task_problems = _parse_task(config, registry, base)
+    # Bound the run before a task type plans a reference over it (sizes come from here).
+    length_problems = _run_length_problems(config, simulator, skeleton, None)
+    problems += length_problems
+    task, task_problems = (None, []) if length_problems else _parse_task(config, registry, base)
     problems += task_problems
+    if task is not None and not length_problems:
+        problems += _run_length_problems(config, simulator, skeleton, task)
     controller_config = config.get("controller")
     if controller_config is not None:
         if not isinstance(controller_config, Mapping):
@@ -444,6 +498,15 @@ def resolve_run(
             )
         duration = scenario.task.duration
     step_count(duration, dt)  # validates both
+    problems = run_length_problems(
+        duration,
+        dt,
+        values_per_step(scenario.skeleton.num_joints),
+        duration_path=("simulator", "duration"),
+        dt_path=("simulator", "dt"),
+    )
+    if problems:
+        raise ConfigError(problems, scenario.source)
     return RunSettings(
         duration=float(duration),
         dt=dt,
@@ -565,6 +628,9 @@ def _embedded_config(log: StateLog) -> dict[str, Any]:
             "this log has no embedded scenario config (it was not produced by run_scenario)",
             source,
         )
+    if not isinstance(run, Mapping):
+        raise ConfigError([Problem(("run",), "must be a table")], _run_source(log))
+    _refuse_named_files(config, source)
     if "programmatic_controller" in run:
         raise ConfigError(
             f"this log was produced by a programmatic controller ({run['programmatic_controller']}); "
@@ -572,6 +638,28 @@ def _embedded_config(log: StateLog) -> dict[str, Any]:
             source,
         )
     return dict(config)
+
+
+def _refuse_named_files(config: Mapping[str, Any], source: str | None) -> None:
+    """A log's config must be self-contained: never open a file a (possibly hostile) log
+    names. Logs written by skelarm embed the samples of a ``[task].file`` instead."""
+    task = config.get("task")
+    if isinstance(task, Mapping) and "file" in task:
+        raise ConfigError(
+            [
+                Problem(
+                    ("task", "file"),
+                    f"names a file ({task['file']!r}); a log's config must embed its samples, "
+                    "and skelarm does not open files a log names. To use that file, export the "
+                    "config (skelarm export-config) and run it",
+                )
+            ],
+            f"{source} (embedded config)" if source else "embedded config",
+        )
+
+
+def _run_source(log: StateLog) -> str:
+    return f"{log.path} (embedded run parameters)" if log.path else "embedded run parameters"
 
 
 def scenario_from_log(log: StateLog, *, registry: Registry | None = None) -> Scenario:
@@ -585,6 +673,7 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
     config = log.extra.get("source_config")
     if not isinstance(config, Mapping) or "task" not in config:
         return None
+    _refuse_named_files(config, str(log.path) if log.path is not None else None)
     registry = registry or get_registry()
     with use_registry(registry):
         task, problems = _parse_task(copy.deepcopy(dict(config)), registry, None)
@@ -594,8 +683,31 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
 
 
 def _run_arguments(log: StateLog) -> dict[str, Any]:
+    """The embedded run parameters, validated like a ``[simulator]`` table (key paths
+    ``[run].dt`` …): a log is a file from anywhere, and these size the re-run."""
     run = log.extra.get("run", {})
-    return {key: run[key] for key in RUN_ARGUMENTS if key in run}
+    source = _run_source(log)
+    if not isinstance(run, Mapping):
+        raise ConfigError([Problem(("run",), "must be a table")], source)
+    given = {key: run[key] for key in RUN_ARGUMENTS if key in run}
+    parsed = structure(given, SimulatorConfig, path=("run",), source=source)
+    problems = []
+    joints = len(log.geometry.get("links", [])) if isinstance(log.geometry, Mapping) else 1
+    if isinstance(parsed.friction, tuple) and len(parsed.friction) != joints:
+        problems.append(
+            Problem(("run", "friction"), f"needs one value or {joints}, got {len(parsed.friction)}")
+        )
+    if parsed.duration is not None:
+        problems += run_length_problems(
+            parsed.duration,
+            parsed.dt,
+            values_per_step(joints),
+            duration_path=("run", "duration"),
+            dt_path=("run", "dt"),
+        )
+    if problems:
+        raise ConfigError(problems, source)
+    return given
 
 
 def rerun_log(
@@ -603,18 +715,47 @@ def rerun_log(
 ) -> StateLog:
     """Re-simulate the run recorded in ``log`` from its embedded config and run parameters."""
     scenario = scenario_from_log(log, registry=registry)
+    arguments = _run_arguments(log)
     # A tip force applied during the recording (a GUI drag) is part of the run:
     # replay it so the re-run sees the same pushes.
     force = log["f_ext"] if "f_ext" in log.channels else None
-    return run_scenario(scenario, progress=progress, external_force=force, **_run_arguments(log))
+    if force is not None:
+        steps = resolve_run(scenario, **arguments).steps
+        if force.shape not in ((steps, 2), (steps + 1, 2)) or not np.all(np.isfinite(force)):
+            raise ConfigError(
+                f"channel 'f_ext' must hold {steps + 1} finite [fx, fy] rows for a re-run of "
+                f"{steps} steps, got shape {force.shape}",
+                _run_source(log),
+            )
+    return run_scenario(scenario, progress=progress, external_force=force, **arguments)
 
 
-def rerun_differences(recorded: StateLog, rerun: StateLog) -> list[str]:
-    """How a re-run differs from its recording, by the standard its controller promises:
-    bit for bit (ignoring declared volatile channels) when deterministic, else closely."""
-    run = recorded.extra.get("run", {})
-    skip = list(run.get("volatile_channels", []))
-    if run.get("deterministic", True):
+def rerun_standard(
+    recorded: StateLog, *, registry: Registry | None = None
+) -> tuple[bool, list[str]]:
+    """How `rerun_differences` compares a re-run: (bit for bit?, channels skipped).
+
+    Both come from the installed controller's spec, never from the log being checked
+    (a log cannot loosen its own check); a log without a ``[controller]`` is compared
+    bit for bit on every channel.
+    """
+    config = recorded.extra.get("source_config")
+    table = config.get("controller") if isinstance(config, Mapping) else None
+    kind = table.get("type") if isinstance(table, Mapping) else None
+    if not isinstance(kind, str):
+        return True, []
+    spec = (registry or get_registry()).controller(kind)
+    return spec.deterministic, list(spec.volatile_channels)
+
+
+def rerun_differences(
+    recorded: StateLog, rerun: StateLog, *, registry: Registry | None = None
+) -> list[str]:
+    """How a re-run differs from its recording, by the standard its controller promises
+    (`rerun_standard`): bit for bit, ignoring the controller's volatile channels, when
+    it is deterministic, else closely."""
+    exact, skip = rerun_standard(recorded, registry=registry)
+    if exact:
         return compare_logs(recorded, rerun, skip=skip)
     return compare_logs(recorded, rerun, skip=skip, rtol=1e-6, atol=1e-9)
 
@@ -658,11 +799,17 @@ def compare_logs(
     return differences
 
 
-def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
+def export_scenario_toml(log: StateLog, path: str | Path, *, force: bool = False) -> Path:
     """Write the log's embedded config, with its run parameters, as an editable scenario file.
 
     ``load_scenario`` on the result followed by ``run_scenario`` reproduces the run.
-    The write is atomic.
+    The write is atomic (`skelarm.saving.save_text`) and never replaces an existing file
+    unless ``force`` (scenario files are edited by hand); the text is read back before
+    it is written, so a log whose config TOML cannot hold fails without writing anything.
+
+    Raises:
+        skelarm.saving.SaveRefusedError: ``path`` exists (without ``force``) or is not a regular file.
+        ValueError: the embedded config cannot be written as TOML that reads back equal.
     """
     config = _embedded_config(log)
     run = _run_arguments(log)
@@ -683,14 +830,34 @@ def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
         simulator.pop("duration", None)
     config["simulator"] = simulator
     provenance = log.extra.get("provenance", {})
+    # The producer and version are the log's own strings: keep them on their comment line.
+    producer = _comment_text(log.producer)
+    version = _comment_text(str(provenance.get("skelarm", "?")))
     header = (
         f"# Scenario exported from a skelarm run log on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n"
-        f"# Produced by {log.producer} (skelarm {provenance.get('skelarm', '?')}); edit freely and run with\n"
-        f"#   skelarm run {Path(path).name}\n\n"
+        f"# Produced by {producer} (skelarm {version}); edit freely and run with\n"
+        f"#   skelarm run {_comment_text(Path(path).name)}\n\n"
     )
-    ordered = {key: config[key] for key in (*SECTIONS, *LEGACY_KEYS) if key in config}
-    text = header + tomlio.dumps(_plain_tree(ordered))
-    return _atomic_write_text(Path(path), text)
+    ordered = _plain_tree({key: config[key] for key in (*SECTIONS, *LEGACY_KEYS) if key in config})
+    try:
+        body = tomlio.dumps(ordered)
+        text = header + body
+        # Compared as text, so NaN reads back as "the same" NaN.
+        readable = tomlio.dumps(tomllib.loads(text)) == body
+    except (TypeError, ValueError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(
+            f"the config embedded in the log cannot be written as TOML: {exc}"
+        ) from exc
+    if not readable:
+        raise ValueError("the config embedded in the log does not read back equal from TOML")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return save_text(path, text, CONFIG, force=force, force_hint=" (or pass --force)")
+
+
+def _comment_text(text: str) -> str:
+    """``text`` safe inside a one-line TOML comment (no control characters)."""
+    return "".join(char if char.isprintable() else "?" for char in text)
 
 
 def _plain_tree(value: Any) -> Any:
@@ -699,21 +866,6 @@ def _plain_tree(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_plain_tree(v) for v in value]
     return _plain(value)
-
-
-def _atomic_write_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temp, path)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def load_reference_log(
