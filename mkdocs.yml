@@ -43,6 +43,7 @@ plugins:
             - plugins/skelarm-ctrl-reaching/src
             - plugins/skelarm-ctrl-mpc/src
             - plugins/skelarm-gui/src
+            - plugins/skelarm-study/src
           options:
             docstring_style: google
             show_source: false
@@ -74,6 +75,7 @@ nav:
   - The kernel: kernel.md
   - Run logs: logs.md
   - Reproduction: reproduction.md
+  - Studies: studies.md
   - Command line: cli.md
   - Reliability: reliability.md
   - GUI:
@@ -87,3 +89,4 @@ nav:
       - Task plugins: reference/tasks.md
       - Controller plugins: reference/controllers.md
       - skelarm-gui: reference/gui.md
+      - skelarm-study: reference/study.md

@@ -1,0 +1,411 @@
+"""The batched loop: many runs as one compiled loop over all their arms.
+
+Runs whose controller offers a compiled law (`skelarm.compiled.CompiledLaw`: the
+joint trackers, the endpoint reaching laws, any plugin's law of that protocol) are
+grouped by (law, update, joint count, step count, integrator, limits, array shapes);
+each group is cut into blocks of arms run in parallel on threads (the block loop is
+compiled and releases the GIL). Within a block:
+
+* the controller's own law and update functions are called for each arm with that
+  arm's arrays — the very functions the compiled single run and the Python
+  ``control()`` call, so a law exists once;
+* the plant advances every arm at once with the arms innermost (structure of arrays,
+  `skelarm.batched`) for the semi-implicit Euler step (hard stops or none); other
+  integrators and limit models step each arm with the kernel's ``plant_step``.
+
+Each step does what `skelarm.compiled` does for one arm, in the same order and with
+the same arithmetic: update, law, non-finite-torque check, the frame, the plant step,
+non-finite-state check; a final frame at t_end. So every run's log is bit for bit the
+log `run_scenario` gives for that run alone (the study tests check it per law).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, NamedTuple
+
+import numba
+import numpy as np
+
+from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
+from skelarm.control import Controller
+from skelarm.integrators import CLAMP, NO_LIMITS, SEMI_IMPLICIT_EULER, plant_step
+from skelarm.recording import StateLog
+from skelarm.scenario import RunSettings, Scenario, resolve_run, run_metadata
+from skelarm.simulate import Simulation, plant_codes
+from skelarm_study.rows import OK, status_diverged
+
+__all__ = ["BLOCK", "Group", "batch_groups", "offers_law", "pack", "run_batched", "run_group"]
+
+BLOCK = 64
+"""Arms per block: a block's arrays stay in cache; blocks run in parallel."""
+
+
+def offers_law(controller: Controller) -> bool:
+    """Whether ``controller``'s class can offer a compiled law (it may still decline)."""
+    return type(controller).compiled_law is not Controller.compiled_law
+
+
+# --------------------------------------------------------------------------------------
+# The compiled block loop
+# --------------------------------------------------------------------------------------
+@numba.njit(cache=True, nogil=True)
+def _run_block(
+    law,
+    update,
+    P3,
+    P,
+    base,
+    dt,
+    g3,
+    gs,
+    mu3,
+    mus,
+    integrator,
+    limits,
+    params,
+    state,
+    ref,
+    work,
+    q0,
+    dq0,
+    steps,
+    a0,
+    a1,
+    T,
+    Q,
+    DQ,
+    TAU,
+    TIP,
+    CH,
+    frames,
+    failed,
+):
+    """Arms a0 ≤ a < a1 of a group: all steps and the final frame.
+
+    Per-arm arrays (``P3``, ``g3``, ``mu3``, ``params``, ``state``, ``ref``, ``work``,
+    ``q0``, ``dq0``) have the arm axis first, as the law takes them; the plant's (``P``,
+    ``gs``, ``mus``) and the frames have it last.
+    """
+    n = q0.shape[1]
+    B = a1 - a0
+    width = CH.shape[1]
+    Pb = np.ascontiguousarray(P[:, :, a0:a1])
+    gb = np.ascontiguousarray(gs[:, a0:a1])
+    mub = np.ascontiguousarray(mus[:, a0:a1])
+    dtb = dt[a0:a1].copy()
+    baseb = base[a0:a1].copy()
+    arrays_step = integrator == SEMI_IMPLICIT_EULER and limits <= CLAMP
+    enforce = np.full(B, limits == CLAMP)
+    ws = workspace(n, B)
+    qa = q0[a0:a1].copy()  # arm-major state, what the law reads
+    dqa = dq0[a0:a1].copy()
+    q = np.ascontiguousarray(qa.T)  # arms-innermost state, what the plant advances
+    dq = np.ascontiguousarray(dqa.T)
+    q_next, dq_next = np.empty((n, B)), np.empty((n, B))
+    qa_next, dqa_next = np.empty((B, n)), np.empty((B, n))
+    tau_a = np.empty((B, n))
+    tau = np.empty((n, B))
+    chan = np.empty((B, max(width, 1)))
+    tip = np.empty((2, B))
+    zero2 = np.zeros((2, B))
+    zero = np.zeros(2)
+    alive = np.ones(B, dtype=np.bool_)
+    for k in range(steps + 1):
+        for a in range(B):
+            arm = a0 + a
+            t = k * dtb[a]
+            update(t, dtb[a], P3[arm], qa[a], dqa[a], params[arm], state[arm], ref[arm], work[arm])
+            law(
+                t,
+                P3[arm],
+                qa[a],
+                dqa[a],
+                params[arm],
+                state[arm],
+                ref[arm],
+                work[arm],
+                tau_a[a],
+                chan[a],
+            )
+            for i in range(n):
+                if alive[a] and not math.isfinite(tau_a[a, i]):
+                    alive[a] = False  # diverged at step k: frames 0..k-1 kept
+                    frames[arm] = k
+                    failed[arm] = k
+                tau[i, a] = tau_a[a, i]
+            T[k, arm] = t
+        link_angles_soa(q, ws.cos, ws.sin)
+        tip_soa(Pb, baseb, ws.cos, ws.sin, tip)
+        for j in range(2):
+            for a in range(B):
+                TIP[k, j, a0 + a] = tip[j, a]
+        for i in range(n):
+            for a in range(B):
+                Q[k, i, a0 + a] = q[i, a]
+                DQ[k, i, a0 + a] = dq[i, a]
+                TAU[k, i, a0 + a] = tau[i, a]
+        for j in range(width):
+            for a in range(B):
+                CH[k, j, a0 + a] = chan[a, j]
+        if k == steps:
+            break
+        if arrays_step:
+            step_soa(
+                Pb, q, ws.cos, ws.sin, dq, tau, dtb, gb, zero2, mub, enforce, ws, q_next, dq_next
+            )
+            for i in range(n):
+                for a in range(B):
+                    qa_next[a, i] = q_next[i, a]
+                    dqa_next[a, i] = dq_next[i, a]
+        else:
+            for a in range(B):
+                arm = a0 + a
+                plant_step(
+                    P3[arm],
+                    qa[a],
+                    dqa[a],
+                    tau_a[a],
+                    dtb[a],
+                    g3[arm],
+                    zero,
+                    mu3[arm],
+                    integrator,
+                    limits,
+                    qa_next[a],
+                    dqa_next[a],
+                )
+                for i in range(n):
+                    q_next[i, a] = qa_next[a, i]
+                    dq_next[i, a] = dqa_next[a, i]
+        for a in range(B):
+            if alive[a]:
+                for i in range(n):
+                    if not (math.isfinite(q_next[i, a]) and math.isfinite(dq_next[i, a])):
+                        alive[a] = False  # diverged at step k: frames 0..k kept
+                        frames[a0 + a] = k + 1
+                        failed[a0 + a] = k
+                        break
+        q, q_next = q_next, q
+        dq, dq_next = dq_next, dq
+        qa, qa_next = qa_next, qa
+        dqa, dqa_next = dqa_next, dqa
+    for a in range(B):
+        if alive[a]:
+            frames[a0 + a] = steps + 1
+            failed[a0 + a] = -1
+
+
+# --------------------------------------------------------------------------------------
+# From scenarios to the loop and back to logs
+# --------------------------------------------------------------------------------------
+class _Arm:
+    """One run's pieces: its settings, controller and compiled law, a template
+    simulation (plant terms, channel metadata), the log metadata `run_scenario` embeds."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.settings: RunSettings = resolve_run(scenario)
+        s = self.settings
+        self.controller: Any = scenario.take_controller(
+            s.dt, gravity=s.gravity, friction=s.friction
+        )
+        self.extra = run_metadata(scenario, s)
+        self.extra["run"]["loop"] = "batched"
+        # As simulate_controlled does: the controller is reset on the arm, then asked.
+        self.simulation = Simulation(
+            scenario.skeleton,
+            self.controller,
+            dt=s.dt,
+            gravity=s.gravity,
+            enforce_limits=s.enforce_limits,
+            friction=s.friction,
+            extra=self.extra,
+            integrator=s.integrator,
+            limits=s.limits,
+        )
+        self.law: Any = self.controller.compiled_law()  # a CompiledLaw (None: single path)
+        integrator, limits = plant_codes(s.integrator, s.limits)
+        self.codes = (integrator, limits if s.enforce_limits else NO_LIMITS)
+        self.n = scenario.skeleton.num_joints
+
+    def key(self) -> tuple[Any, ...]:
+        """Runs with equal keys share one batched loop."""
+        law = self.law
+        return (
+            law.law,
+            law.update,
+            self.n,
+            self.settings.steps,
+            self.codes,
+            law.params.shape,
+            law.state.shape,
+            law.reference.shape,
+            law.work.shape,
+            law.layout,
+        )
+
+
+def _arm_last(rows: list[np.ndarray]) -> np.ndarray:
+    return np.ascontiguousarray(np.moveaxis(np.stack(rows), 0, -1), dtype=np.float64)
+
+
+def _arm_first(rows: list[np.ndarray]) -> np.ndarray:
+    return np.ascontiguousarray(np.stack(rows), dtype=np.float64)
+
+
+class Group(NamedTuple):
+    """One batch of arms: the law functions, the inputs, the frames (arm axis last:
+    ``Q[:, :, a]`` is arm ``a``'s q channel) and per arm the frames kept and the step
+    it diverged at (-1: it did not)."""
+
+    law: Any
+    update: Any
+    P3: np.ndarray
+    P: np.ndarray
+    base: np.ndarray
+    dt: np.ndarray
+    g3: np.ndarray
+    gs: np.ndarray
+    mu3: np.ndarray
+    mus: np.ndarray
+    integrator: int
+    limits: int
+    params: np.ndarray
+    state: np.ndarray
+    ref: np.ndarray
+    work: np.ndarray
+    q0: np.ndarray
+    dq0: np.ndarray
+    steps: int
+    T: np.ndarray
+    Q: np.ndarray
+    DQ: np.ndarray
+    TAU: np.ndarray
+    TIP: np.ndarray
+    CH: np.ndarray
+    frames: np.ndarray
+    failed: np.ndarray
+
+
+def pack(arms: list[_Arm]) -> Group:
+    """The arrays of one batch of arms with equal `_Arm.key`."""
+    first = arms[0]
+    sims = [arm.simulation for arm in arms]
+    laws = [arm.law for arm in arms]
+    n, steps, count = first.n, first.settings.steps, len(arms)
+    frames = steps + 1
+    models = [sim.initial.model for sim in sims]
+    law_fn, update_fn = first.law.law, first.law.update
+    return Group(
+        law=law_fn,
+        update=update_fn,
+        P3=_arm_first([m.packed for m in models]),
+        P=_arm_last([m.packed for m in models]),
+        base=np.array([m.base_length for m in models], dtype=np.float64),
+        dt=np.array([sim.dt for sim in sims], dtype=np.float64),
+        g3=_arm_first([sim.gravity for sim in sims]),
+        gs=_arm_last([sim.gravity for sim in sims]),
+        mu3=_arm_first([sim.friction for sim in sims]),
+        mus=_arm_last([sim.friction for sim in sims]),
+        integrator=first.codes[0],
+        limits=first.codes[1],
+        params=_arm_first([law.params for law in laws]),
+        state=_arm_first([law.state for law in laws]),
+        ref=_arm_first([law.reference for law in laws]),
+        work=_arm_first([law.work for law in laws]),
+        q0=_arm_first([sim.initial.q for sim in sims]),
+        dq0=_arm_first([sim.initial.dq for sim in sims]),
+        steps=steps,
+        T=np.empty((frames, count)),
+        Q=np.empty((frames, n, count)),
+        DQ=np.empty((frames, n, count)),
+        TAU=np.empty((frames, n, count)),
+        TIP=np.empty((frames, 2, count)),
+        CH=np.empty((frames, first.law.channel_width, count)),
+        frames=np.zeros(count, dtype=np.int64),
+        failed=np.zeros(count, dtype=np.int64),
+    )
+
+
+def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -> None:
+    """Run one batch: its blocks of arms in parallel on ``threads`` threads (default:
+    numba's thread count), each block one compiled call that releases the GIL."""
+    count = group.P.shape[2]
+    ranges = [(a0, min(count, a0 + block)) for a0 in range(0, count, block)]
+    inputs = group[:19]
+    outputs = group[19:]
+
+    def run(bounds: tuple[int, int]) -> None:
+        _run_block(*inputs, *bounds, *outputs)
+
+    workers = max(1, min(len(ranges), threads or numba.get_num_threads() or os.cpu_count() or 1))
+    if workers == 1:
+        for bounds in ranges:
+            run(bounds)
+        return
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(run, ranges))
+
+
+def _logs(arms: list[_Arm], group: Group) -> list[tuple[str, StateLog]]:
+    outcomes = []
+    for a, arm in enumerate(arms):
+        kept = int(group.frames[a])
+        step = int(group.failed[a])
+        status = OK if step < 0 else status_diverged(step * arm.settings.dt)
+        channels: dict[str, np.ndarray] = {
+            "time": group.T[:kept, a],
+            "q": group.Q[:kept, :, a],
+            "dq": group.DQ[:kept, :, a],
+            "tau": group.TAU[:kept, :, a],
+            "tip": group.TIP[:kept, :, a],
+        }
+        for name, start, width, scalar in arm.law.layout:
+            values = group.CH[:kept, start : start + width, a]
+            channels[name] = values[:, 0] if scalar else values
+        outcomes.append((status, _log(arm, channels if kept else {})))
+    return outcomes
+
+
+def _log(arm: _Arm, channels: Mapping[str, np.ndarray]) -> StateLog:
+    template = arm.simulation.log
+    log = StateLog.from_channels(
+        channels, geometry=template.geometry, producer=template.producer, extra=arm.extra
+    )
+    for name in ("time", "q", "dq", "tau", "tip", *arm.controller.channel_info()):
+        info = template.info(name)
+        log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
+    return log
+
+
+def batch_groups(scenarios: Mapping[int, Scenario]) -> list[tuple[list[int], list[_Arm]]]:
+    """The scenarios (by run number) whose controllers offer a compiled law, grouped."""
+    groups: dict[tuple[Any, ...], tuple[list[int], list[_Arm]]] = {}
+    for run, scenario in scenarios.items():
+        try:
+            if not offers_law(scenario.controller):
+                continue
+            arm = _Arm(scenario)
+        except Exception:  # whatever stops a run here is the single path's to report
+            continue
+        if arm.law is None:
+            continue
+        runs, arms = groups.setdefault(arm.key(), ([], []))
+        runs.append(run)
+        arms.append(arm)
+    return list(groups.values())
+
+
+def run_batched(scenarios: Mapping[int, Scenario]) -> dict[int, tuple[str, StateLog | None]]:
+    """Run every scenario of ``scenarios`` (by run number) that the batched loop can;
+    returns {run: (status, log)} for those (the others are left to the single path)."""
+    outcomes: dict[int, tuple[str, StateLog | None]] = {}
+    for runs, arms in batch_groups(scenarios):
+        group = pack(arms)
+        run_group(group)
+        for run, outcome in zip(runs, _logs(arms, group), strict=True):
+            outcomes[run] = outcome
+    return outcomes

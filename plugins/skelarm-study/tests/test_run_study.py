@@ -1,0 +1,222 @@
+"""Running studies: each run equals run_scenario alone, failures are rows, results files."""
+
+from __future__ import annotations
+
+import math
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from skelarm import Registry
+from skelarm.recording import StateLog
+from skelarm.scenario import compare_logs, rerun_differences, rerun_log, run_metrics, run_scenario
+from skelarm_study import read_table, run_study, study_from_config
+from skelarm_study.engine import log_path
+
+
+@pytest.fixture
+def make_study(base: dict[str, Any]) -> Any:
+    return lambda **blocks: study_from_config({"scenario": base, **blocks}, source="s.toml")
+
+
+def test_every_row_holds_what_run_scenario_gives_for_that_run_alone(
+    plugins: Registry, make_study: Any, tmp_path: Path
+) -> None:
+    study = make_study(
+        grid={"controller.kp": [100.0, 200.0], "task.target.pos": [[0.55, 1.21], [0.5, 1.0]]}
+    )
+    table = run_study(study, batched=False, save_logs=tmp_path)
+    assert list(table["run"]) == [0, 1, 2, 3]
+    assert list(table.columns[:4]) == ["run", "controller.kp", "task.target.pos", "status"]
+    for run in range(4):
+        alone = run_scenario(study.scenario(run))
+        row = table.iloc[run]
+        assert row["status"] == "ok"
+        assert row["controller.kp"] == study.values(run)["controller.kp"]
+        for group, metrics in run_metrics(alone).items():
+            for name, value in metrics.items():
+                assert row[f"{group}.{name}"] == value
+        q, dq, tip = alone["q"][-1], alone["dq"][-1], alone["tip"][-1]
+        assert [row["final.q1"], row["final.q2"]] == q.tolist()
+        assert [row["final.dq1"], row["final.dq2"]] == dq.tolist()
+        assert [row["final.tip_x"], row["final.tip_y"]] == tip.tolist()
+        kept = StateLog.load(log_path(tmp_path, run))
+        assert compare_logs(alone, kept) == []
+        assert rerun_differences(kept, rerun_log(kept)) == []
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+def test_a_diverging_run_is_recorded_and_the_others_go_on(
+    plugins: Registry, make_study: Any
+) -> None:
+    study = make_study(
+        grid={
+            "controller.type": ["joint_pd"],
+            "simulator.enforce_limits": [False],
+            "controller.kp": [300.0, 1e200, 200.0],
+        }
+    )
+    table = run_study(study, batched=False)
+    assert list(table["status"][[0, 2]]) == ["ok", "ok"]
+    assert table["status"][1].startswith("diverged at t = ")
+    assert math.isnan(table["reach.final_tip_error"][1])
+    assert table["reach.final_tip_error"][0] >= 0.0
+
+
+def test_results_are_written_as_parquet_or_csv(
+    plugins: Registry, make_study: Any, tmp_path: Path
+) -> None:
+    study = make_study(grid={"controller.kp": [100.0, 200.0]})
+    table = run_study(study, output=tmp_path / "r.parquet", batched=False)
+    pd.testing.assert_frame_equal(read_table(tmp_path / "r.parquet"), table)
+    assert not (tmp_path / "r.parquet.parts").exists()
+    run_study(study, output=tmp_path / "r.csv", batched=False)
+    csv = read_table(tmp_path / "r.csv")
+    assert list(csv.columns) == list(table.columns)
+    np.testing.assert_array_equal(csv["final.q1"], table["final.q1"])
+
+
+def test_results_and_scenarios_pickle(plugins: Registry, make_study: Any) -> None:
+    study = make_study(grid={"controller.kp": [100.0]})
+    table = run_study(study, batched=False)
+    pd.testing.assert_frame_equal(pickle.loads(pickle.dumps(table)), table)
+    scenario = study.scenario(0)
+    again = pickle.loads(pickle.dumps(scenario))
+    assert compare_logs(run_scenario(scenario), run_scenario(again)) == []
+
+
+def test_resume_refuses_another_study_and_a_restart_without_resume(
+    plugins: Registry, make_study: Any, tmp_path: Path
+) -> None:
+    from skelarm.config import ConfigError
+    from skelarm_study.store import ResultStore
+
+    study = make_study(grid={"controller.kp": [100.0, 200.0]})
+    ResultStore(study, tmp_path / "r.parquet").start(resume=False)
+    with pytest.raises(ConfigError, match="--resume"):
+        run_study(study, output=tmp_path / "r.parquet")
+    other = make_study(grid={"controller.kp": [300.0]})
+    with pytest.raises(ConfigError, match="different study"):
+        run_study(other, output=tmp_path / "r.parquet", resume=True)
+
+
+LAW_GRID = {
+    "controller.type": ["joint_pd", "inverse_dynamics_pd", "computed_torque"],
+    "controller.kp": [150.0, 400.0],
+    "task.target.pos": [[0.55, 1.21], [0.6, 1.1]],
+}
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+def test_batched_runs_equal_single_runs_bit_for_bit_for_every_tracker(
+    plugins: Registry, make_study: Any
+) -> None:
+    from skelarm_study.batch import run_batched
+    from skelarm_study.engine import run_single
+
+    study = make_study(
+        grid=LAW_GRID,
+        zip={
+            "simulator.gravity": [[0.0, -9.81], [0.0, 0.0]],
+            "simulator.friction": [0.05, 0.0],
+            "skeleton.link.2.mass": [0.8, 1.3],
+            "simulator.enforce_limits": [True, False],
+        },
+    )
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    batched = run_batched(scenarios)
+    assert sorted(batched) == list(range(len(study)))  # every tracker run was batched
+    assert all(log.extra["run"]["loop"] == "batched" for _, log in batched.values())
+    for run in range(len(study)):
+        status, log = run_single(study.scenario(run))
+        assert batched[run][0] == status == "ok"
+        assert log is not None
+        assert compare_logs(log, batched[run][1]) == [], study.values(run)
+        for name in log.channels:
+            assert batched[run][1].info(name) == log.info(name)
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+def test_batched_divergence_keeps_the_frames_and_time_of_the_single_run(
+    plugins: Registry, make_study: Any
+) -> None:
+    from skelarm_study.batch import run_batched
+    from skelarm_study.engine import run_single
+
+    study = make_study(
+        grid={
+            "controller.type": ["joint_pd", "inverse_dynamics_pd", "computed_torque"],
+            "controller.kp": [1e200, 100.0, 1e300],
+            "simulator.enforce_limits": [False],
+        }
+    )
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    batched = run_batched(scenarios)
+    for run in range(len(study)):
+        status, log = run_single(study.scenario(run))
+        assert batched[run][0] == status
+        assert log is not None
+        assert compare_logs(log, batched[run][1]) == []
+    assert sum(batched[run][0] != "ok" for run in batched) >= 3
+
+
+def test_the_batched_table_equals_the_single_table(plugins: Registry, make_study: Any) -> None:
+    study = make_study(grid=LAW_GRID)
+    pd.testing.assert_frame_equal(run_study(study), run_study(study, batched=False))
+
+
+def test_skelarm_study_is_run_study_imported_on_call(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    import tomli_w
+
+    import skelarm
+
+    path = tmp_path / "s.toml"
+    path.write_text(tomli_w.dumps({"scenario": base, "grid": {"controller.kp": [100.0, 200.0]}}))
+    table = skelarm.study(path)
+    assert isinstance(table, pd.DataFrame)
+    pd.testing.assert_frame_equal(table, run_study(path))
+
+
+ENDPOINT_LAWS = [
+    "virtual_spring_damper",
+    "time_varying_stiffness",
+    "position_dependent_shaping",
+    "adaptive_shaping",
+    "online_shaping",
+]
+
+
+@pytest.mark.parametrize(
+    ("integrator", "limits"), [("semi_implicit_euler", "clamp"), ("rk4", "constraint")]
+)
+def test_every_controller_type_batched_or_single_equals_its_single_run(
+    skelarm_registry: Any, make_study: Any, integrator: str, limits: str
+) -> None:
+    from skelarm_study.batch import run_batched
+    from skelarm_study.engine import run_chunk, run_single
+
+    skelarm_registry("tasks_reaching", "ctrl_classic", "ctrl_reaching", "ctrl_mpc")
+    types = ["joint_pd", "inverse_dynamics_pd", "computed_torque", *ENDPOINT_LAWS, "mpc"]
+    study = make_study(
+        grid={
+            "controller.type": types,
+            "simulator.integrator": [integrator],
+            "simulator.limits": [limits],
+        }
+    )
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    batched = run_batched(scenarios)
+    assert set(batched) == set(range(len(types) - 1))  # all but mpc offer a compiled law
+    rows = run_chunk(study, list(range(len(study))))
+    for run in range(len(study)):
+        status, alone = run_single(study.scenario(run))
+        assert status == "ok" and alone is not None
+        if run in batched:
+            assert compare_logs(alone, batched[run][1]) == [], types[run]
+        assert rows[run]["final.q1"] == alone["q"][-1][0]
