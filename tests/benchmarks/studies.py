@@ -99,7 +99,7 @@ def bench_arms(arms: int, steps: int, repeats: int) -> None:
     data = mujoco.MjData(model)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     initial = np.zeros((arms, mujoco.mj_stateSize(model, spec)))
-    initial[:, 1:3] = group.q0.T  # [time, qpos, qvel, …]
+    initial[:, 1:3] = group.q0  # [time, qpos, qvel, …]
     controls = np.ascontiguousarray(np.moveaxis(group.TAU[:steps], -1, 0))  # (arms, steps, 2)
     states, _ = rollout.rollout(model, data, initial, controls)
     gap = np.max(np.abs(states[:, -1, 1:3] - group.Q[steps].T))
