@@ -36,8 +36,8 @@ from numba import types
 from numba.experimental.function_type import _get_wrapper_address
 from numpy.typing import NDArray
 
-from skelarm.dynamics import _friction
-from skelarm.integrators import plant_step
+from skelarm.dynamics import _friction, _step_kernel
+from skelarm.integrators import CLAMP, CONSTRAINT, SEMI_IMPLICIT_EULER, plant_step
 from skelarm.kinematics import _tip_kernel
 from skelarm.recording import ChannelInfo
 
@@ -185,12 +185,12 @@ class _Function:
         return self._address
 
 
-_FUNCTIONS: dict[tuple[int, bool], _Function] = {}
+_FUNCTIONS: dict[tuple[int, int], _Function] = {}
 
 
 def _function(dispatcher: Any, signature: Any) -> _Function:
     """The `_Function` of a dispatcher, made once per process (the lookup costs ~0.1 ms)."""
-    key = (id(dispatcher), signature is LAW_SIGNATURE)
+    key = (id(dispatcher), id(signature))
     value = _FUNCTIONS.get(key)
     if value is None or value.dispatcher is not dispatcher:
         value = _FUNCTIONS[key] = _Function(dispatcher, signature)
@@ -241,15 +241,21 @@ class CompiledLaw:
     tau: FloatArray = attrs.field(init=False)
     chan: FloatArray = attrs.field(init=False)
     layout: tuple[tuple[str, int, int, bool], ...] = attrs.field(init=False)
+    _ready: bool = attrs.field(init=False, default=False)
 
     def __attrs_post_init__(self) -> None:
         self.layout = _channel_layout(self.channels)
         width = sum(w for _, _, w, _ in self.layout)
         self.tau = np.zeros(self.num_joints)
         self.chan = np.zeros(max(width, 1))
-        # Compile (or load from the cache) for exactly the protocol's signatures, once.
+        self._ready = False
+
+    def _compile(self) -> None:
+        # Compile (or load from the cache) for exactly the protocol's signatures, on first
+        # use: building a controller (e.g. to validate a scenario) compiles nothing.
         self.law.compile(LAW_SIGNATURE)
         self.update.compile(UPDATE_SIGNATURE)
+        self._ready = True
 
     @property
     def channel_width(self) -> int:
@@ -258,10 +264,14 @@ class CompiledLaw:
 
     def functions(self) -> tuple[_Function, _Function]:
         """(law, update) as first-class function values for a compiled loop."""
+        if not self._ready:
+            self._compile()
         return _function(self.law, LAW_SIGNATURE), _function(self.update, UPDATE_SIGNATURE)
 
     def control(self, t: float, P: FloatArray, q: FloatArray, dq: FloatArray) -> FloatArray:
         """τ at time ``t`` (a new array) from the read-only state ``q``, ``dq``."""
+        if not self._ready:
+            self._compile()
         self.law(
             t, P, q, dq, self.params, self.state, self.reference, self.work, self.tau, self.chan
         )
@@ -269,6 +279,8 @@ class CompiledLaw:
 
     def advance(self, t: float, dt: float, P: FloatArray, q: FloatArray, dq: FloatArray) -> None:
         """One ``update`` of the state."""
+        if not self._ready:
+            self._compile()
         self.update(t, dt, P, q, dq, self.params, self.state, self.reference, self.work)
 
     def channel_values(self) -> dict[str, Any]:
@@ -283,41 +295,39 @@ class CompiledLaw:
 # --------------------------------------------------------------------------------------
 # The loop
 # --------------------------------------------------------------------------------------
-_LOOP_SIGNATURE = types.UniTuple(types.int64, 2)(
-    _LAW,
-    _UPDATE,
-    _model,  # P
-    types.float64,  # base length
-    types.float64,  # dt
-    _vector,  # gravity (2,)
-    _vector,  # friction (n,)
-    types.int64,  # integrator code (skelarm.integrators)
-    types.int64,  # limits code
-    _table,  # forces (rows, 2): step k pushes with row k when k < rows, else zero
-    types.int64,  # first step of this call
-    types.int64,  # one past the last step of this call
-    types.int64,  # steps of the whole run (the final frame is recorded at k = steps)
-    _vector,  # params
-    _vector,  # state
-    _table,  # reference
-    _vector,  # work
-    _vector,  # q (advanced in place)
-    _vector,  # dq
-    _vector,  # out: time (steps + 1,)
-    _table,  # out: q
-    _table,  # out: dq
-    _table,  # out: tau
-    _table,  # out: tip
-    _table,  # out: f_ext (steps + 1, 2), or (0, 2) when not recorded
-    _table,  # out: controller channels (steps + 1, width)
-    _table,  # out: the offending values on failure: tau, q, dq (3, n)
-)
+PLANT_SIGNATURE = types.void(
+    _model, _vector, _vector, _vector, types.float64, _vector, _vector, _vector,
+    types.int64, types.int64, _vector, _vector,
+)  # fmt: skip
+"""plant(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out)."""
 
 
-@numba.njit(_LOOP_SIGNATURE, cache=True, nogil=True)
+@compiled_function
+def _plant_default(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out):
+    """Semi-implicit Euler with clamped (limits 1) or no (0) stops: ``kernels.step_into``."""
+    _step_kernel(P, q, dq, tau, dt, gravity, f_tip, friction, limits == CLAMP, q_out, dq_out)
+
+
+@compiled_function
+def _plant_any(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out):
+    """Every integrator and limit model: `skelarm.integrators.plant_step`."""
+    plant_step(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out)
+
+
+def _plant(integrator: int, limits: int) -> _Function:
+    # The run loop calls the plant through a first-class function too, so that a run
+    # compiles only the step it uses (RK4 and the constraint solver compile slowly).
+    simple = integrator == SEMI_IMPLICIT_EULER and limits != CONSTRAINT
+    return _function(_plant_default if simple else _plant_any, PLANT_SIGNATURE)
+
+
+# Compiled on first use (cached on disk): every argument type is fixed, so there is one
+# specialisation for every law.
+@compiled_function
 def _run_loop(
     law,
     update,
+    plant,
     P,
     base_length,
     dt,
@@ -350,9 +360,11 @@ def _run_loop(
     (2, k) for a non-finite state after integrating step k (frame k recorded).
     Same order as `Simulation.step`: update, control, check τ, record, integrate, check.
     """
+    # Plain element loops throughout: array expressions compile much slower.
     n = q.shape[0]
+    width = out_chan.shape[1]
     tau = np.empty(n)
-    chan = np.empty(out_chan.shape[1])
+    chan = np.empty(width)
     f_tip = np.zeros(2)
     q_next = np.empty(n)
     dq_next = np.empty(n)
@@ -365,7 +377,8 @@ def _run_loop(
         law(t, P, q, dq, params, state, ref, work, tau, chan)
         for i in range(n):
             if not math.isfinite(tau[i]):
-                failed[0, :] = tau
+                for j in range(n):
+                    failed[0, j] = tau[j]
                 return 1, k
         if k < forces.shape[0]:
             f_tip[0] = forces[k, 0]
@@ -374,24 +387,30 @@ def _run_loop(
             f_tip[0] = 0.0
             f_tip[1] = 0.0
         out_t[k] = t
-        out_q[k, :] = q
-        out_dq[k, :] = dq
-        out_tau[k, :] = tau
+        for i in range(n):
+            out_q[k, i] = q[i]
+            out_dq[k, i] = dq[i]
+            out_tau[k, i] = tau[i]
         _tip_kernel(P, base_length, q, tip)
-        out_tip[k, :] = tip
+        out_tip[k, 0] = tip[0]
+        out_tip[k, 1] = tip[1]
         if record_force:
-            out_f[k, :] = f_tip
-        out_chan[k, :] = chan
+            out_f[k, 0] = f_tip[0]
+            out_f[k, 1] = f_tip[1]
+        for i in range(width):
+            out_chan[k, i] = chan[i]
         if k == steps:
             break  # the final frame: recorded, not integrated
-        plant_step(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_next, dq_next)
+        plant(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_next, dq_next)
         for i in range(n):
             if not (math.isfinite(q_next[i]) and math.isfinite(dq_next[i])):
-                failed[1, :] = q_next
-                failed[2, :] = dq_next
+                for j in range(n):
+                    failed[1, j] = q_next[j]
+                    failed[2, j] = dq_next[j]
                 return 2, k
-        q[:] = q_next
-        dq[:] = dq_next
+        for i in range(n):
+            q[i] = q_next[i]
+            dq[i] = dq_next[i]
     return 0, k_stop
 
 
@@ -442,6 +461,7 @@ def run_compiled(
         np.array(forces, dtype=np.float64, order="C") if record_force else np.empty((0, 2))
     )
     law_fn, update_fn = law.functions()
+    plant_fn = _plant(integrator, limits)
     arguments = (
         P,
         float(model.base_length),
@@ -460,6 +480,7 @@ def run_compiled(
         code, k = _run_loop(
             law_fn,
             update_fn,
+            plant_fn,
             *arguments,
             k,
             stop,
