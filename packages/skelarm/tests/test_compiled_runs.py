@@ -202,3 +202,20 @@ def test_both_plant_options_run_bit_identically_on_both_paths(
         np.isclose(compiled["q"], model.limits[:, 1])
         | np.isclose(compiled["q"], model.limits[:, 0])
     )
+
+
+def test_the_documented_example_runs_compiled(tmp_path: Path) -> None:
+    text = (Path(__file__).parents[3] / "docs" / "plugins.md").read_text(encoding="utf-8")
+    section = text.split("## Compiled laws")[1]
+    example = section.split("```python\n")[1].split("```")[0]
+    (tmp_path / "hold_plugin.py").write_text(example, encoding="utf-8")
+    spec = importlib.util.spec_from_file_location("hold_plugin", tmp_path / "hold_plugin.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    arm = Skeleton(ArmModel.from_links([1.0, 0.8], [1.0, 0.8], [0.1, 0.05]), q=[0.3, 0.4])
+    compiled = simulate_controlled(arm, module.Hold(), duration=0.1)
+    python = simulate_controlled(arm, module.Hold(), duration=0.1, python_loop=True)
+    assert compiled.extra["run"]["loop"] == "compiled"
+    assert compare_logs(compiled, python) == []
+    np.testing.assert_array_equal(compiled["steps"], np.arange(1, 52))
