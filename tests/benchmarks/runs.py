@@ -255,23 +255,29 @@ def bench_row(scenario_name: str, controller: str, repeats: int) -> dict[str, An
 
 
 def mpc_overhead(repeats: int) -> None:
-    """MPC's per-step cost beyond its solve, on the seed reach."""
+    """MPC's per-step cost beyond its solve, on the seed reach.
+
+    The law logs each solve's wall-clock time (``solve_time``), so this one row is
+    measured in wall-clock time too: (run − Σ solve_time) / frames.
+    """
     path = EXAMPLES / "reach.toml"
     table = EXAMPLES / "controllers" / "mpc.toml"
     run_scenario(load_scenario(path, controller=table))  # warm-up
     rows = []
     for _ in range(max(3, repeats // 3)):
         scenario = load_scenario(path, controller=table)
-        t_run, log = _cpu(lambda scenario=scenario: run_scenario(scenario))
-        steps = len(log) - 1
-        solve = float(np.sum(log["solve_time"]))  # wall-clock per solve, logged by the law
-        rows.append(((t_run - solve) / (steps + 1) * 1e6, t_run / (steps + 1) * 1e6, log))
+        start = time.perf_counter()
+        log = run_scenario(scenario)
+        elapsed = time.perf_counter() - start
+        frames = len(log)
+        solve = float(np.nansum(log["solve_time"]))
+        rows.append(((elapsed - solve) / frames * 1e6, elapsed / frames * 1e6, log))
     overhead = statistics.median(r[0] for r in rows)
     per_step = statistics.median(r[1] for r in rows)
     loop = rows[0][2].extra["run"]["loop"]
     ok = overhead <= MPC_OVERHEAD_TARGET_US
     print(
-        f"\nmpc on reach ({loop} loop): {per_step:.1f} µs per step, of which "
+        f"\nmpc on reach ({loop} loop, wall clock): {per_step:.1f} µs per step, of which "
         f"{overhead:.1f} µs beyond the solve (target <= {MPC_OVERHEAD_TARGET_US} µs: "
         f"{'ok' if ok else 'MISSED'})"
     )
