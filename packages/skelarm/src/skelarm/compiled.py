@@ -36,6 +36,7 @@ from numba import types
 from numba.experimental.function_type import _get_wrapper_address
 from numpy.typing import NDArray
 
+from skelarm import lazyjit
 from skelarm.dynamics import _friction, _step_kernel
 from skelarm.integrators import CLAMP, CONSTRAINT, SEMI_IMPLICIT_EULER, plant_step
 from skelarm.kinematics import _tip_kernel
@@ -253,6 +254,7 @@ class CompiledLaw:
     def _compile(self) -> None:
         # Compile (or load from the cache) for exactly the protocol's signatures, on first
         # use: building a controller (e.g. to validate a scenario) compiles nothing.
+        lazyjit.materialize()
         self.law.compile(LAW_SIGNATURE)
         self.update.compile(UPDATE_SIGNATURE)
         self._ready = True
@@ -460,6 +462,8 @@ def run_compiled(
     force_table = (
         np.array(forces, dtype=np.float64, order="C") if record_force else np.empty((0, 2))
     )
+    # The kernels the loop calls must be numba dispatchers, not lazy proxies, by now.
+    lazyjit.materialize()
     law_fn, update_fn = law.functions()
     plant_fn = _plant(integrator, limits)
     arguments = (
