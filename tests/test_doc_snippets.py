@@ -35,7 +35,7 @@ DOCS = sorted(
         REPO / "examples" / "plugin-example" / "README.md",
     }
 )
-MAX_NOT_RUN = 12  # "few": raise only with a reason in the reviewed docs
+MAX_NOT_RUN = 14  # servers, installs, the Qt loop, the mutation run: each says why
 
 
 def _name(doc: Path) -> str:
