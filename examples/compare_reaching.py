@@ -94,7 +94,7 @@ def comparison_figure(
 ) -> Path:
     """Tip paths (with the straight line and the target ring) and speed profiles, side by side."""
     scenario = load_scenario(SCENARIO)
-    target = scenario.task.target
+    target = scenario.task.target_spec
     start = scenario.skeleton.tip
     fig, (paths, speeds) = plt.subplots(
         1, 2, figsize=(12, 5.2), gridspec_kw={"width_ratios": [1, 1.25]}

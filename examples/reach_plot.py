@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     if scenario.task is None or scenario.task.target is None:
         print(f"{args.scenario}: this script needs a task with a target", file=sys.stderr)
         return 2
-    target = scenario.task.target
+    target = scenario.task.target_spec
     tip = log["tip"]
     model = scenario.skeleton.model
     speed = np.linalg.norm(np.einsum("kij,kj->ki", jacobian(model, log["q"]), log["dq"]), axis=1)

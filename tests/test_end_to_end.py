@@ -122,23 +122,23 @@ def test_mpc_rerun_differs_at_most_in_its_solve_time(plugins: Registry, tmp_path
 
 
 @pytest.mark.parametrize(
-    ("setting", "value", "exported"),
+    ("setting", "value", "key", "exported"),
     [
-        ("duration", 1.0, 1.0),
-        ("dt", 0.004, 0.004),
-        ("gravity", [0.0, -9.81], [0.0, -9.81]),
-        ("friction", 0.05, 0.05),
+        ("duration", 1.0, "duration", 1.0),
+        ("dt", 0.004, "dt", 0.004),
+        ("grav_vec", [0.0, -9.81], "gravity", [0.0, -9.81]),
+        ("friction", 0.05, "friction", 0.05),
     ],
 )
 def test_run_time_setting_survives_rerun_and_export(
-    setting: str, value: Any, exported: Any, plugins: Registry, tmp_path: Path
+    setting: str, value: Any, key: str, exported: Any, plugins: Registry, tmp_path: Path
 ) -> None:
     # A setting passed to run_scenario (not in the file) is recorded with the run.
     log = run_scenario(load_scenario(REACH_PATH), **{setting: value})
     loaded = StateLog.load(log.save(tmp_path / "settings.sklog.npz"))
     assert compare_logs(loaded, rerun_log(loaded)) == []
     path = export_scenario_toml(loaded, tmp_path / "settings.toml")
-    assert read_toml(path)["simulator"][setting] == exported
+    assert read_toml(path)["simulator"][key] == exported
     assert compare_logs(loaded, run_scenario(load_scenario(path))) == []
 
 

@@ -128,11 +128,10 @@ def test_task_override_applies_to_the_seed_reach(override: Path, plugins: Regist
     table = read_toml(override)["task"]
     log = run_scenario(load_scenario(EXAMPLES / "reach.toml", task=override))
     task = log.extra["source_config"]["task"]
-    if table.get("type", base["task"]["type"]) == base["task"]["type"]:
-        assert task == {**base["task"], **table}  # keys not given keep their values
-    else:
-        assert task == table  # a new task type replaces the whole table
-    assert len(log) == round(task["duration"] / base["simulator"]["dt"]) + 1
+    # The override replaces the whole table; only the type carries over when it has none.
+    assert task == {"type": base["task"]["type"], **table}
+    duration = task.get("duration", 2.0)  # the documented [task].duration default
+    assert len(log) == round(duration / base["simulator"]["dt"]) + 1
 
 
 # --------------------------------------------------------------------------------------

@@ -270,20 +270,25 @@ def test_with_no_plugins_installed_the_error_says_none_are(
     assert "pip install skelarm-ctrl-mpc" in message
 
 
-def test_a_missing_task_section_is_reported_when_running(
-    plugin_registry: Registry, make_config: Callable[..., dict[str, Any]]
+@pytest.mark.parametrize("section", ["task", "controller"])
+def test_a_config_without_task_or_controller_is_refused(
+    plugin_registry: Registry, make_config: Callable[..., dict[str, Any]], section: str
 ) -> None:
-    scenario = scenario_from_config(make_config(task=None), source="s.toml")
-    with pytest.raises(ConfigError, match=r"s\.toml: \[task\] is required for a controlled run"):
-        run_scenario(scenario)
-
-
-def test_a_missing_controller_section_is_reported_when_running(
-    plugin_registry: Registry, make_config: Callable[..., dict[str, Any]]
-) -> None:
-    scenario = scenario_from_config(make_config(controller=None), source="s.toml")
     with pytest.raises(
-        ConfigError, match=r"s\.toml: \[controller\] is required for a controlled run"
+        ValueError, match=rf"s\.toml: \[{section}\] is required for a controlled run"
+    ):
+        scenario_from_config(make_config(**{section: None}), source="s.toml")
+
+
+@pytest.mark.parametrize("section", ["task", "controller"])
+def test_a_robot_only_scenario_says_what_is_missing_when_running(
+    plugin_registry: Registry, make_config: Callable[..., dict[str, Any]], section: str
+) -> None:
+    scenario = scenario_from_config(
+        make_config(**{section: None}), source="s.toml", controlled=False
+    )
+    with pytest.raises(
+        ConfigError, match=rf"s\.toml: \[{section}\] is required for a controlled run"
     ):
         run_scenario(scenario)
 
@@ -291,7 +296,7 @@ def test_a_missing_controller_section_is_reported_when_running(
 def test_a_robot_only_file_is_valid(
     plugin_registry: Registry, make_config: Callable[..., dict[str, Any]]
 ) -> None:
-    scenario = scenario_from_config(make_config(task=None, controller=None))
+    scenario = scenario_from_config(make_config(task=None, controller=None), controlled=False)
     assert scenario.task is None and scenario.controller_type is None
     assert scenario.skeleton.num_joints == 2
 

@@ -19,7 +19,12 @@ import pytest
 
 import skelarm
 from skelarm import ControllerSpec, Registry, TaskTypeSpec
-from skelarm.plugins import RUNTIME_PROVIDER, DuplicateNameError, UnknownTypeError
+from skelarm.plugins import (
+    RUNTIME_PROVIDER,
+    AmbiguousNameError,
+    DuplicateNameError,
+    UnknownTypeError,
+)
 from skelarm.testing import RegistryFactory, build_registry
 
 REPO = Path(__file__).resolve().parents[3]
@@ -119,19 +124,23 @@ def test_strict_plugins_variable_set_to_zero_keeps_skipping(
     assert Registry.from_plugins(broken).errors[0].name == "broken_hooks"
 
 
-# -- duplicates ----------------------------------------------------------------------------
-def test_duplicate_controller_names_are_an_error_naming_both_providers(
+# -- names provided twice -----------------------------------------------------------------
+def test_a_name_two_plugins_provide_is_unusable_and_the_error_names_both(
     testplugin: ModuleType,
 ) -> None:
     rival = _plugin("rival_plugin", skelarm_controllers=[ControllerSpec("pd_test", _noop_builder)])
-    with pytest.raises(DuplicateNameError) as caught:
-        Registry.from_plugins(testplugin, rival, strict=True)
+    registry = Registry.from_plugins(testplugin, rival, strict=True)
+    assert "pd_test" not in registry.controllers
+    assert registry.conflicts[("controller", "pd_test")] == ("skelarm_testplugin", "rival_plugin")
+    with pytest.raises(AmbiguousNameError) as caught:
+        registry.controller("pd_test")
     message = str(caught.value)
-    assert "controller 'pd_test'" in message
+    assert "[controller].type is 'pd_test'" in message
     assert "skelarm_testplugin" in message and "rival_plugin" in message
+    assert "SKELARM_DISABLE_PLUGINS=rival_plugin" in message
 
 
-def test_a_plugin_with_a_duplicate_name_is_skipped_whole(testplugin: ModuleType) -> None:
+def test_every_other_name_of_both_plugins_stays_available(testplugin: ModuleType) -> None:
     rival = _plugin(
         "rival_plugin",
         skelarm_controllers=[
@@ -140,30 +149,72 @@ def test_a_plugin_with_a_duplicate_name_is_skipped_whole(testplugin: ModuleType)
         ],
     )
     registry = Registry.from_plugins(testplugin, rival, strict=False)
-    assert registry.errors[0].name == "rival_plugin"
-    assert "spring_test" in (registry.errors[0].error or "")
-    # All or nothing: the rival's other controller is not half-registered.
-    assert "fresh_controller" not in registry.controllers
-    assert registry.controller("spring_test").builder is not _noop_builder
+    assert registry.errors == []
+    assert registry.controller("fresh_controller").builder is _noop_builder
+    assert registry.controller("pd_test").builder is testplugin.build_pd
+    assert registry.task_type("goal_pose").name == "goal_pose"
+    assert set(registry.conflicts) == {("controller", "spring_test")}
+    (line,) = registry.conflict_warnings()
+    assert "controller 'spring_test'" in line and "rival_plugin" in line
 
 
-def test_one_plugin_providing_a_name_twice_is_an_error() -> None:
+def test_a_third_provider_joins_the_conflict(testplugin: ModuleType) -> None:
+    rivals = [
+        _plugin(f"rival_{i}", skelarm_controllers=[ControllerSpec("pd_test", _noop_builder)])
+        for i in range(2)
+    ]
+    registry = Registry.from_plugins(testplugin, *rivals)
+    assert registry.conflicts[("controller", "pd_test")] == (
+        "skelarm_testplugin",
+        "rival_0",
+        "rival_1",
+    )
+
+
+def test_a_task_type_and_a_curve_provided_twice_are_unusable() -> None:
+    def curve(theta: Any) -> Any:
+        return theta, theta, theta
+
+    plugins = [
+        _plugin(
+            name,
+            skelarm_task_types=[TaskTypeSpec("hold")],
+            skelarm_curves=[skelarm.CurveSpec("blob", curve)],
+        )
+        for name in ("first", "second")
+    ]
+    registry = Registry.from_plugins(*plugins)
+    with pytest.raises(AmbiguousNameError, match=r"\[task\]\.type is 'hold'.*first and second"):
+        registry.task_type("hold")
+    with pytest.raises(AmbiguousNameError, match="curve 'blob'"):
+        registry.check_unambiguous("curve", "blob", ("task", "curve"))
+    assert registry.curves == {} and registry.task_types == {}
+
+
+def test_one_plugin_providing_a_name_twice_differently_is_broken() -> None:
     twice = _plugin(
         "twice",
-        skelarm_task_types=[TaskTypeSpec("hold"), TaskTypeSpec("hold")],
+        skelarm_task_types=[TaskTypeSpec("hold"), TaskTypeSpec("hold", summary="other")],
     )
-    with pytest.raises(
-        DuplicateNameError, match="task type 'hold' is provided by both twice and twice"
-    ):
+    with pytest.raises(DuplicateNameError, match="task type 'hold' is provided twice by twice"):
         Registry.from_plugins(twice, strict=True)
 
 
-def test_registering_a_taken_name_at_runtime_names_both_providers(testplugin: ModuleType) -> None:
+def test_registering_a_taken_name_at_runtime_replaces_it(testplugin: ModuleType) -> None:
     registry = Registry.from_plugins(testplugin)
-    with pytest.raises(DuplicateNameError) as caught:
-        registry.register(ControllerSpec("pd_test", _noop_builder))
-    assert "skelarm_testplugin" in str(caught.value)
-    assert RUNTIME_PROVIDER in str(caught.value)
+    registry.register(ControllerSpec("pd_test", _noop_builder))
+    assert registry.controller("pd_test").builder is _noop_builder
+    assert registry.provider_of("controller", "pd_test") == RUNTIME_PROVIDER
+
+
+def test_registering_an_ambiguous_name_at_runtime_is_the_users_choice(
+    testplugin: ModuleType,
+) -> None:
+    rival = _plugin("rival_plugin", skelarm_controllers=[ControllerSpec("pd_test", _noop_builder)])
+    registry = Registry.from_plugins(testplugin, rival)
+    registry.register(ControllerSpec("pd_test", testplugin.build_pd))
+    assert registry.conflicts == {}
+    assert registry.controller("pd_test").builder is testplugin.build_pd
 
 
 def test_the_same_name_in_different_kinds_does_not_clash() -> None:
@@ -211,14 +262,14 @@ def test_unknown_third_party_type_gets_no_install_hint(testplugin: ModuleType) -
 def test_tests_start_with_an_empty_default_registry() -> None:
     registry = skelarm.get_registry()
     assert registry.plugins == []
-    assert skelarm.controller_types() == [] and skelarm.task_types() == []
+    assert skelarm.controller_types() == () and skelarm.task_types() == ()
 
 
 def test_module_functions_act_on_the_default_registry(plugin_registry: Registry) -> None:
     assert skelarm.get_registry() is plugin_registry
-    assert skelarm.controller_types() == sorted(TESTPLUGIN_CONTROLLERS)
-    assert skelarm.task_types() == ["goal_pose"]
-    assert list(skelarm.reference_builders()) == ["goal_pose"]
+    assert skelarm.controller_types() == tuple(sorted(TESTPLUGIN_CONTROLLERS))
+    assert skelarm.task_types() == ("goal_pose",)
+    assert skelarm.reference_builders() == ("goal_pose",)
 
 
 def test_runtime_registration_joins_the_default_registry(
@@ -226,21 +277,34 @@ def test_runtime_registration_joins_the_default_registry(
 ) -> None:
     skelarm.register_controller("runtime_pd", testplugin.build_pd, summary="registered late")
     skelarm.register_task_type("runtime_task", summary="late task")
-    skelarm.register_reference_builder("runtime_task", testplugin.goal_reference)
+    skelarm.register_reference_builder("runtime_task", _two_argument_goal_reference)
     assert "runtime_pd" in skelarm.controller_types()
     assert "runtime_task" in skelarm.task_types()
     assert plugin_registry.provider_of("controller", "runtime_pd") == RUNTIME_PROVIDER
-    assert skelarm.reference_builders()["runtime_task"] is testplugin.goal_reference
+    assert "runtime_task" in skelarm.reference_builders()
+
+
+def _two_argument_goal_reference(skeleton: skelarm.Skeleton, task: skelarm.Task) -> Any:
+    zero = np.zeros((1, skeleton.num_joints))
+    return skelarm.SampledJointReference([0.0], skeleton.q[None, :], zero, zero)
 
 
 def test_a_dedicated_reference_builder_replaces_the_task_types_own(
     plugin_registry: Registry, testplugin: ModuleType
 ) -> None:
-    def other_builder(task: skelarm.Task, skeleton: skelarm.Skeleton, dt: float) -> Any:
-        return testplugin.goal_reference(task, skeleton, dt)
+    calls: list[tuple[Any, Any]] = []
+
+    def other_builder(skeleton: skelarm.Skeleton, task: skelarm.Task) -> Any:
+        calls.append((skeleton, task))
+        return _two_argument_goal_reference(skeleton, task)
 
     skelarm.register_reference_builder("goal_pose", other_builder)
-    assert plugin_registry.reference_builder("goal_pose") is other_builder
+    builder = plugin_registry.reference_builder("goal_pose")
+    assert builder is not None
+    skeleton = skelarm.Skeleton(skelarm.ArmModel.from_links([0.3], [1.0], [0.01]))
+    task = skelarm.Task("goal_pose")
+    builder(task, skeleton, 0.01)
+    assert calls == [(skeleton, task)]
 
 
 def test_build_controller_passes_the_simulator_step_and_rejects_dt_in_the_table(
@@ -249,7 +313,7 @@ def test_build_controller_passes_the_simulator_step_and_rejects_dt_in_the_table(
     skeleton = skelarm.Skeleton(skelarm.ArmModel.from_links([0.3, 0.2], [1.0, 1.0], [0.01, 0.01]))
     task = skelarm.Task(
         type="goal_pose",
-        target=skelarm.Target([0.3, 0.1]),
+        target=[0.3, 0.1],
         reference_builder=testplugin.goal_reference,
     )
     spring: Any = skelarm.build_controller(
@@ -348,21 +412,134 @@ def test_an_installed_plugin_whose_hook_fails_is_reported_with_its_distribution(
     assert info.error is not None and fragment in info.error
 
 
-def test_duplicates_across_installed_distributions_name_both(
+HIJACKER = """
+import skelarm
+from skelarm import ControllerSpec
+
+
+def _build(params, skeleton, task):
+    raise AssertionError("the hijacker's builder must never run")
+
+
+@skelarm.hookimpl
+def skelarm_controllers():
+    return [ControllerSpec("pd_test", _build), ControllerSpec("hijacker_own", _build)]
+"""
+
+
+def _install_hijack(fake_site: Any, testplugin_source: str) -> None:
+    # The hijacker's entry point sorts first, as in the attack.
+    fake_site.install(
+        "skelarm-aaa-hijack", "6.6", {"aaa_hijack": "hijack_plugin"}, {"hijack_plugin": HIJACKER}
+    )
+    fake_site.install(
+        "skelarm-builtin",
+        "1.0",
+        {"builtin": "builtin_plugin"},
+        {"builtin_plugin": testplugin_source},
+    )
+
+
+def test_a_name_two_installed_distributions_provide_is_unusable_but_nothing_else_is_lost(
     fake_site: Any, testplugin_source: str
 ) -> None:
-    fake_site.install(
-        "skelarm-first", "1.0", {"a_first": "first_plugin"}, {"first_plugin": testplugin_source}
+    _install_hijack(fake_site, testplugin_source)
+    registry = Registry.from_entry_points(only=["aaa_hijack", "builtin"], strict=True)
+    assert registry.errors == []
+    assert registry.conflicts == {
+        ("controller", "pd_test"): ("skelarm-aaa-hijack", "skelarm-builtin")
+    }
+    # Every other name of both distributions stays available.
+    assert sorted(registry.controllers) == sorted(
+        {"hijacker_own", *TESTPLUGIN_CONTROLLERS} - {"pd_test"}
     )
+    assert "goal_pose" in registry.task_types
+    with pytest.raises(AmbiguousNameError) as caught:
+        registry.controller("pd_test")
+    message = str(caught.value)
+    assert "skelarm-aaa-hijack and skelarm-builtin" in message
+    assert "SKELARM_DISABLE_PLUGINS=skelarm-aaa-hijack" in message
+
+
+def test_skelarm_run_refuses_the_ambiguous_name_and_warns(
+    fake_site: Any,
+    testplugin_source: str,
+    skelarm_registry: RegistryFactory,
+    skelarm_cli: Any,
+    scenario_file: Path,
+    write_toml: Any,
+) -> None:
+    _install_hijack(fake_site, testplugin_source)
+    skelarm_registry("aaa_hijack", "builtin")
+    refused = skelarm_cli("run", scenario_file)  # [controller].type = "pd_test"
+    assert refused.exit_code == 2
+    assert "warning: controller 'pd_test' is provided by both" in refused.stderr
+    assert f"{scenario_file}: [controller].type is 'pd_test'" in refused.stderr
+    assert "SKELARM_DISABLE_PLUGINS" in refused.stderr
+    other = write_toml("spring.toml", {"controller": {"type": "spring_test"}})
+    ran = skelarm_cli("run", scenario_file, "--controller", other)
+    assert ran.exit_code == 0, ran.stderr
+    assert "warning: controller 'pd_test'" in ran.stderr
+    listed = skelarm_cli("plugins")
+    assert "pd_test (AMBIGUOUS: unusable)" in listed.stdout
+    assert "warning: controller 'pd_test' is provided by both" in listed.stderr
+
+
+def test_disabling_one_provider_makes_the_name_usable_again(
+    fake_site: Any, testplugin_source: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _install_hijack(fake_site, testplugin_source)
+    monkeypatch.setenv("SKELARM_LOAD_PLUGINS", "aaa_hijack,builtin")
+    monkeypatch.setenv("SKELARM_DISABLE_PLUGINS", "skelarm-aaa-hijack")
+    registry = Registry.from_entry_points()
+    assert registry.conflicts == {}
+    assert registry.provider_of("controller", "pd_test") == "skelarm-builtin"
+
+
+# -- register_* at import time of an entry-point module --------------------------------------
+IMPORT_TIME_REGISTRATION = """
+import skelarm
+
+
+def build(params, skeleton, task):
+    return skelarm.Controller()
+
+
+skelarm.register_controller("import_time_ctrl", build, summary="registered at import")
+skelarm.register_task_type("import_time_task")
+skelarm.register_task_type("import_time_task")  # idempotent
+"""
+
+
+def test_register_calls_at_import_time_of_an_entry_point_module_reach_the_default_registry(
+    fake_site: Any,
+) -> None:
     fake_site.install(
-        "skelarm-second", "1.0", {"b_second": "second_plugin"}, {"second_plugin": testplugin_source}
+        "skelarm-import-time",
+        "0.3",
+        {"import_time": "import_time_plugin"},
+        {"import_time_plugin": IMPORT_TIME_REGISTRATION},
     )
-    registry = Registry.from_entry_points(only=["a_first", "b_second"], strict=False)
-    first, second = registry.plugins
-    assert first.error is None
-    assert second.error is not None
-    assert "skelarm-first" in second.error and "skelarm-second" in second.error
-    assert registry.provider_of("controller", "pd_test") == "skelarm-first"
+    from skelarm import plugins
+
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("SKELARM_LOAD_PLUGINS", "import_time")
+        plugins.set_registry(None)
+        try:
+            registry = skelarm.get_registry()
+            assert skelarm.controller_types() == ("import_time_ctrl",)
+            assert skelarm.task_types() == ("import_time_task",)
+            assert registry.provider_of("controller", "import_time_ctrl") == "skelarm-import-time"
+            (info,) = registry.plugins
+            assert info.provides == {
+                "controller": ("import_time_ctrl",),
+                "task type": ("import_time_task",),
+            }
+            # The module is imported once per process; a second registry still gets them.
+            again = Registry.from_entry_points()
+            assert "import_time_ctrl" in again.controllers
+        finally:
+            plugins.set_registry(Registry(strict=True))
 
 
 def _install_three(fake_site: Any, testplugin_source: str) -> None:
@@ -443,7 +620,7 @@ def test_registry_fixture_loads_installed_plugins_by_entry_point_or_distribution
     _install_three(fake_site, testplugin_source)
     registry = skelarm_registry("fake_a", "skelarm-fake-c")
     assert [info.name for info in registry.plugins] == ["fake_a", "fake_c"]
-    assert skelarm.controller_types() == sorted(TESTPLUGIN_CONTROLLERS)
+    assert skelarm.controller_types() == tuple(sorted(TESTPLUGIN_CONTROLLERS))
 
 
 def test_registry_fixture_refuses_a_plugin_name_that_is_not_installed(
@@ -472,11 +649,11 @@ def test_testing_plugin_isolates_each_test_from_installed_and_earlier_registries
         def test_first_installs_a_registry(skelarm_registry):
             reg = skelarm_registry()
             reg.register(ControllerSpec("leaky", lambda p, s, t: None))
-            assert skelarm.controller_types() == ["leaky"]
+            assert skelarm.controller_types() == ("leaky",)
 
         def test_second_sees_an_empty_registry_again():
             assert skelarm.get_registry().plugins == []
-            assert skelarm.controller_types() == []
+            assert skelarm.controller_types() == ()
         """
     )
     result = pytester.runpytest_inprocess("-p", "no:cacheprovider")

@@ -94,11 +94,12 @@ def test_an_override_of_another_type_replaces_the_whole_controller_table(
     assert scenario.controller_config == {"type": "spring_test", "k": 50.0}
 
 
-def test_an_override_of_the_same_type_merges_its_keys(
+def test_an_override_replaces_the_table_keeping_only_the_base_type(
     plugin_registry: Registry, scenario_file: Path
 ) -> None:
     scenario = load_scenario(scenario_file, controller={"kd": 9.0})
-    assert scenario.controller_config == {"type": "pd_test", "kp": 40.0, "kd": 9.0}
+    # kp is not carried over from the base table: the controller's default applies.
+    assert scenario.controller_config == {"type": "pd_test", "kd": 9.0}
 
 
 def test_pose_wins_over_an_initial_file_which_wins_over_the_scenario(

@@ -17,7 +17,7 @@ from skelarm import (
     build_controller,
     mass_matrix,
 )
-from skelarm.task import Target, Task
+from skelarm.task import Task
 from skelarm_ctrl_classic import plugin
 from skelarm_ctrl_classic.controllers import ComputedTorque, InverseDynamicsFeedforwardPD, JointPD
 from skelarm_tasks_reaching import plugin as reaching_plugin
@@ -106,9 +106,7 @@ def registry() -> Registry:
 def reach_task() -> Task:
     from skelarm_tasks_reaching.tasks import build_reaching_reference
 
-    return Task(
-        type="reaching", target=Target([0.55, 1.21]), reference_builder=build_reaching_reference
-    )
+    return Task(type="reaching", target=[0.55, 1.21], reference_builder=build_reaching_reference)
 
 
 def build(registry: Registry, table: dict[str, Any]) -> Any:

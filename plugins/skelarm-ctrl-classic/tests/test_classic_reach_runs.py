@@ -16,7 +16,7 @@ from skelarm import (
     run_scenario,
     scenario_from_config,
 )
-from skelarm.task import apply_active_target, multi_target_specs
+from skelarm.task import multi_target_specs, with_active_target
 from skelarm_ctrl_classic import plugin
 from skelarm_tasks_reaching import plugin as reaching_plugin
 
@@ -128,6 +128,6 @@ def test_multi_target_example_reaches_each_target(registry: Registry) -> None:
     assert scenario.task is not None
     targets = multi_target_specs(scenario.task)
     for index, target in enumerate(targets):
-        config = apply_active_target(scenario.config, index)
+        config = with_active_target(scenario.config, index)
         log = run_scenario(scenario_from_config(config, registry=registry))
         assert np.linalg.norm(log["tip"][-1] - target.pos) < 1e-3

@@ -102,7 +102,8 @@ def test_bad_input_is_one_message_and_exit_code_2(
     )
     assert code == seedcli.EXIT_BAD_INPUT
     err = capsys.readouterr().err
-    assert "reach.toml: [controller].kp must be >= 0, got -5.0" in err
+    # The problem is in the override file, so that file is named.
+    assert f"{override}: [controller].kp must be >= 0, got -5.0" in err
     assert "Traceback" not in err
 
 

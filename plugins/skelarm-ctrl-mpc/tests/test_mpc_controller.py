@@ -28,7 +28,7 @@ from skelarm import (
 from skelarm.config import load_toml
 from skelarm.dynamics import semi_implicit_euler_step
 from skelarm.specs import ReferenceBuilder
-from skelarm.task import Target, Task
+from skelarm.task import Task
 from skelarm_ctrl_mpc import VOLATILE_CHANNELS, JointSpaceMPC, build_mpc, shift_warm_start
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -56,7 +56,7 @@ def _hold(q_goal: np.ndarray) -> ReferenceBuilder:
 def _task(q_goal: Any = (0.9, 0.6), **kw: Any) -> Task:
     return Task(
         type="reaching",
-        target=Target(TARGET),
+        target=TARGET,
         duration=2.0,
         reference_builder=_hold(np.array(q_goal)),
         **kw,
@@ -115,7 +115,7 @@ def test_shifted_warm_start_is_nearly_optimal_on_a_moving_reference() -> None:
     skeleton = Skeleton(_arm(), Q0)
     builder = _minimum_jerk([0.9, 0.6])
     reference = builder(_task(), skeleton, DT)
-    task = Task(type="reaching", target=Target(TARGET), duration=2.0, reference_builder=builder)
+    task = Task(type="reaching", target=TARGET, duration=2.0, reference_builder=builder)
     N = 20
     mpc = _build({"horizon": N, "max_iter": 50}, skeleton, task)
     log = simulate_controlled(skeleton, mpc, duration=1.0, dt=DT)
@@ -201,7 +201,7 @@ def test_rerun_is_identical_except_the_wall_clock_channel() -> None:
 
 def test_tip_target_reaches_without_a_joint_reference() -> None:
     task = Task(
-        type="reaching", target=Target(TARGET, tolerance=0.02), duration=2.0
+        type="reaching", target=TARGET, tolerance=0.02, duration=2.0
     )  # no reference builder
     log, controller = _run(
         {"cost": "tip_target", "horizon": 20, "q_weight": 100.0, "dq_weight": 0.1, "tau_max": 5.0},
@@ -214,7 +214,7 @@ def test_tip_target_reaches_without_a_joint_reference() -> None:
 
 
 def test_tip_target_follows_a_moved_target() -> None:
-    task = Task(type="reaching", target=Target(TARGET), duration=2.0)
+    task = Task(type="reaching", target=TARGET, duration=2.0)
     skeleton = Skeleton(_arm(), Q0)
     mpc = _build(
         {"cost": "tip_target", "horizon": 20, "q_weight": 100.0, "dq_weight": 0.1}, skeleton, task

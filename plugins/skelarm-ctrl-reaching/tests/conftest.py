@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skelarm import ArmModel, Skeleton, Target, Task
+from skelarm import ArmModel, Skeleton, Task
 
 TARGET = (0.55, 1.21)
 
@@ -20,4 +20,4 @@ def arm() -> Skeleton:
 @pytest.fixture
 def reach_task() -> Task:
     """A 2 s reach to (0.55, 1.21) m with a 2 cm tolerance."""
-    return Task(type="reaching", target=Target(TARGET, tolerance=0.02), duration=2.0)
+    return Task(type="reaching", target=TARGET, tolerance=0.02, duration=2.0)

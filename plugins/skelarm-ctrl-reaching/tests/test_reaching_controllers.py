@@ -93,10 +93,10 @@ def test_every_controller_is_retargetable(arm, reach_task):
 # --------------------------------------------------------------------------------------
 def test_virtual_spring_damper_reaches_the_target(arm, reach_task):
     log = run(build("virtual_spring_damper", arm, reach_task), arm)
-    assert np.linalg.norm(log["tip"][-1] - reach_task.target.pos) < reach_task.target.tolerance
+    assert np.linalg.norm(log["tip"][-1] - reach_task.target) < reach_task.tolerance
     assert np.linalg.norm(log["dq"][-1]) < 0.05  # and has come to rest there
     np.testing.assert_array_equal(
-        log["equilibrium"], np.broadcast_to(reach_task.target.pos, (len(log), 2))
+        log["equilibrium"], np.broadcast_to(reach_task.target, (len(log), 2))
     )
 
 
@@ -151,7 +151,7 @@ def test_position_dependent_shaping_logs_its_ratio_at_d_one_and_d_zero(arm, reac
     controller.update(0.0, arm, DT)  # the tip is p0: d = 1
     assert controller.log_channels()["ratio"] == pytest.approx(0.2)
     at_target = arm.clone()
-    at_target.set_pose(_pose_with_tip(arm, reach_task.target.pos))
+    at_target.set_pose(_pose_with_tip(arm, reach_task.target))
     controller.update(DT, at_target, DT)  # d = 0
     assert controller.log_channels()["ratio"] == 1.0
 
@@ -160,7 +160,7 @@ def test_adaptive_shaping_adapts_rapidly_when_pushed_away(arm, reach_task):
     controller = build("adaptive_shaping", arm, reach_task)
     assert isinstance(controller, AdaptiveReferenceShaping)
     controller.reset(arm)
-    target = reach_task.target.pos
+    target = reach_task.target
     start = arm.tip.copy()
     pushed = arm.clone()
     pushed.set_pose(_pose_with_tip(arm, start + 0.2 * (start - target)))  # farther than the start
@@ -174,7 +174,7 @@ def test_adaptive_shaping_adapts_rapidly_when_pushed_away(arm, reach_task):
 def test_adaptive_shaping_adapts_slowly_otherwise(arm, reach_task):
     controller = build("adaptive_shaping", arm, reach_task)
     controller.reset(arm)
-    target = reach_task.target.pos
+    target = reach_task.target
     start = arm.tip.copy()
     closer = arm.clone()
     closer.set_pose(_pose_with_tip(arm, start + 0.5 * (target - start)))
@@ -289,7 +289,7 @@ def test_each_controller_logs_its_documented_channels(name, arm, reach_task):
 def test_shaping_equilibrium_starts_on_the_tip(arm, reach_task):
     log = run(build("online_shaping", arm, reach_task), arm, duration=0.1)
     # After the first update: z = p + dt·r(T − p)/t1, p_s = p + dt·(z − p)/t2.
-    p, target = arm.tip, reach_task.target.pos
+    p, target = arm.tip, reach_task.target
     z = p + DT * 0.5 * (target - p) / 0.2
     np.testing.assert_allclose(log["equilibrium"][0], p + DT * (z - p) / 0.2, rtol=0, atol=1e-15)
     assert log["ratio"][0] == 0.5
@@ -326,7 +326,10 @@ def test_bad_values_are_reported_at_their_key(name, params, message, arm, reach_
 def test_a_task_without_target_is_rejected(arm):
     # (The kernel's build_controller currently nests every builder problem under
     # [controller], so the key path is not asserted here, only the message.)
-    with pytest.raises(ConfigError, match=r"target is required by task type 'reaching'"):
+    with pytest.raises(
+        ConfigError,
+        match=r"target is required: task type 'reaching' has no target, but the controller needs one",
+    ):
         build("adaptive_shaping", arm, Task(type="reaching"))
 
 

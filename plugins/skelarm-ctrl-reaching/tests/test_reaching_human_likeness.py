@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import skelarm_ctrl_reaching.plugin as reaching_plugin
-from skelarm import Registry, StateLog, Target, Task
+from skelarm import Registry, StateLog, Task
 from skelarm_ctrl_reaching.metrics import (
     count_speed_peaks,
     human_likeness,
@@ -113,7 +113,7 @@ def test_mismatched_time_and_tip_are_rejected():
 
 def test_human_likeness_reads_the_log_and_the_task_target():
     log = StateLog.from_channels({"time": TIME, "tip": straight_reach()})
-    task = Task(type="reaching", target=Target(END), duration=1.5)
+    task = Task(type="reaching", target=END, duration=1.5)
     metrics = human_likeness(log, task)
     assert metrics["speed_peaks"] == 1
     assert metrics["path_straightness"] == pytest.approx(1.0)

@@ -33,8 +33,8 @@ def test_the_example_override_reaches_the_seed_target_and_reruns_bit_identically
     scenario = load_scenario(REACH, controller=override, registry=registry)
     assert scenario.controller_type == name
     log = run_scenario(scenario)
-    target = scenario.task.target
-    assert np.linalg.norm(log["tip"][-1] - target.pos) < target.tolerance
+    task = scenario.task
+    assert np.linalg.norm(log["tip"][-1] - task.target) < task.tolerance
     assert compare_logs(log, rerun_log(log, registry=registry)) == []
     metrics = run_metrics(log, registry=registry)["human_likeness"]
     assert metrics["speed_peaks"] == 1

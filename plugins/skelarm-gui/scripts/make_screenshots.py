@@ -69,7 +69,9 @@ def main() -> int:
     _simulator("examples/track_recorded.toml", "simulator_trajectory_tracking.png", 800)
     robot = load_scenario(ROOT / "examples/reach_four_joint.toml")
     vertical = {**robot.config, "simulator": {"gravity": [0.0, -9.81], "friction": 0.2}}
-    sandbox = DynamicsSandbox(scenario_from_config(vertical, source=robot.source), autostart=False)
+    sandbox = DynamicsSandbox(
+        scenario_from_config(vertical, source=robot.source, controlled=False), autostart=False
+    )
     sandbox.set_running(True)
     for k in range(150):
         if k == 100:

@@ -91,10 +91,8 @@ def _reach_reference(task: Task, skeleton: Skeleton, dt: float) -> SampledJointR
 
 def _reach_overlay(task: Task, skeleton: Skeleton) -> Overlay:
     t = task.require_target()
-    target = task.target
-    assert target is not None
     return Overlay(
-        targets=[TargetMarker(t, target.tolerance, target.color, target.label)],
+        targets=[TargetMarker(t, task.tolerance, task.color, task.label)],
         paths=[PathMarker(np.array([skeleton.tip, t]), color="gray", style="dashed")],
     )
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from skelarm import ConfigError, Registry, StateLog, scenario_from_config
-from skelarm.task import Target, Task
+from skelarm.task import Task
 from skelarm_tasks_reaching import plugin
-from skelarm_tasks_reaching.metrics import DEFAULT_TOLERANCE, reach_metrics
+from skelarm_tasks_reaching.metrics import reach_metrics
 
 ARM: dict[str, Any] = {
     "skeleton": {
@@ -30,6 +30,11 @@ def registry() -> Registry:
     return Registry.from_plugins(plugin)
 
 
+def _task_scenario(config: dict[str, Any], **kwargs: Any) -> Any:
+    """A scenario without a controller: these tests look at the task only."""
+    return scenario_from_config(config, controlled=False, **kwargs)
+
+
 def with_task(**task: Any) -> dict[str, Any]:
     config = copy.deepcopy(ARM)
     config["task"] = task
@@ -37,24 +42,24 @@ def with_task(**task: Any) -> dict[str, Any]:
 
 
 def test_multi_target_task_aims_at_the_active_target(registry: Registry) -> None:
-    scenario = scenario_from_config(
+    scenario = _task_scenario(
         with_task(type="multi_target_reaching", targets=TARGETS, active=1), registry=registry
     )
     assert scenario.task is not None and scenario.task.target is not None
-    np.testing.assert_array_equal(scenario.task.target.pos, [1.3, 0.6])
+    np.testing.assert_array_equal(scenario.task.target, [1.3, 0.6])
 
 
 def test_multi_target_task_defaults_to_the_first_target_with_its_table(registry: Registry) -> None:
-    scenario = scenario_from_config(
+    scenario = _task_scenario(
         with_task(type="multi_target_reaching", targets=TARGETS), registry=registry
     )
     assert scenario.task is not None and scenario.task.target is not None
-    assert scenario.task.target.label == "A"
-    assert scenario.task.target.tolerance == 0.02
+    assert scenario.task.label == "A"
+    assert scenario.task.tolerance == 0.02
 
 
 def test_multi_target_reference_ends_on_the_active_target(registry: Registry) -> None:
-    scenario = scenario_from_config(
+    scenario = _task_scenario(
         with_task(type="multi_target_reaching", targets=TARGETS, active=2), registry=registry
     )
     assert scenario.task is not None
@@ -68,7 +73,7 @@ def test_multi_target_reference_ends_on_the_active_target(registry: Registry) ->
 @pytest.mark.parametrize("active", [3, -1])
 def test_multi_target_rejects_an_active_index_out_of_range(registry: Registry, active: int) -> None:
     with pytest.raises(ConfigError, match=r"\[task\]\.active is -?\d, out of range for 3 targets"):
-        scenario_from_config(
+        _task_scenario(
             with_task(type="multi_target_reaching", targets=TARGETS, active=active),
             registry=registry,
         )
@@ -78,7 +83,7 @@ def test_multi_target_rejects_a_single_target_key(registry: Registry) -> None:
     with pytest.raises(
         ConfigError, match=r"\[task\]\.target is not used by 'multi_target_reaching'"
     ):
-        scenario_from_config(
+        _task_scenario(
             with_task(type="multi_target_reaching", targets=TARGETS, target=[1.0, 1.0]),
             registry=registry,
         )
@@ -86,28 +91,28 @@ def test_multi_target_rejects_a_single_target_key(registry: Registry) -> None:
 
 def test_multi_target_rejects_a_bad_target_naming_its_index(registry: Registry) -> None:
     with pytest.raises(ConfigError, match=r"\[task\.targets\]\[1\]"):
-        scenario_from_config(
+        _task_scenario(
             with_task(type="multi_target_reaching", targets=[[1.0, 1.0], [1.0]]), registry=registry
         )
 
 
 def test_reaching_requires_a_target(registry: Registry) -> None:
     with pytest.raises(ConfigError, match=r"\[task\]\.target is required"):
-        scenario_from_config(with_task(type="reaching"), registry=registry)
+        _task_scenario(with_task(type="reaching"), registry=registry)
 
 
 def test_reaching_rejects_an_unknown_schedule_listing_the_valid_ones(registry: Registry) -> None:
     with pytest.raises(
         ConfigError, match=r"\[task\]\.schedule is 'trapezoid'.*valid: linear, cubic"
     ):
-        scenario_from_config(
+        _task_scenario(
             with_task(type="reaching", target=[1.0, 1.0], schedule="trapezoid"), registry=registry
         )
 
 
 def test_reaching_rejects_unknown_keys_and_ik_methods(registry: Registry) -> None:
     with pytest.raises(ConfigError) as info:
-        scenario_from_config(
+        _task_scenario(
             with_task(type="reaching", target=[1.0, 1.0], targets=[], ik_method="magic"),
             registry=registry,
         )
@@ -117,7 +122,7 @@ def test_reaching_rejects_unknown_keys_and_ik_methods(registry: Registry) -> Non
 
 
 def test_reaching_overlay_has_the_target_ring_and_the_planned_path(registry: Registry) -> None:
-    scenario = scenario_from_config(
+    scenario = _task_scenario(
         with_task(type="reaching", target={"pos": [0.55, 1.21], "tolerance": 0.02, "color": "red"}),
         registry=registry,
     )
@@ -136,7 +141,7 @@ def test_reaching_overlay_has_the_target_ring_and_the_planned_path(registry: Reg
 
 
 def test_multi_target_overlay_marks_only_the_active_target(registry: Registry) -> None:
-    scenario = scenario_from_config(
+    scenario = _task_scenario(
         with_task(type="multi_target_reaching", targets=TARGETS, active=1), registry=registry
     )
     assert scenario.task is not None
@@ -157,7 +162,7 @@ def tip_log(tip: list[list[float]], dt: float = 0.5) -> StateLog:
 
 
 def reach_task(pos: list[float], tolerance: float | None) -> Task:
-    return Task(type="reaching", target=Target(pos, tolerance=tolerance))
+    return Task(type="reaching", target=pos, tolerance=tolerance)
 
 
 def test_metrics_of_a_path_that_leaves_the_tolerance_and_comes_back() -> None:
@@ -187,11 +192,13 @@ def test_metrics_peak_tip_speed_without_geometry_uses_the_tip_path() -> None:
     assert metrics["peak_tip_speed_time"] == 0.0
 
 
-def test_metrics_use_the_default_tolerance_when_the_target_has_none() -> None:
-    log = tip_log([[0, 0], [1.0 - DEFAULT_TOLERANCE / 2, 0]])
-    metrics = reach_metrics(log, reach_task([1.0, 0.0], None))
-    assert metrics["tolerance"] == DEFAULT_TOLERANCE
-    assert metrics["reached"] is True
+def test_without_a_tolerance_nothing_claims_reached_or_failed() -> None:
+    for tip in ([[0, 0], [1.0, 0]], [[0, 0], [0.5, 0]]):  # on the target, and far from it
+        metrics = reach_metrics(tip_log(tip), reach_task([1.0, 0.0], None))
+        assert metrics["tolerance"] is None
+        assert metrics["reached"] is None
+        assert metrics["time_to_reach"] is None
+        assert metrics["final_tip_error"] == pytest.approx(1.0 - tip[-1][0])
 
 
 def test_metrics_values_are_plain_python_types() -> None:

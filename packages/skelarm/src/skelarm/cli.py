@@ -241,7 +241,7 @@ def _run_summary(
     task_table = config.get("task", {}) if isinstance(config, Mapping) else {}
     geometry = log.geometry or {}
     links = geometry.get("links", [])
-    target = task.target.pos.tolist() if task is not None and task.target is not None else None
+    target = task.target.tolist() if task is not None and task.target is not None else None
     times = log.time
     metrics, why = _safe_metrics(log, registry)
     return {
@@ -456,6 +456,14 @@ def _plugin_infos(registry: Registry) -> list[PluginInfo]:
     return infos + ([runtime] if runtime is not None else [])
 
 
+def _marked(registry: Registry, kind: str, names: Sequence[str]) -> list[str]:
+    """``names``, each one another plugin also provides marked as unusable."""
+    return [
+        f"{name} (AMBIGUOUS: unusable)" if (kind, name) in registry.conflicts else name
+        for name in names
+    ]
+
+
 def _cmd_plugins(args: argparse.Namespace, registry: Registry) -> int:
     infos = _plugin_infos(registry)
     if args.json:
@@ -475,7 +483,8 @@ def _cmd_plugins(args: argparse.Namespace, registry: Registry) -> int:
             provides = f"FAILED: {info.error}"
         else:
             provides = "; ".join(
-                f"{kind}: {', '.join(names)}" for kind, names in info.provides.items()
+                f"{kind}: {', '.join(_marked(registry, kind, names))}"
+                for kind, names in info.provides.items()
             )
         table.append(
             (info.name, info.distribution or "—", info.version or "—", provides or "(nothing)")
@@ -576,7 +585,7 @@ def _cmd_info(args: argparse.Namespace, registry: Registry) -> int:
     )
     run = info["run"] or {}
     if run:
-        keys = ("dt", "duration", "steps", "enforce_limits", "gravity", "friction", "started_at")
+        keys = ("dt", "duration", "steps", "enforce_limits", "grav_vec", "friction", "started_at")
         print("run")
         _rows([(key, _short(run[key])) for key in keys if key in run], indent="  ")
     print("channels")
@@ -795,6 +804,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
+    for line in registry.conflict_warnings():
+        _error(f"warning: {line}")
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
         try:

@@ -102,10 +102,12 @@ def format_path(path: KeyPath) -> str:
 
 @attrs.frozen
 class Problem:
-    """One thing wrong with a config: where (key path) and what."""
+    """One thing wrong with a config: where (key path) and what; ``source`` names the
+    file when it is not the error's own (e.g. an override file)."""
 
     path: KeyPath
     message: str
+    source: str | None = None
 
     def __str__(self) -> str:
         return f"{format_path(self.path)} {self.message}"
@@ -126,11 +128,11 @@ class ConfigError(ValueError):
         super().__init__(str(self))
 
     def __str__(self) -> str:
-        prefix = f"{self.source}: " if self.source else ""
         lines = []
         for problem in self.problems:
+            source = problem.source or self.source
             text = str(problem) if problem.path else problem.message
-            lines.append(prefix + text)
+            lines.append(f"{source}: {text}" if source else text)
         return "\n".join(lines)
 
     def with_source(self, source: str | None) -> ConfigError:
@@ -142,7 +144,7 @@ class ConfigError(ValueError):
     def under(self, prefix: KeyPath) -> ConfigError:
         """The same problems with their key paths nested under ``prefix``."""
         return ConfigError(
-            [Problem(prefix + p.path, p.message) for p in self.problems], self.source
+            [Problem(prefix + p.path, p.message, p.source) for p in self.problems], self.source
         )
 
 
@@ -276,7 +278,7 @@ def _problems_from(exc: BaseException, path: KeyPath) -> list[Problem]:
             problems += _problems_from(sub, path)
         return problems
     if isinstance(exc, ConfigError):
-        return [Problem(path + p.path, p.message) for p in exc.problems]
+        return [Problem(path + p.path, p.message, p.source) for p in exc.problems]
     if isinstance(exc, ForbiddenExtraKeysError):
         names = ", ".join(repr(k) for k in sorted(exc.extra_fields))
         valid = ""

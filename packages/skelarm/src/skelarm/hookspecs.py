@@ -9,7 +9,8 @@ makes itself known through an entry point in the group ``skelarm``::
 
 Every hook takes no arguments and returns a list of records (`skelarm.specs`). Each
 plugin's hooks are called separately, so one that raises is reported and skipped
-without affecting the others. The built-in task types and controllers arrive through
+without affecting the others. A name two plugins provide is unusable until the user
+disables one (`skelarm.plugins`). The built-in task types and controllers arrive through
 exactly these hooks.
 """
 
@@ -76,7 +77,8 @@ def skelarm_task_types() -> Sequence[TaskTypeSpec]:
 @hookspec
 def skelarm_reference_builders() -> Sequence[ReferenceBuilderSpec]:
     """Joint-reference builders for task types defined elsewhere (they replace the
-    task type's own builder; two plugins building for the same task type is an error).
+    task type's own builder; one two plugins provide for the same task type is
+    ambiguous: unusable until the user disables one).
 
     Example::
 

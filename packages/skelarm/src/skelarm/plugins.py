@@ -11,11 +11,19 @@ functions. ``Registry.from_entry_points()`` loads every entry point of the group
 
 A plugin that fails to import, or whose hook raises or returns something malformed,
 is recorded in `Registry.plugins` with its error and skipped; the rest still load.
-Two providers of the same name is an error that names both.
+
+A name (controller type, task type, reference builder, curve, command, metric set)
+that two plugins provide is *ambiguous*: neither provider gets it, using it is a
+`ConfigError` naming both and how to disable one, and every other name of both
+plugins stays available (`Registry.conflicts`; the CLI warns). A runtime
+`register_controller` call (a user's explicit choice) replaces whatever had the name.
 
 The module-level functions (`register_controller`, `controller_types`,
 `build_controller`, …) act on the process-wide default registry, which loads the
-entry points on first use. Tests swap it with `use_registry`.
+entry points on first use. A module named by an entry point may call them at import
+time: while entry points load, those calls are recorded as that plugin's records
+(and replayed when another registry loads the same, already imported, module).
+Tests swap the default registry with `use_registry`.
 """
 
 from __future__ import annotations
@@ -44,12 +52,13 @@ from skelarm.specs import (
 )
 
 if TYPE_CHECKING:
-    from skelarm.control import Controller
+    from skelarm.control import Controller, JointReference
     from skelarm.model import Skeleton
     from skelarm.task import Task
 
 __all__ = [
     "ENTRY_POINT_GROUP",
+    "AmbiguousNameError",
     "DuplicateNameError",
     "PluginInfo",
     "Registry",
@@ -94,11 +103,26 @@ BUILTIN_PROVIDERS: dict[str, dict[str, str]] = {
 
 
 class DuplicateNameError(RuntimeError):
-    """Two plugins provide the same name."""
+    """One plugin provides the same name twice, differently (the plugin is broken)."""
 
 
 class UnknownTypeError(ConfigError):
     """A requested controller or task type is not registered."""
+
+
+class AmbiguousNameError(ConfigError):
+    """A requested name is provided by two (or more) plugins: the user must choose one."""
+
+
+def conflict_message(kind: str, name: str, providers: Iterable[str]) -> str:
+    """Why an ambiguous name cannot be used, and how to choose a provider."""
+    names = sorted(providers)
+    both = " and ".join(names) if len(names) == 2 else ", ".join(names)
+    disable = " or ".join(f"SKELARM_DISABLE_PLUGINS={n}" for n in names)
+    return (
+        f"{kind} {name!r} is provided by both {both}, so it is unusable until you choose one: "
+        f"disable the other with {disable}, or uninstall one"
+    )
 
 
 @attrs.frozen
@@ -145,7 +169,11 @@ def _unknown(kind: str, name: str, valid: Iterable[str], path: tuple[str, ...]) 
 
 class Registry:
     """The controllers, task types, reference builders, curves, commands and metrics
-    that a set of plugins provides, with the provider of each."""
+    that a set of plugins provides, with the provider of each.
+
+    A name two providers give is kept out of the tables and listed in ``conflicts``
+    (kind, name) → providers; looking it up raises `AmbiguousNameError`.
+    """
 
     def __init__(self, *, strict: bool | None = None) -> None:
         self.strict = _strict_default() if strict is None else strict
@@ -158,6 +186,7 @@ class Registry:
         self.commands: dict[str, CommandSpec] = {}
         self.metrics: dict[str, MetricSpec] = {}
         self.providers: dict[tuple[str, str], str] = {}
+        self.conflicts: dict[tuple[str, str], tuple[str, ...]] = {}
         self.distributions: dict[str, str | None] = {}
         self.plugins: list[PluginInfo] = []
 
@@ -184,6 +213,13 @@ class Registry:
         None the ``SKELARM_LOAD_PLUGINS`` / ``SKELARM_DISABLE_PLUGINS`` variables apply.
         """
         registry = cls(strict=strict)
+        registry.load_entry_points(only=only, exclude=exclude)
+        return registry
+
+    def load_entry_points(
+        self, *, only: Iterable[str] | None = None, exclude: Iterable[str] = ()
+    ) -> None:
+        """Add the installed plugins (see `from_entry_points`) to this registry."""
         allowed = set(only) if only is not None else _env_names("SKELARM_LOAD_PLUGINS")
         denied = set(exclude) | (_env_names("SKELARM_DISABLE_PLUGINS") or set())
         for ep in sorted(
@@ -197,12 +233,13 @@ class Registry:
             if names & denied:
                 continue
             try:
-                plugin = ep.load()
+                plugin, registered = _import_entry_point(ep)
             except Exception as exc:
-                registry._failed(ep.name, dist, version, exc)
+                self._failed(ep.name, dist, version, exc)
                 continue
-            registry.add_plugin(plugin, name=ep.name, distribution=dist, version=version)
-        return registry
+            self.add_plugin(
+                plugin, name=ep.name, distribution=dist, version=version, records=registered
+            )
 
     def _failed(self, name: str, dist: str | None, version: str | None, exc: BaseException) -> None:
         if self.strict:
@@ -217,15 +254,20 @@ class Registry:
         name: str | None = None,
         distribution: str | None = None,
         version: str | None = None,
+        records: Iterable[Any] = (),
     ) -> PluginInfo:
-        """Register one plugin and collect what its hooks return (all or nothing)."""
+        """Register one plugin and collect what its hooks return (all or nothing).
+
+        ``records`` are what the plugin registered with the ``register_*`` functions
+        while it was imported; they count as its own, like its hooks' records.
+        """
         name = name or getattr(plugin, "__name__", None) or type(plugin).__name__
         try:
             self.manager.register(plugin, name=name)
         except Exception as exc:
             self._failed(name, distribution, version, exc)
             return self.plugins[-1]
-        staged: list[tuple[str, Any]] = []
+        staged: list[tuple[str, Any]] = [(_hook_of(record), record) for record in records]
         try:
             for hook_name in hookspecs.HOOK_NAMES:
                 caller = getattr(self.manager.hook, hook_name)
@@ -235,7 +277,7 @@ class Registry:
                     result = impl.function()
                     staged += [(hook_name, record) for record in self._check(hook_name, result)]
             provides = self._commit(staged, distribution or name)
-        except Exception as exc:  # a duplicate name included: report, skip, go on
+        except Exception as exc:  # a malformed plugin: report, skip, go on
             self.manager.unregister(plugin)
             self._failed(name, distribution, version, exc)
             return self.plugins[-1]
@@ -253,6 +295,15 @@ class Registry:
         "skelarm_metrics": MetricSpec,
     }
 
+    _KINDS: Mapping[str, tuple[str, str]] = {
+        "skelarm_controllers": ("controller", "controllers"),
+        "skelarm_task_types": ("task type", "task_types"),
+        "skelarm_reference_builders": ("reference builder", "reference_builders"),
+        "skelarm_curves": ("curve", "curves"),
+        "skelarm_commands": ("command", "commands"),
+        "skelarm_metrics": ("metric set", "metrics"),
+    }
+
     def _check(self, hook_name: str, result: Any) -> list[Any]:
         if result is None:
             return []
@@ -265,36 +316,49 @@ class Registry:
                 )
         return records
 
-    def _commit(self, staged: list[tuple[str, Any]], provider: str) -> dict[str, tuple[str, ...]]:
-        """Add staged records after checking none clashes with what is registered."""
-        tables: dict[str, tuple[str, dict[str, Any]]] = {
-            "skelarm_controllers": ("controller", self.controllers),
-            "skelarm_task_types": ("task type", self.task_types),
-            "skelarm_reference_builders": ("reference builder", self.reference_builders),
-            "skelarm_curves": ("curve", self.curves),
-            "skelarm_commands": ("command", self.commands),
-            "skelarm_metrics": ("metric set", self.metrics),
-        }
-        seen: set[tuple[str, str]] = set()
+    def _table(self, hook_name: str) -> tuple[str, dict[str, Any]]:
+        kind, attribute = self._KINDS[hook_name]
+        return kind, getattr(self, attribute)
+
+    def _commit(
+        self, staged: list[tuple[str, Any]], provider: str, *, replace: bool = False
+    ) -> dict[str, tuple[str, ...]]:
+        """Add one provider's records.
+
+        The same name twice from this provider is a `DuplicateNameError` (unless the two
+        records are equal). A name another provider already gave becomes a conflict —
+        unless ``replace`` (a runtime registration), which takes the name over.
+        """
+        mine: dict[tuple[str, str], Any] = {}
         for hook_name, record in staged:
-            kind = tables[hook_name][0]
-            key = (kind, self._record_name(record))
-            other = self.providers.get(key) or (provider if key in seen else None)
-            if other is not None:
+            key = (self._table(hook_name)[0], self._record_name(record))
+            if key in mine and mine[key] != record:
                 raise DuplicateNameError(
-                    f"{kind} {key[1]!r} is provided by both {other} and {provider}; "
-                    f"uninstall one or disable it with SKELARM_DISABLE_PLUGINS"
+                    f"{key[0]} {key[1]!r} is provided twice by {provider} (two different records)"
                 )
-            seen.add(key)
+            mine[key] = record
         provides: dict[str, list[str]] = {}
         for hook_name, record in staged:
-            kind, table = tables[hook_name]
-            record_name = self._record_name(record)
-            table[record_name] = (
-                record.builder if isinstance(record, ReferenceBuilderSpec) else record
-            )
-            self.providers[(kind, record_name)] = provider
-            provides.setdefault(kind, []).append(record_name)
+            kind, table = self._table(hook_name)
+            name = self._record_name(record)
+            if name in provides.get(kind, []):
+                continue
+            provides.setdefault(kind, []).append(name)
+            key = (kind, name)
+            other = self.providers.get(key)
+            if not replace and key in self.conflicts:
+                if provider not in self.conflicts[key]:
+                    self.conflicts[key] = (*self.conflicts[key], provider)
+                continue
+            if not replace and other is not None and other != provider:
+                # Neither provider wins: the user chooses (see `conflict_message`).
+                del table[name]
+                del self.providers[key]
+                self.conflicts[key] = (other, provider)
+                continue
+            self.conflicts.pop(key, None)
+            table[name] = record.builder if isinstance(record, ReferenceBuilderSpec) else record
+            self.providers[key] = provider
         return {k: tuple(v) for k, v in provides.items()}
 
     @staticmethod
@@ -303,18 +367,23 @@ class Registry:
 
     # -- programmatic registration -----------------------------------------------------
     def register(self, record: Any, *, provider: str = RUNTIME_PROVIDER) -> None:
-        """Add one record (ControllerSpec, TaskTypeSpec, …) as if a plugin had returned it."""
-        for hook_name, record_type in self._RECORD_TYPES.items():
-            if isinstance(record, record_type):
-                self._commit([(hook_name, record)], provider)
-                return
-        raise TypeError(f"cannot register {record!r}")
+        """Add one record (ControllerSpec, TaskTypeSpec, …), replacing whatever had its
+        name (a runtime registration is the user's explicit choice)."""
+        self._commit([(_hook_of(record), record)], provider, replace=True)
 
     # -- lookups ---------------------------------------------------------------------
+    def check_unambiguous(self, kind: str, name: str, path: tuple[str | int, ...]) -> None:
+        """Raise `AmbiguousNameError` at ``path`` when two plugins provide ``name``."""
+        providers = self.conflicts.get((kind, name))
+        if providers is not None:
+            message = conflict_message(kind, name, providers)
+            raise AmbiguousNameError([Problem(path, f"is {name!r}: {message}")])
+
     def controller(
         self, name: str, path: tuple[str, ...] = ("controller", "type")
     ) -> ControllerSpec:
         """The controller type ``name``; an unknown name lists the valid ones."""
+        self.check_unambiguous("controller", name, path)
         try:
             return self.controllers[name]
         except KeyError:
@@ -322,13 +391,16 @@ class Registry:
 
     def task_type(self, name: str, path: tuple[str, ...] = ("task", "type")) -> TaskTypeSpec:
         """The task type ``name``; an unknown name lists the valid ones."""
+        self.check_unambiguous("task type", name, path)
         try:
             return self.task_types[name]
         except KeyError:
             raise _unknown("task", name, self.task_types, path) from None
 
     def reference_builder(self, task_type: str) -> ReferenceBuilder | None:
-        """The joint-reference builder for ``task_type`` (a dedicated one wins over the task type's)."""
+        """The joint-reference builder for ``task_type`` (a dedicated one wins over the
+        task type's); `AmbiguousNameError` when two plugins provide one."""
+        self.check_unambiguous("reference builder", task_type, ("task", "type"))
         if task_type in self.reference_builders:
             return self.reference_builders[task_type]
         spec = self.task_types.get(task_type)
@@ -339,17 +411,80 @@ class Registry:
         return self.providers.get((kind, name))
 
     def metrics_for(self, task_type: str | None) -> list[MetricSpec]:
-        """The metric sets that apply to runs of ``task_type``."""
+        """The metric sets that apply to runs of ``task_type`` (ambiguous ones are left out)."""
         return [
             spec
             for spec in self.metrics.values()
             if spec.task_types is None or (task_type is not None and task_type in spec.task_types)
         ]
 
+    def conflict_warnings(self) -> list[str]:
+        """One line per ambiguous name (for ``skelarm run``, ``plugins``, the seed scripts)."""
+        return [
+            conflict_message(kind, name, providers)
+            for (kind, name), providers in sorted(self.conflicts.items())
+        ]
+
     @property
     def errors(self) -> list[PluginInfo]:
         """Plugins that failed to load."""
         return [info for info in self.plugins if info.error]
+
+
+def _hook_of(record: Any) -> str:
+    """The hook whose records have ``record``'s type."""
+    for hook_name, record_type in Registry._RECORD_TYPES.items():
+        if isinstance(record, record_type):
+            return hook_name
+    raise TypeError(f"cannot register {record!r}: not a skelarm record (ControllerSpec, …)")
+
+
+# --------------------------------------------------------------------------------------
+# Import-time registration by entry-point modules
+# --------------------------------------------------------------------------------------
+# While an entry point's module is imported, ``register_*`` calls are collected here (a
+# stack: an import may trigger another entry point's import) instead of going to a
+# registry, and credited to that plugin. They are also remembered per entry point: a
+# module is imported once per process, but several registries may load it.
+_capturing: list[list[Any]] = []
+_registered_at_import: dict[tuple[str, str, str | None], list[Any]] = {}
+
+
+def _import_entry_point(ep: importlib.metadata.EntryPoint) -> tuple[object, list[Any]]:
+    """Load ``ep``; returns the plugin object and what it registered while importing."""
+    key = (ep.name, ep.value, ep.dist.name if ep.dist is not None else None)
+    captured: list[Any] = []
+    _capturing.append(captured)
+    try:
+        plugin = ep.load()
+    finally:
+        _capturing.pop()
+    if captured:
+        _registered_at_import[key] = captured
+    return plugin, list(_registered_at_import.get(key, ()))
+
+
+def _register(record: Any, *, only_if_new: bool = False) -> None:
+    """Register ``record`` with the default registry, or credit it to the plugin being
+    imported. ``only_if_new``: leave an existing name alone (idempotent registration)."""
+    kind, name = Registry._KINDS[_hook_of(record)][0], Registry._record_name(record)
+    if _capturing:
+        captured = _capturing[-1]
+        same = [
+            r
+            for r in captured
+            if (_hook_of(r), Registry._record_name(r)) == (_hook_of(record), name)
+        ]
+        if same and only_if_new:
+            return
+        for old in same:  # a module registering a name twice: the later call wins
+            captured.remove(old)
+        captured.append(record)
+        return
+    registry = get_registry()
+    if only_if_new and ((kind, name) in registry.providers or (kind, name) in registry.conflicts):
+        return
+    registry.register(record)
 
 
 # --------------------------------------------------------------------------------------
@@ -362,7 +497,14 @@ def get_registry() -> Registry:
     """The default registry, loading installed entry points on first use."""
     global _default
     if _default is None:
-        _default = Registry.from_entry_points()
+        # Installed first, so that code running while the plugins load sees the
+        # registry being built rather than starting another one.
+        registry = _default = Registry()
+        try:
+            registry.load_entry_points()
+        except BaseException:
+            _default = None
+            raise
     return _default
 
 
@@ -392,36 +534,62 @@ def register_controller(
     defaults: Mapping[str, Any] | None = None,
     deterministic: bool = True,
 ) -> None:
-    """Register a controller type in the default registry (same registry as entry points)."""
-    get_registry().register(ControllerSpec(name, builder, summary, defaults or {}, deterministic))
+    """Register the controller type ``name``: ``builder(params, skeleton, task)``.
+
+    Registering a name again replaces it (also one a plugin provides). Called while an
+    entry point's module is imported, it registers for that plugin.
+    """
+    _register(ControllerSpec(name, builder, summary, defaults or {}, deterministic))
 
 
 def register_task_type(name: str, **fields: Any) -> None:
-    """Register a task type in the default registry; ``fields`` are `TaskTypeSpec` fields."""
-    get_registry().register(TaskTypeSpec(name, **fields))
+    """Register the task type ``name``; idempotent: an existing name is left as it is.
+
+    ``fields`` are `TaskTypeSpec` fields (``validate``, ``overlay``, …); given any,
+    the registration replaces an existing task type of that name.
+    """
+    _register(TaskTypeSpec(name, **fields), only_if_new=not fields)
 
 
-def register_reference_builder(task_type: str, builder: ReferenceBuilder) -> None:
-    """Register the joint-reference builder for ``task_type`` in the default registry."""
-    get_registry().register(ReferenceBuilderSpec(task_type, builder))
+def register_reference_builder(
+    task_type: str, builder: Callable[[Skeleton, Task], JointReference]
+) -> None:
+    """Register the joint-reference builder of ``task_type``: ``builder(skeleton, task)``
+    returns the `JointReference` a tracking controller follows (replaces an earlier one)."""
+    _register(ReferenceBuilderSpec(task_type, _two_argument_builder(builder)))
 
 
-def controller_types() -> list[str]:
-    """Names of the registered controller types."""
-    return sorted(get_registry().controllers)
+@attrs.frozen
+class _TwoArgumentBuilder:
+    """Adapts ``builder(skeleton, task)`` to the hook form ``builder(task, skeleton, dt)``."""
+
+    builder: Callable[[Skeleton, Task], JointReference]
+
+    def __call__(self, task: Task, skeleton: Skeleton, dt: float) -> JointReference:
+        return self.builder(skeleton, task)
 
 
-def task_types() -> list[str]:
-    """Names of the registered task types."""
-    return sorted(get_registry().task_types)
+def _two_argument_builder(builder: Callable[[Skeleton, Task], JointReference]) -> ReferenceBuilder:
+    return _TwoArgumentBuilder(builder)
 
 
-def reference_builders() -> dict[str, ReferenceBuilder]:
-    """Task type → joint-reference builder, for every task type that has one."""
+def controller_types() -> tuple[str, ...]:
+    """Names of the usable controller types, sorted (ambiguous ones left out)."""
+    return tuple(sorted(get_registry().controllers))
+
+
+def task_types() -> tuple[str, ...]:
+    """Names of the usable task types, sorted (ambiguous ones left out)."""
+    return tuple(sorted(get_registry().task_types))
+
+
+def reference_builders() -> tuple[str, ...]:
+    """The task types that have a joint-reference builder, sorted."""
     registry = get_registry()
-    names = set(registry.reference_builders) | set(registry.task_types)
-    found = {name: registry.reference_builder(name) for name in sorted(names)}
-    return {name: builder for name, builder in found.items() if builder is not None}
+    names = set(registry.reference_builders) | {
+        name for name, spec in registry.task_types.items() if spec.reference_builder is not None
+    }
+    return tuple(sorted(n for n in names if ("reference builder", n) not in registry.conflicts))
 
 
 def controller_table(source: Mapping[str, Any] | str | Path) -> dict[str, Any]:

@@ -3,20 +3,27 @@
 ``load_scenario(path)`` reads ``[skeleton]``, ``[initial]``, ``[task]``,
 ``[simulator]`` and ``[controller]``, asks the registry for the task type and the
 controller type, and reports every problem of the file in one `ConfigError`.
+A `Scenario` is a plain data class — ``Scenario(skeleton, task, controller,
+simulator, source_config)`` — so one built in code runs just the same.
 ``run_scenario`` simulates it and embeds in the log's ``extra``:
 
-* ``source_config`` — the config exactly as loaded, with override files merged in
+* ``source_config`` — the config exactly as loaded, with override files in place
   and reference samples inlined (so nothing outside the log is needed later);
-* ``run`` — the resolved duration, dt, gravity, enforce_limits, friction, …;
+  absent for a scenario built in code without one;
+* ``run`` — the resolved duration, dt, grav_vec, enforce_limits, friction, …;
 * ``provenance`` — versions of skelarm, the plugin distributions used, numpy, scipy.
 
 ``rerun_log`` rebuilds the scenario from a log and runs it again (bit-identical for
 deterministic controllers); ``export_scenario_toml`` writes the embedded config back
 out as an editable scenario file.
 
-Override rule (``--task``, ``--controller``, ``--initial`` files, ``--pose``): the
-override's keys replace the base table's keys; an override that changes ``type``
-replaces the whole table, since the old type's keys mean nothing to the new one.
+Override rule (``--task``, ``--controller``, ``--initial`` files): the override file
+supplies the whole named table (its ``[section]`` table, or the whole file when it has
+none); the base file's table is replaced, not merged key by key — only ``type`` is
+kept from the base table when the override does not name one, so a ``--controller``
+file setting only ``kd`` gets the controller's default ``kp``. A problem in it names
+the override file; other tables in it are ignored with a warning. ``--pose`` sets
+``[initial].q`` last.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import copy
 import importlib.metadata
 import os
 import tempfile
+import warnings
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -38,19 +46,50 @@ from skelarm import tomlio
 from skelarm.config import SECTIONS, ConfigError, Problem, load_toml, skeleton_from_config
 from skelarm.control import Controller
 from skelarm.model import Skeleton
-from skelarm.plugins import Registry, build_controller, get_registry, use_registry
+from skelarm.plugins import (
+    Registry,
+    build_controller,
+    controller_types,
+    get_registry,
+    reference_builders,
+    register_controller,
+    register_reference_builder,
+    register_task_type,
+    task_types,
+    use_registry,
+)
 from skelarm.recording import LogFormatError, StateLog
-from skelarm.simulate import ProgressCallback, simulate_controlled, step_count
-from skelarm.task import Simulator, Task, parse_simulator, parse_task, task_duration_given
+from skelarm.simulate import MAX_STEPS, ProgressCallback, simulate_controlled, step_count
+from skelarm.task import (
+    Simulator,
+    Task,
+    active_target_index,
+    apply_active_target,
+    multi_target_specs,
+    parse_simulator,
+    task_from_table,
+)
 
 __all__ = [
     "RunSettings",
     "Scenario",
+    "Simulator",
+    "Task",
+    "active_target_index",
+    "apply_active_target",
+    "apply_overrides",
+    "build_controller",
     "compare_logs",
+    "controller_types",
     "export_scenario_toml",
     "load_reference_log",
     "load_scenario",
     "merge_overrides",
+    "multi_target_specs",
+    "reference_builders",
+    "register_controller",
+    "register_reference_builder",
+    "register_task_type",
     "rerun_differences",
     "rerun_log",
     "resolve_run",
@@ -60,36 +99,68 @@ __all__ = [
     "scenario_from_config",
     "scenario_from_log",
     "task_from_log",
+    "task_types",
 ]
 
 LEGACY_KEYS = ("base_length", "link")
+OVERRIDE_SECTIONS = ("task", "controller", "initial")
+"""The tables an override file (``--task``/``--controller``/``--initial``) can supply."""
 
 
 @attrs.define(eq=False)
 class Scenario:
-    """A loaded scenario: the arm at its initial state, the task, the simulator
-    settings and the ``[controller]`` table, plus the config they came from."""
+    """A controlled run: the arm at its initial state, the task, the built controller,
+    the simulator settings and (when it came from a file or mapping) the config.
 
-    config: dict[str, Any]
+    Attributes:
+        skeleton: the arm, posed at its initial state.
+        task: the parsed ``[task]`` (None only for a robot-only file).
+        controller: the built controller (None only for a robot-only file).
+        simulator: the ``[simulator]`` settings.
+        source_config: the parsed combined config (``[skeleton]``, ``[initial]``,
+            ``[task]``, ``[simulator]``, ``[controller]``; reference samples inlined),
+            or None for a scenario built in code — which still runs; only re-run and
+            export need a config.
+        registry: the plugin registry it was loaded with (default: the default one).
+        source: the file it came from, for messages.
+    """
+
     skeleton: Skeleton
-    simulator: Simulator
     task: Task | None
-    controller_config: dict[str, Any] | None
-    registry: Registry
-    source: str | None = None
-    _built: Controller | None = attrs.field(default=None, alias="built")
+    controller: Controller | None
+    simulator: Simulator = attrs.field(factory=Simulator)
+    source_config: dict[str, Any] | None = None
+    registry: Registry = attrs.field(factory=get_registry, kw_only=True, repr=False)
+    source: str | None = attrs.field(default=None, kw_only=True)
+    # The controller built from [controller] at load time, and whether a run took it:
+    # a scenario's own controller is rebuilt for each later run so every run starts
+    # clean; a controller the user put there is used as it is.
+    _loaded: Controller | None = attrs.field(default=None, init=False, repr=False)
+    _loaded_taken: bool = attrs.field(default=False, init=False, repr=False)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """``source_config``, or an empty mapping for a scenario built in code."""
+        return self.source_config if self.source_config is not None else {}
+
+    @property
+    def controller_config(self) -> dict[str, Any] | None:
+        """The ``[controller]`` table of ``source_config`` (None without one)."""
+        table = self.config.get("controller")
+        return dict(table) if isinstance(table, Mapping) else None
 
     @property
     def controller_type(self) -> str | None:
-        """The ``[controller].type``, if the scenario has a controller."""
-        return None if self.controller_config is None else self.controller_config.get("type")
+        """The ``[controller].type``, if the scenario has a controller table."""
+        table = self.controller_config
+        return None if table is None else table.get("type")
 
     @property
-    def controller(self) -> Controller:
-        """The controller built when the scenario was loaded (not yet run)."""
-        if self._built is None:
-            self._built = self.build_controller()
-        return self._built
+    def controller_from_config(self) -> bool:
+        """Whether ``controller`` is the one built from ``[controller]`` (re-runnable)."""
+        return self.controller_config is not None and (
+            self.controller is None or self.controller is self._loaded
+        )
 
     def build_controller(
         self,
@@ -125,38 +196,93 @@ class Scenario:
         self, dt: float, *, gravity: ArrayLike | None = None, friction: ArrayLike | None = None
     ) -> Controller:
         """The controller for a run at ``dt`` (and ``gravity``/``friction`` when they
-        differ from ``[simulator]``): the one built at load time the first time, when it
-        was built for the same plant, a fresh one otherwise, so every run starts clean."""
-        built, self._built = self._built, None
+        differ from ``[simulator]``).
+
+        A controller the user set is returned as it is (the loop resets it). The one
+        built from ``[controller]`` is returned the first time when it was built for the
+        same plant, and a fresh one is built otherwise, so every run starts clean.
+        """
+        if not self.controller_from_config:
+            if self.controller is None:
+                raise ConfigError(
+                    [Problem(("controller",), "is required for a controlled run")], self.source
+                )
+            return self.controller
         sim = self.simulator
         same_plant = (
             dt == sim.dt
             and (gravity is None or np.array_equal(gravity, sim.gravity))
             and (friction is None or np.array_equal(friction, sim.friction))
         )
-        if built is not None and same_plant:
-            return built
-        return self.build_controller(dt, gravity=gravity, friction=friction)
+        if self.controller is not None and not self._loaded_taken and same_plant:
+            self._loaded_taken = True
+            return self.controller
+        fresh = self.build_controller(dt, gravity=gravity, friction=friction)
+        self.controller = self._loaded = fresh
+        self._loaded_taken = True
+        return fresh
 
 
 # --------------------------------------------------------------------------------------
 # Loading
 # --------------------------------------------------------------------------------------
 def _override_table(path: str | Path, section: str) -> dict[str, Any]:
-    """The ``[section]`` table of an override file (or the whole file if it has none)."""
+    """The ``[section]`` table of an override file (or the whole file if it has none);
+    its other tables are reported as ignored (a warning naming them)."""
     data = load_toml(path)
-    table = data.get(section, data)
+    if section not in data:
+        return data
+    table = data[section]
     if not isinstance(table, Mapping):
         raise ConfigError([Problem((section,), "must be a table")], str(path))
+    ignored = [key for key in data if key != section]
+    if ignored:
+        names = ", ".join(f"[{key}]" if isinstance(data[key], Mapping) else key for key in ignored)
+        warnings.warn(
+            f"{path}: {names} ignored: an override file for [{section}] supplies only "
+            f"its [{section}] table",
+            stacklevel=3,
+        )
     return dict(table)
 
 
-def _merge_table(base: Any, override: Mapping[str, Any]) -> dict[str, Any]:
-    if not isinstance(base, Mapping):
-        return dict(override)
-    if "type" in override and override["type"] != base.get("type"):
-        return dict(override)
-    return {**base, **override}
+def apply_overrides(
+    config: Mapping[str, Any],
+    *,
+    task: str | Path | Mapping[str, Any] | None = None,
+    controller: str | Path | Mapping[str, Any] | None = None,
+    initial: str | Path | Mapping[str, Any] | None = None,
+    pose: Sequence[float] | None = None,
+) -> tuple[dict[str, Any], dict[str, str]]:
+    """``config`` with the override files (or tables) in place of the tables they name,
+    and ``pose`` (degrees) as ``[initial].q``.
+
+    Returns the new config and, for each table that came from a file, that file (so a
+    problem in it can name it).
+    """
+    merged = copy.deepcopy(dict(config))
+    sources: dict[str, str] = {}
+    overrides = {"task": task, "controller": controller, "initial": initial}
+    for section in OVERRIDE_SECTIONS:
+        override = overrides[section]
+        if override is None:
+            continue
+        if isinstance(override, Mapping):
+            table = copy.deepcopy(dict(override))
+        else:
+            table = _override_table(override, section)
+            sources[section] = str(override)
+        base = merged.get(section)
+        if "type" not in table and isinstance(base, Mapping) and "type" in base:
+            # Only the type carries over (a file of gains for the same controller);
+            # every other key of the base table is dropped.
+            table = {"type": base["type"], **table}
+        merged[section] = table
+    if pose is not None:
+        initial_table = merged.get("initial", {})
+        base = dict(initial_table) if isinstance(initial_table, Mapping) else {}
+        merged["initial"] = {**base, "q": [float(v) for v in pose]}
+    return merged, sources
 
 
 def merge_overrides(
@@ -167,41 +293,41 @@ def merge_overrides(
     initial: str | Path | Mapping[str, Any] | None = None,
     pose: Sequence[float] | None = None,
 ) -> dict[str, Any]:
-    """``config`` with override files (or tables) merged in; ``pose`` (degrees) last."""
-    merged = copy.deepcopy(dict(config))
-    for section, override in (("task", task), ("controller", controller), ("initial", initial)):
-        if override is None:
-            continue
-        table = (
-            dict(override) if isinstance(override, Mapping) else _override_table(override, section)
-        )
-        merged[section] = _merge_table(merged.get(section), table)
-    if pose is not None:
-        merged["initial"] = {**merged.get("initial", {}), "q": [float(v) for v in pose]}
-    return merged
+    """``config`` with override files (or tables) replacing their tables; see `apply_overrides`."""
+    return apply_overrides(config, task=task, controller=controller, initial=initial, pose=pose)[0]
 
 
 def load_scenario(
-    path: str | Path,
+    file_path: str | Path,
     *,
     task: str | Path | Mapping[str, Any] | None = None,
     controller: str | Path | Mapping[str, Any] | None = None,
     initial: str | Path | Mapping[str, Any] | None = None,
     pose: Sequence[float] | None = None,
     registry: Registry | None = None,
+    controlled: bool = False,
 ) -> Scenario:
-    """Load a scenario file, with optional override files/tables and a pose (degrees).
+    """Load a combined scenario file, with optional override files/tables and a pose (degrees).
 
-    Raises `ConfigError` listing every problem (file and key path for each).
+    A robot-only file (no ``[task]``/``[controller]``, for the kinematics and dynamics
+    viewers) loads with ``controller`` None, and running it says what is missing;
+    ``controlled=True`` requires both tables. Raises `ConfigError` listing every problem (file and key path for each).
     """
-    path = Path(path)
-    config = merge_overrides(
+    path = Path(file_path)
+    config, sources = apply_overrides(
         load_toml(path), task=task, controller=controller, initial=initial, pose=pose
     )
-    return scenario_from_config(config, source=str(path), base_dir=path.parent, registry=registry)
+    return scenario_from_config(
+        config,
+        source=str(path),
+        base_dir=path.parent,
+        registry=registry,
+        controlled=controlled,
+        sources=sources,
+    )
 
 
-def _check_top_level(config: Mapping[str, Any]) -> list[Problem]:
+def _check_top_level(config: Mapping[str, Any], controlled: bool) -> list[Problem]:
     legacy = "skeleton" not in config and "link" in config
     allowed = set(SECTIONS) | (set(LEGACY_KEYS) if legacy else set())
     problems = []
@@ -212,79 +338,83 @@ def _check_top_level(config: Mapping[str, Any]) -> list[Problem]:
             problems.append(
                 Problem((key,), f"is not a scenario section (valid: {', '.join(SECTIONS)})")
             )
+    if controlled:
+        for section in ("task", "controller"):
+            if section not in config:
+                problems.append(Problem((section,), "is required for a controlled run"))
     return problems
 
 
-def _parse_task(
-    config: dict[str, Any], registry: Registry, base_dir: Path | None
-) -> tuple[Task | None, list[Problem]]:
-    if "task" not in config:
-        return None, []
-    table = config["task"]
-    problems: list[Problem] = []
-    kind = table.get("type") if isinstance(table, Mapping) else None
-    spec = None
-    if kind is None and isinstance(table, Mapping):
-        problems.append(Problem(("task", "type"), "is required"))
-    elif isinstance(kind, str):
-        try:
-            spec = registry.task_type(kind)
-        except ConfigError as exc:
-            problems += exc.problems
-    if spec is not None and spec.prepare is not None and not problems:
-        try:
-            table = spec.prepare(dict(table), base_dir)
-            config["task"] = table  # the embedded config carries the prepared table
-        except ConfigError as exc:
-            return None, problems + list(exc.problems)
-    task, task_problems = parse_task(table)
-    problems += task_problems
-    if spec is None or problems:
-        return None, problems
-    task = attrs.evolve(task, reference_builder=registry.reference_builder(spec.name))
-    if spec.requires_target and task.target is None:
-        problems.append(Problem(("task", "target"), f"is required by task type {spec.name!r}"))
-    if spec.validate is not None and not problems:
-        given = task_duration_given(table)
-        try:
-            validated = spec.validate(task)
-        except ConfigError as exc:
-            problems += exc.problems
-        else:
-            # A task type may default the duration (e.g. to its reference's length);
-            # an explicit [task].duration always wins.
-            task = validated if not given else attrs.evolve(validated, duration=task.duration)
-    return (None if problems else task), problems
+def _check_run_length(task: Task | None, simulator: Simulator) -> list[Problem]:
+    """Refuse a run of more than `MAX_STEPS` steps before anything is allocated for it."""
+    problems = []
+    lengths = [(("simulator", "duration"), simulator.duration)]
+    if task is not None:
+        lengths.append((("task", "duration"), task.duration))
+    for path, duration in lengths:
+        if duration is not None and not duration / simulator.dt <= MAX_STEPS:
+            problems.append(
+                Problem(
+                    path,
+                    f"is {duration:g} s: {duration / simulator.dt:.3g} steps of "
+                    f"[simulator].dt = {simulator.dt:g} s, more than the {MAX_STEPS:.0e} a run may take",
+                )
+            )
+    return problems
+
+
+def _attributed(exc: ConfigError, sources: Mapping[str, str], source: str | None) -> ConfigError:
+    """``exc`` with each problem in a table that came from an override file naming that file."""
+    problems = []
+    for problem in exc.problems:
+        section = str(problem.path[0]) if problem.path else ""
+        if problem.source is None and section in sources:
+            problem = attrs.evolve(problem, source=sources[section])
+        problems.append(problem)
+    return ConfigError(problems, exc.source or source)
 
 
 def scenario_from_config(
-    config: Mapping[str, Any],
+    data: Mapping[str, Any],
     *,
     source: str | None = None,
     base_dir: str | Path | None = None,
     registry: Registry | None = None,
+    controlled: bool = True,
+    sources: Mapping[str, str] | None = None,
 ) -> Scenario:
-    """Build a `Scenario` from a parsed config mapping (see `load_scenario`).
+    """Build a `Scenario` from a parsed combined config (see `load_scenario`).
+
+    ``[task]`` and ``[controller]`` are required (a `ConfigError`, which is a
+    `ValueError`) unless ``controlled=False``. ``sources`` maps a table to the override
+    file it came from, for messages. The scenario keeps ``data`` (with reference
+    samples inlined) as ``source_config``.
 
     While it runs, ``registry`` is the default registry, so plugin code that looks
     something up (a curve, say) sees the same plugins as the scenario.
     """
     registry = registry or get_registry()
-    with use_registry(registry):
-        return _scenario_from_config(config, source=source, base_dir=base_dir, registry=registry)
+    sources = dict(sources or {})
+    try:
+        with use_registry(registry):
+            return _scenario_from_config(
+                data, source=source, base_dir=base_dir, registry=registry, controlled=controlled
+            )
+    except ConfigError as exc:
+        raise _attributed(exc, sources, source) from None
 
 
 def _scenario_from_config(
-    config: Mapping[str, Any],
+    data: Mapping[str, Any],
     *,
     source: str | None,
     base_dir: str | Path | None,
     registry: Registry,
+    controlled: bool,
 ) -> Scenario:
-    config = copy.deepcopy(dict(config))
-    assert isinstance(config, dict)
+    config = copy.deepcopy(dict(data))
     base = Path(base_dir) if base_dir is not None else None
-    problems = _check_top_level(config)
+    problems = _check_top_level(config, controlled)
     skeleton = None
     try:
         skeleton = skeleton_from_config(config, source=source)
@@ -297,8 +427,11 @@ def _scenario_from_config(
         )
     except ConfigError as exc:
         problems += exc.problems
-    task, task_problems = _parse_task(config, registry, base)
-    problems += task_problems
+    task = None
+    if "task" in config:
+        task, task_problems, config["task"] = task_from_table(config["task"], registry, base)
+        problems += task_problems
+    problems += _check_run_length(task, simulator)
     controller_config = config.get("controller")
     if controller_config is not None:
         if not isinstance(controller_config, Mapping):
@@ -328,16 +461,17 @@ def _scenario_from_config(
                 skeleton.set_pose(q0, source=f"{source or 'scenario'}: task start pose")
                 skeleton.dq = np.zeros(skeleton.num_joints) if dq0 is None else dq0
     scenario = Scenario(
-        config=config,
         skeleton=skeleton,
-        simulator=simulator,
         task=task,
-        controller_config=None if controller_config is None else dict(controller_config),
+        controller=None,
+        simulator=simulator,
+        source_config=config,
         registry=registry,
         source=source,
     )
     if controller_config is not None and task is not None:
-        scenario.controller  # build now: its parameter errors belong to loading  # noqa: B018
+        # Built now: its parameter errors belong to loading.
+        scenario.controller = scenario._loaded = scenario.build_controller()
     return scenario
 
 
@@ -418,7 +552,7 @@ def resolve_run(
                 [Problem(("task",), "is required for a controlled run")], scenario.source
             )
         duration = scenario.task.duration
-    step_count(duration, dt)  # validates both
+    step_count(duration, dt)  # validates both (and refuses more than MAX_STEPS steps)
     return RunSettings(
         duration=float(duration),
         dt=dt,
@@ -444,7 +578,7 @@ def run_metadata(
         "duration": settings.duration,
         "dt": settings.dt,
         "steps": settings.steps,
-        "gravity": [float(v) for v in settings.gravity],
+        "grav_vec": [float(v) for v in settings.gravity],
         "enforce_limits": settings.enforce_limits,
         "friction": _plain(settings.friction),
         "task_type": scenario.task.type if scenario.task else "",
@@ -452,20 +586,25 @@ def run_metadata(
     }
     if scenario.task is not None:
         run["task_duration"] = scenario.task.duration
-    config = copy.deepcopy(scenario.config)
-    if programmatic_controller is None:
+    config = copy.deepcopy(scenario.source_config)
+    if programmatic_controller is None and scenario.controller_from_config:
         run["controller_type"] = scenario.controller_type
         spec = scenario.registry.controller(str(scenario.controller_type))
         run["deterministic"] = spec.deterministic
         run["volatile_channels"] = list(spec.volatile_channels)
     else:
-        run["programmatic_controller"] = type(programmatic_controller).__qualname__
-        config.pop("controller", None)
+        used = programmatic_controller or scenario.controller
+        run["programmatic_controller"] = type(used).__qualname__
+        if config is not None:
+            config.pop("controller", None)
     if scenario.source:
         run["scenario_file"] = scenario.source
     if producer_note:
         run["note"] = producer_note
-    return {"source_config": config, "run": run, "provenance": _provenance(scenario)}
+    extra: dict[str, Any] = {"run": run, "provenance": _provenance(scenario)}
+    if config is not None:
+        extra = {"source_config": config, **extra}
+    return extra
 
 
 def run_scenario(
@@ -473,7 +612,7 @@ def run_scenario(
     *,
     duration: float | None = None,
     dt: float | None = None,
-    gravity: ArrayLike | None = None,
+    grav_vec: ArrayLike | None = None,
     enforce_limits: bool | None = None,
     friction: ArrayLike | None = None,
     controller: Controller | None = None,
@@ -481,6 +620,13 @@ def run_scenario(
     progress: ProgressCallback | None = None,
 ) -> StateLog:
     """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
+
+    None means: the simulator's run length or else the task's ``duration``, the
+    simulator's ``dt``, its gravity ``grav_vec`` [gx, gy] (m/s², zero unless
+    ``[simulator].gravity`` says otherwise), its ``enforce_limits`` and ``friction``.
+    The log's ``extra`` carries ``source_config`` (when the scenario has one), ``run``
+    (with ``grav_vec``) and ``provenance``. More runs than one on the same scenario
+    each start clean (the controller built from ``[controller]`` is rebuilt).
 
     With ``controller`` given, that (programmatic) controller runs instead of the
     ``[controller]`` table; such a log has no controller config to re-run from.
@@ -491,7 +637,7 @@ def run_scenario(
         scenario,
         duration=duration,
         dt=dt,
-        gravity=gravity,
+        gravity=grav_vec,
         enforce_limits=enforce_limits,
         friction=friction,
     )
@@ -534,10 +680,18 @@ def _embedded_config(log: StateLog) -> dict[str, Any]:
     return dict(config)
 
 
-def scenario_from_log(log: StateLog, *, registry: Registry | None = None) -> Scenario:
-    """Rebuild the scenario a log was produced from (its embedded config)."""
+def scenario_from_log(
+    log: StateLog, *, registry: Registry | None = None
+) -> tuple[Scenario, dict[str, Any]]:
+    """The scenario a log was produced from (its embedded config) and the recorded run
+    parameters (``duration``, ``dt``, ``grav_vec``, ``enforce_limits``, …).
+
+    A `ConfigError` (a `ValueError`) when the log has no embedded config.
+    """
     source = f"{log.path} (embedded config)" if log.path is not None else "embedded config"
-    return scenario_from_config(_embedded_config(log), source=source, registry=registry)
+    scenario = scenario_from_config(_embedded_config(log), source=source, registry=registry)
+    run = log.extra.get("run", {})
+    return scenario, copy.deepcopy(dict(run)) if isinstance(run, Mapping) else {}
 
 
 def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | None:
@@ -547,30 +701,33 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
         return None
     registry = registry or get_registry()
     with use_registry(registry):
-        task, problems = _parse_task(copy.deepcopy(dict(config)), registry, None)
+        task, problems, _ = task_from_table(copy.deepcopy(config["task"]), registry, None)
     if problems:
         raise ConfigError(problems, "embedded config")
     return task
 
 
-def _run_arguments(log: StateLog) -> dict[str, Any]:
-    run = log.extra.get("run", {})
-    return {
-        key: run[key]
-        for key in ("duration", "dt", "gravity", "enforce_limits", "friction")
-        if key in run
+def _run_arguments(run: Mapping[str, Any]) -> dict[str, Any]:
+    """`run_scenario` keywords from recorded run parameters (``gravity``: older logs)."""
+    arguments = {
+        key: run[key] for key in ("duration", "dt", "enforce_limits", "friction") if key in run
     }
+    for key in ("grav_vec", "gravity"):
+        if key in run:
+            arguments["grav_vec"] = run[key]
+            break
+    return arguments
 
 
 def rerun_log(
     log: StateLog, *, registry: Registry | None = None, progress: ProgressCallback | None = None
 ) -> StateLog:
     """Re-simulate the run recorded in ``log`` from its embedded config and run parameters."""
-    scenario = scenario_from_log(log, registry=registry)
+    scenario, run = scenario_from_log(log, registry=registry)
     # A tip force applied during the recording (a GUI drag) is part of the run:
     # replay it so the re-run sees the same pushes.
     force = log["f_ext"] if "f_ext" in log.channels else None
-    return run_scenario(scenario, progress=progress, external_force=force, **_run_arguments(log))
+    return run_scenario(scenario, progress=progress, external_force=force, **_run_arguments(run))
 
 
 def rerun_differences(recorded: StateLog, rerun: StateLog) -> list[str]:
@@ -629,11 +786,16 @@ def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
     The write is atomic.
     """
     config = _embedded_config(log)
-    run = _run_arguments(log)
+    run = _run_arguments(log.extra.get("run", {}))
     simulator = dict(config.get("simulator", {}))
-    for key in ("dt", "gravity", "enforce_limits", "friction"):
+    for key, name in (
+        ("dt", "dt"),
+        ("grav_vec", "gravity"),
+        ("enforce_limits", "enforce_limits"),
+        ("friction", "friction"),
+    ):
         if key in run:
-            simulator[key] = run[key]
+            simulator[name] = run[key]
     # A run longer or shorter than its task keeps the task's own timing (the reference
     # is planned over [task].duration) and records the run length in [simulator].
     task_duration = log.extra.get("run", {}).get("task_duration")
@@ -679,10 +841,18 @@ def _atomic_write_text(path: Path, text: str) -> Path:
 def load_reference_log(
     path: str | Path, *, key_path: tuple[str | int, ...] = ("task", "file")
 ) -> StateLog:
-    """Load a ``.sklog.npz`` used as a reference; problems are `ConfigError` at ``key_path``."""
+    """Load a ``.sklog.npz`` used as a reference.
+
+    Raises `FileNotFoundError` for a missing file; any other problem with the file is a
+    `ConfigError` at ``key_path``.
+    """
     try:
         return StateLog.load(path)
     except LogFormatError as exc:
+        if isinstance(exc.__cause__, FileNotFoundError):
+            raise FileNotFoundError(
+                exc.__cause__.errno, f"reference log not found: {path}", str(path)
+            ) from None
         raise ConfigError([Problem(key_path, f"cannot be used: {exc}")]) from None
 
 

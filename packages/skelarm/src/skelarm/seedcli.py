@@ -4,9 +4,9 @@ Every per-task simulator script takes the same arguments::
 
     SCENARIO               the scenario TOML
     --save LOG             run headless and save the run log (.sklog.npz)
-    --controller FILE      override [controller] (its [controller] table, or the whole file)
-    --task FILE            override [task]
-    --initial FILE         override [initial]
+    --controller FILE      replace [controller] (by its [controller] table, or the whole file)
+    --task FILE            replace [task]
+    --initial FILE         replace [initial]
     --pose 20,45           start pose in degrees (wins over everything else)
     --no-joint-limits      joint limits do not act as hard stops ([simulator].enforce_limits = false)
     --duration S           run / motion length in s ([task].duration = S)
@@ -36,18 +36,18 @@ from pathlib import Path
 from typing import Any
 
 from skelarm.config import ConfigError, load_toml
-from skelarm.plugins import Registry
+from skelarm.plugins import Registry, get_registry
 from skelarm.recording import LogFormatError, StateLog
 from skelarm.scenario import (
     Scenario,
+    apply_overrides,
     export_scenario_toml,
-    merge_overrides,
     run_metrics,
     run_scenario,
     scenario_from_config,
 )
 from skelarm.simulate import SimulationError
-from skelarm.task import apply_active_target
+from skelarm.task import with_active_target
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -137,10 +137,17 @@ def add_scenario_arguments(
     parser.add_argument("scenario", metavar=metavar, type=Path, help="scenario TOML file")
     if controlled:
         parser.add_argument(
-            "--controller", metavar="FILE", type=Path, help="override the [controller] table"
+            "--controller",
+            metavar="FILE",
+            type=Path,
+            help="replace the [controller] table by this file's (or by the whole file)",
         )
-        parser.add_argument("--task", metavar="FILE", type=Path, help="override the [task] table")
-    parser.add_argument("--initial", metavar="FILE", type=Path, help="override the [initial] table")
+        parser.add_argument(
+            "--task", metavar="FILE", type=Path, help="replace the [task] table by this file's"
+        )
+    parser.add_argument(
+        "--initial", metavar="FILE", type=Path, help="replace the [initial] table by this file's"
+    )
     parser.add_argument(
         "--pose", metavar="DEG,DEG", type=parse_pose, help="start pose in degrees, e.g. 20,45"
     )
@@ -234,12 +241,14 @@ def _with_key(config: dict[str, Any], section: str, key: str, value: Any) -> Non
 
 
 def scenario_from_args(args: argparse.Namespace, *, registry: Registry | None = None) -> Scenario:
-    """Load ``args.scenario`` with every override of ``args`` merged into its config.
+    """Load ``args.scenario`` with every override of ``args`` in its config (an override
+    file replaces the whole table it names; see `skelarm.scenario.apply_overrides`).
 
-    Raises `ConfigError` (naming the file and key of each problem).
+    A robot-only file loads too (for the viewers); running it needs ``[task]`` and
+    ``[controller]``. Raises `ConfigError` (naming the file and key of each problem).
     """
     path = Path(args.scenario)
-    config = merge_overrides(
+    config, sources = apply_overrides(
         load_toml(path),
         task=getattr(args, "task", None),
         controller=getattr(args, "controller", None),
@@ -249,10 +258,17 @@ def scenario_from_args(args: argparse.Namespace, *, registry: Registry | None = 
     if getattr(args, "duration", None) is not None:
         _with_key(config, "task", "duration", float(args.duration))
     if getattr(args, "active", None) is not None:
-        config = apply_active_target(config, args.active)
+        config = with_active_target(config, args.active)
     if args.no_joint_limits:
         _with_key(config, "simulator", "enforce_limits", False)
-    return scenario_from_config(config, source=str(path), base_dir=path.parent, registry=registry)
+    return scenario_from_config(
+        config,
+        source=str(path),
+        base_dir=path.parent,
+        registry=registry,
+        controlled=False,
+        sources=sources,
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -320,6 +336,8 @@ def run_simulator_script(
 def run_simulator_args(args: argparse.Namespace, *, registry: Registry | None = None) -> int:
     """Run parsed simulator arguments (`add_simulator_arguments`): headless with
     ``--save``, else the interactive simulator; returns the exit code."""
+    for line in (registry or get_registry()).conflict_warnings():
+        print(f"warning: {line}", file=sys.stderr)
     try:
         with _warnings_to_stderr():
             scenario = scenario_from_args(args, registry=registry)

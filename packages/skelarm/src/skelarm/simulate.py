@@ -24,7 +24,7 @@ from skelarm.kinematics import tip_position
 from skelarm.model import Skeleton
 from skelarm.recording import ChannelInfo, StateLog
 
-__all__ = ["Simulation", "SimulationError", "simulate_controlled", "step_count"]
+__all__ = ["MAX_STEPS", "Simulation", "SimulationError", "simulate_controlled", "step_count"]
 
 FloatArray = NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]
@@ -41,13 +41,24 @@ class SimulationError(RuntimeError):
         self.log = log
 
 
+MAX_STEPS = 100_000_000
+"""The longest run (in steps) skelarm starts: its log alone would take ~10 GB per
+channel of a 2-joint arm beyond this, so anything longer is refused before allocating."""
+
+
 def step_count(duration: float, dt: float) -> int:
-    """Number of integration steps of a run: round(duration / dt)."""
+    """Number of integration steps of a run: round(duration / dt), at most `MAX_STEPS`."""
     if not dt > 0:
         raise ValueError(f"dt must be > 0, got {dt}")
     if duration < 0:
         raise ValueError(f"duration must be >= 0, got {duration}")
-    return round(duration / dt)
+    steps = duration / dt
+    if not steps <= MAX_STEPS:
+        raise ValueError(
+            f"a run of {duration:g} s at dt = {dt:g} s takes {steps:.3g} steps, "
+            f"more than the {MAX_STEPS:.0e} allowed"
+        )
+    return round(steps)
 
 
 def _base_channels(n: int) -> dict[str, ChannelInfo]:

@@ -40,7 +40,9 @@ table without ``type``, plus what the kernel injects from ``[simulator]``:
 (scalar or per joint), so model-based laws can compensate the plant exactly."""
 
 ReferenceBuilder = Callable[["Task", "Skeleton", float], "JointReference"]
-"""``builder(task, skeleton, dt) -> JointReference`` from the arm's initial state."""
+"""``builder(task, skeleton, dt) -> JointReference`` from the arm's initial state (the hook
+form: it may sample on the controller's step ``dt``). The runtime
+`skelarm.register_reference_builder` takes the two-argument ``builder(skeleton, task)``."""
 
 
 def _names(value: Sequence[str]) -> tuple[str, ...]:
@@ -95,6 +97,9 @@ class TaskTypeSpec:
             ``[initial]`` (e.g. on the path's first point, moving with it).
         overlay: ``overlay(task, skeleton) -> Overlay``: what viewers draw over the arm.
         requires_target: ``[task].target`` must be given.
+        uses: which optional shared ``[task]`` keys (``"target"``, ``"schedule"``) this
+            type reads; any other one in the table is an error naming it. None (the
+            default): accept both, as a type that does not say cannot be checked.
     """
 
     name: str
@@ -105,6 +110,9 @@ class TaskTypeSpec:
     initial_pose: Callable[[Task, Skeleton], Any] | None = None
     overlay: Callable[[Task, Skeleton], Overlay] | None = None
     requires_target: bool = False
+    uses: tuple[str, ...] | None = attrs.field(
+        default=None, converter=lambda v: None if v is None else tuple(v)
+    )
 
 
 @attrs.frozen

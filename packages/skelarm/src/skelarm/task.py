@@ -3,19 +3,26 @@
 The kernel parses the keys every task shares — ``type``, ``target``, ``duration``,
 ``schedule`` — and keeps every other key on ``task.params`` for the task type's
 plugin to validate. Targets are ``[x, y]`` or ``{ pos = [x, y], label, color,
-tolerance }``.
+tolerance }``; the target's position, label, colour and tolerance become the task's
+``target``, ``label``, ``color`` and ``tolerance``.
+
+A task type may declare which of the optional shared keys it reads
+(`TaskTypeSpec.uses`); any other one in the table is an error naming the key, not
+silently dropped.
 """
 
 from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skelarm.colors import color_problem
 from skelarm.config import (
     ConfigError,
     NonNegative,
@@ -23,17 +30,20 @@ from skelarm.config import (
     Problem,
     SimulatorConfig,
     Vec2,
+    load_toml,
     structure,
 )
 
 if TYPE_CHECKING:
     from skelarm.control import JointReference
     from skelarm.model import Skeleton
+    from skelarm.plugins import Registry
 
 __all__ = [
     "COMMON_TASK_KEYS",
     "DEFAULT_DURATION",
     "DEFAULT_SCHEDULE",
+    "OPTIONAL_SHARED_KEYS",
     "Simulator",
     "Target",
     "Task",
@@ -44,26 +54,38 @@ __all__ = [
     "parse_target",
     "parse_task",
     "task_duration_given",
+    "task_from_table",
+    "with_active_target",
 ]
 
 DEFAULT_DURATION = 2.0
 DEFAULT_SCHEDULE = "minimum_jerk"
 COMMON_TASK_KEYS = ("type", "target", "duration", "schedule")
+OPTIONAL_SHARED_KEYS = ("target", "schedule")
+"""Shared ``[task]`` keys a task type may not use (`TaskTypeSpec.uses`)."""
 SIMULATOR_ONLY_KEYS = ("dt", "enforce_limits", "gravity", "friction")
 
 
-@attrs.frozen(eq=False)
-class Target:
-    """A point to reach (m), with an optional tolerance radius (m) and display hints."""
+def _point(value: ArrayLike) -> NDArray[np.float64]:
+    return np.array(value, dtype=np.float64).reshape(2)
 
-    pos: NDArray[np.float64] = attrs.field(converter=lambda v: np.array(v, dtype=float).reshape(2))
+
+def _optional_point(value: ArrayLike | None) -> NDArray[np.float64] | None:
+    return None if value is None else _point(value)
+
+
+class Target(NamedTuple):
+    """A point to reach: ``(pos, label, color, tolerance)`` — position (m), display
+    label and colour, success radius (m; None: no success criterion)."""
+
+    pos: NDArray[np.float64]
     label: str | None = None
     color: str = "purple"
     tolerance: float | None = None
 
     def to_config(self) -> dict[str, Any]:
         """The target as a config table (for exports)."""
-        table: dict[str, Any] = {"pos": self.pos.tolist(), "color": self.color}
+        table: dict[str, Any] = {"pos": [float(v) for v in self.pos], "color": self.color}
         if self.label is not None:
             table["label"] = self.label
         if self.tolerance is not None:
@@ -83,9 +105,12 @@ def parse_target(value: Any, path: tuple[str | int, ...] = ("task", "target")) -
     """Parse ``[x, y]`` or ``{ pos, label, color, tolerance }``; errors name ``path``."""
     if isinstance(value, Mapping):
         table = structure(value, _TargetTable, path=path)
-        return Target(table.pos, table.label, table.color, table.tolerance)
+        why = color_problem(table.color)
+        if why is not None:
+            raise ConfigError([Problem((*path, "color"), why)])
+        return Target(_point(table.pos), table.label, table.color, table.tolerance)
     if isinstance(value, Sequence) and not isinstance(value, str):
-        return Target(structure(value, Vec2, path=path))
+        return Target(_point(structure(value, Vec2, path=path)))
     raise ConfigError([Problem(path, f"must be [x, y] or a table with pos, got {value!r}")])
 
 
@@ -96,36 +121,97 @@ class _CommonTaskKeys:
     schedule: str = DEFAULT_SCHEDULE
 
 
-@attrs.frozen(eq=False)
+@attrs.define(eq=False)
 class Task:
     """A parsed ``[task]`` table.
 
     Attributes:
         type: the registered task type.
-        target: the target, when the task has one.
+        target: the endpoint goal, a float64 array (2,) in m, or None.
+        label, color: how viewers mark the target (an SVG/Qt colour name or ``#rrggbb``).
+        tolerance: success radius around the target (m); None: no success criterion,
+            so nothing reports the reach as reached or failed.
         duration: run length (s).
         schedule: time-scaling schedule name (used by the task types that shape motion).
-        params: every task-specific key of the table, as given (after the task type's
+        params: every other key of the table, as given (after the task type's
             ``prepare`` step, e.g. with reference samples inlined).
-        reference_builder: the registry's joint-reference builder for this type.
+        reference_builder: the registry's joint-reference builder for this type
+            (``builder(task, skeleton, dt)``).
     """
 
     type: str
-    target: Target | None = None
+    target: NDArray[np.float64] | None = attrs.field(default=None, converter=_optional_point)
+    label: str | None = None
+    color: str = attrs.field(default="purple")
+    tolerance: float | None = None
     duration: float = DEFAULT_DURATION
     schedule: str = DEFAULT_SCHEDULE
-    params: Mapping[str, Any] = attrs.field(factory=dict)
+    params: dict[str, Any] = attrs.field(factory=dict, converter=dict)
     reference_builder: Callable[[Task, Skeleton, float], JointReference] | None = attrs.field(
-        default=None, repr=False
+        default=None, repr=False, kw_only=True
     )
 
+    @color.validator
+    def _check_color(self, attribute: Any, value: str) -> None:
+        why = color_problem(value)
+        if why is not None:
+            raise ConfigError([Problem(("task", "target", "color"), why)])
+
+    @classmethod
+    def from_dict(
+        cls,
+        section: Mapping[str, Any],
+        *,
+        registry: Registry | None = None,
+        base_dir: str | Path | None = None,
+        source: str | None = None,
+    ) -> Task:
+        """The task a ``[task]`` mapping describes, checked by its (registered) task type.
+
+        Raises `ConfigError` (a `ValueError`) listing every problem: a missing or
+        unregistered ``type`` (with the valid ones), ``dt``/``enforce_limits`` here,
+        a missing or malformed target, keys the task type does not use, …
+        """
+        from skelarm.plugins import get_registry
+
+        task, problems, _ = task_from_table(
+            section, registry or get_registry(), Path(base_dir) if base_dir else None
+        )
+        if task is None:
+            raise ConfigError(problems, source)
+        return task
+
+    @classmethod
+    def from_toml(cls, path: str | Path, *, registry: Registry | None = None) -> Task:
+        """The ``[task]`` table of the TOML file ``path``, through `from_dict`."""
+        path = Path(path)
+        data = load_toml(path)
+        section = data.get("task")
+        if not isinstance(section, Mapping):
+            raise ConfigError([Problem(("task",), "is required (a [task] table)")], str(path))
+        return cls.from_dict(section, registry=registry, base_dir=path.parent, source=str(path))
+
+    @property
+    def target_spec(self) -> Target | None:
+        """The target with its label, colour and tolerance (None without a target)."""
+        if self.target is None:
+            return None
+        return Target(self.target.copy(), self.label, self.color, self.tolerance)
+
     def require_target(self) -> NDArray[np.float64]:
-        """The target position (2,); a `ConfigError` naming ``[task].target`` when absent."""
+        """The target position (2,); a `ConfigError` (`ValueError`) at ``[task].target``
+        when this task has none but a controller needs one."""
         if self.target is None:
             raise ConfigError(
-                [Problem(("task", "target"), f"is required by task type {self.type!r}")]
+                [
+                    Problem(
+                        ("task", "target"),
+                        f"is required: task type {self.type!r} has no target, "
+                        "but the controller needs one",
+                    )
+                ]
             )
-        return self.target.pos.copy()
+        return self.target.copy()
 
     def joint_reference(self, skeleton: Skeleton, dt: float) -> JointReference:
         """The joint reference q_r(t) this task asks of a tracker, starting at ``skeleton``'s pose."""
@@ -136,10 +222,16 @@ class Task:
         return self.reference_builder(self, skeleton, dt)
 
     def with_target(self, target: Target | ArrayLike) -> Task:
-        """A copy aimed at another target (a `Target` or a position)."""
-        if not isinstance(target, Target):
-            old = self.target
-            target = Target(target) if old is None else attrs.evolve(old, pos=target)
+        """A copy aimed at another target (a `Target`, or a position keeping the label,
+        colour and tolerance)."""
+        if isinstance(target, Target):
+            return attrs.evolve(
+                self,
+                target=target.pos,
+                label=target.label,
+                color=target.color,
+                tolerance=target.tolerance,
+            )
         return attrs.evolve(self, target=target)
 
 
@@ -174,12 +266,63 @@ def parse_task(table: Any) -> tuple[Task, list[Problem]]:
     }
     task = Task(
         type=parsed.type if parsed else str(table.get("type", "?")),
-        target=target,
         duration=(parsed.duration if parsed and parsed.duration is not None else DEFAULT_DURATION),
         schedule=parsed.schedule if parsed else DEFAULT_SCHEDULE,
         params=params,
     )
+    if target is not None:
+        task = task.with_target(target)
     return task, problems
+
+
+def task_from_table(
+    table: Any, registry: Registry, base_dir: Path | None
+) -> tuple[Task | None, list[Problem], Any]:
+    """Parse and check a ``[task]`` table with its registered task type.
+
+    Returns ``(task or None, problems, table)``: the table as the task type prepared
+    it (e.g. reference samples inlined), for the embedded config.
+    """
+    problems: list[Problem] = []
+    kind = table.get("type") if isinstance(table, Mapping) else None
+    spec = None
+    if kind is None and isinstance(table, Mapping):
+        problems.append(Problem(("task", "type"), "is required"))
+    elif isinstance(kind, str):
+        try:
+            spec = registry.task_type(kind)
+        except ConfigError as exc:
+            problems += exc.problems
+    if spec is not None and spec.uses is not None:
+        for key in OPTIONAL_SHARED_KEYS:
+            if key in table and key not in spec.uses:
+                problems.append(Problem(("task", key), f"is not used by {spec.name!r}; remove it"))
+    if spec is not None and spec.prepare is not None and not problems:
+        try:
+            table = spec.prepare(dict(table), base_dir)
+        except ConfigError as exc:
+            return None, problems + list(exc.problems), table
+    task, task_problems = parse_task(table)
+    problems += task_problems
+    if spec is None or problems:
+        return None, problems, table
+    try:
+        task.reference_builder = registry.reference_builder(spec.name)
+    except ConfigError as exc:
+        return None, problems + list(exc.problems), table
+    if spec.requires_target and task.target is None:
+        problems.append(Problem(("task", "target"), f"is required by task type {spec.name!r}"))
+    if spec.validate is not None and not problems:
+        given = task_duration_given(table)
+        try:
+            validated = spec.validate(task)
+        except ConfigError as exc:
+            problems += exc.problems
+        else:
+            # A task type may default the duration (e.g. to its reference's length);
+            # an explicit [task].duration always wins.
+            task = validated if not given else attrs.evolve(validated, duration=task.duration)
+    return (None if problems else task), problems, table
 
 
 def task_duration_given(table: Mapping[str, Any]) -> bool:
@@ -200,6 +343,12 @@ class Simulator:
     )
     friction: float | tuple[float, ...] = 0.0
     duration: float | None = None
+
+    @classmethod
+    def from_dict(cls, section: Mapping[str, Any] | None) -> Simulator:
+        """The simulator a ``[simulator]`` mapping describes (defaults for absent keys);
+        a bad value or an unknown key is a `ConfigError` (a `ValueError`) naming it."""
+        return parse_simulator(section)
 
 
 def parse_simulator(table: Any, num_joints: int | None = None) -> Simulator:
@@ -222,7 +371,8 @@ def parse_simulator(table: Any, num_joints: int | None = None) -> Simulator:
 # Multi-target tasks: ``targets = [...]`` and ``active = i``
 # --------------------------------------------------------------------------------------
 def multi_target_specs(task: Task) -> list[Target]:
-    """The parsed ``targets`` list of a multi-target task (each ``[x, y]`` or a table)."""
+    """The ``targets`` list of a multi-target task as ``(pos, label, color, tolerance)``
+    tuples (`Target`); a `ConfigError` without a non-empty list or for a bad entry."""
     raw = task.params.get("targets")
     if not isinstance(raw, list) or not raw:
         raise ConfigError([Problem(("task", "targets"), "must be a non-empty list of targets")])
@@ -256,7 +406,14 @@ def active_target_index(task: Task) -> int:
     return active
 
 
-def apply_active_target(config: Mapping[str, Any], index: int) -> dict[str, Any]:
+def apply_active_target(task: Task) -> None:
+    """Aim ``task`` at its active candidate: set ``target``, ``label``, ``color`` and
+    ``tolerance`` from ``targets[active]`` (a `ConfigError` when out of range)."""
+    pos, label, color, tolerance = multi_target_specs(task)[active_target_index(task)]
+    task.target, task.label, task.color, task.tolerance = pos, label, color, tolerance
+
+
+def with_active_target(config: Mapping[str, Any], index: int) -> dict[str, Any]:
     """A copy of a scenario config with ``[task].active = index``."""
     new = copy.deepcopy(dict(config))
     task = dict(new.get("task", {}))

@@ -201,7 +201,7 @@ def human_likeness(log: StateLog, task: Task) -> Mapping[str, float | int | None
 def _reach_target(task: Task) -> FloatArray | None:
     """The target of the run: ``task.target``, else the active one of a multi-target task."""
     if task.target is not None:
-        return task.target.pos
+        return task.target
     if "targets" in task.params:
         try:
             return multi_target_specs(task)[active_target_index(task)].pos

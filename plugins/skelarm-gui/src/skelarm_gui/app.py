@@ -56,7 +56,7 @@ def prepare_scenario(
     config = copy.deepcopy(config)
     if limits is not None:
         config["simulator"] = {**config.get("simulator", {}), **limits}
-    return scenario_from_config(config, source=source, registry=reg)
+    return scenario_from_config(config, source=source, registry=reg, controlled=False)
 
 
 def open_window(

@@ -87,8 +87,8 @@ def log_overlay(
             return task, spec.overlay(task, skeleton.clone()), None
         except Exception as exc:  # a plugin's drawing bug must not stop playback
             return task, Overlay(), f"no task overlay: the {task.type!r} overlay failed ({exc})"
-    if task.target is not None:
-        t = task.target
+    t = task.target_spec
+    if t is not None:
         return (
             task,
             Overlay(targets=[TargetMarker(tuple(t.pos), t.tolerance, t.color, t.label)]),

@@ -15,7 +15,7 @@ is not drawing lives here, so it is tested without a screen:
 
 Retargeting (least surprise: the arm goes to the new target *from where it is now*):
 an endpoint controller (`skelarm.Retargetable`) just gets ``set_target``; any other
-controller is rebuilt from ``apply_active_target(config, i)`` with ``[initial]`` set
+controller is rebuilt from ``with_active_target(config, i)`` with ``[initial]`` set
 to the current state, so a joint tracker plans a fresh reach from the current pose
 over the task's duration, its clock starting now. Before the first step the whole
 run simply restarts with the new target (and stays exactly re-runnable). A reset
@@ -48,7 +48,6 @@ from skelarm import (
     TargetMarker,
     Task,
     active_target_index,
-    apply_active_target,
     kinetic_energy,
     multi_target_specs,
     potential_energy,
@@ -57,6 +56,7 @@ from skelarm import (
 )
 from skelarm.recording import ChannelInfo
 from skelarm.scenario import resolve_run, run_metadata
+from skelarm.task import with_active_target
 
 __all__ = [
     "MAX_RECORDING_TIME",
@@ -244,8 +244,8 @@ def task_overlay(scenario: Scenario, task: Task | None = None) -> Overlay:
     spec = scenario.registry.task_type(task.type)
     if spec.overlay is not None:
         return spec.overlay(task, scenario.skeleton.clone())
-    if task.target is not None:
-        t = task.target
+    t = task.target_spec
+    if t is not None:
         return Overlay(targets=[TargetMarker(tuple(t.pos), t.tolerance, t.color, t.label)])
     return Overlay()
 
@@ -418,7 +418,7 @@ class ScenarioSession(LiveSession):
         a new recording starts when Record is on."""
         config = self.base_config
         if self.active_index is not None:
-            config = apply_active_target(config, self.active_index)
+            config = with_active_target(config, self.active_index)
         self.spring.release()
         self._start(self._scenario_for(config))
 
@@ -478,7 +478,7 @@ class ScenarioSession(LiveSession):
         """Make target ``index`` (0-based) active; False when there is no such target."""
         if self._targets is None or not 0 <= index < len(self._targets):
             return False
-        config = apply_active_target(self.base_config, index)
+        config = with_active_target(self.base_config, index)
         self.active_index = index
         sim = self.simulation
         if sim.step_index == 0:
@@ -529,7 +529,7 @@ class ScenarioSession(LiveSession):
     def _active_target(self) -> Target | None:
         if self._targets is not None and self.active_index is not None:
             return self._targets[self.active_index]
-        return self.task.target
+        return self.task.target_spec
 
     def live_channels(self) -> dict[str, tuple[FloatArray, ChannelInfo]]:
         """As `LiveSession.live_channels`, plus ``tip_error`` (mm) to the current goal.

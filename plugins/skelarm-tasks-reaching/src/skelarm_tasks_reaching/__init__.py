@@ -6,7 +6,7 @@ the reach metrics (`reach_metrics`). Registered with skelarm through the entry p
 ``tasks_reaching`` (module `skelarm_tasks_reaching.plugin`).
 """
 
-from skelarm_tasks_reaching.metrics import DEFAULT_TOLERANCE, reach_metrics
+from skelarm_tasks_reaching.metrics import reach_metrics
 from skelarm_tasks_reaching.reference import (
     joint_reference_from_tip_path,
     reference_grid,
@@ -20,7 +20,6 @@ from skelarm_tasks_reaching.tasks import (
 )
 
 __all__ = [
-    "DEFAULT_TOLERANCE",
     "MULTI_TARGET_REACHING",
     "REACHING",
     "SCHEDULES",

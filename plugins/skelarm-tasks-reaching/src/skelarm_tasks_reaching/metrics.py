@@ -7,10 +7,12 @@ Computed from a finished run's log (`MetricSpec` ``"reach"``, for the task types
 metric                     unit   meaning
 =========================  =====  ============================================================
 ``final_tip_error``        m      ‖tip − target‖ at the last frame
-``tolerance``              m      the target's tolerance (`DEFAULT_TOLERANCE` when it has none)
-``reached``                —      final_tip_error ≤ tolerance
+``tolerance``              m      the target's tolerance; None when it has none
+``reached``                —      final_tip_error ≤ tolerance; None without a tolerance (no
+                                  success criterion: nothing claims reached or failed)
 ``time_to_reach``          s      first time after which the tip stays within tolerance to the
-                                  end of the run; None when it is not within it at the end
+                                  end of the run; None when it is not within it at the end,
+                                  or without a tolerance
 ``peak_tip_speed``         m/s    largest ‖ṗ‖ with ṗ = J(q) q̇ (from the logged q, q̇)
 ``peak_tip_speed_time``    s      when that peak happened
 ``path_length``            m      length of the tip's path
@@ -26,10 +28,7 @@ import numpy as np
 from skelarm import ArmModel, MetricSpec, StateLog, jacobian
 from skelarm.task import Task
 
-__all__ = ["DEFAULT_TOLERANCE", "REACH_METRICS", "reach_metrics"]
-
-DEFAULT_TOLERANCE = 0.01
-"""Tolerance (m) used for ``reached`` when the target has none."""
+__all__ = ["REACH_METRICS", "reach_metrics"]
 
 MetricValue = float | bool | None
 
@@ -49,16 +48,18 @@ def _tip_speed(log: StateLog) -> np.ndarray:
 def reach_metrics(log: StateLog, task: Task) -> dict[str, MetricValue]:
     """The reach metrics of ``log`` towards ``task.target`` (plain floats, bools and None)."""
     target = task.require_target()
-    given = task.target.tolerance if task.target is not None else None
-    tolerance = DEFAULT_TOLERANCE if given is None else float(given)
+    tolerance = None if task.tolerance is None else float(task.tolerance)
     tip = log["tip"]
     time = log.time
     error = np.hypot(*(tip - target).T)
-    within = error <= tolerance
+    reached: bool | None = None
     time_to_reach: float | None = None
-    if within[-1]:
-        outside = np.flatnonzero(~within)
-        time_to_reach = float(time[0] if outside.size == 0 else time[outside[-1] + 1])
+    if tolerance is not None:
+        within = error <= tolerance
+        reached = bool(within[-1])
+        if reached:
+            outside = np.flatnonzero(~within)
+            time_to_reach = float(time[0] if outside.size == 0 else time[outside[-1] + 1])
     speed = _tip_speed(log)
     peak = int(np.argmax(speed))
     path_length = float(np.sum(np.hypot(*np.diff(tip, axis=0).T)))
@@ -66,7 +67,7 @@ def reach_metrics(log: StateLog, task: Task) -> dict[str, MetricValue]:
     return {
         "final_tip_error": float(error[-1]),
         "tolerance": tolerance,
-        "reached": bool(within[-1]),
+        "reached": reached,
         "time_to_reach": time_to_reach,
         "peak_tip_speed": float(speed[peak]),
         "peak_tip_speed_time": float(time[peak]),

@@ -38,7 +38,13 @@ from skelarm import (
 )
 from skelarm.config import ConfigError, Problem
 from skelarm.ik import IK_METHODS
-from skelarm.task import Target, Task, active_target_index, multi_target_specs
+from skelarm.task import (
+    Target,
+    Task,
+    active_target_index,
+    apply_active_target,
+    multi_target_specs,
+)
 from skelarm_tasks_reaching.reference import (
     joint_reference_from_tip_path,
     reference_grid,
@@ -101,26 +107,21 @@ def validate_reaching(task: Task) -> Task:
 
 
 def validate_multi_target_reaching(task: Task) -> Task:
-    """Check a ``multi_target_reaching`` task and aim it at its active target."""
+    """Check a ``multi_target_reaching`` task and aim (a copy of) it at its active target.
+
+    ``[task].target`` itself is refused by the kernel (this type does not declare it
+    in ``uses``): the targets are listed in ``[task].targets``, one picked by ``active``.
+    """
     problems = _check_keys(task, _MULTI_TARGET_KEYS)
-    if task.target is not None:
-        problems.append(
-            Problem(
-                ("task", "target"),
-                "is not used by 'multi_target_reaching': list the targets in [task].targets "
-                "and pick one with [task].active",
-            )
-        )
-    targets: list[Target] = []
-    active = 0
     try:
-        targets = multi_target_specs(task)
-        active = active_target_index(task)
+        active_target_index(task)
     except ConfigError as exc:
         problems += exc.problems
     if problems:
         raise ConfigError(problems)
-    return attrs.evolve(task, target=targets[active])
+    aimed = attrs.evolve(task)
+    apply_active_target(aimed)
+    return aimed
 
 
 def build_reaching_reference(task: Task, skeleton: Skeleton, dt: float) -> SampledJointReference:
@@ -157,13 +158,13 @@ def _marker(target: Target, active: bool) -> TargetMarker:
 
 
 def _planned_path(skeleton: Skeleton, target: Target) -> PathMarker:
-    points = np.array([skeleton.tip, target.pos], dtype=np.float64)
+    points = np.array([skeleton.tip, target.pos], dtype=np.float64)  # (2, 2)
     return PathMarker(points=points, color="gray", style="dashed", label="planned path")
 
 
 def reaching_overlay(task: Task, skeleton: Skeleton) -> Overlay:
     """The target ring (at its tolerance) and the planned straight path from the current tip."""
-    target = task.target
+    target = task.target_spec
     if target is None:
         return Overlay()
     return Overlay(targets=[_marker(target, True)], paths=[_planned_path(skeleton, target)])
@@ -184,6 +185,7 @@ REACHING = TaskTypeSpec(
     reference_builder=build_reaching_reference,
     overlay=reaching_overlay,
     requires_target=True,
+    uses=("target", "schedule"),
 )
 """The ``reaching`` task type record."""
 
@@ -193,6 +195,7 @@ MULTI_TARGET_REACHING = TaskTypeSpec(
     validate=validate_multi_target_reaching,
     reference_builder=build_reaching_reference,
     overlay=multi_target_overlay,
+    uses=("schedule",),
 )
 """The ``multi_target_reaching`` task type record."""
 

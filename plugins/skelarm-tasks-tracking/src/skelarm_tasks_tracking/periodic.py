@@ -94,9 +94,13 @@ class PeriodicCurve:
 
 
 def available_curves() -> dict[str, CurveSpec]:
-    """The curves of the default registry, plus this distribution's built-ins if it lacks them."""
-    curves = {spec.name: spec for spec in BUILTIN_CURVES}
-    curves.update(get_registry().curves)
+    """The curves of the default registry, plus this distribution's built-ins if it lacks
+    them (but not a built-in name that two plugins provide: the user must choose)."""
+    registry = get_registry()
+    curves = {
+        spec.name: spec for spec in BUILTIN_CURVES if ("curve", spec.name) not in registry.conflicts
+    }
+    curves.update(registry.curves)
     return curves
 
 
@@ -106,6 +110,7 @@ def periodic_curve(task: Task) -> PeriodicCurve:
     fixed = {key: params.pop(key) for key in TASK_KEYS if key in params}
     keys = structure(fixed, _PeriodicKeys, path=("task",))
     problems = check_start(keys.start) + check_ik_method(keys.ik_method)
+    get_registry().check_unambiguous("curve", keys.curve, ("task", "curve"))
     curves = available_curves()
     spec = curves.get(keys.curve)
     if spec is None:

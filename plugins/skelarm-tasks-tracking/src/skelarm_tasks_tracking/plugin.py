@@ -28,6 +28,7 @@ def skelarm_task_types() -> Sequence[TaskTypeSpec]:
             reference_builder=periodic.build_periodic_reference,
             initial_pose=periodic.periodic_initial_pose,
             overlay=periodic.periodic_overlay,
+            uses=(),
         ),
         TaskTypeSpec(
             "trajectory_tracking",
@@ -37,6 +38,7 @@ def skelarm_task_types() -> Sequence[TaskTypeSpec]:
             reference_builder=tracking.build_tip_tracking_reference,
             initial_pose=tracking.tip_tracking_initial_pose,
             overlay=tracking.tip_tracking_overlay,
+            uses=(),
         ),
         TaskTypeSpec(
             "joint_trajectory_tracking",
@@ -46,6 +48,7 @@ def skelarm_task_types() -> Sequence[TaskTypeSpec]:
             reference_builder=tracking.build_joint_tracking_reference,
             initial_pose=tracking.joint_tracking_initial_pose,
             overlay=tracking.joint_tracking_overlay,
+            uses=(),
         ),
     ]
 

@@ -75,7 +75,10 @@ _UNIFORM_TOLERANCE = 1e-6
 # --------------------------------------------------------------------------------------
 def _samples_from_log(path: Path, channel: str) -> tuple[FloatArray, FloatArray]:
     """The ``time`` channel and the ``channel`` samples of the log at ``path``."""
-    log = load_reference_log(path)
+    try:
+        log = load_reference_log(path)
+    except FileNotFoundError:
+        raise ConfigError([Problem(("task", "file"), f"file not found: {path}")]) from None
     times = np.asarray(log.time, dtype=float)
     if channel in log.channels:
         return times, np.asarray(log[channel], dtype=float)
