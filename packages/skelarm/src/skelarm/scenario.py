@@ -10,7 +10,8 @@ simulator, source_config)`` — so one built in code runs just the same.
 * ``source_config`` — the config exactly as loaded, with override files in place
   and reference samples inlined (so nothing outside the log is needed later);
   absent for a scenario built in code without one;
-* ``run`` — the resolved duration, dt, grav_vec, enforce_limits, friction, …;
+* ``run`` — the resolved duration, dt, grav_vec, enforce_limits, friction, integrator,
+  limits, …;
 * ``provenance`` — versions of skelarm, the plugin distributions used, numpy, scipy.
 
 ``rerun_log`` rebuilds the scenario from a log and runs it again (bit-identical for
@@ -105,6 +106,10 @@ __all__ = [
 LEGACY_KEYS = ("base_length", "link")
 OVERRIDE_SECTIONS = ("task", "controller", "initial")
 """The tables an override file (``--task``/``--controller``/``--initial``) can supply."""
+RUN_ARGUMENTS = ("duration", "dt", "enforce_limits", "friction", "integrator", "limits")
+"""The ``run`` metadata keys `rerun_log` passes back to `run_scenario` as they are (older
+logs lack the last two: their runs used the defaults), besides ``grav_vec``."""
+SIMULATOR_DEFAULTS = {"integrator": "semi_implicit_euler", "limits": "clamp"}
 
 
 @attrs.define(eq=False)
@@ -525,6 +530,8 @@ class RunSettings:
     gravity: np.ndarray
     enforce_limits: bool
     friction: Any
+    integrator: str = "semi_implicit_euler"
+    limits: str = "clamp"
 
     @property
     def steps(self) -> int:
@@ -540,6 +547,8 @@ def resolve_run(
     gravity: ArrayLike | None = None,
     enforce_limits: bool | None = None,
     friction: ArrayLike | None = None,
+    integrator: str | None = None,
+    limits: str | None = None,
 ) -> RunSettings:
     """The run parameters of ``scenario``, each overridden when given."""
     sim = scenario.simulator
@@ -559,6 +568,8 @@ def resolve_run(
         gravity=sim.gravity if gravity is None else np.array(gravity, dtype=float).reshape(2),
         enforce_limits=sim.enforce_limits if enforce_limits is None else bool(enforce_limits),
         friction=sim.friction if friction is None else friction,
+        integrator=sim.integrator if integrator is None else integrator,
+        limits=sim.limits if limits is None else limits,
     )
 
 
@@ -581,6 +592,8 @@ def run_metadata(
         "grav_vec": [float(v) for v in settings.gravity],
         "enforce_limits": settings.enforce_limits,
         "friction": _plain(settings.friction),
+        "integrator": settings.integrator,
+        "limits": settings.limits,
         "task_type": scenario.task.type if scenario.task else "",
         "started_at": datetime.now(UTC).isoformat(timespec="seconds"),
     }
@@ -618,6 +631,8 @@ def run_scenario(
     controller: Controller | None = None,
     external_force: ArrayLike | None = None,
     progress: ProgressCallback | None = None,
+    integrator: str | None = None,
+    limits: str | None = None,
 ) -> StateLog:
     """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
 
@@ -640,6 +655,8 @@ def run_scenario(
         gravity=grav_vec,
         enforce_limits=enforce_limits,
         friction=friction,
+        integrator=integrator,
+        limits=limits,
     )
     programmatic = controller
     if controller is None:
@@ -659,6 +676,8 @@ def run_scenario(
         extra=extra,
         external_force=external_force,
         progress=progress,
+        integrator=settings.integrator,
+        limits=settings.limits,
     )
 
 
@@ -709,9 +728,7 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
 
 def _run_arguments(run: Mapping[str, Any]) -> dict[str, Any]:
     """`run_scenario` keywords from recorded run parameters (``gravity``: older logs)."""
-    arguments = {
-        key: run[key] for key in ("duration", "dt", "enforce_limits", "friction") if key in run
-    }
+    arguments = {key: run[key] for key in RUN_ARGUMENTS if key in run}
     for key in ("grav_vec", "gravity"):
         if key in run:
             arguments["grav_vec"] = run[key]
@@ -796,6 +813,10 @@ def export_scenario_toml(log: StateLog, path: str | Path) -> Path:
     ):
         if key in run:
             simulator[name] = run[key]
+    for key, default in SIMULATOR_DEFAULTS.items():
+        # Added only when not the default, so default runs export as they always did.
+        if key in run and (run[key] != default or key in simulator):
+            simulator[key] = run[key]
     # A run longer or shorter than its task keeps the task's own timing (the reference
     # is planned over [task].duration) and records the run length in [simulator].
     task_duration = log.extra.get("run", {}).get("task_duration")
