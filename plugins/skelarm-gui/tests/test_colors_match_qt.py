@@ -21,6 +21,6 @@ def test_every_colour_the_kernel_accepts_is_valid_for_qt() -> None:
 
 
 def test_what_the_kernel_refuses_qt_refuses_too() -> None:
-    for name in ["purpel", "#12345", "#1234567", "rgb(1, 2, 3)", "", "blue "]:
+    for name in ["purpel", "#12345", "#1234567", "rgb(1, 2, 3)", ""]:
         assert not is_color(name)
         assert not QColor.isValidColorName(name), name

@@ -44,7 +44,7 @@ def test_save_runs_headless_with_the_seed_flags_and_writes_a_rerunnable_log(
     assert compare_logs(log, rerun_log(log, registry=registry)) == []
 
 
-def test_task_and_controller_override_files_are_merged(registry, reach_file, tmp_path):
+def test_task_and_controller_override_files_replace_their_tables(registry, reach_file, tmp_path):
     task = tmp_path / "task.toml"
     task.write_text("[task]\ntarget = [0.1, 0.7]\n", encoding="utf-8")
     controller = tmp_path / "ctrl.toml"
@@ -55,7 +55,7 @@ def test_task_and_controller_override_files_are_merged(registry, reach_file, tmp
         [str(reach_file), "--task", str(task), "--controller", str(controller)]
     )
     scenario = scenario_from_args(args)
-    assert scenario.task.target.pos.tolist() == [0.1, 0.7]
+    assert scenario.task.target.tolist() == [0.1, 0.7]
     assert scenario.controller_config["k"] == 80.0
 
 

@@ -123,7 +123,7 @@ def test_recording_exports_a_log_that_loads_reruns_identically_and_exports_a_con
     exported = export_scenario_toml(loaded, tmp_path / "edited.toml")
     scenario = load_scenario(exported, registry=registry)
     assert scenario.controller_type == "gui_spring"
-    assert scenario.task.target.pos.tolist() == [0.3, 0.6]
+    assert scenario.task.target.tolist() == [0.3, 0.6]
 
 
 def test_a_dragged_recording_reruns_bit_for_bit_and_says_it_is_reproducible(
