@@ -633,6 +633,7 @@ def run_scenario(
     progress: ProgressCallback | None = None,
     integrator: str | None = None,
     limits: str | None = None,
+    python_loop: bool = False,
 ) -> StateLog:
     """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
 
@@ -642,6 +643,9 @@ def run_scenario(
     The log's ``extra`` carries ``source_config`` (when the scenario has one), ``run``
     (with ``grav_vec``) and ``provenance``. More runs than one on the same scenario
     each start clean (the controller built from ``[controller]`` is rebuilt).
+
+    A controller with a compiled law runs as one compiled call; ``python_loop=True``
+    forces the Python reference loop (same results; ``run.loop`` in the log says which).
 
     With ``controller`` given, that (programmatic) controller runs instead of the
     ``[controller]`` table; such a log has no controller config to re-run from.
@@ -678,6 +682,7 @@ def run_scenario(
         progress=progress,
         integrator=settings.integrator,
         limits=settings.limits,
+        python_loop=python_loop,
     )
 
 

@@ -74,6 +74,18 @@ def _base_channels(n: int) -> dict[str, ChannelInfo]:
     }
 
 
+def plant_codes(integrator: str, limits: str) -> tuple[int, int]:
+    """The kernel codes of an integrator and a limit model (`skelarm.integrators`);
+    ValueError naming both when either is unknown."""
+    try:
+        return integrator_code(integrator), limits_code(limits)
+    except ValueError:
+        raise ValueError(
+            f"unknown integrator {integrator!r} or limits {limits!r} "
+            "(integrator: semi_implicit_euler, rk4; limits: clamp, constraint)"
+        ) from None
+
+
 EXTERNAL_FORCE = ChannelInfo(unit="N", label="external tip force", columns=("fx", "fy"))
 
 
@@ -104,14 +116,7 @@ class Simulation:
     ):
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
-        try:
-            self._integrator_code = integrator_code(integrator)
-            self._limits_code = limits_code(limits)
-        except ValueError:
-            raise ValueError(
-                f"unknown integrator {integrator!r} or limits {limits!r} "
-                "(integrator: semi_implicit_euler, rk4; limits: clamp, constraint)"
-            ) from None
+        self._integrator_code, self._limits_code = plant_codes(integrator, limits)
         self.integrator = integrator
         self.limits = limits
         self.initial = skeleton.clone()
@@ -226,8 +231,14 @@ def simulate_controlled(
     progress: ProgressCallback | None = None,
     integrator: str = "semi_implicit_euler",
     limits: str = "clamp",
+    python_loop: bool = False,
 ) -> StateLog:
     """Run ``controller`` on a copy of ``skeleton`` for ``duration`` seconds.
+
+    When the controller offers a compiled law (`Controller.compiled_law`) the whole run
+    is one compiled call (`skelarm.compiled.run_compiled`, the same results); with
+    ``python_loop`` (or without such a law) it is this module's Python loop. The log's
+    ``extra["run"]["loop"]`` says which ran: ``"compiled"`` or ``"python"``.
 
     Returns the `StateLog` of round(duration/dt) + 1 frames. ``external_force``, one
     tip force [fx, fy] (N) per step (a final extra row is allowed and used for the
@@ -244,6 +255,32 @@ def simulate_controlled(
             raise ValueError(
                 f"external_force needs shape ({steps}, 2) or ({steps + 1}, 2), got {forces.shape}"
             )
+    integrator_id, limits_id = plant_codes(integrator, limits)
+    extra = dict(extra or {})
+    extra["run"] = dict(extra.get("run", {}))
+    if not python_loop and type(controller).compiled_law is not Controller.compiled_law:
+        work = skeleton.clone()
+        controller.reset(work)
+        law = controller.compiled_law()
+        if law is not None:
+            from skelarm.compiled import run_compiled
+
+            extra["run"]["loop"] = "compiled"
+            return run_compiled(
+                work,
+                controller,
+                law,
+                steps=steps,
+                dt=dt,
+                gravity=gravity,
+                integrator=integrator_id,
+                limits=limits_id if enforce_limits else NO_LIMITS,
+                friction=friction,
+                extra=extra,
+                forces=forces,
+                progress=progress,
+            )
+    extra["run"]["loop"] = "python"
     sim = Simulation(
         skeleton,
         controller,
