@@ -12,7 +12,7 @@ simulator, source_config)`` — so one built in code runs just the same.
   absent for a scenario built in code without one;
 * ``run`` — the resolved duration, dt, grav_vec, enforce_limits, friction, integrator,
   limits, …;
-* ``provenance`` — versions of skelarm, the plugin distributions used, numpy, scipy.
+* ``provenance`` — versions of skelarm, the plugin distributions used, numpy, numba.
 
 ``rerun_log`` rebuilds the scenario from a log and runs it again (bit-identical for
 deterministic controllers); ``export_scenario_toml`` writes the embedded config back
@@ -503,9 +503,7 @@ def _provenance(scenario: Scenario) -> dict[str, Any]:
             plugins[provider] = (
                 scenario.registry.distributions.get(provider) or _version(provider) or "unknown"
             )
-    packages = {
-        name: _version(name) or "unknown" for name in ("skelarm", "numpy", "scipy", "numba")
-    }
+    packages = {name: _version(name) or "unknown" for name in ("skelarm", "numpy", "numba")}
     return {**packages, "plugins": plugins}
 
 
