@@ -30,6 +30,7 @@ the override file; other tables in it are ignored with a warning. ``--pose`` set
 from __future__ import annotations
 
 import copy
+import functools
 import importlib.metadata
 import os
 import tempfile
@@ -483,7 +484,10 @@ def _scenario_from_config(
 # --------------------------------------------------------------------------------------
 # Running and reproducing
 # --------------------------------------------------------------------------------------
+@functools.cache
 def _version(distribution: str) -> str | None:
+    # Cached: reading distribution metadata costs ~0.6 ms a name, and installed versions
+    # do not change while a process runs.
     try:
         return importlib.metadata.version(distribution)
     except importlib.metadata.PackageNotFoundError:
