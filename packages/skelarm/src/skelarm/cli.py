@@ -10,8 +10,9 @@
     skelarm info reach.sklog.npz
 
 Exit codes: 0 success; 1 the run failed (diverged, a re-run differs from its
-recording, a plugin command failed); 2 bad usage or bad input (unknown option,
-malformed scenario, unreadable log).
+recording, plugin code raised, a plugin command failed); 2 bad usage or bad input
+(unknown option, malformed scenario, unreadable log, a refused save); 130 interrupted
+(Ctrl-C; with ``--save`` the frames simulated so far are saved).
 
 Every command works on the default plugin registry (`skelarm.get_registry`), so the
 installed plugins — narrowed by ``SKELARM_LOAD_PLUGINS`` / ``SKELARM_DISABLE_PLUGINS``
@@ -35,25 +36,29 @@ from typing import Any, TextIO
 import numpy as np
 
 from skelarm.about import version_text
-from skelarm.config import ConfigError
+from skelarm.config import ConfigError, format_path
 from skelarm.datacommands import COMMANDS as DATA_COMMANDS
 from skelarm.datacommands import add_commands as add_data_commands
+from skelarm.faults import PluginError
 from skelarm.plugins import RUNTIME_PROVIDER, PluginInfo, Registry, get_registry
 from skelarm.recording import LogFormatError, StateLog
+from skelarm.saving import SaveRefusedError
 from skelarm.scenario import (
     export_scenario_toml,
     load_scenario,
     rerun_differences,
     rerun_log,
+    rerun_standard,
     run_metrics,
     run_scenario,
     task_from_log,
 )
 from skelarm.seedcli import add_scenario_arguments, scenario_from_args
-from skelarm.simulate import SimulationError
+from skelarm.simulate import RunInterrupted, SimulationError
 from skelarm.task import Task
 
 __all__ = [
+    "EXIT_INTERRUPTED",
     "EXIT_OK",
     "EXIT_RUN_FAILED",
     "EXIT_USAGE",
@@ -66,6 +71,7 @@ __all__ = [
 EXIT_OK = 0
 EXIT_RUN_FAILED = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 BUILTIN_COMMANDS = ("run", "rerun", "export-config", "validate", "plugins", "info", *DATA_COMMANDS)
 
@@ -306,6 +312,8 @@ def _print_metrics(report: Mapping[str, Any]) -> None:
 def _save(log: StateLog, path: Path) -> None:
     try:
         log.save(path)
+    except SaveRefusedError as exc:
+        raise _InputError(str(exc)) from exc
     except (OSError, TypeError, ValueError) as exc:
         raise _InputError(f"cannot save the log to {path}: {exc}") from exc
 
@@ -316,6 +324,15 @@ def _report_divergence(exc: SimulationError, save: Path | None) -> int:
         _save(exc.log, save)
         _error(f"saved the {len(exc.log)} frames recorded before the failure to {save}")
     return EXIT_RUN_FAILED
+
+
+def _report_interrupt(exc: RunInterrupted, save: Path | None) -> int:
+    if save is not None and len(exc.log):
+        _save(exc.log, save)
+        _error(f"interrupted; saved the {len(exc.log)} frames simulated so far to {save}")
+    else:
+        _error("interrupted")
+    return EXIT_INTERRUPTED
 
 
 def _finish_run(
@@ -353,6 +370,8 @@ def _cmd_run(args: argparse.Namespace, registry: Registry) -> int:
             log = run_scenario(scenario, progress=bar, **run_arguments(args))
     except SimulationError as exc:
         return _report_divergence(exc, args.save)
+    except RunInterrupted as exc:
+        return _report_interrupt(exc, args.save)
     summary = _finish_run(log, scenario.task, time.perf_counter() - start, args, registry)
     if args.json:
         _print_json(summary)
@@ -374,22 +393,23 @@ def _cmd_rerun(args: argparse.Namespace, registry: Registry) -> int:
             log = rerun_log(recorded, registry=registry, progress=bar)
     except SimulationError as exc:
         return _report_divergence(exc, args.save)
+    except RunInterrupted as exc:
+        return _report_interrupt(exc, args.save)
     task = task_from_log(recorded, registry=registry)
     label = f"{args.log} (embedded config)"
     summary = _finish_run(log, task, time.perf_counter() - start, args, registry, label)
     code = EXIT_OK
     if args.check:
-        differences = rerun_differences(recorded, log)
+        differences = rerun_differences(recorded, log, registry=registry)
         summary["check"] = {"identical": not differences, "differences": differences}
-        run = recorded.extra.get("run", {})
-        skipped = list(run.get("volatile_channels", []))
+        exact, skipped = rerun_standard(recorded, registry=registry)
         if not args.json:
             if differences:
                 print(f"re-run DIFFERS from the recording {args.log}:")
                 for line in differences:
                     print(f"  {line}")
             elif not args.quiet:
-                standard = "bit for bit" if run.get("deterministic", True) else "within tolerance"
+                standard = "bit for bit" if exact else "within tolerance"
                 note = f" (skipping volatile channels {', '.join(skipped)})" if skipped else ""
                 print(f"re-run matches the recording {standard}{note}")
         code = EXIT_RUN_FAILED if differences else EXIT_OK
@@ -404,34 +424,58 @@ def _cmd_rerun(args: argparse.Namespace, registry: Registry) -> int:
 def _cmd_export_config(args: argparse.Namespace, registry: Registry) -> int:
     log = _load_log(args.log)
     try:
-        path = export_scenario_toml(log, args.output)
-    except OSError as exc:
+        path = export_scenario_toml(log, args.output, force=args.force)
+    except SaveRefusedError as exc:
+        raise _InputError(str(exc)) from exc
+    except (OSError, ValueError) as exc:
         raise _InputError(f"cannot write {args.output}: {exc}") from exc
     print(f"wrote {path}")
     return EXIT_OK
 
 
+def _validate_file(path: Path, registry: Registry) -> dict[str, Any]:
+    """One file's validation result, as `validate --json` reports it."""
+    result: dict[str, Any] = {"file": str(path), "ok": True, "problems": [], "warnings": []}
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            scenario = load_scenario(path, registry=registry)
+    except ConfigError as exc:
+        exc = exc.with_source(exc.source or str(path))
+        result["ok"] = False
+        result["problems"] = [
+            {"path": format_path(p.path) if p.path else "", "message": p.message}
+            for p in exc.problems
+        ]
+        result["more_problems"] = exc.more
+        result["text"] = str(exc)
+        return result
+    result["task"] = scenario.task.type if scenario.task is not None else None
+    result["controller"] = scenario.controller_type
+    result["warnings"] = [str(warning.message) for warning in caught]
+    return result
+
+
 def _cmd_validate(args: argparse.Namespace, registry: Registry) -> int:
-    bad = 0
-    for path in args.files:
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                scenario = load_scenario(path, registry=registry)
-        except ConfigError as exc:
-            bad += 1
-            source = exc.source or str(path)
-            print(str(exc.with_source(source)))
+    results = [_validate_file(path, registry) for path in args.files]
+    bad = sum(not result["ok"] for result in results)
+    if args.json:
+        _print_json({"valid": not bad, "files": results})
+        return EXIT_USAGE if bad else EXIT_OK
+    for result in results:
+        path = result["file"]
+        if not result["ok"]:
+            print(result["text"])
             continue
         parts = []
-        if scenario.task is not None:
-            parts.append(f"task {scenario.task.type}")
-        if scenario.controller_type is not None:
-            parts.append(f"controller {scenario.controller_type}")
+        if result["task"] is not None:
+            parts.append(f"task {result['task']}")
+        if result["controller"] is not None:
+            parts.append(f"controller {result['controller']}")
         detail = f" ({', '.join(parts)})" if parts else " (robot only)"
         print(f"{path}: ok{detail}")
-        for warning in caught:
-            print(f"{path}: warning: {warning.message}")
+        for warning in result["warnings"]:
+            print(f"{path}: warning: {warning}")
     if len(args.files) > 1:
         print(
             f"{bad} of {len(args.files)} files have problems"
@@ -658,7 +702,15 @@ def _plugin_handler(name: str, spec: Any, provider: str | None) -> Handler:
                 f"skelarm {name}: the command (from {provider}) failed: {type(exc).__name__}: {exc}"
             )
             return EXIT_RUN_FAILED
-        return EXIT_OK if code is None else int(code)
+        if code is None:
+            return EXIT_OK
+        if isinstance(code, bool) or not isinstance(code, int):
+            _error(
+                f"skelarm {name}: the command (from {provider}) returned {code!r}, "
+                "not an exit code (an int or None)"
+            )
+            return EXIT_RUN_FAILED
+        return code
 
     return handler
 
@@ -762,6 +814,9 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
     export.add_argument(
         "-o", "--output", type=Path, required=True, metavar="FILE", help="TOML file to write"
     )
+    export.add_argument(
+        "--force", action="store_true", help="replace FILE if it already exists (never by default)"
+    )
 
     validate = _subparser(
         subparsers,
@@ -771,6 +826,11 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         _cmd_validate,
     )
     validate.add_argument("files", metavar="FILE", type=Path, nargs="+", help="scenario TOML files")
+    validate.add_argument(
+        "--json",
+        action="store_true",
+        help="print {valid, files: [{file, ok, problems: [{path, message}], warnings, ...}]}",
+    )
 
     plugins = _subparser(
         subparsers,
@@ -834,9 +894,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         except _InputError as exc:
             _error(str(exc))
             return EXIT_USAGE
+        except PluginError as exc:
+            _error(str(exc))
+            return EXIT_RUN_FAILED
         except KeyboardInterrupt:
             _error("interrupted")
-            return 130
+            return EXIT_INTERRUPTED
         except BrokenPipeError:
             # The reader went away (`skelarm info LOG | head`): not an error of ours.
             # Point stdout at devnull so the interpreter's final flush stays quiet.

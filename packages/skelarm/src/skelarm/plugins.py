@@ -234,7 +234,7 @@ class Registry:
                 continue
             try:
                 plugin, registered = _import_entry_point(ep)
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:  # sys.exit() at import must not exit us
                 self._failed(ep.name, dist, version, exc)
                 continue
             self.add_plugin(
@@ -267,6 +267,13 @@ class Registry:
         except Exception as exc:
             self._failed(name, distribution, version, exc)
             return self.plugins[-1]
+        try:
+            # A misspelled hook (skelarm_controler) would otherwise be ignored silently.
+            self.manager.check_pending()
+        except pluggy.PluginValidationError as exc:
+            self.manager.unregister(plugin)
+            self._failed(name, distribution, version, exc)
+            return self.plugins[-1]
         staged: list[tuple[str, Any]] = [(_hook_of(record), record) for record in records]
         try:
             for hook_name in hookspecs.HOOK_NAMES:
@@ -277,7 +284,7 @@ class Registry:
                     result = impl.function()
                     staged += [(hook_name, record) for record in self._check(hook_name, result)]
             provides = self._commit(staged, distribution or name)
-        except Exception as exc:  # a malformed plugin: report, skip, go on
+        except (Exception, SystemExit) as exc:  # a malformed plugin: report, skip, go on
             self.manager.unregister(plugin)
             self._failed(name, distribution, version, exc)
             return self.plugins[-1]

@@ -26,7 +26,14 @@ from skelarm.kinematics import tip_position
 from skelarm.model import Skeleton
 from skelarm.recording import ChannelInfo, StateLog
 
-__all__ = ["MAX_STEPS", "Simulation", "SimulationError", "simulate_controlled", "step_count"]
+__all__ = [
+    "ControllerError",
+    "RunInterrupted",
+    "Simulation",
+    "SimulationError",
+    "simulate_controlled",
+    "step_count",
+]
 
 FloatArray = NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]
@@ -43,24 +50,36 @@ class SimulationError(RuntimeError):
         self.log = log
 
 
-MAX_STEPS = 100_000_000
-"""The longest run (in steps) skelarm starts: its log alone would take ~10 GB per
-channel of a 2-joint arm beyond this, so anything longer is refused before allocating."""
+
+
+
+class ControllerError(SimulationError):
+    """The controller (plugin code) raised or returned something unusable mid-run.
+
+    ``plugin`` names the controller's class and module; ``log`` holds the frames
+    recorded before the fault, as for any `SimulationError`.
+    """
+
+    def __init__(self, message: str, *, plugin: str, **kwargs: Any):
+        super().__init__(message, **kwargs)
+        self.plugin = plugin
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run; ``log`` holds the frames recorded so far (still a KeyboardInterrupt)."""
+
+    def __init__(self, log: StateLog):
+        super().__init__()
+        self.log = log
 
 
 def step_count(duration: float, dt: float) -> int:
-    """Number of integration steps of a run: round(duration / dt), at most `MAX_STEPS`."""
+    """Number of integration steps of a run: round(duration / dt)."""
     if not dt > 0:
         raise ValueError(f"dt must be > 0, got {dt}")
     if duration < 0:
         raise ValueError(f"duration must be >= 0, got {duration}")
-    steps = duration / dt
-    if not steps <= MAX_STEPS:
-        raise ValueError(
-            f"a run of {duration:g} s at dt = {dt:g} s takes {steps:.3g} steps, "
-            f"more than the {MAX_STEPS:.0e} allowed"
-        )
-    return round(steps)
+    return round(duration / dt)
 
 
 def _base_channels(n: int) -> dict[str, ChannelInfo]:
@@ -160,10 +179,33 @@ class Simulation:
             log=self.log,
         )
 
+    def _plugin_fault(self, doing: str, exc: Exception) -> ControllerError:
+        kind = type(self.controller)
+        plugin = f"{kind.__qualname__} ({kind.__module__})"
+        t = self.time
+        return ControllerError(
+            f"the controller {plugin} failed at t = {t:.6g} s (step {self.step_index}) "
+            f"{doing}: {type(exc).__name__}: {exc}",
+            plugin=plugin,
+            time=t,
+            step=self.step_index,
+            quantity="controller",
+            log=self.log,
+        )
+
     def _control_and_record(self, f_tip: FloatArray | None) -> FloatArray:
         t, sk = self.time, self.skeleton
-        self.controller.update(t, sk, self.dt)
-        tau = np.asarray(self.controller.control(t, sk), dtype=np.float64)
+        # Plugin code runs here: any exception it raises becomes a ControllerError that
+        # names it and keeps the frames (a partly recorded frame is not counted).
+        try:
+            self.controller.update(t, sk, self.dt)
+            raw = self.controller.control(t, sk)
+        except Exception as exc:
+            raise self._plugin_fault("computing the torque", exc) from exc
+        try:
+            tau = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise self._plugin_fault(f"returning the torque {raw!r}", exc) from exc
         if tau.shape != (sk.num_joints,):
             raise self._fail(
                 f"{type(self.controller).__name__}.control returned a torque of shape "
@@ -181,8 +223,11 @@ class Simulation:
         }
         if self.record_external_force:
             frame["f_ext"] = np.zeros(2) if f_tip is None else f_tip
-        frame.update(self.controller.log_channels())
-        self.log.record(frame)
+        try:
+            frame.update(self.controller.log_channels())
+            self.log.record(frame)
+        except Exception as exc:
+            raise self._plugin_fault("logging its channels", exc) from exc
         return tau
 
     def step(self, f_tip: ArrayLike | None = None) -> None:
@@ -245,7 +290,9 @@ def simulate_controlled(
     last frame), is applied during the run and logged as ``f_ext``.
     ``progress(done, total)`` is called now and then with the number of steps done.
     ``integrator`` and ``limits`` pick the plant step (see `Simulation`).
-    Raises `SimulationError` (carrying the frames so far) when the run diverges.
+    Raises `SimulationError` (carrying the frames so far) when the run diverges,
+    `ControllerError` (a SimulationError) when the controller raises or returns garbage,
+    and `RunInterrupted` (a KeyboardInterrupt with the frames so far) on Ctrl-C.
     """
     steps = step_count(duration, dt)
     forces = None
@@ -294,10 +341,13 @@ def simulate_controlled(
         limits=limits,
     )
     report_every = max(1, steps // 100)
-    for k in range(steps):
-        sim.step(None if forces is None else forces[k])
-        if progress is not None and (k + 1) % report_every == 0:
-            progress(k + 1, steps)
+    try:
+        for k in range(steps):
+            sim.step(None if forces is None else forces[k])
+            if progress is not None and (k + 1) % report_every == 0:
+                progress(k + 1, steps)
+    except KeyboardInterrupt:
+        raise RunInterrupted(sim.log) from None
     final_force = None if forces is None or forces.shape[0] == steps else forces[steps]
     log = sim.finish(final_force)
     if progress is not None:

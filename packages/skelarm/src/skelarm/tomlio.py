@@ -1,4 +1,4 @@
-"""Writing TOML that people edit: numbers in arrays stay on one line.
+"""Writing TOML that people edit (numbers in arrays stay on one line); bounding what is read.
 
 `tomli_w` puts every array item on its own line, which turns ``q = [34.4, 57.3]``
 into four lines; exported scenarios are meant to be read and edited, so this writer
@@ -8,11 +8,12 @@ Floats are written with ``repr`` so they read back bit for bit.
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["dumps"]
+__all__ = ["dumps", "too_deep"]
 
 WIDTH = 100
 _BARE_KEY = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
@@ -59,6 +60,8 @@ def _scalar(value: Any) -> str:
         return repr(value)
     if isinstance(value, str):
         return _string(value)
+    if isinstance(value, _dt.datetime | _dt.date | _dt.time):
+        return value.isoformat()  # TOML's offset/local date-time, date and time literals
     raise TypeError(f"cannot write {type(value).__name__} value {value!r} as TOML")
 
 
@@ -118,3 +121,21 @@ def dumps(data: Mapping[str, Any]) -> str:
     _write_table(data, "", out, None)
     text = "\n".join(out).lstrip("\n")
     return text + "\n"
+
+
+def too_deep(data: Any, max_depth: int) -> tuple[str | int, ...] | None:
+    """The key path of the first value nested more than ``max_depth`` tables/arrays deep
+    (None when there is none). Iterative, so any depth is checked without recursion."""
+    stack: list[tuple[Any, tuple[str | int, ...]]] = [(data, ())]
+    while stack:
+        value, path = stack.pop()
+        if isinstance(value, Mapping):
+            items: Any = value.items()
+        elif isinstance(value, list | tuple):
+            items = enumerate(value)
+        else:
+            continue
+        if len(path) >= max_depth:
+            return path
+        stack.extend((item, (*path, key)) for key, item in items)
+    return None
