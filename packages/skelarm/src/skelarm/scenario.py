@@ -49,6 +49,7 @@ from skelarm.config import (
     ConfigError,
     Problem,
     SimulatorConfig,
+    Vec2,
     load_toml,
     run_length_problems,
     skeleton_from_config,
@@ -809,10 +810,11 @@ def _run_arguments(log: StateLog) -> dict[str, Any]:
     if not isinstance(run, Mapping):
         raise ConfigError([Problem(("run",), "must be a table")], source)
     given = {key: run[key] for key in RUN_ARGUMENTS if key in run}
-    for key in ("grav_vec", "gravity"):
-        if key in run:
-            given["gravity"] = run[key]
-            break
+    gravity_keys = [key for key in ("grav_vec", "gravity") if key in run]
+    for key in gravity_keys:  # each checked under its own name
+        structure(run[key], Vec2, path=("run", key), source=source)
+    if gravity_keys:
+        given["gravity"] = run[gravity_keys[0]]
     parsed = structure(given, SimulatorConfig, path=("run",), source=source)
     problems = []
     joints = len(log.geometry.get("links", [])) if isinstance(log.geometry, Mapping) else 1
@@ -845,7 +847,9 @@ def rerun_log(
     # replay it so the re-run sees the same pushes.
     force = log["f_ext"] if "f_ext" in log.channels else None
     if force is not None:
-        steps = resolve_run(scenario, **arguments).steps
+        steps = resolve_run(
+            scenario, duration=arguments.get("duration"), dt=arguments.get("dt")
+        ).steps
         if force.shape not in ((steps, 2), (steps + 1, 2)) or not np.all(np.isfinite(force)):
             raise ConfigError(
                 f"channel 'f_ext' must hold {steps + 1} finite [fx, fy] rows for a re-run of "
