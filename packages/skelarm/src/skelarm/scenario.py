@@ -142,6 +142,10 @@ class Scenario:
             export need a config.
         registry: the plugin registry it was loaded with (default: the default one).
         source: the file it came from, for messages.
+
+    Picklable (to send to another process or a cluster) when it has a config: it travels
+    as that config and is rebuilt there with that process's default registry, as
+    `rerun_log` does.
     """
 
     skeleton: Skeleton
@@ -245,6 +249,18 @@ class Scenario:
         self.controller = self._loaded = fresh
         self._loaded_taken = True
         return fresh
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # The registry holds plugin modules, which cannot be pickled; a scenario is
+        # fully described by its config, so it travels as that and is rebuilt through
+        # the receiving process's registry (a cluster worker's installed plugins).
+        if self.source_config is None:
+            raise TypeError("a scenario built in code has no config to travel as; pickle its parts")
+        return (_unpickle_scenario, (self.source_config, self.source))
+
+
+def _unpickle_scenario(config: dict[str, Any], source: str | None) -> Scenario:
+    return scenario_from_config(config, source=source, controlled=False)
 
 
 # --------------------------------------------------------------------------------------
@@ -841,6 +857,15 @@ def rerun_log(
     log: StateLog, *, registry: Registry | None = None, progress: ProgressCallback | None = None
 ) -> StateLog:
     """Re-simulate the run recorded in ``log`` from its embedded config and run parameters."""
+    run = log.extra.get("run", {})
+    interactive = run.get("interactive") if isinstance(run, Mapping) else None
+    if "tau_ext" in log.channels or (
+        isinstance(interactive, Mapping) and interactive.get("retargets")
+    ):
+        # A GUI recording with link pushes or target switches: replayed step by step.
+        from skelarm.interactive import replay_log
+
+        return replay_log(log, registry=registry, progress=progress)
     scenario, _ = scenario_from_log(log, registry=registry)
     arguments = _run_arguments(log)
     # A tip force applied during the recording (a GUI drag) is part of the run:

@@ -4,6 +4,7 @@ overrides) and `launch` (open the window that fits, run the Qt event loop)."""
 from __future__ import annotations
 
 import copy
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -66,6 +67,8 @@ def open_window(
     show_com: bool = False,
     speed: float = 1.0,
     record: bool = True,
+    paused: bool = False,
+    reloader: Any = None,
 ) -> Any:
     """Create (not show) the window for ``scenario``: ``kind`` is ``"simulator"``,
     ``"sandbox"``, ``"inspector"`` or ``"auto"`` (the simulator for a controlled
@@ -79,11 +82,18 @@ def open_window(
     if kind == "simulator":
         from skelarm_gui.simulator import SimulatorWindow
 
-        return SimulatorWindow(scenario, show_com=show_com, speed=speed, record=record)
+        return SimulatorWindow(
+            scenario,
+            show_com=show_com,
+            speed=speed,
+            record=record,
+            paused=paused,
+            reloader=reloader,
+        )
     if kind == "sandbox":
         from skelarm_gui.sandbox import DynamicsSandbox
 
-        return DynamicsSandbox(scenario, show_com=show_com, speed=speed)
+        return DynamicsSandbox(scenario, show_com=show_com, speed=speed, paused=paused)
     if kind == "inspector":
         from skelarm_gui.inspector import KinematicsInspector
 
@@ -98,18 +108,42 @@ def launch(
     speed: float = 1.0,
     kind: str = "auto",
     record: bool = True,
+    paused: bool = False,
+    reload: Any = None,
     **overrides: Any,
 ) -> int:
     """Open the window that fits the scenario and run the Qt event loop until it closes.
 
     ``overrides`` are those of `prepare_scenario` (``task``, ``controller``,
-    ``initial``, ``pose``, ``enforce_limits``, ``registry``). Returns the exit code.
+    ``initial``, ``pose``, ``enforce_limits``, ``registry``). ``reload`` builds the
+    scenario again for F5 (default: the same path and overrides, or the scenario's
+    file). Returns the exit code:
+    2 (with a message on stderr saying how to run headless) when there is no display.
     Raises `skelarm.ConfigError` for a bad scenario (before any window opens).
     """
     scenario = prepare_scenario(scenario_or_path, **overrides)
-    from skelarm_gui.scene import ensure_application
+    from skelarm_gui.scene import DisplayUnavailable, ensure_application, require_display
 
+    try:
+        require_display()
+    except DisplayUnavailable as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
     app = ensure_application()
-    window = open_window(scenario, kind=kind, show_com=show_com, speed=speed, record=record)
+    if reload is None and not isinstance(scenario_or_path, Scenario):
+        path = scenario_or_path
+
+        def reload() -> Scenario:
+            return prepare_scenario(path, **overrides)
+
+    window = open_window(
+        scenario,
+        kind=kind,
+        show_com=show_com,
+        speed=speed,
+        record=record,
+        paused=paused,
+        reloader=reload,
+    )
     window.show()
     return int(app.exec())

@@ -2,13 +2,17 @@
 driving a `LiveSession`, the arm view with the drag spring, the pause / step / reset
 controls and keys, and a panel of live channel plots.
 
-Keys: Space pauses/resumes, → steps once while paused, Backspace resets.
+Keys: Space pauses/resumes, → steps once while paused, Backspace resets, F fits the
+view, ? or F1 shows the help, Ctrl+P saves a screenshot, Ctrl+W / Ctrl+Q close.
+Mouse: left-drag on the arm pulls it, the wheel zooms, right or middle drag pans.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,17 +38,31 @@ from skelarm.recording import ChannelInfo
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox
-from skelarm_gui.session import LiveSession, Pacer
+from skelarm_gui.session import LiveSession, Pacer, RunStopped
+from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
 __all__ = ["LivePlots", "LiveWindow"]
 
 FloatArray = NDArray[np.float64]
 
 TICK_MS = 16  # ~60 Hz redraw; the plant runs as many steps per tick as real time needs
+STEP_BUDGET = 0.012
+"""Wall time (s) a tick may spend stepping the plant: with a slow controller the run
+falls behind real time (the RTF label says by how much) while the window keeps
+redrawing and taking input at ≥ 30 per second."""
+PICK_RADIUS_PX = 14.0
+"""A left press grabs the arm only this close (pixels) to a link or the tip."""
+
+
+def _stamp() -> str:
+    return datetime.now().strftime("%Y%m%d-%H%M%S")
 
 
 class LivePlots(QWidget):
     """A column of `ChannelPlot`s, each with a channel chooser, fed one sample per tick.
+
+    Every channel fed is kept for the last ``window`` seconds, so choosing another
+    channel shows what is already recorded at once, not an empty plot.
 
     Args:
         defaults: the channel initially shown in each plot (one plot per entry).
@@ -57,15 +75,18 @@ class LivePlots(QWidget):
         super().__init__(parent)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(4, 4, 4, 4)
+        self.window = float(window)
         self.plots: list[ChannelPlot] = []
         self.choosers: list[QComboBox] = []
         self._known: list[str] = []
+        self._history: dict[str, tuple[list[float], list[FloatArray], ChannelInfo]] = {}
+        self._marker: tuple[float, str] | None = None
         for name in defaults:
             chooser = QComboBox()
             chooser.addItem(name)
             chooser.setFocusPolicy(Qt.FocusPolicy.NoFocus)
             plot = ChannelPlot(window=window)
-            chooser.currentTextChanged.connect(lambda _text, p=plot: p.clear())
+            chooser.currentTextChanged.connect(lambda text, p=plot: self._show(p, text))
             layout.addWidget(chooser)
             layout.addWidget(plot, 1)
             self.plots.append(plot)
@@ -82,8 +103,19 @@ class LivePlots(QWidget):
             chooser.addItem(name)
         chooser.setCurrentText(name)
 
+    def _show(self, plot: ChannelPlot, name: str) -> None:
+        plot.clear()
+        kept = self._history.get(name)
+        if kept is not None and kept[0]:
+            times, values, info = kept
+            plot.set_title(info.label or name)
+            plot.set_series(
+                name, times, np.array(values), column_labels=info.columns, unit=info.unit
+            )
+
     def feed(self, t: float, values: dict[str, tuple[FloatArray, ChannelInfo]]) -> None:
-        """Append the current value of each shown channel at time ``t`` (s)."""
+        """Append the current value of every channel at time ``t`` (s); the shown ones
+        are plotted."""
         names = sorted(values)
         if names != self._known:
             self._known = names
@@ -94,6 +126,17 @@ class LivePlots(QWidget):
                 chooser.addItems(sorted(set(names) | {current}))
                 chooser.setCurrentText(current)
                 chooser.blockSignals(False)
+        for name, (value, info) in values.items():
+            times, rows, _ = self._history.setdefault(name, ([], [], info))
+            if rows and np.shape(rows[-1]) != np.shape(value):
+                times.clear()
+                rows.clear()
+            times.append(float(t))
+            rows.append(np.array(value, dtype=np.float64))
+            drop = 0
+            while drop < len(times) - 1 and times[drop] < t - self.window:
+                drop += 1
+            del times[:drop], rows[:drop]
         for chooser, plot in zip(self.choosers, self.plots, strict=True):
             name = chooser.currentText()
             if name not in values:
@@ -102,8 +145,14 @@ class LivePlots(QWidget):
             plot.set_title(info.label or name)
             plot.append(name, t, value, column_labels=info.columns, unit=info.unit)
 
+    def set_marker(self, t: float | None, label: str = "") -> None:
+        """A labelled vertical line at ``t`` (s) on every plot (None removes it)."""
+        for plot in self.plots:
+            plot.set_marker(t, label)
+
     def clear(self) -> None:
-        """Empty every plot (after a reset)."""
+        """Empty every plot and the kept history (after a reset)."""
+        self._history.clear()
         for plot in self.plots:
             plot.clear()
 
@@ -117,9 +166,17 @@ class LiveWindow(QMainWindow):
         autostart: start the timer at once (tests pass False and call `advance`).
     """
 
-    def __init__(self, session: LiveSession, *, speed: float = 1.0, autostart: bool = True) -> None:
+    def __init__(
+        self,
+        session: LiveSession,
+        *,
+        speed: float = 1.0,
+        autostart: bool = True,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
         super().__init__()
         self.session = session
+        self.clock = clock  # wall clock of the pacing and the step budget (tests fake it)
         self.pacer = Pacer(session.simulation.dt, speed=speed)
         self.running = True
         self.show_com = False
@@ -129,7 +186,7 @@ class LiveWindow(QMainWindow):
         # reach the shortcuts instead of being typed into a spin box.
         self.view.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
         self.view.pressed.connect(self._grab)
-        self.view.dragged.connect(self._grab)
+        self.view.dragged.connect(self._drag)
         self.view.released.connect(self._let_go)
         self.timer = QTimer(self)
         self.timer.setInterval(TICK_MS)
@@ -160,9 +217,11 @@ class LiveWindow(QMainWindow):
         self.com_box.toggled.connect(self._set_show_com)
         self.toolbar.addWidget(self.com_box)
 
-        self.status_label = QLabel()
+        # Elided, so no message can widen the window; the RTF keeps its own fixed slot.
+        self.status_label = ElidedLabel()
         self.rtf_label = QLabel()
-        self.rtf_label.setMinimumWidth(120)
+        self.rtf_label.setFixedWidth(96)
+        self.rtf_label.setAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
         bar = QStatusBar()
         bar.addWidget(self.status_label, 1)
         bar.addPermanentWidget(self.rtf_label)
@@ -172,9 +231,57 @@ class LiveWindow(QMainWindow):
         self._shortcut(Qt.Key.Key_Space, self.toggle_pause)
         self._shortcut(Qt.Key.Key_Right, self.step_once)
         self._shortcut(Qt.Key.Key_Backspace, self.reset)
+        self._shortcut(Qt.Key.Key_F, self.view.fit)
+        self._shortcut(Qt.Key.Key_Question, self.toggle_help)
+        self._shortcut(Qt.Key.Key_F1, self.toggle_help)
+        self._shortcut(Qt.Key.Key_Escape, self._escape)
+        for keys, slot in (
+            ("Ctrl+W", self.close),
+            ("Ctrl+Q", self.close),
+            ("Ctrl+P", self.save_screenshot),
+        ):
+            shortcut = QShortcut(QKeySequence(keys), self)
+            shortcut.activated.connect(slot)
         self.view.setFocus()
         if autostart:
             self.timer.start()
+
+    # -- help and capture ------------------------------------------------------------
+    def help_lines(self) -> list[str]:
+        """The help panel: "key\tmeaning" rows (subclasses add theirs)."""
+        return [
+            "Keys and mouse",
+            "Space\tpause / resume",
+            "→\tone plant step (while paused)",
+            "Backspace\treset to the initial state",
+            "left-drag on the arm\tpull the grabbed point with a spring",
+            "wheel\tzoom about the mouse",
+            "right / middle drag\tpan",
+            "F\tfit the view to the task again",
+            "Ctrl+P\tsave a screenshot of the window (PNG)",
+            "? or F1\tthis help (Esc hides it)",
+            "Ctrl+W, Ctrl+Q\tclose the window",
+        ]
+
+    def _escape(self) -> None:
+        # Esc hides the help and, from a spin box being typed in, hands the keys back.
+        self.view.set_help([])
+        self.view.setFocus()
+
+    def toggle_help(self) -> None:
+        """Show or hide the help panel over the view."""
+        self.view.set_help([] if self.view.help_shown else self.help_lines())
+
+    def save_screenshot(self, path: str | Path | None = None) -> Path:
+        """Save the whole window as a PNG (default ``skelarm-<time>.png`` in the current
+        directory); returns the path and says so in the status bar."""
+        target = Path(path) if path is not None else Path(f"skelarm-{_stamp()}.png")
+        if not self.grab().save(str(target)):
+            self.message = f"screenshot failed: cannot write {target}"
+        else:
+            self.message = f"screenshot saved to {target}"
+        self.refresh()
+        return target
 
     # -- widget helpers ------------------------------------------------------------
     def _button(self, text: str, slot: object, tip: str) -> QPushButton:
@@ -197,24 +304,23 @@ class LiveWindow(QMainWindow):
         *,
         decimals: int = 2,
     ) -> QDoubleSpinBox:
-        box = QDoubleSpinBox()
+        # Arrow clicks, the wheel, Enter and Escape hand the keys back to the arm view.
+        box = ViewerSpinBox(self.view.setFocus)
         box.setDecimals(decimals)  # before the value, which is rounded to the decimals
         box.setRange(lo, hi)
         box.setValue(value)
         box.setSingleStep(step)
         box.setSuffix(suffix)
         box.setToolTip(tip)
-        box.setKeyboardTracking(False)
-        box.editingFinished.connect(self.view.setFocus)  # give the keys back to the view
         return box
 
-    def _labelled(self, text: str, widget: QWidget) -> None:
+    def _labelled(self, text: str, widget: QWidget, bar: QToolBar | None = None) -> None:
         holder = QWidget()
         row = QHBoxLayout(holder)
         row.setContentsMargins(6, 0, 6, 0)
         row.addWidget(QLabel(text))
         row.addWidget(widget)
-        self.toolbar.addWidget(holder)
+        (bar or self.toolbar).addWidget(holder)
 
     def _shortcut(self, key: Qt.Key, slot: object) -> QShortcut:
         shortcut = QShortcut(QKeySequence(key), self)
@@ -235,25 +341,33 @@ class LiveWindow(QMainWindow):
 
     # -- running -------------------------------------------------------------------
     def _tick(self) -> None:
-        now = time.perf_counter()
+        now = self.clock()
         elapsed = 0.0 if self._last_wall is None else now - self._last_wall
         self._last_wall = now
         if not self.running:
             return
         steps = self.pacer.due(elapsed)
-        self.advance(steps)
-        self.pacer.note(elapsed, steps)
+        done = self.advance(steps, until=now + STEP_BUDGET)
+        # Only the steps that ran count: the RTF drops honestly when the budget ran out.
+        self.pacer.note(elapsed, done)
 
-    def advance(self, steps: int) -> None:
-        """Run ``steps`` plant steps now and redraw (a divergence pauses with a message)."""
+    def advance(self, steps: int, *, until: float | None = None) -> int:
+        """Run up to ``steps`` plant steps now (with ``until``, only while the wall clock
+        is before it) and redraw; returns the steps done. A divergence, a plugin's
+        exception or an absurd state pauses the run with a message."""
+        done = 0
         if steps > 0:
             try:
-                self.session.step(steps)
+                done = self.session.step(steps, until=until, clock=self.clock)
             except SimulationError as exc:
                 self.message = f"stopped: {exc}"
                 self.set_running(False)  # paused like the Pause button: Step works
+            except RunStopped as exc:
+                self.message = str(exc)
+                self.set_running(False)
             self.after_steps()
         self.refresh()
+        return done
 
     def after_steps(self) -> None:
         """Hook after plant steps ran (subclasses feed plots)."""
@@ -279,7 +393,7 @@ class LiveWindow(QMainWindow):
     def reset(self) -> None:
         """Back to the initial state (the run stays paused or running as it was)."""
         self.session.reset()
-        if self.message.startswith("stopped:"):
+        if self.message.startswith("stopped"):
             self.message = ""  # the divergence is gone with the run it stopped
         self.pacer.restart()
         self.after_reset()
@@ -301,11 +415,16 @@ class LiveWindow(QMainWindow):
 
     # -- dragging ------------------------------------------------------------------
     def _grab(self, point: FloatArray) -> None:
-        self.session.spring.hold(point)
+        # Only a press on the arm grabs it: a click elsewhere just focuses the view.
+        self.session.grab(point, self.view.metres_per_pixel() * PICK_RADIUS_PX)
+        self.refresh()
+
+    def _drag(self, point: FloatArray) -> None:
+        self.session.drag(point)
         self.refresh()
 
     def _let_go(self, _point: FloatArray) -> None:
-        self.session.spring.release()
+        self.session.release()
         self.refresh()
 
     # -- drawing -------------------------------------------------------------------
@@ -328,6 +447,7 @@ class LiveWindow(QMainWindow):
             overlay=overlay if overlay is not None else Overlay(),
             show_com=self.show_com,
             tip_force=s.tip_force,
+            force_point=s.grip_point,
             drag_anchor=s.spring.anchor,
             trail=s.trail if len(s.trail) > 1 else None,
             hud=hud,

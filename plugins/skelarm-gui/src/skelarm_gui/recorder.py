@@ -62,7 +62,14 @@ from skelarm_gui.recorder_session import (
     TeachRecorder,
     load_robot,
 )
-from skelarm_gui.scene import Scene, ViewBox, ensure_application
+from skelarm_gui.scene import (
+    DisplayUnavailable,
+    Scene,
+    ViewBox,
+    ensure_application,
+    require_display,
+)
+from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
 __all__ = ["TeachRecorderWindow", "build_parser", "main"]
 
@@ -120,16 +127,14 @@ class TeachRecorderWindow(QMainWindow):
         self.stiffness_box: QDoubleSpinBox | None = None
         if recorder.mode == "dynamics":
             self.toolbar.addSeparator()
-            box = QDoubleSpinBox()
+            box = ViewerSpinBox(self.view.setFocus)  # arrow clicks give the keys back
             box.setRange(1.0, 1e5)
             box.setDecimals(0)
             box.setSingleStep(50.0)
             box.setSuffix(" N/m")
             box.setValue(recorder.spring.stiffness)
             box.setToolTip("Stiffness of the drag spring")
-            box.setKeyboardTracking(False)
             box.valueChanged.connect(self._set_stiffness)
-            box.editingFinished.connect(self.view.setFocus)
             holder = QWidget()
             row = QHBoxLayout(holder)
             row.setContentsMargins(6, 0, 6, 0)
@@ -159,7 +164,7 @@ class TeachRecorderWindow(QMainWindow):
         splitter.setStretchFactor(1, 2)
         self.setCentralWidget(splitter)
 
-        self.status_label = QLabel()
+        self.status_label = ElidedLabel()  # a long path cannot widen the window
         bar = QStatusBar()
         bar.addWidget(self.status_label, 1)
         self.setStatusBar(bar)
@@ -205,8 +210,7 @@ class TeachRecorderWindow(QMainWindow):
         answer = QMessageBox.question(
             self,
             "Discard the recording?",
-            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\n"
-            "Start a new one and discard it?",
+            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\nDiscard it?",
             QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
             QMessageBox.StandardButton.Cancel,
         )
@@ -239,7 +243,10 @@ class TeachRecorderWindow(QMainWindow):
         return path
 
     def reset(self) -> None:
-        """Arm back to the start; the recording is discarded."""
+        """Arm back to the start; an unsaved recording is only discarded once
+        `confirm_discard` agrees."""
+        if self.recorder.unsaved and not self.confirm_discard():
+            return
         self.recorder.reset()
         self.message = ""
         self.refresh()
@@ -341,7 +348,10 @@ class TeachRecorderWindow(QMainWindow):
         self.view.setFocus()
 
     def closeEvent(self, event: object) -> None:  # Qt API name
-        """Stop the timer with the window."""
+        """Ask before an unsaved recording goes with the window; stop the timer."""
+        if self.recorder.unsaved and not self.confirm_discard():
+            event.ignore()  # type: ignore[attr-defined]
+            return
         self.timer.stop()
         super().closeEvent(event)  # type: ignore[arg-type]
 
@@ -419,6 +429,11 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "trajectory_recorder.
     try:
         recorder = build_recorder(args)
     except ConfigError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    try:
+        require_display()
+    except DisplayUnavailable as exc:
         print(str(exc), file=sys.stderr)
         return 2
     app = ensure_application()

@@ -18,7 +18,7 @@ from skelarm import Scenario
 from skelarm.recording import ChannelInfo
 from skelarm_gui.live import LiveWindow
 from skelarm_gui.plots import ChannelPlot
-from skelarm_gui.scene import Scene, ViewBox
+from skelarm_gui.scene import Scene, ViewBox, wrapped_degrees
 from skelarm_gui.session import FreeMotionSession
 
 __all__ = ["DynamicsSandbox"]
@@ -35,6 +35,7 @@ class DynamicsSandbox(LiveWindow):
         show_com: draw the link centres of mass.
         speed: real-time multiplier.
         autostart: run the timer at once (tests pass False and drive `advance`).
+        paused: open paused (Space starts the run).
     """
 
     def __init__(
@@ -44,6 +45,7 @@ class DynamicsSandbox(LiveWindow):
         show_com: bool = False,
         speed: float = 1.0,
         autostart: bool = True,
+        paused: bool = False,
     ) -> None:
         sim = scenario.simulator
         session = FreeMotionSession(
@@ -91,6 +93,8 @@ class DynamicsSandbox(LiveWindow):
         self.com_box.setChecked(show_com)
         self.fit_view(ViewBox.fit(scenario.skeleton.model))
         self.resize(1100, 620)
+        if paused:
+            self.set_running(False)
         self.refresh()
 
     def set_friction(self, value: float) -> None:
@@ -122,7 +126,7 @@ class DynamicsSandbox(LiveWindow):
         self.potential_label.setText(f"{pe:.4f} J")
         self.total_label.setText(f"{ke + pe:.4f} J")
         sk = self.session.skeleton
-        q = ", ".join(f"{v:.1f}" for v in np.rad2deg(sk.q))
+        q = ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q))
         notice = f" · {self.message}" if self.message else ""
         self.status_label.setText(
             f"t = {self.session.time:.3f} s  ·  q = ({q}) deg  ·  tip ({sk.tip[0]:.3f}, "
