@@ -35,7 +35,7 @@ from skelarm.model import ArmModel, Skeleton
 from skelarm.plugins import Registry
 from skelarm.recording import ChannelInfo, StateLog
 from skelarm.simulate import Simulation
-from skelarm.task import apply_active_target, multi_target_specs
+from skelarm.task import multi_target_specs, with_active_target
 
 __all__ = [
     "ShiftedClock",
@@ -107,13 +107,13 @@ def retarget(
     """
     from skelarm.scenario import scenario_from_config
 
-    new = apply_active_target(config, index)
+    new = with_active_target(config, index)
     controller = simulation.controller
     inner = controller.inner if isinstance(controller, ShiftedClock) else controller
     if isinstance(inner, Retargetable):
         scenario = scenario_from_config(new, source=source, registry=registry)
         assert scenario.task is not None and scenario.task.target is not None
-        inner.set_target(np.array(scenario.task.target.pos, dtype=np.float64))
+        inner.set_target(np.array(scenario.task.target, dtype=np.float64))
         return scenario
     here = simulation.skeleton
     model = here.model
@@ -220,8 +220,9 @@ def replay_log(
     retargets applied at the steps they happened (what `rerun_log` calls for such a log)."""
     from skelarm.scenario import _run_arguments, resolve_run, run_metadata, scenario_from_log
 
-    scenario = scenario_from_log(log, registry=registry)
-    settings = resolve_run(scenario, **_run_arguments(log))
+    scenario, _ = scenario_from_log(log, registry=registry)
+    arguments = _run_arguments(log)
+    settings = resolve_run(scenario, gravity=arguments.pop("grav_vec", None), **arguments)
     steps = settings.steps
     n = scenario.skeleton.num_joints
     forces = _inputs(log, "f_ext", steps, 2)

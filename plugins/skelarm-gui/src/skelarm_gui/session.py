@@ -53,7 +53,6 @@ from skelarm import (
     TargetMarker,
     Task,
     active_target_index,
-    apply_active_target,
     kinetic_energy,
     multi_target_specs,
     potential_energy,
@@ -64,6 +63,7 @@ from skelarm.interactive import ShiftedClock, point_force_torque, restart, retar
 from skelarm.recording import ChannelInfo
 from skelarm.scenario import resolve_run, run_metadata
 from skelarm.simulate import ControllerError
+from skelarm.task import with_active_target
 
 __all__ = [
     "ABSURD_JOINT_SPEED",
@@ -294,8 +294,8 @@ def task_overlay(scenario: Scenario, task: Task | None = None) -> Overlay:
     spec = scenario.registry.task_type(task.type)
     if spec.overlay is not None:
         return spec.overlay(task, scenario.skeleton.clone())
-    if task.target is not None:
-        t = task.target
+    t = task.target_spec
+    if t is not None:
         return Overlay(targets=[TargetMarker(tuple(t.pos), t.tolerance, t.color, t.label)])
     return Overlay()
 
@@ -561,7 +561,7 @@ class ScenarioSession(LiveSession):
         a new recording starts when Record is on."""
         config = self.base_config
         if self.active_index is not None:
-            config = apply_active_target(config, self.active_index)
+            config = with_active_target(config, self.active_index)
         self.release()
         self._start(self._scenario_for(config))
 
@@ -638,7 +638,7 @@ class ScenarioSession(LiveSession):
         sim = self.simulation
         if sim.step_index == 0:
             self.active_index = index
-            config = apply_active_target(self.base_config, index)
+            config = with_active_target(self.base_config, index)
             self._start(self._scenario_for(config))  # nothing ran yet: a clean new run
             return True
         previous = self.last_frame.get("dq", sim.skeleton.dq)
@@ -707,7 +707,7 @@ class ScenarioSession(LiveSession):
     def _active_target(self) -> Target | None:
         if self._targets is not None and self.active_index is not None:
             return self._targets[self.active_index]
-        return self.task.target
+        return self.task.target_spec
 
     def live_channels(self) -> dict[str, tuple[FloatArray, ChannelInfo]]:
         """As `LiveSession.live_channels`, plus ``tip_error`` (mm) to the current goal.
