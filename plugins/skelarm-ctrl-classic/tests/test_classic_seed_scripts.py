@@ -153,7 +153,9 @@ def test_without_save_the_gui_gets_the_scenario_with_its_overrides(
 
     def fake_launch(scenario: Any, **options: Any) -> int:
         launched.append(scenario)
-        assert options == {"show_com": False, "speed": 1.0, "record": True}
+        reload = options.pop("reload")
+        assert callable(reload)  # F5 in the window reloads the scenario and its overrides
+        assert options == {"show_com": False, "speed": 1.0, "record": True, "paused": False}
         return 0
 
     monkeypatch.setattr(seedcli, "_launch_gui", lambda: fake_launch)
