@@ -9,9 +9,14 @@ health check): tests carry no wall-clock bounds, and on a busy shared machine th
 checks fail tests that are correct.
 """
 
+import os
+
 from hypothesis import HealthCheck, settings
 
 pytest_plugins = ["skelarm.testing", "pytester"]
 
 settings.register_profile("skelarm", deadline=None, suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile("skelarm")
+# CI runs the same examples every time (a red CI names a real, reproducible case);
+# developers keep exploring new ones.
+settings.register_profile("skelarm-ci", parent=settings.get_profile("skelarm"), derandomize=True)
+settings.load_profile("skelarm-ci" if os.environ.get("CI") else "skelarm")
