@@ -18,13 +18,13 @@ from skelarm import (
     Registry,
     Skeleton,
     StateLog,
-    apply_active_target,
     compare_logs,
     load_scenario,
     rerun_log,
     run_scenario,
     scenario_from_config,
 )
+from skelarm.task import with_active_target
 from skelarm_gui.live import STEP_BUDGET
 from skelarm_gui.simulator import SimulatorWindow
 
@@ -209,7 +209,7 @@ def test_retargeting_a_joint_tracker_keeps_the_tip_moving_and_reruns_bit_for_bit
     assert np.abs(log["tau"][500] - log["tau"][499]).max() < 0.01  # no torque step at the switch
     # No spike: the redirected reach needs no more torque than reaching target 2 from rest.
     scenario = load_scenario(path, registry=installed)
-    config = apply_active_target(scenario.config, 1)
+    config = with_active_target(scenario.config, 1)
     direct = run_scenario(scenario_from_config(config, registry=installed))
     assert tau[500:].max() < 1.2 * np.abs(direct["tau"]).max()
     assert log.extra["run"]["interactive"]["retargets"][0]["step"] == 500

@@ -45,7 +45,7 @@ def test_the_issue_example_gives_four_runs(plugins: Registry, tmp_path: Path, wh
     ]
     scenarios = s.check()
     assert scenarios[1].controller_config["kp"] == 100.0
-    np.testing.assert_array_equal(scenarios[1].task.target.pos, [0.5, 1.0])
+    np.testing.assert_array_equal(scenarios[1].task.target, [0.5, 1.0])
     assert scenarios[1].controller_config["kd"] == 30.0  # the base's other keys stay
 
 

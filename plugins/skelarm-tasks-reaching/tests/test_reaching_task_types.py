@@ -210,7 +210,9 @@ def test_metrics_values_are_plain_python_types() -> None:
 
 def _reference(registry: Registry, **task: Any) -> Any:
     scenario = scenario_from_config(
-        with_task(type="reaching", target=[0.55, 1.21], **task), registry=registry
+        with_task(type="reaching", target=[0.55, 1.21], **task),
+        registry=registry,
+        controlled=False,
     )
     assert scenario.task is not None
     return registry.task_type("reaching").reference_builder(
