@@ -82,6 +82,9 @@ def test_every_kernel_matches_the_single_arm_kernel_bit_for_bit(n: int) -> None:
         one = np.empty(n)
         kernels.rnea_into(arm.packed, q[a], dq[a], ddq[a], g[a], f[a], mu[a], one)
         np.testing.assert_array_equal(out[:, a], one)
+        scratch = np.full(7 * n, np.nan)  # whatever the caller's scratch holds
+        kernels.rnea_work_into(arm.packed, q[a], dq[a], ddq[a], g[a], f[a], mu[a], scratch, one)
+        np.testing.assert_array_equal(out[:, a], one)
         mass = np.empty((n, n))
         kernels.mass_matrix_into(arm.packed, q[a], mass)
         np.testing.assert_array_equal(M[:, :, a], mass)

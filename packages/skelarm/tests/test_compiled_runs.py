@@ -21,7 +21,7 @@ from skelarm import (
     scenario_from_config,
     simulate_controlled,
 )
-from skelarm.compiled import sample_joint_reference, tip_jacobian
+from skelarm.compiled import sample_joint_reference, sample_joint_reference_from, tip_jacobian
 from skelarm.control import SampledJointReference
 from skelarm.kinematics import forward_kinematics
 from skelarm.model import ArmModel, Skeleton
@@ -172,6 +172,30 @@ def test_sample_joint_reference_is_the_python_sampler_bit_for_bit() -> None:
         sample_joint_reference(table, float(t), *out)
         for got, expected in zip(out, reference.sample(float(t)), strict=True):
             np.testing.assert_array_equal(got, expected)
+
+
+def test_the_cursor_sampler_is_the_sampler_for_any_cursor() -> None:
+    # A run moving forward (the cursor then walks), jumps back and forth (it searches),
+    # sample times, times between and outside the table, and cursors of any value.
+    rng = np.random.default_rng(4)
+    times = np.cumsum(rng.uniform(0.001, 0.01, 40))
+    table = np.ascontiguousarray(np.column_stack([times, rng.normal(size=(40, 6))]))
+    forward = np.sort(rng.uniform(times[0] - 0.02, times[-1] + 0.02, 300))
+    probes = np.concatenate([times, forward, rng.permutation(forward), times[::-1]])
+    cursor = np.zeros(1)
+    got, expected = [np.empty(2) for _ in range(3)], [np.empty(2) for _ in range(3)]
+    for t in probes:
+        sample_joint_reference(table, float(t), *expected)
+        sample_joint_reference_from(table, float(t), cursor, *got)
+        for a, b in zip(got, expected, strict=True):
+            np.testing.assert_array_equal(a, b)
+    for hint in (-3.0, 0.0, 0.5, 7.0, 39.0, 40.0, 1e9, np.nan, np.inf):
+        for t in (times[0], times[5] + 1e-4, times[-1], times[-1] + 1.0, times[0] - 1.0):
+            cursor[0] = hint
+            sample_joint_reference(table, float(t), *expected)
+            sample_joint_reference_from(table, float(t), cursor, *got)
+            for a, b in zip(got, expected, strict=True):
+                np.testing.assert_array_equal(a, b)
 
 
 def test_tip_jacobian_matches_forward_kinematics() -> None:

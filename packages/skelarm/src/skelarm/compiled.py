@@ -51,6 +51,7 @@ __all__ = [
     "no_update",
     "run_compiled",
     "sample_joint_reference",
+    "sample_joint_reference_from",
     "tip_jacobian",
 ]
 
@@ -94,33 +95,83 @@ def sample_joint_reference(ref, t, q_r, dq_r, ddq_r):
     the last value at rest after the last, a sample itself on a sample time, linear
     interpolation between samples (same expression, same rounding).
     """
-    n = q_r.shape[0]
     last = ref.shape[0] - 1
     if t <= ref[0, 0]:
-        row = 0
+        _copy_row(ref, 0, q_r, dq_r, ddq_r)
     elif t > ref[last, 0]:
-        for i in range(n):
-            q_r[i] = ref[last, 1 + i]
-            dq_r[i] = 0.0
-            ddq_r[i] = 0.0
-        return
+        _hold_last(ref, q_r, dq_r, ddq_r)
     else:
-        lo = 0  # binary search: the first index with time >= t (numpy's searchsorted)
-        hi = last
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if ref[mid, 0] < t:
-                lo = mid + 1
-            else:
-                hi = mid
-        row = lo
-        if ref[row, 0] != t:
-            w = (t - ref[row - 1, 0]) / (ref[row, 0] - ref[row - 1, 0])
-            for i in range(n):
-                q_r[i] = (1.0 - w) * ref[row - 1, 1 + i] + w * ref[row, 1 + i]
-                dq_r[i] = (1.0 - w) * ref[row - 1, 1 + n + i] + w * ref[row, 1 + n + i]
-                ddq_r[i] = (1.0 - w) * ref[row - 1, 1 + 2 * n + i] + w * ref[row, 1 + 2 * n + i]
-            return
+        _sample_row(ref, t, _first_at_or_after(ref, t, 0, last), q_r, dq_r, ddq_r)
+
+
+@compiled_function
+def sample_joint_reference_from(ref, t, cursor, q_r, dq_r, ddq_r):
+    """`sample_joint_reference` (the same values, bit for bit), faster along a run.
+
+    ``cursor`` (a one-element array the caller keeps between calls, e.g. in a law's
+    ``work``) holds the row the last call found. It is only a hint: when ``t`` lies
+    after the time of the row before it (a run moving forward), the search walks on
+    from there — a row or two per step instead of a binary search over the whole
+    table and its cache misses — and otherwise searches the table as usual. Any
+    value of the cursor gives the same result.
+    """
+    last = ref.shape[0] - 1
+    if t <= ref[0, 0]:
+        _copy_row(ref, 0, q_r, dq_r, ddq_r)
+    elif t > ref[last, 0]:
+        _hold_last(ref, q_r, dq_r, ddq_r)
+    else:
+        hint = cursor[0]
+        row = int(hint) if 0.0 < hint <= last else 0  # also rejects NaN
+        if row > 0 and ref[row - 1, 0] < t:
+            while ref[row, 0] < t:  # stops at last at the latest: t <= ref[last, 0]
+                row += 1
+        else:
+            row = _first_at_or_after(ref, t, 0, last)
+        cursor[0] = row
+        _sample_row(ref, t, row, q_r, dq_r, ddq_r)
+
+
+@compiled_function
+def _first_at_or_after(ref, t, lo, hi):
+    """The first row in [lo, hi] whose time is >= t (numpy's searchsorted, side left)."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if ref[mid, 0] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@compiled_function
+def _hold_last(ref, q_r, dq_r, ddq_r):
+    n = q_r.shape[0]
+    last = ref.shape[0] - 1
+    for i in range(n):
+        q_r[i] = ref[last, 1 + i]
+        dq_r[i] = 0.0
+        ddq_r[i] = 0.0
+
+
+@compiled_function
+def _sample_row(ref, t, row, q_r, dq_r, ddq_r):
+    """The sample at ``t`` from ``row``, the first row at or after ``t``: that row on
+    its own time, else interpolated from the row before."""
+    n = q_r.shape[0]
+    if ref[row, 0] == t:
+        _copy_row(ref, row, q_r, dq_r, ddq_r)
+        return
+    w = (t - ref[row - 1, 0]) / (ref[row, 0] - ref[row - 1, 0])
+    for i in range(n):
+        q_r[i] = (1.0 - w) * ref[row - 1, 1 + i] + w * ref[row, 1 + i]
+        dq_r[i] = (1.0 - w) * ref[row - 1, 1 + n + i] + w * ref[row, 1 + n + i]
+        ddq_r[i] = (1.0 - w) * ref[row - 1, 1 + 2 * n + i] + w * ref[row, 1 + 2 * n + i]
+
+
+@compiled_function
+def _copy_row(ref, row, q_r, dq_r, ddq_r):
+    n = q_r.shape[0]
     for i in range(n):
         q_r[i] = ref[row, 1 + i]
         dq_r[i] = ref[row, 1 + n + i]

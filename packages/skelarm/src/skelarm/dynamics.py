@@ -54,12 +54,17 @@ _jit = kernel  # numba.njit(cache=True, nogil=True), compiled on first use
 # --------------------------------------------------------------------------------------
 @_jit
 def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
+    _rnea_work_kernel(P, q, dq, ddq, g, f_tip, friction, np.empty(7 * q.shape[0]), tau)
+
+
+@_jit
+def _rnea_work_kernel(P, q, dq, ddq, g, f_tip, friction, w, tau):
     n = q.shape[0]
     # Forward pass: COM accelerations in the world frame. Gravity enters as a base
     # acceleration of -g, the usual RNEA trick.
-    # One work array (COM acceleration, joint-to-joint and joint-to-COM vectors,
-    # angular acceleration per link): allocations dominate the cost on short arms.
-    w = np.empty((n, 7))
+    # One flat work array w (7n) from the caller, 7 values per link (COM acceleration,
+    # joint-to-joint and joint-to-COM vectors, angular acceleration): allocations
+    # dominate the cost on short arms, and a law called every step passes its own.
     theta = 0.0
     omega = 0.0
     acc = 0.0
@@ -76,26 +81,28 @@ def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
         sx = P[i, 3] * c - P[i, 4] * sn
         sy = P[i, 3] * sn + P[i, 4] * c
         w2 = omega * omega
-        w[i, 0] = apx - acc * sy - w2 * sx
-        w[i, 1] = apy + acc * sx - w2 * sy
+        k = 7 * i
+        w[k] = apx - acc * sy - w2 * sx
+        w[k + 1] = apy + acc * sx - w2 * sy
         apx += -acc * ry - w2 * rx
         apy += acc * rx - w2 * ry
-        w[i, 2] = rx
-        w[i, 3] = ry
-        w[i, 4] = sx
-        w[i, 5] = sy
-        w[i, 6] = acc
+        w[k + 2] = rx
+        w[k + 3] = ry
+        w[k + 4] = sx
+        w[k + 5] = sy
+        w[k + 6] = acc
     # Backward pass: force f and moment m that link i-1 exerts on link i. The world
     # pushes on the tip with f_tip, i.e. a "child" force of -f_tip.
     fx = -f_tip[0]
     fy = -f_tip[1]
     m = 0.0
     for i in range(n - 1, -1, -1):
-        fix = P[i, 1] * w[i, 0] + fx
-        fiy = P[i, 1] * w[i, 1] + fy
-        dx = w[i, 2] - w[i, 4]
-        dy = w[i, 3] - w[i, 5]
-        m = P[i, 2] * w[i, 6] + m + (w[i, 4] * fiy - w[i, 5] * fix) + (dx * fy - dy * fx)
+        k = 7 * i
+        fix = P[i, 1] * w[k] + fx
+        fiy = P[i, 1] * w[k + 1] + fy
+        dx = w[k + 2] - w[k + 4]
+        dy = w[k + 3] - w[k + 5]
+        m = P[i, 2] * w[k + 6] + m + (w[k + 4] * fiy - w[k + 5] * fix) + (dx * fy - dy * fx)
         tau[i] = m + friction[i] * dq[i]
         fx = fix
         fy = fiy

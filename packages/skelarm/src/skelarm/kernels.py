@@ -22,6 +22,7 @@ com x, com y, q min, q max.
 | kernel | arguments (outputs last) |
 |---|---|
 | `rnea_into` | P, q, dq, ddq, gravity (2,), f_tip (2,), friction (n,), tau_out (n,) |
+| `rnea_work_into` | as `rnea_into`, with a scratch array work (7n,) before tau_out: allocates nothing (for code called every step, such as a control law) |
 | `mass_matrix_into` | P, q, M_out (n, n) |
 | `forward_dynamics_into` | P, q, dq, tau, gravity, f_tip, friction, ddq_out (n,) |
 | `step_into` | P, q, dq, tau, dt, gravity, f_tip, friction, enforce_limits, q_out, dq_out — one semi-implicit Euler step with hard stops |
@@ -53,6 +54,9 @@ from skelarm.dynamics import (
     _rnea_kernel as rnea_into,
 )
 from skelarm.dynamics import (
+    _rnea_work_kernel as rnea_work_into,
+)
+from skelarm.dynamics import (
     _step_kernel as step_into,
 )
 from skelarm.integrators import constrained_forward_dynamics, impact, plant_step
@@ -72,5 +76,6 @@ __all__ = [
     "mass_matrix_into",
     "plant_step",
     "rnea_into",
+    "rnea_work_into",
     "step_into",
 ]

@@ -47,10 +47,10 @@ from skelarm.compiled import CompiledLaw, joint_reference_table, no_update
 from skelarm.config import Gain, Positive, Vec2, expand_gain, structure
 from skelarm.task import Task
 from skelarm_ctrl_classic.laws import (
-    WORK_PER_JOINT,
     computed_torque_law,
     inverse_dynamics_pd_law,
     joint_pd_law,
+    work_size,
 )
 
 __all__ = [
@@ -154,7 +154,7 @@ class JointTracker(Controller):
             state=np.zeros(1),
             channels=self._channels,
             reference=table if table is not None else np.zeros((1, 1 + 3 * num_joints)),
-            work=np.zeros(WORK_PER_JOINT * num_joints + 2),
+            work=np.zeros(work_size(num_joints)),
             num_joints=num_joints,
         )
 

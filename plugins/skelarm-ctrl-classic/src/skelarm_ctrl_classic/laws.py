@@ -4,7 +4,9 @@ One law per tracker, each ``law(t, P, q, dq, params, state, ref, work, tau, chan
 
 * ``params`` = [Kp (n), Kd (n), gravity (2), friction (n)];
 * ``ref`` = the reference table [t, q_r, q̇_r, q̈_r] (`skelarm.compiled.joint_reference_table`);
-* ``work`` = 6n + 2 scratch values (the sample, the errors, the command, a zero tip force);
+* ``work`` = `work_size` (13n + 3) values: the sample, the errors, the command, a zero
+  tip force, RNEA's scratch (7n) and the reference cursor (the row found last step,
+  `skelarm.compiled.sample_joint_reference_from`), so a call allocates nothing;
 * ``chan`` = [q_r (n), e = q_r − q (n)], the ``q_ref`` and ``error`` channels.
 
 The trackers have no internal state: their update is `skelarm.compiled.no_update`.
@@ -13,13 +15,24 @@ The Python `control` of each tracker calls these same functions.
 
 from __future__ import annotations
 
-from skelarm.compiled import compiled_function, sample_joint_reference
-from skelarm.kernels import rnea_into
+from skelarm.compiled import compiled_function, sample_joint_reference_from
+from skelarm.kernels import rnea_work_into
 
-__all__ = ["WORK_PER_JOINT", "computed_torque_law", "inverse_dynamics_pd_law", "joint_pd_law"]
+__all__ = [
+    "WORK_PER_JOINT",
+    "computed_torque_law",
+    "inverse_dynamics_pd_law",
+    "joint_pd_law",
+    "work_size",
+]
 
-WORK_PER_JOINT = 6
-"""``work`` holds 6 values per joint plus 2 (the zero tip force)."""
+WORK_PER_JOINT = 13
+"""``work`` holds 13 values per joint plus 3 (the zero tip force, the cursor)."""
+
+
+def work_size(n: int) -> int:
+    """Length of a tracker law's ``work`` for ``n`` joints."""
+    return WORK_PER_JOINT * n + 3
 
 
 @compiled_function
@@ -29,7 +42,7 @@ def _errors(t, q, dq, ref, work, chan):
     q_r = work[0:n]
     dq_r = work[n : 2 * n]
     ddq_r = work[2 * n : 3 * n]
-    sample_joint_reference(ref, t, q_r, dq_r, ddq_r)
+    sample_joint_reference_from(ref, t, work[13 * n + 2 : 13 * n + 3], q_r, dq_r, ddq_r)
     for i in range(n):
         e = q_r[i] - q[i]
         work[3 * n + i] = e
@@ -54,7 +67,7 @@ def inverse_dynamics_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
     _errors(t, q, dq, ref, work, chan)
     zero = work[6 * n : 6 * n + 2]
     zero[:] = 0.0
-    rnea_into(
+    rnea_work_into(
         P,
         work[0:n],
         work[n : 2 * n],
@@ -62,6 +75,7 @@ def inverse_dynamics_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
         params[2 * n : 2 * n + 2],
         zero,
         params[2 * n + 2 : 3 * n + 2],
+        work[6 * n + 2 : 13 * n + 2],
         tau,
     )
     for i in range(n):
@@ -78,6 +92,14 @@ def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
         command[i] = work[2 * n + i] + params[n + i] * work[4 * n + i] + params[i] * work[3 * n + i]
     zero = work[6 * n : 6 * n + 2]
     zero[:] = 0.0
-    rnea_into(
-        P, q, dq, command, params[2 * n : 2 * n + 2], zero, params[2 * n + 2 : 3 * n + 2], tau
+    rnea_work_into(
+        P,
+        q,
+        dq,
+        command,
+        params[2 * n : 2 * n + 2],
+        zero,
+        params[2 * n + 2 : 3 * n + 2],
+        work[6 * n + 2 : 13 * n + 2],
+        tau,
     )

@@ -29,6 +29,8 @@ from typing import Any, NamedTuple
 
 import numba
 import numpy as np
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
 from skelarm.control import Controller
@@ -52,6 +54,47 @@ def offers_law(controller: Controller) -> bool:
 # --------------------------------------------------------------------------------------
 # The compiled block loop
 # --------------------------------------------------------------------------------------
+@intrinsic
+def _borrowed(typingctx, array):
+    """A view of ``array`` that holds no reference to its memory (a null meminfo, as
+    `numba.carray` makes), valid while the array's owner is alive.
+
+    The block loop calls a law and an update per arm and step with ten array views;
+    views of an owned array take and drop a reference each (an atomic operation
+    outside the loop's code, twice per view and call: most of a small law's cost).
+    Views of a borrowed array — and their views, inside the law — take none. Safe
+    here: the owners are the block's arguments, alive for the whole call, and a
+    compiled law keeps nothing between calls outside the arrays it is given.
+    """
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        source = context.make_array(signature.args[0])(context, builder, value=args[0])
+        view = context.make_array(signature.return_type)(context, builder)
+        cgutils.copy_struct(view, source)
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+
+    return array(array), codegen
+
+
+def _block_scratch(group: Group, a0: int, a1: int) -> tuple[np.ndarray, ...]:
+    """The arm-major arrays the block loop lends the laws, owned by its caller: q, q̇
+    (from the initial state), the next q, q̇, τ, the channels, a zero tip force."""
+    n = group.q0.shape[1]
+    count = a1 - a0
+    width = max(group.CH.shape[1], 1)
+    return (
+        group.q0[a0:a1].copy(),
+        group.dq0[a0:a1].copy(),
+        np.empty((count, n)),
+        np.empty((count, n)),
+        np.empty((count, n)),
+        np.empty((count, width)),
+        np.zeros((1, 2)),
+    )
+
+
 @numba.njit(cache=True, nogil=True)
 def _run_block(
     law,
@@ -83,12 +126,13 @@ def _run_block(
     CH,
     frames,
     failed,
+    scratch,
 ):
     """Arms a0 ≤ a < a1 of a group: all steps and the final frame.
 
     Per-arm arrays (``P3``, ``g3``, ``mu3``, ``params``, ``state``, ``ref``, ``work``,
     ``q0``, ``dq0``) have the arm axis first, as the law takes them; the plant's (``P``,
-    ``gs``, ``mus``) and the frames have it last.
+    ``gs``, ``mus``) and the frames have it last. ``scratch`` is `_block_scratch`.
     """
     n = q0.shape[1]
     B = a1 - a0
@@ -101,18 +145,28 @@ def _run_block(
     arrays_step = integrator == SEMI_IMPLICIT_EULER and limits <= CLAMP
     enforce = np.full(B, limits == CLAMP)
     ws = workspace(n, B)
-    qa = q0[a0:a1].copy()  # arm-major state, what the law reads
-    dqa = dq0[a0:a1].copy()
-    q = np.ascontiguousarray(qa.T)  # arms-innermost state, what the plant advances
-    dq = np.ascontiguousarray(dqa.T)
+    # The arrays the law and update see, per arm, as borrowed views (see `_borrowed`):
+    # their owners (the arguments, `scratch` included) outlive this call.
+    P3 = _borrowed(P3)
+    g3 = _borrowed(g3)
+    mu3 = _borrowed(mu3)
+    params = _borrowed(params)
+    state = _borrowed(state)
+    ref = _borrowed(ref)
+    work = _borrowed(work)
+    qa = _borrowed(scratch[0])  # arm-major state, what the law reads
+    dqa = _borrowed(scratch[1])
+    qa_next = _borrowed(scratch[2])
+    dqa_next = _borrowed(scratch[3])
+    tau_a = _borrowed(scratch[4])
+    chan = _borrowed(scratch[5])
+    q = np.ascontiguousarray(scratch[0].T)  # arms-innermost state, what the plant advances
+    dq = np.ascontiguousarray(scratch[1].T)
     q_next, dq_next = np.empty((n, B)), np.empty((n, B))
-    qa_next, dqa_next = np.empty((B, n)), np.empty((B, n))
-    tau_a = np.empty((B, n))
     tau = np.empty((n, B))
-    chan = np.empty((B, max(width, 1)))
     tip = np.empty((2, B))
     zero2 = np.zeros((2, B))
-    zero = np.zeros(2)
+    zero = _borrowed(scratch[6])[0]
     alive = np.ones(B, dtype=np.bool_)
     for k in range(steps + 1):
         for a in range(B):
@@ -339,7 +393,7 @@ def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -
     outputs = group[19:]
 
     def run(bounds: tuple[int, int]) -> None:
-        _run_block(*inputs, *bounds, *outputs)
+        _run_block(*inputs, *bounds, *outputs, _block_scratch(group, *bounds))
 
     workers = max(1, min(len(ranges), threads or numba.get_num_threads() or os.cpu_count() or 1))
     if workers == 1:
