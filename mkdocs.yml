@@ -44,6 +44,7 @@ plugins:
             - plugins/skelarm-ctrl-mpc/src
             - plugins/skelarm-gui/src
             - plugins/skelarm-study/src
+            - plugins/skelarm-gym/src
           options:
             docstring_style: google
             show_source: false
@@ -76,6 +77,7 @@ nav:
   - Run logs: logs.md
   - Reproduction: reproduction.md
   - Studies: studies.md
+  - Gymnasium environments: gym.md
   - Command line: cli.md
   - Reliability: reliability.md
   - GUI:
@@ -90,3 +92,4 @@ nav:
       - Controller plugins: reference/controllers.md
       - skelarm-gui: reference/gui.md
       - skelarm-study: reference/study.md
+      - skelarm-gym: reference/gym.md

@@ -1,0 +1,221 @@
+"""`SkelarmVectorEnv`: N copies of a skelarm env stepped in one compiled call.
+
+The arms are stored block-major (blocks of ``block`` arms, the arms innermost within a
+block: structure of arrays), and `skelarm_gym.kernels.vector_step` advances every block
+with `skelarm.batched.step_soa` — the kernel's batched step, bit-identical to the step
+a single run takes — block by block, in one thread. Sub-env i behaves
+exactly as a `SkelarmEnv` seeded with seed + i (same starts, observations, rewards and
+episode ends, step for step), with Gymnasium's next-step autoreset: the step after an
+episode ends resets that sub-env (its action is ignored; reward 0, not terminated,
+not truncated) and returns its first observation.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import ArrayLike, NDArray
+
+from skelarm import Scenario
+from skelarm.integrators import CLAMP
+from skelarm_gym import kernels
+from skelarm_gym.env import observation_bounds
+from skelarm_gym.problem import EnvProblem, Start
+
+__all__ = ["DEFAULT_BLOCK", "SkelarmVectorEnv"]
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_BLOCK = 256
+"""Arms per block: a block's arrays stay in cache."""
+
+
+class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
+    """``num_envs`` sub-envs of one scenario (the options are those of `SkelarmEnv`,
+    without rendering); ``block`` arms per block.
+
+    Observations (num_envs, obs size), rewards (num_envs,), terminations and
+    truncations (num_envs,) bool, as `SkelarmEnv` gives them per sub-env. ``infos`` is
+    empty. ``reset(seed=s)`` seeds sub-env i with s + i (a list gives one seed each).
+    The vector env keeps no episode logs (make a `SkelarmEnv` to record one).
+    """
+
+    # Gymnasium declares metadata as an instance attribute: a plain class-level default.
+    metadata = {  # noqa: RUF012
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": [],
+    }
+
+    def __init__(
+        self,
+        num_envs: int,
+        scenario: str | Path | Scenario,
+        *,
+        tau_max: ArrayLike | None = None,
+        pose_noise: float = 5.0,
+        target_radius: float = 0.1,
+        distance_weight: float = 1.0,
+        effort_weight: float = 0.1,
+        success_bonus: float = 10.0,
+        block: int = DEFAULT_BLOCK,
+    ) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not isinstance(block, int) or block < 1:
+            raise ValueError(f"block must be an integer >= 1, got {block!r}")
+        self.problem = problem = EnvProblem.from_scenario(
+            scenario,
+            tau_max=tau_max,
+            pose_noise=pose_noise,
+            target_radius=target_radius,
+            distance_weight=distance_weight,
+            effort_weight=effort_weight,
+            success_bonus=success_bonus,
+        )
+        n = problem.num_joints
+        self.num_envs = num_envs
+        self.single_action_space = spaces.Box(-problem.tau_max, problem.tau_max, dtype=np.float64)
+        low, high = observation_bounds(problem)
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.render_mode = None
+
+        width = min(block, num_envs)
+        blocks = math.ceil(num_envs / width)
+        self._width = width
+        self._counts = np.full(blocks, width, dtype=np.int64)
+        self._counts[-1] = num_envs - (blocks - 1) * width
+        cfg = problem.cfg
+        self._P = np.ascontiguousarray(
+            np.broadcast_to(problem.P[None, :, :, None], (blocks, n, 7, width))
+        )
+        self._K = np.zeros((blocks, width))
+        self._Q = np.zeros((blocks, n, width))
+        self._DQ = np.zeros((blocks, n, width))
+        self._C = np.ones((blocks, n, width))
+        self._S = np.zeros((blocks, n, width))
+        self._dt = np.full((blocks, width), problem.dt)
+        self._g = np.ascontiguousarray(
+            np.broadcast_to(cfg[kernels.C_GX : kernels.C_GY + 1][None, :, None], (blocks, 2, width))
+        )
+        self._f_tip = np.zeros((blocks, 2, width))
+        friction = cfg[kernels.C_HEAD + n : kernels.C_HEAD + 2 * n]
+        self._friction = np.ascontiguousarray(
+            np.broadcast_to(friction[None, :, None], (blocks, n, width))
+        )
+        self._enforce = np.full((blocks, width), int(cfg[kernels.C_LIMITS]) == CLAMP)
+        self._goal = np.zeros((blocks, 2, width))
+        self._obs = np.zeros((num_envs, problem.observation_size))
+        self._rewards = np.zeros(num_envs)
+        self._codes = np.zeros(num_envs, dtype=np.int8)
+        self._restart = np.zeros(num_envs, dtype=np.bool_)
+        self._ended = np.zeros(num_envs, dtype=np.bool_)
+        self._rngs: list[np.random.Generator | None] = [None] * num_envs
+        self._started = False
+        self._step = kernels.step_function(cfg, vector=True)
+
+    # ----------------------------------------------------------------------------------
+    def _place(self, index: int, start: Start) -> None:
+        b, j = divmod(index, self._width)
+        self._Q[b, :, j] = start.q
+        self._DQ[b, :, j] = start.dq
+        self._K[b, j] = 0.0
+        if start.target is not None:
+            self._goal[b, :, j] = start.target
+
+    def _restart_env(self, index: int) -> None:
+        rng = self._rngs[index]
+        if rng is None:
+            rng, _ = seeding.np_random()
+            self._rngs[index] = rng
+        self._place(index, self.problem.sample_start(rng))
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        """Start every sub-env; ``seed`` s seeds sub-env i with s + i (as Gymnasium's
+        synchronous vector env does)."""
+        if options:
+            raise ValueError(f"reset options are not used by skelarm envs, got {sorted(options)}")
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset needs {self.num_envs} seeds, got {len(seeds)}")
+        for i, s in enumerate(seeds):
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(s)
+            self._restart_env(i)
+        kernels.vector_observe(
+            self._P, self.problem.cfg, self.problem.path, self._goal, self._K, self._Q,
+            self._DQ, self._C, self._S, self._counts, self._obs,
+        )  # fmt: skip
+        self._restart[:] = False
+        self._ended[:] = False
+        self._started = True
+        return self._obs.copy(), {}
+
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[FloatArray, NDArray[Any], NDArray[Any], NDArray[Any], dict[str, Any]]:
+        """One step of every sub-env (sub-envs whose episode ended last step restart)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        tau = np.asarray(actions, dtype=np.float64)
+        if tau.shape != self.action_space.shape:
+            raise ValueError(
+                f"actions need shape {self.action_space.shape} (one row of torques per sub-env), got {tau.shape}"
+            )
+        restart = self._restart
+        restart[:] = self._ended
+        if self._ended.any():
+            for i in np.flatnonzero(self._ended):
+                self._restart_env(int(i))
+        self._step(
+            self._P, self.problem.cfg, self.problem.path, self._goal, self._K, self._Q, self._DQ,
+            self._C, self._S, self._dt, self._g, self._f_tip, self._friction, self._enforce,
+            self._counts, np.ascontiguousarray(tau), restart, self._obs, self._rewards, self._codes,
+        )  # fmt: skip
+        codes = self._codes
+        if codes.max() >= kernels.CODE_DIVERGED:
+            self._raise_failure()
+        terminated = codes == kernels.CODE_TERMINATED
+        truncated = codes == kernels.CODE_TRUNCATED
+        np.logical_or(terminated, truncated, out=self._ended)
+        return self._obs.copy(), self._rewards.copy(), terminated, truncated, {}
+
+    def _raise_failure(self) -> None:
+        bad = np.flatnonzero(self._codes == kernels.CODE_BAD_ACTION)
+        if bad.size:
+            raise ValueError(
+                f"actions must be finite: sub-envs {bad.tolist()[:10]} got non-finite torques"
+            )
+        diverged = np.flatnonzero(self._codes == kernels.CODE_DIVERGED)
+        raise RuntimeError(
+            f"{self.problem.source}: the simulation diverged in sub-envs {diverged.tolist()[:10]}"
+        )
+
+    @property
+    def q(self) -> FloatArray:
+        """Joint angles of every sub-env (num_envs, n), a copy."""
+        return self._soa_rows(self._Q)
+
+    @property
+    def dq(self) -> FloatArray:
+        """Joint velocities of every sub-env (num_envs, n), a copy."""
+        return self._soa_rows(self._DQ)
+
+    def _soa_rows(self, array: FloatArray) -> FloatArray:
+        rows = array.transpose(0, 2, 1).reshape(-1, array.shape[1])
+        return rows[: self.num_envs].copy()
