@@ -9,8 +9,11 @@ exactly once in its file) plus the tests that cover that code. For each one the
 source tree of the mutated distribution is copied to a temporary directory, the change
 applied there (the repository is never touched), and the tests run with that copy
 first on ``PYTHONPATH``. A mutant is *killed* when the tests fail, *survived* when they
-pass. The score is killed / (killed + survived); mutants marked ``equivalent`` (no
-observable change) are listed but not counted. CPU-heavy: run it with ``nice``.
+pass. A mutant whose tests have not finished after ``--timeout`` seconds is *timeout*:
+the bug made the suite hang (a save that blocks on a FIFO, say), which a user would
+notice, so it counts as killed. The score is (killed + timeout) / all counted;
+mutants marked ``equivalent`` (no observable change) are listed but not counted.
+CPU-heavy: run it with ``nice``.
 """
 
 from __future__ import annotations
@@ -264,7 +267,7 @@ MUTANTS = [
 ]
 
 
-def run_mutant(index: int, mutant: Mutant) -> str:
+def run_mutant(mutant: Mutant, timeout: float) -> str:
     with tempfile.TemporaryDirectory(prefix="skelarm-mutant-") as tmp:
         copy = Path(tmp) / "src"
         shutil.copytree(REPO / mutant.src, copy, ignore=shutil.ignore_patterns("__pycache__"))
@@ -278,13 +281,26 @@ def run_mutant(index: int, mutant: Mutant) -> str:
             "PYTHONPATH": os.pathsep.join([str(copy), os.environ.get("PYTHONPATH", "")]),
         }
         env["PYTHONDONTWRITEBYTECODE"] = "1"
-        done = subprocess.run(
-            [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *mutant.tests],
-            cwd=REPO,
-            env=env,
-            capture_output=True,
-            text=True,
-        )
+        try:
+            done = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "pytest",
+                    "-x",
+                    "-q",
+                    "-p",
+                    "no:cacheprovider",
+                    *mutant.tests,
+                ],
+                cwd=REPO,
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+            )
+        except subprocess.TimeoutExpired:
+            return "timeout"
         return "killed" if done.returncode != 0 else "survived"
 
 
@@ -294,22 +310,33 @@ def main() -> int:
     )
     parser.add_argument("--only", help="comma-separated mutant numbers")
     parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=900.0,
+        metavar="S",
+        help="seconds before a mutant's tests count as hung (killed); default 900",
+    )
     args = parser.parse_args()
     chosen = range(len(MUTANTS)) if not args.only else [int(i) for i in args.only.split(",")]
     if args.list:
         for i in chosen:
             print(f"{i:3d}  {MUTANTS[i].file}: {MUTANTS[i].note}")
         return 0
-    counts = {"killed": 0, "survived": 0}
+    counts = {"killed": 0, "timeout": 0, "survived": 0}
     for i in chosen:
         mutant = MUTANTS[i]
-        outcome = "equivalent" if mutant.equivalent else run_mutant(i, mutant)
+        outcome = "equivalent" if mutant.equivalent else run_mutant(mutant, args.timeout)
         if outcome in counts:
             counts[outcome] += 1
         print(f"{i:3d}  {outcome:<10} {mutant.file}: {mutant.note}", flush=True)
-    total = counts["killed"] + counts["survived"]
-    score = 100.0 * counts["killed"] / total if total else 0.0
-    print(f"killed {counts['killed']} of {total} non-equivalent mutants ({score:.0f} %)")
+    caught = counts["killed"] + counts["timeout"]
+    total = caught + counts["survived"]
+    score = 100.0 * caught / total if total else 0.0
+    print(
+        f"caught {caught} of {total} non-equivalent mutants ({score:.0f} %;"
+        f" {counts['timeout']} by timeout)"
+    )
     return 0 if total and score >= 90.0 else 1
 
 

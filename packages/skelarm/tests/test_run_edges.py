@@ -107,3 +107,14 @@ def test_the_newest_schema_is_read_and_the_next_one_is_refused(tmp_path: Path) -
         match=f"schema {SCHEMA_VERSION + 1}; this version reads up to {SCHEMA_VERSION}",
     ):
         StateLog.load(path)
+
+
+@pytest.mark.parametrize(("duration", "dt"), [(0.3, 0.1), (0.7, 0.1), (0.006, 0.002)])
+def test_a_duration_that_is_a_multiple_of_dt_in_decimal_runs_to_its_end(
+    duration: float, dt: float
+) -> None:
+    # 0.3 / 0.1 is 2.9999999999999996 in binary floating point: truncating the step
+    # count would silently drop the last step; the run must end at its duration.
+    log = simulate_controlled(Skeleton(two_link()), Constant(0.0), duration=duration, dt=dt)
+    assert log["time"][-1] == pytest.approx(duration, abs=1e-12)
+    assert len(log) == round(duration / dt) + 1
