@@ -101,17 +101,15 @@ def comparison_figure(
     )
 
     paths.plot(*np.stack([start, target.pos]).T, color="0.6", lw=1, ls=":", label="straight line")
-    ring = plt.Circle(
-        target.pos, target.tolerance or 0.01, fill=False, color="purple", lw=1.5, zorder=5
-    )
-    paths.add_patch(ring)
-    paths.plot(
-        *target.pos,
-        marker="+",
-        color="purple",
-        ms=10,
-        label=f"target (±{1000 * (target.tolerance or 0):.0f} mm)",
-    )
+    if target.tolerance is not None:  # no tolerance: no ring (nothing is "reached")
+        ring = plt.Circle(
+            target.pos, target.tolerance, fill=False, color="purple", lw=1.5, zorder=5
+        )
+        paths.add_patch(ring)
+        target_label = f"target (±{1000 * target.tolerance:.0f} mm)"
+    else:
+        target_label = "target"
+    paths.plot(*target.pos, marker="+", color="purple", ms=10, label=target_label)
     paths.plot(*start, marker="o", color="0.3", ms=5, label="start")
     for name, label, color, style in CONTROLLERS:
         log = results[name][0]
