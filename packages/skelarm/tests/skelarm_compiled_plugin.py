@@ -5,7 +5,8 @@ the arm shifted by ``offset`` (rad), written the way docs/plugins.md ("Compiled 
 tells a plugin author to. Its ``update`` counts the steps into ``state[0]`` and the law
 logs that count (scalar channel ``steps``) and the goal (channel ``goal``). ``nan_at``
 (s) makes the law return a NaN torque from that time on; ``blow_up_at`` (s) a torque
-of 1e308 N·m, which makes the state non-finite (without hard stops).
+of 1e308 N·m, which makes the state non-finite (without hard stops); ``raise_at`` (s)
+makes the law raise, ``update_raise_at`` (s) the update.
 """
 
 from __future__ import annotations
@@ -23,31 +24,39 @@ from skelarm.compiled import CompiledLaw, compiled_function
 FloatArray = NDArray[np.float64]
 
 
-# params = [k, d, nan_at, blow_up_at, goal (n)]; state = [steps]; chan = [steps, goal (n)].
+# params = [k, d, nan_at, blow_up_at, raise_at, update_raise_at, goal (n)];
+# state = [steps]; chan = [steps, goal (n)].
+GOAL = 6
+
+
 @compiled_function
 def spring_law(t, P, q, dq, params, state, ref, work, tau, chan):
     n = q.shape[0]
     for i in range(n):
-        tau[i] = -params[0] * (q[i] - params[4 + i]) - params[1] * dq[i]
-        chan[1 + i] = params[4 + i]
+        tau[i] = -params[0] * (q[i] - params[GOAL + i]) - params[1] * dq[i]
+        chan[1 + i] = params[GOAL + i]
     if t >= params[2]:
         tau[0] = math.nan
     if t >= params[3]:
         tau[0] = 1e308
+    if t >= params[4]:
+        raise ValueError("the spring snapped")
     chan[0] = state[0]
 
 
 @compiled_function
 def spring_update(t, dt, P, q, dq, params, state, ref, work):
+    if t >= params[5]:
+        raise ZeroDivisionError("no steps left to count")
     state[0] += 1.0
 
 
 class SpringCompiled(Controller):
     """The Python face of `spring_law`: `control` and `update` call the compiled functions."""
 
-    def __init__(self, n: int, k: float, d: float, offset: float, nan_at: float, blow_up_at: float):
+    def __init__(self, n: int, k: float, d: float, offset: float, *faults: float) -> None:
         self._n = n
-        self.constants = [k, d, nan_at, blow_up_at]
+        self.constants = [k, d, *faults]  # nan_at, blow_up_at, raise_at, update_raise_at
         self.offset = offset
         self.law: CompiledLaw | None = None
 
@@ -93,6 +102,8 @@ def build_spring(params: dict[str, Any], skeleton: Skeleton, task: Task) -> Spri
         float(params.get("offset", 0.3)),
         float(params.get("nan_at", math.inf)),
         float(params.get("blow_up_at", math.inf)),
+        float(params.get("raise_at", math.inf)),
+        float(params.get("update_raise_at", math.inf)),
     )
 
 

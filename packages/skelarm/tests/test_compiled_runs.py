@@ -14,6 +14,7 @@ import pytest
 
 from skelarm import (
     Controller,
+    ControllerError,
     SimulationError,
     compare_logs,
     rerun_log,
@@ -219,3 +220,26 @@ def test_the_documented_example_runs_compiled(tmp_path: Path) -> None:
     assert compiled.extra["run"]["loop"] == "compiled"
     assert compare_logs(compiled, python) == []
     np.testing.assert_array_equal(compiled["steps"], np.arange(1, 52))
+
+
+@pytest.mark.parametrize("key", ["raise_at", "update_raise_at"])
+def test_a_raising_law_stops_the_compiled_run_like_the_python_loop(
+    registry: Any, make_config: Any, key: str, capfd: pytest.CaptureFixture[str]
+) -> None:
+    # numba cannot propagate an exception out of a first-class function: unhandled, the
+    # compiled loop printed "Exception ignored" every step and finished a wrong run.
+    errors = []
+    for python_loop in (False, True):
+        scenario = scenario_from_config(_config(make_config, **{key: 0.1}), registry=registry)
+        with pytest.raises(ControllerError) as caught:
+            run_scenario(scenario, python_loop=python_loop)
+        errors.append(caught.value)
+    compiled, python = errors
+    assert str(compiled) == str(python)
+    assert "(step 50) computing the torque" in str(compiled)
+    assert compiled.plugin == python.plugin == "SpringCompiled (skelarm_compiled_plugin)"
+    assert (compiled.step, compiled.time) == (python.step, python.time) == (50, 50 * 0.002)
+    assert type(compiled.__cause__) is type(python.__cause__)
+    assert len(compiled.log) == len(python.log) == 50
+    assert compare_logs(compiled.log, python.log) == []
+    assert "Exception ignored" not in capfd.readouterr().err

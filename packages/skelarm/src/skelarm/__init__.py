@@ -89,6 +89,8 @@ if TYPE_CHECKING:
         scenario_from_log,
     )
     from skelarm.simulate import (
+        ControllerError,
+        RunInterrupted,
         Simulation,
         SimulationError,
         simulate_controlled,
@@ -178,6 +180,8 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "scenario_from_log",
     ),
     "skelarm.simulate": (
+        "ControllerError",
+        "RunInterrupted",
         "Simulation",
         "SimulationError",
         "simulate_controlled",
@@ -231,6 +235,7 @@ __all__ = [
     "CommandSpec",
     "ConfigError",
     "Controller",
+    "ControllerError",
     "ControllerSpec",
     "CurveSpec",
     "IKResult",
@@ -244,6 +249,7 @@ __all__ = [
     "ReferenceBuilderSpec",
     "Registry",
     "Retargetable",
+    "RunInterrupted",
     "SampledJointReference",
     "SampledTaskReference",
     "Scenario",

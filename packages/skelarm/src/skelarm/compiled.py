@@ -26,7 +26,10 @@ new law compiles only itself.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import sys
+import threading
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from typing import Any
 
 import attrs
@@ -355,12 +358,19 @@ def _run_loop(
     out_f,
     out_chan,
     failed,
+    raised,
 ):
     """Steps k_start ≤ k < k_stop (plus the final frame when k_stop = steps).
 
     Returns (0, k) on success, (1, k) for a non-finite torque at step k (not recorded),
-    (2, k) for a non-finite state after integrating step k (frame k recorded).
-    Same order as `Simulation.step`: update, control, check τ, record, integrate, check.
+    (2, k) for a non-finite state after integrating step k (frame k recorded), (3, k)
+    when the law or update raised at step k (not recorded), (4, k) when the plant step
+    raised integrating step k (frame k recorded). Same order as `Simulation.step`:
+    update, control, check τ, record, integrate, check.
+
+    An exception inside a first-class function cannot cross into this loop: numba
+    reports it as "unraisable" and returns. `run_compiled`'s hook then sets
+    ``raised[0]``, which is checked after every call.
     """
     # Plain element loops throughout: array expressions compile much slower.
     n = q.shape[0]
@@ -376,7 +386,10 @@ def _run_loop(
     for k in range(k_start, end):
         t = k * dt
         update(t, dt, P, q, dq, params, state, ref, work)
-        law(t, P, q, dq, params, state, ref, work, tau, chan)
+        if raised[0] == 0.0:
+            law(t, P, q, dq, params, state, ref, work, tau, chan)
+        if raised[0] != 0.0:
+            return 3, k
         for i in range(n):
             if not math.isfinite(tau[i]):
                 for j in range(n):
@@ -404,6 +417,8 @@ def _run_loop(
         if k == steps:
             break  # the final frame: recorded, not integrated
         plant(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_next, dq_next)
+        if raised[0] != 0.0:
+            return 4, k
         for i in range(n):
             if not (math.isfinite(q_next[i]) and math.isfinite(dq_next[i])):
                 for j in range(n):
@@ -414,6 +429,28 @@ def _run_loop(
             q[i] = q_next[i]
             dq[i] = dq_next[i]
     return 0, k_stop
+
+
+@contextmanager
+def _unraisable_into(raised: FloatArray, exceptions: list[BaseException]) -> Iterator[None]:
+    """While the compiled loop runs, an exception numba reports as unraisable (one
+    raised inside a first-class function) sets ``raised[0]`` and is kept, not printed."""
+    previous = sys.unraisablehook
+    loop_thread = threading.get_ident()
+
+    def hook(info: Any) -> None:
+        if info.exc_value is None or threading.get_ident() != loop_thread:
+            previous(info)  # not from this loop
+            return
+        if not exceptions:
+            exceptions.append(info.exc_value)
+        raised[0] = 1.0
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
 
 
 def run_compiled(
@@ -437,10 +474,11 @@ def run_compiled(
     (`skelarm.integrators.integrator_code`, `limits_code`; `NO_LIMITS` for no stops).
 
     Raises `SimulationError` (naming time and step, carrying the frames so far) when
-    the torque or the state becomes non-finite, with the Python loop's message.
+    the torque or the state becomes non-finite, and `ControllerError` when the law or
+    its update raises, with the Python loop's messages.
     """
     from skelarm.recording import StateLog
-    from skelarm.simulate import EXTERNAL_FORCE, SimulationError, _base_channels
+    from skelarm.simulate import EXTERNAL_FORCE, SimulationError, _base_channels, controller_fault
 
     model = skeleton.model
     n = model.num_joints
@@ -459,6 +497,7 @@ def run_compiled(
     f_out = np.empty((frames, 2)) if record_force else np.empty((0, 2))
     chan_out = np.empty((frames, max(law.channel_width, 1)))
     failed = np.zeros((3, n))
+    raised = np.zeros(1)
     force_table = (
         np.array(forces, dtype=np.float64, order="C") if record_force else np.empty((0, 2))
     )
@@ -479,36 +518,39 @@ def run_compiled(
     chunk = steps if progress is None else max(1, steps // 20)
     k = 0
     code = 0
+    exceptions: list[BaseException] = []
     while True:
         stop = min(k + chunk, steps)
-        code, k = _run_loop(
-            law_fn,
-            update_fn,
-            plant_fn,
-            *arguments,
-            k,
-            stop,
-            steps,
-            law.params,
-            law.state,
-            law.reference,
-            law.work,
-            q,
-            dq,
-            out["time"],
-            out["q"],
-            out["dq"],
-            out["tau"],
-            out["tip"],
-            f_out,
-            chan_out,
-            failed,
-        )
+        with _unraisable_into(raised, exceptions):
+            code, k = _run_loop(
+                law_fn,
+                update_fn,
+                plant_fn,
+                *arguments,
+                k,
+                stop,
+                steps,
+                law.params,
+                law.state,
+                law.reference,
+                law.work,
+                q,
+                dq,
+                out["time"],
+                out["q"],
+                out["dq"],
+                out["tau"],
+                out["tip"],
+                f_out,
+                chan_out,
+                failed,
+                raised,
+            )
         if code or stop >= steps:
             break
         if progress is not None:
             progress(stop, steps)
-    recorded = {1: k, 2: k + 1}.get(code, frames)
+    recorded = {1: k, 2: k + 1, 3: k, 4: k + 1}.get(code, frames)
     channels: dict[str, FloatArray] = {name: out[name][:recorded] for name in out}
     infos = _base_channels(n)
     if record_force:
@@ -523,6 +565,17 @@ def run_compiled(
     )
     for name, info in infos.items():
         log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
+    if code in (3, 4):
+        exc = exceptions[0] if exceptions else RuntimeError("a compiled function raised")
+        if code == 3:
+            raise controller_fault(controller, k * dt, k, "computing the torque", exc, log) from exc
+        raise SimulationError(
+            f"the plant step raised at t = {k * dt:.6g} s (step {k}): {type(exc).__name__}: {exc}",
+            time=k * dt,
+            step=k,
+            quantity="state",
+            log=log,
+        ) from exc
     if code:
         t = k * dt
         if code == 1:

@@ -70,6 +70,24 @@ class RunInterrupted(KeyboardInterrupt):
         self.log = log
 
 
+def controller_fault(
+    controller: Any, t: float, step: int, doing: str, exc: BaseException, log: StateLog
+) -> ControllerError:
+    """The `ControllerError` for ``exc`` raised by ``controller`` at step ``step`` (both
+    loop paths word it the same way)."""
+    kind = type(controller)
+    plugin = f"{kind.__qualname__} ({kind.__module__})"
+    return ControllerError(
+        f"the controller {plugin} failed at t = {t:.6g} s (step {step}) "
+        f"{doing}: {type(exc).__name__}: {exc}",
+        plugin=plugin,
+        time=t,
+        step=step,
+        quantity="controller",
+        log=log,
+    )
+
+
 def step_count(duration: float, dt: float) -> int:
     """Number of integration steps of a run: round(duration / dt)."""
     if not dt > 0:
@@ -189,19 +207,8 @@ class Simulation:
             log=self.log,
         )
 
-    def _plugin_fault(self, doing: str, exc: Exception) -> ControllerError:
-        kind = type(self.controller)
-        plugin = f"{kind.__qualname__} ({kind.__module__})"
-        t = self.time
-        return ControllerError(
-            f"the controller {plugin} failed at t = {t:.6g} s (step {self.step_index}) "
-            f"{doing}: {type(exc).__name__}: {exc}",
-            plugin=plugin,
-            time=t,
-            step=self.step_index,
-            quantity="controller",
-            log=self.log,
-        )
+    def _plugin_fault(self, doing: str, exc: BaseException) -> ControllerError:
+        return controller_fault(self.controller, self.time, self.step_index, doing, exc, self.log)
 
     def _control_and_record(
         self, f_tip: FloatArray | None, tau_ext: FloatArray | None = None
