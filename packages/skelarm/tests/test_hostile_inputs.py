@@ -24,7 +24,15 @@ import pytest
 import tomli_w
 
 from skelarm import ConfigError, Registry, StateLog, load_scenario
-from skelarm.config import MAX_LINKS, MAX_PROBLEMS, MAX_STEPS, skeleton_config
+from skelarm.config import (
+    MAX_LINKS,
+    MAX_LOG_VALUES,
+    MAX_PROBLEMS,
+    MAX_STEPS,
+    run_length_problems,
+    skeleton_config,
+    values_per_step,
+)
 from skelarm.recording import METADATA_KEY, LogFormatError
 from skelarm.testing import CliResult
 
@@ -250,6 +258,21 @@ def test_an_overridden_run_length_is_bounded_too(
     result = skelarm_cli("run", scenario_file, "--dt", "1e-300")
     assert result.exit_code == 2
     assert "steps per run" in result.stderr
+
+
+def test_the_step_bound_holds_at_its_boundary_below_the_log_size_bound() -> None:
+    # 3e6 two-joint steps would record 5.4e7 numbers, under MAX_LOG_VALUES: only the step
+    # bound refuses them. At exactly MAX_STEPS steps the run is allowed.
+    paths = {"duration_path": ("task", "duration"), "dt_path": ("simulator", "dt")}
+    per_step = values_per_step(2)
+    assert 3_000_000 * per_step < MAX_LOG_VALUES
+    dt = 0.0025  # exact in binary, so duration / dt is exact too
+    assert run_length_problems(MAX_STEPS * dt, dt, per_step, **paths) == []
+    (problem,) = run_length_problems((MAX_STEPS + 4) * dt, dt, per_step, **paths)
+    assert problem.path == ("task", "duration")
+    assert f"at most {MAX_STEPS:,} steps per run" in problem.message
+    (problem,) = run_length_problems(3_000_000 * dt, dt, per_step, **paths)
+    assert "3e+06 steps" in problem.message
 
 
 def test_a_tiny_duration_override_says_what_is_wrong(
