@@ -7,6 +7,7 @@ must hold for that to work.
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 import tomllib
@@ -16,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from skelarm import load_scenario
-from skelarm.examples import example_names, example_path, examples_dir
+from skelarm.examples import PATTERNS, example_names, example_path, examples_dir
 from skelarm.testing import CliResult
 
 REPO = Path(__file__).resolve().parents[1]
@@ -71,7 +72,19 @@ def test_the_example_names_cover_the_shipped_patterns() -> None:
     assert "data/reach_reference.sklog.npz" in names
     assert not any(name.endswith(".py") for name in names)
     assert "robots/two_link.toml" in names and "initial/elbow_up.toml" in names
+    assert "studies/reach_gains.toml" in names  # skelarm study's example ships too
     assert example_path("reach.toml") == examples_dir() / "reach.toml"
+
+
+def test_the_build_hook_ships_the_example_patterns() -> None:
+    # The wheel's build hook cannot import skelarm: it keeps its own copy of the list.
+    hook = ast.parse((REPO / "packages" / "skelarm" / "hatch_build.py").read_text())
+    (assigned,) = [
+        node.value
+        for node in hook.body
+        if isinstance(node, ast.Assign) and ast.unparse(node.targets[0]) == "PATTERNS"
+    ]
+    assert ast.literal_eval(assigned) == PATTERNS
 
 
 def test_an_unknown_example_lists_the_real_ones() -> None:

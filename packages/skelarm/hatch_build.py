@@ -3,7 +3,8 @@
 The examples live once, at the repository root (``examples/``), where the README's
 commands use them. A wheel built from the repository takes them from there; a wheel
 built from the sdist takes the sdist's copy (``examples/`` beside this file). Only
-what a scenario needs ships: the TOML files and the recorded reference logs.
+what a scenario needs ships: the TOML files (scenarios, override files, study
+files) and the recorded reference logs.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ PATTERNS = (
     "tasks/*.toml",
     "initial/*.toml",
     "robots/*.toml",
+    "studies/*.toml",
     "data/*.sklog.npz",
 )
 

@@ -14,6 +14,7 @@ import pytest
 from skelarm import Registry
 from skelarm.recording import StateLog
 from skelarm.scenario import compare_logs, rerun_differences, rerun_log, run_metrics, run_scenario
+from skelarm.simulate import SimulationError
 from skelarm_study import read_table, run_study, study_from_config
 from skelarm_study.engine import log_path
 
@@ -65,6 +66,30 @@ def test_a_diverging_run_is_recorded_and_the_others_go_on(
     assert table["status"][1].startswith("diverged at t = ")
     assert math.isnan(table["reach.final_tip_error"][1])
     assert table["reach.final_tip_error"][0] >= 0.0
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+@pytest.mark.parametrize("batched", [True, False], ids=["batched", "single"])
+def test_a_diverged_run_keeps_its_frames_in_save_logs(
+    plugins: Registry, make_study: Any, tmp_path: Path, batched: bool
+) -> None:
+    study = make_study(
+        grid={
+            "controller.type": ["joint_pd"],
+            "simulator.enforce_limits": [False],
+            "controller.kp": [300.0, 1e200],
+        }
+    )
+    table = run_study(study, batched=batched, save_logs=tmp_path)
+    assert table["status"][1].startswith("diverged at t = ")
+    with pytest.raises(SimulationError) as alone:
+        run_scenario(study.scenario(1))
+    kept = StateLog.load(log_path(tmp_path, 1))
+    assert alone.value.log is not None and 0 < len(kept) < len(StateLog.load(log_path(tmp_path, 0)))
+    assert compare_logs(alone.value.log, kept) == []
+    with pytest.raises(SimulationError) as again:  # its re-run diverges the same way
+        rerun_log(kept)
+    assert again.value.time == alone.value.time
 
 
 def test_results_are_written_as_parquet_or_csv(

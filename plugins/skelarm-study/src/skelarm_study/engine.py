@@ -56,8 +56,9 @@ def run_chunk(
     """The rows of ``runs`` (in that order).
 
     ``scenarios`` are already built scenarios to reuse (a local study built them all
-    to check them); the others are built here. ``save_logs`` keeps the finished runs'
-    logs in that directory (only those in ``log_runs``, when given).
+    to check them); the others are built here. ``save_logs`` keeps the runs' logs in
+    that directory (only those in ``log_runs``, when given): a finished run's whole
+    log, a diverged run's frames up to the divergence.
     """
     base = registry or get_registry()
     registry = study_registry(base)
@@ -81,7 +82,9 @@ def run_chunk(
     for run in runs:
         status, log = outcomes[run]
         wanted = log_runs is None or run in log_runs
-        if save_logs is not None and log is not None and status == OK and wanted:
+        # A diverged run keeps the frames recorded before it diverged (as `skelarm run
+        # --save` does); a run that failed otherwise has no log.
+        if save_logs is not None and log is not None and wanted:
             log.save(log_path(save_logs, run))
         repeat = study.repeat(run) if study.repeats > 1 else None
         rows.append(make_row(run, study.values(run), repeat, status, log, registry))

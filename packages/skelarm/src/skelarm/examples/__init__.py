@@ -1,7 +1,8 @@
 """The example scenarios that ship with skelarm, by name.
 
 The kernel's wheel carries the repository's ``examples/`` scenario files (the TOML
-files, the override files under ``controllers/`` and ``tasks/``, and the recorded
+files, the override files under ``controllers/`` and ``tasks/``, the study files
+under ``studies/`` (for ``skelarm study``, from skelarm-study) and the recorded
 reference logs under ``data/``), so a script or a pip user can run them without a
 checkout::
 
@@ -27,6 +28,7 @@ PATTERNS = (
     "tasks/*.toml",
     "initial/*.toml",
     "robots/*.toml",
+    "studies/*.toml",
     "data/*.sklog.npz",
 )
 """Which files of the examples directory are examples (the build hook ships the same)."""
