@@ -111,3 +111,39 @@ def test_bad_study_is_exit_2_naming_file_and_key(cli: Any, tmp_path: Path) -> No
     result = cli("study", bad, "--dry-run")
     assert result.exit_code == 2
     assert f'{bad}: [grid]."controller.kp" = -5.0 (run 1)' in result.stderr
+
+
+def test_progress_is_reported_per_chunk_and_drawn_only_on_a_terminal(
+    cli: Any, example: Path, tmp_path: Path
+) -> None:
+    import io
+
+    from skelarm.cli import ProgressBar
+    from skelarm_study import load_study, run_study
+
+    calls: list[tuple[int, int]] = []
+    run_study(load_study(example), chunk_size=1, progress=lambda *a: calls.append(a))
+    assert calls == [(0, 4), (1, 4), (2, 4), (3, 4), (4, 4)]
+    # Interrupted after two chunks, then resumed: the finished runs count from the start.
+    output = tmp_path / "resumed.parquet"
+
+    def interrupt(done: int, total: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(load_study(example), chunk_size=1, output=output, progress=interrupt)
+    calls.clear()
+    progress = lambda *a: calls.append(a)  # noqa: E731
+    run_study(load_study(example), chunk_size=1, output=output, resume=True, progress=progress)
+    assert calls == [(2, 4), (3, 4), (4, 4)]
+    # A terminal's bar is redrawn as chunks finish (percent and ETA) ...
+    stream = io.StringIO()
+    bar = ProgressBar(stream, delay=0.0, enabled=True)
+    run_study(load_study(example), chunk_size=2, progress=bar)
+    bar.close()
+    assert "50%" in stream.getvalue() and "100%" in stream.getvalue()
+    assert "ETA" in stream.getvalue()
+    # ... and a command whose stderr is not a terminal stays quiet there.
+    result = cli("study", example, "-o", tmp_path / "quiet.parquet", "--chunk-size", "1")
+    assert result.exit_code == 0 and result.stderr == ""

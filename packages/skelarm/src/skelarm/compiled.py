@@ -98,13 +98,7 @@ def sample_joint_reference(ref, t, q_r, dq_r, ddq_r):
     the last value at rest after the last, a sample itself on a sample time, linear
     interpolation between samples (same expression, same rounding).
     """
-    last = ref.shape[0] - 1
-    if t <= ref[0, 0]:
-        _copy_row(ref, 0, q_r, dq_r, ddq_r)
-    elif t > ref[last, 0]:
-        _hold_last(ref, q_r, dq_r, ddq_r)
-    else:
-        _sample_row(ref, t, _first_at_or_after(ref, t, 0, last), q_r, dq_r, ddq_r)
+    _sample(ref, t, q_r, dq_r, ddq_r)
 
 
 @compiled_function
@@ -114,36 +108,46 @@ def sample_joint_reference_from(ref, t, cursor, q_r, dq_r, ddq_r):
     ``cursor`` (a one-element array the caller keeps between calls, e.g. in a law's
     ``work``) holds the row the last call found. It is only a hint: when ``t`` lies
     after the time of the row before it (a run moving forward), the search walks on
-    from there — a row or two per step instead of a binary search over the whole
-    table and its cache misses — and otherwise searches the table as usual. Any
-    value of the cursor gives the same result.
+    from there, a row or two per step, touching only the rows it returns; otherwise
+    (a first call, a jump back) it searches the whole table. Any value of the cursor
+    gives the same result, for the increasing times every joint reference has.
     """
     last = ref.shape[0] - 1
-    if t <= ref[0, 0]:
-        _copy_row(ref, 0, q_r, dq_r, ddq_r)
-    elif t > ref[last, 0]:
-        _hold_last(ref, q_r, dq_r, ddq_r)
-    else:
-        hint = cursor[0]
-        row = int(hint) if 0.0 < hint <= last else 0  # also rejects NaN
-        if row > 0 and ref[row - 1, 0] < t:
-            while ref[row, 0] < t:  # stops at last at the latest: t <= ref[last, 0]
+    hint = cursor[0]
+    if 0.0 < hint <= last + 1:  # also rejects NaN
+        row = int(hint)
+        if ref[row - 1, 0] < t:  # so t is after the first time: not the "before" case
+            while row <= last and ref[row, 0] < t:
                 row += 1
-        else:
-            row = _first_at_or_after(ref, t, 0, last)
-        cursor[0] = row
-        _sample_row(ref, t, row, q_r, dq_r, ddq_r)
+            cursor[0] = row
+            if row > last:
+                _hold_last(ref, q_r, dq_r, ddq_r)
+            else:
+                _sample_row(ref, t, row, q_r, dq_r, ddq_r)
+            return
+    cursor[0] = _sample(ref, t, q_r, dq_r, ddq_r)
 
 
 @compiled_function
-def _first_at_or_after(ref, t, lo, hi):
-    """The first row in [lo, hi] whose time is >= t (numpy's searchsorted, side left)."""
+def _sample(ref, t, q_r, dq_r, ddq_r):
+    """`sample_joint_reference`; returns the row it used (0 before the table, the row
+    count after it)."""
+    last = ref.shape[0] - 1
+    if t <= ref[0, 0]:
+        _copy_row(ref, 0, q_r, dq_r, ddq_r)
+        return 0
+    if t > ref[last, 0]:
+        _hold_last(ref, q_r, dq_r, ddq_r)
+        return last + 1
+    lo = 0  # binary search: the first row whose time is >= t (numpy's searchsorted)
+    hi = last
     while lo < hi:
         mid = (lo + hi) // 2
         if ref[mid, 0] < t:
             lo = mid + 1
         else:
             hi = mid
+    _sample_row(ref, t, lo, q_r, dq_r, ddq_r)
     return lo
 
 

@@ -352,7 +352,9 @@ def pack(arms: list[_Arm]) -> Group:
     n, steps, count = first.n, first.settings.steps, len(arms)
     frames = steps + 1
     models = [sim.initial.model for sim in sims]
-    law_fn, update_fn = first.law.law, first.law.update
+    # As first-class function values of the protocol's signatures (what the compiled
+    # single run calls): one block loop for every law, and no law in its cache key.
+    law_fn, update_fn = first.law.functions()
     return Group(
         law=law_fn,
         update=update_fn,
