@@ -38,9 +38,11 @@ def short_reach(tmp_path: Path, **simulator) -> str:
     return str(path)
 
 
-def run_side_by_side(scenario: str, num_envs: int, steps: int, *, block: int, **options):
+def run_side_by_side(
+    scenario: str, num_envs: int, steps: int, *, block: int, threads: int = 1, **options
+):
     """Step a vector env and num_envs single envs with the same random actions; compare."""
-    vector = SkelarmVectorEnv(num_envs, scenario, block=block, **options)
+    vector = SkelarmVectorEnv(num_envs, scenario, block=block, threads=threads, **options)
     singles = [SkelarmEnv(scenario, **options) for _ in range(num_envs)]
     obs, _ = vector.reset(seed=7)
     for i, env in enumerate(singles):
@@ -66,11 +68,13 @@ def run_side_by_side(scenario: str, num_envs: int, steps: int, *, block: int, **
             assert rewards[i] == expected[1]
             assert (terminated[i], truncated[i]) == (expected[2], expected[3])
     np.testing.assert_array_equal(vector.q, np.array([env.q for env in singles]))
+    vector.close()
     return ends
 
 
-def test_vector_env_equals_single_envs_step_for_step_with_autoreset(tmp_path):
-    ends = run_side_by_side(short_reach(tmp_path), 5, 120, block=2)
+@pytest.mark.parametrize("threads", [1, 2])
+def test_vector_env_equals_single_envs_step_for_step_with_autoreset(tmp_path, threads):
+    ends = run_side_by_side(short_reach(tmp_path), 5, 120, block=2, threads=threads)
     assert ends >= 10  # several episodes ended (truncated and terminated) and restarted
 
 

@@ -401,11 +401,11 @@ def _block_finish(
 @_jit
 def vector_step(
     P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts,
-    actions, restart, obs, rewards, codes,
+    actions, restart, obs, rewards, codes, b0, b1,
 ):  # fmt: skip
-    """One step of every arm with the default plant (`skelarm.batched.step_soa`), block
-    by block (one thread: on a machine whose cores are shared, numba's thread pool
-    made the step several times slower).
+    """One step of the arms of blocks b0 … b1 − 1 with the default plant
+    (`skelarm.batched.step_soa`). Releases the GIL: threads may step disjoint block
+    ranges at once.
 
     Shapes: P (blocks, n, 7, W); K, dt, enforce (blocks, W); Q, DQ, C, S, friction
     (blocks, n, W); g, f_tip, goal (blocks, 2, W); counts (blocks,) arms in use per
@@ -414,13 +414,13 @@ def vector_step(
     was just put at a new start by the caller (Q, DQ, K, goal): it is not stepped, only
     observed (reward 0, code running) — the vector API's next-step autoreset.
     """
-    blocks, n, width = Q.shape
-    for b in range(blocks):
-        work = workspace(n, width)
-        tau = np.zeros((n, width))
-        effort = np.zeros(width)
-        q_out = np.empty((n, width))
-        dq_out = np.empty((n, width))
+    n, width = Q.shape[1], Q.shape[2]
+    work = workspace(n, width)  # once per call: every block overwrites what it reads
+    tau = np.zeros((n, width))
+    effort = np.zeros(width)
+    q_out = np.empty((n, width))
+    dq_out = np.empty((n, width))
+    for b in range(b0, b1):
         _block_actions(cfg, actions, b * width, counts[b], codes, tau, effort)
         step_soa(
             P[b], Q[b], C[b], S[b], DQ[b], tau, dt[b], g[b], f_tip[b], friction[b],
@@ -435,17 +435,17 @@ def vector_step(
 @_jit
 def vector_step_any(
     P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts,
-    actions, restart, obs, rewards, codes,
+    actions, restart, obs, rewards, codes, b0, b1,
 ):  # fmt: skip
     """`vector_step` with any integrator and limit model (``plant_step`` per arm)."""
-    blocks, n, width = Q.shape
+    n, width = Q.shape[1], Q.shape[2]
     integrator = int(cfg[C_INTEGRATOR])
     limits = int(cfg[C_LIMITS])
-    for b in range(blocks):
-        tau = np.zeros((n, width))
-        effort = np.zeros(width)
-        q_out = np.empty((n, width))
-        dq_out = np.empty((n, width))
+    tau = np.zeros((n, width))
+    effort = np.zeros(width)
+    q_out = np.empty((n, width))
+    dq_out = np.empty((n, width))
+    for b in range(b0, b1):
         _block_actions(cfg, actions, b * width, counts[b], codes, tau, effort)
         _block_plant_any(
             P[b], Q[b], DQ[b], tau, dt[b], g[b], friction[b], integrator, limits, counts[b],

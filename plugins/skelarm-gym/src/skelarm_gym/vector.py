@@ -3,7 +3,7 @@
 The arms are stored block-major (blocks of ``block`` arms, the arms innermost within a
 block: structure of arrays), and `skelarm_gym.kernels.vector_step` advances every block
 with `skelarm.batched.step_soa` — the kernel's batched step, bit-identical to the step
-a single run takes — block by block, in one thread. Sub-env i behaves
+a single run takes — block by block, on one thread or several (``threads``). Sub-env i behaves
 exactly as a `SkelarmEnv` seeded with seed + i (same starts, observations, rewards and
 episode ends, step for step), with Gymnasium's next-step autoreset: the step after an
 episode ends resets that sub-env (its action is ignored; reward 0, not terminated,
@@ -12,7 +12,9 @@ not truncated) and returns its first observation.
 
 from __future__ import annotations
 
+import itertools
 import math
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +41,8 @@ DEFAULT_BLOCK = 256
 
 class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
     """``num_envs`` sub-envs of one scenario (the options are those of `SkelarmEnv`,
-    without rendering); ``block`` arms per block.
+    without rendering); ``block`` arms per block; ``threads`` threads stepping disjoint
+    ranges of blocks (the results do not depend on it).
 
     Observations (num_envs, obs size), rewards (num_envs,), terminations and
     truncations (num_envs,) bool, as `SkelarmEnv` gives them per sub-env. ``infos`` is
@@ -65,11 +68,14 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         effort_weight: float = 0.1,
         success_bonus: float = 10.0,
         block: int = DEFAULT_BLOCK,
+        threads: int = 1,
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(block, int) or block < 1:
             raise ValueError(f"block must be an integer >= 1, got {block!r}")
+        if not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
         self.problem = problem = EnvProblem.from_scenario(
             scenario,
             tau_max=tau_max,
@@ -121,6 +127,11 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self._started = False
         self._step = kernels.step_function(cfg, vector=True)
+        # Threads step disjoint ranges of blocks (the compiled step releases the GIL).
+        threads = min(threads, blocks)
+        edges = np.linspace(0, blocks, threads + 1).round().astype(int)
+        self._ranges = [(int(a), int(b)) for a, b in itertools.pairwise(edges)]
+        self._pool = ThreadPoolExecutor(threads) if threads > 1 else None
 
     # ----------------------------------------------------------------------------------
     def _place(self, index: int, start: Start) -> None:
@@ -182,11 +193,17 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         if self._ended.any():
             for i in np.flatnonzero(self._ended):
                 self._restart_env(int(i))
-        self._step(
+        arrays = (
             self._P, self.problem.cfg, self.problem.path, self._goal, self._K, self._Q, self._DQ,
             self._C, self._S, self._dt, self._g, self._f_tip, self._friction, self._enforce,
             self._counts, np.ascontiguousarray(tau), restart, self._obs, self._rewards, self._codes,
         )  # fmt: skip
+        if self._pool is None:
+            self._step(*arrays, 0, len(self._counts))
+        else:
+            done = [self._pool.submit(self._step, *arrays, b0, b1) for b0, b1 in self._ranges]
+            for future in done:
+                future.result()
         codes = self._codes
         if codes.max() >= kernels.CODE_DIVERGED:
             self._raise_failure()
@@ -194,6 +211,13 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         truncated = codes == kernels.CODE_TRUNCATED
         np.logical_or(terminated, truncated, out=self._ended)
         return self._obs.copy(), self._rewards.copy(), terminated, truncated, {}
+
+    def close(self, **kwargs: Any) -> None:
+        """Stop the stepping threads (if any)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        super().close(**kwargs)
 
     def _raise_failure(self) -> None:
         bad = np.flatnonzero(self._codes == kernels.CODE_BAD_ACTION)
