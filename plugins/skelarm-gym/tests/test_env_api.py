@@ -215,3 +215,13 @@ def test_bad_input_gives_clear_errors(tmp_path: Path):
         env.step(np.array([np.nan, 0.0]))
     with pytest.raises(ValueError, match="computed_torq"):
         skelarm_gym.baseline(env, "computed_torq")
+
+
+def test_ids_are_registered_with_their_scenarios_and_the_module_form_works():
+    for env_id, example in skelarm_gym.registration.EXAMPLES.items():
+        spec = gym.spec(env_id)
+        assert spec.kwargs["scenario"] == str(example_path(example))
+        assert spec.vector_entry_point == "skelarm_gym.vector:SkelarmVectorEnv"
+    env = gym.make("skelarm_gym:skelarm/Reach4-v0")
+    assert env.unwrapped.problem.num_joints == 4
+    assert env.observation_space.shape == (16,)

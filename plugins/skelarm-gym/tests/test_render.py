@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -41,3 +45,42 @@ def test_human_mode_shows_a_window_and_returns_nothing():
     assert env.unwrapped._renderer.label.isVisible()
     assert env.render() is None
     env.close()
+
+
+def test_human_mode_without_a_display_is_a_clear_error_at_make(tmp_path):
+    script = tmp_path / "human.py"
+    script.write_text(
+        "import gymnasium as gym, skelarm_gym\n"
+        "from skelarm_gui.scene import DisplayUnavailable\n"
+        "try:\n"
+        "    gym.make('skelarm/Reach-v0', render_mode='human')\n"
+        "except DisplayUnavailable as exc:\n"
+        "    print('refused:', exc)\n"
+    )
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")
+    }
+    done = subprocess.run(
+        [sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("refused:") and "display" in done.stdout.lower()
+
+
+def test_the_episode_log_replays_in_the_player_with_the_episodes_target(qtbot):
+    from skelarm_gui.player import PlayerWindow
+
+    env = gym.make("skelarm/Reach-v0").unwrapped
+    env.reset(seed=9)
+    for _ in range(30):
+        env.step(np.array([4.0, -1.0]))
+    log = env.log
+    window = PlayerWindow(log, autoplay=False)
+    qtbot.addWidget(window)
+    playback = window.playback
+    assert playback.overlay_note is None
+    assert playback.overlay.targets[0].pos == tuple(env.target)
+    window.slider.setValue(30)
+    np.testing.assert_array_equal(window.view.scene().points, log.skeleton(30).points)

@@ -105,6 +105,11 @@ class SkelarmEnv(gym.Env[FloatArray, FloatArray]):
         self.width = width
         self.height = height
         self._renderer: Any = None
+        if render_mode is not None:
+            # Made now, so a missing skelarm-gui or display is reported by make().
+            from skelarm_gym.render import Renderer
+
+            self._renderer = Renderer(self, human=render_mode == "human")
         # The compiled step's arrays, made once (a step allocates only the returned copy).
         self._state = np.zeros(3 + 5 * n)
         self._rec = np.zeros((problem.steps + 1, 3 + 3 * n))
@@ -200,7 +205,7 @@ class SkelarmEnv(gym.Env[FloatArray, FloatArray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode (make the env with one)")
             return None
-        if self._renderer is None:
+        if self._renderer is None:  # closed: open again
             from skelarm_gym.render import Renderer
 
             self._renderer = Renderer(self, human=self.render_mode == "human")
