@@ -30,6 +30,7 @@ identities, so a step evaluates 2n trigonometric functions.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -244,7 +245,7 @@ def env_step_any(P, cfg, targets, state, action, rec, obs):
     return _finish_step(P, cfg, targets, state, rec, obs, k, effort, q_next, dq_next)
 
 
-def step_function(cfg: np.ndarray, vector: bool = False):
+def step_function(cfg: np.ndarray, vector: bool = False) -> Any:
     """The compiled step for the env's plant: the default-plant one when it suffices
     (it compiles in a fraction of the time of the general one)."""
     simple = int(cfg[C_INTEGRATOR]) == SEMI_IMPLICIT_EULER and int(cfg[C_LIMITS]) != CONSTRAINT

@@ -198,11 +198,15 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
             self._C, self._S, self._dt, self._g, self._f_tip, self._friction, self._enforce,
             self._counts, np.ascontiguousarray(tau), restart, self._obs, self._rewards, self._codes,
         )  # fmt: skip
+        step = self._step
+
+        def run(b0: int, b1: int) -> None:
+            step(*arrays, b0, b1)
+
         if self._pool is None:
-            self._step(*arrays, 0, len(self._counts))
+            run(0, len(self._counts))
         else:
-            done = [self._pool.submit(self._step, *arrays, b0, b1) for b0, b1 in self._ranges]
-            for future in done:
+            for future in [self._pool.submit(run, b0, b1) for b0, b1 in self._ranges]:
                 future.result()
         codes = self._codes
         if codes.max() >= kernels.CODE_DIVERGED:
