@@ -1,7 +1,9 @@
 """`KinematicsInspector`: pose the arm with joint sliders, or click/drag the tip and
 let inverse kinematics follow the mouse (method of your choice, warm-started from the
 current pose). The readout shows the tip, the joint angles and the last IK result
-(status, residual, iterations, joint limits hit).
+(status, residual, iterations, joint limits hit). The viewer keys of every window
+work here (`skelarm_gui.viewer`): F fit, wheel zoom, right/middle-drag pan, ? or F1
+help, Ctrl+P screenshot, Ctrl+W/Ctrl+Q close.
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ from PySide6.QtWidgets import (
     QGroupBox,
     QHBoxLayout,
     QLabel,
-    QMainWindow,
     QSlider,
     QSplitter,
     QVBoxLayout,
@@ -28,6 +29,7 @@ from PySide6.QtWidgets import (
 from skelarm import IKResult, Scenario, Skeleton, inverse_kinematics
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.scene import Scene, ViewBox, wrapped_degrees
+from skelarm_gui.viewer import ViewerWindow
 
 __all__ = ["IK_METHODS", "KinematicsInspector", "methods_for"]
 
@@ -43,7 +45,7 @@ def methods_for(num_joints: int) -> tuple[str, ...]:
     return tuple(m for m in IK_METHODS if m != "nr" or num_joints == 2)
 
 
-class KinematicsInspector(QMainWindow):
+class KinematicsInspector(ViewerWindow):
     """Joint sliders, click/drag-the-tip IK, IK method choice and a tip readout.
 
     Args:
@@ -122,9 +124,17 @@ class KinematicsInspector(QMainWindow):
         splitter.setStretchFactor(0, 3)
         splitter.setStretchFactor(1, 1)
         self.setCentralWidget(splitter)
+        self.install_viewer_keys()
         self.resize(1000, 600)
         self._sync_sliders()
         self.refresh()
+
+    def window_help(self) -> list[str]:
+        """The inspector's mouse action and controls."""
+        return [
+            "left click / drag\tmove the tip there by inverse kinematics",
+            "sliders\tset the joint angles",
+        ]
 
     # -- posing --------------------------------------------------------------------
     def set_joint_angles(self, q: ArrayLike) -> None:

@@ -11,20 +11,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from datetime import datetime
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
     QDoubleSpinBox,
     QHBoxLayout,
     QLabel,
-    QMainWindow,
     QPushButton,
     QSplitter,
     QStatusBar,
@@ -39,6 +35,7 @@ from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox
 from skelarm_gui.session import LiveSession, Pacer, RunStopped
+from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
 __all__ = ["LivePlots", "LiveWindow"]
@@ -52,10 +49,6 @@ falls behind real time (the RTF label says by how much) while the window keeps
 redrawing and taking input at ≥ 30 per second."""
 PICK_RADIUS_PX = 14.0
 """A left press grabs the arm only this close (pixels) to a link or the tip."""
-
-
-def _stamp() -> str:
-    return datetime.now().strftime("%Y%m%d-%H%M%S")
 
 
 class LivePlots(QWidget):
@@ -157,7 +150,7 @@ class LivePlots(QWidget):
             plot.clear()
 
 
-class LiveWindow(QMainWindow):
+class LiveWindow(ViewerWindow):
     """Base of the live windows: subclasses set ``self.session``, build their panels,
     and implement `make_scene` and `refresh_readouts`.
 
@@ -228,60 +221,28 @@ class LiveWindow(QMainWindow):
         self.setStatusBar(bar)
         self.message = ""  # the last notice (errors, recording state), shown in the status bar
 
-        self._shortcut(Qt.Key.Key_Space, self.toggle_pause)
-        self._shortcut(Qt.Key.Key_Right, self.step_once)
-        self._shortcut(Qt.Key.Key_Backspace, self.reset)
-        self._shortcut(Qt.Key.Key_F, self.view.fit)
-        self._shortcut(Qt.Key.Key_Question, self.toggle_help)
-        self._shortcut(Qt.Key.Key_F1, self.toggle_help)
-        self._shortcut(Qt.Key.Key_Escape, self._escape)
-        for keys, slot in (
-            ("Ctrl+W", self.close),
-            ("Ctrl+Q", self.close),
-            ("Ctrl+P", self.save_screenshot),
-        ):
-            shortcut = QShortcut(QKeySequence(keys), self)
-            shortcut.activated.connect(slot)
+        self.key(Qt.Key.Key_Space, self.toggle_pause)
+        self.key(Qt.Key.Key_Right, self.step_once)
+        self.key(Qt.Key.Key_Backspace, self.reset)
+        self.install_viewer_keys()
         self.view.setFocus()
         if autostart:
             self.timer.start()
 
-    # -- help and capture ------------------------------------------------------------
-    def help_lines(self) -> list[str]:
-        """The help panel: "key\tmeaning" rows (subclasses add theirs)."""
+    # -- help and notices ------------------------------------------------------------
+    def window_help(self) -> list[str]:
+        """The live windows' keys and mouse actions (subclasses add theirs)."""
         return [
-            "Keys and mouse",
             "Space\tpause / resume",
             "→\tone plant step (while paused)",
             "Backspace\treset to the initial state",
             "left-drag on the arm\tpull the grabbed point with a spring",
-            "wheel\tzoom about the mouse",
-            "right / middle drag\tpan",
-            "F\tfit the view to the task again",
-            "Ctrl+P\tsave a screenshot of the window (PNG)",
-            "? or F1\tthis help (Esc hides it)",
-            "Ctrl+W, Ctrl+Q\tclose the window",
         ]
 
-    def _escape(self) -> None:
-        # Esc hides the help and, from a spin box being typed in, hands the keys back.
-        self.view.set_help([])
-        self.view.setFocus()
-
-    def toggle_help(self) -> None:
-        """Show or hide the help panel over the view."""
-        self.view.set_help([] if self.view.help_shown else self.help_lines())
-
-    def save_screenshot(self, path: str | Path | None = None) -> Path:
-        """Save the whole window as a PNG (default ``skelarm-<time>.png`` in the current
-        directory); returns the path and says so in the status bar."""
-        target = Path(path) if path is not None else Path(f"skelarm-{_stamp()}.png")
-        if not self.grab().save(str(target)):
-            self.message = f"screenshot failed: cannot write {target}"
-        else:
-            self.message = f"screenshot saved to {target}"
+    def notify(self, text: str) -> None:
+        """Show ``text`` as the status bar's notice."""
+        self.message = text
         self.refresh()
-        return target
 
     # -- widget helpers ------------------------------------------------------------
     def _button(self, text: str, slot: object, tip: str) -> QPushButton:
@@ -321,12 +282,6 @@ class LiveWindow(QMainWindow):
         row.addWidget(QLabel(text))
         row.addWidget(widget)
         (bar or self.toolbar).addWidget(holder)
-
-    def _shortcut(self, key: Qt.Key, slot: object) -> QShortcut:
-        shortcut = QShortcut(QKeySequence(key), self)
-        shortcut.setContext(Qt.ShortcutContext.WindowShortcut)
-        shortcut.activated.connect(slot)
-        return shortcut
 
     def central_splitter(self, side: QWidget | None) -> QSplitter:
         """Arm view on the left, ``side`` (plots, sliders…) on the right."""

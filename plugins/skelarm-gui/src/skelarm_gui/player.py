@@ -14,7 +14,9 @@ Toolbar: Play/Pause, step, speed (0.25×…4×), COM, force, trail, loop; a time
 slider below scrubs frame by frame.
 
 Keys: Space play/pause; ← / → one frame back / forward (pauses); Home / End first /
-last frame.
+last frame; and the viewer keys of every window (`skelarm_gui.viewer`): F fit, the
+wheel zooms, a right/middle drag pans, ? or F1 help, Ctrl+P screenshot, Ctrl+W/Ctrl+Q
+close.
 
 ``--export`` writes an MP4 or a GIF (by the suffix) without opening a window; see
 `skelarm_gui.video` for the frame count and timing.
@@ -30,13 +32,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
     QHBoxLayout,
     QLabel,
-    QMainWindow,
     QPushButton,
     QSlider,
     QSplitter,
@@ -60,6 +60,8 @@ from skelarm_gui.video import (
     export_video,
     terminal_progress,
 )
+from skelarm_gui.viewer import ViewerWindow
+from skelarm_gui.widgets import ElidedLabel
 
 __all__ = ["ChannelPlots", "PlayerWindow", "build_parser", "main"]
 
@@ -121,7 +123,7 @@ class ChannelPlots(QWidget):
             plot.set_cursor(t)
 
 
-class PlayerWindow(QMainWindow):
+class PlayerWindow(ViewerWindow):
     """The log player window (see the module docstring).
 
     Args:
@@ -233,7 +235,9 @@ class PlayerWindow(QMainWindow):
         column.addWidget(timeline)
         self.setCentralWidget(central)
 
-        self.status_label = QLabel(self._status_text())
+        self.message = ""  # the last notice (a screenshot saved), after the log's summary
+        self.status_label = ElidedLabel()  # a long file name cannot widen the window
+        self.status_label.setText(self._status_text())
         bar = QStatusBar()
         bar.addWidget(self.status_label, 1)
         self.setStatusBar(bar)
@@ -241,11 +245,12 @@ class PlayerWindow(QMainWindow):
         self.timer = QTimer(self)
         self.timer.setInterval(TICK_MS)
         self.timer.timeout.connect(self._tick)
-        self._shortcut(Qt.Key.Key_Space, self.toggle_play)
-        self._shortcut(Qt.Key.Key_Left, lambda: self.step(-1))
-        self._shortcut(Qt.Key.Key_Right, lambda: self.step(1))
-        self._shortcut(Qt.Key.Key_Home, self.first_frame)
-        self._shortcut(Qt.Key.Key_End, self.last_frame)
+        self.key(Qt.Key.Key_Space, self.toggle_play)
+        self.key(Qt.Key.Key_Left, lambda: self.step(-1))
+        self.key(Qt.Key.Key_Right, lambda: self.step(1))
+        self.key(Qt.Key.Key_Home, self.first_frame)
+        self.key(Qt.Key.Key_End, self.last_frame)
+        self.install_viewer_keys()
         self.resize(1200, 700)
         self.refresh()
         if autoplay:
@@ -268,12 +273,6 @@ class PlayerWindow(QMainWindow):
         self.toolbar.addWidget(box)
         return box
 
-    def _shortcut(self, key: Qt.Key, slot: object) -> QShortcut:
-        shortcut = QShortcut(QKeySequence(key), self)
-        shortcut.setContext(Qt.ShortcutContext.WindowShortcut)
-        shortcut.activated.connect(slot)
-        return shortcut
-
     def _status_text(self) -> str:
         pb = self.playback
         parts = [self.name, f"{len(pb)} frames", f"{pb.duration:.3f} s"]
@@ -286,7 +285,23 @@ class PlayerWindow(QMainWindow):
             parts.append(pb.overlay_note)
         elif pb.task is None:
             parts.append("no task in this log (no overlay)")
+        if self.message:
+            parts.append(self.message)
         return " · ".join(parts)
+
+    def window_help(self) -> list[str]:
+        """The player's keys."""
+        return [
+            "Space\tplay / pause",
+            "← / →\tone frame back / forward (pauses)",
+            "Home / End\tfirst / last frame",
+            "timeline\tdrag to scrub",
+        ]
+
+    def notify(self, text: str) -> None:
+        """Show ``text`` after the log's summary in the status bar."""
+        self.message = text
+        self.status_label.setText(self._status_text())
 
     # -- playback ------------------------------------------------------------------
     @property

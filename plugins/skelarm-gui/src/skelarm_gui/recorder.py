@@ -10,7 +10,10 @@
 ``[simulator]``); other tables are ignored. Press **Record** (or R), then drag the tip
 with the left button: the clock starts at the grab. **Stop** (or S) ends the
 recording, which also ends by itself after ``--duration`` seconds; **Save** (Ctrl+S)
-writes it to ``--output``; **Reset** (Backspace) puts the arm back and discards it.
+writes it to ``--output``; **Reset** (Backspace) puts the arm back and discards it (both ask before an unsaved
+recording goes). The viewer keys of every window work here too (`skelarm_gui.viewer`):
+F fit, wheel zoom, right/middle-drag pan, ? or F1 help, Ctrl+P screenshot, Ctrl+W/Ctrl+Q
+close.
 
 ``--mode ik`` poses the arm by inverse kinematics so the tip follows the mouse;
 ``--mode dynamics`` pulls the tip with a spring and lets the unactuated arm move under
@@ -35,12 +38,11 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtGui import QKeySequence
 from PySide6.QtWidgets import (
     QDoubleSpinBox,
     QHBoxLayout,
     QLabel,
-    QMainWindow,
     QMessageBox,
     QPushButton,
     QSplitter,
@@ -69,6 +71,7 @@ from skelarm_gui.scene import (
     ensure_application,
     require_display,
 )
+from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
 __all__ = ["TeachRecorderWindow", "build_parser", "main"]
@@ -83,7 +86,7 @@ _MODE_HELP = {
 }
 
 
-class TeachRecorderWindow(QMainWindow):
+class TeachRecorderWindow(ViewerWindow):
     """The teach recorder window around a `TeachRecorder`.
 
     Args:
@@ -169,15 +172,11 @@ class TeachRecorderWindow(QMainWindow):
         bar.addWidget(self.status_label, 1)
         self.setStatusBar(bar)
 
-        for key, slot in (
-            (QKeySequence(Qt.Key.Key_R), self.record),
-            (QKeySequence(Qt.Key.Key_S), self.stop),
-            (QKeySequence.StandardKey.Save, self.save),
-            (QKeySequence(Qt.Key.Key_Backspace), self.reset),
-        ):
-            shortcut = QShortcut(key, self)
-            shortcut.setContext(Qt.ShortcutContext.WindowShortcut)
-            shortcut.activated.connect(slot)
+        self.key(Qt.Key.Key_R, self.record)
+        self.key(Qt.Key.Key_S, self.stop)
+        self.key(QKeySequence.StandardKey.Save, self.save)
+        self.key(Qt.Key.Key_Backspace, self.reset)
+        self.install_viewer_keys()
 
         self.timer = QTimer(self)
         self.timer.setInterval(TICK_MS)
@@ -186,6 +185,24 @@ class TeachRecorderWindow(QMainWindow):
         self.refresh()
         if autostart:
             self.timer.start()
+
+    def window_help(self) -> list[str]:
+        """The recorder's keys and mouse actions."""
+        drag = (
+            "pull the tip with a spring" if self.recorder.mode == "dynamics" else "the tip follows"
+        )
+        return [
+            "R\tarm a recording (it starts at the grab)",
+            f"left-drag on the tip\t{drag}",
+            "S\tstop the recording",
+            "Ctrl+S\tsave it",
+            "Backspace\tarm back to the start (asks before discarding)",
+        ]
+
+    def notify(self, text: str) -> None:
+        """Show ``text`` as the status bar's notice."""
+        self.message = text
+        self.refresh()
 
     def _button(self, text: str, slot: object, tip: str) -> QPushButton:
         button = QPushButton(text)

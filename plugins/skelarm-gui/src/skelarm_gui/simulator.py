@@ -120,8 +120,8 @@ class SimulatorWindow(LiveWindow):
             self._labelled("target", box, self.record_bar)
             self.target_box = box
         for digit in range(1, 10):
-            self._shortcut(getattr(Qt.Key, f"Key_{digit}"), lambda d=digit: self.retarget(d - 1))
-        self._shortcut(Qt.Key.Key_F5, self.reload)
+            self.key(getattr(Qt.Key, f"Key_{digit}"), lambda d=digit: self.retarget(d - 1))
+        self.key(Qt.Key.Key_F5, self.reload)
         self.reloader = reloader
         self.com_box.setChecked(show_com)
 
@@ -134,7 +134,7 @@ class SimulatorWindow(LiveWindow):
         self.refresh()
 
     # -- help, reload ------------------------------------------------------------------
-    def help_lines(self) -> list[str]:
+    def window_help(self) -> list[str]:
         """The live windows' keys plus the simulator's own."""
         extra = [
             "1 … 9\tmake that target active (multi-target tasks)",
@@ -143,7 +143,7 @@ class SimulatorWindow(LiveWindow):
         ]
         if self.loop_box is not None:
             extra.append("loop\tstart the periodic task over at its end")
-        return [*super().help_lines(), *extra]
+        return [*super().window_help(), *extra]
 
     def reload(self) -> bool:
         """Read the scenario again (after editing its file) and restart with it; a bad
