@@ -5,6 +5,7 @@ re-run bit for bit), plots whose legends stay off the data, absurd CLI input."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -25,6 +26,7 @@ from skelarm import (
     rerun_log,
 )
 from skelarm_gui import cli
+from skelarm_gui.display import missing_xcb_libraries, package_of, xcb_plugin
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox, render_scene, wrapped_degrees
 from skelarm_gui.simulator import SimulatorWindow
@@ -260,3 +262,61 @@ def test_a_log_given_to_the_simulator_points_to_play_and_no_args_prints_usage(ca
 def test_paused_opens_paused(qtbot, open_simulator, reach_file):
     window = open_simulator(reach_file, paused=True)
     assert not window.running and window.rtf_label.text() == "paused"
+
+
+@pytest.mark.parametrize(
+    ("soname", "package"),
+    [
+        ("libxcb-cursor.so.0", "libxcb-cursor0"),
+        ("libxcb-icccm.so.4", "libxcb-icccm4"),
+        ("libxcb-keysyms.so.1", "libxcb-keysyms1"),
+        ("libxcb-render-util.so.0", "libxcb-render-util0"),
+        ("libxkbcommon-x11.so.0", "libxkbcommon-x11-0"),
+        ("libX11-xcb.so.1", "libx11-xcb1"),
+        ("libEGL.so.1", "libegl1"),
+    ],
+)
+def test_a_missing_library_is_named_by_its_debian_package(soname, package):
+    assert package_of(soname) == package
+
+
+def _plugin_needing_a_missing_library(folder: Path) -> Path:
+    """A stand-in ``libqxcb.so`` linked against a library that is then deleted: what Qt's
+    xcb plugin looks like on a machine without libxcb-cursor0."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed: cannot build a plugin with a missing dependency")
+    (folder / "lib.c").write_text("int skelarm_probe(void) { return 1; }\n")
+    (folder / "plugin.c").write_text(
+        "int skelarm_probe(void);\nint plugin_entry(void) { return skelarm_probe(); }\n"
+    )
+    lib = folder / "libxcb-skelarmprobe.so.0"
+    platforms = folder / "platforms"
+    platforms.mkdir()
+    plugin = platforms / "libqxcb.so"
+    for command in (
+        ["gcc", "-shared", "-fPIC", "-Wl,-soname,libxcb-skelarmprobe.so.0", "-o", lib, "lib.c"],
+        ["gcc", "-shared", "-fPIC", "-o", plugin, "plugin.c", "-L.", "-l:libxcb-skelarmprobe.so.0"],
+    ):
+        subprocess.run([str(c) for c in command], cwd=folder, check=True, capture_output=True)
+    lib.unlink()
+    return plugin
+
+
+def test_missing_xcb_libraries_name_the_package_to_install_exit_2(tmp_path):
+    plugin = _plugin_needing_a_missing_library(tmp_path)
+    assert missing_xcb_libraries(plugin) == ["libxcb-skelarmprobe.so.0"]
+    env = {k: v for k, v in os.environ.items() if k not in ("WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    env["DISPLAY"] = ":0"  # an X display is set: Qt would pick its xcb plugin
+    env["QT_QPA_PLATFORM_PLUGIN_PATH"] = str(plugin.parent)
+    result = _cli(str(EXAMPLES / "reach.toml"), env=env)
+    assert result.returncode == 2, result.stderr
+    assert "libxcb-skelarmprobe.so.0" in result.stderr
+    assert "sudo apt-get install libxcb-skelarmprobe0" in result.stderr
+    assert "Reinstalling" not in result.stderr and "Aborted" not in result.stderr
+
+
+def test_the_installed_xcb_plugin_is_found_and_checked():
+    plugin = xcb_plugin()
+    assert plugin is not None and plugin.name == "libqxcb.so"
+    # This machine runs the Xvfb test: every library the plugin needs is installed.
+    assert missing_xcb_libraries(plugin) == [] or shutil.which("Xvfb") is None

@@ -47,6 +47,7 @@ from PySide6.QtGui import (
 from PySide6.QtWidgets import QApplication
 
 from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker
+from skelarm_gui.display import xcb_problem
 
 __all__ = [
     "NO_DISPLAY_MESSAGE",
@@ -683,15 +684,21 @@ class DisplayUnavailable(RuntimeError):
 
 
 def require_display() -> None:
-    """Raise `DisplayUnavailable` when a window could not be shown: on Linux without
-    ``DISPLAY`` / ``WAYLAND_DISPLAY`` (and no ``QT_QPA_PLATFORM`` chosen), where Qt
-    would abort with a misleading "reinstall the application" message."""
-    if QApplication.instance() is not None or os.environ.get("QT_QPA_PLATFORM"):
+    """Raise `DisplayUnavailable` when a window could not be shown, where Qt would abort
+    with a misleading "reinstall the application" message: on Linux without
+    ``DISPLAY`` / ``WAYLAND_DISPLAY`` (and no ``QT_QPA_PLATFORM`` chosen), or when
+    Qt's X11 plugin lacks system libraries (the message names the packages;
+    `skelarm_gui.display`)."""
+    if QApplication.instance() is not None:
         return
-    if sys.platform.startswith("linux") and not (
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    if not os.environ.get("QT_QPA_PLATFORM") and (
+        sys.platform.startswith("linux")
+        and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     ):
         raise DisplayUnavailable(NO_DISPLAY_MESSAGE)
+    problem = xcb_problem()
+    if problem is not None:
+        raise DisplayUnavailable(problem)
 
 
 def ensure_application() -> QApplication:

@@ -1,0 +1,123 @@
+"""Whether Qt's X11 platform plugin can load, checked before any `QApplication` exists.
+
+Qt's xcb plugin needs system libraries that a pip-installed PySide6 does not bring
+(``libxcb-cursor0`` is the usual one since Qt 6.5). Without them Qt prints "could not
+load the Qt platform plugin … Reinstalling the application may fix this problem" and
+aborts (exit 134) — the user reinstalls skelarm and nothing changes.
+`missing_xcb_libraries` loads the plugin the way Qt would and names what is missing,
+so the windows can say which system package to install and exit 2 instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+__all__ = ["missing_xcb_libraries", "package_of", "uses_xcb", "xcb_plugin", "xcb_problem"]
+
+_PACKAGES = {  # Debian/Ubuntu names that the general rule below does not produce
+    "libglib-2.0.so.0": "libglib2.0-0",
+    "libGL.so.1": "libgl1",
+    "libEGL.so.1": "libegl1",
+    "libOpenGL.so.0": "libopengl0",
+    "libX11.so.6": "libx11-6",
+}
+
+
+def package_of(soname: str) -> str:
+    """The Debian/Ubuntu package that ships ``soname`` (by the library packaging rule:
+    ``libxcb-cursor.so.0`` → ``libxcb-cursor0``, ``libxkbcommon-x11.so.0`` →
+    ``libxkbcommon-x11-0``)."""
+    if soname in _PACKAGES:
+        return _PACKAGES[soname]
+    match = re.fullmatch(r"(lib.+?)\.so\.(\d+)(?:\..*)?", soname)
+    if match is None:
+        return soname
+    name, major = match.group(1).lower(), match.group(2)
+    return f"{name}-{major}" if name[-1].isdigit() else f"{name}{major}"
+
+
+def uses_xcb() -> bool:
+    """Whether a window would open through Qt's xcb plugin: Linux, ``QT_QPA_PLATFORM``
+    unset (or ``xcb``) and an X display without a Wayland session."""
+    if not sys.platform.startswith("linux"):
+        return False
+    chosen = os.environ.get("QT_QPA_PLATFORM", "")
+    if chosen:
+        return chosen.split(":", 1)[0] == "xcb"
+    return bool(os.environ.get("DISPLAY")) and not os.environ.get("WAYLAND_DISPLAY")
+
+
+def xcb_plugin() -> Path | None:
+    """The ``libqxcb.so`` Qt would load: from ``QT_QPA_PLATFORM_PLUGIN_PATH`` first, then
+    PySide6's own plugins; None when there is none."""
+    folders = [Path(p) for p in os.environ.get("QT_QPA_PLATFORM_PLUGIN_PATH", "").split(":") if p]
+    try:
+        from PySide6.QtCore import QLibraryInfo
+
+        plugins = QLibraryInfo.path(QLibraryInfo.LibraryPath.PluginsPath)
+        folders.append(Path(plugins) / "platforms")
+    except ImportError:  # pragma: no cover - PySide6 is a dependency
+        pass
+    for folder in folders:
+        candidate = folder / "libqxcb.so"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def missing_xcb_libraries(plugin: Path) -> list[str]:
+    """The shared libraries ``plugin`` (or the libraries it needs) cannot find; empty
+    when it loads. All of them when ``ldd`` is there to list them, else the first."""
+    try:
+        ctypes.CDLL(str(plugin))
+    except OSError as exc:
+        first = re.match(r"([^:\s]+\.so[.\d]*): cannot open shared object", str(exc))
+        found = _ldd_missing(plugin)
+        if found:
+            return found
+        return [first.group(1)] if first else [str(exc)]
+    return []
+
+
+def _ldd_missing(plugin: Path) -> list[str]:
+    ldd = shutil.which("ldd")
+    if ldd is None:
+        return []
+    try:
+        out = subprocess.run(
+            [ldd, str(plugin)], capture_output=True, text=True, timeout=20, check=False
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return []
+    return sorted(set(re.findall(r"^\s*(\S+) => not found", out, flags=re.MULTILINE)))
+
+
+def xcb_problem(prog: str = "skelarm-gui") -> str | None:
+    """A message naming the missing system libraries and the packages to install, when a
+    window would open through Qt's xcb plugin and that plugin cannot load; else None."""
+    if not uses_xcb():
+        return None
+    plugin = xcb_plugin()
+    if plugin is None:
+        return None  # not a PySide6 layout we know: let Qt speak
+    missing = missing_xcb_libraries(plugin)
+    if not missing:
+        return None
+    packages = " ".join(dict.fromkeys(package_of(name) for name in missing))
+    return (
+        f"{prog}: the windows cannot open: Qt's X11 (xcb) platform plugin needs system "
+        f"libraries that are not installed: {', '.join(missing)}.\n"
+        f"Install them (Debian/Ubuntu): sudo apt-get install {packages}\n"
+        "(elsewhere: the packages that provide those files; reinstalling skelarm does "
+        "not help.)\n"
+        "Without a window:\n"
+        "  skelarm run SCENARIO.toml                      # simulate and print the metrics\n"
+        "  skelarm-gui play run.sklog.npz --export run.mp4  # a video of a log\n"
+        "  QT_QPA_PLATFORM=offscreen skelarm-gui ...      # the window drawn off screen"
+    )
