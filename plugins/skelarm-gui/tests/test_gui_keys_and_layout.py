@@ -10,8 +10,12 @@ import pytest
 from PySide6.QtCore import QPoint, Qt
 from PySide6.QtWidgets import QAbstractSpinBox, QApplication, QWidget
 
-from skelarm import load_scenario
+import skelarm
+from skelarm import Registry, load_scenario
+from skelarm_gui import cli
 from skelarm_gui.simulator import SimulatorWindow
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 
 
 @pytest.fixture
@@ -111,3 +115,64 @@ def test_at_640_by_420_every_control_is_on_screen(qtbot, simulator):
     assert simulator.view.isVisible() and simulator.view.width() > 200
     for plot in simulator.plots.plots:
         assert plot.isVisible() and plot.height() >= 40
+
+
+@pytest.fixture
+def opened_by_cli(monkeypatch, qtbot):
+    """Run ``skelarm-gui ARGS`` for real up to the window, which is kept instead of entering
+    the event loop."""
+    from skelarm_gui import app
+
+    opened = []
+    real_open = app.open_window
+
+    def keep(*args, **kwargs):
+        window = real_open(*args, **kwargs)
+        qtbot.addWidget(window)
+        opened.append(window)
+        return window
+
+    monkeypatch.setattr(app, "open_window", keep)
+    monkeypatch.setattr(QApplication, "exec", lambda self: 0)
+
+    def _run(*argv: str):
+        with skelarm.use_registry(Registry.from_entry_points()):  # the installed plugins
+            assert cli.main([*argv, "--paused"]) == 0
+        window = opened[-1]
+        with qtbot.waitActive(window):
+            window.activateWindow()
+        return window
+
+    return _run
+
+
+def test_active_is_the_files_0_based_key_and_the_window_numbers_targets_from_1(
+    qtbot, opened_by_cli
+):
+    window = opened_by_cli(str(EXAMPLES / "multi_target.toml"), "--active", "2")
+    session = window.session
+    assert session.active_index == 2  # [task].active = 2: the third target
+    assert session.scenario.config["task"]["active"] == 2
+    # Everything the window shows says "3" for it, and key 3 is the same target.
+    assert window.target_box.currentText() == "target 3"
+    assert "target 3" in window.view.scene().hud
+    assert "target 3" in window.status_label.text()
+    qtbot.keyClick(window.view, Qt.Key.Key_1)
+    assert session.active_index == 0 and window.target_box.currentText() == "target 1"
+    assert "target 1" in window.view.scene().hud
+    qtbot.keyClick(window.view, Qt.Key.Key_7)
+    assert session.active_index == 0
+    assert "no target 7: this task has targets 1 … 4" in window.status_label.text()
+
+
+def test_a_number_key_without_a_target_list_says_so(qtbot, opened_by_cli):
+    window = opened_by_cli(str(EXAMPLES / "reach.toml"))
+    qtbot.keyClick(window.view, Qt.Key.Key_2)
+    assert "key 2: this task has no target list" in window.status_label.text()
+
+
+def test_active_help_says_how_the_index_maps_to_the_windows_numbers(capsys):
+    with pytest.raises(SystemExit):
+        cli.main([str(EXAMPLES / "multi_target.toml"), "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "as [task].active: 0-based, so 0 is the first target (the window's target 1" in text

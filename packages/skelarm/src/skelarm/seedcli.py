@@ -169,7 +169,8 @@ def add_scenario_arguments(
             "--active",
             metavar="I",
             type=_index,
-            help="index of the target to reach first (0-based)",
+            help="the target to reach first, as [task].active: 0-based, so 0 is the first "
+            "target (the window's target 1, key 1)",
         )
 
 

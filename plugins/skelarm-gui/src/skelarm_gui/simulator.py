@@ -111,7 +111,9 @@ class SimulatorWindow(LiveWindow):
             self.record_bar.addSeparator()
             box = QComboBox()
             box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
-            box.setToolTip("Active target (keys 1..9)")
+            box.setToolTip(
+                "Active target (keys 1..9); target N is [task].active = N − 1 in the file"
+            )
             for i, target in enumerate(session.targets):
                 named = target.label and target.label != str(i + 1)  # not "2: 2"
                 box.addItem(f"{i + 1}: {target.label}" if named else f"target {i + 1}")
@@ -178,13 +180,19 @@ class SimulatorWindow(LiveWindow):
 
     # -- actions -------------------------------------------------------------------
     def retarget(self, index: int) -> None:
-        """Make target ``index`` (0-based) active (no-op for tasks without a target list)."""
+        """Make target ``index`` (0-based: the window's target ``index + 1``, key
+        ``index + 1``) active; a target that is not there is said in the status bar."""
         if self.session.retarget(index):
             if self.target_box is not None:
                 self.target_box.setCurrentIndex(index)
             # The status text already names the active target: no second "target N".
             self.message = ""
-            self.refresh()
+        elif self.session.targets is None:
+            self.message = f"key {index + 1}: this task has no target list to choose from"
+        else:
+            count = len(self.session.targets)
+            self.message = f"no target {index + 1}: this task has targets 1 … {count}"
+        self.refresh()
 
     def _set_loop(self, on: bool) -> None:
         self.session.loop = bool(on)
