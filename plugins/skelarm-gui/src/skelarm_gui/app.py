@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from skelarm import Registry, Scenario, load_scenario, scenario_from_config
-from skelarm.scenario import merge_overrides
+from skelarm.scenario import apply_overrides
 
 __all__ = ["launch", "open_window", "prepare_scenario"]
 
@@ -42,7 +42,8 @@ def prepare_scenario(
         ):
             return scenario_or_path
         base = scenario_or_path
-        config = merge_overrides(
+        # The tables an override file supplies are blamed on that file, not the base.
+        config, sources = apply_overrides(
             base.config, task=task, controller=controller, initial=initial, pose=pose
         )
         source, reg = base.source, registry or base.registry
@@ -53,11 +54,13 @@ def prepare_scenario(
         )
         if limits is None:
             return scn
-        config, source, reg = scn.config, scn.source, scn.registry
+        config, source, reg, sources = scn.config, scn.source, scn.registry, {}
     config = copy.deepcopy(config)
     if limits is not None:
         config["simulator"] = {**config.get("simulator", {}), **limits}
-    return scenario_from_config(config, source=source, registry=reg, controlled=False)
+    return scenario_from_config(
+        config, source=source, registry=reg, controlled=False, sources=sources
+    )
 
 
 def open_window(
