@@ -176,3 +176,38 @@ def test_active_help_says_how_the_index_maps_to_the_windows_numbers(capsys):
         cli.main([str(EXAMPLES / "multi_target.toml"), "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "as [task].active: 0-based, so 0 is the first target (the window's target 1" in text
+
+
+def test_at_640x420_the_hud_moves_off_a_target_it_would_cover(qtbot):
+    import attrs
+    from PySide6.QtCore import QRectF
+
+    from skelarm_gui.scene import hud_box, render_scene, world_to_screen
+
+    installed = Registry.from_entry_points()
+    scenario = load_scenario(EXAMPLES / "multi_target.toml", registry=installed)
+    window = SimulatorWindow(scenario, autostart=False, record=False)
+    qtbot.addWidget(window)
+    window.resize(640, 420)
+    with qtbot.waitExposed(window):
+        window.show()
+    window.retarget(2)  # target 3 at (-0.2, 1.4): under the top-left corner at this size
+    window.advance(1100)  # past the task's end: the HUD has its widest line
+    view = window.view
+    scene = view.scene()
+    assert any("task ended" in line for line in scene.hud)
+    rect = QRectF(view.rect())
+    box = hud_box(rect, view.view_box(), scene)
+    assert box is not None and rect.contains(box)
+    x, y = world_to_screen(view.view_box(), rect, scene.overlay.targets[2].pos)
+    ring = QRectF(x - 30, y - 30, 60, 60)  # the ring and its label around it
+    assert not box.intersects(ring)
+    # Every pixel of target 3 and its label is drawn exactly as without a HUD.
+    width, height = view.width(), view.height()
+    with_hud = render_scene(scene, view.view_box(), width, height)
+    without = render_scene(attrs.evolve(scene, hud=()), view.view_box(), width, height)
+    for px in range(int(ring.left()), int(ring.right())):
+        for py in range(max(0, int(ring.top())), int(ring.bottom())):
+            assert with_hud.pixel(px, py) == without.pixel(px, py)
+    # …and the HUD is drawn somewhere (it did not just vanish).
+    assert with_hud != without

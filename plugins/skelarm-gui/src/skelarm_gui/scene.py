@@ -57,6 +57,7 @@ __all__ = [
     "ViewBox",
     "color_of",
     "ensure_application",
+    "hud_box",
     "nice_step",
     "paint_scene",
     "render_scene",
@@ -121,7 +122,8 @@ class Scene:
         drag_anchor: where the user holds the tip spring (m), drawn as a thin line to
             the tip, or None.
         trail: recent tip positions (K, 2), oldest first, drawn fading, or None.
-        hud: text lines drawn in the top-left corner.
+        hud: text lines drawn in the top-left corner (another corner when that one
+            would cover a target or its label; `hud_box`).
         highlight: an extra point to mark (m), e.g. an IK goal under the mouse, or None.
         limits: joint limits (n, 2) in rad, relative to the link before; each joint
             whose range is narrower than a full turn gets a thin arc showing it.
@@ -324,7 +326,7 @@ def _paint_grid(painter: QPainter, rect: QRectF, view: ViewBox, palette: Palette
             _label(painter, QPointF(sx - w / 2, rect.bottom() - 4), text, metrics, palette)
     for y in lines(shown.ymin, shown.ymax, label_step):
         sy = world_to_screen(view, rect, [0.0, y])[1]
-        # y labels on the right edge: the top-left corner belongs to the HUD.
+        # y labels on the right edge: the left corners belong to the HUD.
         if rect.top() + metrics.height() <= sy <= rect.bottom() - metrics.height() - 4:
             text = _tick_label(y, label_step)
             x = rect.right() - metrics.horizontalAdvance(text) - 4
@@ -600,17 +602,64 @@ def _paint_highlight(painter: QPainter, rect: QRectF, view: ViewBox, point: Floa
     painter.drawLine(QPointF(x, y - 12), QPointF(x, y + 12))
 
 
-def _paint_hud(painter: QPainter, rect: QRectF, lines: Sequence[str], palette: Palette) -> None:
-    if not lines:
-        return
+def _hud_font() -> QFont:
     font = QFont("DejaVu Sans Mono")
     font.setStyleHint(QFont.StyleHint.Monospace)
     font.setPointSizeF(8.5)
-    painter.setFont(font)
-    metrics = QFontMetricsF(font)
-    width = max(metrics.horizontalAdvance(line) for line in lines) + 14
-    height = metrics.lineSpacing() * len(lines) + 10
-    box = QRectF(rect.left() + 8, rect.top() + 8, width, height)
+    return font
+
+
+def _target_areas(rect: QRectF, view: ViewBox, scene: Scene) -> list[QRectF]:
+    """Pixel squares around each target that its ring and its label may occupy."""
+    scale = _transform(view, rect)[0]
+    metrics = QFontMetricsF(QFont())
+    areas = []
+    for i, target in enumerate(scene.overlay.targets):
+        x, y = world_to_screen(view, rect, target.pos)
+        label = target.label or str(i + 1)
+        reach = max(scale * (target.tolerance or 0.0), 7.0) + metrics.horizontalAdvance(label) + 8
+        areas.append(QRectF(x - reach, y - reach, 2 * reach, 2 * reach))
+    return areas
+
+
+def hud_box(rect: QRectF, view: ViewBox, scene: Scene) -> QRectF | None:
+    """Where the HUD goes: the top-left corner, unless that covers a target or its label;
+    then the first free corner of bottom-left, top-right, bottom-right (clear of the tick
+    labels), else the corner covering the least. Only the targets count (not the moving
+    arm), so the HUD does not wander during a run. None without HUD lines."""
+    if not scene.hud:
+        return None
+    metrics = QFontMetricsF(_hud_font())
+    width = max(metrics.horizontalAdvance(line) for line in scene.hud) + 14
+    height = metrics.lineSpacing() * len(scene.hud) + 10
+    left, top = rect.left() + 8, rect.top() + 8
+    right = rect.right() - 40 - width  # the y tick labels are on the right edge
+    bottom = rect.bottom() - 22 - height  # the x tick labels along the bottom
+    corners = [
+        QRectF(x, y, width, height)
+        for x, y in ((left, top), (left, bottom), (right, top), (right, bottom))
+        if x >= rect.left() and y >= rect.top()
+    ] or [QRectF(left, top, width, height)]
+    areas = _target_areas(rect, view, scene)
+
+    def covered(box: QRectF) -> float:
+        return sum(
+            (box & area).width() * (box & area).height() for area in areas if box.intersects(area)
+        )
+
+    for box in corners:
+        if covered(box) == 0.0:
+            return box
+    return min(corners, key=covered)
+
+
+def _paint_hud(
+    painter: QPainter, box: QRectF | None, lines: Sequence[str], palette: Palette
+) -> None:
+    if box is None or not lines:
+        return
+    painter.setFont(_hud_font())
+    metrics = QFontMetricsF(painter.font())
     painter.setPen(QPen(QColor(palette.grid_major), 1.0))
     painter.setBrush(QBrush(QColor(palette.hud_background)))
     painter.drawRoundedRect(box, 5, 5)
@@ -665,7 +714,7 @@ def paint_scene(
         _paint_target_label(painter, rect, view, targets[i], i if len(targets) > 1 else -1, avoid)
     if scene.highlight is not None:
         _paint_highlight(painter, rect, view, scene.highlight)
-    _paint_hud(painter, rect, list(scene.hud), palette)
+    _paint_hud(painter, hud_box(rect, view, scene), list(scene.hud), palette)
     painter.restore()
 
 
