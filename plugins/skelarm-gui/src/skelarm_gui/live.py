@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
+import attrs
 import numpy as np
 from numpy.typing import NDArray
 from PySide6.QtCore import Qt, QTimer
@@ -29,12 +30,13 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from skelarm import Overlay, SimulationError
+from skelarm import Overlay, SimulationError, Skeleton
 from skelarm.recording import ChannelInfo
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox
 from skelarm_gui.session import LiveSession, Pacer, RunStopped
+from skelarm_gui.stepping import BackgroundStep
 from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
@@ -46,7 +48,9 @@ TICK_MS = 16  # ~60 Hz redraw; the plant runs as many steps per tick as real tim
 STEP_BUDGET = 0.012
 """Wall time (s) a tick may spend stepping the plant: with a slow controller the run
 falls behind real time (the RTF label says by how much) while the window keeps
-redrawing and taking input at ≥ 30 per second."""
+redrawing and taking input at every tick. Once a single step costs more than this,
+the steps run in a worker thread (`skelarm_gui.stepping`) and the ticks only redraw
+and handle input until the batch is done."""
 PICK_RADIUS_PX = 14.0
 """A left press grabs the arm only this close (pixels) to a link or the tip."""
 
@@ -174,6 +178,12 @@ class LiveWindow(ViewerWindow):
         self.running = True
         self.show_com = False
         self._last_wall: float | None = None
+        # Slow-controller mode: the measured wall time of one plant step, and the batch
+        # of steps running in a worker thread (None: the GUI thread owns the plant).
+        self.step_cost = 0.0
+        self.background: BackgroundStep[tuple[int, float]] | None = None
+        self._batch_started = 0.0
+        self._snapshot: Skeleton | None = None
         self.view = ArmView()
         # The arm view holds the keyboard focus, so Space, arrows, Backspace and digits
         # reach the shortcuts instead of being typed into a spin box.
@@ -299,29 +309,78 @@ class LiveWindow(ViewerWindow):
         now = self.clock()
         elapsed = 0.0 if self._last_wall is None else now - self._last_wall
         self._last_wall = now
+        if self.background is not None:
+            if not self.background.done():
+                self.refresh()  # the slow step goes on: redraw, the input is handled
+                return
+            self._finish_batch()
         if not self.running:
             return
         steps = self.pacer.due(elapsed)
+        if steps <= 0:
+            self.refresh()
+            return
+        if self.step_cost > STEP_BUDGET:
+            self._start_batch(steps, now)
+            return
         done = self.advance(steps, until=now + STEP_BUDGET)
         # Only the steps that ran count: the RTF drops honestly when the budget ran out.
         self.pacer.note(elapsed, done)
+
+    def _timed_steps(self, steps: int, until: float | None) -> tuple[int, float]:
+        start = self.clock()
+        done = self.session.step(steps, until=until, clock=self.clock)
+        spent = self.clock() - start
+        return done, spent
+
+    def _start_batch(self, steps: int, now: float) -> None:
+        # The worker owns the plant from here: draw and pick on a copy of this state.
+        self._snapshot = self.session.skeleton.clone()
+        self._batch_started = now
+        self.background = BackgroundStep(lambda: self._timed_steps(steps, now + STEP_BUDGET))
+        self.refresh()
+
+    def _finish_batch(self) -> None:
+        batch, self.background, self._snapshot = self.background, None, None
+        if batch is None:
+            return
+        done = self._handled(batch.result)
+        self.pacer.note(self.clock() - self._batch_started, done)
+        self.refresh()
+
+    def settle(self) -> None:
+        """Wait for a batch of steps running in the worker thread (slow controllers) and
+        take its result: what changes the run (reset, retarget, export…) calls this
+        first, so only one thread ever touches the plant."""
+        if self.background is not None:
+            self._finish_batch()
 
     def advance(self, steps: int, *, until: float | None = None) -> int:
         """Run up to ``steps`` plant steps now (with ``until``, only while the wall clock
         is before it) and redraw; returns the steps done. A divergence, a plugin's
         exception or an absurd state pauses the run with a message."""
+        self.settle()
         done = 0
         if steps > 0:
-            try:
-                done = self.session.step(steps, until=until, clock=self.clock)
-            except SimulationError as exc:
-                self.message = f"stopped: {exc}"
-                self.set_running(False)  # paused like the Pause button: Step works
-            except RunStopped as exc:
-                self.message = str(exc)
-                self.set_running(False)
-            self.after_steps()
+            done = self._handled(lambda: self._timed_steps(steps, until))
         self.refresh()
+        return done
+
+    def _handled(self, run: Callable[[], tuple[int, float]]) -> int:
+        """The steps ``run`` did (it returns (steps, wall seconds)), noting the cost of a
+        step; a divergence, a plugin's exception or an absurd state pauses the run."""
+        done = 0
+        try:
+            done, spent = run()
+            if done > 0:
+                self.step_cost = spent / done
+        except SimulationError as exc:
+            self.message = f"stopped: {exc}"
+            self.set_running(False)  # paused like the Pause button: Step works
+        except RunStopped as exc:
+            self.message = str(exc)
+            self.set_running(False)
+        self.after_steps()
         return done
 
     def after_steps(self) -> None:
@@ -347,6 +406,7 @@ class LiveWindow(ViewerWindow):
 
     def reset(self) -> None:
         """Back to the initial state (the run stays paused or running as it was)."""
+        self.settle()
         self.session.reset()
         if self.message.startswith("stopped"):
             self.message = ""  # the divergence is gone with the run it stopped
@@ -371,7 +431,9 @@ class LiveWindow(ViewerWindow):
     # -- dragging ------------------------------------------------------------------
     def _grab(self, point: FloatArray) -> None:
         # Only a press on the arm grabs it: a click elsewhere just focuses the view.
-        self.session.grab(point, self.view.metres_per_pixel() * PICK_RADIUS_PX)
+        # While a slow step runs, pick on the state drawn (the worker owns the plant).
+        radius = self.view.metres_per_pixel() * PICK_RADIUS_PX
+        self.session.grab(point, radius, on=self._snapshot)
         self.refresh()
 
     def _drag(self, point: FloatArray) -> None:
@@ -412,7 +474,11 @@ class LiveWindow(ViewerWindow):
         """Update labels / status text."""
 
     def refresh(self) -> None:
-        """Redraw the arm and the readouts."""
+        """Redraw the arm and the readouts. While a slow step runs in the worker thread,
+        the last picture is redrawn with the drag spring where the mouse is now."""
+        if self.background is not None:
+            self._refresh_while_stepping()
+            return
         self.view.set_scene(self.make_scene())
         rtf = self.pacer.rtf
         if not self.running:
@@ -421,12 +487,24 @@ class LiveWindow(ViewerWindow):
             self.rtf_label.setText("RTF –" if rtf is None else f"RTF {rtf:.2f}×")
         self.refresh_readouts()
 
+    def _refresh_while_stepping(self) -> None:
+        scene = self.view.scene()
+        if scene is not None:
+            hud = [line for line in scene.hud if not line.startswith("computing")]
+            hud.append(f"computing a step (the last took {self.step_cost:.2f} s)")
+            self.view.set_scene(
+                attrs.evolve(scene, drag_anchor=self.session.spring.anchor, hud=hud)
+            )
+        rtf = self.pacer.rtf
+        self.rtf_label.setText("RTF –" if rtf is None else f"RTF {rtf:.3g}×")
+
     def showEvent(self, event: object) -> None:  # Qt API name
         """Focus the arm view when the window appears (the keys go to it)."""
         super().showEvent(event)  # type: ignore[arg-type]
         self.view.setFocus()
 
     def closeEvent(self, event: object) -> None:  # Qt API name
-        """Stop the timer when the window closes."""
+        """Stop the timer when the window closes (a step still running in the worker
+        thread is left to finish on its own: the thread does not keep the program)."""
         self.timer.stop()
         super().closeEvent(event)  # type: ignore[arg-type]

@@ -99,6 +99,7 @@ class DynamicsSandbox(LiveWindow):
 
     def set_friction(self, value: float) -> None:
         """Viscous joint friction (N·m·s/rad) on every joint, from now on."""
+        self.settle()  # a step running in the worker thread owns the plant
         self.session.set_friction(float(value))
         self.refresh()
 

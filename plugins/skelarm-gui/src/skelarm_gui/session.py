@@ -368,14 +368,18 @@ class LiveSession:
         return self.simulation.time
 
     # -- the drag spring -------------------------------------------------------------
-    def grab(self, point: ArrayLike, radius: float) -> bool:
+    def grab(self, point: ArrayLike, radius: float, *, on: Skeleton | None = None) -> bool:
         """Hold the arm at the point within ``radius`` (m) of ``point`` (`pick`); False
-        (and nothing held) when the arm is not that close. The spring starts slack."""
-        self.grip = pick(self.skeleton, point, radius)
-        if self.grip is None:
-            self.spring.release()
+        (and nothing held) when the arm is not that close. The spring starts slack.
+        ``on``: pick on this copy of the state instead of the live plant (while a worker
+        thread is stepping it)."""
+        at = self.skeleton if on is None else on
+        grip = pick(at, point, radius)
+        if grip is None:
+            self.release()
             return False
-        self.spring.hold(self.grip.point(self.skeleton))
+        self.spring.hold(grip.point(at))
+        self.grip = grip  # after the anchor: a step in progress sees both or neither
         return True
 
     def drag(self, point: ArrayLike) -> None:

@@ -150,6 +150,7 @@ class SimulatorWindow(LiveWindow):
     def reload(self) -> bool:
         """Read the scenario again (after editing its file) and restart with it; a bad
         file leaves the current run as it is and says why. Returns whether it reloaded."""
+        self.settle()
         try:
             if self.reloader is not None:
                 scenario = self.reloader()
@@ -182,6 +183,7 @@ class SimulatorWindow(LiveWindow):
     def retarget(self, index: int) -> None:
         """Make target ``index`` (0-based: the window's target ``index + 1``, key
         ``index + 1``) active; a target that is not there is said in the status bar."""
+        self.settle()
         if self.session.retarget(index):
             if self.target_box is not None:
                 self.target_box.setCurrentIndex(index)
@@ -198,6 +200,7 @@ class SimulatorWindow(LiveWindow):
         self.session.loop = bool(on)
 
     def _set_recording(self, on: bool) -> None:
+        self.settle()
         kept = None if on else self.session.keep_for_recovery()
         self.message = self.session.set_recording(on)
         if kept is not None:
@@ -206,6 +209,7 @@ class SimulatorWindow(LiveWindow):
 
     def reset(self) -> None:
         """As `LiveWindow.reset`; an unsaved recording (≥ 1 s) is kept for recovery first."""
+        self.settle()
         kept = self.session.keep_for_recovery()
         super().reset()
         if kept is not None:
@@ -229,6 +233,7 @@ class SimulatorWindow(LiveWindow):
 
     def closeEvent(self, event: object) -> None:  # Qt API name
         """Ask before an unsaved recording of ≥ 1 s is thrown away with the window."""
+        self.settle()
         if self.session.unsaved_time >= 1.0:
             answer = self.confirm_close()
             if answer == "save":
@@ -242,12 +247,14 @@ class SimulatorWindow(LiveWindow):
         """Write the recording as a video (``.mp4`` or ``.gif``); returns the path."""
         from skelarm_gui.video import export_video
 
+        self.settle()
         info = export_video(self.session.recorded_log(), path)
         self.message = f"saved {info.path} ({info.frames} frames)"
         self.refresh()
         return info.path
 
     def _video_dialog(self) -> None:
+        self.settle()
         if not self.session.has_recording:
             self.message = "nothing to save: Record is off"
             self.refresh()
@@ -264,12 +271,14 @@ class SimulatorWindow(LiveWindow):
 
     def export_to(self, path: str | Path) -> Path:
         """Write the recording to ``path`` (a ``.sklog.npz``); returns the path."""
+        self.settle()
         written = self.session.export(path)
         self.message = f"saved {written}"
         self.refresh()
         return written
 
     def _export_dialog(self) -> None:
+        self.settle()
         if not self.session.has_recording:
             self.message = "nothing to export: Record is off"
             self.refresh()
