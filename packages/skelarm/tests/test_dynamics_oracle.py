@@ -230,3 +230,19 @@ def test_tip_position_and_jacobian_match_pinocchio_tip_frame(
         assert_matches(tip_position(model, q), data.oMf[tip_id].translation[:2])
         frame_jacobian = chain_helper.tip_frame_jacobian(chain, data, q)
         assert_matches(jacobian(model, q), frame_jacobian)
+
+
+def test_batched_tip_position_matches_pinocchio_per_state() -> None:
+    # A stack of states (a log's q, say) takes the numpy path, not the per-state kernel.
+    rng = np.random.default_rng(11)
+    model = random_chain(rng, 3)
+    chain = chain_helper.planar_chain(model)
+    data = chain.createData()
+    tip_id = chain.getFrameId(chain_helper.TIP_FRAME)
+    q = rng.uniform(-3.0, 3.0, (4, 6, 3))
+    expected = np.empty((4, 6, 2))
+    for i in range(4):
+        for j in range(6):
+            pin.framesForwardKinematics(chain, data, q[i, j])
+            expected[i, j] = data.oMf[tip_id].translation[:2]
+    assert_matches(tip_position(model, q), expected)
