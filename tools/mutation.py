@@ -48,6 +48,7 @@ HOSTILE = f"{KT}/test_hostile_inputs.py"
 SAVING = f"{KT}/test_saving.py"
 FAULTS = f"{KT}/test_plugin_faults.py"
 EDGES = f"{KT}/test_run_edges.py"
+COMPILED = f"{KT}/test_compiled_runs.py"
 CLASSIC = "plugins/skelarm-ctrl-classic"
 REACHING = "plugins/skelarm-tasks-reaching"
 TRACKING = "plugins/skelarm-tasks-tracking"
@@ -207,6 +208,31 @@ MUTANTS = [
         "        if False:",
         (f"{FAULTS}::test_a_command_returning_a_non_int_is_reported",),
         "non-int command result",
+    ),
+    # The compiled run loop (the default path of run_scenario).
+    _m(
+        KERNEL,
+        "skelarm/compiled.py",
+        "            if not math.isfinite(tau[i]):",
+        "            if False:",
+        (COMPILED,),
+        "compiled loop: no non-finite torque check",
+    ),
+    _m(
+        KERNEL,
+        "skelarm/compiled.py",
+        "    end = k_stop + 1 if k_stop == steps else k_stop",
+        "    end = k_stop",
+        (COMPILED,),
+        "compiled loop: final frame not recorded",
+    ),
+    _m(
+        KERNEL,
+        "skelarm/compiled.py",
+        "        if raised[0] != 0.0:\n            return 3, k",
+        "        if False:\n            return 3, k",
+        (COMPILED,),
+        "compiled loop: a raising law runs on",
     ),
     _m(
         KERNEL,
