@@ -10,8 +10,12 @@ import pytest
 from PySide6.QtCore import QPoint, Qt
 from PySide6.QtWidgets import QAbstractSpinBox, QApplication, QWidget
 
-from skelarm import load_scenario
+import skelarm
+from skelarm import Registry, load_scenario
+from skelarm_gui import cli
 from skelarm_gui.simulator import SimulatorWindow
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 
 
 @pytest.fixture
@@ -111,3 +115,99 @@ def test_at_640_by_420_every_control_is_on_screen(qtbot, simulator):
     assert simulator.view.isVisible() and simulator.view.width() > 200
     for plot in simulator.plots.plots:
         assert plot.isVisible() and plot.height() >= 40
+
+
+@pytest.fixture
+def opened_by_cli(monkeypatch, qtbot):
+    """Run ``skelarm-gui ARGS`` for real up to the window, which is kept instead of entering
+    the event loop."""
+    from skelarm_gui import app
+
+    opened = []
+    real_open = app.open_window
+
+    def keep(*args, **kwargs):
+        window = real_open(*args, **kwargs)
+        qtbot.addWidget(window)
+        opened.append(window)
+        return window
+
+    monkeypatch.setattr(app, "open_window", keep)
+    monkeypatch.setattr(QApplication, "exec", lambda self: 0)
+
+    def _run(*argv: str):
+        with skelarm.use_registry(Registry.from_entry_points()):  # the installed plugins
+            assert cli.main([*argv, "--paused"]) == 0
+        window = opened[-1]
+        with qtbot.waitActive(window):
+            window.activateWindow()
+        return window
+
+    return _run
+
+
+def test_active_is_the_files_0_based_key_and_the_window_numbers_targets_from_1(
+    qtbot, opened_by_cli
+):
+    window = opened_by_cli(str(EXAMPLES / "multi_target.toml"), "--active", "2")
+    session = window.session
+    assert session.active_index == 2  # [task].active = 2: the third target
+    assert session.scenario.config["task"]["active"] == 2
+    # Everything the window shows says "3" for it, and key 3 is the same target.
+    assert window.target_box.currentText() == "target 3"
+    assert "target 3" in window.view.scene().hud
+    assert "target 3" in window.status_label.text()
+    qtbot.keyClick(window.view, Qt.Key.Key_1)
+    assert session.active_index == 0 and window.target_box.currentText() == "target 1"
+    assert "target 1" in window.view.scene().hud
+    qtbot.keyClick(window.view, Qt.Key.Key_7)
+    assert session.active_index == 0
+    assert "no target 7: this task has targets 1 … 4" in window.status_label.text()
+
+
+def test_a_number_key_without_a_target_list_says_so(qtbot, opened_by_cli):
+    window = opened_by_cli(str(EXAMPLES / "reach.toml"))
+    qtbot.keyClick(window.view, Qt.Key.Key_2)
+    assert "key 2: this task has no target list" in window.status_label.text()
+
+
+def test_active_help_says_how_the_index_maps_to_the_windows_numbers(capsys):
+    with pytest.raises(SystemExit):
+        cli.main([str(EXAMPLES / "multi_target.toml"), "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "as [task].active: 0-based, so 0 is the first target (the window's target 1" in text
+
+
+def test_at_640x420_the_hud_moves_off_a_target_it_would_cover(qtbot):
+    import attrs
+    from PySide6.QtCore import QRectF
+
+    from skelarm_gui.scene import hud_box, render_scene, world_to_screen
+
+    installed = Registry.from_entry_points()
+    scenario = load_scenario(EXAMPLES / "multi_target.toml", registry=installed)
+    window = SimulatorWindow(scenario, autostart=False, record=False)
+    qtbot.addWidget(window)
+    window.resize(640, 420)
+    with qtbot.waitExposed(window):
+        window.show()
+    window.retarget(2)  # target 3 at (-0.2, 1.4): under the top-left corner at this size
+    window.advance(1100)  # past the task's end: the HUD has its widest line
+    view = window.view
+    scene = view.scene()
+    assert any("task ended" in line for line in scene.hud)
+    rect = QRectF(view.rect())
+    box = hud_box(rect, view.view_box(), scene)
+    assert box is not None and rect.contains(box)
+    x, y = world_to_screen(view.view_box(), rect, scene.overlay.targets[2].pos)
+    ring = QRectF(x - 30, y - 30, 60, 60)  # the ring and its label around it
+    assert not box.intersects(ring)
+    # Every pixel of target 3 and its label is drawn exactly as without a HUD.
+    width, height = view.width(), view.height()
+    with_hud = render_scene(scene, view.view_box(), width, height)
+    without = render_scene(attrs.evolve(scene, hud=()), view.view_box(), width, height)
+    for px in range(int(ring.left()), int(ring.right())):
+        for py in range(max(0, int(ring.top())), int(ring.bottom())):
+            assert with_hud.pixel(px, py) == without.pixel(px, py)
+    # …and the HUD is drawn somewhere (it did not just vanish).
+    assert with_hud != without
