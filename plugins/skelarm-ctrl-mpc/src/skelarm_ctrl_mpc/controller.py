@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,9 +11,33 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm import ArmModel, ChannelInfo, Controller, JointReference, Skeleton, rnea
+from skelarm.compiled import CompiledLaw
 from skelarm.config import ConfigError, Gain, Positive, Problem, Vec2, expand_gain, structure
 from skelarm.task import Task
-from skelarm_ctrl_mpc.solver import COST_MODES, SOLVERS, MPCProblem, SolveResult, shift_warm_start
+from skelarm_ctrl_mpc.clock import monotonic
+from skelarm_ctrl_mpc.law import (
+    COST,
+    HEADER,
+    ITERATIONS,
+    SOLVED,
+    STATUS,
+    law_sizes,
+    mpc_finish,
+    mpc_law,
+    mpc_prepare,
+    mpc_update,
+    params_views,
+    state_views,
+    work_views,
+)
+from skelarm_ctrl_mpc.solver import (
+    COST_MODES,
+    SOLVERS,
+    STATUS_NAMES,
+    MPCProblem,
+    SolveResult,
+    workspace_size,
+)
 
 TAU_REFERENCES = ("zero", "feedforward")
 """The values of ``[controller].tau_reference``."""
@@ -206,11 +229,8 @@ class JointSpaceMPC(Controller):
         self.cost_mode = cost
         self.tau_reference = tau_reference
         self.horizon = int(horizon)
-        self._Tr = np.zeros((self.horizon, n))
         self._task = task
-        self._target = None if target is None else np.array(target, dtype=float).reshape(2)
         self._retargeted = False
-        self._set_reference(reference, 0.0)
         joints = tuple(f"q{i + 1}" for i in range(n))
         info = {
             "solve_time": ChannelInfo("s", "MPC solve time"),
@@ -231,61 +251,74 @@ class JointSpaceMPC(Controller):
                 **info,
             }
         self._channel_info = info
-        self._Qr = np.zeros((self.horizon + 1, n))
-        self._DQr = np.zeros((self.horizon + 1, n))
+        self._law = self._make_law()
+        if target is not None:
+            self._target[:] = np.array(target, dtype=float).reshape(2)
+        self._set_reference(reference, 0.0)
         self.reset(Skeleton(model))
-        # One throw-away solve loads the compiled kernels now, so that the first logged
-        # solve_time measures the solve, not numba's cache.
-        self.problem.solve(np.zeros(n), np.zeros(n), self._warm, q_ref=self._Qr, dq_ref=self._DQr)
+
+    def _make_law(self) -> CompiledLaw:
+        """The law's arrays (layout: `skelarm_ctrl_mpc.law`), filled from `problem`;
+        binds this controller's views of them."""
+        pb = self.problem
+        n = self.model.num_joints
+        N = self.horizon
+        floats, ints = workspace_size(N, n, pb.solver)
+        sizes = law_sizes(n, N, floats, ints)
+        params = np.zeros(sizes[0])
+        mode = COST_MODES.index(self.cost_mode)
+        feedforward = self.tau_reference == "feedforward"
+        params[:HEADER] = [n, N, mode, feedforward, pb.model.base_length, floats, ints, 0.0]
+        law = CompiledLaw(
+            mpc_law,
+            mpc_update,
+            params=params,
+            state=np.zeros(sizes[1]),
+            channels=self._channel_info,
+            work=np.zeros(sizes[2]),
+            num_joints=n,
+        )
+        P, weights, lo, hi, gravity, friction, settings, self._target = params_views(law.params)
+        self._t0, self._tau_prev, self._warm = state_views(law.params, law.state)
+        views = work_views(law.params, law.work)
+        self._Qr, self._DQr, self._Tr, self._U, self._Q, self._DQ = views[2:8]
+        P[:] = pb.model.packed
+        weights[:] = pb.weights
+        lo[:] = -pb.tau_max
+        hi[:] = pb.tau_max
+        gravity[:] = pb.gravity
+        friction[:] = pb.friction
+        settings[:] = pb.settings
+        settings[4] = 1.0  # τ_{−1} is always given: the holding torque on the first step
+        return law
 
     # ----------------------------------------------------------------------------------
     # Reference handling
     # ----------------------------------------------------------------------------------
     def _set_reference(self, reference: JointReference | None, t0: float) -> None:
-        """Tabulate the reference on the control grid t0 + k·dt (the loop's own floats)."""
+        """Tabulate the reference on the control grid t0 + k·dt (the loop's own floats):
+        the law's ``ref`` table [q_r, q̇_r, τ_r] per row (`skelarm_ctrl_mpc.law`)."""
         self._reference = reference
-        self._ref_t0 = t0
+        self._t0[0] = t0
+        n = self.model.num_joints
         if reference is None:
-            self._table_q = self._table_dq = self._table_tau = None
+            self._law.reference = np.zeros((1, 3 * n))
             return
         count = math.ceil(reference.duration / self.dt) + 2
         samples = [reference.sample(k * self.dt) for k in range(count)]
-        self._table_q = np.array([s[0] for s in samples], dtype=float)
+        table = np.zeros((count, 3 * n))
         # The last row lies past the reference's end: the final pose at rest, held for
         # every later time.
-        self._table_dq = np.array([s[1] for s in samples], dtype=float)
-        self._table_tau = None
+        table[:, :n] = [s[0] for s in samples]
+        table[:, n : 2 * n] = [s[1] for s in samples]
         if self.tau_reference == "feedforward":
             ddq = np.array([s[2] for s in samples], dtype=float)
             ddq[-1] = 0.0
-            self._table_tau = rnea(
-                self.model, self._table_q, self._table_dq, ddq,
+            table[:, 2 * n :] = rnea(
+                self.model, table[:, :n], table[:, n : 2 * n], ddq,
                 gravity=self.problem.gravity, friction=self.problem.friction,
             )  # fmt: skip
-
-    def _fill_reference(self, t: float) -> None:
-        assert (
-            self._reference is not None and self._table_q is not None and self._table_dq is not None
-        )
-        local = t - self._ref_t0
-        k0 = round(local / self.dt)
-        N = self.horizon
-        if abs(k0 * self.dt - local) <= 1e-9 * max(1.0, abs(local)) and k0 >= 0:
-            last = self._table_q.shape[0] - 1
-            idx = np.minimum(np.arange(k0, k0 + N + 1), last)
-            np.take(self._table_q, idx, axis=0, out=self._Qr)
-            np.take(self._table_dq, idx, axis=0, out=self._DQr)
-            if self._table_tau is not None:
-                np.take(self._table_tau, idx[:-1], axis=0, out=self._Tr)
-            return
-        ddq = np.empty_like(self._Qr)
-        for k in range(N + 1):
-            self._Qr[k], self._DQr[k], ddq[k] = self._reference.sample(local + k * self.dt)
-        if self._table_tau is not None:
-            self._Tr[:] = rnea(
-                self.model, self._Qr[:-1], self._DQr[:-1], ddq[:-1],
-                gravity=self.problem.gravity, friction=self.problem.friction,
-            )  # fmt: skip
+        self._law.reference = table
 
     # ----------------------------------------------------------------------------------
     # Controller protocol
@@ -303,58 +336,52 @@ class JointSpaceMPC(Controller):
             gravity=self.problem.gravity, friction=self.problem.friction,
         )  # fmt: skip
         hold = np.clip(hold, -self.problem.tau_max, self.problem.tau_max)
-        self._warm = np.tile(hold, (self.horizon, 1))
+        self._law.work[:] = 0.0  # no solution pending, none since the reset
+        self._warm[:] = hold
         # Before the first step the arm was (notionally) held still by ``hold``.
-        self._tau_prev: FloatArray = hold
-        self._result: SolveResult | None = None
-        self._fresh = False
+        self._tau_prev[:] = hold
         self._q_last = skeleton.q.copy()
         self._dq_last = skeleton.dq.copy()
         self._t_last = 0.0
-        self._channels: dict[str, Any] = {}
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """The law (`skelarm_ctrl_mpc.law`) with this controller's arrays; None when a
+        subclass swaps the solver (`solve_horizon`): that runs the Python loop."""
+        return None if self._swapped_solver() else self._law
+
+    def _swapped_solver(self) -> bool:
+        return type(self).solve_horizon is not JointSpaceMPC.solve_horizon
 
     def update(self, t: float, skeleton: Skeleton, dt: float) -> None:
         """Shift the last solution one step earlier: the next solve's warm start."""
-        if self._fresh and self._result is not None:
-            self._tau_prev = self._result.tau[0].copy()
-            self._warm = shift_warm_start(self._result.tau)
-            self._fresh = False
+        self._law.advance(t, dt, skeleton.model.packed, skeleton.q, skeleton.dq)
 
     def control(self, t: float, skeleton: Skeleton) -> FloatArray:
         """Solve the horizon problem from the current state and return its first torque."""
-        start = time.perf_counter()
         q = skeleton.q
         dq = skeleton.dq
-        if self.cost_mode == "joint_reference":
-            self._fill_reference(t)
-        elif self.tau_reference == "feedforward":
-            zero = np.zeros(self.model.num_joints)
-            self._Tr[:] = rnea(self.model, q, zero, zero, gravity=self.problem.gravity)
-        result = self.solve_horizon(q, dq)
-        elapsed = time.perf_counter() - start
-        self._result = result
-        self._fresh = True
         self._q_last, self._dq_last, self._t_last = q.copy(), dq.copy(), t
-        tau = result.tau[0].copy()
-        if self.cost_mode == "joint_reference":
-            self._channels = {"q_ref": self._Qr[0].copy(), "error": self._Qr[0] - q}
-        else:
-            assert self._target is not None
-            self._channels = {
-                "tip_ref": self._target.copy(),
-                "tip_error": self._target - skeleton.tip,
-            }
-        self._channels.update(
-            solve_time=elapsed,
-            iterations=float(result.iterations),
-            cost=result.cost,
-            converged=1.0 if result.converged else 0.0,
-        )
-        return tau
+        if not self._swapped_solver():
+            return self._law.control(t, skeleton.model.packed, q, dq)
+        # The law with the subclass's solver in the middle (`mpc_law` = prepare, solve,
+        # finish): the same reference look-up, outputs and channels.
+        law = self._law
+        start = monotonic()
+        mpc_prepare(t, q, dq, law.params, law.state, law.reference, law.work)
+        result = self.solve_horizon(q, dq)
+        self._U[:] = result.tau
+        self._Q[:] = result.q
+        self._DQ[:] = result.dq
+        law.work[COST] = result.cost
+        law.work[ITERATIONS] = result.iterations
+        law.work[STATUS] = STATUS_NAMES.index(result.status)
+        mpc_finish(start, law.params, law.state, law.work, law.tau, law.chan)
+        return law.tau.copy()
 
     def solve_horizon(self, q: FloatArray, dq: FloatArray) -> SolveResult:
         """The optimal torque sequence from (q, q̇) for the current reference or target,
-        starting from the warm start (subclasses may swap the solver, e.g. for benchmarks)."""
+        starting from the warm start (subclasses may swap the solver, e.g. for benchmarks;
+        such a subclass runs the Python loop)."""
         if self.cost_mode == "joint_reference":
             return self.problem.solve(
                 q,
@@ -377,11 +404,11 @@ class JointSpaceMPC(Controller):
     @property
     def previous_torque(self) -> FloatArray:
         """τ_{−1}: the torque applied at the previous step (the holding torque at first)."""
-        return self._tau_prev
+        return self._tau_prev.copy()
 
     def log_channels(self) -> Mapping[str, ArrayLike]:
         """q_ref/error (or tip_ref/tip_error), solve_time, iterations, cost, converged."""
-        return self._channels
+        return self._law.channel_values() if self._law.work[SOLVED] else {}
 
     def channel_info(self) -> Mapping[str, ChannelInfo]:
         """Metadata of the channels of this cost mode."""
@@ -393,12 +420,22 @@ class JointSpaceMPC(Controller):
     @property
     def solution(self) -> FloatArray | None:
         """The last solve's torque sequence (N, n), or None before the first solve."""
-        return None if self._result is None else self._result.tau.copy()
+        return self._U.copy() if self._law.work[SOLVED] else None
 
     @property
     def last_result(self) -> SolveResult | None:
         """The last solve: torques, predicted states, cost, iterations, status."""
-        return self._result
+        work = self._law.work
+        if not work[SOLVED]:
+            return None
+        return SolveResult(
+            tau=self._U.copy(),
+            q=self._Q.copy(),
+            dq=self._DQ.copy(),
+            cost=float(work[COST]),
+            iterations=int(work[ITERATIONS]),
+            status=STATUS_NAMES[int(work[STATUS])],
+        )
 
     @property
     def warm_start(self) -> FloatArray:
@@ -410,7 +447,7 @@ class JointSpaceMPC(Controller):
         reference is rebuilt toward the new target from the last measured state."""
         pos = np.array(target, dtype=float).reshape(2)
         if self.cost_mode == "tip_target":
-            self._target = pos
+            self._target[:] = pos
             return
         if self._task is None:
             raise ValueError("this MPC has no task to rebuild its joint reference from")

@@ -71,7 +71,8 @@ SOLVERS = ("condensed", "riccati")
 SOLVER_CONDENSED, SOLVER_RICCATI = range(2)
 
 STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_STALLED = 0, 1, 2
-_STATUS_NAMES = ("converged", "max_iter", "stalled")
+STATUS_NAMES = ("converged", "max_iter", "stalled")
+"""The solver's status names, in the order of its status codes."""
 
 # Stop when the Newton decrement −∇Jᵀd (twice the decrease the quadratic model
 # predicts) is below this fraction of the cost: further steps change the torques by
@@ -1240,7 +1241,7 @@ class MPCProblem:
             dq=self._DQ.copy(),
             cost=float(cost),
             iterations=int(iterations),
-            status=_STATUS_NAMES[status],
+            status=STATUS_NAMES[status],
         )
 
     def gauss_newton_step(
