@@ -19,7 +19,7 @@ EXAMPLES = REPO / "examples"
 SCENARIOS = sorted(EXAMPLES.glob("*.toml"))
 OVERRIDES = sorted((EXAMPLES / "controllers").glob("*.toml"))
 JOINT_TRACKERS = {"joint_pd", "inverse_dynamics_pd", "computed_torque"}
-NOT_COMPILED: set[str] = {"mpc"}
+NOT_COMPILED: set[str] = set()
 """Controller types that do not offer a compiled law yet (they run the Python loop)."""
 
 
@@ -50,6 +50,9 @@ def test_compiled_and_python_loops_agree(
     assert compare_logs(python, python_again, skip=volatile) == []
     if kind in JOINT_TRACKERS:
         assert compare_logs(compiled, python) == []
+    elif kind == "mpc":  # both loops call the same compiled law: bit for bit but the clock
+        assert volatile == ["solve_time"]
+        assert compare_logs(compiled, python, skip=volatile) == []
     else:
         assert len(compiled) == len(python)
         assert np.max(np.abs(compiled["q"] - python["q"])) <= 1e-12

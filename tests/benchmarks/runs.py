@@ -33,12 +33,15 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+import numba
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from skelarm import ConfigError, load_scenario, run_metrics, run_scenario
+import skelarm_ctrl_mpc.law as mpc_law
+from skelarm import ConfigError, Simulation, load_scenario, run_metrics, run_scenario
 from skelarm.scenario import Scenario
+from skelarm_ctrl_mpc import solve_mpc
 
 FloatArray = NDArray[np.float64]
 REPO = Path(__file__).resolve().parents[2]
@@ -206,6 +209,38 @@ def pinocchio_loop(scenario: Scenario) -> Callable[[], FloatArray]:
                 q, dq = plant(q, dq, tau)
         return out
 
+    def mpc() -> FloatArray:
+        # The MPC law in Python around the same compiled solver (`MPCProblem.solve`):
+        # the horizon's rows of the controller's reference table, the first torque
+        # applied, the solution shifted into the next warm start.
+        problem = controller.problem
+        table = controller.compiled_law().reference
+        N, last = controller.horizon, table.shape[0] - 1
+        if controller.cost_mode != "joint_reference" or controller.tau_reference != "zero":
+            raise NotImplementedError(
+                "the Pinocchio MPC loop follows examples/controllers/mpc.toml"
+            )
+        hold = pin.rnea(chain, data, q0, np.zeros(n), np.zeros(n))
+        warm = np.tile(np.clip(hold, -problem.tau_max, problem.tau_max), (N, 1))
+        tau_prev = warm[0].copy()
+        q, dq = q0.copy(), dq0.copy()
+        out = np.empty((steps + 1, n))
+        for k in range(steps + 1):
+            rows = np.minimum(np.arange(k, k + N + 1), last)
+            window = table[rows]
+            solved = problem.solve(
+                q, dq, warm, q_ref=window[:, :n], dq_ref=window[:, n : 2 * n], tau_prev=tau_prev
+            )
+            tau = solved.tau[0]
+            out[k] = q
+            if k < steps:
+                q, dq = plant(q, dq, tau)
+            tau_prev = tau.copy()
+            warm = np.vstack([solved.tau[1:], solved.tau[-1:]])
+        return out
+
+    if kind == "mpc":
+        return mpc
     return tracker if reference is not None and kp is not None else endpoint
 
 
@@ -254,31 +289,100 @@ def bench_row(scenario_name: str, controller: str, repeats: int) -> dict[str, An
     }
 
 
-def mpc_overhead(repeats: int) -> None:
-    """MPC's per-step cost beyond its solve, on the seed reach.
+@numba.njit  # not cached: numba's cache cannot serve a function of a script
+def _solve_all(arguments, q0, dq0, Qr, DQr, Tr, tau_prev, U, Q, DQ):
+    """`solve_mpc` on every recorded problem (row k of each array: step k's inputs)."""
+    P, base, weights, lo, hi, gravity, friction, settings, target, work, iwork = arguments
+    for k in range(U.shape[0]):
+        solve_mpc(
+            P, base, weights, lo, hi, gravity, friction, settings, q0[k], dq0[k], Qr[k],
+            DQr[k], Tr[k], target, tau_prev[k], U[k], Q[k], DQ[k], work, iwork,
+        )  # fmt: skip
 
-    The law logs each solve's wall-clock time (``solve_time``), so this one row is
-    measured in wall-clock time too: (run − Σ solve_time) / frames.
+
+def _recorded_problems(path: Path, table: Path, seconds: float) -> tuple[Any, ...]:
+    """Every step's solver inputs of an MPC run (the Python loop: the same law, the same
+    solves as the compiled run), with the solver's constant arguments."""
+    scenario = load_scenario(path, controller=table)
+    controller = scenario.build_controller()
+    law = controller.compiled_law()
+    sim = Simulation(scenario.skeleton, controller, dt=scenario.simulator.dt)
+    params_views, state_views, work_views = (
+        mpc_law.params_views,
+        mpc_law.state_views,
+        mpc_law.work_views,
+    )
+    P, weights, lo, hi, gravity, friction, settings, target = params_views(law.params)
+    _, tau_prev, warm = state_views(law.params, law.state)
+    q0, dq0, Qr, DQr, Tr, *_, work, iwork = work_views(law.params, law.work)
+    rows: list[list[FloatArray]] = []
+    for _ in range(round(seconds / scenario.simulator.dt)):
+        sim.step()  # update (the warm start), then the law; state is the law's input still
+        rows.append(
+            [q0.copy(), dq0.copy(), Qr.copy(), DQr.copy(), Tr.copy(), tau_prev.copy(), warm.copy()]
+        )
+    stacked = [np.ascontiguousarray(np.stack(column)) for column in zip(*rows, strict=True)]
+    q0s, dq0s, Qrs, DQrs, Trs, prevs, Us = stacked
+    constants = (
+        P,
+        float(law.params[4]),
+        weights,
+        lo,
+        hi,
+        gravity,
+        friction,
+        settings,
+        target,
+        work,
+        iwork,
+    )
+    return constants, q0s, dq0s, Qrs, DQrs, Trs, prevs, Us
+
+
+def mpc_overhead(repeats: int) -> None:
+    """MPC's per-step cost beyond its solve, on the seed reach (compiled loop).
+
+    A marginal cost in thread CPU time (the machine is shared): the compiled run at
+    twice the task's duration minus the run at its duration, less the `solve_mpc` calls
+    of the extra steps replayed alone in a compiled loop (the very problems the run
+    solved, recorded from the Python loop of the same law), per extra step. What a run
+    costs once (building the log, metadata) cancels; what is left is the loop, the
+    plant step, the recording and the law's own work around the solver.
     """
     path = EXAMPLES / "reach.toml"
     table = EXAMPLES / "controllers" / "mpc.toml"
-    run_scenario(load_scenario(path, controller=table))  # warm-up
-    rows = []
-    for _ in range(max(3, repeats // 3)):
+    duration = load_scenario(path, controller=table).task.duration
+    constants, *recorded = _recorded_problems(path, table, 2 * duration)
+    steps = len(recorded[0])
+    first = steps // 2  # the extra steps of the longer run
+
+    def replay() -> None:
+        # Fresh copies: each solve overwrites its U (the warm start) with the solution.
+        arrays = [np.ascontiguousarray(a[first:]) for a in recorded]
+        Q = np.empty_like(arrays[2])
+        DQ = np.empty_like(arrays[2])
+        _solve_all(constants, *arrays[:5], arrays[5], arrays[6], Q, DQ)
+
+    def run(seconds: float) -> tuple[float, str]:
         scenario = load_scenario(path, controller=table)
-        start = time.perf_counter()
-        log = run_scenario(scenario)
-        elapsed = time.perf_counter() - start
-        frames = len(log)
-        solve = float(np.nansum(log["solve_time"]))
-        rows.append(((elapsed - solve) / frames * 1e6, elapsed / frames * 1e6, log))
-    overhead = statistics.median(r[0] for r in rows)
-    per_step = statistics.median(r[1] for r in rows)
-    loop = rows[0][2].extra["run"]["loop"]
+        elapsed, log = _cpu(lambda: run_scenario(scenario, duration=seconds))
+        return elapsed, log.extra["run"]["loop"]
+
+    replay()  # compile (or load) the replay loop
+    run(duration)
+    marginal, solves = [], []
+    for _ in range(repeats):
+        gc.collect()
+        short, loop = run(duration)
+        long, _ = run(2 * duration)
+        solve, _ = _cpu(replay)
+        solves.append(solve / (steps - first) * 1e6)
+        marginal.append((long - short - solve) / (steps - first) * 1e6)
+    overhead = statistics.median(marginal)
     ok = overhead <= MPC_OVERHEAD_TARGET_US
     print(
-        f"\nmpc on reach ({loop} loop, wall clock): {per_step:.1f} µs per step, of which "
-        f"{overhead:.1f} µs beyond the solve (target <= {MPC_OVERHEAD_TARGET_US} µs: "
+        f"\nmpc on reach ({loop} loop, thread CPU time): {overhead:.2f} µs per step beyond the "
+        f"solve of {statistics.median(solves):.1f} µs (target <= {MPC_OVERHEAD_TARGET_US} µs: "
         f"{'ok' if ok else 'MISSED'})"
     )
 
@@ -297,13 +401,17 @@ def main() -> None:
     missed = []
     for scenario_name in SCENARIOS:
         for controller in CONTROLLERS:
-            if controller == "mpc" or (args.only and args.only not in controller):
+            if args.only and args.only not in controller:
                 continue
             row = bench_row(scenario_name, controller, args.repeats)
             if isinstance(row, str):
                 print(f"{scenario_name:<14} {controller:<27} {row}")
                 continue
-            ok = row["run_ratio"] <= RUN_TARGET and row["total_ratio"] <= TOTAL_TARGET
+            # MPC's targets are its per-step cost beyond the solve (below), not ratios:
+            # its run is the solver's, the same compiled function in both loops.
+            ok = controller == "mpc" or (
+                row["run_ratio"] <= RUN_TARGET and row["total_ratio"] <= TOTAL_TARGET
+            )
             if not ok:
                 missed.append(f"{scenario_name}/{controller}")
             print(

@@ -212,11 +212,12 @@ def test_every_controller_type_batched_or_single_equals_its_single_run(
     )
     scenarios = {run: study.scenario(run) for run in range(len(study))}
     batched = run_batched(scenarios)
-    assert set(batched) == set(range(len(types) - 1))  # all but mpc offer a compiled law
+    assert set(batched) == set(range(len(types)))  # every built-in type offers a compiled law
     rows = run_chunk(study, list(range(len(study))))
     for run in range(len(study)):
         status, alone = run_single(study.scenario(run))
         assert status == "ok" and alone is not None
         if run in batched:
-            assert compare_logs(alone, batched[run][1]) == [], types[run]
+            volatile = alone.extra["run"].get("volatile_channels", [])  # mpc's solve_time
+            assert compare_logs(alone, batched[run][1], skip=volatile) == [], types[run]
         assert rows[run]["final.q1"] == alone["q"][-1][0]

@@ -5,6 +5,9 @@ own dynamics at every control step (see its docstring for the formulation, keys 
 channels); `MPCProblem` is the underlying finite-horizon problem and its compiled
 projected Gauss–Newton solver; `solve_mpc` is that solver's compiled entry point for
 other ``numba.njit`` code (flat arrays and a preallocated workspace, see its docstring).
+`skelarm_ctrl_mpc.law` is the controller's law in the `skelarm.compiled` protocol (the
+Python loop and the compiled run call it alike); `skelarm_ctrl_mpc.clock` the
+compiled-code clock behind ``solve_time``.
 """
 
 from skelarm_ctrl_mpc.controller import (

@@ -112,7 +112,12 @@ class JointSpaceMPC(Controller):
 
     and apply τ_0 (receding horizon). The prediction is the arm's own model with the
     scenario's gravity and friction, integrated by semi-implicit Euler at the
-    simulator step dt (the plant's integrator, without the hard stops).
+    simulator step dt (the default plant step, without the hard stops) — also when
+    ``[simulator].integrator`` is ``"rk4"`` or ``.limits`` is ``"constraint"`` (SPEC §7;
+    the plugin README says why).
+
+    The law is compiled (`skelarm_ctrl_mpc.law`): `control`/`update` and the compiled
+    run loop call the same functions (`compiled_law`).
 
     Cost modes (``cost``):
 
@@ -168,8 +173,9 @@ class JointSpaceMPC(Controller):
 
     * ``q_ref`` (rad) and ``error`` (q_r − q, rad), columns q1..qn — ``joint_reference``;
       ``tip_ref`` (m) and ``tip_error`` (p* − p, m), columns x, y — ``tip_target``.
-    * ``solve_time`` (s): wall-clock time of this step's solve (volatile: differs between
-      re-runs; every other channel is bit-identical on the same machine).
+    * ``solve_time`` (s): wall-clock time of this step's `solve_mpc` call, read inside
+      the compiled law (`skelarm_ctrl_mpc.clock`; NaN without ``clock_gettime``) —
+      volatile: differs between re-runs; every other channel is bit-identical.
     * ``iterations``: Gauss–Newton iterations taken; ``cost``: J at the solution;
       ``converged``: 1 if the solver met its convergence test, 0 if it stopped on
       ``max_iter`` or could not make progress.
@@ -366,16 +372,17 @@ class JointSpaceMPC(Controller):
         # The law with the subclass's solver in the middle (`mpc_law` = prepare, solve,
         # finish): the same reference look-up, outputs and channels.
         law = self._law
-        start = monotonic()
         mpc_prepare(t, q, dq, law.params, law.state, law.reference, law.work)
+        start = monotonic()
         result = self.solve_horizon(q, dq)
+        elapsed = monotonic() - start
         self._U[:] = result.tau
         self._Q[:] = result.q
         self._DQ[:] = result.dq
         law.work[COST] = result.cost
         law.work[ITERATIONS] = result.iterations
         law.work[STATUS] = STATUS_NAMES.index(result.status)
-        mpc_finish(start, law.params, law.state, law.work, law.tau, law.chan)
+        mpc_finish(elapsed, law.params, law.state, law.work, law.tau, law.chan)
         return law.tau.copy()
 
     def solve_horizon(self, q: FloatArray, dq: FloatArray) -> SolveResult:

@@ -198,10 +198,10 @@ def mpc_prepare(t, q, dq, params, state, ref, work):
 
 
 @compiled_function
-def mpc_finish(start, params, state, work, tau, chan):
+def mpc_finish(solve_time, params, state, work, tau, chan):
     """Apply and log the solve in ``work``: τ = U[0]; the channels (joint_reference:
-    q_ref, error; tip_target: tip_ref, tip_error; then solve_time since ``start``,
-    iterations, cost, converged); mark the solution pending for `mpc_update`."""
+    q_ref, error; tip_target: tip_ref, tip_error; then ``solve_time``, iterations,
+    cost, converged); mark the solution pending for `mpc_update`."""
     P, _, _, _, _, _, _, target = params_views(params)
     q0, _, Qr, _, _, U, _, _, tip, jac, _, _, _, _ = work_views(params, work)
     n = q0.shape[0]
@@ -220,7 +220,7 @@ def mpc_finish(start, params, state, work, tau, chan):
         at = 4
     work[PENDING] = 1.0
     work[SOLVED] = 1.0
-    chan[at] = monotonic() - start
+    chan[at] = solve_time
     chan[at + 1] = work[ITERATIONS]
     chan[at + 2] = work[COST]
     chan[at + 3] = 1.0 if work[STATUS] == 0.0 else 0.0
@@ -228,20 +228,24 @@ def mpc_finish(start, params, state, work, tau, chan):
 
 @compiled_function
 def mpc_law(t, P, q, dq, params, state, ref, work, tau, chan):
-    """One receding-horizon step: prepare, `solve_mpc`, finish (the protocol's ``law``)."""
-    start = monotonic()
+    """One receding-horizon step: prepare, `solve_mpc`, finish (the protocol's ``law``).
+
+    ``solve_time`` is the wall-clock time of the `solve_mpc` call alone.
+    """
     mpc_prepare(t, q, dq, params, state, ref, work)
     Pw, weights, lo, hi, gravity, friction, settings, target = params_views(params)
     _, tau_prev, _ = state_views(params, state)
     q0, dq0, Qr, DQr, Tr, U, Q, DQ, _, _, _, _, swork, siwork = work_views(params, work)
+    start = monotonic()
     cost, iterations, status = solve_mpc(
         Pw, params[4], weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr,
         target, tau_prev, U, Q, DQ, swork, siwork,
     )  # fmt: skip
+    elapsed = monotonic() - start
     work[COST] = cost
     work[ITERATIONS] = iterations
     work[STATUS] = status
-    mpc_finish(start, params, state, work, tau, chan)
+    mpc_finish(elapsed, params, state, work, tau, chan)
 
 
 @compiled_function

@@ -2,7 +2,7 @@
 
 Decision variables: the torque sequence U = (τ_0 … τ_{N−1}), shape (N, n).
 Prediction: the arm's own dynamics integrated by semi-implicit Euler at the
-simulator step, exactly as the plant does (without the hard stops)::
+simulator step, exactly as the default plant step does (without the hard stops)::
 
     q̈_k = FD(q_k, q̇_k, τ_k)      q̇_{k+1} = q̇_k + q̈_k dt      q_{k+1} = q_k + q̇_{k+1} dt
 
