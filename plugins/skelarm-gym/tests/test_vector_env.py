@@ -53,7 +53,12 @@ def run_side_by_side(
     pending = [False] * num_envs
     for _ in range(steps):
         actions = rng.uniform(-0.6, 0.6, (num_envs, high.size)) * high
-        obs, rewards, terminated, truncated, _ = vector.step(actions)
+        obs, rewards, terminated, truncated, infos = vector.step(actions)
+        if terminated.any() or truncated.any():
+            np.testing.assert_array_equal(infos["_is_success"], terminated | truncated)
+            np.testing.assert_array_equal(infos["is_success"], terminated)
+        else:
+            assert infos == {}
         for i, env in enumerate(singles):
             if pending[i]:  # next-step autoreset: this step restarts the sub-env
                 single_obs, _ = env.reset()

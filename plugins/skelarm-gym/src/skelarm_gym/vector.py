@@ -45,8 +45,9 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
     ranges of blocks (the results do not depend on it).
 
     Observations (num_envs, obs size), rewards (num_envs,), terminations and
-    truncations (num_envs,) bool, as `SkelarmEnv` gives them per sub-env. ``infos`` is
-    empty. ``reset(seed=s)`` seeds sub-env i with s + i (a list gives one seed each).
+    truncations (num_envs,) bool, as `SkelarmEnv` gives them per sub-env. On a step
+    where episodes end, ``infos`` has ``is_success`` (num_envs,) with the mask
+    ``_is_success`` marking the sub-envs that ended; otherwise it is empty. ``reset(seed=s)`` seeds sub-env i with s + i (a list gives one seed each).
     The vector env keeps no episode logs (make a `SkelarmEnv` to record one).
     """
 
@@ -214,7 +215,10 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         terminated = codes == kernels.CODE_TERMINATED
         truncated = codes == kernels.CODE_TRUNCATED
         np.logical_or(terminated, truncated, out=self._ended)
-        return self._obs.copy(), self._rewards.copy(), terminated, truncated, {}
+        infos: dict[str, Any] = {}
+        if self._ended.any():  # Gymnasium's vector info layout: values and a mask
+            infos = {"is_success": terminated.copy(), "_is_success": self._ended.copy()}
+        return self._obs.copy(), self._rewards.copy(), terminated, truncated, infos
 
     def close(self, **kwargs: Any) -> None:
         """Stop the stepping threads (if any)."""
