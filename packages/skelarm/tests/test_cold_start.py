@@ -60,7 +60,12 @@ def test_version_imports_neither_numba_nor_numpy_nor_the_plugins() -> None:
         "import sys\nfrom skelarm.console import main\nmain(['--version'])\n"
         "print(sorted(m for m in ('numba', 'numpy', 'pluggy') if m in sys.modules))"
     )
-    assert result.stdout.splitlines() == [f"skelarm {skelarm.__version__}", "[]"]
+    lines = result.stdout.splitlines()
+    assert lines[0] == f"skelarm {skelarm.__version__}"
+    assert lines[-1] == "[]"
+    # The plugins are listed from their metadata, none imported (the workspace has them all).
+    assert lines[1] == "plugins:"
+    assert any(line.split()[0] == "skelarm-ctrl-classic" for line in lines[2:-1])
 
 
 # Every command but --version loads all plugins. The controller plugins import numba

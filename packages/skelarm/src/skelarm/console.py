@@ -16,9 +16,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``skelarm`` command (see `skelarm.cli.main`); returns the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     if args == ["--version"]:
-        from skelarm import __version__
+        # The kernel's and every installed plugin's version, from package metadata only.
+        from skelarm.about import version_text
 
-        print(f"skelarm {__version__}")
+        print(version_text())
         return 0
     from skelarm.cli import main as cli_main
 
