@@ -111,7 +111,9 @@ class SimulatorWindow(LiveWindow):
             self.record_bar.addSeparator()
             box = QComboBox()
             box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
-            box.setToolTip("Active target (keys 1..9)")
+            box.setToolTip(
+                "Active target (keys 1..9); target N is [task].active = N − 1 in the file"
+            )
             for i, target in enumerate(session.targets):
                 named = target.label and target.label != str(i + 1)  # not "2: 2"
                 box.addItem(f"{i + 1}: {target.label}" if named else f"target {i + 1}")
@@ -120,8 +122,8 @@ class SimulatorWindow(LiveWindow):
             self._labelled("target", box, self.record_bar)
             self.target_box = box
         for digit in range(1, 10):
-            self._shortcut(getattr(Qt.Key, f"Key_{digit}"), lambda d=digit: self.retarget(d - 1))
-        self._shortcut(Qt.Key.Key_F5, self.reload)
+            self.key(getattr(Qt.Key, f"Key_{digit}"), lambda d=digit: self.retarget(d - 1))
+        self.key(Qt.Key.Key_F5, self.reload)
         self.reloader = reloader
         self.com_box.setChecked(show_com)
 
@@ -134,7 +136,7 @@ class SimulatorWindow(LiveWindow):
         self.refresh()
 
     # -- help, reload ------------------------------------------------------------------
-    def help_lines(self) -> list[str]:
+    def window_help(self) -> list[str]:
         """The live windows' keys plus the simulator's own."""
         extra = [
             "1 … 9\tmake that target active (multi-target tasks)",
@@ -143,11 +145,12 @@ class SimulatorWindow(LiveWindow):
         ]
         if self.loop_box is not None:
             extra.append("loop\tstart the periodic task over at its end")
-        return [*super().help_lines(), *extra]
+        return [*super().window_help(), *extra]
 
     def reload(self) -> bool:
         """Read the scenario again (after editing its file) and restart with it; a bad
         file leaves the current run as it is and says why. Returns whether it reloaded."""
+        self.settle()
         try:
             if self.reloader is not None:
                 scenario = self.reloader()
@@ -178,18 +181,26 @@ class SimulatorWindow(LiveWindow):
 
     # -- actions -------------------------------------------------------------------
     def retarget(self, index: int) -> None:
-        """Make target ``index`` (0-based) active (no-op for tasks without a target list)."""
+        """Make target ``index`` (0-based: the window's target ``index + 1``, key
+        ``index + 1``) active; a target that is not there is said in the status bar."""
+        self.settle()
         if self.session.retarget(index):
             if self.target_box is not None:
                 self.target_box.setCurrentIndex(index)
             # The status text already names the active target: no second "target N".
             self.message = ""
-            self.refresh()
+        elif self.session.targets is None:
+            self.message = f"key {index + 1}: this task has no target list to choose from"
+        else:
+            count = len(self.session.targets)
+            self.message = f"no target {index + 1}: this task has targets 1 … {count}"
+        self.refresh()
 
     def _set_loop(self, on: bool) -> None:
         self.session.loop = bool(on)
 
     def _set_recording(self, on: bool) -> None:
+        self.settle()
         kept = None if on else self.session.keep_for_recovery()
         self.message = self.session.set_recording(on)
         if kept is not None:
@@ -198,6 +209,7 @@ class SimulatorWindow(LiveWindow):
 
     def reset(self) -> None:
         """As `LiveWindow.reset`; an unsaved recording (≥ 1 s) is kept for recovery first."""
+        self.settle()
         kept = self.session.keep_for_recovery()
         super().reset()
         if kept is not None:
@@ -221,6 +233,7 @@ class SimulatorWindow(LiveWindow):
 
     def closeEvent(self, event: object) -> None:  # Qt API name
         """Ask before an unsaved recording of ≥ 1 s is thrown away with the window."""
+        self.settle()
         if self.session.unsaved_time >= 1.0:
             answer = self.confirm_close()
             if answer == "save":
@@ -234,12 +247,14 @@ class SimulatorWindow(LiveWindow):
         """Write the recording as a video (``.mp4`` or ``.gif``); returns the path."""
         from skelarm_gui.video import export_video
 
+        self.settle()
         info = export_video(self.session.recorded_log(), path)
         self.message = f"saved {info.path} ({info.frames} frames)"
         self.refresh()
         return info.path
 
     def _video_dialog(self) -> None:
+        self.settle()
         if not self.session.has_recording:
             self.message = "nothing to save: Record is off"
             self.refresh()
@@ -256,12 +271,14 @@ class SimulatorWindow(LiveWindow):
 
     def export_to(self, path: str | Path) -> Path:
         """Write the recording to ``path`` (a ``.sklog.npz``); returns the path."""
+        self.settle()
         written = self.session.export(path)
         self.message = f"saved {written}"
         self.refresh()
         return written
 
     def _export_dialog(self) -> None:
+        self.settle()
         if not self.session.has_recording:
             self.message = "nothing to export: Record is off"
             self.refresh()
