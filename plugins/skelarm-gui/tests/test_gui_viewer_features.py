@@ -26,7 +26,7 @@ from skelarm import (
     rerun_log,
 )
 from skelarm_gui import cli
-from skelarm_gui.display import missing_xcb_libraries, package_of, xcb_plugin
+from skelarm_gui.display import can_connect, missing_xcb_libraries, package_of, xcb_plugin
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox, render_scene, wrapped_degrees
 from skelarm_gui.simulator import SimulatorWindow
@@ -320,3 +320,13 @@ def test_the_installed_xcb_plugin_is_found_and_checked():
     assert plugin is not None and plugin.name == "libqxcb.so"
     # This machine runs the Xvfb test: every library the plugin needs is installed.
     assert missing_xcb_libraries(plugin) == [] or shutil.which("Xvfb") is None
+
+
+def test_a_display_that_does_not_answer_says_so_exit_2():
+    env = {k: v for k, v in os.environ.items() if k not in ("WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    env["DISPLAY"] = ":4242"  # set, but no X server there (a stale DISPLAY)
+    assert can_connect(":4242") is False
+    result = _cli(str(EXAMPLES / "reach.toml"), env=env)
+    assert result.returncode == 2, result.stderr
+    assert "cannot connect to the X display ':4242'" in result.stderr
+    assert "--export" in result.stderr and "Reinstalling" not in result.stderr

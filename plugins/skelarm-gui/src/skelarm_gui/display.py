@@ -6,6 +6,9 @@ load the Qt platform plugin … Reinstalling the application may fix this proble
 aborts (exit 134) — the user reinstalls skelarm and nothing changes.
 `missing_xcb_libraries` loads the plugin the way Qt would and names what is missing,
 so the windows can say which system package to install and exit 2 instead.
+A ``DISPLAY`` that is set but does not answer (an X server that stopped, a stale
+``DISPLAY`` in an SSH session) makes Qt abort the same way; `can_connect` asks the X
+server first.
 """
 
 from __future__ import annotations
@@ -18,7 +21,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["missing_xcb_libraries", "package_of", "uses_xcb", "xcb_plugin", "xcb_problem"]
+__all__ = [
+    "can_connect",
+    "missing_xcb_libraries",
+    "package_of",
+    "uses_xcb",
+    "x_display_problem",
+    "xcb_plugin",
+    "xcb_problem",
+]
 
 _PACKAGES = {  # Debian/Ubuntu names that the general rule below does not produce
     "libglib-2.0.so.0": "libglib2.0-0",
@@ -116,6 +127,40 @@ def xcb_problem(prog: str = "skelarm-gui") -> str | None:
         f"Install them (Debian/Ubuntu): sudo apt-get install {packages}\n"
         "(elsewhere: the packages that provide those files; reinstalling skelarm does "
         "not help.)\n"
+        "Without a window:\n"
+        "  skelarm run SCENARIO.toml                      # simulate and print the metrics\n"
+        "  skelarm-gui play run.sklog.npz --export run.mp4  # a video of a log\n"
+        "  QT_QPA_PLATFORM=offscreen skelarm-gui ...      # the window drawn off screen"
+    )
+
+
+def can_connect(display: str) -> bool | None:
+    """Whether the X server of ``display`` accepts a connection (libxcb's own
+    ``xcb_connect``, as Qt's plugin uses); None when libxcb cannot be loaded."""
+    try:
+        xcb = ctypes.CDLL("libxcb.so.1")
+    except OSError:
+        return None
+    xcb.xcb_connect.restype = ctypes.c_void_p
+    xcb.xcb_connect.argtypes = [ctypes.c_char_p, ctypes.c_void_p]
+    xcb.xcb_connection_has_error.argtypes = [ctypes.c_void_p]
+    xcb.xcb_disconnect.argtypes = [ctypes.c_void_p]
+    connection = xcb.xcb_connect(display.encode(), None)
+    try:
+        return int(xcb.xcb_connection_has_error(connection)) == 0
+    finally:
+        xcb.xcb_disconnect(connection)
+
+
+def x_display_problem(prog: str = "skelarm-gui") -> str | None:
+    """A message when a window would open on an X display that does not answer; else None."""
+    display = os.environ.get("DISPLAY", "")
+    if not uses_xcb() or not display or can_connect(display) is not False:
+        return None
+    return (
+        f"{prog}: cannot connect to the X display {display!r}: DISPLAY is set, but no X "
+        "server accepts a connection there (it is not running, or refuses this user).\n"
+        "Start it, fix DISPLAY, or over SSH log in again with `ssh -X`.\n"
         "Without a window:\n"
         "  skelarm run SCENARIO.toml                      # simulate and print the metrics\n"
         "  skelarm-gui play run.sklog.npz --export run.mp4  # a video of a log\n"

@@ -47,7 +47,7 @@ from PySide6.QtGui import (
 from PySide6.QtWidgets import QApplication
 
 from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker
-from skelarm_gui.display import xcb_problem
+from skelarm_gui.display import x_display_problem, xcb_problem
 
 __all__ = [
     "NO_DISPLAY_MESSAGE",
@@ -736,8 +736,8 @@ def require_display() -> None:
     """Raise `DisplayUnavailable` when a window could not be shown, where Qt would abort
     with a misleading "reinstall the application" message: on Linux without
     ``DISPLAY`` / ``WAYLAND_DISPLAY`` (and no ``QT_QPA_PLATFORM`` chosen), or when
-    Qt's X11 plugin lacks system libraries (the message names the packages;
-    `skelarm_gui.display`)."""
+    Qt's X11 plugin lacks system libraries (the message names the packages), or the X
+    display set does not answer (`skelarm_gui.display`)."""
     if QApplication.instance() is not None:
         return
     if not os.environ.get("QT_QPA_PLATFORM") and (
@@ -745,7 +745,7 @@ def require_display() -> None:
         and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     ):
         raise DisplayUnavailable(NO_DISPLAY_MESSAGE)
-    problem = xcb_problem()
+    problem = xcb_problem() or x_display_problem()
     if problem is not None:
         raise DisplayUnavailable(problem)
 

@@ -13,6 +13,7 @@ in `window_help` and shows notices with `notify`.
 
 from __future__ import annotations
 
+import os
 from datetime import datetime
 from pathlib import Path
 
@@ -86,10 +87,15 @@ class ViewerWindow(QMainWindow):
 
     def save_screenshot(self, path: str | Path | None = None) -> Path:
         """Save the whole window as a PNG (default ``skelarm-<time>.png`` in the current
-        directory); returns the path and says so in the status bar."""
+        directory; atomically); returns the path and says so in the status bar."""
         target = Path(path) if path is not None else Path(f"skelarm-{_stamp()}.png")
-        if self.grab().save(str(target)):
+        # Atomic: written next to the target, then renamed, so no half-written PNG is
+        # ever seen under the final name.
+        partial = target.with_name(f".{target.name}.partial")
+        if self.grab().save(str(partial), "PNG"):
+            os.replace(partial, target)
             self.notify(f"screenshot saved to {target}")
         else:
+            partial.unlink(missing_ok=True)
             self.notify(f"screenshot failed: cannot write {target}")
         return target
