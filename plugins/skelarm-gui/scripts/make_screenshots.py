@@ -17,8 +17,9 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 import numpy as np
 from PySide6.QtWidgets import QWidget
 
-from skelarm import load_scenario, scenario_from_config
+from skelarm import load_scenario, run_scenario, scenario_from_config
 from skelarm_gui.inspector import KinematicsInspector
+from skelarm_gui.player import PlayerWindow
 from skelarm_gui.sandbox import DynamicsSandbox
 from skelarm_gui.scene import ensure_application
 from skelarm_gui.simulator import SimulatorWindow
@@ -87,7 +88,10 @@ def main() -> int:
     _simulator("examples/reach.toml", "simulator_link_push.png", 700, drag=(0.3, -0.2), link=0)
     _simulator("examples/reach.toml", "simulator_zoomed.png", 1200, zoom=12.0)
     _simulator("examples/multi_target.toml", "simulator_help.png", 200, help_panel=True)
-    _simulator("examples/multi_target.toml", "simulator_small_window.png", 600, size=(640, 420))
+    # 640x420 on target 3 after the task's end: the HUD leaves the corner the target is in.
+    _simulator(
+        "examples/multi_target.toml", "simulator_small_window.png", 2200, key=2, size=(640, 420)
+    )
     _simulator("examples/multi_target.toml", "simulator_multi_target.png", 1200, key=1)
     _simulator("examples/ellipse.toml", "simulator_periodic_curve.png", 1500, show_com=True)
     _simulator("examples/track_recorded.toml", "simulator_trajectory_tracking.png", 800)
@@ -104,6 +108,14 @@ def main() -> int:
             sandbox.session.drag(tip + np.array([0.2, 0.15]))
         sandbox.advance(8)
     _save(sandbox, "sandbox.png")
+    player = PlayerWindow(
+        run_scenario(load_scenario(ROOT / "examples/multi_target.toml"), duration=2.0),
+        autoplay=False,
+        name="multi_target.sklog.npz",
+    )
+    player.seek_time(1.2)
+    player.toggle_help()
+    _save(player, "player_help.png")
     inspector = KinematicsInspector(load_scenario(ROOT / "examples/reach_four_joint.toml"))
     inspector.solve_ik([0.9, 0.7])
     _save(inspector, "inspector.png")
