@@ -432,8 +432,9 @@ def test_ik_along_a_path_is_the_per_sample_loop_bit_for_bit(method) -> None:
     for k in range(300):
         if k > 0:
             h = float(times[k] - times[k - 1])
-            guess = skelarm.ik._predict(
-                model.packed, q[k - 1], h, dp[k - 1], ddp[k - 1], dp[k], ddp[k]
+            guess = np.empty(3)
+            skelarm.ik._predict(
+                model.packed, q[k - 1], h, dp[k - 1], ddp[k - 1], dp[k], ddp[k], guess
             )
         result = inverse_kinematics(
             model, p[k], method=method, q0=guess, tolerance=1e-11, damping=1e-9

@@ -155,7 +155,8 @@ def python_loop_positions(
     for k in range(times.shape[0]):
         if k > 0:
             h = float(times[k] - times[k - 1])
-            guess = _predict(model.packed, q[k - 1], h, dp[k - 1], ddp[k - 1], dp[k], ddp[k])
+            guess = np.empty(model.num_joints)
+            _predict(model.packed, q[k - 1], h, dp[k - 1], ddp[k - 1], dp[k], ddp[k], guess)
         result = inverse_kinematics(model, p[k], q0=guess, tolerance=1e-11, damping=1e-12)
         assert result.residual_norm <= 1e-6
         q[k] = result.q

@@ -357,7 +357,8 @@ def _iterate(P, base, target, q, q_saved, method, max_iterations, tol, step_tol,
             # Jᵀe = 0 on a singular pose (straight or folded arm): a saddle for a
             # reachable target. Bend every joint a little and try again.
             nudges_left -= 1
-            q_saved[:] = q
+            for i in range(n):
+                q_saved[i] = q[i]
             res_saved = res
             for i in range(n):
                 direction[i] = SINGULAR_NUDGE
@@ -365,7 +366,8 @@ def _iterate(P, base, target, q, q_saved, method, max_iterations, tol, step_tol,
             if step < step_tol:
                 return res, iterations, res_saved, _STALLED
 
-        q[:] = q_try
+        for i in range(n):
+            q[i] = q_try[i]
         J, J_try = J_try, J
         ex = ex_try
         ey = ey_try
@@ -393,7 +395,8 @@ def _solve_kernel(P, base, target, q, method, max_iterations, tol, step_tol, dam
     if res_saved < res:
         # The nudge off a singular pose led nowhere better (e.g. the arm stretched
         # towards an unreachable target is a true minimum): report the earlier pose.
-        q[:] = q_saved
+        for i in range(n):
+            q[i] = q_saved[i]
         res = res_saved
     on_limit = 0
     for i in range(n):
@@ -444,23 +447,30 @@ def _pinv_rate(P, q, v, out):
 
 
 @_jit
-def _predict(P, q, h, v0, a0, v1, a1):
-    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t0, t0 + h] from q.
+def _predict(P, q, h, v0, a0, v1, a1, out):
+    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t0, t0 + h] from q, into ``out``.
 
     ṗ at the midpoint comes from the cubic Hermite interpolant of ṗ through its end
     values and slopes (p̈): accurate to O(h⁴), like the RK4 step itself.
     """
-    vm = 0.5 * (v0 + v1) + 0.125 * h * (a0 - a1)
+    # Element loops, not array expressions: the same arithmetic in the same order, and
+    # array expressions (with their shape checks) cost seconds to compile.
+    vm = np.empty(2)
+    for j in range(2):
+        vm[j] = 0.5 * (v0[j] + v1[j]) + 0.125 * h * (a0[j] - a1[j])
     n = q.shape[0]
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    _pinv_rate(P, q, v0, k1)
-    _pinv_rate(P, q + 0.5 * h * k1, vm, k2)
-    _pinv_rate(P, q + 0.5 * h * k2, vm, k3)
-    _pinv_rate(P, q + h * k3, v1, k4)
-    return q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    k = np.empty((4, n))
+    qs = np.empty(n)
+    for stage in range(4):
+        if stage == 0:
+            _pinv_rate(P, q, v0, k[0])
+            continue
+        w = 0.5 * h if stage < 3 else h
+        for i in range(n):
+            qs[i] = q[i] + w * k[stage - 1, i]
+        _pinv_rate(P, qs, vm if stage < 3 else v1, k[stage])
+    for i in range(n):
+        out[i] = q[i] + (h / 6.0) * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
 
 
 @_jit
@@ -488,8 +498,8 @@ def _path_kernel(
     """
     for k in range(times.shape[0]):
         if k > 0:
-            q[k] = _predict(
-                P, q[k - 1], times[k] - times[k - 1], dp[k - 1], ddp[k - 1], dp[k], ddp[k]
+            _predict(
+                P, q[k - 1], times[k] - times[k - 1], dp[k - 1], ddp[k - 1], dp[k], ddp[k], q[k]
             )
         res, _, status, _ = _solve_kernel(
             P, base, p[k], q[k], method, max_iterations, tol, step_tol, damping
