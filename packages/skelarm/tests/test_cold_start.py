@@ -36,8 +36,12 @@ def _python(code: str, env: dict[str, str] | None = None) -> subprocess.Complete
     )
 
 
-def _numba_after(argv: list[str], env: dict[str, str] | None = None) -> tuple[bool, str]:
-    """Run ``skelarm ARGV`` in a fresh interpreter; was numba imported, and its stdout."""
+HEAVY = ("numba", "pandas", "dask", "scipy")
+
+
+def _heavy_after(argv: list[str]) -> tuple[list[str], str]:
+    """Run ``skelarm ARGV`` in a fresh interpreter, every installed plugin loaded; which
+    of `HEAVY` it imported, and its stdout."""
     code = (
         "import sys, json, io, contextlib\n"
         "from skelarm.console import main\n"
@@ -47,9 +51,13 @@ def _numba_after(argv: list[str], env: dict[str, str] | None = None) -> tuple[bo
         f"        main({argv!r})\n"
         "    except SystemExit:\n"
         "        pass\n"
-        "print(json.dumps(['numba' in sys.modules, out.getvalue()]))\n"
+        f"heavy = [m for m in {HEAVY!r} if m in sys.modules]\n"
+        "print(json.dumps([heavy, out.getvalue()]))\n"
     )
-    result = _python(code, env)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SKELARM_")}
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=False, env=env
+    )
     assert result.returncode == 0, result.stderr
     imported, stdout = json.loads(result.stdout.splitlines()[-1])
     return imported, stdout
@@ -63,28 +71,33 @@ def test_version_imports_neither_numba_nor_numpy_nor_the_plugins() -> None:
     assert result.stdout.splitlines() == [f"skelarm {skelarm.__version__}", "[]"]
 
 
-# Every command but --version loads all plugins. The controller plugins import numba
-# when loaded (their compiled laws are decorated at import: skelarm.compiled, and the
-# MPC solver); these checks are of the kernel, the task plugins and the GUI plugin.
-WITHOUT_NUMBA_PLUGINS = {"SKELARM_DISABLE_PLUGINS": "ctrl_mpc,ctrl_classic,ctrl_reaching"}
+def test_every_plugin_is_loaded_by_the_quick_commands() -> None:
+    _, stdout = _heavy_after(["plugins"])
+    for distribution in ("skelarm-ctrl-classic", "skelarm-ctrl-reaching", "skelarm-ctrl-mpc"):
+        assert distribution in stdout
+    for name in ("computed_torque", "virtual_spring_damper", "mpc", "study"):
+        assert name in stdout
 
 
+# Every command but --version loads all plugins; the controller plugins decorate their
+# compiled laws lazily (`skelarm.lazyjit`) and the study plugin imports pandas and Dask
+# only when its command runs, so loading them imports none of these.
 @pytest.mark.parametrize("argv", [["--help"], ["plugins"], ["run", "--help"]])
-def test_quick_commands_do_not_import_numba(argv: list[str]) -> None:
-    imported, stdout = _numba_after(argv, WITHOUT_NUMBA_PLUGINS)
+def test_quick_commands_import_nothing_heavy(argv: list[str]) -> None:
+    imported, stdout = _heavy_after(argv)
     assert stdout.strip()
-    assert not imported
+    assert imported == []
 
 
-def test_validate_does_not_import_numba_when_nothing_needs_computing(tmp_path: Path) -> None:
+def test_validate_imports_nothing_heavy_when_nothing_needs_computing(tmp_path: Path) -> None:
     robot = tmp_path / "robot.toml"
     robot.write_text(ROBOT, encoding="utf-8")
     broken = tmp_path / "broken.toml"
     broken.write_text(ROBOT.replace("mass = 1.0", "mass = -1.0"), encoding="utf-8")
-    imported, stdout = _numba_after(["validate", str(robot), str(broken)], WITHOUT_NUMBA_PLUGINS)
+    imported, stdout = _heavy_after(["validate", str(robot), str(broken)])
     assert f"{robot}: ok (robot only)" in stdout
     assert "[skeleton.link][0].mass must be >= 0" in stdout
-    assert not imported
+    assert imported == []
 
 
 def test_import_skelarm_is_light_and_every_public_name_is_importable() -> None:
@@ -122,3 +135,31 @@ def test_kernels_become_numba_dispatchers_on_first_call_and_callers_see_them() -
     assert result.stdout.strip() == (
         "(False, 'LazyKernel') (True, 'CPUDispatcher', 'CPUDispatcher')"
     )
+
+
+def test_kernels_import_no_numba_and_are_typed_inside_your_own_numba_code() -> None:
+    code = (
+        "import sys, numpy as np\n"
+        "from skelarm import ArmModel, kernels\n"
+        "before = 'numba' in sys.modules\n"
+        "import numba\n"
+        "@numba.njit\n"
+        "def bias(P, q, dq):\n"
+        "    tau = np.empty(q.shape[0])\n"
+        "    z = np.zeros(2)\n"
+        "    kernels.rnea_into(P, q, dq, np.zeros(q.shape[0]), z, z, np.zeros(q.shape[0]), tau)\n"
+        "    return tau\n"
+        "m = ArmModel.from_links([1.0, 0.5], [1.0, 1.0], [0.1, 0.1])\n"
+        "print(before, bias(m.packed, np.zeros(2), np.ones(2)).tolist())\n"
+    )
+    result = _python(code)
+    assert result.returncode == 0, result.stderr
+    before, tau = result.stdout.strip().split(" ", 1)
+    assert before == "False"
+    expected = skelarm.rnea(
+        skelarm.ArmModel.from_links([1.0, 0.5], [1.0, 1.0], [0.1, 0.1]),
+        [0.0, 0.0],
+        [1.0, 1.0],
+        [0.0, 0.0],
+    )
+    assert tau == str(expected.tolist())

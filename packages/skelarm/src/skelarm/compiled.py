@@ -30,10 +30,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import attrs
-import numba
 import numpy as np
-from numba import types
-from numba.experimental.function_type import _get_wrapper_address
 from numpy.typing import NDArray
 
 from skelarm import lazyjit
@@ -56,26 +53,48 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-_vector = types.Array(types.float64, 1, "C")
-_table = types.Array(types.float64, 2, "C")
-_model = types.Array(types.float64, 2, "C", readonly=True)
-_state = types.Array(types.float64, 1, "C", readonly=True)
+_SIGNATURES: dict[str, Any] = {}
 
-LAW_SIGNATURE = types.void(
-    types.float64, _model, _state, _state, _vector, _vector, _table, _vector, _vector, _vector
-)
-"""law(t, P, q, dq, params, state, ref, work, tau_out, chan_out)."""
 
-UPDATE_SIGNATURE = types.void(
-    types.float64, types.float64, _model, _state, _state, _vector, _vector, _table, _vector
-)
-"""update(t, dt, P, q, dq, params, state, ref, work)."""
+def _signature(name: str) -> Any:
+    """``LAW_SIGNATURE``, ``UPDATE_SIGNATURE`` or ``PLANT_SIGNATURE`` (numba types, made
+    on first use: importing a module of laws does not import numba)."""
+    if not _SIGNATURES:
+        from numba import types
 
-_LAW = types.FunctionType(LAW_SIGNATURE)
-_UPDATE = types.FunctionType(UPDATE_SIGNATURE)
+        vector = types.Array(types.float64, 1, "C")
+        table = types.Array(types.float64, 2, "C")
+        model = types.Array(types.float64, 2, "C", readonly=True)
+        state = types.Array(types.float64, 1, "C", readonly=True)
+        f64, i64 = types.float64, types.int64
+        _SIGNATURES["LAW_SIGNATURE"] = types.void(
+            f64, model, state, state, vector, vector, table, vector, vector, vector
+        )
+        _SIGNATURES["UPDATE_SIGNATURE"] = types.void(
+            f64, f64, model, state, state, vector, vector, table, vector
+        )
+        # The plant sees q and q̇ read-only, as laws do: a kernel both call (rnea) then
+        # compiles once for both.
+        _SIGNATURES["PLANT_SIGNATURE"] = types.void(
+            model, state, state, vector, f64, vector, vector, vector, i64, i64, vector, vector
+        )
+    return _SIGNATURES[name]
 
-compiled_function = numba.njit(cache=True, nogil=True)
-"""The decorator for law and update functions (and the helpers they call)."""
+
+def __getattr__(name: str) -> Any:
+    # LAW_SIGNATURE: law(t, P, q, dq, params, state, ref, work, tau_out, chan_out);
+    # UPDATE_SIGNATURE: update(t, dt, P, q, dq, params, state, ref, work);
+    # PLANT_SIGNATURE: plant(P, q, dq, tau, dt, gravity, f_tip, friction, integrator,
+    # limits, q_out, dq_out).
+    if name in ("LAW_SIGNATURE", "UPDATE_SIGNATURE", "PLANT_SIGNATURE"):
+        return _signature(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+compiled_function = lazyjit.kernel
+"""The decorator for law and update functions (and the helpers they call):
+``numba.njit(cache=True, nogil=True)``, applied on first use (`skelarm.lazyjit`), so
+that loading a plugin of laws imports no numba."""
 
 
 @compiled_function
@@ -178,6 +197,9 @@ class _Function:
     """
 
     def __init__(self, dispatcher: Any, signature: Any) -> None:
+        from numba import types
+        from numba.experimental.function_type import _get_wrapper_address
+
         self.dispatcher = dispatcher  # keeps the compiled code alive
         self._address = _get_wrapper_address(dispatcher, signature)
         self._numba_type_ = types.FunctionType(signature)
@@ -191,6 +213,9 @@ _FUNCTIONS: dict[tuple[int, int], _Function] = {}
 
 def _function(dispatcher: Any, signature: Any) -> _Function:
     """The `_Function` of a dispatcher, made once per process (the lookup costs ~0.1 ms)."""
+    if isinstance(dispatcher, lazyjit.LazyKernel):
+        lazyjit.materialize()
+        dispatcher = dispatcher.dispatcher
     key = (id(dispatcher), id(signature))
     value = _FUNCTIONS.get(key)
     if value is None or value.dispatcher is not dispatcher:
@@ -255,8 +280,8 @@ class CompiledLaw:
         # Compile (or load from the cache) for exactly the protocol's signatures, on first
         # use: building a controller (e.g. to validate a scenario) compiles nothing.
         lazyjit.materialize()
-        self.law.compile(LAW_SIGNATURE)
-        self.update.compile(UPDATE_SIGNATURE)
+        self.law.compile(_signature("LAW_SIGNATURE"))
+        self.update.compile(_signature("UPDATE_SIGNATURE"))
         self._ready = True
 
     @property
@@ -268,7 +293,10 @@ class CompiledLaw:
         """(law, update) as first-class function values for a compiled loop."""
         if not self._ready:
             self._compile()
-        return _function(self.law, LAW_SIGNATURE), _function(self.update, UPDATE_SIGNATURE)
+        return (
+            _function(self.law, _signature("LAW_SIGNATURE")),
+            _function(self.update, _signature("UPDATE_SIGNATURE")),
+        )
 
     def control(self, t: float, P: FloatArray, q: FloatArray, dq: FloatArray) -> FloatArray:
         """τ at time ``t`` (a new array) from the read-only state ``q``, ``dq``."""
@@ -297,13 +325,6 @@ class CompiledLaw:
 # --------------------------------------------------------------------------------------
 # The loop
 # --------------------------------------------------------------------------------------
-PLANT_SIGNATURE = types.void(
-    _model, _vector, _vector, _vector, types.float64, _vector, _vector, _vector,
-    types.int64, types.int64, _vector, _vector,
-)  # fmt: skip
-"""plant(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out)."""
-
-
 @compiled_function
 def _plant_default(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out):
     """Semi-implicit Euler with clamped (limits 1) or no (0) stops: ``kernels.step_into``."""
@@ -320,7 +341,7 @@ def _plant(integrator: int, limits: int) -> _Function:
     # The run loop calls the plant through a first-class function too, so that a run
     # compiles only the step it uses (RK4 and the constraint solver compile slowly).
     simple = integrator == SEMI_IMPLICIT_EULER and limits != CONSTRAINT
-    return _function(_plant_default if simple else _plant_any, PLANT_SIGNATURE)
+    return _function(_plant_default if simple else _plant_any, _signature("PLANT_SIGNATURE"))
 
 
 # Compiled on first use (cached on disk): every argument type is fixed, so there is one

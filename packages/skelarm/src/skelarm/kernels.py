@@ -33,7 +33,6 @@ com x, com y, q min, q max.
 | `impact` | P, q, dq — removes the velocity into the stops q is on by an inelastic impulse (dq overwritten); True if one was applied |
 """
 
-from skelarm import lazyjit
 from skelarm.dynamics import (
     _cholesky_factor as cholesky_factor,
 )
@@ -57,10 +56,9 @@ from skelarm.dynamics import (
 )
 from skelarm.integrators import constrained_forward_dynamics, impact, plant_step
 
-# Kernels are compiled lazily (`skelarm.lazyjit`); code importing this module calls
-# them from its own numba functions, which needs the real dispatchers (this replaces
-# the names above too).
-lazyjit.materialize()
+# The names above are lazy kernels (`skelarm.lazyjit`) until one is first used: numba
+# types a lazy kernel met in your compiled function as its dispatcher (materializing
+# them all then), so importing this module imports no numba.
 
 __all__ = [
     "cholesky_factor",

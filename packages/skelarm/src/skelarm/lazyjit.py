@@ -46,7 +46,9 @@ class LazyKernel:
         return self.dispatcher(*args)
 
     def __getattr__(self, name: str) -> Any:
-        if name == "dispatcher":  # not set yet (during __init__)
+        # "dispatcher" is not set yet during __init__; dunder lookups (staticmethod()
+        # copying __annotations__, copy, pickle) must not import numba.
+        if name == "dispatcher" or (name.startswith("__") and name.endswith("__")):
             raise AttributeError(name)
         if self.dispatcher is None:
             materialize()

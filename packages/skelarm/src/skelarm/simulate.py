@@ -251,10 +251,12 @@ class Simulation:
         push = None if tau_ext is None else np.asarray(tau_ext, dtype=np.float64).reshape(-1)
         tau = self._control_and_record(force, push)
         sk = self.skeleton
+        # Read-only views, as the compiled loop's plant and every law see the state: one
+        # compiled specialisation of the dynamics serves both loops.
         q, dq = advance(
             sk.model,
-            sk._q,
-            sk._dq,
+            sk.q,
+            sk.dq,
             tau if push is None else tau + push,
             self.dt,
             gravity=self.gravity,

@@ -37,7 +37,6 @@ import math
 from typing import Any
 
 import attrs
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -46,6 +45,7 @@ from skelarm.kernels import cholesky_factor as _cholesky_factor
 from skelarm.kernels import cholesky_substitute as _cholesky_substitute
 from skelarm.kernels import forward_dynamics_into as _forward_dynamics_kernel
 from skelarm.kernels import mass_matrix_into as _mass_matrix_kernel
+from skelarm.lazyjit import kernel
 
 __all__ = [
     "COST_MODES",
@@ -80,7 +80,8 @@ _DECREMENT_TOL = 1e-9
 _ARMIJO = 1e-4
 _MAX_BACKTRACKS = 30
 
-_jit = numba.njit(cache=True, nogil=True)
+# numba.njit(cache=True, nogil=True), applied on first use: loading the plugin imports no numba.
+_jit = kernel
 
 
 # --------------------------------------------------------------------------------------

@@ -16,12 +16,27 @@ The command line is ``skelarm study`` (docs/studies.md).
 
 from __future__ import annotations
 
-from typing import Any
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from skelarm_study.execute import run_study
-from skelarm_study.keypaths import KeyPathError, parse_key_path
-from skelarm_study.store import read_table, write_table
-from skelarm_study.studyfile import Study, load_study, study_from_config
+if TYPE_CHECKING:
+    from skelarm_study.execute import run_study
+    from skelarm_study.keypaths import KeyPathError, parse_key_path
+    from skelarm_study.store import read_table, write_table
+    from skelarm_study.studyfile import Study, load_study, study_from_config
+
+# Imported on first use: the kernel imports this package to load the plugin module
+# (`skelarm_study.plugin`) whatever the command, and pandas and Dask are heavy.
+_LAZY = {
+    "run_study": "skelarm_study.execute",
+    "KeyPathError": "skelarm_study.keypaths",
+    "parse_key_path": "skelarm_study.keypaths",
+    "read_table": "skelarm_study.store",
+    "write_table": "skelarm_study.store",
+    "Study": "skelarm_study.studyfile",
+    "load_study": "skelarm_study.studyfile",
+    "study_from_config": "skelarm_study.studyfile",
+}
 
 __all__ = [
     "KeyPathError",
@@ -41,3 +56,16 @@ def plot_study(*args: Any, **kwargs: Any) -> Any:
     from skelarm_study.plot import plot_study as plot
 
     return plot(*args, **kwargs)
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
