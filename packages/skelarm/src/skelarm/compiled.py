@@ -54,6 +54,8 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 _SIGNATURES: dict[str, Any] = {}
+LAW_SIGNATURE: Any  # numba signatures, made on first access (module __getattr__)
+UPDATE_SIGNATURE: Any
 
 
 def _signature(name: str) -> Any:
