@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
@@ -130,7 +130,8 @@ def states_at_stops(draw: st.DrawFn) -> tuple[ArmModel, FloatArray, FloatArray, 
     n = model.num_joints
     lower, upper = model.limits[:, 0], model.limits[:, 1]
     fractions = np.array(draw(st.lists(_floats(0.0, 1.0), min_size=n, max_size=n)))
-    q = lower + fractions * (upper - lower)
+    # lower + 1.0·(upper − lower) can round an ulp past upper: a start outside the limits.
+    q = np.minimum(lower + fractions * (upper - lower), upper)
     on_stop = draw(st.lists(st.sampled_from([0, 1, 2]), min_size=n, max_size=n))
     on_stop[draw(st.integers(0, n - 1))] = draw(st.sampled_from([1, 2]))
     for i, where in enumerate(on_stop):
@@ -337,12 +338,37 @@ def test_under_zero_torque_kinetic_energy_never_rises_at_a_stop(
     assert np.all((qs >= lower) & (qs <= upper))
 
 
+def _four_unit_links(upper: float) -> ArmModel:
+    lengths = np.ones(4)
+    return ArmModel.from_links(
+        lengths=lengths,
+        masses=np.ones(4),
+        inertias=np.full(4, 0.125),
+        com=np.column_stack([0.5 * lengths, np.zeros(4)]),
+        limits=[[-2.2528914226679606, upper], [-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0]],
+    )
+
+
+# Hypothesis found this start (random seeds, not the derandomized CI profile): joint 1's
+# fraction 1.0 of its range gave q = lower + (upper − lower) = 2.0000000000000004, one ulp
+# past its upper stop, so frame 0 was outside whatever the step did. The strategy now
+# starts inside; the start is this arm resting on every stop.
+_ROUNDED_START = (
+    _four_unit_links(2.0),
+    np.array([2.0, -1.0, -1.0, -1.0]),
+    np.zeros(4),
+    np.zeros(4),
+)
+
+
 @settings(max_examples=30, deadline=None)
 @given(
     states_at_stops(),
     st.sampled_from([SEMI_IMPLICIT_EULER, RK4]),
     st.sampled_from([CLAMP, CONSTRAINT]),
 )
+@example(_ROUNDED_START, SEMI_IMPLICIT_EULER, CONSTRAINT)
+@example(_ROUNDED_START, RK4, CONSTRAINT)
 def test_q_stays_inside_the_limits_every_frame(
     case: tuple[ArmModel, FloatArray, FloatArray, FloatArray], integrator: int, limits: int
 ) -> None:
@@ -352,6 +378,30 @@ def test_q_stays_inside_the_limits_every_frame(
     )
     assert np.all(np.isfinite(qs)) and np.all(np.isfinite(dqs))
     assert np.all((qs >= model.limits[:, 0]) & (qs <= model.limits[:, 1]))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    states_at_stops(),
+    st.sampled_from([SEMI_IMPLICIT_EULER, RK4]),
+    st.sampled_from([CLAMP, CONSTRAINT]),
+    st.sampled_from([-1, 1]),
+)
+def test_a_start_an_ulp_past_a_stop_is_back_inside_after_one_step(
+    case: tuple[ArmModel, FloatArray, FloatArray, FloatArray],
+    integrator: int,
+    limits: int,
+    side: int,
+) -> None:
+    # The rounding above, on purpose: every plant step puts q back inside the limits.
+    model, q, dq, tau = case
+    joint = 0
+    stop = model.limits[joint, 0 if side < 0 else 1]
+    q = q.copy()
+    q[joint] = np.nextafter(stop, side * np.inf)
+    qs, dqs = run_steps(model, q, dq, 1, integrator=integrator, limits=limits, tau=tau)
+    assert np.all(np.isfinite(qs[1])) and np.all(np.isfinite(dqs[1]))
+    assert np.all((qs[1] >= model.limits[:, 0]) & (qs[1] <= model.limits[:, 1]))
 
 
 # -- the sandbox case: a four-joint arm pulled 710 N away from a stop --------------------

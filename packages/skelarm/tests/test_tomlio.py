@@ -1,12 +1,13 @@
 """The editable TOML writer reads back exactly what it was given."""
 
+import copy
 import math
 import tomllib
 
 from hypothesis import given
 from hypothesis import strategies as st
 
-from skelarm.tomlio import dumps
+from skelarm.tomlio import copy_data, dumps
 
 keys = st.text(min_size=1, max_size=8)
 scalars = st.one_of(
@@ -48,3 +49,31 @@ def test_array_of_tables_and_non_finite_floats() -> None:
     text = dumps(document)
     assert "[[skeleton.link]]" in text
     assert tomllib.loads(text) == document
+
+
+def _cells(value: object) -> list[object]:
+    """Every list and dict inside ``value`` (the mutable containers)."""
+    if isinstance(value, dict):
+        return [value, *(c for v in value.values() for c in _cells(v))]
+    if isinstance(value, list):
+        return [value, *(c for v in value for c in _cells(v))]
+    return []
+
+
+@given(documents)
+def test_copy_data_is_a_deep_copy_sharing_no_container(document: dict) -> None:
+    copied = copy_data(document)
+    assert copied == document == copy.deepcopy(document)
+    originals = {id(c) for c in _cells(document)}
+    assert not originals & {id(c) for c in _cells(copied)}
+
+
+def test_copy_data_deep_copies_what_is_not_toml_data() -> None:
+    inner = [1.0, 2.0]
+    value = {"obj": {1, 2}, "tuple": (inner,), "rows": [[0.5, 1.5], [2.5, 3.5]]}
+    copied = copy_data(value)
+    assert copied == value
+    assert copied["obj"] is not value["obj"]
+    assert copied["tuple"][0] is not inner
+    copied["rows"][0][0] = 9.0
+    assert value["rows"][0][0] == 0.5

@@ -333,3 +333,41 @@ def test_a_hand_written_inline_reference_is_tracked(registry: Registry) -> None:
     scenario = scenario_from_config(_config(task | {"start": "on_path"}), registry=registry)
     log = run_scenario(scenario)
     assert np.linalg.norm(log["tip"][-1] - tip[-1]) < 1e-3
+
+
+_GOOD_TIP = [[0.9, 0.6], [0.95, 0.62], [1.0, 0.6]]
+
+
+@pytest.mark.parametrize(
+    ("time", "tip", "message"),
+    [
+        (None, [[0.9, 0.6], [0.9, True], [1.0, 0.6]], "[task.reference.tip][1] must be a list of numbers, item 1 is True (bool)"),
+        (None, [[0.9, 0.6], [0.9, "0.6"], [1.0, 0.6]], "[task.reference.tip][1] must be a list of numbers, item 1 is '0.6' (str)"),
+        (None, [[0.9, 0.6], [0.9, math.nan], [1.0, 0.6]], "[task.reference.tip][1] must contain only finite numbers, got [0.9, nan]"),
+        (None, [[0.9, 0.6], [0.9], [1.0, 0.6]], "[task.reference].tip rows must all have the same length"),
+        (None, [[0.9, 0.6], 3, [1.0, 0.6]], "[task.reference.tip][1] must be a list of numbers, got 3 (int)"),
+        ([0.0, True, 1.0], _GOOD_TIP, "[task.reference].time must be a list of numbers, item 1 is True (bool)"),
+        ([0.0, math.inf, 1.0], _GOOD_TIP, "[task.reference].time must contain only finite numbers, got [0.0, inf, 1.0]"),
+    ],
+)  # fmt: skip
+def test_a_bad_inline_reference_sample_is_reported_at_its_key(
+    registry: Registry, time: list[Any] | None, tip: list[Any], message: str
+) -> None:
+    # Well-formed samples take a fast path (one numpy conversion); anything else is
+    # checked key by key, as before, to say where it is wrong.
+    task = {
+        "type": "trajectory_tracking",
+        "reference": {"time": time or [0.0, 0.5, 1.0], "tip": tip},
+    }
+    with pytest.raises(ConfigError) as caught:
+        scenario_from_config(_config(task), registry=registry)
+    assert message in str(caught.value)
+
+
+def test_an_inline_reference_of_ints_and_floats_is_read_as_floats(registry: Registry) -> None:
+    task = {
+        "type": "trajectory_tracking",
+        "reference": {"time": [0, 0.5, 1], "tip": [[1, 0.6], [0.95, 0.62], [0.9, 0.6]]},
+    }
+    scenario = scenario_from_config(_config(task | {"start": "on_path"}), registry=registry)
+    assert scenario.task.duration == 1.0

@@ -58,7 +58,6 @@ schema fails with a `LogFormatError` saying so.
 
 from __future__ import annotations
 
-import copy
 import datetime as _dt
 import math
 import os
@@ -187,9 +186,9 @@ class StateLog:
         if isinstance(geometry, Skeleton | ArmModel):
             geometry = geometry.to_dict()
         self.geometry: dict[str, Any] | None = (
-            None if geometry is None else copy.deepcopy(dict(geometry))
+            None if geometry is None else tomlio.copy_data(dict(geometry))
         )
-        self.extra: dict[str, Any] = {} if extra is None else copy.deepcopy(dict(extra))
+        self.extra: dict[str, Any] = {} if extra is None else tomlio.copy_data(dict(extra))
         self.producer: str = str(producer)
         self.created_at: str = _utc_now() if created_at is None else str(created_at)
         self.schema_version: int = SCHEMA_VERSION

@@ -463,7 +463,7 @@ def _scenario_from_config(
     registry: Registry,
     controlled: bool,
 ) -> Scenario:
-    config = copy.deepcopy(dict(data))
+    config = tomlio.copy_data(dict(data))
     base = Path(base_dir) if base_dir is not None else None
     problems = _check_top_level(config, controlled)
     skeleton = None
@@ -659,7 +659,7 @@ def run_metadata(
     }
     if scenario.task is not None:
         run["task_duration"] = scenario.task.duration
-    config = copy.deepcopy(scenario.source_config)
+    config = tomlio.copy_data(scenario.source_config)
     if programmatic_controller is None and scenario.controller_from_config:
         run["controller_type"] = scenario.controller_type
         spec = scenario.registry.controller(str(scenario.controller_type))
@@ -811,7 +811,7 @@ def task_from_log(log: StateLog, *, registry: Registry | None = None) -> Task | 
     _refuse_named_files(config, str(log.path) if log.path is not None else None)
     registry = registry or get_registry()
     with use_registry(registry):
-        task, problems, _ = task_from_table(copy.deepcopy(config["task"]), registry, None)
+        task, problems, _ = task_from_table(tomlio.copy_data(config["task"]), registry, None)
     if problems:
         raise ConfigError(problems, "embedded config")
     return task

@@ -33,6 +33,7 @@ from skelarm.config import (
     load_toml,
     structure,
 )
+from skelarm.tomlio import copy_data
 
 if TYPE_CHECKING:
     from skelarm.control import JointReference
@@ -260,7 +261,7 @@ def parse_task(table: Any) -> tuple[Task, list[Problem]]:
         except ConfigError as exc:
             problems += exc.problems
     params = {
-        k: copy.deepcopy(v)
+        k: copy_data(v)
         for k, v in table.items()
         if k not in COMMON_TASK_KEYS and k not in SIMULATOR_ONLY_KEYS
     }

@@ -195,6 +195,29 @@ class RecordedReference:
             )
 
 
+def _numbers(value: Any) -> FloatArray | None:
+    """A list of finite numbers, or of equally long lists of them, as an array; None for
+    anything else (the key-by-key check then says what is wrong).
+
+    The fast path of a recording's thousands of samples: a loaded scenario checks its
+    reference several times (validation, the reference, the start pose, the metrics).
+    """
+    if not isinstance(value, list) or not value:
+        return None
+    if type(value[0]) is list:
+        width = len(value[0])
+        if not all(type(row) is list and len(row) == width for row in value):
+            return None
+        items: Any = (v for row in value for v in row)
+    else:
+        items = value
+    # bool is an int subclass and numpy would take numeric strings: exact types only.
+    if not all(type(v) is float or type(v) is int for v in items):
+        return None
+    array = np.array(value, dtype=np.float64)
+    return array if np.all(np.isfinite(array)) else None
+
+
 def _samples(reference: Any, channel: str) -> tuple[FloatArray, FloatArray, str | None]:
     path: KeyPath = ("task", "reference")
     if not isinstance(reference, dict):
@@ -214,14 +237,18 @@ def _samples(reference: Any, channel: str) -> tuple[FloatArray, FloatArray, str 
     source = reference.get("source")
     if source is not None and not isinstance(source, str):
         raise ConfigError([Problem((*path, "source"), f"must be a string, got {source!r}")])
-    times = np.array(structure(reference["time"], FiniteList, path=(*path, "time")))
+    times = _numbers(reference["time"])
+    if times is None or times.ndim != 1:
+        times = np.array(structure(reference["time"], FiniteList, path=(*path, "time")))
     rows = reference[channel]
     if not isinstance(rows, list) or not rows:
         raise ConfigError([Problem((*path, channel), "must be a non-empty list of samples")])
+    values = _numbers(rows)
     try:
-        values = np.array(
-            [structure(row, FiniteList, path=(*path, channel, i)) for i, row in enumerate(rows)]
-        )
+        if values is None or values.ndim != 2:
+            values = np.array(
+                [structure(row, FiniteList, path=(*path, channel, i)) for i, row in enumerate(rows)]
+            )
     except ValueError as exc:
         if isinstance(exc, ConfigError):
             raise
