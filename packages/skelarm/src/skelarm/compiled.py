@@ -211,6 +211,7 @@ class _Function:
 
 
 _FUNCTIONS: dict[tuple[int, int], _Function] = {}
+_COMPILED: dict[tuple[int, str], Any] = {}  # (id, signature name) -> the function compiled
 
 
 def _function(dispatcher: Any, signature: Any) -> _Function:
@@ -282,8 +283,11 @@ class CompiledLaw:
         # Compile (or load from the cache) for exactly the protocol's signatures, on first
         # use: building a controller (e.g. to validate a scenario) compiles nothing.
         lazyjit.materialize()
-        self.law.compile(_signature("LAW_SIGNATURE"))
-        self.update.compile(_signature("UPDATE_SIGNATURE"))
+        for function, name in ((self.law, "LAW_SIGNATURE"), (self.update, "UPDATE_SIGNATURE")):
+            key = (id(function), name)
+            if _COMPILED.get(key) is not function:  # once per process: ~0.3 ms per call
+                function.compile(_signature(name))
+                _COMPILED[key] = function
         self._ready = True
 
     @property

@@ -300,7 +300,7 @@ def apply_overrides(
     Returns the new config and, for each table that came from a file, that file (so a
     problem in it can name it).
     """
-    merged = copy.deepcopy(dict(config))
+    merged = tomlio.copy_data(dict(config))
     sources: dict[str, str] = {}
     overrides = {"task": task, "controller": controller, "initial": initial}
     for section in OVERRIDE_SECTIONS:
@@ -308,7 +308,7 @@ def apply_overrides(
         if override is None:
             continue
         if isinstance(override, Mapping):
-            table = copy.deepcopy(dict(override))
+            table = tomlio.copy_data(dict(override))
         else:
             table = _override_table(override, section)
             sources[section] = str(override)

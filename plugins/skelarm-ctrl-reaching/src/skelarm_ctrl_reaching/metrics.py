@@ -112,18 +112,19 @@ def count_speed_peaks(speed: ArrayLike, fraction: float = PEAK_FRACTION) -> int:
     drop, height = fraction * top, fraction * top
     peaks = 0
     rising = True
-    trough = float(v[0])
-    crest = float(v[0])
-    for value in v[1:]:
-        value = float(value)
+    samples = v.tolist()  # Python floats: this loop runs once per frame of every run
+    trough = crest = samples[0]
+    for value in samples[1:]:
         if rising:
-            crest = max(crest, value)
+            if value > crest:
+                crest = value
             if crest - value >= drop:
                 if crest >= height and crest - trough >= drop:
                     peaks += 1
                 rising, trough = False, value
         else:
-            trough = min(trough, value)
+            if value < trough:
+                trough = value
             if value - trough >= drop:
                 rising, crest = True, value
     if rising and crest >= height and crest - trough >= drop:
