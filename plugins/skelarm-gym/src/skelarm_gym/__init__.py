@@ -15,11 +15,40 @@ The guide is the "Gymnasium environments" page of the skelarm documentation.
 
 from __future__ import annotations
 
-from skelarm_gym.baselines import EpisodeStats, baseline
-from skelarm_gym.env import SkelarmEnv
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from skelarm_gym.registration import ENV_IDS, register_envs
-from skelarm_gym.vector import SkelarmVectorEnv
+
+if TYPE_CHECKING:
+    from skelarm_gym.baselines import EpisodeStats, baseline
+    from skelarm_gym.env import SkelarmEnv
+    from skelarm_gym.vector import SkelarmVectorEnv
 
 __all__ = ["ENV_IDS", "EpisodeStats", "SkelarmEnv", "SkelarmVectorEnv", "baseline", "register_envs"]
+
+# The environments (and numba, which they compile with) are imported on first use: the
+# skelarm kernel imports this package to load its plugin module (`skelarm_gym.plugin`)
+# whatever the command, so `skelarm --help` or `plugins` must not pay for them.
+_LAZY = {
+    "EpisodeStats": "skelarm_gym.baselines",
+    "baseline": "skelarm_gym.baselines",
+    "SkelarmEnv": "skelarm_gym.env",
+    "SkelarmVectorEnv": "skelarm_gym.vector",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 register_envs()
