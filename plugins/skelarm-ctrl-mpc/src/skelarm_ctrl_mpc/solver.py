@@ -2,7 +2,7 @@
 
 Decision variables: the torque sequence U = (τ_0 … τ_{N−1}), shape (N, n).
 Prediction: the arm's own dynamics integrated by semi-implicit Euler at the
-simulator step, exactly as the plant does (without the hard stops)::
+simulator step, exactly as the default plant step does (without the hard stops)::
 
     q̈_k = FD(q_k, q̇_k, τ_k)      q̇_{k+1} = q̇_k + q̈_k dt      q_{k+1} = q_k + q̇_{k+1} dt
 
@@ -71,7 +71,8 @@ SOLVERS = ("condensed", "riccati")
 SOLVER_CONDENSED, SOLVER_RICCATI = range(2)
 
 STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_STALLED = 0, 1, 2
-_STATUS_NAMES = ("converged", "max_iter", "stalled")
+STATUS_NAMES = ("converged", "max_iter", "stalled")
+"""The solver's status names, in the order of its status codes."""
 
 # Stop when the Newton decrement −∇Jᵀd (twice the decrease the quadratic model
 # predicts) is below this fraction of the cost: further steps change the torques by
@@ -1241,7 +1242,7 @@ class MPCProblem:
             dq=self._DQ.copy(),
             cost=float(cost),
             iterations=int(iterations),
-            status=_STATUS_NAMES[status],
+            status=STATUS_NAMES[status],
         )
 
     def gauss_newton_step(
