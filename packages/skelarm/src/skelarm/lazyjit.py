@@ -21,9 +21,10 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["LazyKernel", "kernel", "materialize", "materialized"]
+__all__ = ["LazyKernel", "kernel", "materialize", "materialized", "on_materialize"]
 
 _pending: list[LazyKernel] = []
+_hooks: list[Callable[[], None]] = []
 _jit: Callable[[Callable[..., Any]], Any] | None = None  # numba.njit(...) once materialized
 
 
@@ -71,6 +72,16 @@ def kernel(func: Callable[..., Any]) -> Any:
     return proxy
 
 
+def on_materialize(hook: Callable[[], None]) -> None:
+    """Call ``hook()`` once numba is imported, before the kernels become dispatchers
+    (now, if that has happened): for what a kernel needs from numba itself, e.g. a
+    ``numba.extending.intrinsic`` it calls, defined into its module's globals."""
+    if _jit is not None:
+        hook()
+    else:
+        _hooks.append(hook)
+
+
 def materialized() -> bool:
     """Whether numba has been imported and the kernels turned into dispatchers."""
     return _jit is not None
@@ -84,6 +95,9 @@ def materialize() -> None:
     import numba
 
     jit = numba.njit(cache=True, nogil=True)
+    for hook in _hooks:
+        hook()
+    _hooks.clear()
     for proxy in _pending:
         proxy.dispatcher = jit(proxy.py_func)
     # Replace the proxies wherever a module holds one: in the kernel modules themselves

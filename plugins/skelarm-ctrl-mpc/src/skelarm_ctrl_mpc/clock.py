@@ -15,11 +15,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import numba
-from llvmlite import ir
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from skelarm.lazyjit import kernel, on_materialize
 
 __all__ = ["CLOCK_AVAILABLE", "monotonic"]
 
@@ -30,30 +26,45 @@ CLOCK_AVAILABLE = _CLOCK_MONOTONIC is not None
 """Whether `monotonic` reads a clock on this platform (else it returns NaN)."""
 
 
-@intrinsic
-def _clock_gettime(typingctx: Any) -> Any:
-    """Seconds of CLOCK_MONOTONIC as a float64 (NaN without clock_gettime)."""
+def _define_clock_gettime() -> None:
+    """Define the intrinsic `_clock_gettime` (needs numba: run when kernels materialize,
+    so that loading the plugin imports no numba)."""
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
 
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        double = ir.DoubleType()
-        if _CLOCK_MONOTONIC is None:
-            return ir.Constant(double, float("nan"))
-        i32 = ir.IntType(32)
-        i64 = ir.IntType(64)
-        timespec = ir.LiteralStructType([i64, i64])  # time_t tv_sec; long tv_nsec (LP64)
-        prototype = ir.FunctionType(i32, [i32, timespec.as_pointer()])
-        function = cgutils.get_or_insert_function(builder.module, prototype, "clock_gettime")
-        slot = cgutils.alloca_once(builder, timespec)
-        builder.call(function, [ir.Constant(i32, _CLOCK_MONOTONIC), slot])
-        seconds = builder.sitofp(builder.load(cgutils.gep_inbounds(builder, slot, 0, 0)), double)
-        nanos = builder.sitofp(builder.load(cgutils.gep_inbounds(builder, slot, 0, 1)), double)
-        return builder.fadd(seconds, builder.fmul(nanos, ir.Constant(double, 1e-9)))
+    @intrinsic
+    def _clock_gettime(typingctx: Any) -> Any:
+        """Seconds of CLOCK_MONOTONIC as a float64 (NaN without clock_gettime)."""
 
-    return types.float64(), codegen
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            double = ir.DoubleType()
+            if _CLOCK_MONOTONIC is None:
+                return ir.Constant(double, float("nan"))
+            i32 = ir.IntType(32)
+            i64 = ir.IntType(64)
+            timespec = ir.LiteralStructType([i64, i64])  # time_t tv_sec; long tv_nsec (LP64)
+            prototype = ir.FunctionType(i32, [i32, timespec.as_pointer()])
+            function = cgutils.get_or_insert_function(builder.module, prototype, "clock_gettime")
+            slot = cgutils.alloca_once(builder, timespec)
+            builder.call(function, [ir.Constant(i32, _CLOCK_MONOTONIC), slot])
+            seconds = builder.sitofp(
+                builder.load(cgutils.gep_inbounds(builder, slot, 0, 0)), double
+            )
+            nanos = builder.sitofp(builder.load(cgutils.gep_inbounds(builder, slot, 0, 1)), double)
+            return builder.fadd(seconds, builder.fmul(nanos, ir.Constant(double, 1e-9)))
+
+        return types.float64(), codegen
+
+    globals()["_clock_gettime"] = _clock_gettime
 
 
-@numba.njit(cache=True, nogil=True)
+on_materialize(_define_clock_gettime)
+
+
+@kernel
 def monotonic():
     """Seconds since an arbitrary start (CLOCK_MONOTONIC, ns resolution); differences
     of two readings are wall-clock durations. NaN where the platform has no clock."""
-    return _clock_gettime()
+    return _clock_gettime()  # type: ignore[name-defined]  # noqa: F821  (see above)
