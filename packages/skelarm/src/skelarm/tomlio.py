@@ -143,6 +143,7 @@ def too_deep(data: Any, max_depth: int) -> tuple[str | int, ...] | None:
 
 
 _SCALARS = (str, int, float, bool, type(None))
+_SCALAR_TYPES = frozenset(_SCALARS)
 
 
 def copy_data(value: Any) -> Any:
@@ -156,7 +157,7 @@ def copy_data(value: Any) -> Any:
     if kind is dict:
         return {key: copy_data(item) for key, item in value.items()}
     if kind is list:
-        if all(type(item) in _SCALARS for item in value):
+        if _SCALAR_TYPES.issuperset(map(type, value)):  # C loops: no Python per item
             return value.copy()  # scalars are immutable: a shallow copy is a deep one
         return [copy_data(item) for item in value]
     if kind in _SCALARS:

@@ -28,6 +28,7 @@ resampled linearly onto a uniform grid with as many samples.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -195,6 +196,9 @@ class RecordedReference:
             )
 
 
+_NUMBER_TYPES = frozenset((float, int))
+
+
 def _numbers(value: Any) -> FloatArray | None:
     """A list of finite numbers, or of equally long lists of them, as an array; None for
     anything else (the key-by-key check then says what is wrong).
@@ -204,15 +208,14 @@ def _numbers(value: Any) -> FloatArray | None:
     """
     if not isinstance(value, list) or not value:
         return None
+    items: Any = value
     if type(value[0]) is list:
-        width = len(value[0])
-        if not all(type(row) is list and len(row) == width for row in value):
+        if not {list} >= set(map(type, value)) or len(set(map(len, value))) != 1:
             return None
-        items: Any = (v for row in value for v in row)
-    else:
-        items = value
-    # bool is an int subclass and numpy would take numeric strings: exact types only.
-    if not all(type(v) is float or type(v) is int for v in items):
+        items = itertools.chain.from_iterable(value)
+    # bool is an int subclass and numpy would take numeric strings: exact types only
+    # (checked by C loops: map(type, …) into a set, no Python per number).
+    if not _NUMBER_TYPES.issuperset(map(type, items)):
         return None
     array = np.array(value, dtype=np.float64)
     return array if np.all(np.isfinite(array)) else None
