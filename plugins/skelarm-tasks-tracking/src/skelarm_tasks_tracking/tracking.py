@@ -28,6 +28,7 @@ resampled linearly onto a uniform grid with as many samples.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -195,6 +196,31 @@ class RecordedReference:
             )
 
 
+_NUMBER_TYPES = frozenset((float, int))
+
+
+def _numbers(value: Any) -> FloatArray | None:
+    """A list of finite numbers, or of equally long lists of them, as an array; None for
+    anything else (the key-by-key check then says what is wrong).
+
+    The fast path of a recording's thousands of samples: a loaded scenario checks its
+    reference several times (validation, the reference, the start pose, the metrics).
+    """
+    if not isinstance(value, list) or not value:
+        return None
+    items: Any = value
+    if type(value[0]) is list:
+        if not {list} >= set(map(type, value)) or len(set(map(len, value))) != 1:
+            return None
+        items = itertools.chain.from_iterable(value)
+    # bool is an int subclass and numpy would take numeric strings: exact types only
+    # (checked by C loops: map(type, …) into a set, no Python per number).
+    if not _NUMBER_TYPES.issuperset(map(type, items)):
+        return None
+    array = np.array(value, dtype=np.float64)
+    return array if np.all(np.isfinite(array)) else None
+
+
 def _samples(reference: Any, channel: str) -> tuple[FloatArray, FloatArray, str | None]:
     path: KeyPath = ("task", "reference")
     if not isinstance(reference, dict):
@@ -214,14 +240,18 @@ def _samples(reference: Any, channel: str) -> tuple[FloatArray, FloatArray, str 
     source = reference.get("source")
     if source is not None and not isinstance(source, str):
         raise ConfigError([Problem((*path, "source"), f"must be a string, got {source!r}")])
-    times = np.array(structure(reference["time"], FiniteList, path=(*path, "time")))
+    times = _numbers(reference["time"])
+    if times is None or times.ndim != 1:
+        times = np.array(structure(reference["time"], FiniteList, path=(*path, "time")))
     rows = reference[channel]
     if not isinstance(rows, list) or not rows:
         raise ConfigError([Problem((*path, channel), "must be a non-empty list of samples")])
+    values = _numbers(rows)
     try:
-        values = np.array(
-            [structure(row, FiniteList, path=(*path, channel, i)) for i, row in enumerate(rows)]
-        )
+        if values is None or values.ndim != 2:
+            values = np.array(
+                [structure(row, FiniteList, path=(*path, channel, i)) for i, row in enumerate(rows)]
+            )
     except ValueError as exc:
         if isinstance(exc, ConfigError):
             raise
