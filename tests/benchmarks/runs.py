@@ -370,21 +370,30 @@ def mpc_overhead(repeats: int) -> None:
 
     replay()  # compile (or load) the replay loop
     run(duration)
-    marginal, solves = [], []
+    print()
+    shorts, longs, solves = [], [], []
     for _ in range(repeats):
         gc.collect()
         short, loop = run(duration)
         long, _ = run(2 * duration)
         solve, _ = _cpu(replay)
-        solves.append(solve / (steps - first) * 1e6)
-        marginal.append((long - short - solve) / (steps - first) * 1e6)
-    overhead = statistics.median(marginal)
-    ok = overhead <= MPC_OVERHEAD_TARGET_US
-    print(
-        f"\nmpc on reach ({loop} loop, thread CPU time): {overhead:.2f} µs per step beyond the "
-        f"solve of {statistics.median(solves):.1f} µs (target <= {MPC_OVERHEAD_TARGET_US} µs: "
-        f"{'ok' if ok else 'MISSED'})"
-    )
+        shorts.append(short)
+        longs.append(long)
+        solves.append(solve)
+    extra = steps - first
+    # On a shared machine another job on the sibling hardware thread inflates even CPU
+    # time by up to 2x, at random: the fastest repeat of each is the estimate of its
+    # cost, the medians are shown as a spread.
+    for label, pick in (("fastest", min), ("median", statistics.median)):
+        per_step = (pick(longs) - pick(shorts)) / extra * 1e6
+        solve = pick(solves) / extra * 1e6
+        overhead = per_step - solve
+        ok = overhead <= MPC_OVERHEAD_TARGET_US
+        print(
+            f"mpc on reach ({loop} loop, thread CPU time, {label} of {repeats}): "
+            f"{per_step:.1f} µs per step, the solve {solve:.1f} µs, beyond it {overhead:.2f} µs "
+            f"(target <= {MPC_OVERHEAD_TARGET_US} µs: {'ok' if ok else 'MISSED'})"
+        )
 
 
 def main() -> None:

@@ -311,3 +311,39 @@ def test_joint_reference_mpc_retargets_through_the_task() -> None:
     for _ in range(250):
         sim.step()
     assert np.linalg.norm(sim.skeleton.tip - moved) < 2e-3
+
+
+def test_off_grid_times_interpolate_the_reference_table_linearly() -> None:
+    skeleton = Skeleton(_arm(), Q0)
+    builder = _minimum_jerk([0.9, 0.6])
+    task = Task(type="reaching", target=TARGET, duration=2.0, reference_builder=builder)
+    mpc = _build({"horizon": 4}, skeleton, task)
+    reference = builder(task, skeleton, DT)
+    rows = np.array([reference.sample(k * DT)[0] for k in range(9)])
+    mpc.control(3.25 * DT, skeleton)  # a quarter step past the grid point k = 3
+    q_ref, _, _ = mpc.horizon_reference
+    expected = 0.75 * rows[3:8] + 0.25 * rows[4:9]
+    np.testing.assert_allclose(q_ref, expected, rtol=0, atol=1e-15)
+    mpc.control(3 * DT, skeleton)  # on the grid: the table's rows themselves
+    np.testing.assert_array_equal(mpc.horizon_reference[0], rows[3:8])
+
+
+class _SwappedSolver(JointSpaceMPC):
+    """A subclass that swaps the solver (here: the same one, called through Python)."""
+
+    def solve_horizon(self, q: np.ndarray, dq: np.ndarray) -> Any:
+        return super().solve_horizon(q, dq)
+
+
+def test_a_swapped_solver_runs_the_python_loop_around_the_same_law() -> None:
+    skeleton = Skeleton(_arm(), Q0)
+    params = {"horizon": 8, "tau_max": 3.0, "dtau_weight": 0.1}
+    plain = simulate_controlled(skeleton, _build(params, skeleton), duration=1.0, dt=DT)
+    swapped_mpc = build_mpc(
+        {"dt": DT, **params}, skeleton, _task(), controller_class=_SwappedSolver
+    )
+    assert swapped_mpc.compiled_law() is None
+    swapped = simulate_controlled(skeleton, swapped_mpc, duration=1.0, dt=DT)
+    assert plain.extra["run"]["loop"] == "compiled" and swapped.extra["run"]["loop"] == "python"
+    assert compare_logs(plain, swapped, skip=VOLATILE_CHANNELS) == []
+    assert np.all(swapped["solve_time"] > 0)

@@ -310,7 +310,12 @@ def test_shipped_examples_reach_the_same_optimum_with_both_solvers(
     assert np.all(staged["converged"] == 1.0)
     tau_max = _example(arm, controller, "riccati")["controller"]["tau_max"]
     assert np.all(np.abs(staged["tau"]) <= tau_max)
-    # The one compiled specialisation serves the warm-up and every step of the run.
+    # The one compiled specialisation serves the compiled law on both loop paths and
+    # MPCProblem.solve (issue 16: no second compile for read-only arrays).
+    scenario = scenario_from_config(_example(arm, controller, "riccati"), registry=REGISTRY)
+    python = run_scenario(scenario, python_loop=True)
+    assert compare_logs(python, staged, skip=("solve_time",)) == []
+    assert staged.extra["run"]["loop"] == "compiled"
     assert len(solve_mpc.signatures) == 1
 
 
