@@ -163,3 +163,38 @@ def test_a_divergence_pauses_with_step_enabled_and_reset_clears_the_message(sand
     sandbox.reset()
     assert sandbox.message == ""
     assert "stopped:" not in sandbox.status_label.text()
+
+
+def test_zero_gravity_energies_never_read_minus_zero(qtbot, tmp_path):
+    robot = tmp_path / "flat.toml"
+    robot.write_text(
+        tomli_w.dumps(
+            {
+                "skeleton": {"link": [{"length": 0.5, "mass": 1.0, "inertia": 0.02}] * 2},
+                "simulator": {"gravity": [0.0, 0.0]},
+            }
+        ),
+        encoding="utf-8",
+    )
+    window = DynamicsSandbox(load_scenario(robot), autostart=False)
+    qtbot.addWidget(window)
+    window.refresh()
+    texts = [window.kinetic_label.text(), window.potential_label.text(), window.total_label.text()]
+    assert texts == ["0.0000 J"] * 3
+    assert not any("-0.0000" in line for line in window.view.scene().hud)
+
+
+def test_inspector_at_640x420_still_labels_every_slider(qtbot, robot_file):
+    from PySide6.QtWidgets import QLabel
+
+    window = KinematicsInspector(load_scenario(robot_file))
+    qtbot.addWidget(window)
+    window.resize(640, 420)
+    with qtbot.waitExposed(window):
+        window.show()
+    # It fits: its layout asks for no more than 640 px (a window manager honours that,
+    # and without one the labels were squeezed out under X).
+    assert window.minimumSizeHint().width() <= 640 and window.width() == 640
+    for name in ("q1", "q2"):
+        (label,) = [w for w in window.findChildren(QLabel) if w.text() == name]
+        assert label.isVisible() and label.width() >= label.sizeHint().width()

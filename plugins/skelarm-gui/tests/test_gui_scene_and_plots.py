@@ -107,3 +107,18 @@ def test_plot_renders_lines_and_cursor(qtbot):
     colors = {image.pixel(x, y) for x in range(0, 300, 2) for y in range(0, 160, 2)}
     assert len(colors) > 10
     assert _red_pixels(image) > 3  # the red dashed cursor
+
+
+def test_rounding_noise_is_drawn_flat_and_tiny_signals_get_distinct_tick_labels(qtbot):
+    from skelarm_gui.plots import _fmt, _ticks
+
+    plot = ChannelPlot()
+    qtbot.addWidget(plot)
+    t = np.linspace(0.0, 1.0, 50)
+    plot.set_series("tau", t, 4e-12 * np.sin(20 * t))  # a torque at rest: numerical noise
+    lo, hi = plot.y_range()
+    assert hi - lo >= 2e-3  # not zoomed into the noise
+    # A real but tiny signal (1.7 µm ± 5 nm): the neighbouring tick labels differ.
+    ticks = _ticks(1.695e-6, 1.705e-6, 2e-9)
+    labels = [_fmt(v, 2e-9) for v in ticks]
+    assert len(ticks) >= 4 and len(set(labels)) == len(labels)

@@ -79,7 +79,7 @@ class KinematicsInspector(ViewerWindow):
                 round(limits[i, 0] * SLIDER_STEPS_PER_DEGREE),
                 round(limits[i, 1] * SLIDER_STEPS_PER_DEGREE),
             )
-            slider.setMinimumWidth(200)
+            slider.setMinimumWidth(100)  # at 640 px wide the q1, q2 labels still fit
             slider.valueChanged.connect(self._slider_moved)
             label = QLabel()
             label.setMinimumWidth(70)
@@ -92,7 +92,7 @@ class KinematicsInspector(ViewerWindow):
             self.sliders.append(slider)
             self.angle_labels.append(label)
         layout.addWidget(joints)
-        ik = QGroupBox("inverse kinematics (click or drag in the view)")
+        ik = QGroupBox("IK: click or drag in the view")
         ik_form = QFormLayout(ik)
         self.method_box = QComboBox()
         self.method_box.addItems(methods_for(self.skeleton.num_joints))

@@ -237,7 +237,9 @@ class ChannelPlot(QWidget):
             return (-1.0, 1.0)
         lo, hi = min(lows), max(highs)
         span = hi - lo
-        if span < 1e-12:
+        if span < 1e-9:
+            # Flat, or rounding noise (a torque of ±4e-12 N·m at rest): not a signal
+            # worth zooming in on, so show it as the flat line it is.
             pad = max(abs(hi) * 0.1, 1e-3)
             return (lo - pad, hi + pad)
         return (lo - 0.08 * span, hi + 0.08 * span)
@@ -412,6 +414,8 @@ def _fmt(value: float, step: float) -> str:
     if abs(value) < step * 1e-6:
         value = 0.0
     if step >= 1000 or step < 1e-3:
-        return f"{value:.2g}"
+        # Enough significant digits that neighbouring ticks read differently.
+        digits = max(2, math.ceil(math.log10(max(abs(value), step) / step - 1e-9)) + 1)
+        return f"{value:.{digits}g}"
     decimals = max(0, -math.floor(math.log10(step) + 1e-9))
     return f"{value:.{decimals}f}"
