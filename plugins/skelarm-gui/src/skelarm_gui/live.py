@@ -72,7 +72,7 @@ class LivePlots(QWidget):
         super().__init__(parent)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(4, 4, 4, 4)
-        self.window = float(window)
+        self.seconds = float(window)  # not ``window``: that is QWidget.window()
         self.plots: list[ChannelPlot] = []
         self.choosers: list[QComboBox] = []
         self._known: list[str] = []
@@ -131,7 +131,7 @@ class LivePlots(QWidget):
             times.append(float(t))
             rows.append(np.array(value, dtype=np.float64))
             drop = 0
-            while drop < len(times) - 1 and times[drop] < t - self.window:
+            while drop < len(times) - 1 and times[drop] < t - self.seconds:
                 drop += 1
             del times[:drop], rows[:drop]
         for chooser, plot in zip(self.choosers, self.plots, strict=True):

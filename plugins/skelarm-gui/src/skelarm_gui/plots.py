@@ -367,12 +367,12 @@ class ChannelPlot(QWidget):
         painter.drawText(QPointF(rect.left() + 6, rect.top() + metrics.ascent() + 2), self._title)
         painter.setFont(font)
         line = metrics.lineSpacing()
-        for (row, x), (text, color) in zip(header, legend, strict=True):
+        for (row, x), (entry, color) in zip(header, legend, strict=True):
             y = rect.top() + 2 + row * line + line / 2
             painter.setPen(QPen(color, 2.2))
             painter.drawLine(QPointF(x, y), QPointF(x + 13, y))
             painter.setPen(QColor("#333333"))
-            painter.drawText(QPointF(x + 17, y + metrics.ascent() / 2 - 1), text)
+            painter.drawText(QPointF(x + 17, y + metrics.ascent() / 2 - 1), entry)
 
     def _legend(self) -> list[tuple[str, QColor]]:
         """(text, colour) of every line, in drawing order."""

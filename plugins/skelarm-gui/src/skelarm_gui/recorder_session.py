@@ -110,8 +110,10 @@ def load_robot(path: str | Path, *, friction: float | None = None) -> RobotSetup
     sim = structure(table, SimulatorConfig, path=("simulator",), source=source)
     if friction is None:
         has_friction = isinstance(table, Mapping) and "friction" in table
+        gain = np.asarray(sim.friction if has_friction else DEFAULT_FRICTION, dtype=np.float64)
+        # A scalar, or one value per joint (the `Gain` the config validated).
         friction_value: float | tuple[float, ...] = (
-            sim.friction if has_friction else DEFAULT_FRICTION
+            float(gain) if gain.ndim == 0 else tuple(float(v) for v in gain)
         )
     else:
         friction_value = float(friction)

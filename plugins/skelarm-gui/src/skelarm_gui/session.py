@@ -530,7 +530,8 @@ class ScenarioSession(LiveSession):
     # -- lifecycle -----------------------------------------------------------------
     def _start(self, scenario: Scenario) -> None:
         self.scenario = scenario  # the scenario the current run started from
-        self.task: Task = scenario.task  # checked in __init__
+        assert scenario.task is not None  # checked in __init__
+        self.task: Task = scenario.task
         self.overlay = task_overlay(scenario)
         sim = scenario.simulator
         self.simulation = Simulation(
