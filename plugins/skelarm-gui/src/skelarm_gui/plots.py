@@ -237,7 +237,9 @@ class ChannelPlot(QWidget):
             return (-1.0, 1.0)
         lo, hi = min(lows), max(highs)
         span = hi - lo
-        if span < 1e-12:
+        if span < 1e-9:
+            # Flat, or rounding noise (a torque of ±4e-12 N·m at rest): not a signal
+            # worth zooming in on, so show it as the flat line it is.
             pad = max(abs(hi) * 0.1, 1e-3)
             return (lo - pad, hi + pad)
         return (lo - 0.08 * span, hi + 0.08 * span)
@@ -365,12 +367,12 @@ class ChannelPlot(QWidget):
         painter.drawText(QPointF(rect.left() + 6, rect.top() + metrics.ascent() + 2), self._title)
         painter.setFont(font)
         line = metrics.lineSpacing()
-        for (row, x), (text, color) in zip(header, legend, strict=True):
+        for (row, x), (entry, color) in zip(header, legend, strict=True):
             y = rect.top() + 2 + row * line + line / 2
             painter.setPen(QPen(color, 2.2))
             painter.drawLine(QPointF(x, y), QPointF(x + 13, y))
             painter.setPen(QColor("#333333"))
-            painter.drawText(QPointF(x + 17, y + metrics.ascent() / 2 - 1), text)
+            painter.drawText(QPointF(x + 17, y + metrics.ascent() / 2 - 1), entry)
 
     def _legend(self) -> list[tuple[str, QColor]]:
         """(text, colour) of every line, in drawing order."""
@@ -412,6 +414,8 @@ def _fmt(value: float, step: float) -> str:
     if abs(value) < step * 1e-6:
         value = 0.0
     if step >= 1000 or step < 1e-3:
-        return f"{value:.2g}"
+        # Enough significant digits that neighbouring ticks read differently.
+        digits = max(2, math.ceil(math.log10(max(abs(value), step) / step - 1e-9)) + 1)
+        return f"{value:.{digits}g}"
     decimals = max(0, -math.floor(math.log10(step) + 1e-9))
     return f"{value:.{decimals}f}"
