@@ -148,3 +148,11 @@ def test_a_fast_controller_stays_on_the_gui_thread(qtbot, reach_file, registry):
     window._tick()
     assert window.background is None and window.session.simulation.step_index > 0
     assert window.step_cost < STEP_BUDGET
+
+
+def test_the_hud_gives_a_steps_cost_in_milliseconds_below_a_second() -> None:
+    from skelarm_gui.live import _duration_text
+
+    assert _duration_text(0.0131) == "13 ms"  # just over the budget: not "0.01 s"
+    assert _duration_text(0.461) == "461 ms"
+    assert _duration_text(2.5) == "2.50 s"

@@ -491,7 +491,7 @@ class LiveWindow(ViewerWindow):
         scene = self.view.scene()
         if scene is not None:
             hud = [line for line in scene.hud if not line.startswith("computing")]
-            hud.append(f"computing a step (the last took {self.step_cost:.2f} s)")
+            hud.append(f"computing a step (the last took {_duration_text(self.step_cost)})")
             self.view.set_scene(
                 attrs.evolve(scene, drag_anchor=self.session.spring.anchor, hud=hud)
             )
@@ -508,3 +508,9 @@ class LiveWindow(ViewerWindow):
         thread is left to finish on its own: the thread does not keep the program)."""
         self.timer.stop()
         super().closeEvent(event)  # type: ignore[arg-type]
+
+
+def _duration_text(seconds: float) -> str:
+    """A step's cost for the HUD: milliseconds below a second (steps just over the
+    12 ms budget read "0.01 s" otherwise), seconds above."""
+    return f"{seconds * 1000:.0f} ms" if seconds < 1.0 else f"{seconds:.2f} s"
