@@ -1,4 +1,5 @@
-"""Every shipped example and controller override, compiled loop against the Python loop.
+"""Every shipped example and controller override, compiled loop against the Python loop
+and against itself interpreted (`loop="interpreted"`: the same functions as plain Python).
 
 Joint trackers must agree bit for bit; the other laws within 1e-12 rad over the whole
 run (they agree bit for bit too today: both loops call the same compiled law); each
@@ -57,3 +58,23 @@ def test_compiled_and_python_loops_agree(
         assert len(compiled) == len(python)
         assert np.max(np.abs(compiled["q"] - python["q"])) <= 1e-12
     assert run_metrics(compiled) == run_metrics(python)
+
+
+@pytest.mark.parametrize(("path", "override"), CASES)
+def test_interpreted_and_compiled_runs_agree(
+    path: Path, override: Path | None, plugins: Registry
+) -> None:
+    scenario = load_scenario(path, controller=override)
+    kind = scenario.controller_type
+    compiled = run_scenario(scenario, loop="compiled")
+    interpreted = run_scenario(scenario, loop="interpreted")
+    again = run_scenario(scenario, loop="interpreted")
+    assert compiled.extra["run"]["loop"] == "compiled"
+    assert interpreted.extra["run"]["loop"] == "interpreted"
+    volatile = compiled.extra["run"].get("volatile_channels", [])
+    assert compare_logs(interpreted, again, skip=volatile) == []
+    if kind in JOINT_TRACKERS:
+        assert compare_logs(compiled, interpreted) == []
+    else:
+        assert len(compiled) == len(interpreted)
+        assert np.max(np.abs(compiled["q"] - interpreted["q"])) <= 1e-12

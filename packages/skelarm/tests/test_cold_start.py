@@ -123,22 +123,25 @@ def test_an_unknown_attribute_is_still_an_attribute_error() -> None:
         skelarm.nope  # noqa: B018
 
 
-def test_kernels_become_numba_dispatchers_on_first_call_and_callers_see_them() -> None:
+def test_kernels_run_as_python_for_a_few_calls_then_become_dispatchers_callers_see() -> None:
     code = (
         "import sys, numpy as np\n"
-        "from skelarm import ArmModel, forward_dynamics\n"
+        "from skelarm import ArmModel, forward_dynamics, lazyjit\n"
         "import skelarm.dynamics as d\n"
         "before = 'numba' in sys.modules, type(d._rnea_kernel).__name__\n"
         "m = ArmModel.from_links([1.0, 0.5], [1.0, 1.0], [0.1, 0.1])\n"
-        "forward_dynamics(m, np.zeros(2), np.zeros(2), np.ones(2))\n"
+        "first = forward_dynamics(m, np.zeros(2), np.zeros(2), np.ones(2))\n"
+        "interpreted = 'numba' in sys.modules, type(d._rnea_kernel).__name__\n"
+        "for _ in range(lazyjit.CALL_BUDGET):\n"
+        "    last = forward_dynamics(m, np.zeros(2), np.zeros(2), np.ones(2))\n"
         "import skelarm.integrators as i\n"
         "after = 'numba' in sys.modules, type(d._rnea_kernel).__name__, type(i._step_kernel).__name__\n"
-        "print(before, after)\n"
+        "print(before, interpreted, after, np.array_equal(first, last))\n"
     )
     result = _python(code)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == (
-        "(False, 'LazyKernel') (True, 'CPUDispatcher', 'CPUDispatcher')"
+        "(False, 'LazyKernel') (False, 'LazyKernel') (True, 'CPUDispatcher', 'CPUDispatcher') True"
     )
 
 

@@ -54,7 +54,9 @@ def _config(make_config: Any, **controller: Any) -> dict[str, Any]:
 
 
 def _both(config: dict[str, Any], registry: Any, **kwargs: Any) -> tuple[Any, Any]:
-    compiled = run_scenario(scenario_from_config(config, registry=registry), **kwargs)
+    compiled = run_scenario(
+        scenario_from_config(config, registry=registry), loop="compiled", **kwargs
+    )
     python = run_scenario(
         scenario_from_config(config, registry=registry), python_loop=True, **kwargs
     )
@@ -91,17 +93,19 @@ def test_divergence_raises_like_the_python_loop(
     registry: Any, make_config: Any, keys: dict[str, float], quantity: str, step: int, frames: int
 ) -> None:
     errors = []
-    for python_loop in (False, True):
+    for loop in ("compiled", "interpreted", "python"):
         scenario = scenario_from_config(_config(make_config, **keys), registry=registry)
         with pytest.raises(SimulationError) as caught:
-            run_scenario(scenario, python_loop=python_loop, enforce_limits=False)
+            run_scenario(scenario, loop=loop, enforce_limits=False)
         errors.append(caught.value)
-    compiled, python = errors
-    assert str(compiled) == str(python)
+    compiled, interpreted, python = errors
+    assert str(compiled) == str(interpreted) == str(python)
     assert f"(step {step})" in str(compiled)
     assert (compiled.quantity, compiled.step, compiled.time) == (quantity, step, python.time)
-    assert len(compiled.log) == len(python.log) == frames
+    assert (interpreted.quantity, interpreted.step) == (quantity, step)
+    assert len(compiled.log) == len(interpreted.log) == len(python.log) == frames
     assert compare_logs(compiled.log, python.log) == []
+    assert compare_logs(interpreted.log, python.log) == []
 
 
 def test_an_external_tip_force_acts_and_is_logged_on_the_compiled_path(
@@ -239,7 +243,7 @@ def test_the_documented_example_runs_compiled(tmp_path: Path) -> None:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     arm = Skeleton(ArmModel.from_links([1.0, 0.8], [1.0, 0.8], [0.1, 0.05]), q=[0.3, 0.4])
-    compiled = simulate_controlled(arm, module.Hold(), duration=0.1)
+    compiled = simulate_controlled(arm, module.Hold(), duration=0.1, loop="compiled")
     python = simulate_controlled(arm, module.Hold(), duration=0.1, python_loop=True)
     assert compiled.extra["run"]["loop"] == "compiled"
     assert compare_logs(compiled, python) == []
@@ -253,13 +257,17 @@ def test_a_raising_law_stops_the_compiled_run_like_the_python_loop(
     # numba cannot propagate an exception out of a first-class function: unhandled, the
     # compiled loop printed "Exception ignored" every step and finished a wrong run.
     errors = []
-    for python_loop in (False, True):
+    for loop in ("compiled", "interpreted", "python"):
         scenario = scenario_from_config(_config(make_config, **{key: 0.1}), registry=registry)
         with pytest.raises(ControllerError) as caught:
-            run_scenario(scenario, python_loop=python_loop)
+            run_scenario(scenario, loop=loop)
         errors.append(caught.value)
-    compiled, python = errors
-    assert str(compiled) == str(python)
+    compiled, interpreted, python = errors
+    assert str(compiled) == str(interpreted) == str(python)
+    assert interpreted.plugin == python.plugin
+    assert (interpreted.step, len(interpreted.log)) == (50, 50)
+    assert type(interpreted.__cause__) is type(python.__cause__)
+    assert compare_logs(interpreted.log, python.log) == []
     assert "(step 50) computing the torque" in str(compiled)
     assert compiled.plugin == python.plugin == "SpringCompiled (skelarm_compiled_plugin)"
     assert (compiled.step, compiled.time) == (python.step, python.time) == (50, 50 * 0.002)
@@ -267,3 +275,36 @@ def test_a_raising_law_stops_the_compiled_run_like_the_python_loop(
     assert len(compiled.log) == len(python.log) == 50
     assert compare_logs(compiled.log, python.log) == []
     assert "Exception ignored" not in capfd.readouterr().err
+
+
+@pytest.mark.parametrize("integrator", ["semi_implicit_euler", "rk4"])
+@pytest.mark.parametrize("limits", ["clamp", "constraint"])
+def test_both_plant_options_run_bit_identically_interpreted(
+    registry: Any, make_config: Any, integrator: str, limits: str
+) -> None:
+    config = _config(make_config, offset=4.0, k=50.0)
+    logs = [
+        run_scenario(
+            scenario_from_config(config, registry=registry),
+            loop=loop,
+            integrator=integrator,
+            limits=limits,
+        )
+        for loop in ("compiled", "interpreted")
+    ]
+    assert [log.extra["run"]["loop"] for log in logs] == ["compiled", "interpreted"]
+    assert compare_logs(*logs) == []
+
+
+def test_a_loop_the_controller_cannot_run_is_a_clear_error(
+    plugin_registry: Any, registry: Any, make_config: Any
+) -> None:
+    plain = scenario_from_config(make_config(), registry=plugin_registry)
+    for loop in ("compiled", "interpreted"):
+        with pytest.raises(ValueError, match=f"loop='{loop}' needs a controller with a compiled"):
+            run_scenario(plain, loop=loop)
+    scenario = scenario_from_config(_config(make_config), registry=registry)
+    with pytest.raises(ValueError, match="loop must be one of 'auto', 'compiled'"):
+        run_scenario(scenario, loop="jit")
+    with pytest.raises(ValueError, match="python_loop=True contradicts loop='compiled'"):
+        run_scenario(scenario, python_loop=True, loop="compiled")

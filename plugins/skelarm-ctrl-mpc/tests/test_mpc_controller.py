@@ -338,7 +338,9 @@ class _SwappedSolver(JointSpaceMPC):
 def test_a_swapped_solver_runs_the_python_loop_around_the_same_law() -> None:
     skeleton = Skeleton(_arm(), Q0)
     params = {"horizon": 8, "tau_max": 3.0, "dtau_weight": 0.1}
-    plain = simulate_controlled(skeleton, _build(params, skeleton), duration=1.0, dt=DT)
+    plain = simulate_controlled(
+        skeleton, _build(params, skeleton), duration=1.0, dt=DT, loop="compiled"
+    )
     swapped_mpc = build_mpc(
         {"dt": DT, **params}, skeleton, _task(), controller_class=_SwappedSolver
     )

@@ -299,7 +299,8 @@ def test_shipped_examples_reach_the_same_optimum_with_both_solvers(
 ) -> None:
     logs = {
         solver: run_scenario(
-            scenario_from_config(_example(arm, controller, solver), registry=REGISTRY)
+            scenario_from_config(_example(arm, controller, solver), registry=REGISTRY),
+            loop="compiled",
         )
         for solver in ("condensed", "riccati")
     }

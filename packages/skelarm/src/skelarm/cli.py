@@ -101,7 +101,11 @@ def run_arguments(args: argparse.Namespace) -> dict[str, Any]:
     the other overrides are merged into the scenario config by `scenario_from_args`."""
     arguments: dict[str, Any] = {"dt": args.dt} if args.dt is not None else {}
     if getattr(args, "python_loop", False):
-        arguments["python_loop"] = True
+        if getattr(args, "loop", None) not in (None, "python"):
+            raise _InputError(f"--python-loop contradicts --loop {args.loop}")
+        arguments["loop"] = "python"
+    elif getattr(args, "loop", None) is not None:
+        arguments["loop"] = args.loop
     return arguments
 
 
@@ -777,12 +781,20 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         help="integration step in seconds (default: [simulator].dt)",
     )
     run.add_argument(
+        "--loop",
+        choices=("auto", "compiled", "interpreted", "python"),
+        default=None,
+        help=(
+            "the run path: 'compiled' (the whole run in one compiled call), 'interpreted' "
+            "(that loop as plain Python: no numba, best for short runs), 'python' (the "
+            "step-by-step reference loop); default 'auto': the quicker of compiled and "
+            "interpreted. Same results on every path; the log's run.loop says which ran"
+        ),
+    )
+    run.add_argument(
         "--python-loop",
         action="store_true",
-        help=(
-            "run the Python reference loop even when the controller offers a compiled law "
-            "(same results, slower; the log's run.loop says which loop ran)"
-        ),
+        help="the same as --loop python",
     )
     _add_output_flags(run)
 

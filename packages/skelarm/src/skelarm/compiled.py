@@ -43,9 +43,13 @@ from skelarm.kinematics import _tip_kernel
 from skelarm.recording import ChannelInfo
 
 __all__ = [
+    "LAW_COST",
     "LAW_SIGNATURE",
+    "LOOP_COST",
+    "PLANT_COST",
     "UPDATE_SIGNATURE",
     "CompiledLaw",
+    "choose_tier",
     "compiled_function",
     "joint_reference_table",
     "no_update",
@@ -310,6 +314,9 @@ class CompiledLaw:
     ``work`` are the controller's own arrays (``state`` is advanced in place, by the
     compiled loop and by `advance` alike); ``channels`` declares the logged channels in
     the order the law writes them (a channel without columns is one scalar).
+    ``interpreted_cost`` is what one step of ``law`` and ``update`` costs run as plain
+    Python (CPU seconds, for `choose_tier`); None means `LAW_COST` per joint, right for
+    a law doing a dynamics pass or two.
 
     The controller's Python `control`/`update` should call `control`/`advance`, so the
     Python loop and the compiled loop run the same law.
@@ -325,6 +332,7 @@ class CompiledLaw:
     )
     work: FloatArray = attrs.field(factory=lambda: np.zeros(1), converter=lambda v: _writable(v, 1))
     num_joints: int = attrs.field(kw_only=True)
+    interpreted_cost: float | None = attrs.field(default=None, kw_only=True)
     tau: FloatArray = attrs.field(init=False)
     chan: FloatArray = attrs.field(init=False)
     layout: tuple[tuple[str, int, int, bool], ...] = attrs.field(init=False)
@@ -347,6 +355,12 @@ class CompiledLaw:
                 function.compile(_signature(name))
                 _COMPILED[key] = function
         self._ready = True
+
+    def step_cost(self) -> float:
+        """CPU seconds of one interpreted step of ``law`` and ``update``."""
+        if self.interpreted_cost is not None:
+            return self.interpreted_cost
+        return LAW_COST * self.num_joints
 
     @property
     def channel_width(self) -> int:
@@ -401,11 +415,37 @@ def _plant_any(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, 
     plant_step(P, q, dq, tau, dt, gravity, f_tip, friction, integrator, limits, q_out, dq_out)
 
 
-def _plant(integrator: int, limits: int) -> _Function:
+LAW_COST = 15e-6
+"""CPU seconds per joint of an interpreted step of a typical law and its update."""
+PLANT_COST = 20e-6
+"""CPU seconds per joint of an interpreted semi-implicit Euler step with clamped stops
+(×4 for RK4, ×3 for constraint limits). With `LAW_COST` and `LOOP_COST`: 80 µs a
+step for two joints, 150 µs for four (measured 60–75 and 130–200 µs for the trackers
+and endpoint laws)."""
+LOOP_COST = 10e-6
+"""CPU seconds per step of the interpreted loop's own work (recording, checks)."""
+
+
+def choose_tier(law: CompiledLaw, steps: int, integrator: int, limits: int) -> str:
+    """``"interpreted"`` or ``"compiled"``: the quicker way to run ``law`` for ``steps``
+    steps in this process: `skelarm.lazyjit.prefer_python` on the estimated interpreted
+    cost (`LOOP_COST` + the law's `CompiledLaw.step_cost` + `PLANT_COST` per step)
+    against getting the loop, law, update and plant compiled (already here; cached on
+    disk; or to be compiled)."""
+    n = law.num_joints
+    plant = _plant_kernel(integrator, limits)
+    factor = 4.0 if integrator != SEMI_IMPLICIT_EULER else 1.0
+    factor *= 3.0 if limits == CONSTRAINT else 1.0
+    per_step = LOOP_COST + law.step_cost() + factor * PLANT_COST * n
+    functions = (_run_loop, law.law, law.update, plant)
+    return "interpreted" if lazyjit.prefer_python(steps * per_step, *functions) else "compiled"
+
+
+def _plant_kernel(integrator: int, limits: int) -> Any:
     # The run loop calls the plant through a first-class function too, so that a run
     # compiles only the step it uses (RK4 and the constraint solver compile slowly).
     simple = integrator == SEMI_IMPLICIT_EULER and limits != CONSTRAINT
-    return _function(_plant_default if simple else _plant_any, _signature("PLANT_SIGNATURE"))
+    return _plant_default if simple else _plant_any
 
 
 # Compiled on first use (cached on disk): every argument type is fixed, so there is one
@@ -513,6 +553,21 @@ def _run_loop(
     return 0, k_stop
 
 
+def _catching(function: Any, raised: FloatArray, exceptions: list[BaseException]) -> Any:
+    """``function`` (plain Python) behaving as a first-class function does in the
+    compiled loop: an exception it raises is kept, sets ``raised[0]`` and returns."""
+
+    def call(*args: Any) -> None:
+        try:
+            function(*args)
+        except Exception as exc:
+            if not exceptions:
+                exceptions.append(exc)
+            raised[0] = 1.0
+
+    return call
+
+
 @contextmanager
 def _unraisable_into(raised: FloatArray, exceptions: list[BaseException]) -> Iterator[None]:
     """While the compiled loop runs, an exception numba reports as unraisable (one
@@ -549,18 +604,29 @@ def run_compiled(
     extra: Mapping[str, Any] | None,
     forces: FloatArray | None,
     progress: Any = None,
+    interpreted: bool = False,
 ) -> Any:
     """Run ``law`` (offered by ``controller``, already reset on ``skeleton``) for
     ``steps`` steps plus the final frame; the `StateLog` the Python loop would record.
     ``integrator`` and ``limits`` are the plant step's kernel codes
     (`skelarm.integrators.integrator_code`, `limits_code`; `NO_LIMITS` for no stops).
 
+    ``interpreted`` runs the same loop, law and plant as plain Python
+    (`skelarm.lazyjit.python_function`): no numba import, no compiling; see
+    `choose_tier` for when that is the faster way.
+
     Raises `SimulationError` (naming time and step, carrying the frames so far) when
     the torque or the state becomes non-finite, and `ControllerError` when the law or
     its update raises, with the Python loop's messages.
     """
     from skelarm.recording import StateLog
-    from skelarm.simulate import EXTERNAL_FORCE, SimulationError, _base_channels, controller_fault
+    from skelarm.simulate import (
+        EXTERNAL_FORCE,
+        RunInterrupted,
+        SimulationError,
+        _base_channels,
+        controller_fault,
+    )
 
     model = skeleton.model
     n = model.num_joints
@@ -583,10 +649,19 @@ def run_compiled(
     force_table = (
         np.array(forces, dtype=np.float64, order="C") if record_force else np.empty((0, 2))
     )
-    # The kernels the loop calls must be numba dispatchers, not lazy proxies, by now.
-    lazyjit.materialize()
-    law_fn, update_fn = law.functions()
-    plant_fn = _plant(integrator, limits)
+    exceptions: list[BaseException] = []
+    if interpreted:
+        loop: Any = lazyjit.python_function(_run_loop)
+        law_fn, update_fn, plant_fn = (
+            _catching(lazyjit.python_function(f), raised, exceptions)
+            for f in (law.law, law.update, _plant_kernel(integrator, limits))
+        )
+    else:
+        # The kernels the loop calls must be numba dispatchers, not lazy proxies, by now.
+        lazyjit.materialize()
+        loop = _run_loop
+        law_fn, update_fn = law.functions()
+        plant_fn = _function(_plant_kernel(integrator, limits), _signature("PLANT_SIGNATURE"))
     arguments = (
         P,
         float(model.base_length),
@@ -597,42 +672,49 @@ def run_compiled(
         int(limits),
         force_table,
     )
-    chunk = steps if progress is None else max(1, steps // 20)
+    # Interpreted, the loop runs in chunks too: Ctrl-C keeps the chunks done.
+    chunk = steps if progress is None and not interpreted else max(1, steps // 20)
     k = 0
     code = 0
-    exceptions: list[BaseException] = []
+    interrupted = False
     while True:
         stop = min(k + chunk, steps)
-        with _unraisable_into(raised, exceptions):
-            code, k = _run_loop(
-                law_fn,
-                update_fn,
-                plant_fn,
-                *arguments,
-                k,
-                stop,
-                steps,
-                law.params,
-                law.state,
-                law.reference,
-                law.work,
-                q,
-                dq,
-                out["time"],
-                out["q"],
-                out["dq"],
-                out["tau"],
-                out["tip"],
-                f_out,
-                chan_out,
-                failed,
-                raised,
-            )
+        try:
+            with _unraisable_into(raised, exceptions), np.errstate(all="ignore"):
+                code, k = loop(
+                    law_fn,
+                    update_fn,
+                    plant_fn,
+                    *arguments,
+                    k,
+                    stop,
+                    steps,
+                    law.params,
+                    law.state,
+                    law.reference,
+                    law.work,
+                    q,
+                    dq,
+                    out["time"],
+                    out["q"],
+                    out["dq"],
+                    out["tau"],
+                    out["tip"],
+                    f_out,
+                    chan_out,
+                    failed,
+                    raised,
+                )
+        except KeyboardInterrupt:
+            if not interpreted:
+                raise
+            interrupted = True  # frames from k on are incomplete
+            break
         if code or stop >= steps:
             break
         if progress is not None:
             progress(stop, steps)
-    recorded = {1: k, 2: k + 1, 3: k, 4: k + 1}.get(code, frames)
+    recorded = k if interrupted else {1: k, 2: k + 1, 3: k, 4: k + 1}.get(code, frames)
     channels: dict[str, FloatArray] = {name: out[name][:recorded] for name in out}
     infos = _base_channels(n)
     if record_force:
@@ -647,6 +729,8 @@ def run_compiled(
     )
     for name, info in infos.items():
         log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
+    if interrupted:
+        raise RunInterrupted(log) from None
     if code in (3, 4):
         exc = exceptions[0] if exceptions else RuntimeError("a compiled function raised")
         if code == 3:

@@ -67,6 +67,7 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skelarm import lazyjit
 from skelarm.lazyjit import kernel
 from skelarm.model import LENGTH, Q_MAX, Q_MIN, ArmModel, Skeleton
 
@@ -102,6 +103,9 @@ _RCOND = 1e-10
 # |sin q2| < 0.1, the last ~6° before the arm is straight or folded.
 _SR_W0_FRACTION = 0.025
 _MAX_HALVINGS = 60
+# CPU seconds per sample and joint of `_path_kernel` run interpreted (measured on the
+# reaching paths: a prediction and an IK polish of one or two iterations).
+_PATH_SAMPLE_COST = 40e-6
 
 
 @attrs.frozen(eq=False)
@@ -578,7 +582,13 @@ def inverse_kinematics_along_path(
     residual = np.empty(count)
     if count:
         q[0] = start
-    failed, status = _path_kernel(
+    # A short path is solved sooner interpreted than numba compiles (or loads) the kernel.
+    if lazyjit.prefer_python(count * n * _PATH_SAMPLE_COST, _path_kernel):
+        solve = lazyjit.python_function(_path_kernel)
+    else:
+        lazyjit.materialize()
+        solve = _path_kernel
+    failed, status = solve(
         model.packed,
         model.base_length,
         t,

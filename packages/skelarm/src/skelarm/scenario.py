@@ -694,6 +694,7 @@ def run_scenario(
     integrator: str | None = None,
     limits: str | None = None,
     python_loop: bool = False,
+    loop: str = "auto",
 ) -> StateLog:
     """Simulate ``scenario``; keyword arguments override its ``[simulator]`` / ``[task]`` values.
 
@@ -704,8 +705,11 @@ def run_scenario(
     (with ``grav_vec``) and ``provenance``. More runs than one on the same scenario
     each start clean (the controller built from ``[controller]`` is rebuilt).
 
-    A controller with a compiled law runs as one compiled call; ``python_loop=True``
-    forces the Python reference loop (same results; ``run.loop`` in the log says which).
+    ``loop`` picks the run path (``"auto"``, ``"compiled"``, ``"interpreted"``,
+    ``"python"``; see `simulate_controlled`): by default a controller with a compiled
+    law runs as one compiled call, or as that same loop interpreted when the run is
+    too short to be worth compiling. ``python_loop=True`` forces the Python reference
+    loop. Same results on every path; ``run.loop`` in the log says which ran.
 
     With ``controller`` given, that (programmatic) controller runs instead of the
     ``[controller]`` table; such a log has no controller config to re-run from.
@@ -743,6 +747,7 @@ def run_scenario(
         integrator=settings.integrator,
         limits=settings.limits,
         python_loop=python_loop,
+        loop=loop,
     )
 
 
@@ -881,6 +886,11 @@ def rerun_log(
                 f"{steps} steps, got shape {force.shape}",
                 _run_source(log),
             )
+    # The path the recording ran, so the re-run does the same arithmetic (the paths
+    # agree to 1e-12 rad, the same path bit for bit).
+    loop = run.get("loop") if isinstance(run, Mapping) else None
+    if loop in ("compiled", "interpreted", "python"):
+        arguments["loop"] = loop
     return run_scenario(scenario, progress=progress, external_force=force, **arguments)
 
 

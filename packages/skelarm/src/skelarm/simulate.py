@@ -27,6 +27,7 @@ from skelarm.model import Skeleton
 from skelarm.recording import ChannelInfo, StateLog
 
 __all__ = [
+    "LOOPS",
     "ControllerError",
     "RunInterrupted",
     "Simulation",
@@ -37,6 +38,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]
+
+LOOPS: tuple[str, ...] = ("auto", "compiled", "interpreted", "python")
+"""The run paths `simulate_controlled` (and `run_scenario`, ``skelarm run --loop``) offer."""
 
 
 class SimulationError(RuntimeError):
@@ -303,13 +307,24 @@ def simulate_controlled(
     integrator: str = "semi_implicit_euler",
     limits: str = "clamp",
     python_loop: bool = False,
+    loop: str = "auto",
 ) -> StateLog:
     """Run ``controller`` on a copy of ``skeleton`` for ``duration`` seconds.
 
-    When the controller offers a compiled law (`Controller.compiled_law`) the whole run
-    is one compiled call (`skelarm.compiled.run_compiled`, the same results); with
-    ``python_loop`` (or without such a law) it is this module's Python loop. The log's
-    ``extra["run"]["loop"]`` says which ran: ``"compiled"`` or ``"python"``.
+    ``loop`` picks the path (`LOOPS`; the log's ``extra["run"]["loop"]`` says which ran):
+
+    * ``"compiled"`` — the controller's compiled law (`Controller.compiled_law`) and
+      the whole run in one compiled call (`skelarm.compiled.run_compiled`);
+    * ``"interpreted"`` — that same loop, law and plant run as plain Python, without
+      numba: faster than compiling them for a short run;
+    * ``"python"`` — this module's step-by-step Python loop, the reference path
+      (``python_loop=True`` says the same), and the only one for a controller without
+      a compiled law;
+    * ``"auto"`` — ``"python"`` without a compiled law, else ``"compiled"`` or
+      ``"interpreted"``, whichever gets the run done sooner (`skelarm.compiled.choose_tier`).
+
+    Every path gives the same results (bit for bit for the joint trackers, within
+    1e-12 rad otherwise).
 
     Returns the `StateLog` of round(duration/dt) + 1 frames. ``external_force``, one
     tip force [fx, fy] (N) per step (a final extra row is allowed and used for the
@@ -331,28 +346,44 @@ def simulate_controlled(
     integrator_id, limits_id = plant_codes(integrator, limits)
     extra = dict(extra or {})
     extra["run"] = dict(extra.get("run", {}))
-    if not python_loop and type(controller).compiled_law is not Controller.compiled_law:
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {', '.join(map(repr, LOOPS))}, got {loop!r}")
+    if python_loop:
+        if loop not in ("auto", "python"):
+            raise ValueError(f"python_loop=True contradicts loop={loop!r}")
+        loop = "python"
+    law = None
+    if loop != "python" and type(controller).compiled_law is not Controller.compiled_law:
         work = skeleton.clone()
         controller.reset(work)
         law = controller.compiled_law()
-        if law is not None:
-            from skelarm.compiled import run_compiled
+    if law is None and loop in ("compiled", "interpreted"):
+        kind = type(controller)
+        raise ValueError(
+            f"loop={loop!r} needs a controller with a compiled law; "
+            f"{kind.__qualname__} ({kind.__module__}) offers none (use 'python' or 'auto')"
+        )
+    if law is not None:
+        from skelarm.compiled import choose_tier, run_compiled
 
-            extra["run"]["loop"] = "compiled"
-            return run_compiled(
-                work,
-                controller,
-                law,
-                steps=steps,
-                dt=dt,
-                gravity=gravity,
-                integrator=integrator_id,
-                limits=limits_id if enforce_limits else NO_LIMITS,
-                friction=friction,
-                extra=extra,
-                forces=forces,
-                progress=progress,
-            )
+        limits_code = limits_id if enforce_limits else NO_LIMITS
+        tier = choose_tier(law, steps, integrator_id, limits_code) if loop == "auto" else loop
+        extra["run"]["loop"] = tier
+        return run_compiled(
+            work,
+            controller,
+            law,
+            steps=steps,
+            dt=dt,
+            gravity=gravity,
+            integrator=integrator_id,
+            limits=limits_code,
+            friction=friction,
+            extra=extra,
+            forces=forces,
+            progress=progress,
+            interpreted=tier == "interpreted",
+        )
     extra["run"]["loop"] = "python"
     sim = Simulation(
         skeleton,

@@ -12,7 +12,9 @@ both loop paths alike.
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from typing import Any
 
 from skelarm.lazyjit import kernel, on_materialize
@@ -63,7 +65,12 @@ def _define_clock_gettime() -> None:
 on_materialize(_define_clock_gettime)
 
 
-@kernel
+def _python_monotonic() -> float:
+    """`monotonic` for an interpreted run (`skelarm.lazyjit.python_function`)."""
+    return time.monotonic() if CLOCK_AVAILABLE else math.nan
+
+
+@kernel(interpreted=_python_monotonic)
 def monotonic():
     """Seconds since an arbitrary start (CLOCK_MONOTONIC, ns resolution); differences
     of two readings are wall-clock durations. NaN where the platform has no clock."""
