@@ -16,9 +16,10 @@ compiled kernels import numba only when one is first called (`skelarm.lazyjit`).
 
 from __future__ import annotations
 
-import importlib
 from importlib.metadata import PackageNotFoundError, version
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from skelarm.lazyexports import lazy_exports
 
 if TYPE_CHECKING:
     from skelarm import kernels
@@ -208,25 +209,12 @@ _LAZY: dict[str, tuple[str, ...]] = {
 }
 _MODULE_OF = {name: module for module, names in _LAZY.items() for name in names}
 _MODULE_OF["kernels"] = "skelarm.kernels"
+__getattr__, __dir__ = lazy_exports(globals(), _MODULE_OF, submodules=["kernels"])
 
 try:
     __version__ = version("skelarm")
 except PackageNotFoundError:  # running from a source tree without installing
     __version__ = "0.0.0"
-
-
-def __getattr__(name: str) -> Any:
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module 'skelarm' has no attribute {name!r}")
-    imported = importlib.import_module(module)
-    value = imported if name == "kernels" else getattr(imported, name)
-    globals()[name] = value  # later lookups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
 
 
 __all__ = [

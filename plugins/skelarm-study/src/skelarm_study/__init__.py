@@ -16,8 +16,9 @@ The command line is ``skelarm study`` (docs/studies.md).
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
+
+from skelarm.lazyexports import lazy_exports
 
 if TYPE_CHECKING:
     from skelarm_study.execute import run_study
@@ -58,14 +59,4 @@ def plot_study(*args: Any, **kwargs: Any) -> Any:
     return plot(*args, **kwargs)
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(globals(), _LAZY)
