@@ -211,3 +211,25 @@ def test_at_640x420_the_hud_moves_off_a_target_it_would_cover(qtbot):
             assert with_hud.pixel(px, py) == without.pixel(px, py)
     # …and the HUD is drawn somewhere (it did not just vanish).
     assert with_hud != without
+
+
+def test_a_status_line_too_wide_loses_whole_parts_from_its_end(qtbot):
+    from PySide6.QtGui import QFont, QFontMetrics
+
+    from skelarm_gui.widgets import fit_status
+
+    metrics = QFontMetrics(QFont())
+    text = "t = 25.752 s · target goal · tip (0.550, 1.210) m · error 0.0 mm ✓ reached · ● REC"
+    assert fit_status(text, metrics, metrics.horizontalAdvance(text)) == text
+    head = "t = 25.752 s · target goal · tip (0.550, 1.210) m · …"
+    # Room for the first three parts (and the mark), not for the fourth.
+    assert fit_status(text, metrics, metrics.horizontalAdvance(head)) == head
+    assert fit_status(text, metrics, metrics.horizontalAdvance(head) - 1) == (
+        "t = 25.752 s · target goal · …"
+    )
+    # A first part wider than the room, or a text of one part, is elided in its middle.
+    path = "exported to /a/very/long/folder/name/that/goes/on/run.sklog.npz"
+    width = metrics.horizontalAdvance(path) // 2
+    shown = fit_status(path, metrics, width)
+    assert "…" in shown and shown.startswith("exported") and shown.endswith("npz")
+    assert metrics.horizontalAdvance(shown) <= width

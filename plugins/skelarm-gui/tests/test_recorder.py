@@ -326,3 +326,18 @@ def test_cli_flags_build_the_recorder_they_describe(robot_file):
 def test_bad_mode_is_rejected_by_the_parser(tmp_path):
     with pytest.raises(SystemExit):
         recorder_cli.build_parser().parse_args([str(tmp_path / "r.toml"), "--mode", "fly"])
+
+
+@pytest.mark.parametrize("mode", ["ik", "dynamics"])
+def test_at_640_wide_the_recording_settings_stay_in_the_toolbar(qtbot, open_recorder, mode):
+    window = open_recorder(mode)
+    window.resize(640, 420)
+    window.show()
+    qtbot.waitExposed(window)
+    qtbot.wait(20)
+    label = window.info_label
+    # Shortened in place, not pushed into the toolbar's overflow menu (hidden there).
+    assert label.isVisible()
+    assert label.geometry().right() <= window.toolbar.width()
+    assert label.toolTip() == label.text()
+    assert label.text().startswith(f"{mode} mode") and label.text().endswith(".sklog.npz")

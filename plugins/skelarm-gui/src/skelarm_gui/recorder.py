@@ -45,6 +45,7 @@ from PySide6.QtWidgets import (
     QLabel,
     QMessageBox,
     QPushButton,
+    QSizePolicy,
     QSplitter,
     QStatusBar,
     QToolBar,
@@ -146,12 +147,15 @@ class TeachRecorderWindow(ViewerWindow):
             self.toolbar.addWidget(holder)
             self.stiffness_box = box
         self.toolbar.addSeparator()
-        self.toolbar.addWidget(
-            QLabel(
-                f"  {recorder.mode} mode · {recorder.sample_rate:g} Hz · "
-                f"up to {recorder.duration:g} s → {self.output.name}"
-            )
+        # Elided and expanding: on a narrow window it shortens instead of falling into
+        # the toolbar's overflow menu, where nobody would see it.
+        self.info_label = ElidedLabel(
+            f"{recorder.mode} mode · {recorder.sample_rate:g} Hz · "
+            f"up to {recorder.duration:g} s → {self.output.name}"
         )
+        self.info_label.setContentsMargins(6, 0, 6, 0)
+        self.info_label.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Preferred)
+        self.toolbar.addWidget(self.info_label)
 
         self.tip_plot = ChannelPlot(title="recorded tip position")
         self.q_plot = ChannelPlot(title="recorded joint angles")

@@ -8,7 +8,8 @@ and no text can resize a window.
   hands it back. Space is never typed into a number: it reaches the window's shortcut.
 * `ElidedLabel` — a one-line label for status text: a long text is cut with "…" to
   the space it has (the whole text is its tooltip), and it never asks for more width,
-  so a long message (an export to a long path) cannot widen the window.
+  so a long message (an export to a long path) cannot widen the window. A status line
+  of " · "-separated parts loses whole parts from its end, so no number is cut in two.
 """
 
 from __future__ import annotations
@@ -16,10 +17,33 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from PySide6.QtCore import QEvent, QSize, Qt
-from PySide6.QtGui import QKeyEvent, QMouseEvent, QPainter, QPaintEvent, QWheelEvent
+from PySide6.QtGui import (
+    QFontMetrics,
+    QKeyEvent,
+    QMouseEvent,
+    QPainter,
+    QPaintEvent,
+    QWheelEvent,
+)
 from PySide6.QtWidgets import QDoubleSpinBox, QLabel, QSizePolicy, QWidget
 
-__all__ = ["ElidedLabel", "ViewerSpinBox"]
+__all__ = ["ElidedLabel", "ViewerSpinBox", "fit_status"]
+
+SEPARATOR = " · "
+
+
+def fit_status(text: str, metrics: QFontMetrics, width: int) -> str:
+    """``text`` cut to ``width`` pixels: the leading " · "-separated parts that fit, then
+    "…"; a single part (or a first part too wide alone) is elided in its middle, which
+    keeps both ends of a file path."""
+    if metrics.horizontalAdvance(text) <= width:
+        return text
+    parts = text.split(SEPARATOR)
+    for keep in range(len(parts) - 1, 0, -1):
+        shown = SEPARATOR.join(parts[:keep]) + SEPARATOR + "…"
+        if metrics.horizontalAdvance(shown) <= width:
+            return shown
+    return metrics.elidedText(text, Qt.TextElideMode.ElideMiddle, width)
 
 
 class ViewerSpinBox(QDoubleSpinBox):
@@ -120,7 +144,7 @@ class ElidedLabel(QLabel):
         try:
             metrics = painter.fontMetrics()
             rect = self.contentsRect()
-            shown = metrics.elidedText(self._full, Qt.TextElideMode.ElideMiddle, rect.width())
+            shown = fit_status(self._full, metrics, rect.width())
             painter.drawText(
                 rect, int(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignVCenter), shown
             )
