@@ -39,8 +39,8 @@ def test_compiled_and_python_loops_agree(
 ) -> None:
     scenario = load_scenario(path, controller=override)
     kind = scenario.controller_type
-    compiled = run_scenario(scenario)
-    again = run_scenario(scenario)
+    compiled = run_scenario(scenario, loop="auto" if kind in NOT_COMPILED else "compiled")
+    again = run_scenario(scenario, loop="auto" if kind in NOT_COMPILED else "compiled")
     python = run_scenario(scenario, python_loop=True)
     python_again = run_scenario(scenario, python_loop=True)
     expected_loop = "python" if kind in NOT_COMPILED else "compiled"

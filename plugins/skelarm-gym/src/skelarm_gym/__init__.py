@@ -1,7 +1,8 @@
 """skelarm-gym: Gymnasium environments from skelarm scenario files.
 
 Importing this package registers the ids ``skelarm/Reach-v0``, ``skelarm/Reach4-v0``,
-``skelarm/Track-v0`` and ``skelarm/Scenario-v0`` (`skelarm_gym.registration`)::
+``skelarm/Track-v0`` and ``skelarm/Scenario-v0`` with Gymnasium, as soon as Gymnasium
+is imported too (`skelarm_gym.registration`)::
 
     import gymnasium as gym
     import skelarm_gym
@@ -18,7 +19,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from skelarm.lazyexports import lazy_exports
-from skelarm_gym.registration import ENV_IDS, register_envs
+from skelarm_gym.registration import ENV_IDS, register_envs, register_when_imported
 
 if TYPE_CHECKING:
     from skelarm_gym.baselines import EpisodeStats, baseline
@@ -41,4 +42,4 @@ _LAZY = {
 __getattr__, __dir__ = lazy_exports(globals(), _LAZY)
 
 
-register_envs()
+register_when_imported()

@@ -1,4 +1,5 @@
-"""The Gymnasium ids of skelarm-gym, registered when `skelarm_gym` is imported.
+"""The Gymnasium ids of skelarm-gym, registered once both `skelarm_gym` and Gymnasium
+are imported (in either order: `register_when_imported`).
 
 | id | scenario |
 |---|---|
@@ -16,11 +17,15 @@ or name the module in the id, ``gymnasium.make("skelarm_gym:skelarm/Reach-v0")``
 
 from __future__ import annotations
 
-import gymnasium as gym
+import importlib.util
+import sys
+from importlib.machinery import ModuleSpec
+from types import ModuleType
+from typing import Any
 
 from skelarm.examples import example_path
 
-__all__ = ["ENV_IDS", "EXAMPLES", "register_envs"]
+__all__ = ["ENV_IDS", "EXAMPLES", "register_envs", "register_when_imported"]
 
 EXAMPLES = {
     "skelarm/Reach-v0": "reach.toml",
@@ -34,7 +39,9 @@ VECTOR_ENTRY_POINT = "skelarm_gym.vector:SkelarmVectorEnv"
 
 
 def register_envs() -> None:
-    """Register every id of `ENV_IDS` with Gymnasium (idempotent)."""
+    """Register every id of `ENV_IDS` with Gymnasium (idempotent; imports Gymnasium)."""
+    import gymnasium as gym
+
     for env_id, example in EXAMPLES.items():
         if env_id not in gym.registry:
             gym.register(
@@ -49,3 +56,39 @@ def register_envs() -> None:
             entry_point=ENTRY_POINT,
             vector_entry_point=VECTOR_ENTRY_POINT,
         )
+
+
+def register_when_imported() -> None:
+    """`register_envs` now if Gymnasium is imported, else right after it is.
+
+    skelarm imports this package with its plugins for every command (``skelarm run``
+    loads ``skelarm_gym.plugin``), and importing Gymnasium costs ~0.35 s that a run
+    never needs. So the ids are registered when the program imports Gymnasium itself:
+    ``import skelarm_gym`` before or after ``import gymnasium`` both work, and so does
+    ``gymnasium.make("skelarm_gym:skelarm/Reach-v0")``.
+    """
+    if "gymnasium" in sys.modules:
+        register_envs()
+    elif not any(isinstance(finder, _AfterGymnasium) for finder in sys.meta_path):
+        sys.meta_path.insert(0, _AfterGymnasium())
+
+
+class _AfterGymnasium:
+    """An import hook, used once: Gymnasium imports as usual, then `register_envs`."""
+
+    def find_spec(self, name: str, path: Any = None, target: Any = None) -> ModuleSpec | None:
+        if name != "gymnasium":
+            return None
+        sys.meta_path.remove(self)  # the regular finders find it (no recursion)
+        spec = importlib.util.find_spec(name)
+        loader = spec.loader if spec is not None else None
+        if loader is None or not hasattr(loader, "exec_module"):
+            return spec
+        load = loader.exec_module
+
+        def exec_module(module: ModuleType) -> None:
+            load(module)
+            register_envs()
+
+        loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
