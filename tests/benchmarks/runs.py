@@ -39,7 +39,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 import skelarm_ctrl_mpc.law as mpc_law
-from skelarm import ConfigError, Simulation, load_scenario, run_metrics, run_scenario
+from skelarm import ConfigError, Simulation, lazyjit, load_scenario, run_metrics, run_scenario
 from skelarm.scenario import Scenario
 from skelarm_ctrl_mpc import solve_mpc
 
@@ -401,6 +401,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--only", help="run only the rows whose controller contains this")
     args = parser.parse_args()
+    # The compiled paths are benchmarked: no run or reference build interpreted
+    # (`skelarm.lazyjit.prefer_python` would interpret the first few of each).
+    lazyjit.always_compile()
     print(f"pinocchio {pin.__version__}, numpy {np.__version__}; medians of {args.repeats}")
     header = (
         f"{'scenario':<14} {'controller':<27} {'loop':<8} {'steps':>5} {'pin ms':>7} "

@@ -42,6 +42,7 @@ __all__ = [
     "INTERPRETED_LIMIT",
     "LOAD_COST",
     "LazyKernel",
+    "always_compile",
     "cached_on_disk",
     "compiled_here",
     "kernel",
@@ -186,6 +187,15 @@ _stand_ins: dict[Callable[..., Any], Callable[..., Any]] = {}
 _twins: dict[Callable[..., Any], Callable[..., Any]] = {}  # py_func -> its plain-Python twin
 _shadows: dict[int, tuple[dict[str, Any], dict[str, Any]]] = {}  # id(globals) -> (them, twin's)
 _twin_lock = threading.RLock()
+_spent: dict[tuple[Any, ...], float] = {}  # estimated interpreted seconds, per function set
+_always_compile = False
+
+
+def always_compile(value: bool = True) -> None:
+    """Make `prefer_python` always say compile (``False``: back to tiering), for a
+    process that knows it will run long (a benchmark of the compiled paths)."""
+    global _always_compile
+    _always_compile = bool(value)
 
 
 def _py_func(value: Any) -> Callable[..., Any] | None:
@@ -296,17 +306,26 @@ def prefer_python(estimate: float, *functions: Any) -> bool:
 
     No when the functions are all compiled in this process already, or the estimate
     exceeds `INTERPRETED_LIMIT` (long work gets compiled code, and so warms the cache
-    for the next time). Otherwise yes when the estimate is below what getting them
-    compiled costs: importing numba (`IMPORT_COST`, unless it is loaded), loading them
-    from the on-disk cache (`LOAD_COST`), and `COMPILE_COST` for each not cached there
-    (`cached_on_disk`).
+    for the next time). Otherwise yes while the interpreted work on these functions in
+    this process, this piece included, stays below what getting them compiled costs:
+    importing numba (`IMPORT_COST`, unless it is loaded), loading them from the on-disk
+    cache (`LOAD_COST`), and `COMPILE_COST` for each not cached there (`cached_on_disk`).
+    That is ski rental: a process doing the same work again and again (a benchmark, the
+    GUI, a notebook) interprets until it has spent what compiling costs, then compiles,
+    so it never pays more than twice the better choice in hindsight.
     """
-    if functions and all(compiled_here(f) for f in functions):
+    if _always_compile or estimate > INTERPRETED_LIMIT:
         return False
-    if estimate > INTERPRETED_LIMIT:
+    if functions and all(compiled_here(f) for f in functions):
         return False
     cost = LOAD_COST + (0.0 if _jit is not None else IMPORT_COST)
     for function in functions:
         if not compiled_here(function) and not cached_on_disk(function):
             cost += COMPILE_COST
-    return estimate < cost
+    key = tuple(_py_func(f) or f for f in functions)
+    with _twin_lock:
+        spent = _spent.get(key, 0.0) + estimate
+        if spent >= cost:
+            return False
+        _spent[key] = spent
+    return True

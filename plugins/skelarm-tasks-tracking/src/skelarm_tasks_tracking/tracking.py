@@ -133,6 +133,10 @@ def prepare_recorded(table: dict[str, Any], base_dir: Path | None, channel: str)
 # --------------------------------------------------------------------------------------
 # The validated reference
 # --------------------------------------------------------------------------------------
+_SMOOTHED: dict[tuple[Any, ...], tuple[FloatArray, FloatArray]] = {}
+_SMOOTHED_KEPT = 8
+
+
 @attrs.frozen(eq=False)
 class RecordedReference:
     """The validated keys of a tracking task: samples, filter, interpolator, start, IK method.
@@ -165,7 +169,24 @@ class RecordedReference:
         return (len(self.times) - 1) / self.duration
 
     def smoothed(self) -> tuple[FloatArray, FloatArray]:
-        """Node times (K,) and filtered samples (K, d), uniformly resampled first if needed."""
+        """Node times (K,) and filtered samples (K, d), uniformly resampled first if needed
+        (read-only arrays)."""
+        # Filtering is most of loading a tracking scenario, and one load asks for it
+        # three times (the reference, the start pose, the metrics), each through a fresh
+        # RecordedReference: the last few results are kept, by content.
+        key = (self.filter, self.times.tobytes(), self.values.tobytes(), self.values.shape)
+        cached = _SMOOTHED.get(key)
+        if cached is None:
+            times, values = (np.array(a, dtype=np.float64) for a in self._smooth())  # own copies
+            cached = (times, values)
+            for array in cached:
+                array.flags.writeable = False
+            if len(_SMOOTHED) >= _SMOOTHED_KEPT:
+                del _SMOOTHED[next(iter(_SMOOTHED))]
+            _SMOOTHED[key] = cached
+        return cached
+
+    def _smooth(self) -> tuple[FloatArray, FloatArray]:
         times, values = self.times, self.values
         uniform = np.linspace(0.0, times[-1], len(times))
         if self.filter.kind != "none" and np.max(np.abs(times - uniform)) > _UNIFORM_TOLERANCE * (
