@@ -96,6 +96,7 @@ if TYPE_CHECKING:
         simulate_controlled,
     )
     from skelarm.specs import (
+        BatchedMetricSpec,
         CommandSpec,
         ControllerSpec,
         CurveSpec,
@@ -103,6 +104,7 @@ if TYPE_CHECKING:
         Overlay,
         PathMarker,
         ReferenceBuilderSpec,
+        RunBatch,
         TargetMarker,
         TaskTypeSpec,
     )
@@ -187,6 +189,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "simulate_controlled",
     ),
     "skelarm.specs": (
+        "BatchedMetricSpec",
         "CommandSpec",
         "ControllerSpec",
         "CurveSpec",
@@ -194,6 +197,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "Overlay",
         "PathMarker",
         "ReferenceBuilderSpec",
+        "RunBatch",
         "TargetMarker",
         "TaskTypeSpec",
     ),
@@ -231,6 +235,7 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "ArmModel",
+    "BatchedMetricSpec",
     "ChannelInfo",
     "CommandSpec",
     "ConfigError",
@@ -249,6 +254,7 @@ __all__ = [
     "ReferenceBuilderSpec",
     "Registry",
     "Retargetable",
+    "RunBatch",
     "RunInterrupted",
     "SampledJointReference",
     "SampledTaskReference",

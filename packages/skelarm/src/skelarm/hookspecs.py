@@ -21,6 +21,7 @@ from collections.abc import Sequence
 import pluggy
 
 from skelarm.specs import (
+    BatchedMetricSpec,
     CommandSpec,
     ControllerSpec,
     CurveSpec,
@@ -33,6 +34,7 @@ __all__ = [
     "HOOK_NAMES",
     "hookimpl",
     "hookspec",
+    "skelarm_batched_metrics",
     "skelarm_commands",
     "skelarm_controllers",
     "skelarm_curves",
@@ -128,6 +130,26 @@ def skelarm_metrics() -> Sequence[MetricSpec]:
     raise NotImplementedError
 
 
+@hookspec
+def skelarm_batched_metrics() -> Sequence[BatchedMetricSpec]:
+    """Metric sets computed for many finished runs at once (used by studies).
+
+    Each record names a metric set of `skelarm_metrics` (usually the same plugin's) and
+    computes it for a `skelarm.specs.RunBatch` — the runs' channels as arrays with the
+    run axis last — in one vectorised or compiled pass. Each run's values must equal the
+    per-run ``compute(log, task)`` (exactly, or within 1e-12 for floats). A metric set
+    without a batched record is computed run by run, so this hook is only about speed.
+
+    Example::
+
+        @skelarm.hookimpl
+        def skelarm_batched_metrics():
+            return [BatchedMetricSpec("effort", lambda batch, tasks: {
+                "mean_abs_tau": abs(batch.tau).mean(axis=(0, 1)).tolist()})]
+    """
+    raise NotImplementedError
+
+
 HOOK_NAMES = (
     "skelarm_controllers",
     "skelarm_task_types",
@@ -135,5 +157,6 @@ HOOK_NAMES = (
     "skelarm_curves",
     "skelarm_commands",
     "skelarm_metrics",
+    "skelarm_batched_metrics",
 )
 """Every hook, in the order the registry calls them."""

@@ -42,6 +42,7 @@ import pluggy
 from skelarm import hookspecs
 from skelarm.config import INJECTED_CONTROLLER_KEYS, SECTIONS, ConfigError, Problem, load_toml
 from skelarm.specs import (
+    BatchedMetricSpec,
     CommandSpec,
     ControllerSpec,
     CurveSpec,
@@ -185,6 +186,7 @@ class Registry:
         self.curves: dict[str, CurveSpec] = {}
         self.commands: dict[str, CommandSpec] = {}
         self.metrics: dict[str, MetricSpec] = {}
+        self.batched_metrics: dict[str, BatchedMetricSpec] = {}
         self.providers: dict[tuple[str, str], str] = {}
         self.conflicts: dict[tuple[str, str], tuple[str, ...]] = {}
         self.distributions: dict[str, str | None] = {}
@@ -300,6 +302,7 @@ class Registry:
         "skelarm_curves": CurveSpec,
         "skelarm_commands": CommandSpec,
         "skelarm_metrics": MetricSpec,
+        "skelarm_batched_metrics": BatchedMetricSpec,
     }
 
     _KINDS: Mapping[str, tuple[str, str]] = {
@@ -309,6 +312,7 @@ class Registry:
         "skelarm_curves": ("curve", "curves"),
         "skelarm_commands": ("command", "commands"),
         "skelarm_metrics": ("metric set", "metrics"),
+        "skelarm_batched_metrics": ("batched metric set", "batched_metrics"),
     }
 
     def _check(self, hook_name: str, result: Any) -> list[Any]:
@@ -424,6 +428,11 @@ class Registry:
             for spec in self.metrics.values()
             if spec.task_types is None or (task_type is not None and task_type in spec.task_types)
         ]
+
+    def batched_metric(self, name: str) -> BatchedMetricSpec | None:
+        """The batched form of the metric set ``name``, if a plugin provides one (an
+        ambiguous one counts as none: the per-run metric set is used)."""
+        return self.batched_metrics.get(name)
 
     def conflict_warnings(self) -> list[str]:
         """One line per ambiguous name (for ``skelarm run``, ``plugins``, the seed scripts)."""

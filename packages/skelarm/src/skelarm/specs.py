@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from skelarm.task import Task
 
 __all__ = [
+    "BatchedMetricSpec",
     "CommandSpec",
     "ControllerSpec",
     "CurveSpec",
@@ -29,6 +30,7 @@ __all__ = [
     "Overlay",
     "PathMarker",
     "ReferenceBuilderSpec",
+    "RunBatch",
     "TargetMarker",
     "TaskTypeSpec",
 ]
@@ -160,6 +162,50 @@ class MetricSpec:
     task_types: tuple[str, ...] | None = attrs.field(
         default=None, converter=lambda v: None if v is None else tuple(v)
     )
+    summary: str = ""
+
+
+@attrs.frozen(eq=False)
+class RunBatch:
+    """Many finished runs of one length, as arrays with the run axis last.
+
+    What a batched metric set reads: ``time[:, a]`` (K,) and ``tip[:, :, a]`` (K, 2)
+    are run ``a``'s channels as its log holds them (``log.time``, ``log["tip"]``), so
+    ``q``/``dq``/``tau`` are (K, n, A). ``models[a]`` is run ``a``'s arm
+    (`skelarm.ArmModel`, as ``ArmModel.from_dict(log.geometry)`` gives it) and
+    ``channels`` the controller's extra channels, (K, A) or (K, width, A).
+    """
+
+    time: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    tip: NDArray[np.float64]
+    models: Sequence[Any]
+    channels: Mapping[str, NDArray[np.float64]] = attrs.field(factory=dict)
+
+    @property
+    def runs(self) -> int:
+        """Number of runs A."""
+        return int(self.time.shape[-1])
+
+
+BatchedMetricValues = Mapping[str, Sequence[float | int | bool | None]]
+"""{metric name: one value per run of the batch}."""
+
+
+@attrs.frozen
+class BatchedMetricSpec:
+    """The metric set ``name`` (a `MetricSpec` of the same name) for many runs at once:
+    ``compute(batch, tasks) -> {name: [value per run]}``.
+
+    ``batch`` is a `RunBatch` and ``tasks[a]`` run ``a``'s task. Each run's values must
+    be those ``MetricSpec.compute(log, task)`` gives for that run's log (exactly, or
+    within 1e-12 for floats): a study uses this instead of the per-run computation.
+    """
+
+    name: str
+    compute: Callable[[RunBatch, Sequence[Task]], BatchedMetricValues]
     summary: str = ""
 
 

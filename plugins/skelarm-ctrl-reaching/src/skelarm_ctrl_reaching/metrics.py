@@ -8,16 +8,26 @@ tip (K, 2)); `human_likeness` applies them to a run log.
 Tip velocity and acceleration come from finite differences of the logged ``tip``
 channel (``numpy.gradient``: central differences inside, one-sided at the ends), so
 the metrics work on any log with ``time`` and ``tip``, recorded or synthetic.
+`human_likeness_batch` computes them for many runs at once (a study's batched runs),
+with each run's values those `human_likeness` gives its log.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm import ConfigError, StateLog, Task, active_target_index, multi_target_specs
+from skelarm import (
+    ConfigError,
+    RunBatch,
+    StateLog,
+    Task,
+    active_target_index,
+    multi_target_specs,
+)
 
 __all__ = [
     "INITIAL_WINDOW",
@@ -25,6 +35,7 @@ __all__ = [
     "PEAK_FRACTION",
     "count_speed_peaks",
     "human_likeness",
+    "human_likeness_batch",
     "max_path_deviation",
     "movement_interval",
     "path_straightness",
@@ -209,3 +220,115 @@ def _reach_target(task: Task) -> FloatArray | None:
         except ConfigError:
             return None
     return None
+
+
+# --------------------------------------------------------------------------------------
+# Many runs at once
+# --------------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def _speed_peaks_each(speed: FloatArray, fraction: float) -> NDArray[np.int64]:
+    """`count_speed_peaks` of every column of ``speed`` (K, A): the same hysteresis."""
+    count = np.zeros(speed.shape[1], dtype=np.int64)
+    for a in range(speed.shape[1]):
+        v = speed[:, a]
+        if v.size == 0:
+            continue
+        top = np.max(v)
+        if top <= 0.0:
+            continue
+        drop = fraction * top
+        height = fraction * top
+        peaks = 0
+        rising = True
+        trough = v[0]
+        crest = v[0]
+        for k in range(1, v.size):
+            value = v[k]
+            if rising:
+                if value > crest:
+                    crest = value
+                if crest - value >= drop:
+                    if crest >= height and crest - trough >= drop:
+                        peaks += 1
+                    rising = False
+                    trough = value
+            else:
+                if value < trough:
+                    trough = value
+                if value - trough >= drop:
+                    rising = True
+                    crest = value
+        if rising and crest >= height and crest - trough >= drop:
+            peaks += 1
+        count[a] = peaks
+    return count
+
+
+def _norm2(x: FloatArray) -> FloatArray:
+    """‖x‖ over axis 1 of (K, 2, A), as ``np.linalg.norm(…, axis=1)`` of one run's (K, 2)."""
+    return np.sqrt(x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1])
+
+
+def _row_sums(x: FloatArray) -> FloatArray:
+    """Σ over axis 0 of (K, A), run by run along a contiguous row (numpy's pairwise sum)."""
+    return np.ascontiguousarray(x.T).sum(axis=1)
+
+
+def human_likeness_batch(
+    batch: RunBatch, tasks: Sequence[Task]
+) -> dict[str, list[float | int | None]]:
+    """`human_likeness` of every run of ``batch`` at once ({metric: [value per run]})."""
+    tip, time = batch.tip, batch.time
+    K, runs = time.shape
+    if K < 2:
+        raise ValueError("a trajectory needs at least two samples")
+    velocity = np.empty_like(tip)
+    accel = np.empty(time.shape)
+    # np.gradient along one time axis shared by the runs of one dt (one call per dt).
+    dts: dict[bytes, list[int]] = {}
+    for a in range(runs):
+        dts.setdefault(time[:, a].tobytes(), []).append(a)
+    for members in dts.values():
+        t = time[:, members[0]]
+        v = np.gradient(tip[:, :, members], t, axis=0)
+        velocity[:, :, members] = v
+        accel[:, members] = _norm2(np.gradient(v, t, axis=0))
+    speed = _norm2(velocity)  # (K, A)
+    top = speed.max(axis=0)
+    peak = np.argmax(speed, axis=0)
+    columns = np.arange(runs)
+    t_peak = time[peak, columns]
+    moving = speed >= MOVEMENT_THRESHOLD * top
+    onset = time[np.argmax(moving, axis=0), columns]
+    offset = time[K - 1 - np.argmax(moving[::-1], axis=0), columns]
+    length = _row_sums(_norm2(np.diff(tip, axis=0)))
+    chord = _norm2(tip[-1:] - tip[:1])[0]
+    early = time <= time[0] + INITIAL_WINDOW
+    initial = np.where(early, accel, -np.inf).max(axis=0)
+    peaks = _speed_peaks_each(np.ascontiguousarray(speed), PEAK_FRACTION)
+    out: dict[str, list[float | int | None]] = {
+        "path_straightness": [],
+        "max_path_deviation": [],
+        "speed_peaks": peaks.tolist(),
+        "peak_speed_time_ratio": [],
+        "peak_speed": top.tolist(),
+        "movement_time": [],
+        "peak_initial_acceleration": initial.tolist(),
+    }
+    for a, task in enumerate(tasks):
+        out["path_straightness"].append(
+            float(chord[a]) / float(length[a]) if length[a] > 0.0 else None
+        )
+        at_rest = not top[a] > 0.0
+        span = float(offset[a]) - float(onset[a])
+        out["movement_time"].append(None if at_rest else span)
+        out["peak_speed_time_ratio"].append(
+            None
+            if at_rest or not offset[a] > onset[a]
+            else (float(t_peak[a]) - float(onset[a])) / span
+        )
+        target = _reach_target(task)
+        out["max_path_deviation"].append(
+            None if target is None else max_path_deviation(tip[:, :, a], target)
+        )
+    return out

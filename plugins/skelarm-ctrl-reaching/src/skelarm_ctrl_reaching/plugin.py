@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import skelarm
-from skelarm import ControllerSpec, MetricSpec
+from skelarm import BatchedMetricSpec, ControllerSpec, MetricSpec
 from skelarm_ctrl_reaching.builders import (
     AdaptiveShapingParams,
     OnlineShapingParams,
@@ -17,7 +17,7 @@ from skelarm_ctrl_reaching.builders import (
     build_virtual_spring_damper,
     defaults_of,
 )
-from skelarm_ctrl_reaching.metrics import human_likeness
+from skelarm_ctrl_reaching.metrics import human_likeness, human_likeness_batch
 
 REACHING_TASK_TYPES = ("reaching", "multi_target_reaching")
 
@@ -74,5 +74,17 @@ def skelarm_metrics() -> list[MetricSpec]:
             compute=human_likeness,
             task_types=REACHING_TASK_TYPES,
             summary="path straightness, speed peaks, peak-speed timing, peak initial acceleration",
+        )
+    ]
+
+
+@skelarm.hookimpl
+def skelarm_batched_metrics() -> list[BatchedMetricSpec]:
+    """Human-likeness of many reaches at once (used by studies)."""
+    return [
+        BatchedMetricSpec(
+            name="human_likeness",
+            compute=human_likeness_batch,
+            summary="the human-likeness metrics of many runs at once",
         )
     ]

@@ -40,7 +40,17 @@ from skelarm.scenario import RunSettings, Scenario, resolve_run, run_metadata
 from skelarm.simulate import Simulation, plant_codes
 from skelarm_study.rows import OK, status_diverged
 
-__all__ = ["BLOCK", "Group", "batch_groups", "offers_law", "pack", "run_batched", "run_group"]
+__all__ = [
+    "BLOCK",
+    "Group",
+    "arm_log",
+    "arm_status",
+    "batch_groups",
+    "offers_law",
+    "pack",
+    "run_batched",
+    "run_group",
+]
 
 BLOCK = 64
 """Arms per block: a block's arrays stay in cache; blocks run in parallel."""
@@ -406,24 +416,30 @@ def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -
         list(pool.map(run, ranges))
 
 
+def arm_status(arm: _Arm, group: Group, a: int) -> str:
+    """Arm ``a``'s status after `run_group`: ok, or where it diverged."""
+    step = int(group.failed[a])
+    return OK if step < 0 else status_diverged(step * arm.settings.dt)
+
+
+def arm_log(arm: _Arm, group: Group, a: int) -> StateLog:
+    """Arm ``a``'s log after `run_group` (its frames up to a divergence)."""
+    kept = int(group.frames[a])
+    channels: dict[str, np.ndarray] = {
+        "time": group.T[:kept, a],
+        "q": group.Q[:kept, :, a],
+        "dq": group.DQ[:kept, :, a],
+        "tau": group.TAU[:kept, :, a],
+        "tip": group.TIP[:kept, :, a],
+    }
+    for name, start, width, scalar in arm.law.layout:
+        values = group.CH[:kept, start : start + width, a]
+        channels[name] = values[:, 0] if scalar else values
+    return _log(arm, channels if kept else {})
+
+
 def _logs(arms: list[_Arm], group: Group) -> list[tuple[str, StateLog]]:
-    outcomes = []
-    for a, arm in enumerate(arms):
-        kept = int(group.frames[a])
-        step = int(group.failed[a])
-        status = OK if step < 0 else status_diverged(step * arm.settings.dt)
-        channels: dict[str, np.ndarray] = {
-            "time": group.T[:kept, a],
-            "q": group.Q[:kept, :, a],
-            "dq": group.DQ[:kept, :, a],
-            "tau": group.TAU[:kept, :, a],
-            "tip": group.TIP[:kept, :, a],
-        }
-        for name, start, width, scalar in arm.law.layout:
-            values = group.CH[:kept, start : start + width, a]
-            channels[name] = values[:, 0] if scalar else values
-        outcomes.append((status, _log(arm, channels if kept else {})))
-    return outcomes
+    return [(arm_status(arm, group, a), arm_log(arm, group, a)) for a, arm in enumerate(arms)]
 
 
 def _log(arm: _Arm, channels: Mapping[str, np.ndarray]) -> StateLog:

@@ -10,6 +10,7 @@ Either way a run's log is the one `run_scenario` gives for that run alone.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,8 +19,18 @@ from skelarm.plugins import Registry, get_registry
 from skelarm.recording import StateLog
 from skelarm.scenario import Scenario, run_scenario
 from skelarm.simulate import SimulationError
+from skelarm.task import Task
+from skelarm_study.batch import Group, arm_log, arm_status, batch_groups, pack, run_group
+from skelarm_study.metrics import MetricSets, group_metrics, log_metrics
 from skelarm_study.references import study_registry
-from skelarm_study.rows import OK, make_row, status_diverged, status_error
+from skelarm_study.rows import (
+    OK,
+    final_columns,
+    final_state,
+    make_row,
+    status_diverged,
+    status_error,
+)
 from skelarm_study.studyfile import Study
 
 __all__ = ["log_path", "run_chunk", "run_single"]
@@ -70,22 +81,61 @@ def run_chunk(
         )
         for run in runs
     }
-    outcomes: dict[int, Outcome] = {}
-    if batched:
-        from skelarm_study.batch import run_batched
 
-        outcomes.update(run_batched(built))
-    for run in runs:
-        if run not in outcomes:
-            outcomes[run] = run_single(built[run])
-    rows = []
-    for run in runs:
-        status, log = outcomes[run]
-        wanted = log_runs is None or run in log_runs
-        # A diverged run keeps the frames recorded before it diverged (as `skelarm run
-        # --save` does); a run that failed otherwise has no log.
-        if save_logs is not None and log is not None and wanted:
-            log.save(log_path(save_logs, run))
+    def wanted(run: int) -> bool:
+        return log_runs is None or run in log_runs
+
+    rows: dict[int, dict[str, Any]] = {}
+
+    def add(run: int, status: str, metrics: MetricSets | str | None, final: dict) -> None:
         repeat = study.repeat(run) if study.repeats > 1 else None
-        rows.append(make_row(run, study.values(run), repeat, status, log, registry))
-    return rows
+        rows[run] = make_row(run, study.values(run), repeat, status, metrics, final)
+
+    if batched:
+        for members, arms in batch_groups(built):
+            group = pack(arms)
+            run_group(group)
+            log_of = functools.cache(functools.partial(_arm_log, arms, group))
+            statuses = [arm_status(arm, group, a) for a, arm in enumerate(arms)]
+            finished = [a for a, status in enumerate(statuses) if status == OK]
+            tasks = [_task(built[run]) for run in members]
+            metrics = group_metrics(group, arms, tasks, finished, log_of, registry)
+            for a, run in enumerate(members):
+                # A diverged run keeps the frames recorded before it diverged (as
+                # `skelarm run --save` does).
+                if save_logs is not None and wanted(run):
+                    log_of(a).save(log_path(save_logs, run))
+                add(run, statuses[a], metrics.get(a), _final(group, a))
+    for run in runs:
+        if run in rows:
+            continue
+        status, log = run_single(built[run])
+        # A run that failed otherwise than by diverging has no log.
+        if save_logs is not None and log is not None and wanted(run):
+            log.save(log_path(save_logs, run))
+        add(
+            run,
+            status,
+            log_metrics(log, registry) if log is not None and status == OK else None,
+            final_state(log) if log is not None else {},
+        )
+    return [rows[run] for run in runs]
+
+
+def _arm_log(arms: Sequence[Any], group: Group, a: int) -> StateLog:
+    return arm_log(arms[a], group, a)
+
+
+def _task(scenario: Scenario) -> Task:
+    assert scenario.task is not None  # a batched run is a controlled run
+    return scenario.task
+
+
+def _final(group: Group, a: int) -> dict[str, float]:
+    """Arm ``a``'s final-state columns: its last kept frame."""
+    kept = int(group.frames[a])
+    if kept == 0:
+        return {}
+    return final_columns(
+        group.Q[kept - 1, :, a], group.DQ[kept - 1, :, a], group.TIP[kept - 1, :, a]
+    )

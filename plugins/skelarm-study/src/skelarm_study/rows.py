@@ -24,12 +24,19 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from skelarm.plugins import Registry
 from skelarm.recording import StateLog
-from skelarm.scenario import run_metrics
 
-__all__ = ["OK", "final_state", "make_row", "plain", "status_diverged", "status_error"]
+__all__ = [
+    "OK",
+    "final_columns",
+    "final_state",
+    "make_row",
+    "plain",
+    "status_diverged",
+    "status_error",
+]
 
 OK = "ok"
 
@@ -59,10 +66,15 @@ def final_state(log: StateLog) -> dict[str, float]:
     """``final.q1``…, ``final.dq1``…, ``final.tip_x``, ``final.tip_y`` of the last frame."""
     if len(log) == 0:
         return {}
-    q, dq, tip = log["q"][-1], log["dq"][-1], log["tip"][-1]
-    row = {f"final.q{i + 1}": float(v) for i, v in enumerate(q)}
-    row.update({f"final.dq{i + 1}": float(v) for i, v in enumerate(dq)})
-    row["final.tip_x"], row["final.tip_y"] = float(tip[0]), float(tip[1])
+    return final_columns(log["q"][-1], log["dq"][-1], log["tip"][-1])
+
+
+def final_columns(q: ArrayLike, dq: ArrayLike, tip: ArrayLike) -> dict[str, float]:
+    """The final-state columns of a last frame (q, q̇, tip)."""
+    row = {f"final.q{i + 1}": float(v) for i, v in enumerate(np.asarray(q))}
+    row.update({f"final.dq{i + 1}": float(v) for i, v in enumerate(np.asarray(dq))})
+    x, y = np.asarray(tip)
+    row["final.tip_x"], row["final.tip_y"] = float(x), float(y)
     return row
 
 
@@ -71,25 +83,23 @@ def make_row(
     values: Mapping[str, Any],
     repeat: int | None,
     status: str,
-    log: StateLog | None,
-    registry: Registry,
+    metrics: Mapping[str, Mapping[str, Any]] | str | None,
+    final: Mapping[str, float],
 ) -> dict[str, Any]:
-    """The row of one run (``log`` is the finished or partial log, or None)."""
+    """The row of one run: ``metrics`` are its metric sets ({set: {name: value}}, only
+    for a finished run), or the status of a failed metric plugin; ``final`` its
+    final-state columns (`final_columns`, empty without a frame)."""
     row: dict[str, Any] = {"run": run, **{k: plain(v) for k, v in values.items()}}
     if repeat is not None:
         row["repeat"] = repeat
     row["status"] = status
-    if log is not None and status == OK:
-        try:
-            metrics = run_metrics(log, registry=registry)
-        except Exception as exc:  # a failing metric plugin is recorded, the study goes on
-            row["status"] = f"error: a metric plugin failed: {type(exc).__name__}: {exc}"
-        else:
-            for group, named in metrics.items():
-                for name, value in named.items():
-                    row[f"{group}.{name}"] = plain(value)
-    if log is not None:
-        row.update(final_state(log))
+    if isinstance(metrics, str):
+        row["status"] = metrics
+    elif metrics is not None:
+        for group, named in metrics.items():
+            for name, value in named.items():
+                row[f"{group}.{name}"] = value
+    row.update(final)
     return row
 
 

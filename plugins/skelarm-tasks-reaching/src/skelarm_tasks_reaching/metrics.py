@@ -1,7 +1,9 @@
 """Reach metrics: how well, how fast and how directly a run reached its target.
 
 Computed from a finished run's log (`MetricSpec` ``"reach"``, for the task types
-``reaching`` and ``multi_target_reaching``; ``skelarm run`` prints them):
+``reaching`` and ``multi_target_reaching``; ``skelarm run`` prints them), or for many
+runs at once from a `RunBatch` (`BatchedMetricSpec` ``"reach"``, what a study uses;
+`reach_metrics_batch` gives each run the values `reach_metrics` gives its log):
 
 =========================  =====  ============================================================
 metric                     unit   meaning
@@ -23,12 +25,14 @@ metric                     unit   meaning
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
-from skelarm import ArmModel, MetricSpec, StateLog, jacobian
+from skelarm import ArmModel, BatchedMetricSpec, MetricSpec, RunBatch, StateLog, jacobian
 from skelarm.task import Task
 
-__all__ = ["REACH_METRICS", "reach_metrics"]
+__all__ = ["REACH_METRICS", "REACH_METRICS_BATCH", "reach_metrics", "reach_metrics_batch"]
 
 MetricValue = float | bool | None
 
@@ -76,6 +80,61 @@ def reach_metrics(log: StateLog, task: Task) -> dict[str, MetricValue]:
     }
 
 
+def _batch_tip_speed(batch: RunBatch) -> np.ndarray:
+    """‖J(q) q̇‖ per frame and run (K, A): `jacobian`'s arithmetic with each run's lengths."""
+    q = np.moveaxis(batch.q, -1, 0)  # (A, K, n)
+    dq = np.moveaxis(batch.dq, -1, 0)
+    lengths = np.stack([model.lengths for model in batch.models])[:, None, None, :]
+    theta = np.cumsum(q, axis=-1)
+    seg = lengths * np.stack([np.cos(theta), np.sin(theta)], axis=-2)  # (A, K, 2, n)
+    rel = np.flip(np.cumsum(np.flip(seg, axis=-1), axis=-1), axis=-1)
+    J = np.stack([-rel[..., 1, :], rel[..., 0, :]], axis=-2)
+    velocity = np.einsum("akij,akj->aki", J, dq)
+    return np.hypot(velocity[..., 0], velocity[..., 1]).T
+
+
+def reach_metrics_batch(batch: RunBatch, tasks: Sequence[Task]) -> dict[str, list[MetricValue]]:
+    """`reach_metrics` of every run of ``batch`` at once ({metric: [value per run]})."""
+    target = np.stack([task.require_target() for task in tasks], axis=-1)  # (2, A)
+    tolerances = [None if task.tolerance is None else float(task.tolerance) for task in tasks]
+    tip, time = batch.tip, batch.time
+    error = np.hypot(tip[:, 0] - target[0], tip[:, 1] - target[1])  # (K, A)
+    tol = np.array([np.nan if v is None else v for v in tolerances])
+    within = error <= tol  # NaN (no tolerance): never within, and not reported
+    last_outside = error.shape[0] - 1 - np.argmax(~within[::-1], axis=0)
+    speed = _batch_tip_speed(batch)
+    peak = np.argmax(speed, axis=0)
+    runs = np.arange(batch.runs)
+    steps = np.hypot(np.diff(tip[:, 0], axis=0), np.diff(tip[:, 1], axis=0))
+    # Summed per run along a contiguous row: numpy's pairwise sum, as for one log.
+    path_length = np.ascontiguousarray(steps.T).sum(axis=1)
+    straight = np.hypot(target[0] - tip[0, 0], target[1] - tip[0, 1])
+    reached: list[MetricValue] = []
+    time_to_reach: list[MetricValue] = []
+    for a, tolerance in enumerate(tolerances):
+        done = None if tolerance is None else bool(within[-1, a])
+        reached.append(done)
+        if not done:
+            time_to_reach.append(None)
+        elif within[:, a].all():
+            time_to_reach.append(float(time[0, a]))
+        else:
+            time_to_reach.append(float(time[last_outside[a] + 1, a]))
+    return {
+        "final_tip_error": error[-1].tolist(),
+        "tolerance": tolerances,
+        "reached": reached,
+        "time_to_reach": time_to_reach,
+        "peak_tip_speed": speed[peak, runs].tolist(),
+        "peak_tip_speed_time": time[peak, runs].tolist(),
+        "path_length": path_length.tolist(),
+        "path_length_ratio": [
+            float(length / chord) if chord > 1e-9 else None
+            for length, chord in zip(path_length.tolist(), straight.tolist(), strict=True)
+        ],
+    }
+
+
 REACH_METRICS = MetricSpec(
     name="reach",
     compute=reach_metrics,
@@ -83,3 +142,8 @@ REACH_METRICS = MetricSpec(
     summary="final tip error, reached, time to reach, peak tip speed, path length ratio",
 )
 """The ``reach`` metric set record."""
+
+REACH_METRICS_BATCH = BatchedMetricSpec(
+    name="reach", compute=reach_metrics_batch, summary="the reach metrics of many runs at once"
+)
+"""The batched form of ``reach`` (the ``skelarm_batched_metrics`` hook)."""

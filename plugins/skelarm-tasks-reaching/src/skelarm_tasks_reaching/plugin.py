@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from skelarm import MetricSpec, TaskTypeSpec, hookimpl
-from skelarm_tasks_reaching.metrics import REACH_METRICS
+from skelarm import BatchedMetricSpec, MetricSpec, TaskTypeSpec, hookimpl
+from skelarm_tasks_reaching.metrics import REACH_METRICS, REACH_METRICS_BATCH
 from skelarm_tasks_reaching.tasks import task_type_specs
 
 
@@ -17,3 +17,9 @@ def skelarm_task_types() -> list[TaskTypeSpec]:
 def skelarm_metrics() -> list[MetricSpec]:
     """The ``reach`` metrics."""
     return [REACH_METRICS]
+
+
+@hookimpl
+def skelarm_batched_metrics() -> list[BatchedMetricSpec]:
+    """The ``reach`` metrics of many runs at once (used by studies)."""
+    return [REACH_METRICS_BATCH]
