@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import pickle
 import shutil
 from pathlib import Path
@@ -13,7 +14,7 @@ import pytest
 from skelarm import Registry
 from skelarm.config import ConfigError
 from skelarm_study import KeyPathError, load_study, parse_key_path, study_from_config
-from skelarm_study.keypaths import get_value, with_values
+from skelarm_study.keypaths import get_value, with_values, with_values_shared
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 
@@ -57,6 +58,18 @@ def test_key_paths_count_list_positions_from_one(base: dict[str, Any]) -> None:
     assert get_value(config, parse_key_path("controller.kd")) == 30.0
     with pytest.raises(KeyPathError, match="count from 1"):
         parse_key_path("skeleton.link.0.mass")
+
+
+def test_a_shared_config_is_the_config_and_leaves_the_base_alone(base: dict[str, Any]) -> None:
+    values = {"skeleton.link.2.mass": 3.0, "initial.q.1": 10.0, "task.target.pos": [0.5, 1.0]}
+    before = copy.deepcopy(base)
+    shared = with_values_shared(base, values)
+    assert shared == with_values(base, values)
+    assert base == before  # only the tables on the key paths were copied
+    assert shared["simulator"] is base["simulator"]
+    assert shared["skeleton"]["link"][0] is base["skeleton"]["link"][0]
+    with pytest.raises(KeyPathError):
+        with_values_shared(base, {"skeleton.link.3.mass": 1.0})
 
 
 def test_grid_zip_and_random_combine_as_a_product_with_repeats(study: Any) -> None:

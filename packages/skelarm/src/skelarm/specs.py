@@ -47,6 +47,13 @@ form: it may sample on the controller's step ``dt``). The runtime
 `skelarm.register_reference_builder` takes the two-argument ``builder(skeleton, task)``."""
 
 
+ReferenceBatchBuilder = Callable[
+    [Sequence[tuple["Task", "Skeleton", float]]], Sequence["JointReference | None"]
+]
+"""``batch(requests) -> references``: a `ReferenceBuilder` for many ``(task, skeleton,
+dt)`` at once; None for a request it leaves to the single builder."""
+
+
 def _names(value: Sequence[str]) -> tuple[str, ...]:
     return tuple(str(v) for v in value)
 
@@ -94,6 +101,11 @@ class TaskTypeSpec:
             return the task, possibly completed (``attrs.evolve``).
         reference_builder: ``builder(task, skeleton, dt) -> JointReference`` for
             controllers that track a joint reference.
+        reference_batch_builder: ``batch([(task, skeleton, dt), …]) -> [JointReference
+            or None, …]``: ``reference_builder`` for many requests at once (a study
+            builds every run's reference with it before the runs), each result bit for
+            bit the single builder's; None for a request it leaves to the single
+            builder. Used only while ``reference_builder`` is the task type's own.
         initial_pose: ``initial_pose(task, skeleton) -> q, (q, dq) or None``: a pose
             (rad), optionally with joint velocities (rad/s), to start from instead of
             ``[initial]`` (e.g. on the path's first point, moving with it).
@@ -109,6 +121,7 @@ class TaskTypeSpec:
     prepare: Callable[[dict[str, Any], Any], dict[str, Any]] | None = None
     validate: Callable[[Task], Task] | None = None
     reference_builder: ReferenceBuilder | None = None
+    reference_batch_builder: ReferenceBatchBuilder | None = None
     initial_pose: Callable[[Task, Skeleton], Any] | None = None
     overlay: Callable[[Task, Skeleton], Overlay] | None = None
     requires_target: bool = False

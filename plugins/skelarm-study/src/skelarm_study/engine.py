@@ -22,7 +22,7 @@ from skelarm.simulate import SimulationError
 from skelarm.task import Task
 from skelarm_study.batch import Group, arm_log, arm_status, batch_groups, pack, run_group
 from skelarm_study.metrics import MetricSets, group_metrics, log_metrics
-from skelarm_study.references import study_registry
+from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.rows import (
     OK,
     final_columns,
@@ -73,6 +73,9 @@ def run_chunk(
     """
     base = registry or get_registry()
     registry = study_registry(base)
+    missing = [run for run in runs if not scenarios or run not in scenarios]
+    if batched and missing:
+        prebuild_references(study, missing, registry)
     built = {
         run: (
             scenarios[run]

@@ -14,7 +14,14 @@ import copy
 from collections.abc import Mapping, MutableMapping, Sequence
 from typing import Any
 
-__all__ = ["KeyPathError", "get_value", "parse_key_path", "set_value", "with_values"]
+__all__ = [
+    "KeyPathError",
+    "get_value",
+    "parse_key_path",
+    "set_value",
+    "with_values",
+    "with_values_shared",
+]
 
 Segment = str | int
 """A table key, or a 0-based list index (parsed from a 1-based number)."""
@@ -94,6 +101,33 @@ def with_values(config: Mapping[str, Any], values: Mapping[str, Any]) -> dict[st
     for text, value in values.items():
         try:
             set_value(out, parse_key_path(text), value)
+        except KeyPathError as exc:
+            raise KeyPathError(str(exc), text) from None
+    return out
+
+
+def with_values_shared(config: Mapping[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
+    """`with_values` without the deep copy: only the tables and lists on each key path
+    are copied, the rest is shared with ``config``. For readers that copy what they
+    keep (`skelarm.scenario.scenario_from_config` does): never mutate the result."""
+    out = dict(config)
+    for text, value in values.items():
+        try:
+            path = parse_key_path(text)
+            parent: Any = out
+            for i, segment in enumerate(path[:-1]):
+                child = _child(parent, segment, path[:i], last=False)
+                child = (
+                    dict(child)
+                    if isinstance(child, Mapping)
+                    else list(child)
+                    if isinstance(child, list)
+                    else child
+                )
+                parent[segment] = child
+                parent = child
+            _child(parent, path[-1], path[:-1], last=True)
+            parent[path[-1]] = copy.deepcopy(value)
         except KeyPathError as exc:
             raise KeyPathError(str(exc), text) from None
     return out

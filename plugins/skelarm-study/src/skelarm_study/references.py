@@ -1,4 +1,5 @@
-"""Joint references built once per distinct (task, arm, dt) across a study's runs.
+"""Joint references built once per distinct (task, arm, dt) across a study's runs,
+and many at once by the task type's batch builder.
 
 A sweep over gains (or over anything the reference does not depend on) asks the
 task type for the same joint reference in every run. The study registry wraps each
@@ -6,6 +7,14 @@ reference builder so that a reference is built once per distinct input and share
 references are frozen (read-only arrays), and a builder is a pure function of the
 task, the arm at its initial state and dt, so a shared one is the very reference each
 run would have built for itself.
+
+Before a study's scenarios are built, `prebuild_references` gives every run's
+reference request (its task, arm and dt, parsed from its config) to the task type's
+``reference_batch_builder`` in one call and leaves the results with the wrappers, so
+building the scenarios finds them instead of building each. It does so only for the
+controller types that ask for a reference (it builds one run of each type first to
+see) and only while the task type's own builder is the one in use; a request the
+batch builder leaves (None), or a run whose config does not parse, is built as before.
 """
 
 from __future__ import annotations
@@ -13,18 +22,24 @@ from __future__ import annotations
 import copy
 import functools
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Mapping
-from typing import Any
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import attrs
 import numpy as np
 
+from skelarm.config import ConfigError, skeleton_from_config
 from skelarm.control import JointReference
 from skelarm.model import Skeleton
-from skelarm.plugins import Registry
-from skelarm.task import Task
+from skelarm.plugins import Registry, use_registry
+from skelarm.task import Task, parse_simulator, task_from_table
+from skelarm.tomlio import copy_data
 
-__all__ = ["fingerprint", "study_registry"]
+if TYPE_CHECKING:
+    from skelarm_study.studyfile import Study
+
+__all__ = ["fingerprint", "prebuild_references", "study_registry"]
 
 CACHE_SIZE = 512
 """References kept per builder (a two-link 2 s reach at 2 ms is ~50 kB)."""
@@ -50,29 +65,42 @@ def fingerprint(value: Any) -> Hashable:
     return ("repr", repr(value))
 
 
-def _memoized(builder: Builder) -> Builder:
-    cache: OrderedDict[Hashable, JointReference] = OrderedDict()
+class _Memoized:
+    """A reference builder that builds each distinct request once (see the module
+    docstring); ``prebuilt`` holds references built ahead by `prebuild_references`."""
 
-    @functools.wraps(builder)
-    def build(task: Task, skeleton: Skeleton, dt: float) -> JointReference:
-        key = (
+    def __init__(self, builder: Builder) -> None:
+        self.builder = builder
+        functools.update_wrapper(self, builder)
+        self.cache: OrderedDict[Hashable, JointReference] = OrderedDict()
+        self.prebuilt: dict[Hashable, JointReference] = {}
+        self.calls = 0
+
+    @staticmethod
+    def key(task: Task, skeleton: Skeleton, dt: float) -> Hashable:
+        """The request's identity: the task (less its builder), the arm and its state, dt."""
+        return (
             fingerprint(attrs.evolve(task, reference_builder=None)),
             fingerprint(skeleton.model),
             fingerprint(skeleton.q),
             fingerprint(skeleton.dq),
             float(dt),
         )
-        reference = cache.get(key)
-        if reference is None:
-            reference = builder(task, skeleton, dt)
-            cache[key] = reference
-            if len(cache) > CACHE_SIZE:
-                cache.popitem(last=False)
-        else:
-            cache.move_to_end(key)
-        return reference
 
-    return build
+    def __call__(self, task: Task, skeleton: Skeleton, dt: float) -> JointReference:
+        self.calls += 1
+        key = self.key(task, skeleton, dt)
+        reference = self.cache.get(key)
+        if reference is None:
+            reference = self.prebuilt.pop(key, None)
+            if reference is None:
+                reference = self.builder(task, skeleton, dt)
+            self.cache[key] = reference
+            if len(self.cache) > CACHE_SIZE:
+                self.cache.popitem(last=False)
+        else:
+            self.cache.move_to_end(key)
+        return reference
 
 
 _registries: dict[int, tuple[Registry, Registry]] = {}
@@ -86,6 +114,87 @@ def study_registry(registry: Registry) -> Registry:
     study = copy.copy(registry)
     names = set(registry.reference_builders) | set(registry.task_types)
     builders = {name: registry.reference_builder(name) for name in names}
-    study.reference_builders = {n: _memoized(b) for n, b in builders.items() if b is not None}
+    study.reference_builders = {n: _Memoized(b) for n, b in builders.items() if b is not None}
     _registries[id(registry)] = (registry, study)
     return study
+
+
+def _request(
+    study: Study, run: int, registry: Registry, parsed: dict[Hashable, Any]
+) -> tuple[Task, Skeleton, float] | None:
+    """Run ``run``'s reference request as its scenario would make it (None: it does not
+    parse, or its task type moves the start pose: left to the scenario build)."""
+    try:
+        config = study.shared_config(run)  # read only here
+        base = None if study.base_dir is None else Path(study.base_dir)
+        key = fingerprint([config.get("skeleton"), config.get("initial"), config.get("simulator")])
+        if key not in parsed:
+            skeleton = skeleton_from_config(config)
+            parsed[key] = (skeleton, parse_simulator(config.get("simulator"), skeleton.num_joints))
+        skeleton, simulator = parsed[key]
+        with use_registry(registry):
+            task, problems, _ = task_from_table(copy_data(config["task"]), registry, base)
+    except (ConfigError, KeyError, TypeError, ValueError):
+        return None
+    if task is None or problems or registry.task_type(task.type).initial_pose is not None:
+        return None
+    return task, skeleton, float(simulator.dt)
+
+
+def prebuild_references(study: Study, runs: Sequence[int], registry: Registry) -> None:
+    """Build the references of ``runs`` ahead, many per call (see the module docstring).
+
+    ``registry`` is a `study_registry`; what is built waits in its wrappers (until
+    the next call: references built ahead for another study are dropped)."""
+    for wrapper in registry.reference_builders.values():
+        if isinstance(wrapper, _Memoized):
+            wrapper.prebuilt.clear()
+    by_controller: dict[Any, list[int]] = {}
+    for run in runs:
+        by_controller.setdefault(fingerprint(study.controller_type(run)), []).append(run)
+    parsed: dict[Hashable, Any] = {}
+    for members in by_controller.values():
+        if len(members) < 2 or not _asks_for_a_reference(study, members[0], registry):
+            continue
+        pending: dict[str, list[tuple[Task, Skeleton, float]]] = {}
+        for run in members[1:]:
+            request = _request(study, run, registry, parsed)
+            if request is not None:
+                pending.setdefault(request[0].type, []).append(request)
+        for kind, requests in pending.items():
+            _prebuild(kind, requests, registry)
+
+
+def _asks_for_a_reference(study: Study, run: int, registry: Registry) -> bool:
+    """Whether building run ``run``'s scenario asks a reference builder for a reference."""
+    wrappers = [b for b in registry.reference_builders.values() if isinstance(b, _Memoized)]
+    before = sum(b.calls for b in wrappers)
+    try:
+        study.scenario(run, registry=registry)
+    except Exception:  # reported when the study builds it for real
+        return False
+    return sum(b.calls for b in wrappers) > before
+
+
+def _prebuild(kind: str, requests: list[tuple[Task, Skeleton, float]], registry: Registry) -> None:
+    wrapper = registry.reference_builders.get(kind)
+    spec = registry.task_types.get(kind)
+    if not isinstance(wrapper, _Memoized) or spec is None:
+        return
+    batch = spec.reference_batch_builder
+    if batch is None or wrapper.builder is not spec.reference_builder:
+        return  # no batch form, or another plugin's builder replaces the task type's
+    todo: dict[Hashable, tuple[Task, Skeleton, float]] = {}
+    for request in requests:
+        key = wrapper.key(*request)
+        if key not in wrapper.cache and key not in wrapper.prebuilt:
+            todo.setdefault(key, request)
+    if not todo:
+        return
+    try:
+        built = batch(list(todo.values()))
+    except Exception:  # the single builder then builds (and reports) each
+        return
+    for key, reference in zip(todo, built, strict=False):
+        if reference is not None:
+            wrapper.prebuilt[key] = reference

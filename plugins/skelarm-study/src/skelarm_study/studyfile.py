@@ -47,7 +47,7 @@ import numpy as np
 from skelarm.config import ConfigError, Problem, load_toml
 from skelarm.plugins import Registry
 from skelarm.scenario import Scenario, scenario_from_config
-from skelarm_study.keypaths import KeyPathError, parse_key_path, set_value, with_values
+from skelarm_study.keypaths import KeyPathError, parse_key_path, set_value, with_values_shared
 
 __all__ = ["Study", "load_study", "study_from_config"]
 
@@ -99,18 +99,33 @@ class Study:
         ``[controllers.<type>]`` (or by the type alone, i.e. its defaults), as an
         override file that changes the type does; other ``controller.*`` keys follow.
         """
+        return copy.deepcopy(self.shared_config(run))
+
+    def shared_config(self, run: int) -> dict[str, Any]:
+        """`config` sharing every table the run's values leave alone with ``base``: only
+        for readers that copy what they keep (never mutate it)."""
         values = self.values(run)
-        config = copy.deepcopy(self.base)
+        config = dict(self.base)
         kind = values.get("controller.type")
         if kind is not None:
             config["controller"] = {**copy.deepcopy(self.controllers.get(kind, {})), "type": kind}
-        return with_values(config, {k: v for k, v in values.items() if k != "controller.type"})
+        return with_values_shared(
+            config, {k: v for k, v in values.items() if k != "controller.type"}
+        )
+
+    def controller_type(self, run: int) -> Any:
+        """Run ``run``'s ``[controller].type`` (None when its config has none)."""
+        kind = self.values(run).get("controller.type")
+        if kind is not None:
+            return kind
+        table = self.base.get("controller")
+        return table.get("type") if isinstance(table, Mapping) else None
 
     def scenario(self, run: int, *, registry: Registry | None = None) -> Scenario:
         """Run ``run``'s `Scenario`; its problems are a `ConfigError` naming the study file
         and the varied key that caused them."""
         try:
-            config = self.config(run)
+            config = self.shared_config(run)  # scenario_from_config copies what it keeps
         except KeyPathError as exc:
             raise ConfigError([self._key_problem(run, exc)], self.source) from None
         try:

@@ -34,7 +34,10 @@ from skelarm.model import ArmModel
 from skelarm_tasks_reaching.schedules import evaluate_schedule
 
 __all__ = [
+    "IK_DAMPING",
+    "IK_TOLERANCE",
     "PATH_TOLERANCE",
+    "joint_rates",
     "joint_reference_from_tip_path",
     "reference_grid",
     "straight_line_path",
@@ -47,11 +50,11 @@ PATH_TOLERANCE = 1e-6
 """Largest distance (m) between a sample's tip and the path before the path counts as unreachable."""
 
 # IK polishes each predicted sample to this residual (m): far below any tracking error.
-_IK_TOLERANCE = 1e-11
+IK_TOLERANCE = 1e-11
 # Levenberg–Marquardt damping (m²) of that polish. The start is already next to the
 # solution, where an almost undamped (Gauss–Newton) step is what converges; the default
 # 1e-3 would crawl along a nearly singular direction (e.g. folding a stretched arm).
-_IK_DAMPING = 1e-12
+IK_DAMPING = 1e-12
 # Regularisation of JJᵀ (m²) so that a pose exactly on a singularity gives finite rates;
 # six orders of magnitude below JJᵀ of any pose a path can be followed through.
 _EPSILON = 1e-12
@@ -165,8 +168,8 @@ def joint_reference_from_tip_path(
             A,
             skeleton.q,
             method=ik_method,
-            tolerance=_IK_TOLERANCE,
-            damping=_IK_DAMPING,
+            tolerance=IK_TOLERANCE,
+            damping=IK_DAMPING,
             path_tolerance=path_tolerance,
         )
     except ValueError as exc:
@@ -177,7 +180,7 @@ def joint_reference_from_tip_path(
         k = solved.failed
         raise _unreachable(key_path, float(t[k]), P[k], float(solved.residual_norm[k]))
     q = solved.q
-    dq, ddq = _rates(model, q, V, A)
+    dq, ddq = joint_rates(model, q, V, A)
     if not (np.all(np.isfinite(dq)) and np.all(np.isfinite(ddq))):
         bad = int(np.flatnonzero(~np.all(np.isfinite(dq) & np.isfinite(ddq), axis=1))[0])
         raise ConfigError(
@@ -186,7 +189,7 @@ def joint_reference_from_tip_path(
     return SampledJointReference(times=t, value=q, rate=dq, accel=ddq)
 
 
-def _rates(
+def joint_rates(
     model: ArmModel, q: FloatArray, V: FloatArray, A: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """q̇ = J⁺ṗ and q̈ = J⁺(p̈ − J̇q̇) + (I − J⁺J) J̇ᵀ(JJᵀ)⁻¹ṗ for every sample at once."""

@@ -34,6 +34,8 @@ is not allowed here. Viewers draw every target, the inactive ones dashed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import attrs
 import numpy as np
 
@@ -46,7 +48,8 @@ from skelarm import (
     TaskTypeSpec,
 )
 from skelarm.config import ConfigError, Problem
-from skelarm.ik import IK_METHODS
+from skelarm.ik import IK_METHODS, inverse_kinematics_along_path
+from skelarm.model import ArmModel
 from skelarm.task import (
     Target,
     Task,
@@ -55,17 +58,22 @@ from skelarm.task import (
     multi_target_specs,
 )
 from skelarm_tasks_reaching.reference import (
+    IK_DAMPING,
+    IK_TOLERANCE,
+    PATH_TOLERANCE,
+    joint_rates,
     joint_reference_from_tip_path,
     reference_grid,
     straight_line_path,
 )
-from skelarm_tasks_reaching.schedules import check_schedule
+from skelarm_tasks_reaching.schedules import check_schedule, evaluate_schedule
 
 __all__ = [
     "MULTI_TARGET_REACHING",
     "REACHING",
     "blended_path",
     "build_reaching_reference",
+    "build_reaching_references",
     "multi_target_overlay",
     "reaching_overlay",
     "task_type_specs",
@@ -169,6 +177,75 @@ def build_reaching_reference(task: Task, skeleton: Skeleton, dt: float) -> Sampl
     )
 
 
+def build_reaching_references(
+    requests: Sequence[tuple[Task, Skeleton, float]],
+) -> list[SampledJointReference | None]:
+    """`build_reaching_reference` of many (task, skeleton, dt) at once, bit for bit.
+
+    What a study builds before its runs (`TaskTypeSpec.reference_batch_builder`). The
+    time grids and schedules are evaluated once per (duration, dt, schedule), each path
+    is converted by the one compiled path IK (`inverse_kinematics_along_path`, the
+    single builder's call), and the rates q̇_r, q̈_r of every path on one arm are one
+    vectorised pass over all their samples (the same element-wise arithmetic as one
+    path's). A request this cannot batch (a blended start, a path that fails, a single
+    joint) is None: build it with `build_reaching_reference`, which also reports why.
+    """
+    out: list[SampledJointReference | None] = [None] * len(requests)
+    grids: dict[tuple[float, float, str], tuple[np.ndarray, tuple[np.ndarray, ...]]] = {}
+    solved: dict[bytes, list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {}
+    models: dict[bytes, ArmModel] = {}
+    for i, (task, skeleton, dt) in enumerate(requests):
+        if any(task.params.get(key) is not None for key in _START_KEYS):
+            continue
+        model = skeleton.model
+        if model.num_joints < 2 or task.target is None:
+            continue
+        key = (float(task.duration), float(dt), str(task.schedule))
+        if key not in grids:
+            times = reference_grid(task.duration, dt)
+            grids[key] = (times, evaluate_schedule(task.schedule, times, task.duration))
+        times, (s, ds, dds) = grids[key]
+        # straight_line_path with the schedule shared: a + s·d, ṡ·d, s̈·d per path.
+        a = np.asarray(skeleton.tip, dtype=np.float64).reshape(2)
+        d = np.asarray(task.target, dtype=np.float64).reshape(2) - a
+        p, dp, ddp = a + s[:, None] * d, ds[:, None] * d, dds[:, None] * d
+        try:
+            path = inverse_kinematics_along_path(
+                model,
+                times,
+                p,
+                dp,
+                ddp,
+                skeleton.q,
+                method=str(task.params.get("ik_method", DEFAULT_IK_METHOD)),
+                tolerance=IK_TOLERANCE,
+                damping=IK_DAMPING,
+                path_tolerance=PATH_TOLERANCE,
+            )
+        except ValueError:
+            continue
+        if path.failed is not None:
+            continue
+        arm = model.packed.tobytes() + np.float64(model.base_length).tobytes()
+        models[arm] = model
+        solved.setdefault(arm, []).append((i, times, path.q, dp, ddp))
+    for arm, paths in solved.items():
+        rate, accel = joint_rates(
+            models[arm],
+            np.concatenate([q for _, _, q, _, _ in paths]),
+            np.concatenate([v for _, _, _, v, _ in paths]),
+            np.concatenate([w for _, _, _, _, w in paths]),
+        )
+        start = 0
+        for i, times, q, _, _ in paths:
+            stop = start + q.shape[0]
+            dq, ddq = rate[start:stop], accel[start:stop]
+            start = stop
+            if np.all(np.isfinite(dq)) and np.all(np.isfinite(ddq)):
+                out[i] = SampledJointReference(times=times, value=q, rate=dq, accel=ddq)
+    return out
+
+
 def blended_path(
     p: np.ndarray,
     dp: np.ndarray,
@@ -242,6 +319,7 @@ REACHING = TaskTypeSpec(
     summary="move the tip to [task].target along a scheduled straight path",
     validate=validate_reaching,
     reference_builder=build_reaching_reference,
+    reference_batch_builder=build_reaching_references,
     overlay=reaching_overlay,
     requires_target=True,
     uses=("target", "schedule"),
@@ -253,6 +331,7 @@ MULTI_TARGET_REACHING = TaskTypeSpec(
     summary="reach the active one of [task].targets (switchable live)",
     validate=validate_multi_target_reaching,
     reference_builder=build_reaching_reference,
+    reference_batch_builder=build_reaching_references,
     overlay=multi_target_overlay,
     uses=("schedule",),
 )

@@ -1,0 +1,76 @@
+"""References built ahead for a whole study by the task type's batch builder: what each
+run's controller then tracks is bit for bit the reference its scenario builds alone."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from skelarm import Registry
+from skelarm_study import study_from_config
+from skelarm_study.references import _Memoized, prebuild_references, study_registry
+
+
+def _study(base: dict[str, Any], **blocks: Any) -> Any:
+    return study_from_config({"scenario": base, **blocks}, source="s.toml")
+
+
+def test_prebuilt_references_are_each_runs_own_reference(
+    skelarm_registry: Any, base: dict[str, Any]
+) -> None:
+    registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic", "ctrl_reaching")
+    study = _study(
+        base,
+        grid={
+            "task.target.pos": [[0.55, 1.21], [0.5, 1.0], [0.9, 0.9]],
+            "controller.kp": [100.0, 200.0],
+            "initial.q": [[34.4, 57.3], [30.0, 60.0]],
+        },
+    )
+    prepared = study_registry(registry)
+    wrapper = prepared.reference_builders["reaching"]
+    assert isinstance(wrapper, _Memoized)
+    prebuild_references(study, range(len(study)), prepared)
+    # 3 targets × 2 poses distinct requests; the probe run built its own.
+    assert len(wrapper.prebuilt) == 5
+    calls = []
+    original = wrapper.builder
+    wrapper.builder = lambda *request: calls.append(request) or original(*request)
+    try:
+        built = study.check(registry=prepared)
+    finally:
+        wrapper.builder = original
+    assert calls == [] and wrapper.prebuilt == {}
+    for run, scenario in enumerate(built):
+        alone = study.scenario(run, registry=registry)  # no study wrappers: built alone
+        for name in ("times", "value", "rate", "accel"):
+            got = getattr(scenario.controller.reference, name)
+            assert np.array_equal(got, getattr(alone.controller.reference, name)), (run, name)
+
+
+def test_nothing_is_prebuilt_for_controllers_that_ask_for_no_reference(
+    skelarm_registry: Any, base: dict[str, Any]
+) -> None:
+    registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic", "ctrl_reaching")
+    base["controller"] = {"type": "virtual_spring_damper"}
+    study = _study(base, grid={"task.target.pos": [[0.55, 1.21], [0.5, 1.0], [0.9, 0.9]]})
+    prepared = study_registry(registry)
+    prebuild_references(study, range(len(study)), prepared)
+    wrapper = prepared.reference_builders["reaching"]
+    assert isinstance(wrapper, _Memoized) and wrapper.prebuilt == {}
+
+
+def test_a_replaced_reference_builder_is_not_batched(
+    skelarm_registry: Any, base: dict[str, Any]
+) -> None:
+    from skelarm import ReferenceBuilderSpec
+    from skelarm_tasks_reaching.tasks import build_reaching_reference
+
+    registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic")
+    registry.register(ReferenceBuilderSpec("reaching", lambda *a: build_reaching_reference(*a)))
+    study = _study(base, grid={"task.target.pos": [[0.55, 1.21], [0.5, 1.0], [0.9, 0.9]]})
+    prepared = study_registry(registry)
+    prebuild_references(study, range(len(study)), prepared)
+    wrapper = prepared.reference_builders["reaching"]
+    assert isinstance(wrapper, _Memoized) and wrapper.prebuilt == {}
