@@ -14,7 +14,6 @@ from skelarm.config import load_toml
 from skelarm.scenario import scenario_from_config
 from skelarm_tasks_reaching.tasks import build_reaching_reference, build_reaching_references
 
-
 REACH = Path(__file__).resolve().parents[3] / "examples" / "reach.toml"
 
 
