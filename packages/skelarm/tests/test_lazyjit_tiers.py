@@ -70,4 +70,6 @@ def test_always_compile_switches_the_interpreted_tier_off() -> None:
         assert not lazyjit.prefer_python(1e-6, _other)
     finally:
         lazyjit.always_compile(False)
+    with lazyjit.compiling(), lazyjit.compiling():
+        assert not lazyjit.prefer_python(1e-6, _other)
     assert lazyjit.prefer_python(1e-6, _other)

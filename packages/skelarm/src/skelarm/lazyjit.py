@@ -32,7 +32,8 @@ import os
 import sys
 import threading
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 __all__ = [
@@ -45,6 +46,7 @@ __all__ = [
     "always_compile",
     "cached_on_disk",
     "compiled_here",
+    "compiling",
     "kernel",
     "materialize",
     "materialized",
@@ -189,6 +191,7 @@ _shadows: dict[int, tuple[dict[str, Any], dict[str, Any]]] = {}  # id(globals) -
 _twin_lock = threading.RLock()
 _spent: dict[tuple[Any, ...], float] = {}  # estimated interpreted seconds, per function set
 _always_compile = False
+_compiling = 0  # open `compiling` blocks
 
 
 def always_compile(value: bool = True) -> None:
@@ -196,6 +199,20 @@ def always_compile(value: bool = True) -> None:
     process that knows it will run long (a benchmark of the compiled paths)."""
     global _always_compile
     _always_compile = bool(value)
+
+
+@contextmanager
+def compiling() -> Iterator[None]:
+    """Inside this block (in any thread) `prefer_python` says compile: for work that
+    repeats and must run compiled, such as a study's runs (nestable)."""
+    global _compiling
+    with _twin_lock:
+        _compiling += 1
+    try:
+        yield
+    finally:
+        with _twin_lock:
+            _compiling -= 1
 
 
 def _py_func(value: Any) -> Callable[..., Any] | None:
@@ -314,7 +331,7 @@ def prefer_python(estimate: float, *functions: Any) -> bool:
     GUI, a notebook) interprets until it has spent what compiling costs, then compiles,
     so it never pays more than twice the better choice in hindsight.
     """
-    if _always_compile or estimate > INTERPRETED_LIMIT:
+    if _always_compile or _compiling or estimate > INTERPRETED_LIMIT:
         return False
     if functions and all(compiled_here(f) for f in functions):
         return False

@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from skelarm.lazyjit import compiling
 from skelarm.plugins import Registry, get_registry
 from skelarm.recording import StateLog
 from skelarm.scenario import Scenario, run_scenario
@@ -40,9 +41,11 @@ Outcome = tuple[str, StateLog | None]
 
 
 def run_single(scenario: Scenario) -> Outcome:
-    """Run one scenario with `run_scenario`; divergence and errors become a status."""
+    """Run one scenario with `run_scenario`, compiled (a study's runs are many, and the
+    batched loop runs compiled too); divergence and errors become a status."""
     try:
-        return OK, run_scenario(scenario)
+        with compiling():
+            return OK, run_scenario(scenario)
     except SimulationError as exc:
         return status_diverged(exc.time), exc.log
     except Exception as exc:  # a failing run is recorded, the others go on
