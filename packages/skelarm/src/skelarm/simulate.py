@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from skelarm import lazyjit
 from skelarm.control import Controller
 from skelarm.dynamics import _friction
 from skelarm.integrators import NO_LIMITS, advance, integrator_code, limits_code
@@ -165,6 +166,10 @@ class Simulation:
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
         self._integrator_code, self._limits_code = plant_codes(integrator, limits)
+        # Stepped from Python, the loop calls kernels every step: compiled ones from the
+        # first (the interpreted tier is for whole runs), so that a live session (the
+        # GUI) compiles when it starts, not mid-run when a kernel's CALL_BUDGET runs out.
+        lazyjit.materialize()
         self.integrator = integrator
         self.limits = limits
         self.initial = skeleton.clone()

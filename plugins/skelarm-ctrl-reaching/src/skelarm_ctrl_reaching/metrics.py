@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -26,6 +25,7 @@ from skelarm import (
     StateLog,
     Task,
     active_target_index,
+    lazyjit,
     multi_target_specs,
 )
 
@@ -225,7 +225,7 @@ def _reach_target(task: Task) -> FloatArray | None:
 # --------------------------------------------------------------------------------------
 # Many runs at once
 # --------------------------------------------------------------------------------------
-@numba.njit(cache=True)
+@lazyjit.kernel  # numba.njit(cache=True): loading the plugin imports no numba
 def _speed_peaks_each(speed: FloatArray, fraction: float) -> NDArray[np.int64]:
     """`count_speed_peaks` of every column of ``speed`` (K, A): the same hysteresis."""
     count = np.zeros(speed.shape[1], dtype=np.int64)
@@ -305,6 +305,7 @@ def human_likeness_batch(
     chord = _norm2(tip[-1:] - tip[:1])[0]
     early = time <= time[0] + INITIAL_WINDOW
     initial = np.where(early, accel, -np.inf).max(axis=0)
+    lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
     peaks = _speed_peaks_each(np.ascontiguousarray(speed), PEAK_FRACTION)
     out: dict[str, list[float | int | None]] = {
         "path_straightness": [],
