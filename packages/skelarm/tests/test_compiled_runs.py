@@ -22,7 +22,12 @@ from skelarm import (
     scenario_from_config,
     simulate_controlled,
 )
-from skelarm.compiled import sample_joint_reference, sample_joint_reference_from, tip_jacobian
+from skelarm.compiled import (
+    sample_joint_reference,
+    sample_joint_reference_from,
+    sample_joint_reference_into,
+    tip_jacobian,
+)
 from skelarm.control import SampledJointReference
 from skelarm.kinematics import forward_kinematics
 from skelarm.model import ArmModel, Skeleton
@@ -197,6 +202,25 @@ def test_the_cursor_sampler_is_the_sampler_for_any_cursor() -> None:
             sample_joint_reference_from(table, float(t), cursor, *got)
             for a, b in zip(got, expected, strict=True):
                 np.testing.assert_array_equal(a, b)
+
+
+def test_the_flat_sampler_is_the_cursor_sampler_in_one_array() -> None:
+    # q_r, q̇_r, q̈_r at out[at:at + 3n], the cursor at out[at + 3n], nothing else touched.
+    rng = np.random.default_rng(6)
+    times = np.cumsum(rng.uniform(0.001, 0.01, 40))
+    table = np.ascontiguousarray(np.column_stack([times, rng.normal(size=(40, 6))]))
+    forward = np.sort(rng.uniform(times[0] - 0.02, times[-1] + 0.02, 300))
+    probes = np.concatenate([times, forward, rng.permutation(forward), times[::-1]])
+    cursor = np.zeros(1)
+    expected = [np.empty(2) for _ in range(3)]
+    at = 3
+    out = np.full(at + 7 + 2, -5.0)
+    for t in probes:
+        sample_joint_reference_from(table, float(t), cursor, *expected)
+        sample_joint_reference_into(table, float(t), out, at)
+        np.testing.assert_array_equal(out[at : at + 6], np.concatenate(expected))
+        assert out[at + 6] == cursor[0]
+        assert set(out[:at]) == set(out[at + 7 :]) == {-5.0}
 
 
 def test_tip_jacobian_matches_forward_kinematics() -> None:

@@ -35,3 +35,26 @@ def test_forward_dynamics_into_matches_wrapper():
     g = np.array([0.0, -9.81])
     kernels.forward_dynamics_into(model.packed, q, dq, tau, g, np.zeros(2), np.zeros(3), out)
     assert np.array_equal(out, forward_dynamics(model, q, dq, tau, gravity=g))
+
+
+def test_rnea_at_is_rnea_work_into_at_offsets_bit_for_bit():
+    # Every input read at its offset into one flat array (as a law keeps them in its
+    # work and params), gravity and tip force as scalars: the same torques, bit for bit.
+    rng = np.random.default_rng(5)
+    model = ArmModel.from_links([1.0, 0.5, 0.7], [1.0, 2.0, 0.5], [0.1, 0.2, 0.05])
+    n = 3
+    for _ in range(20):
+        q, dq, ddq, mu = (rng.normal(size=n) for _ in range(4))
+        g, f_tip = rng.normal(size=2), rng.normal(size=2)
+        expected = np.empty(n)
+        kernels.rnea_work_into(model.packed, q, dq, ddq, g, f_tip, mu, np.empty(7 * n), expected)
+        flat = np.concatenate([[9.0], q, [9.0], dq, ddq, mu, np.full(7 * n + 2, 9.0)])
+        iq, idq, iddq, imu, iw = 1, 2 + n, 2 + 2 * n, 2 + 3 * n, 3 + 4 * n
+        got = np.empty(n)
+        kernels.rnea_at(
+            model.packed, flat, iq, flat, idq, flat, iddq, g[0], g[1], f_tip[0], f_tip[1],
+            flat, imu, flat, iw, got,
+        )  # fmt: skip
+        assert np.array_equal(got, expected)
+        assert np.array_equal(flat[: 4 * n + 2], np.concatenate([[9.0], q, [9.0], dq, ddq, mu]))
+        assert flat[iw - 1] == 9.0 and flat[iw + 7 * n] == 9.0  # scratch stays in its place

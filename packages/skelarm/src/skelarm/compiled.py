@@ -47,11 +47,13 @@ __all__ = [
     "UPDATE_SIGNATURE",
     "CompiledLaw",
     "compiled_function",
+    "inline_function",
     "joint_reference_table",
     "no_update",
     "run_compiled",
     "sample_joint_reference",
     "sample_joint_reference_from",
+    "sample_joint_reference_into",
     "tip_jacobian",
 ]
 
@@ -103,6 +105,11 @@ compiled_function = lazyjit.kernel
 that loading a plugin of laws imports no numba."""
 
 
+inline_function = lazyjit.inline_kernel
+"""`compiled_function` for a small helper a law calls every step: numba inlines it into
+each caller (`skelarm.lazyjit.inline_kernel`), so passing it arrays costs nothing."""
+
+
 @compiled_function
 def no_update(t, dt, P, q, dq, params, state, ref, work):
     """The ``update`` of a law without internal state."""
@@ -111,7 +118,7 @@ def no_update(t, dt, P, q, dq, params, state, ref, work):
 # --------------------------------------------------------------------------------------
 # Helpers for laws
 # --------------------------------------------------------------------------------------
-@compiled_function
+@inline_function
 def sample_joint_reference(ref, t, q_r, dq_r, ddq_r):
     """Write (q_r, q̇_r, q̈_r) at ``t`` from a `joint_reference_table` into the outputs.
 
@@ -119,48 +126,80 @@ def sample_joint_reference(ref, t, q_r, dq_r, ddq_r):
     the last value at rest after the last, a sample itself on a sample time, linear
     interpolation between samples (same expression, same rounding).
     """
-    _sample(ref, t, q_r, dq_r, ddq_r)
+    _sample(ref, t, 0.0, q_r, 0, dq_r, 0, ddq_r, 0)
 
 
-@compiled_function
+@inline_function
 def sample_joint_reference_from(ref, t, cursor, q_r, dq_r, ddq_r):
     """`sample_joint_reference` (the same values, bit for bit), faster along a run.
 
-    ``cursor`` (a one-element array the caller keeps between calls, e.g. in a law's
-    ``work``) holds the row the last call found. It is only a hint: when ``t`` lies
-    after the time of the row before it (a run moving forward), the search walks on
-    from there, a row or two per step, touching only the rows it returns; otherwise
-    (a first call, a jump back) it searches the whole table. Any value of the cursor
-    gives the same result, for the increasing times every joint reference has.
+    ``cursor`` (a one-element array the caller keeps between calls) holds the row the
+    last call found. It is only a hint: when ``t`` lies after the time of the row
+    before it (a run moving forward), the search walks on from there, a row or two per
+    step, touching only the rows it returns; otherwise (a first call, a jump back) it
+    searches the whole table. Any value of the cursor gives the same result, for the
+    increasing times every joint reference has.
+    """
+    cursor[0] = _sample(ref, t, cursor[0], q_r, 0, dq_r, 0, ddq_r, 0)
+
+
+@inline_function
+def sample_joint_reference_into(ref, t, out, at):
+    """`sample_joint_reference_from` on one flat array, for a law's ``work``: q_r into
+    ``out[at : at + n]``, q̇_r and q̈_r right after it, the cursor at ``out[at + 3n]``
+    (3n + 1 values from ``at``), so that a law takes no views of its arrays."""
+    n = (ref.shape[1] - 1) // 3
+    c = at + 3 * n
+    out[c] = _sample(ref, t, out[c], out, at, out, at + n, out, at + 2 * n)
+
+
+@inline_function
+def _sample(ref, t, hint, q_r, iq, dq_r, idq, ddq_r, iddq):
+    """The sample at ``t`` into q_r[iq + i], q̇_r[idq + i], q̈_r[iddq + i] (separate
+    vectors or one flat array); returns the row it used, the next call's ``hint``
+    (0 before the table, the row count after it).
+
+    One body, no calls along a run (the search is the only call, on a jump): a law
+    calls this every step.
     """
     last = ref.shape[0] - 1
-    hint = cursor[0]
-    if 0.0 < hint <= last + 1:  # also rejects NaN
+    if 0.0 < hint <= last + 1 and ref[int(hint) - 1, 0] < t:  # "0.0 < hint" rejects NaN
+        # Moving forward: t is after the row before the hint (so not before the table).
         row = int(hint)
-        if ref[row - 1, 0] < t:  # so t is after the first time: not the "before" case
-            while row <= last and ref[row, 0] < t:
-                row += 1
-            cursor[0] = row
-            if row > last:
-                _hold_last(ref, q_r, dq_r, ddq_r)
-            else:
-                _sample_row(ref, t, row, q_r, dq_r, ddq_r)
-            return
-    cursor[0] = _sample(ref, t, q_r, dq_r, ddq_r)
+        while row <= last and ref[row, 0] < t:
+            row += 1
+    else:
+        row = _find_row(ref, t)
+    n = (ref.shape[1] - 1) // 3
+    if row > last:  # after the table: the last value, at rest
+        for i in range(n):
+            q_r[iq + i] = ref[last, 1 + i]
+            dq_r[idq + i] = 0.0
+            ddq_r[iddq + i] = 0.0
+    elif row == 0 or ref[row, 0] == t:  # before the table, or on a sample time
+        for i in range(n):
+            q_r[iq + i] = ref[row, 1 + i]
+            dq_r[idq + i] = ref[row, 1 + n + i]
+            ddq_r[iddq + i] = ref[row, 1 + 2 * n + i]
+    else:  # between rows row - 1 and row
+        w = (t - ref[row - 1, 0]) / (ref[row, 0] - ref[row - 1, 0])
+        for i in range(n):
+            q_r[iq + i] = (1.0 - w) * ref[row - 1, 1 + i] + w * ref[row, 1 + i]
+            dq_r[idq + i] = (1.0 - w) * ref[row - 1, 1 + n + i] + w * ref[row, 1 + n + i]
+            ddq_r[iddq + i] = (1.0 - w) * ref[row - 1, 1 + 2 * n + i] + w * ref[row, 1 + 2 * n + i]
+    return row
 
 
 @compiled_function
-def _sample(ref, t, q_r, dq_r, ddq_r):
-    """`sample_joint_reference`; returns the row it used (0 before the table, the row
-    count after it)."""
+def _find_row(ref, t):
+    """The first row whose time is at or after ``t`` (numpy's searchsorted, by binary
+    search): 0 at or before the first time, the row count after the last."""
     last = ref.shape[0] - 1
     if t <= ref[0, 0]:
-        _copy_row(ref, 0, q_r, dq_r, ddq_r)
         return 0
     if t > ref[last, 0]:
-        _hold_last(ref, q_r, dq_r, ddq_r)
         return last + 1
-    lo = 0  # binary search: the first row whose time is >= t (numpy's searchsorted)
+    lo = 0
     hi = last
     while lo < hi:
         mid = (lo + hi) // 2
@@ -168,42 +207,7 @@ def _sample(ref, t, q_r, dq_r, ddq_r):
             lo = mid + 1
         else:
             hi = mid
-    _sample_row(ref, t, lo, q_r, dq_r, ddq_r)
     return lo
-
-
-@compiled_function
-def _hold_last(ref, q_r, dq_r, ddq_r):
-    n = q_r.shape[0]
-    last = ref.shape[0] - 1
-    for i in range(n):
-        q_r[i] = ref[last, 1 + i]
-        dq_r[i] = 0.0
-        ddq_r[i] = 0.0
-
-
-@compiled_function
-def _sample_row(ref, t, row, q_r, dq_r, ddq_r):
-    """The sample at ``t`` from ``row``, the first row at or after ``t``: that row on
-    its own time, else interpolated from the row before."""
-    n = q_r.shape[0]
-    if ref[row, 0] == t:
-        _copy_row(ref, row, q_r, dq_r, ddq_r)
-        return
-    w = (t - ref[row - 1, 0]) / (ref[row, 0] - ref[row - 1, 0])
-    for i in range(n):
-        q_r[i] = (1.0 - w) * ref[row - 1, 1 + i] + w * ref[row, 1 + i]
-        dq_r[i] = (1.0 - w) * ref[row - 1, 1 + n + i] + w * ref[row, 1 + n + i]
-        ddq_r[i] = (1.0 - w) * ref[row - 1, 1 + 2 * n + i] + w * ref[row, 1 + 2 * n + i]
-
-
-@compiled_function
-def _copy_row(ref, row, q_r, dq_r, ddq_r):
-    n = q_r.shape[0]
-    for i in range(n):
-        q_r[i] = ref[row, 1 + i]
-        dq_r[i] = ref[row, 1 + n + i]
-        ddq_r[i] = ref[row, 1 + 2 * n + i]
 
 
 @compiled_function

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm.lazyjit import kernel
+from skelarm.lazyjit import inline_kernel, kernel
 from skelarm.model import ArmModel
 
 __all__ = [
@@ -59,21 +59,29 @@ def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
 
 @_jit
 def _rnea_work_kernel(P, q, dq, ddq, g, f_tip, friction, w, tau):
-    n = q.shape[0]
+    _rnea_at(P, q, 0, dq, 0, ddq, 0, g[0], g[1], f_tip[0], f_tip[1], friction, 0, w, 0, tau)
+
+
+@inline_kernel  # a law calls it every step: inlined, its arrays cost nothing
+def _rnea_at(P, q, iq, dq, idq, ddq, iddq, gx, gy, fx, fy, friction, ifr, w, iw, tau):
+    """RNEA with every input read at an offset into a flat array (q[iq + i], …,
+    friction[ifr + i]), gravity and the tip force as scalars and the scratch at
+    w[iw : iw + 7n]: a law passes its own params and work arrays, with no views."""
+    n = P.shape[0]
     # Forward pass: COM accelerations in the world frame. Gravity enters as a base
     # acceleration of -g, the usual RNEA trick.
-    # One flat work array w (7n) from the caller, 7 values per link (COM acceleration,
+    # One flat scratch w (7n) from the caller, 7 values per link (COM acceleration,
     # joint-to-joint and joint-to-COM vectors, angular acceleration): allocations
     # dominate the cost on short arms, and a law called every step passes its own.
     theta = 0.0
     omega = 0.0
     acc = 0.0
-    apx = -g[0]
-    apy = -g[1]
+    apx = -gx
+    apy = -gy
     for i in range(n):
-        theta += q[i]
-        omega += dq[i]
-        acc += ddq[i]
+        theta += q[iq + i]
+        omega += dq[idq + i]
+        acc += ddq[iddq + i]
         c = math.cos(theta)
         sn = math.sin(theta)
         rx = P[i, 0] * c
@@ -81,7 +89,7 @@ def _rnea_work_kernel(P, q, dq, ddq, g, f_tip, friction, w, tau):
         sx = P[i, 3] * c - P[i, 4] * sn
         sy = P[i, 3] * sn + P[i, 4] * c
         w2 = omega * omega
-        k = 7 * i
+        k = iw + 7 * i
         w[k] = apx - acc * sy - w2 * sx
         w[k + 1] = apy + acc * sx - w2 * sy
         apx += -acc * ry - w2 * rx
@@ -93,17 +101,17 @@ def _rnea_work_kernel(P, q, dq, ddq, g, f_tip, friction, w, tau):
         w[k + 6] = acc
     # Backward pass: force f and moment m that link i-1 exerts on link i. The world
     # pushes on the tip with f_tip, i.e. a "child" force of -f_tip.
-    fx = -f_tip[0]
-    fy = -f_tip[1]
+    fx = -fx
+    fy = -fy
     m = 0.0
     for i in range(n - 1, -1, -1):
-        k = 7 * i
+        k = iw + 7 * i
         fix = P[i, 1] * w[k] + fx
         fiy = P[i, 1] * w[k + 1] + fy
         dx = w[k + 2] - w[k + 4]
         dy = w[k + 3] - w[k + 5]
         m = P[i, 2] * w[k + 6] + m + (w[k + 4] * fiy - w[k + 5] * fix) + (dx * fy - dy * fx)
-        tau[i] = m + friction[i] * dq[i]
+        tau[i] = m + friction[ifr + i] * dq[idq + i]
         fx = fix
         fy = fiy
 

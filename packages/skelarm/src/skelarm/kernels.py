@@ -23,6 +23,7 @@ com x, com y, q min, q max.
 |---|---|
 | `rnea_into` | P, q, dq, ddq, gravity (2,), f_tip (2,), friction (n,), tau_out (n,) |
 | `rnea_work_into` | as `rnea_into`, with a scratch array work (7n,) before tau_out: allocates nothing (for code called every step, such as a control law) |
+| `rnea_at` | P, q, iq, dq, idq, ddq, iddq, gx, gy, fx, fy, friction, ifr, work, iw, tau_out — `rnea_work_into` reading each input at an offset into a flat array (``q[iq + i]``…), gravity and tip force as scalars, scratch at ``work[iw : iw + 7n]``: for a law that keeps everything in its flat params and work (no array views) |
 | `mass_matrix_into` | P, q, M_out (n, n) |
 | `forward_dynamics_into` | P, q, dq, tau, gravity, f_tip, friction, ddq_out (n,) |
 | `step_into` | P, q, dq, tau, dt, gravity, f_tip, friction, enforce_limits, q_out, dq_out — one semi-implicit Euler step with hard stops |
@@ -50,6 +51,9 @@ from skelarm.dynamics import (
     _mass_matrix_kernel as mass_matrix_into,
 )
 from skelarm.dynamics import (
+    _rnea_at as rnea_at,
+)
+from skelarm.dynamics import (
     _rnea_kernel as rnea_into,
 )
 from skelarm.dynamics import (
@@ -73,6 +77,7 @@ __all__ = [
     "impact",
     "mass_matrix_into",
     "plant_step",
+    "rnea_at",
     "rnea_into",
     "rnea_work_into",
     "step_into",

@@ -21,11 +21,19 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["LazyKernel", "kernel", "materialize", "materialized", "on_materialize"]
+__all__ = [
+    "LazyKernel",
+    "inline_kernel",
+    "kernel",
+    "materialize",
+    "materialized",
+    "on_materialize",
+]
 
 _pending: list[LazyKernel] = []
 _hooks: list[Callable[[], None]] = []
 _jit: Callable[[Callable[..., Any]], Any] | None = None  # numba.njit(...) once materialized
+_inline: set[Callable[..., Any]] = set()  # the py_funcs of `inline_kernel`s
 
 
 class LazyKernel:
@@ -72,6 +80,26 @@ def kernel(func: Callable[..., Any]) -> Any:
     return proxy
 
 
+def inline_kernel(func: Callable[..., Any]) -> Any:
+    """`kernel`, inlined by numba into every kernel that calls it (``inline="always"``).
+
+    For the small helpers a law calls once per arm and step: a call that passes arrays
+    costs their reference counting (a runtime call per array, each way), more than a
+    two-link helper's own arithmetic; inlined, numba drops those pairs. The caller's
+    code (and its on-disk cache) then holds the helper's body.
+    """
+    _inline.add(func)
+    if _jit is not None:
+        return _jit_inline(func)
+    return kernel(func)
+
+
+def _jit_inline(func: Callable[..., Any]) -> Any:
+    import numba
+
+    return numba.njit(cache=True, nogil=True, inline="always")(func)
+
+
 def on_materialize(hook: Callable[[], None]) -> None:
     """Call ``hook()`` once numba is imported, before the kernels become dispatchers
     (now, if that has happened): for what a kernel needs from numba itself, e.g. a
@@ -99,7 +127,8 @@ def materialize() -> None:
         hook()
     _hooks.clear()
     for proxy in _pending:
-        proxy.dispatcher = jit(proxy.py_func)
+        func = proxy.py_func
+        proxy.dispatcher = _jit_inline(func) if func in _inline else jit(func)
     # Replace the proxies wherever a module holds one: in the kernel modules themselves
     # and in every module that imported a kernel by name.
     for module in list(sys.modules.values()):

@@ -4,19 +4,38 @@ One law per tracker, each ``law(t, P, q, dq, params, state, ref, work, tau, chan
 
 * ``params`` = [Kp (n), Kd (n), gravity (2), friction (n)];
 * ``ref`` = the reference table [t, q_r, q̇_r, q̈_r] (`skelarm.compiled.joint_reference_table`);
-* ``work`` = `work_size` (13n + 3) values: the sample, the errors, the command, a zero
-  tip force, RNEA's scratch (7n) and the reference cursor (the row found last step,
-  `skelarm.compiled.sample_joint_reference_from`), so a call allocates nothing;
+* ``work`` = `work_size` (13n + 1) values, laid out as:
+
+  ===============  ======================================================================
+  offset           holds
+  ===============  ======================================================================
+  0, n, 2n         the sample q_r, q̇_r, q̈_r at t
+  3n               the reference cursor (`skelarm.compiled.sample_joint_reference_into`)
+  3n + 1, 4n + 1   the errors e = q_r − q, ė = q̇_r − q̇
+  5n + 1           the computed-torque command q̈_r + Kd ė + Kp e
+  6n + 1           RNEA's scratch (7n, `skelarm.kernels.rnea_at`)
+  ===============  ======================================================================
+
+  so a call allocates nothing;
 * ``chan`` = [q_r (n), e = q_r − q (n)], the ``q_ref`` and ``error`` channels.
 
+The laws are written flat: scalar loops over index offsets into these arrays, never a
+slice, and their helpers (the sampler, RNEA, `_errors`) are inlined into them
+(`skelarm.compiled.inline_function`). A batched study calls a law once per arm and
+step, and every view made and every array passed to a helper costs more than the few
+multiplications of a two-link law (reference counting: runtime calls, each way). The
+floating-point operations are those of the textbook forms, in the same order, so every
+tracker gives the torques it always gave, bit for bit.
+
 The trackers have no internal state: their update is `skelarm.compiled.no_update`.
-The Python `control` of each tracker calls these same functions.
+The Python `control` of each tracker, the compiled single run and the batched loop
+all call these same functions.
 """
 
 from __future__ import annotations
 
-from skelarm.compiled import compiled_function, sample_joint_reference_from
-from skelarm.kernels import rnea_work_into
+from skelarm.compiled import compiled_function, inline_function, sample_joint_reference_into
+from skelarm.kernels import rnea_at
 
 __all__ = [
     "WORK_PER_JOINT",
@@ -27,27 +46,26 @@ __all__ = [
 ]
 
 WORK_PER_JOINT = 13
-"""``work`` holds 13 values per joint plus 3 (the zero tip force, the cursor)."""
+"""``work`` holds 13 values per joint plus 1 (the reference cursor)."""
 
 
 def work_size(n: int) -> int:
     """Length of a tracker law's ``work`` for ``n`` joints."""
-    return WORK_PER_JOINT * n + 3
+    return WORK_PER_JOINT * n + 1
 
 
-@compiled_function
+@inline_function
 def _errors(t, q, dq, ref, work, chan):
-    """Sample the reference into work[0:3n], the errors into work[3n:5n]; log q_r and e."""
+    """Sample the reference into work[0:3n] (cursor at 3n), the errors into
+    work[3n + 1 : 5n + 1]; log q_r and e."""
     n = q.shape[0]
-    q_r = work[0:n]
-    dq_r = work[n : 2 * n]
-    ddq_r = work[2 * n : 3 * n]
-    sample_joint_reference_from(ref, t, work[13 * n + 2 : 13 * n + 3], q_r, dq_r, ddq_r)
+    sample_joint_reference_into(ref, t, work, 0)
+    at = 3 * n + 1
     for i in range(n):
-        e = q_r[i] - q[i]
-        work[3 * n + i] = e
-        work[4 * n + i] = dq_r[i] - dq[i]
-        chan[i] = q_r[i]
+        e = work[i] - q[i]
+        work[at + i] = e
+        work[at + n + i] = work[n + i] - dq[i]
+        chan[i] = work[i]
         chan[n + i] = e
 
 
@@ -56,8 +74,9 @@ def joint_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = Kp e + Kd ė."""
     n = q.shape[0]
     _errors(t, q, dq, ref, work, chan)
+    at = 3 * n + 1
     for i in range(n):
-        tau[i] = params[i] * work[3 * n + i] + params[n + i] * work[4 * n + i]
+        tau[i] = params[i] * work[at + i] + params[n + i] * work[at + n + i]
 
 
 @compiled_function
@@ -65,21 +84,28 @@ def inverse_dynamics_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = ID(q_r, q̇_r, q̈_r) + Kp e + Kd ė, ID by RNEA with the plant's gravity and friction."""
     n = q.shape[0]
     _errors(t, q, dq, ref, work, chan)
-    zero = work[6 * n : 6 * n + 2]
-    zero[:] = 0.0
-    rnea_work_into(
+    g = 2 * n
+    rnea_at(
         P,
-        work[0:n],
-        work[n : 2 * n],
-        work[2 * n : 3 * n],
-        params[2 * n : 2 * n + 2],
-        zero,
-        params[2 * n + 2 : 3 * n + 2],
-        work[6 * n + 2 : 13 * n + 2],
+        work,
+        0,
+        work,
+        n,
+        work,
+        2 * n,
+        params[g],
+        params[g + 1],
+        0.0,
+        0.0,
+        params,
+        g + 2,
+        work,
+        6 * n + 1,
         tau,
     )
+    at = 3 * n + 1
     for i in range(n):
-        tau[i] = tau[i] + params[i] * work[3 * n + i] + params[n + i] * work[4 * n + i]
+        tau[i] = tau[i] + params[i] * work[at + i] + params[n + i] * work[at + n + i]
 
 
 @compiled_function
@@ -87,19 +113,28 @@ def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = rnea(q, q̇, q̈_r + Kd ė + Kp e) = M(q)(q̈_r + Kd ė + Kp e) + h(q, q̇)."""
     n = q.shape[0]
     _errors(t, q, dq, ref, work, chan)
-    command = work[5 * n : 6 * n]
+    at = 3 * n + 1
+    command = 5 * n + 1
     for i in range(n):
-        command[i] = work[2 * n + i] + params[n + i] * work[4 * n + i] + params[i] * work[3 * n + i]
-    zero = work[6 * n : 6 * n + 2]
-    zero[:] = 0.0
-    rnea_work_into(
+        work[command + i] = (
+            work[2 * n + i] + params[n + i] * work[at + n + i] + params[i] * work[at + i]
+        )
+    g = 2 * n
+    rnea_at(
         P,
         q,
+        0,
         dq,
+        0,
+        work,
         command,
-        params[2 * n : 2 * n + 2],
-        zero,
-        params[2 * n + 2 : 3 * n + 2],
-        work[6 * n + 2 : 13 * n + 2],
+        params[g],
+        params[g + 1],
+        0.0,
+        0.0,
+        params,
+        g + 2,
+        work,
+        6 * n + 1,
         tau,
     )
