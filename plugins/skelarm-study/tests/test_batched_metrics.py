@@ -63,6 +63,23 @@ def test_batched_reach_and_human_likeness_equal_every_single_run(
     assert any(row["reach.reached"] is False for row in rows)
 
 
+def test_batched_metrics_of_a_three_joint_arm(skelarm_registry: Any, base: dict[str, Any]) -> None:
+    skelarm_registry(*PLUGINS)
+    base["skeleton"]["link"][1]["length"] = 0.5
+    base["skeleton"]["link"].append(
+        {"length": 0.4, "mass": 0.5, "inertia": 0.02, "com": [0.2, 0.0]}
+    )
+    base["initial"]["q"] = [30.0, 40.0, 30.0]
+    study = _study(
+        base,
+        grid={
+            "controller.type": ["computed_torque", "virtual_spring_damper"],
+            "task.target.pos": [[0.9, 0.9], [0.6, 1.1]],
+        },
+    )
+    _assert_rows_hold_single_run_metrics(study)
+
+
 def test_batched_metrics_without_a_tolerance_or_a_motion(
     skelarm_registry: Any, base: dict[str, Any]
 ) -> None:

@@ -315,7 +315,7 @@ def human_likeness_batch(
         "movement_time": [],
         "peak_initial_acceleration": initial.tolist(),
     }
-    for a, task in enumerate(tasks):
+    for a in range(runs):
         out["path_straightness"].append(
             float(chord[a]) / float(length[a]) if length[a] > 0.0 else None
         )
@@ -327,8 +327,33 @@ def human_likeness_batch(
             if at_rest or not offset[a] > onset[a]
             else (float(t_peak[a]) - float(onset[a])) / span
         )
-        target = _reach_target(task)
-        out["max_path_deviation"].append(
-            None if target is None else max_path_deviation(tip[:, :, a], target)
-        )
+    out["max_path_deviation"] = _max_path_deviations(tip, [_reach_target(task) for task in tasks])
+    return out
+
+
+def _max_path_deviations(
+    tip: FloatArray, targets: Sequence[FloatArray | None]
+) -> list[float | None]:
+    """`max_path_deviation` of every run of ``tip`` (K, 2, A) towards its target (None:
+    no target, no value), all runs at once."""
+    aimed = [a for a, target in enumerate(targets) if target is not None]
+    out: list[float | None] = [None] * len(targets)
+    if not aimed:
+        return out
+    p = tip[:, :, aimed]  # (K, 2, B)
+    start = p[0]
+    end = np.stack([np.asarray(targets[a], dtype=np.float64).reshape(2) for a in aimed], axis=-1)
+    chord = end - start  # (2, B)
+    length2 = chord[0] * chord[0] + chord[1] * chord[1]
+    still = length2 == 0.0
+    scale = np.where(still, 1.0, length2)
+    s = np.clip(
+        ((p[:, 0] - start[0]) * chord[0] + (p[:, 1] - start[1]) * chord[1]) / scale, 0.0, 1.0
+    )
+    s = np.where(still, 0.0, s)  # a target on the start: the distance from the start
+    dx = p[:, 0] - (start[0] + s * chord[0])
+    dy = p[:, 1] - (start[1] + s * chord[1])
+    deviation = np.sqrt(dx * dx + dy * dy).max(axis=0)
+    for b, a in enumerate(aimed):
+        out[a] = float(deviation[b])
     return out

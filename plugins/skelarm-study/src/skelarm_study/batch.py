@@ -21,6 +21,7 @@ log `run_scenario` gives for that run alone (the study tests check it per law).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Mapping
@@ -276,9 +277,9 @@ class _Arm:
         self.controller: Any = scenario.take_controller(
             s.dt, gravity=s.gravity, friction=s.friction
         )
-        self.extra = run_metadata(scenario, s)
-        self.extra["run"]["loop"] = "batched"
+        self.scenario = scenario
         # As simulate_controlled does: the controller is reset on the arm, then asked.
+        # (The template's log carries no metadata: `extra` goes to the arm's own log.)
         self.simulation = Simulation(
             scenario.skeleton,
             self.controller,
@@ -286,7 +287,6 @@ class _Arm:
             gravity=s.gravity,
             enforce_limits=s.enforce_limits,
             friction=s.friction,
-            extra=self.extra,
             integrator=s.integrator,
             limits=s.limits,
         )
@@ -294,6 +294,14 @@ class _Arm:
         integrator, limits = plant_codes(s.integrator, s.limits)
         self.codes = (integrator, limits if s.enforce_limits else NO_LIMITS)
         self.n = scenario.skeleton.num_joints
+
+    @functools.cached_property
+    def extra(self) -> dict[str, Any]:
+        """The metadata of the arm's log, as `run_scenario` embeds it (made when a log
+        is: most batched runs need none, and it holds a copy of the whole config)."""
+        extra = run_metadata(self.scenario, self.settings)
+        extra["run"]["loop"] = "batched"
+        return extra
 
     def key(self) -> tuple[Any, ...]:
         """Runs with equal keys share one batched loop."""

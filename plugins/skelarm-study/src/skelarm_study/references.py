@@ -47,19 +47,36 @@ CACHE_SIZE = 512
 Builder = Callable[[Task, Skeleton, float], JointReference]
 
 
+_PLAIN = frozenset({float, int, str, bool, type(None)})
+
+
+@functools.cache
+def _field_names(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in attrs.fields(cls))
+
+
 def fingerprint(value: Any) -> Hashable:
     """A hashable, exact key for plain config data, attrs objects and arrays."""
+    kind = type(value)
+    # The common exact types first (a reference key fingerprints a whole task per run).
+    if kind in _PLAIN:
+        return (kind.__name__, value)
+    if kind is np.ndarray:
+        return ("ndarray", value.dtype.str, value.shape, value.tobytes())
+    if kind is dict:
+        return ("map", *sorted((str(k), fingerprint(v)) for k, v in value.items()))
+    if kind is list or kind is tuple:
+        return ("seq", *(fingerprint(v) for v in value))
     if isinstance(value, np.ndarray):
         return ("ndarray", value.dtype.str, value.shape, value.tobytes())
-    if attrs.has(type(value)):
-        fields = attrs.fields(type(value))
-        return (type(value).__qualname__, *(fingerprint(getattr(value, f.name)) for f in fields))
+    if attrs.has(kind):
+        return (kind.__qualname__, *(fingerprint(getattr(value, n)) for n in _field_names(kind)))
     if isinstance(value, Mapping):
         return ("map", *sorted((str(k), fingerprint(v)) for k, v in value.items()))
     if isinstance(value, list | tuple):
         return ("seq", *(fingerprint(v) for v in value))
-    if isinstance(value, float | int | str | bool) or value is None:
-        return (type(value).__name__, value)
+    if isinstance(value, float | int | str | bool):
+        return (kind.__name__, value)
     if callable(value):
         return ("callable", id(value))
     return ("repr", repr(value))

@@ -81,16 +81,19 @@ def reach_metrics(log: StateLog, task: Task) -> dict[str, MetricValue]:
 
 
 def _batch_tip_speed(batch: RunBatch) -> np.ndarray:
-    """‖J(q) q̇‖ per frame and run (K, A): `jacobian`'s arithmetic with each run's lengths."""
-    q = np.moveaxis(batch.q, -1, 0)  # (A, K, n)
-    dq = np.moveaxis(batch.dq, -1, 0)
-    lengths = np.stack([model.lengths for model in batch.models])[:, None, None, :]
-    theta = np.cumsum(q, axis=-1)
-    seg = lengths * np.stack([np.cos(theta), np.sin(theta)], axis=-2)  # (A, K, 2, n)
-    rel = np.flip(np.cumsum(np.flip(seg, axis=-1), axis=-1), axis=-1)
-    J = np.stack([-rel[..., 1, :], rel[..., 0, :]], axis=-2)
-    velocity = np.einsum("akij,akj->aki", J, dq)
-    return np.hypot(velocity[..., 0], velocity[..., 1]).T
+    """‖J(q) q̇‖ per frame and run (K, A): `jacobian`'s arithmetic with each run's
+    lengths, on the (K, n, A) arrays as they are (no per-run copies)."""
+    lengths = np.stack([model.lengths for model in batch.models], axis=-1)  # (n, A)
+    theta = np.cumsum(batch.q, axis=1)
+    rel_x = np.flip(np.cumsum(np.flip(lengths * np.cos(theta), axis=1), axis=1), axis=1)
+    rel_y = np.flip(np.cumsum(np.flip(lengths * np.sin(theta), axis=1), axis=1), axis=1)
+    # J = [[-rel_y], [rel_x]] (2, n) per frame; J q̇ summed over joints in order.
+    vx = -rel_y[:, 0] * batch.dq[:, 0]
+    vy = rel_x[:, 0] * batch.dq[:, 0]
+    for j in range(1, batch.q.shape[1]):
+        vx = vx + -rel_y[:, j] * batch.dq[:, j]
+        vy = vy + rel_x[:, j] * batch.dq[:, j]
+    return np.hypot(vx, vy)
 
 
 def reach_metrics_batch(batch: RunBatch, tasks: Sequence[Task]) -> dict[str, list[MetricValue]]:
