@@ -47,6 +47,7 @@ __all__ = [
     "cached_on_disk",
     "compiled_here",
     "compiling",
+    "inline_kernel",
     "kernel",
     "materialize",
     "materialized",
@@ -58,6 +59,7 @@ __all__ = [
 _pending: list[LazyKernel] = []
 _hooks: list[Callable[[], None]] = []
 _jit: Callable[[Callable[..., Any]], Any] | None = None  # numba.njit(...) once materialized
+_inline: set[Callable[..., Any]] = set()  # the py_funcs of `inline_kernel`s
 
 CALL_BUDGET = 64
 """Calls of a kernel from Python that run as plain Python before numba is loaded: a
@@ -141,6 +143,26 @@ def kernel(
     return proxy
 
 
+def inline_kernel(func: Callable[..., Any]) -> Any:
+    """`kernel`, inlined by numba into every kernel that calls it (``inline="always"``).
+
+    For the small helpers a law calls once per arm and step: a call that passes arrays
+    costs their reference counting (a runtime call per array, each way), more than a
+    two-link helper's own arithmetic; inlined, numba drops those pairs. The caller's
+    code (and its on-disk cache) then holds the helper's body.
+    """
+    _inline.add(func)
+    if _jit is not None:
+        return _jit_inline(func)
+    return kernel(func)
+
+
+def _jit_inline(func: Callable[..., Any]) -> Any:
+    import numba
+
+    return numba.njit(cache=True, nogil=True, inline="always")(func)
+
+
 def on_materialize(hook: Callable[[], None]) -> None:
     """Call ``hook()`` once numba is imported, before the kernels become dispatchers
     (now, if that has happened): for what a kernel needs from numba itself, e.g. a
@@ -168,7 +190,8 @@ def materialize() -> None:
         hook()
     _hooks.clear()
     for proxy in _pending:
-        proxy.dispatcher = jit(proxy.py_func)
+        func = proxy.py_func
+        proxy.dispatcher = _jit_inline(func) if func in _inline else jit(func)
     # Replace the proxies wherever a module holds one: in the kernel modules themselves
     # and in every module that imported a kernel by name.
     for module in list(sys.modules.values()):
