@@ -25,7 +25,15 @@ from skelarm import (
     tip_position,
 )
 from skelarm.config import load_toml
-from skelarm_ctrl_mpc import MPCProblem, shift_into, shift_warm_start, solve_mpc, workspace_size
+from skelarm_ctrl_mpc import (
+    MPCProblem,
+    shift_into,
+    shift_warm_start,
+    solve_mpc,
+    solve_mpc_condensed,
+    solve_mpc_riccati,
+    workspace_size,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 REGISTRY = Registry.from_plugins(skelarm_tasks_reaching.plugin, skelarm_ctrl_mpc.plugin)
@@ -310,13 +318,14 @@ def test_shipped_examples_reach_the_same_optimum_with_both_solvers(
     assert np.all(staged["converged"] == 1.0)
     tau_max = _example(arm, controller, "riccati")["controller"]["tau_max"]
     assert np.all(np.abs(staged["tau"]) <= tau_max)
-    # The one compiled specialisation serves the compiled law on both loop paths and
-    # MPCProblem.solve (issue 16: no second compile for read-only arrays).
+    # One compiled specialisation per solver serves the compiled law on both loop paths
+    # and MPCProblem.solve (issue 16: no second compile for read-only arrays).
     scenario = scenario_from_config(_example(arm, controller, "riccati"), registry=REGISTRY)
     python = run_scenario(scenario, python_loop=True)
     assert compare_logs(python, staged, skip=("solve_time",)) == []
     assert staged.extra["run"]["loop"] == "compiled"
-    assert len(solve_mpc.signatures) == 1
+    assert len(solve_mpc_riccati.signatures) == 1
+    assert len(solve_mpc_condensed.signatures) == 1
 
 
 def test_riccati_rerun_is_bit_identical_apart_from_solve_time() -> None:

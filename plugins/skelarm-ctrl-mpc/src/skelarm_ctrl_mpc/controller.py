@@ -21,9 +21,9 @@ from skelarm_ctrl_mpc.law import (
     ITERATIONS,
     SOLVED,
     STATUS,
+    law_function,
     law_sizes,
     mpc_finish,
-    mpc_law,
     mpc_prepare,
     mpc_update,
     params_views,
@@ -276,7 +276,7 @@ class JointSpaceMPC(Controller):
         feedforward = self.tau_reference == "feedforward"
         params[:HEADER] = [n, N, mode, feedforward, pb.model.base_length, floats, ints, 0.0]
         law = CompiledLaw(
-            mpc_law,
+            law_function(pb.solver),
             mpc_update,
             params=params,
             state=np.zeros(sizes[1]),

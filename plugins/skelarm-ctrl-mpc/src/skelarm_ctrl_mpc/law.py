@@ -1,8 +1,10 @@
 """The MPC control law as compiled functions (the `skelarm.compiled` protocol).
 
 `mpc_law` is one receding-horizon step: look the reference up over the horizon, solve
-the horizon problem (`solve_mpc`) from the warm start and the measured state, apply
-the first torque, log the channels. `mpc_update` hands the solution to the next step:
+the horizon problem (`solve_mpc_riccati`; `mpc_law_condensed` calls
+`solve_mpc_condensed` — `law_function` picks one in Python, so a run compiles one
+solver) from the warm start and the measured state, apply the first torque, log the
+channels. `mpc_update` hands the solution to the next step:
 τ_{−1} ← τ_0 and the warm start ← the solution shifted by one step. `JointSpaceMPC`'s
 Python `control`/`update` and the compiled run loop both call these very functions.
 
@@ -25,7 +27,7 @@ The solution reaches `mpc_update` through ``work`` (the protocol's scratch array
 persists between calls in every loop): the law leaves ``state`` alone, so calling it
 twice without an update gives the same torque twice.
 
-Every array handed to `solve_mpc` is a C-contiguous writable float64 view (int64 for
+Every array handed to the solver is a C-contiguous writable float64 view (int64 for
 its integer work) — the types `MPCProblem.solve` passes — so the solver is compiled
 (or loaded from numba's cache) once, whichever path calls it.
 """
@@ -33,13 +35,20 @@ its integer work) — the types `MPCProblem.solve` passes — so the solver is c
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from skelarm.compiled import compiled_function
 from skelarm.kernels import rnea_into
 from skelarm_ctrl_mpc.clock import monotonic
-from skelarm_ctrl_mpc.solver import _tip, solve_mpc
+from skelarm_ctrl_mpc.solver import (
+    SOLVER_CONDENSED,
+    SOLVERS,
+    _tip,
+    solve_mpc_condensed,
+    solve_mpc_riccati,
+)
 
 __all__ = [
     "COST",
@@ -48,9 +57,11 @@ __all__ = [
     "PENDING",
     "SOLVED",
     "STATUS",
+    "law_function",
     "law_sizes",
     "mpc_finish",
     "mpc_law",
+    "mpc_law_condensed",
     "mpc_prepare",
     "mpc_update",
     "params_views",
@@ -227,25 +238,53 @@ def mpc_finish(solve_time, params, state, work, tau, chan):
 
 
 @compiled_function
-def mpc_law(t, P, q, dq, params, state, ref, work, tau, chan):
-    """One receding-horizon step: prepare, `solve_mpc`, finish (the protocol's ``law``).
-
-    ``solve_time`` is the wall-clock time of the `solve_mpc` call alone.
-    """
-    mpc_prepare(t, q, dq, params, state, ref, work)
-    Pw, weights, lo, hi, gravity, friction, settings, target = params_views(params)
+def _solver_arguments(params, state, work):
+    """The 20 arguments of the solver (`solve_mpc`), views of the law's arrays."""
+    P, weights, lo, hi, gravity, friction, settings, target = params_views(params)
     _, tau_prev, _ = state_views(params, state)
     q0, dq0, Qr, DQr, Tr, U, Q, DQ, _, _, _, _, swork, siwork = work_views(params, work)
-    start = monotonic()
-    cost, iterations, status = solve_mpc(
-        Pw, params[4], weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr,
+    return (
+        P, params[4], weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr,
         target, tau_prev, U, Q, DQ, swork, siwork,
     )  # fmt: skip
-    elapsed = monotonic() - start
-    work[COST] = cost
-    work[ITERATIONS] = iterations
-    work[STATUS] = status
+
+
+@compiled_function
+def _record(result, elapsed, params, state, work, tau, chan):
+    """The solver's (cost, iterations, status) into ``work``, then `mpc_finish`."""
+    work[COST] = result[0]
+    work[ITERATIONS] = result[1]
+    work[STATUS] = result[2]
     mpc_finish(elapsed, params, state, work, tau, chan)
+
+
+# The two laws differ in the solver they call only (`law_function` picks one in Python,
+# so a run compiles one solver). ``solve_time`` is the wall-clock time of that call.
+@compiled_function
+def mpc_law(t, P, q, dq, params, state, ref, work, tau, chan):
+    """One receding-horizon step with the Riccati solver: `mpc_prepare`,
+    `solve_mpc_riccati`, `mpc_finish` (the protocol's ``law``)."""
+    mpc_prepare(t, q, dq, params, state, ref, work)
+    arguments = _solver_arguments(params, state, work)
+    start = monotonic()
+    result = solve_mpc_riccati(*arguments)
+    _record(result, monotonic() - start, params, state, work, tau, chan)
+
+
+@compiled_function
+def mpc_law_condensed(t, P, q, dq, params, state, ref, work, tau, chan):
+    """`mpc_law` with the condensed solver (`solve_mpc_condensed`)."""
+    mpc_prepare(t, q, dq, params, state, ref, work)
+    arguments = _solver_arguments(params, state, work)
+    start = monotonic()
+    result = solve_mpc_condensed(*arguments)
+    _record(result, monotonic() - start, params, state, work, tau, chan)
+
+
+def law_function(solver: str) -> Any:
+    """The law of one solver (``"riccati"``: `mpc_law`, ``"condensed"``:
+    `mpc_law_condensed`): chosen here, in Python, so a run compiles only its solver."""
+    return mpc_law_condensed if SOLVERS.index(solver) == SOLVER_CONDENSED else mpc_law
 
 
 @compiled_function

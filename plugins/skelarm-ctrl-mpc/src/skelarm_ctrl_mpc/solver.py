@@ -55,6 +55,9 @@ __all__ = [
     "shift_into",
     "shift_warm_start",
     "solve_mpc",
+    "solve_mpc_condensed",
+    "solve_mpc_riccati",
+    "solver_function",
     "workspace_size",
 ]
 
@@ -801,34 +804,13 @@ def _next_shift(shift, scale):
 
 
 @_jit
-def _direction(
-    solver, mode, P, base, w, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, g, friction,
-    U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp,
-    itmp,
-):  # fmt: skip
-    """One Gauss–Newton direction at U (with its rollout Q, DQ): the exact gradient
-    ``grad``, the active set (``free`` 0 where τ sits on a bound with the gradient
-    pushing outward), and the projected GN step ``d`` (zero on the active set).
-
-    Returns (number of free torques, ok): ok False if even the shifted GN Hessian
-    could not be factored. Both solvers compute the same step; ``solver`` picks how.
-    """
+def _active_set(U, lo, hi, grad, d, free, idx):
+    """Mark ``free`` 0 where τ sits on a bound with the gradient pushing outward (1
+    elsewhere), zero the step ``d``, list the free torques in ``idx``; returns their count."""
     N, n = U.shape
-    m_all = N * n
-    if solver == SOLVER_CONDENSED:
-        _gauss_newton_system(
-            mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
-            friction, True, S, grad, H, tmp,
-        )  # fmt: skip
-    else:
-        _linearize(
-            mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
-            friction, A, B, lx, Wx, gu, qp, tmp,
-        )  # fmt: skip
-        _adjoint_gradient(A, B, lx, gu, qp, grad, tmp)
-    Uf = U.reshape(m_all)
+    Uf = U.reshape(N * n)
     m = 0
-    for a in range(m_all):
+    for a in range(N * n):
         i = a % n
         at_lo = Uf[a] <= lo[i] and grad[a] > 0.0
         at_hi = Uf[a] >= hi[i] and grad[a] < 0.0
@@ -837,29 +819,66 @@ def _direction(
         if free[a]:
             idx[m] = a
             m += 1
+    return m
+
+
+# The two ways to one Gauss–Newton direction at U (with its rollout Q, DQ): the exact
+# gradient ``grad``, the active set (``free``, `_active_set`) and the projected GN step
+# ``d`` (zero on the active set). Both take the same arguments (each ignores the other's
+# work arrays) and return (number of free torques, ok): ok False if even the shifted GN
+# Hessian could not be factored. A tiny Levenberg shift rescues a singular GN Hessian
+# (all torque weights zero and a saturated arm). `_solve` is handed one of them: the
+# choice is made in Python, so only the solver in use is compiled.
+@_jit
+def _condensed_direction(
+    mode, P, base, w, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, g, friction,
+    U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp,
+    itmp,
+):  # fmt: skip
+    """The dense (N n)² Gauss–Newton system, one Cholesky factorisation of H_FF."""
+    _gauss_newton_system(
+        mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+        friction, True, S, grad, H, tmp,
+    )  # fmt: skip
+    m = _active_set(U, lo, hi, grad, d, free, idx)
     if m == 0:
         return 0, True
-    # A tiny Levenberg shift rescues a singular GN Hessian (all torque weights zero
-    # and a saturated arm).
     shift = 0.0
-    if solver == SOLVER_CONDENSED:
-        scale = 0.0
+    scale = 0.0
+    for x in range(m):
+        scale = max(scale, H[idx[x], idx[x]])
+    for _attempt in range(12):
         for x in range(m):
-            scale = max(scale, H[idx[x], idx[x]])
-        for _attempt in range(12):
+            for y in range(m):
+                L[x, y] = H[idx[x], idx[y]]
+            L[x, x] += shift
+        if _cholesky_factor(L, m):
             for x in range(m):
-                for y in range(m):
-                    L[x, y] = H[idx[x], idx[y]]
-                L[x, x] += shift
-            if _cholesky_factor(L, m):
-                for x in range(m):
-                    rhs[x] = -grad[idx[x]]
-                _cholesky_substitute(L, m, rhs, sol)
-                for x in range(m):
-                    d[idx[x]] = sol[x]
-                return m, True
-            shift = _next_shift(shift, scale)
-        return m, False
+                rhs[x] = -grad[idx[x]]
+            _cholesky_substitute(L, m, rhs, sol)
+            for x in range(m):
+                d[idx[x]] = sol[x]
+            return m, True
+        shift = _next_shift(shift, scale)
+    return m, False
+
+
+@_jit
+def _riccati_direction(
+    mode, P, base, w, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, g, friction,
+    U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp,
+    itmp,
+):  # fmt: skip
+    """Stage-wise: the linearisation, the adjoint gradient and a Riccati recursion."""
+    _linearize(
+        mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+        friction, A, B, lx, Wx, gu, qp, tmp,
+    )  # fmt: skip
+    _adjoint_gradient(A, B, lx, gu, qp, grad, tmp)
+    m = _active_set(U, lo, hi, grad, d, free, idx)
+    if m == 0:
+        return 0, True
+    shift = 0.0
     for _attempt in range(12):
         ok, scale = _riccati_backward(
             w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
@@ -947,9 +966,12 @@ def solve_mpc(
 ):  # fmt: skip
     """Solve one MPC step in compiled code: minimise J over lo ≤ τ ≤ hi from the guess U.
 
-    The entry point for other ``numba.njit`` code (the compiled run loop) and the one
-    `MPCProblem.solve` calls. No allocation proportional to the problem, no Python,
-    nothing checked but the workspace size — pass float64 C-contiguous writable arrays
+    The entry point for other ``numba.njit`` code, with the solver chosen at run time by
+    ``settings[1]`` — so compiling it compiles both solvers. Code that knows its solver
+    (`MPCProblem.solve`, the MPC law) calls `solve_mpc_riccati` or `solve_mpc_condensed`
+    (`solver_function`), same arguments, and compiles only that one.
+
+    No allocation proportional to the problem, no Python, nothing checked but the workspace size — pass float64 C-contiguous writable arrays
     (int64 for ``iwork``). n joints, N = U.shape[0] steps:
 
     * P (n, 7) ``model.packed``; base: ``model.base_length`` (float);
@@ -967,72 +989,144 @@ def solve_mpc(
     Returns (cost J, iterations, status: 0 converged, 1 max_iter, 2 stalled). Bit-for-bit
     deterministic: the same inputs give the same outputs.
     """
+    if int(settings[1]) == SOLVER_CONDENSED:
+        return solve_mpc_condensed(
+            P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr,
+            target, tau_prev, U, Q, DQ, work, iwork,
+        )  # fmt: skip
+    return solve_mpc_riccati(
+        P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+        tau_prev, U, Q, DQ, work, iwork,
+    )  # fmt: skip
+
+
+@_jit
+def solve_mpc_riccati(
+    P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+    tau_prev, U, Q, DQ, work, iwork,
+):  # fmt: skip
+    """`solve_mpc` with the Riccati solver (``settings[1]`` must be 1)."""
+    cost, max_iter, direction_args, search_args = _begin(
+        P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+        tau_prev, U, Q, DQ, work, iwork,
+    )  # fmt: skip
+    status = _RUNNING
+    iterations = 0
+    while status == _RUNNING and iterations < max_iter:
+        iterations += 1
+        m, ok = _riccati_direction(*direction_args)
+        status, cost = _search(m, ok, cost, *search_args)
+    return cost, iterations, STATUS_MAX_ITER if status == _RUNNING else status
+
+
+@_jit
+def solve_mpc_condensed(
+    P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+    tau_prev, U, Q, DQ, work, iwork,
+):  # fmt: skip
+    """`solve_mpc` with the condensed solver (``settings[1]`` must be 0); the same
+    iteration as `solve_mpc_riccati` (`_begin`, `_search`), its steps from
+    `_condensed_direction`."""
+    cost, max_iter, direction_args, search_args = _begin(
+        P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+        tau_prev, U, Q, DQ, work, iwork,
+    )  # fmt: skip
+    status = _RUNNING
+    iterations = 0
+    while status == _RUNNING and iterations < max_iter:
+        iterations += 1
+        m, ok = _condensed_direction(*direction_args)
+        status, cost = _search(m, ok, cost, *search_args)
+    return cost, iterations, STATUS_MAX_ITER if status == _RUNNING else status
+
+
+def solver_function(solver: str) -> Any:
+    """The compiled `solve_mpc` of one solver (``"riccati"`` or ``"condensed"``):
+    `solve_mpc_riccati` or `solve_mpc_condensed`, looked up when called (so a caller
+    gets numba's dispatcher once the kernels are materialized)."""
+    return globals()[f"solve_mpc_{SOLVERS[SOLVERS.index(solver)]}"]
+
+
+_RUNNING = -1
+"""`_search`'s status while the iteration goes on."""
+
+
+@_jit
+def _begin(
+    P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+    tau_prev, U, Q, DQ, work, iwork,
+):  # fmt: skip
+    """Start a solve: project the warm start U onto the box, roll it out, cost it.
+
+    Returns (cost, max_iter, the arguments of a direction function — `_riccati_direction`
+    or `_condensed_direction` —, the arguments of `_search` after its first three).
+    """
     N, n = U.shape
-    m_all = N * n
     mode = int(settings[0])
-    solver = int(settings[1])
     dt = settings[2]
-    max_iter = int(settings[3])
     has_prev = settings[4] != 0.0
-    views = _views(work, iwork, N, n, solver)
+    views = _views(work, iwork, N, n, int(settings[1]))
     Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[:19]
     tmp, free, idx, itmp, DDQ, DDQt = views[19:]
     _project(U, lo, hi)
     _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ)
     cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
-    status = STATUS_MAX_ITER
-    iterations = 0
+    direction_args = (
+        mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, gravity,
+        friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx,
+        Kp, kf, tmp, itmp,
+    )  # fmt: skip
+    search_args = (
+        mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr, DQr, Tr, target,
+        tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
+    )  # fmt: skip
+    return cost, int(settings[3]), direction_args, search_args
+
+
+@_jit
+def _search(
+    m, ok, cost, mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr, DQr, Tr,
+    target, tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
+):  # fmt: skip
+    """One iteration after its direction (m free torques, ok): the convergence tests,
+    then backtracking along the projected arc clip(U + α d) until Armijo's condition
+    holds, and the accepted point into U, Q, DQ, DDQ. Returns (status, cost): `_RUNNING`
+    to go on, else the final status."""
+    if m == 0:
+        return STATUS_CONVERGED, cost
+    if not ok:
+        return STATUS_STALLED, cost
+    N, n = U.shape
+    m_all = N * n
+    decrement = 0.0
+    for a in range(m_all):
+        decrement -= grad[a] * d[a]
+    if decrement <= _DECREMENT_TOL * cost:
+        return STATUS_CONVERGED, cost
     Uf = U.reshape(m_all)
     Utf = Ut.reshape(m_all)
-    while iterations < max_iter:
-        iterations += 1
-        m, ok = _direction(
-            solver, mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi,
-            dt, gravity, friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
-            Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
-        )  # fmt: skip
-        if m == 0:
-            status = STATUS_CONVERGED
-            break
-        if not ok:
-            status = STATUS_STALLED
-            break
-        decrement = 0.0
+    alpha = 1.0
+    for _bt in range(_MAX_BACKTRACKS):
         for a in range(m_all):
-            decrement -= grad[a] * d[a]
-        if decrement <= _DECREMENT_TOL * cost:
-            status = STATUS_CONVERGED
-            break
-        # Backtracking along the projected arc clip(U + α d).
-        alpha = 1.0
-        accepted = False
-        trial = cost
-        for _bt in range(_MAX_BACKTRACKS):
-            for a in range(m_all):
-                Utf[a] = Uf[a] + alpha * d[a]
-            _project(Ut, lo, hi)
-            slope = 0.0
-            for a in range(m_all):
-                slope += grad[a] * (Utf[a] - Uf[a])
-            _rollout(P, q0, dq0, Ut, dt, gravity, friction, Qt, DQt, DDQt)
-            trial = _total_cost(
-                mode, P, base, weights, Qt, DQt, Qr, DQr, target, Ut, Tr, tau_prev, has_prev
-            )
-            if trial <= cost + _ARMIJO * slope:
-                accepted = True
-                break
-            alpha *= 0.5
-        if not accepted:
-            # No decrease is representable any more: optimal to rounding if the model
-            # predicted almost nothing, stalled otherwise.
-            status = STATUS_CONVERGED if decrement <= 1e-6 * (1.0 + cost) else STATUS_STALLED
-            break
-        U[:, :] = Ut
-        Q[:, :] = Qt
-        DQ[:, :] = DQt
-        DDQ[:, :] = DDQt
-        cost = trial
-    return cost, iterations, status
+            Utf[a] = Uf[a] + alpha * d[a]
+        _project(Ut, lo, hi)
+        slope = 0.0
+        for a in range(m_all):
+            slope += grad[a] * (Utf[a] - Uf[a])
+        _rollout(P, q0, dq0, Ut, dt, gravity, friction, Qt, DQt, DDQt)
+        trial = _total_cost(
+            mode, P, base, weights, Qt, DQt, Qr, DQr, target, Ut, Tr, tau_prev, has_prev
+        )
+        if trial <= cost + _ARMIJO * slope:
+            U[:, :] = Ut
+            Q[:, :] = Qt
+            DQ[:, :] = DQt
+            DDQ[:, :] = DDQt
+            return _RUNNING, trial
+        alpha *= 0.5
+    # No decrease is representable any more: optimal to rounding if the model predicted
+    # almost nothing, stalled otherwise.
+    return (STATUS_CONVERGED if decrement <= 1e-6 * (1.0 + cost) else STATUS_STALLED), cost
 
 
 @_jit
@@ -1048,11 +1142,18 @@ def _step_at(
     grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[3:19]
     tmp, free, idx, itmp, DDQ, _ = views[19:]
     _rollout(P, q0, dq0, U, settings[2], gravity, friction, Q, DQ, DDQ)
-    _, ok = _direction(
-        solver, int(settings[0]), P, base, weights, Qr, DQr, Tr, target, tau_prev,
-        settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, grad, d, free,
-        S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
-    )  # fmt: skip
+    if solver == SOLVER_CONDENSED:
+        _, ok = _condensed_direction(
+            int(settings[0]), P, base, weights, Qr, DQr, Tr, target, tau_prev,
+            settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, grad, d,
+            free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+        )  # fmt: skip
+    else:
+        _, ok = _riccati_direction(
+            int(settings[0]), P, base, weights, Qr, DQr, Tr, target, tau_prev,
+            settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, grad, d,
+            free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+        )  # fmt: skip
     grad_out[:] = grad
     step_out[:] = d
     free_out[:] = free
@@ -1235,7 +1336,7 @@ class MPCProblem:
         at the previous step (for ``dtau_weight``; None: no Δτ term at k = 0).
         """
         self._load(q, dq, warm_start, q_ref, dq_ref, tau_ref, target, tau_prev)
-        cost, iterations, status = solve_mpc(*self.solver_arguments())
+        cost, iterations, status = solver_function(self.solver)(*self.solver_arguments())
         return SolveResult(
             tau=self._U.copy(),
             q=self._Q.copy(),
