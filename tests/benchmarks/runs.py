@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 import skelarm_ctrl_mpc.law as mpc_law
 from skelarm import ConfigError, Simulation, load_scenario, run_metrics, run_scenario
 from skelarm.scenario import Scenario
-from skelarm_ctrl_mpc import solve_mpc
+from skelarm_ctrl_mpc import solve_mpc_riccati
 
 FloatArray = NDArray[np.float64]
 REPO = Path(__file__).resolve().parents[2]
@@ -290,109 +290,109 @@ def bench_row(scenario_name: str, controller: str, repeats: int) -> dict[str, An
 
 
 @numba.njit  # not cached: numba's cache cannot serve a function of a script
-def _solve_all(arguments, q0, dq0, Qr, DQr, Tr, tau_prev, U, Q, DQ):
-    """`solve_mpc` on every recorded problem (row k of each array: step k's inputs)."""
-    P, base, weights, lo, hi, gravity, friction, settings, target, work, iwork = arguments
+def _replay(arguments, q0, dq0, Qr, DQr, Tr, tau_prev, U, solve):
+    """Step k's solver inputs (row k of each array) into the law's own solver arrays
+    (``arguments``: `mpc_law`'s 20 views of its params, state and work), then, if
+    ``solve``, `solve_mpc_riccati` on them — the very call the law makes, on the same
+    memory. Returns the iterations taken."""
+    P, base, weights, lo, hi, gravity, friction, settings = arguments[:8]
+    q0v, dq0v, Qrv, DQrv, Trv, target, prev, Uv, Qv, DQv, work, iwork = arguments[8:]
+    iterations = 0
     for k in range(U.shape[0]):
-        solve_mpc(
-            P, base, weights, lo, hi, gravity, friction, settings, q0[k], dq0[k], Qr[k],
-            DQr[k], Tr[k], target, tau_prev[k], U[k], Q[k], DQ[k], work, iwork,
-        )  # fmt: skip
+        q0v[:] = q0[k]
+        dq0v[:] = dq0[k]
+        Qrv[:, :] = Qr[k]
+        DQrv[:, :] = DQr[k]
+        Trv[:, :] = Tr[k]
+        prev[:] = tau_prev[k]
+        Uv[:, :] = U[k]
+        if solve:
+            iterations += solve_mpc_riccati(
+                P, base, weights, lo, hi, gravity, friction, settings, q0v, dq0v, Qrv, DQrv,
+                Trv, target, prev, Uv, Qv, DQv, work, iwork,
+            )[1]  # fmt: skip
+    return iterations
 
 
 def _recorded_problems(path: Path, table: Path, seconds: float) -> tuple[Any, ...]:
     """Every step's solver inputs of an MPC run (the Python loop: the same law, the same
-    solves as the compiled run), with the solver's constant arguments."""
+    solves as the compiled run), and the law's solver arguments (its views)."""
     scenario = load_scenario(path, controller=table)
     controller = scenario.build_controller()
     law = controller.compiled_law()
     sim = Simulation(scenario.skeleton, controller, dt=scenario.simulator.dt)
-    params_views, state_views, work_views = (
-        mpc_law.params_views,
-        mpc_law.state_views,
-        mpc_law.work_views,
-    )
-    P, weights, lo, hi, gravity, friction, settings, target = params_views(law.params)
-    _, tau_prev, warm = state_views(law.params, law.state)
-    q0, dq0, Qr, DQr, Tr, *_, work, iwork = work_views(law.params, law.work)
+    arguments = mpc_law._solver_arguments(law.params, law.state, law.work)
     rows: list[list[FloatArray]] = []
     for _ in range(round(seconds / scenario.simulator.dt)):
-        sim.step()  # update (the warm start), then the law; state is the law's input still
-        rows.append(
-            [q0.copy(), dq0.copy(), Qr.copy(), DQr.copy(), Tr.copy(), tau_prev.copy(), warm.copy()]
-        )
+        sim.step()  # update (the warm start), then the law; its inputs are still in place
+        q0, dq0, Qr, DQr, Tr, _, tau_prev = arguments[8:15]
+        rows.append([a.copy() for a in (q0, dq0, Qr, DQr, Tr, tau_prev)])
+        # The warm start the law solved from is in the state (U now holds the solution).
+        rows[-1].append(mpc_law.state_views(law.params, law.state)[2].copy())
     stacked = [np.ascontiguousarray(np.stack(column)) for column in zip(*rows, strict=True)]
-    q0s, dq0s, Qrs, DQrs, Trs, prevs, Us = stacked
-    constants = (
-        P,
-        float(law.params[4]),
-        weights,
-        lo,
-        hi,
-        gravity,
-        friction,
-        settings,
-        target,
-        work,
-        iwork,
-    )
-    return constants, q0s, dq0s, Qrs, DQrs, Trs, prevs, Us
+    return arguments, *stacked
 
 
 def mpc_overhead(repeats: int) -> None:
     """MPC's per-step cost beyond its solve, on the seed reach (compiled loop).
 
-    A marginal cost in thread CPU time (the machine is shared): the compiled run at
-    twice the task's duration minus the run at its duration, less the `solve_mpc` calls
-    of the extra steps replayed alone in a compiled loop (the very problems the run
-    solved, recorded from the Python loop of the same law), per extra step. What a run
-    costs once (building the log, metadata) cancels; what is left is the loop, the
-    plant step, the recording and the law's own work around the solver.
+    "Beyond the solve" is everything a step of the compiled run costs but the
+    `solve_mpc_riccati` call inside `mpc_law`: the loop, the plant step, the recording,
+    the law's own work around the solver (`mpc_update`, `mpc_prepare`, the clock,
+    `mpc_finish`). Measured as marginal costs, in thread CPU time, per extra step:
+
+    * the run: the compiled run at twice the task's duration minus the run at its
+      duration (what a run costs once — building the log, metadata — cancels);
+    * the solve: the extra steps' solver calls replayed (`_replay`) on the law's own
+      arrays — the very problems the run solved, recorded from the Python loop of the
+      same law, copied into the views the law hands the solver — minus the same replay
+      without the solver calls (the copying).
+
+    The replay must use the law's own arrays: the same problems solved in other arrays
+    (one row per step of a recorded table) run up to 2x faster on this machine, so a
+    replay there undercounts the solve and reads as 15-30 µs "beyond" it. Every term is
+    timed in each repeat, interleaved; the fastest and the median of the per-repeat
+    differences are printed (another job on the sibling hardware thread inflates even
+    CPU time by up to 2x, at random).
     """
     path = EXAMPLES / "reach.toml"
     table = EXAMPLES / "controllers" / "mpc.toml"
     duration = load_scenario(path, controller=table).task.duration
-    constants, *recorded = _recorded_problems(path, table, 2 * duration)
+    arguments, *recorded = _recorded_problems(path, table, 2 * duration)
     steps = len(recorded[0])
     first = steps // 2  # the extra steps of the longer run
+    extra = [np.ascontiguousarray(a[first:]) for a in recorded]
 
-    def replay() -> None:
-        # Fresh copies: each solve overwrites its U (the warm start) with the solution.
-        arrays = [np.ascontiguousarray(a[first:]) for a in recorded]
-        Q = np.empty_like(arrays[2])
-        DQ = np.empty_like(arrays[2])
-        _solve_all(constants, *arrays[:5], arrays[5], arrays[6], Q, DQ)
+    def replay(solve: bool) -> int:
+        return int(_replay(arguments, *extra, solve))
 
     def run(seconds: float) -> tuple[float, str]:
         scenario = load_scenario(path, controller=table)
         elapsed, log = _cpu(lambda: run_scenario(scenario, duration=seconds))
         return elapsed, log.extra["run"]["loop"]
 
-    replay()  # compile (or load) the replay loop
+    replay(True)  # compile the replay loop
+    replay(False)
     run(duration)
     print()
-    shorts, longs, solves = [], [], []
+    overheads, per_steps, solves = [], [], []
+    count = steps - first
     for _ in range(repeats):
         gc.collect()
         short, loop = run(duration)
         long, _ = run(2 * duration)
-        solve, _ = _cpu(replay)
-        shorts.append(short)
-        longs.append(long)
-        solves.append(solve)
-    extra = steps - first
-    # On a shared machine another job on the sibling hardware thread inflates even CPU
-    # time by up to 2x, at random: the fastest repeat of each is the estimate of its
-    # cost, the medians are shown as a spread.
+        solve, _ = _cpu(lambda: replay(True))
+        copy, _ = _cpu(lambda: replay(False))
+        per_steps.append((long - short) / count * 1e6)
+        solves.append((solve - copy) / count * 1e6)
+        overheads.append(per_steps[-1] - solves[-1])
     for label, pick in (("fastest", min), ("median", statistics.median)):
-        per_step = (pick(longs) - pick(shorts)) / extra * 1e6
-        solve = pick(solves) / extra * 1e6
-        overhead = per_step - solve
+        overhead = pick(overheads)
         ok = overhead <= MPC_OVERHEAD_TARGET_US
         print(
             f"mpc on reach ({loop} loop, thread CPU time, {label} of {repeats}): "
-            f"{per_step:.1f} µs per step, the solve {solve:.1f} µs, beyond it {overhead:.2f} µs "
-            f"(target <= {MPC_OVERHEAD_TARGET_US} µs: {'ok' if ok else 'MISSED'})"
+            f"{pick(per_steps):.1f} µs per step, the solve {pick(solves):.1f} µs, beyond it "
+            f"{overhead:.2f} µs (target <= {MPC_OVERHEAD_TARGET_US} µs: {'ok' if ok else 'MISSED'})"
         )
 
 
