@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+import skelarm_ctrl_mpc.law as mpc_law
 import skelarm_ctrl_mpc.plugin
+import skelarm_ctrl_mpc.solver as mpc_solver
 import skelarm_tasks_reaching.plugin
 from skelarm import (
     ArmModel,
@@ -347,3 +349,20 @@ def test_a_swapped_solver_runs_the_python_loop_around_the_same_law() -> None:
     assert plain.extra["run"]["loop"] == "compiled" and swapped.extra["run"]["loop"] == "python"
     assert compare_logs(plain, swapped, skip=VOLATILE_CHANNELS) == []
     assert np.all(swapped["solve_time"] > 0)
+
+
+@pytest.mark.parametrize("solver", ["riccati", "condensed"])
+def test_the_solver_is_chosen_in_python_so_a_run_compiles_only_its_own(solver: str) -> None:
+    # The compiled loop gets the law of the configured solver, which calls that solver
+    # alone (solve_mpc, which reads the solver at run time, would compile both).
+    mpc = _build({"solver": solver}, Skeleton(_arm(), Q0))
+    law = mpc.compiled_law()
+    assert law is not None
+    expected = mpc_law.mpc_law if solver == "riccati" else mpc_law.mpc_law_condensed
+    assert law.law is expected is mpc_law.law_function(solver)
+    assert mpc_solver.solver_function(solver) is getattr(mpc_solver, f"solve_mpc_{solver}")
+    names = law.law.py_func.__code__.co_names
+    assert f"solve_mpc_{solver}" in names
+    assert "solve_mpc" not in names
+    other = "condensed" if solver == "riccati" else "riccati"
+    assert f"solve_mpc_{other}" not in names

@@ -91,6 +91,8 @@ def law_sizes(
 
 @compiled_function
 def _take(array, at, size):
+    # Callers pass int(...) for constants: a literal argument (0, 2) would make numba
+    # compile one more specialisation of this per constant.
     return array[at : at + size], at + size
 
 
@@ -98,15 +100,15 @@ def _take(array, at, size):
 def params_views(params):
     """(P (n, 7), weights (6, n), lo, hi, gravity, friction, settings, target) of ``params``."""
     n = int(params[0])
-    at = HEADER
+    at = int(HEADER)
     P, at = _take(params, at, 7 * n)
     weights, at = _take(params, at, 6 * n)
     lo, at = _take(params, at, n)
     hi, at = _take(params, at, n)
-    gravity, at = _take(params, at, 2)
+    gravity, at = _take(params, at, int(2))  # noqa: UP018, RUF046
     friction, at = _take(params, at, n)
-    settings, at = _take(params, at, 5)
-    target, at = _take(params, at, 2)
+    settings, at = _take(params, at, int(5))  # noqa: UP018, RUF046
+    target, at = _take(params, at, int(2))  # noqa: UP018, RUF046
     if at > params.shape[0]:
         raise ValueError("mpc law: params shorter than law_sizes")
     return P.reshape((n, 7)), weights.reshape((6, n)), lo, hi, gravity, friction, settings, target
@@ -117,7 +119,7 @@ def state_views(params, state):
     """(t0 (1,), τ_{−1} (n,), the warm start (N, n)) of ``state``."""
     n = int(params[0])
     N = int(params[1])
-    t0, at = _take(state, 0, 1)
+    t0, at = _take(state, int(0), int(1))  # noqa: UP018, RUF046
     tau_prev, at = _take(state, at, n)
     warm, at = _take(state, at, N * n)
     if at > state.shape[0]:
@@ -131,7 +133,7 @@ def work_views(params, work):
     iwork (int64)) of ``work``."""
     n = int(params[0])
     N = int(params[1])
-    at = _SLOTS
+    at = int(_SLOTS)
     q0, at = _take(work, at, n)
     dq0, at = _take(work, at, n)
     Qr, at = _take(work, at, (N + 1) * n)
@@ -140,10 +142,10 @@ def work_views(params, work):
     U, at = _take(work, at, N * n)
     Q, at = _take(work, at, (N + 1) * n)
     DQ, at = _take(work, at, (N + 1) * n)
-    tip, at = _take(work, at, 2)
+    tip, at = _take(work, at, int(2))  # noqa: UP018, RUF046
     jac, at = _take(work, at, 2 * n)
     zero, at = _take(work, at, n)
-    zero2, at = _take(work, at, 2)
+    zero2, at = _take(work, at, int(2))  # noqa: UP018, RUF046
     solver_work, at = _take(work, at, int(params[5]))
     solver_iwork, at = _take(work, at, int(params[6]))
     if at > work.shape[0]:

@@ -301,7 +301,10 @@ def _tip(P, base, q, p, Jt):
 
 @_jit
 def _stage_cost(mode, k, N, P, base, w, q, dq, qr, dqr, target, want, gx, Wx):
-    """State terms of stage k; with ``want`` also their gradient gx (2n) and GN Hessian Wx (2n, 2n)."""
+    """State terms of stage k; with ``want`` also their gradient gx (2n) and GN Hessian Wx (2n, 2n).
+
+    Callers pass ``bool(1)``/``bool(0)``, not a literal: numba would compile one
+    specialisation per literal value."""
     n = q.shape[0]
     cost = 0.0
     if want:
@@ -383,7 +386,7 @@ def _total_cost(mode, P, base, w, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_p
     cost = _torque_cost(w, U, Tr, tau_prev, has_prev)
     for k in range(N + 1):
         cost += _stage_cost(
-            mode, k, N, P, base, w, Q[k], DQ[k], Qr[k], DQr[k], target, False, gx, Wx
+            mode, k, N, P, base, w, Q[k], DQ[k], Qr[k], DQr[k], target, bool(0), gx, Wx
         )
     return cost
 
@@ -443,7 +446,7 @@ def _gauss_newton_system(
     for k in range(N + 1):
         m = n * k  # non-zero columns of S_k
         if k >= 1:
-            _stage_cost(mode, k, N, P, base, w, Q[k], DQ[k], Qr[k], DQr[k], target, True, gx, Wx)
+            _stage_cost(mode, k, N, P, base, w, Q[k], DQ[k], Qr[k], DQr[k], target, bool(1), gx, Wx)
             for a in range(m):
                 v = 0.0
                 for r in range(2 * n):
@@ -531,7 +534,7 @@ def _linearize(
     for k in range(N + 1):
         if k >= 1:
             _stage_cost(
-                mode, k, N, P, base, w, Q[k], DQ[k], Qr[k], DQr[k], target, True, lx[k], Wx[k]
+                mode, k, N, P, base, w, Q[k], DQ[k], Qr[k], DQr[k], target, bool(1), lx[k], Wx[k]
             )
         if k == N:
             break
@@ -604,7 +607,7 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     """
     N, n = gu.shape
     nx = 2 * n
-    at = 0
+    at = int(0)  # noqa: UP018, RUF046  (int(0): not a literal, see _carve)
     Vxx, at = _carve(tmp, at, nx * nx)
     Vxx = Vxx.reshape((nx, nx))
     VA, at = _carve(tmp, at, nx * nx)
@@ -838,7 +841,7 @@ def _condensed_direction(
     """The dense (N n)² Gauss–Newton system, one Cholesky factorisation of H_FF."""
     _gauss_newton_system(
         mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
-        friction, True, S, grad, H, tmp,
+        friction, bool(1), S, grad, H, tmp,
     )  # fmt: skip
     m = _active_set(U, lo, hi, grad, d, free, idx)
     if m == 0:
@@ -912,6 +915,7 @@ def _scratch_size(n):
 
 @_jit
 def _carve(work, at, size):
+    # Callers pass int(0), not 0: numba compiles one specialisation per literal argument.
     return work[at : at + size], at + size
 
 
@@ -920,7 +924,7 @@ def _views(work, iwork, N, n, solver):
     """The work arrays of one solve, carved from ``work``/``iwork`` (layout of `workspace_size`)."""
     m_all = N * n
     nx = 2 * n
-    at = 0
+    at = int(0)  # noqa: UP018, RUF046  (int(0): not a literal, see _carve)
     Ut, at = _carve(work, at, m_all)
     Qt, at = _carve(work, at, (N + 1) * n)
     DQt, at = _carve(work, at, (N + 1) * n)
@@ -1006,16 +1010,29 @@ def solve_mpc_riccati(
     tau_prev, U, Q, DQ, work, iwork,
 ):  # fmt: skip
     """`solve_mpc` with the Riccati solver (``settings[1]`` must be 1)."""
-    cost, max_iter, direction_args, search_args = _begin(
-        P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
-        tau_prev, U, Q, DQ, work, iwork,
-    )  # fmt: skip
+    N, n = U.shape
+    mode = int(settings[0])
+    dt = settings[2]
+    has_prev = settings[4] != 0.0
+    views = _views(work, iwork, N, n, int(settings[1]))
+    Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[:19]
+    tmp, free, idx, itmp, DDQ, DDQt = views[19:]
+    _project(U, lo, hi)
+    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ)
+    cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
     status = _RUNNING
     iterations = 0
-    while status == _RUNNING and iterations < max_iter:
+    while status == _RUNNING and iterations < int(settings[3]):
         iterations += 1
-        m, ok = _riccati_direction(*direction_args)
-        status, cost = _search(m, ok, cost, *search_args)
+        m, ok = _riccati_direction(
+            mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt,
+            gravity, friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
+            Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+        )  # fmt: skip
+        status, cost = _search(
+            m, ok, cost, mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr,
+            DQr, Tr, target, tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
+        )  # fmt: skip
     return cost, iterations, STATUS_MAX_ITER if status == _RUNNING else status
 
 
@@ -1024,19 +1041,33 @@ def solve_mpc_condensed(
     P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
     tau_prev, U, Q, DQ, work, iwork,
 ):  # fmt: skip
-    """`solve_mpc` with the condensed solver (``settings[1]`` must be 0); the same
-    iteration as `solve_mpc_riccati` (`_begin`, `_search`), its steps from
-    `_condensed_direction`."""
-    cost, max_iter, direction_args, search_args = _begin(
-        P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
-        tau_prev, U, Q, DQ, work, iwork,
-    )  # fmt: skip
+    """`solve_mpc` with the condensed solver (``settings[1]`` must be 0).
+
+    The same iteration as `solve_mpc_riccati`, line for line but the direction
+    function: numba compiles what a function calls, so the choice is two functions."""
+    N, n = U.shape
+    mode = int(settings[0])
+    dt = settings[2]
+    has_prev = settings[4] != 0.0
+    views = _views(work, iwork, N, n, int(settings[1]))
+    Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[:19]
+    tmp, free, idx, itmp, DDQ, DDQt = views[19:]
+    _project(U, lo, hi)
+    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ)
+    cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
     status = _RUNNING
     iterations = 0
-    while status == _RUNNING and iterations < max_iter:
+    while status == _RUNNING and iterations < int(settings[3]):
         iterations += 1
-        m, ok = _condensed_direction(*direction_args)
-        status, cost = _search(m, ok, cost, *search_args)
+        m, ok = _condensed_direction(
+            mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt,
+            gravity, friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
+            Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+        )  # fmt: skip
+        status, cost = _search(
+            m, ok, cost, mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr,
+            DQr, Tr, target, tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
+        )  # fmt: skip
     return cost, iterations, STATUS_MAX_ITER if status == _RUNNING else status
 
 
@@ -1049,38 +1080,6 @@ def solver_function(solver: str) -> Any:
 
 _RUNNING = -1
 """`_search`'s status while the iteration goes on."""
-
-
-@_jit
-def _begin(
-    P, base, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
-    tau_prev, U, Q, DQ, work, iwork,
-):  # fmt: skip
-    """Start a solve: project the warm start U onto the box, roll it out, cost it.
-
-    Returns (cost, max_iter, the arguments of a direction function — `_riccati_direction`
-    or `_condensed_direction` —, the arguments of `_search` after its first three).
-    """
-    N, n = U.shape
-    mode = int(settings[0])
-    dt = settings[2]
-    has_prev = settings[4] != 0.0
-    views = _views(work, iwork, N, n, int(settings[1]))
-    Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[:19]
-    tmp, free, idx, itmp, DDQ, DDQt = views[19:]
-    _project(U, lo, hi)
-    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ)
-    cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
-    direction_args = (
-        mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, gravity,
-        friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx,
-        Kp, kf, tmp, itmp,
-    )  # fmt: skip
-    search_args = (
-        mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr, DQr, Tr, target,
-        tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
-    )  # fmt: skip
-    return cost, int(settings[3]), direction_args, search_args
 
 
 @_jit
