@@ -63,7 +63,7 @@ MJCF = """
 """
 
 
-def _study(arms: int, steps: int) -> Any:
+def _study(arms: int, steps: int, seed: int = 1) -> Any:
     base = load_toml(REPO / "examples" / "reach.toml")
     dt = base["simulator"]["dt"]
     base["task"]["duration"] = steps * dt
@@ -72,7 +72,7 @@ def _study(arms: int, steps: int) -> Any:
             "scenario": base,
             "random": {
                 "samples": arms,
-                "seed": 1,
+                "seed": seed,
                 "task.target.pos": {"uniform": [[0.45, 1.0], [0.7, 1.3]]},
                 "controller.kp": {"uniform": [100.0, 400.0]},
                 "controller.kd": {"uniform": [20.0, 40.0]},
@@ -136,14 +136,16 @@ def _loop(study: Any, variants: range, path: Path) -> None:
 
 def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    study = _study(arms, steps)
     loop = min(loop, arms)
     ours, theirs = [], []
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch)
         run_study(_study(4, steps), output=out / "warm.parquet")  # compile / load caches
-        _loop(study, range(2), out / "warm-loop.parquet")
-        for _ in range(repeats):
+        _loop(_study(4, steps), range(2), out / "warm-loop.parquet")
+        for repeat in range(repeats):
+            # Fresh variants each repeat: a study's references stay cached in the
+            # process, and a repeat of the same study would find them built.
+            study = _study(arms, steps, seed=10 + repeat)
             start = time.process_time()
             table = run_study(study, output=out / "study.parquet")
             ours.append(time.process_time() - start)
@@ -161,6 +163,57 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     print(f"   ratio {ratio:.1f}x (target >= {STUDY_TARGET:.0f}x)")
 
 
+def bench_parts(arms: int, steps: int) -> None:
+    """The CPU time per variant of each part of one study (see the module docstring)."""
+    import functools
+
+    import skelarm_study.engine as engine
+    import skelarm_study.execute as execute
+    from skelarm_study.studyfile import Study
+
+    spent: dict[str, float] = {}
+    patched: list[tuple[Any, str, Any]] = []
+
+    def timed(owner: Any, name: str, label: str) -> None:
+        original = getattr(owner, name)
+
+        @functools.wraps(original)
+        def call(*args: Any, **kwargs: Any) -> Any:
+            start = time.process_time()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.process_time() - start
+
+        patched.append((owner, name, original))
+        setattr(owner, name, call)
+
+    timed(execute, "prebuild_references", "references (batched, ahead)")
+    timed(Study, "check", "scenarios (Study.check)")
+    timed(engine, "batch_groups", "batched-loop setup per arm")
+    timed(engine, "pack", "packing the arrays")
+    timed(engine, "run_group", "the batched loop")
+    timed(engine, "group_metrics", "metrics (batched)")
+    timed(engine, "make_row", "rows")
+    timed(execute, "rows_to_table", "table")
+    timed(execute.ResultStore, "finish", "Parquet (and removing the chunks)")
+    try:
+        with tempfile.TemporaryDirectory() as scratch:
+            run_study(_study(4, steps), output=Path(scratch) / "warm.parquet")
+            spent.clear()
+            start = time.process_time()
+            # Its own variants: none of the references the timed studies left cached.
+            run_study(_study(arms, steps, seed=2), output=Path(scratch) / "study.parquet")
+            total = time.process_time() - start
+    finally:
+        for owner, name, original in patched:
+            setattr(owner, name, original)
+    print(f"   per variant by part ({arms} variants, CPU):")
+    for label, seconds in [*spent.items(), ("other", total - sum(spent.values()))]:
+        print(f"     {label:32s} {seconds / arms * 1e3:7.3f} ms")
+    print(f"     {'total':32s} {total / arms * 1e3:7.3f} ms")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--arms", type=int, default=1000)
@@ -168,11 +221,14 @@ def main() -> None:
     parser.add_argument("--loop", type=int, default=100, help="variants the run_scenario loop runs")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--only", choices=("arms", "study"))
+    parser.add_argument("--parts", action="store_true", help="the study's time per variant by part")
     args = parser.parse_args()
     if args.only in (None, "arms"):
         bench_arms(args.arms, args.steps, args.repeats)
     if args.only in (None, "study"):
         bench_study(args.arms, args.steps, args.loop, max(1, args.repeats // 2))
+        if args.parts:
+            bench_parts(args.arms, args.steps)
 
 
 if __name__ == "__main__":

@@ -32,8 +32,9 @@ def test_prebuilt_references_are_each_runs_own_reference(
     wrapper = prepared.reference_builders["reaching"]
     assert isinstance(wrapper, _Memoized)
     prebuild_references(study, range(len(study)), prepared)
-    # 3 targets × 2 poses distinct requests; the probe run built its own.
-    assert len(wrapper.prebuilt) == 5
+    # 3 targets × 2 poses: six distinct requests, the probe run's (built to see that
+    # computed_torque asks for one) held with the five built ahead in one call.
+    assert len(wrapper.prebuilt) == 6
     calls = []
     original = wrapper.builder
     wrapper.builder = lambda *request: calls.append(request) or original(*request)

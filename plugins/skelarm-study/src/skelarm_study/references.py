@@ -204,7 +204,14 @@ def _prebuild(kind: str, requests: list[tuple[Task, Skeleton, float]], registry:
     todo: dict[Hashable, tuple[Task, Skeleton, float]] = {}
     for request in requests:
         key = wrapper.key(*request)
-        if key not in wrapper.cache and key not in wrapper.prebuilt:
+        if key in wrapper.prebuilt:
+            continue
+        known = wrapper.cache.pop(key, None)
+        if known is not None:
+            # Held with the others until its run asks: the bounded cache could drop
+            # it while the study's other references go in.
+            wrapper.prebuilt[key] = known
+        else:
             todo.setdefault(key, request)
     if not todo:
         return
