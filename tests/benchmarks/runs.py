@@ -348,12 +348,14 @@ def mpc_overhead(repeats: int) -> None:
       same law, copied into the views the law hands the solver — minus the same replay
       without the solver calls (the copying).
 
-    The replay must use the law's own arrays: the same problems solved in other arrays
-    (one row per step of a recorded table) run up to 2x faster on this machine, so a
-    replay there undercounts the solve and reads as 15-30 µs "beyond" it. Every term is
-    timed in each repeat, interleaved; the fastest and the median of the per-repeat
-    differences are printed (another job on the sibling hardware thread inflates even
-    CPU time by up to 2x, at random).
+    The replay runs the law's own call on the law's own arrays, so nothing but the
+    solve differs from the run. (The former replay — the run-time-dispatching
+    `solve_mpc` over one-row-per-step tables — took 17-26 µs a step for the problems
+    the law solved in 33 µs, which read as 15-30 µs "beyond" the solve; this one
+    measures the law's solves at what the run spends on them.) Every term is timed in
+    each repeat, interleaved; the fastest and the median of the per-repeat differences
+    are printed (another job on the sibling hardware thread inflates even CPU time by
+    up to 2x, at random).
     """
     path = EXAMPLES / "reach.toml"
     table = EXAMPLES / "controllers" / "mpc.toml"
