@@ -24,6 +24,7 @@ For ``numba.njit`` code only (nothing is checked). Shapes, for n joints and B ar
 | `mass_matrix_soa` | P, cos, sin, work, M_out (n, n, B) |
 | `forward_dynamics_soa` | P, cos, sin, dq, tau, gravity, f_tip, friction, work, ddq_out |
 | `step_soa` | P, q, cos, sin, dq, tau, dt, gravity, f_tip, friction, enforce, work, q_out, dq_out |
+| `step2` | one two-joint arm in registers: arm (14 floats), q0, q1, dq0, dq1, τ0, τ1, cos/sin of the link angles, dt, gravity, f_tip, friction (scalars), enforce; returns (q0, q1, dq0, dq1) |
 | `tip_soa` | P, base_length (B,), cos, sin, tip_out (2, B) |
 
 The kernels take the cosines and sines of the link angles (`link_angles_soa`) rather
@@ -35,10 +36,14 @@ kernels compute each time, so the results stay bit-identical.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple, cast
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.core.extending import intrinsic
 from numpy.typing import NDArray
 
 __all__ = [
@@ -47,12 +52,36 @@ __all__ = [
     "link_angles_soa",
     "mass_matrix_soa",
     "rnea_soa",
+    "sqrt",
+    "step2",
     "step_soa",
     "tip_soa",
     "workspace",
 ]
 
-_jit = numba.njit(cache=True, nogil=True)
+# error_model="numpy": a float division by zero gives inf/NaN instead of raising, which
+# drops the check per division that keeps the loops over arms from vectorising (the
+# kernels divide only by positive pivots; `step2` discards what a zero pivot gives).
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@intrinsic
+def _sqrt(typingctx, x):
+    """``math.sqrt`` of a float64 as the instruction (``llvm.sqrt``): correctly rounded
+    like libm's ``sqrt`` (so the same bits; NaN below zero) but, unlike that call,
+    vectorisable (it sets no errno). For compiled code only."""
+    if x is not types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
+        return builder.call(fn, args)
+
+    return types.float64(types.float64), codegen
+
+
+# The intrinsic itself, typed for the checker as the float function it is in compiled code.
+sqrt = cast("Callable[[float], float]", _sqrt)
 
 
 class Workspace(NamedTuple):
@@ -255,6 +284,117 @@ def forward_dynamics_soa(P, cq, sq, dq, tau, g, f_tip, friction, work, ddq):
             rhs[i, a] = tau[i, a] - rhs[i, a]
     mass_matrix_soa(P, cq, sq, work, work.mass)
     _cholesky_solve_soa(work.mass, rhs, work.ok, ddq)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def step2(arm, q0, q1, dq0, dq1, t0, t1, c0, s0, c1, s1, dt, gx, gy, fx, fy, mu0, mu1, enforce):
+    """One semi-implicit Euler step with hard stops of one two-joint arm, as
+    ``kernels.step_into`` computes it, in registers: returns (q0, q1, dq0, dq1) next.
+
+    ``arm`` is the arm's packed model as a tuple of 14 floats (rows 0 and 1 of
+    ``ArmModel.packed``); c0, s0, c1, s1 the cosines and sines of its link angles q0 and
+    q0 + q1 (`link_angles_soa`); t0, t1 the torques, (gx, gy) gravity, (fx, fy) the tip
+    force, mu0, mu1 the friction. Every line below is the single-arm kernels'
+    arithmetic for n = 2, unrolled, in their order (rnea with q̈ = 0, then the mass
+    matrix, the Cholesky solve, the integration), so the result is the same to the bit,
+    including the operations with zeros that a simplification would drop (they decide
+    the signs of zero results).
+
+    It is inlined into the caller, whose loop over arms can then vectorise: it takes no
+    arrays (an array argument is reference-counted per call), and the caller must be
+    compiled with ``error_model="numpy"`` (with numba's default a division by a zero
+    pivot would raise instead of giving the NaN result; the checks also stop the
+    vectoriser). Vectorising also needs few arrays in the loop, each read at constant
+    offsets (see `skelarm_gym.kernels.vector_step2`).
+    """
+    l0, m0, i0, x0, y0, lo0, hi0, l1, m1, i1, x1, y1, lo1, hi1 = arm
+    # rnea_work_kernel, forward pass (q̈ = 0): link 0, then link 1.
+    omega = 0.0 + dq0
+    acc0 = 0.0 + 0.0
+    rx0 = l0 * c0
+    ry0 = l0 * s0
+    sx0 = x0 * c0 - y0 * s0
+    sy0 = x0 * s0 + y0 * c0
+    w2 = omega * omega
+    apx = -gx
+    apy = -gy
+    ax0 = apx - acc0 * sy0 - w2 * sx0
+    ay0 = apy + acc0 * sx0 - w2 * sy0
+    apx += -acc0 * ry0 - w2 * rx0
+    apy += acc0 * rx0 - w2 * ry0
+    omega += dq1
+    acc1 = acc0 + 0.0
+    rx1 = l1 * c1
+    ry1 = l1 * s1
+    sx1 = x1 * c1 - y1 * s1
+    sy1 = x1 * s1 + y1 * c1
+    w2 = omega * omega
+    ax1 = apx - acc1 * sy1 - w2 * sx1
+    ay1 = apy + acc1 * sx1 - w2 * sy1
+    # Backward pass: link 1, then link 0; the bias h = τ(q̈ = 0).
+    fx = -fx
+    fy = -fy
+    fix = m1 * ax1 + fx
+    fiy = m1 * ay1 + fy
+    m = i1 * acc1 + 0.0 + (sx1 * fiy - sy1 * fix) + ((rx1 - sx1) * fy - (ry1 - sy1) * fx)
+    h1 = m + mu1 * dq1
+    fx, fy = fix, fiy
+    fix = m0 * ax0 + fx
+    fiy = m0 * ay0 + fy
+    m = i0 * acc0 + m + (sx0 * fiy - sy0 * fix) + ((rx0 - sx0) * fy - (ry0 - sy0) * fx)
+    h0 = m + mu0 * dq0
+    b0 = t0 - h0
+    b1 = t1 - h1
+    # mass_matrix_kernel: joint and COM positions relative to joint 0, then suffix sums.
+    gx0 = 0.0 + x0 * c0 - y0 * s0
+    gy0 = 0.0 + x0 * s0 + y0 * c0
+    px1 = 0.0 + l0 * c0
+    py1 = 0.0 + l0 * s0
+    gx1 = px1 + x1 * c1 - y1 * s1
+    gy1 = py1 + x1 * s1 + y1 * c1
+    sm = 0.0 + m1
+    sx = 0.0 + m1 * gx1
+    sy = 0.0 + m1 * gy1
+    s2 = 0.0 + (m1 * (gx1 * gx1 + gy1 * gy1) + i1)
+    M10 = s2 - (0.0 + px1) * sx - (0.0 + py1) * sy + (0.0 * px1 + 0.0 * py1) * sm
+    M11 = s2 - (px1 + px1) * sx - (py1 + py1) * sy + (px1 * px1 + py1 * py1) * sm
+    sm += m0
+    sx += m0 * gx0
+    sy += m0 * gy0
+    s2 += m0 * (gx0 * gx0 + gy0 * gy0) + i0
+    M00 = s2 - (0.0 + 0.0) * sx - (0.0 + 0.0) * sy + (0.0 * 0.0 + 0.0 * 0.0) * sm
+    # cholesky_solve: factor, then forward and back substitution.
+    # Computed whatever the signs (no branches, so the loop over arms vectorises), then
+    # NaN where a pivot is not positive: M is not positive definite.
+    L00 = sqrt(M00)
+    L10 = M10 / L00
+    d1 = M11 - L10 * L10
+    L11 = sqrt(d1)
+    z0 = b0 / L00
+    z1 = (b1 - L10 * z0) / L11
+    dd1 = z1 / L11
+    dd0 = (z0 - L10 * dd1) / L00
+    if not (M00 > 0.0 and d1 > 0.0):
+        dd0 = dd1 = math.nan
+    # step_kernel: semi-implicit Euler with hard stops.
+    v0 = dq0 + dd0 * dt
+    v1 = dq1 + dd1 * dt
+    q0 = q0 + v0 * dt
+    q1 = q1 + v1 * dt
+    if enforce:
+        if q0 < lo0:
+            q0 = lo0
+            v0 = 0.0
+        elif q0 > hi0:
+            q0 = hi0
+            v0 = 0.0
+        if q1 < lo1:
+            q1 = lo1
+            v1 = 0.0
+        elif q1 > hi1:
+            q1 = hi1
+            v1 = 0.0
+    return q0, q1, v0, v1
 
 
 @_jit
