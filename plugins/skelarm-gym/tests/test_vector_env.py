@@ -92,6 +92,41 @@ def test_vector_env_tracks_a_moving_target_like_the_single_env():
     run_side_by_side(str(example_path("ellipse.toml")), 3, 30, block=2)
 
 
+def test_vector_env_of_a_four_joint_arm_equals_single_envs():
+    # Not two joints: the general batched step (skelarm.batched.step_soa), not the fused one.
+    run_side_by_side(str(example_path("reach_four_joint.toml")), 3, 30, block=2)
+
+
+def test_vector_env_without_copies_reuses_its_arrays_and_copies_by_default(tmp_path):
+    scenario = short_reach(tmp_path)
+    shared = SkelarmVectorEnv(2, scenario, copy=False)
+    copied = SkelarmVectorEnv(2, scenario)
+    first = [env.reset(seed=3)[0] for env in (shared, copied)]
+    np.testing.assert_array_equal(first[0], first[1])
+    actions = np.full((2, 2), 0.5)
+    obs_shared, rewards_shared, *_ = shared.step(actions)
+    obs_copied, rewards_copied, *_ = copied.step(actions)
+    np.testing.assert_array_equal(obs_shared, obs_copied)
+    np.testing.assert_array_equal(rewards_shared, rewards_copied)
+    kept = obs_copied.copy()
+    again_shared, *_ = shared.step(actions)
+    again_copied, *_ = copied.step(actions)
+    assert again_shared is obs_shared  # overwritten in place
+    assert again_copied is not obs_copied
+    np.testing.assert_array_equal(obs_copied, kept)  # the returned array was left alone
+    np.testing.assert_array_equal(again_shared, again_copied)
+
+
+def test_default_threads_use_the_cores_for_many_sub_envs(monkeypatch):
+    from skelarm_gym import vector
+
+    monkeypatch.setattr(vector.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert vector.default_threads(1) == 1
+    assert vector.default_threads(vector.ENVS_PER_THREAD - 1) == 1
+    assert vector.default_threads(2 * vector.ENVS_PER_THREAD) == 2
+    assert vector.default_threads(100 * vector.ENVS_PER_THREAD) == 2
+
+
 def test_make_vec_returns_the_batched_vector_env_with_next_step_autoreset():
     envs = gym.make_vec("skelarm/Reach-v0", num_envs=4)
     assert isinstance(envs.unwrapped, SkelarmVectorEnv)
@@ -106,6 +141,8 @@ def test_make_vec_returns_the_batched_vector_env_with_next_step_autoreset():
 def test_vector_env_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match="num_envs"):
         SkelarmVectorEnv(0, short_reach(tmp_path))
+    with pytest.raises(ValueError, match="block"):
+        SkelarmVectorEnv(2, short_reach(tmp_path), block=257)
     envs = SkelarmVectorEnv(2, short_reach(tmp_path))
     with pytest.raises(RuntimeError, match="reset"):
         envs.step(np.zeros((2, 2)))

@@ -36,7 +36,7 @@ import numba
 import numpy as np
 
 from skelarm import kernels  # noqa: F401  (materializes the lazy kernels before the imports below)
-from skelarm.batched import link_angles_soa, step_soa, workspace
+from skelarm.batched import link_angles_soa, sqrt, step2, step_soa, workspace
 from skelarm.integrators import CLAMP, CONSTRAINT, SEMI_IMPLICIT_EULER, plant_step
 from skelarm.kernels import step_into
 
@@ -47,6 +47,7 @@ __all__ = [
     "CODE_TERMINATED",
     "CODE_TRUNCATED",
     "C_HEAD",
+    "STRIDE",
     "env_observe",
     "env_step",
     "env_step_any",
@@ -54,6 +55,7 @@ __all__ = [
     "step_function",
     "vector_observe",
     "vector_step",
+    "vector_step2",
     "vector_step_any",
 ]
 
@@ -78,8 +80,14 @@ CODE_TERMINATED = 1  # success: the tip within the tolerance
 CODE_TRUNCATED = 2  # the task's duration is over
 CODE_DIVERGED = 3  # the state became non-finite (not integrated further)
 CODE_BAD_ACTION = 4  # a non-finite action (nothing was applied)
+RESTARTED = -1  # (within `vector_step2` only) a sub-env put at its new start, not stepped
 
 _jit = numba.njit(cache=True, nogil=True)
+
+STRIDE = 256
+"""Columns per block of `vector_step2`'s arrays, a compile-time constant: with the rows
+of a block a constant distance apart, the compiler proves its loops free of aliasing
+and vectorises them (with a run-time stride it gives up)."""
 
 
 def observation_size(n: int, moving: bool) -> int:
@@ -299,16 +307,16 @@ def _observe_block(P, cfg, path, goal, K, Q, DQ, C, S, obs, a0, count, out_dist)
 
 
 @_jit
-def vector_observe(P, cfg, path, goal, K, Q, DQ, C, S, counts, obs):
+def vector_observe(P, cfg, path, goal, K, Q, DQ, C, S, counts, per_block, obs):
     """Observations of every arm (after a reset): link angles, then `_observe_block`."""
     blocks = Q.shape[0]
-    width = Q.shape[2]
-    dist = np.empty(width)
+    dist = np.empty(Q.shape[2])
     for b in range(blocks):
         link_angles_soa(Q[b], C[b], S[b])
         _observe_block(
-            P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], obs, b * width, counts[b], dist
-        )
+            P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], obs, b * per_block,
+            counts[b], dist,
+        )  # fmt: skip
 
 
 @_jit
@@ -401,7 +409,7 @@ def _block_finish(
 
 @_jit
 def vector_step(
-    P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts,
+    P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts, per_block,
     actions, restart, obs, rewards, codes, b0, b1,
 ):  # fmt: skip
     """One step of the arms of blocks b0 … b1 − 1 with the default plant
@@ -410,7 +418,8 @@ def vector_step(
 
     Shapes: P (blocks, n, 7, W); K, dt, enforce (blocks, W); Q, DQ, C, S, friction
     (blocks, n, W); g, f_tip, goal (blocks, 2, W); counts (blocks,) arms in use per
-    block; actions, obs (B, ·); rewards (B,); codes (B,) int8. C, S hold the link
+    block; sub-env a0 + j is column j of block b, a0 = b · ``per_block``; actions, obs
+    (B, ·); rewards (B,); codes (B,) int8. C, S hold the link
     angles' cosines and sines of Q on entry and on return. An arm with ``restart`` set
     was just put at a new start by the caller (Q, DQ, K, goal): it is not stepped, only
     observed (reward 0, code running) — the vector API's next-step autoreset.
@@ -422,20 +431,20 @@ def vector_step(
     q_out = np.empty((n, width))
     dq_out = np.empty((n, width))
     for b in range(b0, b1):
-        _block_actions(cfg, actions, b * width, counts[b], codes, tau, effort)
+        _block_actions(cfg, actions, b * per_block, counts[b], codes, tau, effort)
         step_soa(
             P[b], Q[b], C[b], S[b], DQ[b], tau, dt[b], g[b], f_tip[b], friction[b],
             enforce[b], work, q_out, dq_out,
         )  # fmt: skip
         _block_finish(
-            P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], b * width, counts[b],
+            P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], b * per_block, counts[b],
             restart, effort, q_out, dq_out, obs, rewards, codes,
         )  # fmt: skip
 
 
 @_jit
 def vector_step_any(
-    P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts,
+    P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts, per_block,
     actions, restart, obs, rewards, codes, b0, b1,
 ):  # fmt: skip
     """`vector_step` with any integrator and limit model (``plant_step`` per arm)."""
@@ -447,12 +456,207 @@ def vector_step_any(
     q_out = np.empty((n, width))
     dq_out = np.empty((n, width))
     for b in range(b0, b1):
-        _block_actions(cfg, actions, b * width, counts[b], codes, tau, effort)
+        _block_actions(cfg, actions, b * per_block, counts[b], codes, tau, effort)
         _block_plant_any(
             P[b], Q[b], DQ[b], tau, dt[b], g[b], friction[b], integrator, limits, counts[b],
             q_out, dq_out,
         )  # fmt: skip
         _block_finish(
-            P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], b * width, counts[b],
+            P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], b * per_block, counts[b],
             restart, effort, q_out, dq_out, obs, rewards, codes,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _block_plant2(arm, cfg, enforce, q, dq, c, s, act, count, tau, effort, nxt):
+    """`vector_step2`'s first passes over a block: the actions into torques ``tau`` (as
+    _clip_action; effort −1: non-finite), then the plant step of every arm into ``nxt``
+    (q0, q1, dq0, dq1 rows). Only arithmetic over few arrays: both loops vectorise (in a
+    function of their own: next to the per-arm pass they did not)."""
+    W = STRIDE
+    dt = cfg[C_DT]
+    gx = cfg[C_GX]
+    gy = cfg[C_GY]
+    limit0 = cfg[C_HEAD]
+    limit1 = cfg[C_HEAD + 1]
+    mu0 = cfg[C_HEAD + 2]
+    mu1 = cfg[C_HEAD + 3]
+    # 1. Torques: the actions clipped (as _clip_action; effort −1: non-finite).
+    for j in range(count):
+        u0 = act[j, 0]
+        u1 = act[j, 1]
+        finite = math.isfinite(u0) and math.isfinite(u1)
+        u0 = min(max(u0 if finite else 0.0, -limit0), limit0)
+        u1 = min(max(u1 if finite else 0.0, -limit1), limit1)
+        tau[j] = u0
+        tau[W + j] = u1
+        e = 0.0 + (u0 / limit0) * (u0 / limit0)
+        e += (u1 / limit1) * (u1 / limit1)
+        effort[j] = e if finite else -1.0
+    # 2. The plant step of every arm (vectorised: only arithmetic, few arrays).
+    for j in range(count):
+        q0, q1, v0, v1 = step2(
+            arm, q[j], q[W + j], dq[j], dq[W + j], tau[j], tau[W + j],
+            c[j], s[j], c[W + j], s[W + j], dt, gx, gy, 0.0, 0.0, mu0, mu1, enforce,
+        )  # fmt: skip
+        nxt[j] = q0
+        nxt[W + j] = q1
+        nxt[2 * W + j] = v0
+        nxt[3 * W + j] = v1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _block_observe2(
+    cfg, l0, l1, target, k, dq, c, s, effort, state, count, rows, obs, rewards, codes
+):  # fmt: skip
+    """`vector_step2`'s last pass over a block: observation, reward and code of every arm
+    (rows 0 … count − 1 of obs, rewards, codes) from its link angles' cosines ``c`` and
+    sines ``s``, its target (rows x, y and, when moving, vx, vy of ``target``) and its
+    ``state`` (a code, or RESTARTED), with the arithmetic of `env_observe` and
+    `_outcome` (the single env's). The observations are computed into ``rows`` (one row
+    per entry, STRIDE wide: the loop vectorises), then copied into obs's rows."""
+    W = STRIDE
+    base = cfg[C_BASE]
+    moving = cfg[C_MOVING] != 0.0
+    w_dist = cfg[C_W_DIST]
+    w_effort = cfg[C_W_EFFORT]
+    bonus = cfg[C_BONUS]
+    tolerance = cfg[C_TOL]
+    steps = cfg[C_STEPS]
+    for j in range(count):
+        c0 = c[j]
+        s0 = s[j]
+        c1 = c[W + j]
+        s1 = s[W + j]
+        x = base + l0 * c0
+        y = 0.0 + l0 * s0
+        x += l1 * c1
+        y += l1 * s1
+        rows[j] = c0 * 1.0 + s0 * 0.0  # cos(θ_i − θ_{i−1}), θ_0 = 0: as env_observe
+        rows[2 * W + j] = s0 * 1.0 - c0 * 0.0
+        rows[1 * W + j] = c1 * c0 + s1 * s0
+        rows[3 * W + j] = s1 * c0 - c1 * s0
+        rows[4 * W + j] = dq[j]
+        rows[5 * W + j] = dq[W + j]
+        tx = target[j]
+        ty = target[W + j]
+        if moving:
+            rows[10 * W + j] = target[2 * W + j]
+            rows[11 * W + j] = target[3 * W + j]
+        ex = tx - x
+        ey = ty - y
+        rows[6 * W + j] = ex
+        rows[7 * W + j] = ey
+        rows[8 * W + j] = tx
+        rows[9 * W + j] = ty
+        distance = sqrt(ex * ex + ey * ey)
+        # _outcome, for the arms that stepped.
+        reward = -w_dist * distance - w_effort * effort[j]
+        code = CODE_RUNNING
+        if tolerance >= 0.0 and distance <= tolerance:
+            reward = reward + bonus
+            code = CODE_TERMINATED
+        elif k[j] >= steps:
+            code = CODE_TRUNCATED
+        status = state[j]
+        rewards[j] = reward if status == CODE_RUNNING else 0.0
+        codes[j] = (
+            code if status == CODE_RUNNING else (CODE_RUNNING if status == RESTARTED else status)
+        )
+    for j in range(count):  # written out: a loop over the entries would be vectorised instead
+        obs[j, 0] = rows[j]
+        obs[j, 1] = rows[W + j]
+        obs[j, 2] = rows[2 * W + j]
+        obs[j, 3] = rows[3 * W + j]
+        obs[j, 4] = rows[4 * W + j]
+        obs[j, 5] = rows[5 * W + j]
+        obs[j, 6] = rows[6 * W + j]
+        obs[j, 7] = rows[7 * W + j]
+        obs[j, 8] = rows[8 * W + j]
+        obs[j, 9] = rows[9 * W + j]
+        if moving:
+            obs[j, 10] = rows[10 * W + j]
+            obs[j, 11] = rows[11 * W + j]
+
+
+@_jit
+def vector_step2(
+    P, cfg, path, goal, K, Q, DQ, C, S, counts, per_block, actions, restart, obs, rewards,
+    codes, b0, b1,
+):  # fmt: skip
+    """`vector_step` for two-joint arms that share one model and plant (the vector env's
+    case: P (2, 7) is ``problem.P``; dt, gravity, friction and the stops come from
+    ``cfg``; no tip force), with the block arrays STRIDE columns wide.
+
+    Per block, three passes over its arms: the actions into torques; the step
+    (`skelarm.batched.step2`, the single-arm step's arithmetic), which vectorises; then,
+    arm by arm, the commit, the new link angles' cosines and sines (the four libm calls
+    of the step: kept in C, S for the next step), the observation and the reward, with
+    the single env's arithmetic (`env_observe`, `_outcome`), so sub-env i equals a
+    `SkelarmEnv` bit for bit."""
+    W = STRIDE
+    arm = (
+        P[0, 0], P[0, 1], P[0, 2], P[0, 3], P[0, 4], P[0, 5], P[0, 6],
+        P[1, 0], P[1, 1], P[1, 2], P[1, 3], P[1, 4], P[1, 5], P[1, 6],
+    )  # fmt: skip
+    enforce = int(cfg[C_LIMITS]) == CLAMP
+    l0 = P[0, 0]
+    l1 = P[1, 0]
+    tau = np.empty(2 * W)
+    effort = np.empty(W)
+    nxt = np.empty(4 * W)
+    state = np.empty(W, dtype=np.int8)
+    moving = cfg[C_MOVING] != 0.0
+    moving_target = np.empty(4 * W)
+    rows = np.empty(obs.shape[1] * W)
+    last = path.shape[0] - 1
+    for b in range(b0, b1):
+        count = counts[b]
+        a0 = b * per_block
+        # The block's rows as flat views: row r at r·W, a constant distance apart, and
+        # every index a loop index plus a constant (so provably in bounds, no wraparound).
+        q = Q[b].reshape(-1)
+        dq = DQ[b].reshape(-1)
+        c = C[b].reshape(-1)
+        s = S[b].reshape(-1)
+        act = actions[a0 : a0 + count]
+        # 1–2. Torques and plant steps of the block's arms (vectorised).
+        _block_plant2(arm, cfg, enforce, q, dq, c, s, act, count, tau, effort, nxt)
+        # 3. Per arm: the new state committed (or not), its link angles (scalar: libm).
+        kb = K[b]
+        for j in range(count):
+            status = CODE_RUNNING
+            if restart[a0 + j]:
+                status = RESTARTED  # placed at its new start by the caller: not stepped
+            elif effort[j] < 0.0:
+                status = CODE_BAD_ACTION
+            elif not (
+                math.isfinite(nxt[j]) and math.isfinite(nxt[W + j])
+                and math.isfinite(nxt[2 * W + j]) and math.isfinite(nxt[3 * W + j])
+            ):  # fmt: skip
+                status = CODE_DIVERGED
+            else:
+                q[j] = nxt[j]
+                q[W + j] = nxt[W + j]
+                dq[j] = nxt[2 * W + j]
+                dq[W + j] = nxt[3 * W + j]
+                kb[j] += 1.0
+            state[j] = status
+            theta = 0.0 + q[j]
+            c[j] = math.cos(theta)
+            s[j] = math.sin(theta)
+            theta += q[W + j]
+            c[W + j] = math.cos(theta)
+            s[W + j] = math.sin(theta)
+        # 4. Observations and rewards (vectorised), at the targets of step k.
+        target = goal[b].reshape(-1)
+        if moving:
+            target = moving_target
+            for j in range(count):
+                row = min(int(kb[j]), last)
+                for r in range(4):
+                    target[r * W + j] = path[row, r]
+        _block_observe2(
+            cfg, l0, l1, target, kb, dq, c, s, effort, state, count, rows,
+            obs[a0 : a0 + count], rewards[a0 : a0 + count], codes[a0 : a0 + count],
         )  # fmt: skip

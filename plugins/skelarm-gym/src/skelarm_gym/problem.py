@@ -40,6 +40,7 @@ FloatArray = NDArray[np.float64]
 STANDARD_GRAVITY = 9.81
 REACH_MARGIN = 0.95
 MAX_TARGET_DRAWS = 100
+_DEG = math.pi / 180.0  # np.deg2rad's factor (x · (π/180))
 
 
 def load_env_scenario(scenario: str | Path | Scenario) -> Scenario:
@@ -126,6 +127,26 @@ class EnvProblem:
     q0: FloatArray
     dq0: FloatArray
     target0: FloatArray | None
+    # What every start needs, computed once (a reset costs a few array operations).
+    _limits_deg: tuple[list[float], list[float], list[float], list[float]] = attrs.field(init=False)
+    _q0_deg: list[float] = attrs.field(init=False)
+    _dq0_deg: FloatArray = attrs.field(init=False)
+    _dq0_from_deg: FloatArray = attrs.field(init=False)
+    _shoulder: tuple[float, float] = attrs.field(init=False)
+    _reach_limit: float = attrs.field(init=False)
+
+    def __attrs_post_init__(self) -> None:
+        model = self.scenario.skeleton.model
+        limits = np.asarray(model.limits, dtype=np.float64)
+        lo, hi = limits[:, 0], limits[:, 1]
+        self._limits_deg = (
+            np.rad2deg(lo).tolist(), np.rad2deg(hi).tolist(), lo.tolist(), hi.tolist()
+        )  # fmt: skip
+        self._q0_deg = np.rad2deg(self.q0).tolist()
+        self._dq0_deg = np.rad2deg(self.dq0)
+        self._dq0_from_deg = np.deg2rad(self._dq0_deg)
+        self._shoulder = (float(model.base_length), 0.0)
+        self._reach_limit = REACH_MARGIN * model.reach
 
     @property
     def num_joints(self) -> int:
@@ -225,17 +246,26 @@ class EnvProblem:
         q, dq = self.q0.copy(), self.dq0.copy()
         q_deg = dq_deg = None
         if self.pose_noise > 0:
-            model = self.scenario.skeleton.model
+            lo_deg, hi_deg, lo, hi = self._limits_deg
             noise = rng.uniform(-self.pose_noise, self.pose_noise, self.num_joints)
-            q_deg = np.clip(
-                np.rad2deg(self.q0) + noise,
-                np.rad2deg(model.limits[:, 0]),
-                np.rad2deg(model.limits[:, 1]),
+            # Clipped into the limits, then what loading [initial] in degrees gives (so
+            # the log's config re-creates it), clipped as ArmModel.clip does: the same
+            # operations as np.clip and np.deg2rad, on floats (a reset is then cheap).
+            degrees = [
+                min(max(a + b, low), high)
+                for a, b, low, high in zip(
+                    self._q0_deg, noise.tolist(), lo_deg, hi_deg, strict=True
+                )
+            ]
+            q_deg = np.array(degrees)
+            q = np.array(
+                [
+                    min(max(d * _DEG, low), high)
+                    for d, low, high in zip(degrees, lo, hi, strict=True)
+                ]
             )
-            dq_deg = np.rad2deg(self.dq0)
-            # What loading [initial] in degrees gives, so the log's config re-creates it.
-            q = model.clip(np.deg2rad(q_deg))
-            dq = np.deg2rad(dq_deg)
+            dq_deg = self._dq0_deg.copy()
+            dq = self._dq0_from_deg.copy()
         target = None if self.target0 is None else self.target0.copy()
         if target is not None and self.target_radius > 0:
             target = self._draw_target(rng)
@@ -243,15 +273,15 @@ class EnvProblem:
 
     def _draw_target(self, rng: np.random.Generator) -> FloatArray:
         assert self.target0 is not None
-        model = self.scenario.skeleton.model
-        shoulder = np.array([model.base_length, 0.0])
-        limit = REACH_MARGIN * model.reach
+        x0, y0 = float(self.target0[0]), float(self.target0[1])
+        sx, sy = self._shoulder
         for _ in range(MAX_TARGET_DRAWS):
             radius = self.target_radius * math.sqrt(rng.uniform())
             angle = 2.0 * math.pi * rng.uniform()
-            target = self.target0 + radius * np.array([math.cos(angle), math.sin(angle)])
-            if np.hypot(*(target - shoulder)) <= limit:
-                return target
+            x = x0 + radius * math.cos(angle)
+            y = y0 + radius * math.sin(angle)
+            if math.hypot(x - sx, y - sy) <= self._reach_limit:
+                return np.array([x, y])
         return self.target0.copy()
 
     def episode_config(self, start: Start, torques: FloatArray) -> dict[str, Any]:

@@ -1,9 +1,12 @@
 """`SkelarmVectorEnv`: N copies of a skelarm env stepped in one compiled call.
 
 The arms are stored block-major (blocks of ``block`` arms, the arms innermost within a
-block: structure of arrays), and `skelarm_gym.kernels.vector_step` advances every block
-with `skelarm.batched.step_soa` — the kernel's batched step, bit-identical to the step
-a single run takes — block by block, on one thread or several (``threads``). Sub-env i behaves
+block: structure of arrays). Two-joint arms on the default plant advance with
+`skelarm_gym.kernels.vector_step2` (the fused step, observation and reward on
+`skelarm.batched.step2`), the others with `skelarm_gym.kernels.vector_step` /
+``vector_step_any`` (`skelarm.batched.step_soa`, ``plant_step``) — each bit-identical
+to the step a single run takes — block by block, on one thread or several
+(``threads``; by default one per 2048 sub-envs up to the cores). Sub-env i behaves
 exactly as a `SkelarmEnv` seeded with seed + i (same starts, observations, rewards and
 episode ends, step for step), with Gymnasium's next-step autoreset: the step after an
 episode ends resets that sub-env (its action is ignored; reward 0, not terminated,
@@ -14,6 +17,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -31,18 +36,30 @@ from skelarm_gym import kernels
 from skelarm_gym.env import observation_bounds
 from skelarm_gym.problem import EnvProblem, Start
 
-__all__ = ["DEFAULT_BLOCK", "SkelarmVectorEnv"]
+__all__ = ["DEFAULT_BLOCK", "ENVS_PER_THREAD", "SkelarmVectorEnv", "default_threads"]
 
 FloatArray = NDArray[np.float64]
 
-DEFAULT_BLOCK = 256
-"""Arms per block: a block's arrays stay in cache."""
+DEFAULT_BLOCK = kernels.STRIDE
+"""Arms per block: a block's arrays stay in cache (at most `skelarm_gym.kernels.STRIDE`)."""
+
+ENVS_PER_THREAD = 2048
+"""The default ``threads``: one per this many sub-envs, up to the cores this process may
+use (fewer arms per thread cost more in hand-offs than they gain)."""
+
+
+def default_threads(num_envs: int) -> int:
+    """Threads for ``num_envs`` sub-envs when the caller does not say (see ENVS_PER_THREAD)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(cores or 1, num_envs // ENVS_PER_THREAD))
 
 
 class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
     """``num_envs`` sub-envs of one scenario (the options are those of `SkelarmEnv`,
-    without rendering); ``block`` arms per block; ``threads`` threads stepping disjoint
-    ranges of blocks (the results do not depend on it).
+    without rendering); ``block`` arms per block (1 … 256); ``threads`` threads stepping
+    disjoint ranges of blocks (the results do not depend on it; None: `default_threads`);
+    ``copy=False`` returns the env's own observation and reward arrays, which the next
+    step overwrites (as ``copy`` of Gymnasium's ``SyncVectorEnv``; default new arrays).
 
     Observations (num_envs, obs size), rewards (num_envs,), terminations and
     truncations (num_envs,) bool, as `SkelarmEnv` gives them per sub-env. On a step
@@ -69,14 +86,19 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         effort_weight: float = 0.1,
         success_bonus: float = 10.0,
         block: int = DEFAULT_BLOCK,
-        threads: int = 1,
+        threads: int | None = None,
+        copy: bool = True,
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if not isinstance(block, int) or block < 1:
-            raise ValueError(f"block must be an integer >= 1, got {block!r}")
+        if not isinstance(block, int) or not 1 <= block <= kernels.STRIDE:
+            raise ValueError(f"block must be an integer in 1 … {kernels.STRIDE}, got {block!r}")
+        if threads is None:
+            threads = default_threads(num_envs)
         if not isinstance(threads, int) or threads < 1:
-            raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+            raise ValueError(
+                f"threads must be an integer >= 1 (or None: automatic), got {threads!r}"
+            )
         self.problem = problem = EnvProblem.from_scenario(
             scenario,
             tau_max=tau_max,
@@ -95,12 +117,17 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.render_mode = None
 
-        width = min(block, num_envs)
-        blocks = math.ceil(num_envs / width)
-        self._width = width
-        self._counts = np.full(blocks, width, dtype=np.int64)
-        self._counts[-1] = num_envs - (blocks - 1) * width
+        per_block = min(block, num_envs)
+        blocks = math.ceil(num_envs / per_block)
+        self._per_block = per_block
+        self._counts = np.full(blocks, per_block, dtype=np.int64)
+        self._counts[-1] = num_envs - (blocks - 1) * per_block
+        self._copy = copy
         cfg = problem.cfg
+        # Two-joint arms on the default plant take the fused step (`vector_step2`),
+        # whose block arrays are STRIDE columns wide; the others one column per arm.
+        self._fused = n == 2 and kernels.step_function(cfg, vector=True) is kernels.vector_step
+        width = kernels.STRIDE if self._fused else per_block
         self._P = np.ascontiguousarray(
             np.broadcast_to(problem.P[None, :, :, None], (blocks, n, 7, width))
         )
@@ -127,16 +154,29 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         self._ended = np.zeros(num_envs, dtype=np.bool_)
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self._started = False
-        self._step = kernels.step_function(cfg, vector=True)
+        if self._fused:
+            self._arrays: tuple[Any, ...] = (
+                problem.P, cfg, problem.path, self._goal, self._K, self._Q, self._DQ, self._C,
+                self._S, self._counts, per_block,
+            )  # fmt: skip
+            self._step: Any = kernels.vector_step2
+        else:
+            self._arrays = (
+                self._P, cfg, problem.path, self._goal, self._K, self._Q, self._DQ, self._C,
+                self._S, self._dt, self._g, self._f_tip, self._friction, self._enforce,
+                self._counts, per_block,
+            )  # fmt: skip
+            self._step = kernels.step_function(cfg, vector=True)
         # Threads step disjoint ranges of blocks (the compiled step releases the GIL).
         threads = min(threads, blocks)
         edges = np.linspace(0, blocks, threads + 1).round().astype(int)
         self._ranges = [(int(a), int(b)) for a, b in itertools.pairwise(edges)]
-        self._pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        self._threads = threads
+        self._pool = ThreadPoolExecutor(threads - 1) if threads > 1 else None
 
     # ----------------------------------------------------------------------------------
     def _place(self, index: int, start: Start) -> None:
-        b, j = divmod(index, self._width)
+        b, j = divmod(index, self._per_block)
         self._Q[b, :, j] = start.q
         self._DQ[b, :, j] = start.dq
         self._K[b, j] = 0.0
@@ -171,7 +211,7 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
             self._restart_env(i)
         kernels.vector_observe(
             self._P, self.problem.cfg, self.problem.path, self._goal, self._K, self._Q,
-            self._DQ, self._C, self._S, self._counts, self._obs,
+            self._DQ, self._C, self._S, self._counts, self._per_block, self._obs,
         )  # fmt: skip
         self._restart[:] = False
         self._ended[:] = False
@@ -194,20 +234,18 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         if self._ended.any():
             for i in np.flatnonzero(self._ended):
                 self._restart_env(int(i))
-        arrays = (
-            self._P, self.problem.cfg, self.problem.path, self._goal, self._K, self._Q, self._DQ,
-            self._C, self._S, self._dt, self._g, self._f_tip, self._friction, self._enforce,
-            self._counts, np.ascontiguousarray(tau), restart, self._obs, self._rewards, self._codes,
-        )  # fmt: skip
-        step = self._step
-
-        def run(b0: int, b1: int) -> None:
-            step(*arrays, b0, b1)
-
+        # The outputs: new arrays each step unless copy=False (then the env's own, which
+        # the next step overwrites), written by the compiled step directly.
+        obs = np.empty_like(self._obs) if self._copy else self._obs
+        rewards = np.empty_like(self._rewards) if self._copy else self._rewards
+        arrays = (*self._arrays, np.ascontiguousarray(tau), restart, obs, rewards, self._codes)
+        step: Callable[..., None] = self._step
         if self._pool is None:
-            run(0, len(self._counts))
-        else:
-            for future in [self._pool.submit(run, b0, b1) for b0, b1 in self._ranges]:
+            step(*arrays, 0, len(self._counts))
+        else:  # the first range on this thread, the others on the pool's
+            futures = [self._pool.submit(step, *arrays, b0, b1) for b0, b1 in self._ranges[1:]]
+            step(*arrays, *self._ranges[0])
+            for future in futures:
                 future.result()
         codes = self._codes
         if codes.max() >= kernels.CODE_DIVERGED:
@@ -218,7 +256,7 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         infos: dict[str, Any] = {}
         if self._ended.any():  # Gymnasium's vector info layout: values and a mask
             infos = {"is_success": terminated.copy(), "_is_success": self._ended.copy()}
-        return self._obs.copy(), self._rewards.copy(), terminated, truncated, infos
+        return obs, rewards, terminated, truncated, infos
 
     def close(self, **kwargs: Any) -> None:
         """Stop the stepping threads (if any)."""
@@ -249,5 +287,6 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         return self._soa_rows(self._DQ)
 
     def _soa_rows(self, array: FloatArray) -> FloatArray:
-        rows = array.transpose(0, 2, 1).reshape(-1, array.shape[1])
+        used = array[:, :, : self._per_block]
+        rows = used.transpose(0, 2, 1).reshape(-1, array.shape[1])
         return rows[: self.num_envs].copy()
