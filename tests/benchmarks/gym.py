@@ -1,6 +1,6 @@
 """Benchmark of the skelarm-gym environments (a script; pytest does not collect it).
 
-    uv run python tests/benchmarks/gym.py [--repeats 5] [--seconds 0.3] [--threads 1]
+    uv run python tests/benchmarks/gym.py [--repeats 5] [--seconds 0.3] [--sizes 256 4096]
 
 Env steps per second of
 
@@ -8,21 +8,31 @@ Env steps per second of
   ``gym.make`` adds, resetting when an episode ends), against ``gym.make("Reacher-v5")``
   (Gymnasium's MuJoCo reacher) driven the same way;
 * the vector env ``gym.make_vec("skelarm/Reach-v0", num_envs=N)`` at N = 256 and 4096
-  sub-envs (arm-steps per second), against ``gym.make_vec("Reacher-v5", num_envs=N)``
-  (Gymnasium's synchronous vector env: MuJoCo has no batched entry point).
+  sub-envs (arm-steps per second), on one thread (``threads=1``) and with its default
+  threads (one per 2048 sub-envs up to the cores), against
+  ``gym.make_vec("Reacher-v5", num_envs=N)`` (Gymnasium's synchronous vector env: MuJoCo
+  has no batched entry point).
 
 Actions are fixed random torques within the action space (no policy cost). Every case
-runs for about ``--seconds`` of CPU per repeat, the cases interleaved, ``--repeats``
-times; the table gives the median, timed with ``time.thread_time`` (CPU time of this
-thread: the machine is shared) — with ``--threads`` > 1 the vector env steps on worker
-threads, so its rate is then wall-clock (``time.perf_counter``) and marked so.
-Targets: single env ≥ 100k steps/s; vector env ≥ 10 M steps/s at 4096 sub-envs.
-Reacher-v5 is skipped when MuJoCo cannot be imported.
+runs for about ``--seconds`` per repeat, the cases interleaved, ``--repeats`` times;
+the table gives medians of three rates:
+
+* wall: steps / elapsed time (``time.perf_counter``) — what this run got on this
+  machine, which other processes share (the load average is printed);
+* CPU: steps / CPU time of the whole process, all threads (``time.process_time``) —
+  the cost of a step, independent of how much of the machine we got;
+* idle projection: CPU × the threads the case steps on (at most the cores) — a
+  *projection* of the wall rate on an idle machine, assuming the threads scale (the
+  CPU rate of the threaded case already includes its hand-off costs).
+
+Targets (issue 17): single env ≥ 100k steps/s; vector env ≥ 10 M steps/s at 4096
+sub-envs on this machine's cores. Reacher-v5 is skipped when MuJoCo cannot be imported.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -35,6 +45,7 @@ import skelarm_gym  # noqa: F401  (registers the skelarm ids)
 
 SINGLE_TARGET = 100e3
 VECTOR_TARGET = 10e6
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 try:
     import mujoco  # noqa: F401
@@ -45,38 +56,43 @@ except ImportError:  # pragma: no cover - mujoco is a dev dependency
 
 
 class Case:
-    """One thing to time: ``chunk`` env steps (× ``width`` sub-envs) per call of ``run``."""
+    """One thing to time: ``chunk`` env steps (× ``width`` sub-envs) per call of ``run``,
+    on ``threads`` threads."""
 
-    def __init__(self, name: str, run: Callable[[int], None], width: int, wall: bool = False):
+    def __init__(self, name: str, run: Callable[[int], None], width: int, threads: int = 1):
         self.name = name
         self.run = run
         self.width = width
-        self.wall = wall
+        self.threads = threads
         self.chunk = 1
-        self.rates: list[float] = []
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
 
     def calibrate(self, seconds: float) -> None:
         self.run(10)  # compile / load caches, first resets
         steps = 10
         while True:
-            spent = self._time(steps)
+            spent = self._time(steps)[0]
             if spent >= seconds / 4 or steps > 10_000_000:
                 break
             steps *= 4
         self.chunk = max(1, int(steps * seconds / max(spent, 1e-9)))
 
-    def _time(self, steps: int) -> float:
-        clock = time.perf_counter if self.wall else time.thread_time
-        start = clock()
+    def _time(self, steps: int) -> tuple[float, float]:
+        wall, cpu = time.perf_counter(), time.process_time()
         self.run(steps)
-        return clock() - start
+        return time.perf_counter() - wall, time.process_time() - cpu
 
     def measure(self) -> None:
-        self.rates.append(self.chunk * self.width / self._time(self.chunk))
+        wall, cpu = self._time(self.chunk)
+        self.wall.append(self.chunk * self.width / wall)
+        self.cpu.append(self.chunk * self.width / max(cpu, 1e-9))
 
     @property
-    def median(self) -> float:
-        return statistics.median(self.rates)
+    def rates(self) -> tuple[float, float, float]:
+        """Medians: wall rate, CPU rate, idle projection."""
+        cpu = statistics.median(self.cpu)
+        return statistics.median(self.wall), cpu, cpu * min(self.threads, CORES)
 
 
 def single_case(name: str, env: gym.Env[Any, Any]) -> Case:
@@ -97,7 +113,7 @@ def single_case(name: str, env: gym.Env[Any, Any]) -> Case:
     return Case(name, run, 1)
 
 
-def vector_case(name: str, envs: Any, wall: bool = False) -> Case:
+def vector_case(name: str, envs: Any, threads: int = 1) -> Case:
     rng = np.random.default_rng(0)
     high = envs.single_action_space.high
     actions = (rng.uniform(-0.3, 0.3, (4, *envs.action_space.shape)) * high).astype(
@@ -110,57 +126,74 @@ def vector_case(name: str, envs: Any, wall: bool = False) -> Case:
         for k in range(steps):
             step(actions[k & 3])
 
-    return Case(name, run, envs.num_envs, wall)
+    return Case(name, run, envs.num_envs, threads)
+
+
+def load() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument(
-        "--seconds", type=float, default=0.3, help="CPU seconds per case per repeat"
-    )
-    parser.add_argument("--threads", type=int, default=1, help="vector env threads")
+    parser.add_argument("--seconds", type=float, default=0.3, help="seconds per case per repeat")
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 4096])
+    parser.add_argument("--no-reacher", action="store_true", help="skip Reacher-v5 (MuJoCo)")
     args = parser.parse_args()
+    mujoco = HAVE_MUJOCO and not args.no_reacher
 
-    pairs: list[tuple[Case, Case | None]] = []
-    ours = single_case("skelarm/Reach-v0  single", gym.make("skelarm/Reach-v0"))
-    theirs = (
-        single_case("Reacher-v5        single", gym.make("Reacher-v5")) if HAVE_MUJOCO else None
-    )
-    pairs.append((ours, theirs))
+    # (ours, anchor, target): the anchor is Reacher-v5 in the same mode.
+    rows: list[tuple[Case, Case | None, float]] = []
+    reacher = single_case("Reacher-v5         single", gym.make("Reacher-v5")) if mujoco else None
+    ours = single_case("skelarm/Reach-v0   single", gym.make("skelarm/Reach-v0"))
+    rows.append((ours, reacher, SINGLE_TARGET))
     for n in args.sizes:
-        ours = vector_case(
-            f"skelarm/Reach-v0  vector {n}",
-            gym.make_vec("skelarm/Reach-v0", num_envs=n, threads=args.threads),
-            wall=args.threads > 1,
-        )
-        theirs = (
+        reacher = (
             vector_case(
-                f"Reacher-v5        vector {n}",
+                f"Reacher-v5         vector {n}",
                 gym.make_vec("Reacher-v5", num_envs=n, vectorization_mode="sync"),
             )
-            if HAVE_MUJOCO
+            if mujoco
             else None
         )
-        pairs.append((ours, theirs))
-    cases = [case for pair in pairs for case in pair if case is not None]
+        one = gym.make_vec("skelarm/Reach-v0", num_envs=n, threads=1)
+        rows.append((vector_case(f"skelarm/Reach-v0   vector {n}, 1 thread", one), reacher, 0.0))
+        auto = gym.make_vec("skelarm/Reach-v0", num_envs=n)
+        threads = auto.unwrapped._threads
+        if threads > 1:
+            name = f"skelarm/Reach-v0   vector {n}, {threads} threads"
+            rows.append((vector_case(name, auto, threads), reacher, 0.0))
+        rows[-1] = (rows[-1][0], reacher, VECTOR_TARGET if n == 4096 else 0.0)
+    cases = list(dict.fromkeys(c for row in rows for c in row[:2] if c is not None))
+    before = load()
     for case in cases:
         case.calibrate(args.seconds)
     for _ in range(args.repeats):  # interleaved: every repeat times every case once
         for case in cases:
             case.measure()
 
-    print(f"\n{'case':34s} {'steps/s':>14s} {'vs Reacher-v5':>14s}   target")
-    for ours, theirs in pairs:
-        target = SINGLE_TARGET if ours.width == 1 else VECTOR_TARGET
-        ratio = f"{ours.median / theirs.median:13.1f}x" if theirs else f"{'n/a':>14s}"
-        met = "met" if ours.median >= target else "NOT met"
-        clock = " (wall)" if ours.wall else ""
-        print(f"{ours.name:34s} {ours.median:14,.0f} {ratio}   ≥ {target:,.0f}: {met}{clock}")
-        if theirs:
-            print(f"{theirs.name:34s} {theirs.median:14,.0f}")
-    print(f"\nmedians of {args.repeats} interleaved repeats, time.thread_time unless marked (wall)")
+    print(f"\nload average (1, 5, 15 min): {before} before, {load()} after; {CORES} cores")
+    header = f"{'case':40s} {'wall':>12s} {'CPU':>12s} {'idle proj.':>12s} {'vs Reacher':>11s}"
+    print(f"{header}   target (on the idle projection; wall in brackets)")
+    shown: set[int] = set()
+    for ours, anchor, target in rows:
+        if anchor is not None and id(anchor) not in shown:
+            shown.add(id(anchor))
+            wall, cpu, proj = anchor.rates
+            print(f"{anchor.name:40s} {wall:12,.0f} {cpu:12,.0f} {proj:12,.0f}")
+        wall, cpu, proj = ours.rates
+        ratio = f"{cpu / anchor.rates[1]:10.1f}x" if anchor else f"{'n/a':>11s}"
+        verdict = ""
+        if target:
+            met = "met" if proj >= target else "NOT met"
+            wall_met = "met" if wall >= target else "not met"
+            verdict = f"   ≥ {target:,.0f}: {met} (wall: {wall_met})"
+        print(f"{ours.name:40s} {wall:12,.0f} {cpu:12,.0f} {proj:12,.0f} {ratio}{verdict}")
+    print(
+        f"\nsteps/s, medians of {args.repeats} interleaved repeats. wall: perf_counter; CPU: "
+        "process_time (all threads);\nidle proj.: CPU × threads used (≤ cores), a PROJECTION "
+        "for an idle machine, not a measurement. vs Reacher: CPU rates."
+    )
 
 
 if __name__ == "__main__":
