@@ -97,6 +97,7 @@ if TYPE_CHECKING:
         simulate_controlled,
     )
     from skelarm.specs import (
+        BatchedMetricSpec,
         CommandSpec,
         ControllerSpec,
         CurveSpec,
@@ -104,6 +105,7 @@ if TYPE_CHECKING:
         Overlay,
         PathMarker,
         ReferenceBuilderSpec,
+        RunBatch,
         TargetMarker,
         TaskTypeSpec,
     )
@@ -188,6 +190,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "simulate_controlled",
     ),
     "skelarm.specs": (
+        "BatchedMetricSpec",
         "CommandSpec",
         "ControllerSpec",
         "CurveSpec",
@@ -195,6 +198,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "Overlay",
         "PathMarker",
         "ReferenceBuilderSpec",
+        "RunBatch",
         "TargetMarker",
         "TaskTypeSpec",
     ),
@@ -219,6 +223,7 @@ except PackageNotFoundError:  # running from a source tree without installing
 
 __all__ = [
     "ArmModel",
+    "BatchedMetricSpec",
     "ChannelInfo",
     "CommandSpec",
     "ConfigError",
@@ -237,6 +242,7 @@ __all__ = [
     "ReferenceBuilderSpec",
     "Registry",
     "Retargetable",
+    "RunBatch",
     "RunInterrupted",
     "SampledJointReference",
     "SampledTaskReference",

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from skelarm.task import Task
 
 __all__ = [
+    "BatchedMetricSpec",
     "CommandSpec",
     "ControllerSpec",
     "CurveSpec",
@@ -29,6 +30,7 @@ __all__ = [
     "Overlay",
     "PathMarker",
     "ReferenceBuilderSpec",
+    "RunBatch",
     "TargetMarker",
     "TaskTypeSpec",
 ]
@@ -43,6 +45,13 @@ ReferenceBuilder = Callable[["Task", "Skeleton", float], "JointReference"]
 """``builder(task, skeleton, dt) -> JointReference`` from the arm's initial state (the hook
 form: it may sample on the controller's step ``dt``). The runtime
 `skelarm.register_reference_builder` takes the two-argument ``builder(skeleton, task)``."""
+
+
+ReferenceBatchBuilder = Callable[
+    [Sequence[tuple["Task", "Skeleton", float]]], Sequence["JointReference | None"]
+]
+"""``batch(requests) -> references``: a `ReferenceBuilder` for many ``(task, skeleton,
+dt)`` at once; None for a request it leaves to the single builder."""
 
 
 def _names(value: Sequence[str]) -> tuple[str, ...]:
@@ -92,6 +101,11 @@ class TaskTypeSpec:
             return the task, possibly completed (``attrs.evolve``).
         reference_builder: ``builder(task, skeleton, dt) -> JointReference`` for
             controllers that track a joint reference.
+        reference_batch_builder: ``batch([(task, skeleton, dt), …]) -> [JointReference
+            or None, …]``: ``reference_builder`` for many requests at once (a study
+            builds every run's reference with it before the runs), each result bit for
+            bit the single builder's; None for a request it leaves to the single
+            builder. Used only while ``reference_builder`` is the task type's own.
         initial_pose: ``initial_pose(task, skeleton) -> q, (q, dq) or None``: a pose
             (rad), optionally with joint velocities (rad/s), to start from instead of
             ``[initial]`` (e.g. on the path's first point, moving with it).
@@ -107,6 +121,7 @@ class TaskTypeSpec:
     prepare: Callable[[dict[str, Any], Any], dict[str, Any]] | None = None
     validate: Callable[[Task], Task] | None = None
     reference_builder: ReferenceBuilder | None = None
+    reference_batch_builder: ReferenceBatchBuilder | None = None
     initial_pose: Callable[[Task, Skeleton], Any] | None = None
     overlay: Callable[[Task, Skeleton], Overlay] | None = None
     requires_target: bool = False
@@ -160,6 +175,50 @@ class MetricSpec:
     task_types: tuple[str, ...] | None = attrs.field(
         default=None, converter=lambda v: None if v is None else tuple(v)
     )
+    summary: str = ""
+
+
+@attrs.frozen(eq=False)
+class RunBatch:
+    """Many finished runs of one length, as arrays with the run axis last.
+
+    What a batched metric set reads: ``time[:, a]`` (K,) and ``tip[:, :, a]`` (K, 2)
+    are run ``a``'s channels as its log holds them (``log.time``, ``log["tip"]``), so
+    ``q``/``dq``/``tau`` are (K, n, A). ``models[a]`` is run ``a``'s arm
+    (`skelarm.ArmModel`, as ``ArmModel.from_dict(log.geometry)`` gives it) and
+    ``channels`` the controller's extra channels, (K, A) or (K, width, A).
+    """
+
+    time: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    tip: NDArray[np.float64]
+    models: Sequence[Any]
+    channels: Mapping[str, NDArray[np.float64]] = attrs.field(factory=dict)
+
+    @property
+    def runs(self) -> int:
+        """Number of runs A."""
+        return int(self.time.shape[-1])
+
+
+BatchedMetricValues = Mapping[str, Sequence[float | int | bool | None]]
+"""{metric name: one value per run of the batch}."""
+
+
+@attrs.frozen
+class BatchedMetricSpec:
+    """The metric set ``name`` (a `MetricSpec` of the same name) for many runs at once:
+    ``compute(batch, tasks) -> {name: [value per run]}``.
+
+    ``batch`` is a `RunBatch` and ``tasks[a]`` run ``a``'s task. Each run's values must
+    be those ``MetricSpec.compute(log, task)`` gives for that run's log (exactly, or
+    within 1e-12 for floats): a study uses this instead of the per-run computation.
+    """
+
+    name: str
+    compute: Callable[[RunBatch, Sequence[Task]], BatchedMetricValues]
     summary: str = ""
 
 
