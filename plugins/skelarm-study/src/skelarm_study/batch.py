@@ -33,6 +33,7 @@ import numpy as np
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from skelarm import compiled
 from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
 from skelarm.control import Controller
 from skelarm.integrators import CLAMP, NO_LIMITS, SEMI_IMPLICIT_EULER, plant_step
@@ -138,12 +139,14 @@ def _run_block(
     frames,
     failed,
     scratch,
+    stateless,
 ):
     """Arms a0 ≤ a < a1 of a group: all steps and the final frame.
 
     Per-arm arrays (``P3``, ``g3``, ``mu3``, ``params``, ``state``, ``ref``, ``work``,
     ``q0``, ``dq0``) have the arm axis first, as the law takes them; the plant's (``P``,
     ``gs``, ``mus``) and the frames have it last. ``scratch`` is `_block_scratch`.
+    ``stateless``: the update is `no_update`, not called (a call per arm and step).
     """
     n = q0.shape[1]
     B = a1 - a0
@@ -183,7 +186,10 @@ def _run_block(
         for a in range(B):
             arm = a0 + a
             t = k * dtb[a]
-            update(t, dtb[a], P3[arm], qa[a], dqa[a], params[arm], state[arm], ref[arm], work[arm])
+            if not stateless:
+                update(
+                    t, dtb[a], P3[arm], qa[a], dqa[a], params[arm], state[arm], ref[arm], work[arm]
+                )
             law(
                 t,
                 P3[arm],
@@ -411,9 +417,10 @@ def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -
     ranges = [(a0, min(count, a0 + block)) for a0 in range(0, count, block)]
     inputs = group[:19]
     outputs = group[19:]
+    stateless = group.update.dispatcher is compiled.no_update  # both numba's by now
 
     def run(bounds: tuple[int, int]) -> None:
-        _run_block(*inputs, *bounds, *outputs, _block_scratch(group, *bounds))
+        _run_block(*inputs, *bounds, *outputs, _block_scratch(group, *bounds), stateless)
 
     workers = max(1, min(len(ranges), threads or numba.get_num_threads() or os.cpu_count() or 1))
     if workers == 1:
