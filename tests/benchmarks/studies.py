@@ -1,6 +1,7 @@
 """Benchmark of studies (a script; pytest does not collect it).
 
     uv run python tests/benchmarks/studies.py [--arms 1000] [--steps 1000] [--loop 100] [--repeats 5]
+        [--only arms|study] [--parts]
 
 1. The batched loop: ``--arms`` two-link computed-torque arms (the seed arm of
    examples/reach.toml, each with its own target and gains) × ``--steps`` steps, in
@@ -10,6 +11,10 @@
    thread, one MjData), timed with ``time.thread_time``, interleaved repeats; the ratio
    is the median of the per-repeat ratios. Target ≥ 15×. (MuJoCo does less work here:
    it applies given torques, while ours computes the control law every step.)
+   ``--parts`` also times the loop's parts alone, in ns per arm-step, over the same
+   blocks of arms: the law (with its reference sample), the reference sample alone,
+   the plant (link angles and the structure-of-arrays step) and the recording (the
+   tip and the frame copies); the rest of the loop is the whole minus those.
 2. A study end to end (parse, every run's scenario and reference, the runs, the
    metrics, the Parquet file) of ``--arms`` variants, against a Python loop doing the
    same per variant with ``run_scenario`` (config → scenario → run_scenario →
@@ -33,10 +38,12 @@ import numpy as np
 import pandas as pd
 from mujoco import rollout
 
+from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
+from skelarm.compiled import sample_joint_reference_into
 from skelarm.config import load_toml
 from skelarm.scenario import run_metrics, run_scenario, scenario_from_config
 from skelarm_study import run_study, study_from_config
-from skelarm_study.batch import batch_groups, pack, run_group
+from skelarm_study.batch import BLOCK, _borrowed, batch_groups, pack, run_group
 from skelarm_study.rows import plain
 
 REPO = Path(__file__).resolve().parents[2]
@@ -87,7 +94,151 @@ def _median_ratio(ours: list[float], theirs: list[float]) -> float:
     return statistics.median(t / o for o, t in zip(ours, theirs, strict=True))
 
 
-def bench_arms(arms: int, steps: int, repeats: int) -> None:
+@numba.njit(nogil=True)
+def _law_part(law, P3, params, state, ref, work, q, dq, dt, steps, tau, chan):
+    # As the block loop calls the law: per block, step and arm, on borrowed views.
+    P3, params, state, ref = _borrowed(P3), _borrowed(params), _borrowed(state), _borrowed(ref)
+    work, q, dq = _borrowed(work), _borrowed(q), _borrowed(dq)
+    tau, chan = _borrowed(tau), _borrowed(chan)
+    count = q.shape[0]
+    for a0 in range(0, count, BLOCK):
+        for k in range(steps + 1):
+            for a in range(a0, min(count, a0 + BLOCK)):
+                law(
+                    k * dt[a],
+                    P3[a],
+                    q[a],
+                    dq[a],
+                    params[a],
+                    state[a],
+                    ref[a],
+                    work[a],
+                    tau[a],
+                    chan[a],
+                )
+
+
+@numba.njit(nogil=True)
+def _reference_part(ref, work, dt, steps):
+    ref, work = _borrowed(ref), _borrowed(work)
+    count = work.shape[0]
+    for a0 in range(0, count, BLOCK):
+        for k in range(steps + 1):
+            for a in range(a0, min(count, a0 + BLOCK)):
+                sample_joint_reference_into(ref[a], k * dt[a], work[a], 0)
+
+
+@numba.njit(nogil=True)
+def _plant_part(P, q0, dq0, dt, g, mu, steps):
+    n, count = q0.shape[0], q0.shape[1]
+    for a0 in range(0, count, BLOCK):
+        a1 = min(count, a0 + BLOCK)
+        B = a1 - a0
+        Pb = np.ascontiguousarray(P[:, :, a0:a1])
+        q, dq = np.ascontiguousarray(q0[:, a0:a1]), np.ascontiguousarray(dq0[:, a0:a1])
+        q_next, dq_next = np.empty((n, B)), np.empty((n, B))
+        tau, zero2 = np.zeros((n, B)), np.zeros((2, B))
+        gb, mub = np.ascontiguousarray(g[:, a0:a1]), np.ascontiguousarray(mu[:, a0:a1])
+        dtb, enforce = dt[a0:a1].copy(), np.zeros(B, dtype=np.bool_)
+        ws = workspace(n, B)
+        for _ in range(steps):
+            link_angles_soa(q, ws.cos, ws.sin)
+            step_soa(
+                Pb, q, ws.cos, ws.sin, dq, tau, dtb, gb, zero2, mub, enforce, ws, q_next, dq_next
+            )
+            q, q_next = q_next, q
+            dq, dq_next = dq_next, dq
+
+
+@numba.njit(nogil=True)
+def _recording_part(P, base, q0, steps, T, Q, DQ, TAU, TIP, CH):
+    # The block loop's recording of a frame (the values copied do not matter here).
+    n, count = q0.shape[0], q0.shape[1]
+    width = CH.shape[1]
+    for a0 in range(0, count, BLOCK):
+        a1 = min(count, a0 + BLOCK)
+        B = a1 - a0
+        Pb = np.ascontiguousarray(P[:, :, a0:a1])
+        q = np.ascontiguousarray(q0[:, a0:a1])
+        tip, chan = np.empty((2, B)), np.zeros((B, width))
+        basb = base[a0:a1].copy()
+        ws = workspace(n, B)
+        for k in range(steps + 1):
+            for a in range(B):
+                T[k, a0 + a] = 0.0
+            link_angles_soa(q, ws.cos, ws.sin)
+            tip_soa(Pb, basb, ws.cos, ws.sin, tip)
+            for j in range(2):
+                for a in range(B):
+                    TIP[k, j, a0 + a] = tip[j, a]
+            for i in range(n):
+                for a in range(B):
+                    Q[k, i, a0 + a] = q[i, a]
+                    DQ[k, i, a0 + a] = q[i, a]
+                    TAU[k, i, a0 + a] = q[i, a]
+            for j in range(width):
+                for a in range(B):
+                    CH[k, j, a0 + a] = chan[a, j]
+
+
+def bench_parts(group: Any, repeats: int) -> None:
+    """The block loop's parts alone (ns per arm-step), each timed as the loop does it."""
+    count, steps = group.q0.shape[0], group.steps
+    work = group.work.copy()
+    tau, chan = np.empty_like(group.q0), np.empty((count, group.CH.shape[1]))
+    law = group.law
+    q_last = np.ascontiguousarray(group.q0.T)
+    dq_last = np.ascontiguousarray(group.dq0.T)
+    outputs = (group.T, group.Q, group.DQ, group.TAU, group.TIP, group.CH)
+    parts = {
+        "whole loop": lambda: run_group(group, threads=1),
+        "law (with its reference)": lambda: _law_part(
+            law,
+            group.P3,
+            group.params,
+            group.state,
+            group.ref,
+            work,
+            group.q0,
+            group.dq0,
+            group.dt,
+            steps,
+            tau,
+            chan,
+        ),
+        "reference sample alone": lambda: _reference_part(group.ref, work, group.dt, steps),
+        "plant (angles + step_soa)": lambda: _plant_part(
+            group.P, q_last, dq_last, group.dt, group.gs, group.mus, steps
+        ),
+        "recording (tip + frames)": lambda: _recording_part(
+            group.P, group.base, q_last, steps, *outputs
+        ),
+    }
+    for part in parts.values():
+        part()  # compile
+    times: dict[str, list[float]] = {name: [] for name in parts}
+    for _ in range(repeats):
+        for name, part in parts.items():
+            start = time.thread_time()
+            part()
+            times[name].append(time.thread_time() - start)
+    run_group(group, threads=1)  # leave the group's frames as the loop wrote them
+    per = {name: statistics.median(t) / (count * (steps + 1)) * 1e9 for name, t in times.items()}
+    print("   parts, ns per arm-step (median):")
+    for name, ns in per.items():
+        print(f"     {name:28s} {ns:7.0f}")
+    rest = per["whole loop"] - sum(
+        per[name]
+        for name in (
+            "law (with its reference)",
+            "plant (angles + step_soa)",
+            "recording (tip + frames)",
+        )
+    )
+    print(f"     {'rest (checks, copies, calls)':28s} {rest:7.0f}")
+
+
+def bench_arms(arms: int, steps: int, repeats: int, parts: bool = False) -> None:
     study = _study(arms, steps)
     scenarios = dict(enumerate(study.check()))
     [(_, members)] = batch_groups(scenarios)
@@ -120,6 +271,8 @@ def bench_arms(arms: int, steps: int, repeats: int) -> None:
         f"   ratio {ratio:.1f}x (target >= {ARM_TARGET:.0f}x)  "
         f"[same torques open loop in MuJoCo: final |Δq| max {gap:.2e} rad]"
     )
+    if parts:
+        bench_parts(group, repeats)
 
 
 def _loop(study: Any, variants: range, path: Path) -> None:
@@ -168,9 +321,10 @@ def main() -> None:
     parser.add_argument("--loop", type=int, default=100, help="variants the run_scenario loop runs")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--only", choices=("arms", "study"))
+    parser.add_argument("--parts", action="store_true", help="time the batched loop's parts")
     args = parser.parse_args()
     if args.only in (None, "arms"):
-        bench_arms(args.arms, args.steps, args.repeats)
+        bench_arms(args.arms, args.steps, args.repeats, args.parts)
     if args.only in (None, "study"):
         bench_study(args.arms, args.steps, args.loop, max(1, args.repeats // 2))
 
