@@ -23,7 +23,10 @@ the table gives medians of three rates:
   the cost of a step, independent of how much of the machine we got;
 * idle projection: CPU × the threads the case steps on (at most the cores) — a
   *projection* of the wall rate on an idle machine, assuming the threads scale (the
-  CPU rate of the threaded case already includes its hand-off costs).
+  CPU rate of the threaded case already includes its hand-off costs). It is not a
+  measurement: on this 2-vCPU machine, idle (load 0.8), two threads measured 7.0–8.1 M
+  steps/s against 6.9–7.2 M for one — they scale by 1.0–1.2×, not 2× — so targets
+  are judged on wall.
 
 Targets (issue 17): single env ≥ 100k steps/s; vector env ≥ 10 M steps/s at 4096
 sub-envs on this machine's cores. Reacher-v5 is skipped when MuJoCo cannot be imported.
@@ -174,7 +177,7 @@ def main() -> None:
 
     print(f"\nload average (1, 5, 15 min): {before} before, {load()} after; {CORES} cores")
     header = f"{'case':40s} {'wall':>12s} {'CPU':>12s} {'idle proj.':>12s} {'vs Reacher':>11s}"
-    print(f"{header}   target (on the idle projection; wall in brackets)")
+    print(f"{header}   target (judged on wall; the projection in brackets)")
     shown: set[int] = set()
     for ours, anchor, target in rows:
         if anchor is not None and id(anchor) not in shown:
@@ -185,9 +188,9 @@ def main() -> None:
         ratio = f"{cpu / anchor.rates[1]:10.1f}x" if anchor else f"{'n/a':>11s}"
         verdict = ""
         if target:
-            met = "met" if proj >= target else "NOT met"
-            wall_met = "met" if wall >= target else "not met"
-            verdict = f"   ≥ {target:,.0f}: {met} (wall: {wall_met})"
+            met = "met" if wall >= target else "NOT met"
+            projected = "met" if proj >= target else "not met"
+            verdict = f"   ≥ {target:,.0f}: {met} (projection: {projected})"
         print(f"{ours.name:40s} {wall:12,.0f} {cpu:12,.0f} {proj:12,.0f} {ratio}{verdict}")
     print(
         f"\nsteps/s, medians of {args.repeats} interleaved repeats. wall: perf_counter; CPU: "
