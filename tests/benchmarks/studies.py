@@ -19,8 +19,9 @@
    metrics, the Parquet file) of ``--arms`` variants, against a Python loop doing the
    same per variant with ``run_scenario`` (config → scenario → run_scenario →
    run_metrics, then one Parquet file). The loop is timed over ``--loop`` variants and
-   scaled to ``--arms`` (its cost per variant is constant); process CPU time of this
-   process. Target ≥ 50×.
+   scaled to ``--arms`` (its cost per variant is constant once warm: it is warmed until
+   `run_scenario` picks the compiled loop, as it does a few runs into any long loop);
+   process CPU time of this process. Target ≥ 50×.
 """
 
 from __future__ import annotations
@@ -275,16 +276,20 @@ def bench_arms(arms: int, steps: int, repeats: int, parts: bool = False) -> None
         bench_loop_parts(group, repeats)
 
 
-def _loop(study: Any, variants: range, path: Path) -> None:
-    rows = []
+def _loop(study: Any, variants: range, path: Path) -> list[str]:
+    """The anchor: one `run_scenario` per variant, then one Parquet file; returns the
+    path each run took (``run.loop``)."""
+    rows, loops = [], []
     for run in variants:
         scenario = scenario_from_config(study.config(run), base_dir=study.base_dir)
         log = run_scenario(scenario)
+        loops.append(log.extra["run"]["loop"])
         row: dict[str, Any] = {"run": run, **study.values(run)}
         for group, metrics in run_metrics(log).items():
             row.update({f"{group}.{k}": plain(v) for k, v in metrics.items()})
         rows.append(row)
     pd.DataFrame.from_records(rows).to_parquet(path)
+    return loops
 
 
 def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
@@ -294,7 +299,15 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch)
         run_study(_study(4, steps), output=out / "warm.parquet")  # compile / load caches
-        _loop(_study(4, steps), range(2), out / "warm-loop.parquet")
+        # The anchor warmed until run_scenario runs compiled: a process looping over
+        # 1000 runs interprets only its first few (tiered runs, docs/kernel.md), which
+        # the --loop variants timed here, scaled to 1000, would overstate tenfold.
+        warm = _study(40, steps)
+        for run in range(40):
+            if _loop(warm, range(run, run + 1), out / "warm-loop.parquet") == ["compiled"]:
+                break
+        else:
+            raise RuntimeError("run_scenario never chose the compiled loop in 40 runs")
         for repeat in range(repeats):
             # Fresh variants each repeat: a study's references stay cached in the
             # process, and a repeat of the same study would find them built.
@@ -303,8 +316,9 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
             table = run_study(study, output=out / "study.parquet")
             ours.append(time.process_time() - start)
             start = time.process_time()
-            _loop(study, range(loop), out / "loop.parquet")
+            paths = _loop(study, range(loop), out / "loop.parquet")
             theirs.append((time.process_time() - start) * arms / loop)
+            assert set(paths) == {"compiled"}, paths
     assert len(table) == arms and set(table["status"]) == {"ok"}
     print(f"2. a study of {arms} variants end to end (CPU time of this process)")
     print(f"   skelarm study        : {statistics.median(ours):8.2f} s")

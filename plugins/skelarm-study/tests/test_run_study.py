@@ -246,3 +246,25 @@ def test_every_controller_type_batched_or_single_equals_its_single_run(
             volatile = alone.extra["run"].get("volatile_channels", [])  # mpc's solve_time
             assert compare_logs(alone, batched[run][1], skip=volatile) == [], types[run]
         assert rows[run]["final.q1"] == alone["q"][-1][0]
+
+
+def test_arms_holding_a_lazy_proxy_or_its_dispatcher_share_one_batched_loop(
+    plugins: Registry, make_study: Any
+) -> None:
+    # Arms built before numba is loaded hold a kernel's lazy proxy; arms built after it
+    # hold the dispatcher that replaced the proxy. A 1000-run study crosses that point.
+    import attrs
+
+    from skelarm import lazyjit
+    from skelarm_study.batch import _Arm, batch_groups
+
+    study = make_study(grid={"controller.kp": [100.0, 200.0]})
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    first, second = (_Arm(scenarios[run]) for run in (0, 1))
+    law = second.law
+    proxy = lazyjit.LazyKernel(lazyjit.source_function(law.update))
+    proxied = attrs.evolve(law, update=proxy)
+    assert proxied.update is not law.update
+    second.law = proxied
+    assert first.key() == second.key()
+    assert [runs for runs, _ in batch_groups(scenarios)] == [[0, 1]]

@@ -54,6 +54,7 @@ __all__ = [
     "on_materialize",
     "prefer_python",
     "python_function",
+    "source_function",
 ]
 
 _pending: list[LazyKernel] = []
@@ -245,6 +246,13 @@ def _py_func(value: Any) -> Callable[..., Any] | None:
     if type(value).__module__.startswith("numba."):
         return getattr(value, "py_func", None)
     return None
+
+
+def source_function(function: Any) -> Any:
+    """The Python function a kernel or numba dispatcher compiles (else ``function``):
+    one identity for the same kernel whether it is reached through its lazy proxy
+    (held since before numba was loaded) or through the dispatcher that replaced it."""
+    return _py_func(function) or function
 
 
 def python_function(function: Any) -> Callable[..., Any]:

@@ -37,6 +37,7 @@ from skelarm import compiled
 from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
 from skelarm.control import Controller
 from skelarm.integrators import CLAMP, NO_LIMITS, SEMI_IMPLICIT_EULER, plant_step
+from skelarm.lazyjit import source_function
 from skelarm.recording import StateLog
 from skelarm.scenario import RunSettings, Scenario, resolve_run, run_metadata
 from skelarm.simulate import Simulation, plant_codes
@@ -161,7 +162,7 @@ def _run_block(
     ws = workspace(n, B)
     # The arrays the law and update see, per arm, as borrowed views (see `_borrowed`):
     # their owners (the arguments, `scratch` included) outlive this call.
-    P3 = _borrowed(P3)
+    P3 = _borrowed(P3)  # type: ignore[call-arg]  # an intrinsic: numba passes typingctx
     g3 = _borrowed(g3)
     mu3 = _borrowed(mu3)
     params = _borrowed(params)
@@ -312,9 +313,11 @@ class _Arm:
     def key(self) -> tuple[Any, ...]:
         """Runs with equal keys share one batched loop."""
         law = self.law
+        # By the functions compiled, not the objects held: arms built before numba was
+        # loaded hold a kernel's lazy proxy, later ones its dispatcher.
         return (
-            law.law,
-            law.update,
+            source_function(law.law),
+            source_function(law.update),
             self.n,
             self.settings.steps,
             self.codes,
@@ -473,7 +476,7 @@ def batch_groups(scenarios: Mapping[int, Scenario]) -> list[tuple[list[int], lis
     groups: dict[tuple[Any, ...], tuple[list[int], list[_Arm]]] = {}
     for run, scenario in scenarios.items():
         try:
-            if not offers_law(scenario.controller):
+            if scenario.controller is None or not offers_law(scenario.controller):
                 continue
             arm = _Arm(scenario)
         except Exception:  # whatever stops a run here is the single path's to report
