@@ -114,33 +114,9 @@ def count_speed_peaks(speed: ArrayLike, fraction: float = PEAK_FRACTION) -> int:
     the profile ends there) falls from by that much again. A minimum-jerk bell has
     one; two submovements separated by a clear dip have two.
     """
-    v = np.asarray(speed, dtype=np.float64).reshape(-1)
-    if v.size == 0:
-        return 0
-    top = float(np.max(v))
-    if top <= 0.0:
-        return 0
-    drop, height = fraction * top, fraction * top
-    peaks = 0
-    rising = True
-    samples = v.tolist()  # Python floats: this loop runs once per frame of every run
-    trough = crest = samples[0]
-    for value in samples[1:]:
-        if rising:
-            if value > crest:
-                crest = value
-            if crest - value >= drop:
-                if crest >= height and crest - trough >= drop:
-                    peaks += 1
-                rising, trough = False, value
-        else:
-            if value < trough:
-                trough = value
-            if value - trough >= drop:
-                rising, crest = True, value
-    if rising and crest >= height and crest - trough >= drop:
-        peaks += 1  # the profile ends on (or after) a maximum that never came down
-    return peaks
+    v = np.asarray(speed, dtype=np.float64).reshape(-1, 1)
+    # One hysteresis for one run and for a batch (plain Python for the first calls).
+    return int(_speed_peaks_each(v, float(fraction))[0])
 
 
 def movement_interval(
@@ -227,7 +203,7 @@ def _reach_target(task: Task) -> FloatArray | None:
 # --------------------------------------------------------------------------------------
 @lazyjit.kernel  # numba.njit(cache=True): loading the plugin imports no numba
 def _speed_peaks_each(speed: FloatArray, fraction: float) -> NDArray[np.int64]:
-    """`count_speed_peaks` of every column of ``speed`` (K, A): the same hysteresis."""
+    """`count_speed_peaks` of every column of ``speed`` (K, A), which it is for one."""
     count = np.zeros(speed.shape[1], dtype=np.int64)
     for a in range(speed.shape[1]):
         v = speed[:, a]
@@ -259,7 +235,7 @@ def _speed_peaks_each(speed: FloatArray, fraction: float) -> NDArray[np.int64]:
                     rising = True
                     crest = value
         if rising and crest >= height and crest - trough >= drop:
-            peaks += 1
+            peaks += 1  # the profile ends on (or after) a maximum that never came down
         count[a] = peaks
     return count
 
