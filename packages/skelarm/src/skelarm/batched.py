@@ -46,6 +46,8 @@ from numba.core import types
 from numba.core.extending import intrinsic
 from numpy.typing import NDArray
 
+from skelarm.kernelcache import guard
+
 __all__ = [
     "Workspace",
     "forward_dynamics_soa",
@@ -58,6 +60,8 @@ __all__ = [
     "tip_soa",
     "workspace",
 ]
+
+guard()  # these kernels are numba's from the start: cache stamps with the callees' files
 
 # error_model="numpy": a float division by zero gives inf/NaN instead of raising, which
 # drops the check per division that keeps the loops over arms from vectorising (the

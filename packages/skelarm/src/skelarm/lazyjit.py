@@ -186,6 +186,9 @@ def materialize() -> None:
         return
     import numba
 
+    from skelarm.kernelcache import guard
+
+    guard()  # before anything compiles or loads: no cache entry with stale callees
     jit = numba.njit(cache=True, nogil=True)
     for hook in _hooks:
         hook()
