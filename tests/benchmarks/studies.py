@@ -20,8 +20,12 @@
    same per variant with ``run_scenario`` (config → scenario → run_scenario →
    run_metrics, then one Parquet file). The loop is timed over ``--loop`` variants and
    scaled to ``--arms`` (its cost per variant is constant once warm: it is warmed until
-   `run_scenario` picks the compiled loop, as it does a few runs into any long loop);
-   process CPU time of this process. Target ≥ 50×.
+   `run_scenario` picks the compiled loop, as it does a few runs into any long loop).
+   Both process CPU time and wall clock are measured, interleaved: the study runs its
+   batched loop and its references over every core numba has, the anchor is one
+   thread by nature, so the two ratios differ. The target (≥ 50×) is judged on wall
+   clock, the time a user waits for the table; on a machine shared with other work the
+   wall clock is noisy, and the CPU ratio is the floor of what the cores can give.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from mujoco import rollout
 from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
 from skelarm.compiled import sample_joint_reference_into
 from skelarm.config import load_toml
+from skelarm.lazyjit import compiling
 from skelarm.scenario import run_metrics, run_scenario, scenario_from_config
 from skelarm_study import run_study, study_from_config
 from skelarm_study.batch import BLOCK, _borrowed, batch_groups, pack, run_group
@@ -295,16 +300,20 @@ def _loop(study: Any, variants: range, path: Path) -> list[str]:
 def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     loop = min(loop, arms)
-    ours, theirs = [], []
+    ours: dict[str, list[float]] = {"cpu": [], "wall": []}
+    theirs: dict[str, list[float]] = {"cpu": [], "wall": []}
     with tempfile.TemporaryDirectory() as scratch:
-        out = Path(scratch)
-        run_study(_study(4, steps), output=out / "warm.parquet")  # compile / load caches
+        out = Path(scratch) / "study.parquet"
+        run_study(_study(4, steps), output=out)  # compile / load caches
         # The anchor warmed until run_scenario runs compiled: a process looping over
         # 1000 runs interprets only its first few (tiered runs, docs/kernel.md), which
-        # the --loop variants timed here, scaled to 1000, would overstate tenfold.
+        # the --loop variants timed here, scaled to 1000, would overstate tenfold. One
+        # run compiled on purpose gets its kernels (and so warms a cold disk cache).
         warm = _study(40, steps)
-        for run in range(40):
-            if _loop(warm, range(run, run + 1), out / "warm-loop.parquet") == ["compiled"]:
+        with compiling():
+            run_scenario(scenario_from_config(warm.config(0), base_dir=warm.base_dir))
+        for run in range(1, 40):
+            if _loop(warm, range(run, run + 1), out) == ["compiled"]:
                 break
         else:
             raise RuntimeError("run_scenario never chose the compiled loop in 40 runs")
@@ -312,22 +321,37 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
             # Fresh variants each repeat: a study's references stay cached in the
             # process, and a repeat of the same study would find them built.
             study = _study(arms, steps, seed=10 + repeat)
-            start = time.process_time()
-            table = run_study(study, output=out / "study.parquet")
-            ours.append(time.process_time() - start)
-            start = time.process_time()
-            paths = _loop(study, range(loop), out / "loop.parquet")
-            theirs.append((time.process_time() - start) * arms / loop)
+            wall, cpu = time.perf_counter(), time.process_time()
+            table = run_study(study, output=out)
+            ours["wall"].append(time.perf_counter() - wall)
+            ours["cpu"].append(time.process_time() - cpu)
+            wall, cpu = time.perf_counter(), time.process_time()
+            paths = _loop(study, range(loop), out)
+            theirs["wall"].append((time.perf_counter() - wall) * arms / loop)
+            theirs["cpu"].append((time.process_time() - cpu) * arms / loop)
             assert set(paths) == {"compiled"}, paths
     assert len(table) == arms and set(table["status"]) == {"ok"}
-    print(f"2. a study of {arms} variants end to end (CPU time of this process)")
-    print(f"   skelarm study        : {statistics.median(ours):8.2f} s")
+    threads = numba.get_num_threads()
     print(
-        f"   run_scenario loop    : {statistics.median(theirs):8.2f} s "
+        f"2. a study of {arms} variants end to end (the study on {threads} threads, "
+        "the loop on one; medians)"
+    )
+    print("                          process CPU     wall clock")
+    print(
+        f"   skelarm study        : {statistics.median(ours['cpu']):8.2f} s   "
+        f"{statistics.median(ours['wall']):8.2f} s"
+    )
+    print(
+        f"   run_scenario loop    : {statistics.median(theirs['cpu']):8.2f} s   "
+        f"{statistics.median(theirs['wall']):8.2f} s   "
         f"(timed over {loop} variants, scaled to {arms})"
     )
-    ratio = _median_ratio(ours, theirs)
-    print(f"   ratio {ratio:.1f}x (target >= {STUDY_TARGET:.0f}x)")
+    cpu_ratio = _median_ratio(ours["cpu"], theirs["cpu"])
+    wall_ratio = _median_ratio(ours["wall"], theirs["wall"])
+    print(
+        f"   ratio {wall_ratio:.1f}x wall clock (the target, >= {STUDY_TARGET:.0f}x), "
+        f"{cpu_ratio:.1f}x process CPU"
+    )
 
 
 def bench_parts(arms: int, steps: int) -> None:

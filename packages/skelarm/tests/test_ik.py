@@ -469,3 +469,74 @@ def test_ik_along_a_path_rejects_what_inverse_kinematics_rejects() -> None:
     p[2] = np.nan
     with pytest.raises(ValueError, match="target must be 2 finite numbers"):
         skelarm.ik.inverse_kinematics_along_path(model, times, p, dp, ddp, [0.1, 0.2, 0.3])
+
+
+def test_ik_along_many_paths_is_each_path_alone_bit_for_bit() -> None:
+    # Arms of one joint count but different links, methods and start poses; two threads
+    # share the paths out, and each result is the single call's, whichever thread ran it.
+    models = [
+        ArmModel.from_links([0.45, 0.4, 0.3], [1.0, 1.0, 1.0], [0.01, 0.01, 0.01]),
+        ArmModel.from_links([0.5, 0.35, 0.3], [1.0, 0.8, 0.5], [0.02, 0.01, 0.01]),
+    ]
+    methods = ["lm_sugihara", "sr_inverse", "pseudoinverse", "lm", "lm_sugihara"]
+    paths, starts, arms = [], [], []
+    for v in range(len(methods)):
+        model = models[v % 2]
+        times, p, dp, ddp = _circle_path((0.5, 0.3 + 0.05 * v), 0.1 + 0.02 * v, 200, 0.01)
+        start = inverse_kinematics(model, p[0], q0=[0.3, 0.6, 0.4], tolerance=1e-12).q
+        paths.append((p, dp, ddp))
+        starts.append(start)
+        arms.append(model)
+    # The last path leaves the arms' reach: it fails where the single call fails.
+    far = paths[-1][0].copy()
+    far[120:, 0] += 2.0
+    paths[-1] = (far, *paths[-1][1:])
+    stacked = [np.stack([path[i] for path in paths]) for i in range(3)]
+    for threads in (1, 2):
+        solved = skelarm.ik.inverse_kinematics_along_paths(
+            arms,
+            times,
+            *stacked,
+            np.stack(starts),
+            methods=methods,
+            tolerance=1e-11,
+            damping=1e-9,
+            path_tolerance=1e-6,
+            threads=threads,
+        )
+        for v, result in enumerate(solved):
+            alone = skelarm.ik.inverse_kinematics_along_path(
+                arms[v],
+                times,
+                *paths[v],
+                starts[v],
+                method=methods[v],
+                tolerance=1e-11,
+                damping=1e-9,
+                path_tolerance=1e-6,
+            )
+            assert result.failed == alone.failed
+            rows = len(times) if alone.failed is None else alone.failed + 1
+            assert result.q[:rows].tobytes() == alone.q[:rows].tobytes()
+            assert result.residual_norm[:rows].tobytes() == alone.residual_norm[:rows].tobytes()
+            assert not result.q.flags.writeable
+    assert solved[-1].failed == 120
+
+
+def test_ik_along_many_paths_rejects_what_one_path_rejects() -> None:
+    two = ArmModel.from_links([1.0, 0.8], [1.0, 0.8], [0.1, 0.05])
+    three = ArmModel.from_links([1.0, 0.8, 0.5], [1.0, 0.8, 0.5], [0.1, 0.05, 0.02])
+    times, p, dp, ddp = _circle_path((0.5, 0.4), 0.15, 5, 0.01)
+    one = [a[None] for a in (p, dp, ddp)]
+    with pytest.raises(ValueError, match="unknown IK method"):
+        skelarm.ik.inverse_kinematics_along_paths([two], times, *one, [[0, 0]], methods="x")
+    with pytest.raises(ValueError, match="'nr'"):
+        skelarm.ik.inverse_kinematics_along_paths([three], times, *one, [[0, 0, 0]], methods="nr")
+    with pytest.raises(ValueError, match="3 joints, path 1's has 2"):
+        both = [np.concatenate([a, a]) for a in one]
+        skelarm.ik.inverse_kinematics_along_paths([three, two], times, *both, [[0, 0, 0]] * 2)
+    with pytest.raises(ValueError, match="q0 needs shape"):
+        skelarm.ik.inverse_kinematics_along_paths([two], times, *one, [[0, 0, 0]])
+    one[0][0, 2] = np.nan
+    with pytest.raises(ValueError, match="target must be 2 finite numbers"):
+        skelarm.ik.inverse_kinematics_along_paths([two], times, *one, [[0.1, 0.2]])

@@ -61,6 +61,8 @@ accepted steps: a start that already meets the tolerance reports 0.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import attrs
@@ -79,6 +81,7 @@ __all__ = [
     "PathIKResult",
     "inverse_kinematics",
     "inverse_kinematics_along_path",
+    "inverse_kinematics_along_paths",
     "two_link_ik",
 ]
 
@@ -103,6 +106,10 @@ _RCOND = 1e-10
 # |sin q2| < 0.1, the last ~6° before the arm is straight or folded.
 _SR_W0_FRACTION = 0.025
 _MAX_HALVINGS = 60
+# Rows of the solver's float workspace (`_solver_workspace`): J, J_try, J_alt (2 rows
+# each), then the direction, the trial pose, the alternative trial, the saved pose.
+_DIRECTION, _Q_TRY, _Q_ALT, _Q_SAVED = range(6, 10)
+_WORK_ROWS = 10
 # CPU seconds per sample and joint of `_path_kernel` run interpreted (measured on the
 # reaching paths: a prediction and an IK polish of one or two iterations).
 _PATH_SAMPLE_COST = 40e-6
@@ -280,20 +287,28 @@ def _trial(P, base, target, q, direction, alpha, q_try, J_try):
 
 
 @_jit
-def _iterate(P, base, target, q, q_saved, method, max_iterations, tol, step_tol, damping):
+def _solver_workspace(n):
+    """The scratch arrays of `_solve_with` for an n-joint arm: (floats (_WORK_ROWS, n), free)."""
+    return np.empty((_WORK_ROWS, n)), np.empty(n, dtype=np.bool_)
+
+
+@_jit
+def _iterate(P, base, target, q, method, max_iterations, tol, step_tol, damping, work, free):
     """Iterate in place on q (already clipped); returns (residual, iterations, r_saved, status).
 
-    Before a singular nudge the pose is saved in q_saved with its residual r_saved (inf
-    when there was no nudge), so that the caller can restore it if the nudge did not help.
+    Before a singular nudge the pose is saved in ``work[_Q_SAVED]`` with its residual
+    r_saved (inf when there was no nudge), so that the caller can restore it if the nudge
+    did not help. ``work``, ``free``: `_solver_workspace` (no allocation here: a path's
+    samples each call this, and allocating cost more than a polish's arithmetic).
     """
     n = q.shape[0]
-    J = np.empty((2, n))
-    J_try = np.empty((2, n))
-    J_alt = np.empty((2, n))
-    direction = np.empty(n)
-    free = np.empty(n, dtype=np.bool_)
-    q_try = np.empty(n)
-    q_alt = np.empty(n)
+    J = work[0:2]
+    J_try = work[2:4]
+    J_alt = work[4:6]
+    direction = work[_DIRECTION]
+    q_try = work[_Q_TRY]
+    q_alt = work[_Q_ALT]
+    q_saved = work[_Q_SAVED]
     reach = 0.0
     for i in range(n):
         reach += P[i, LENGTH]
@@ -381,9 +396,19 @@ def _iterate(P, base, target, q, q_saved, method, max_iterations, tol, step_tol,
 
 @_jit
 def _solve_kernel(P, base, target, q, method, max_iterations, tol, step_tol, damping):
+    """`_solve_with` on a workspace of its own (one solve from Python)."""
+    work, free = _solver_workspace(q.shape[0])
+    return _solve_with(
+        P, base, target, q, method, max_iterations, tol, step_tol, damping, work, free
+    )
+
+
+@_jit
+def _solve_with(P, base, target, q, method, max_iterations, tol, step_tol, damping, work, free):
     """Clip q into the limits, solve in place; (residual, iterations, status, joints on a limit).
 
     Status −1: q or the target is not finite (checked here, where it costs nothing).
+    ``work``, ``free``: `_solver_workspace` of the arm's joint count.
     """
     n = q.shape[0]
     if not (math.isfinite(target[0]) and math.isfinite(target[1])):
@@ -392,10 +417,10 @@ def _solve_kernel(P, base, target, q, method, max_iterations, tol, step_tol, dam
         if not math.isfinite(q[i]):
             return math.nan, 0, -1, 0
         q[i] = min(max(q[i], P[i, Q_MIN]), P[i, Q_MAX])
-    q_saved = np.empty(n)
     res, iterations, res_saved, status = _iterate(
-        P, base, target, q, q_saved, method, max_iterations, tol, step_tol, damping
+        P, base, target, q, method, max_iterations, tol, step_tol, damping, work, free
     )
+    q_saved = work[_Q_SAVED]
     if res_saved < res:
         # The nudge off a singular pose led nowhere better (e.g. the arm stretched
         # towards an unreachable target is a true minimum): report the earlier pose.
@@ -418,11 +443,9 @@ _FLOW_EPSILON = 1e-12
 
 
 @_jit
-def _pinv_rate(P, q, v, out):
-    """out = J⁺(q) v = Jᵀ (JJᵀ)⁻¹ v for one pose, in closed form."""
+def _pinv_rate(P, q, vx, vy, out, jx, jy):
+    """out = J⁺(q) v = Jᵀ (JJᵀ)⁻¹ v for one pose, in closed form (jx, jy: scratch (n,))."""
     n = q.shape[0]
-    jx = np.empty(n)
-    jy = np.empty(n)
     theta = 0.0
     for i in range(n):
         theta += q[i]
@@ -444,35 +467,60 @@ def _pinv_rate(P, q, v, out):
         b += jx[i] * jy[i]
         c += jy[i] * jy[i]
     det = a * c - b * b
-    w0 = (c * v[0] - b * v[1]) / det
-    w1 = (a * v[1] - b * v[0]) / det
+    w0 = (c * vx - b * vy) / det
+    w1 = (a * vy - b * vx) / det
     for i in range(n):
         out[i] = jx[i] * w0 + jy[i] * w1
 
 
+# Rows of the path's float workspace (`_path_workspace`): the four RK4 slopes, the
+# stage pose, the Jacobian's two rows; the solver's workspace follows.
+_QS, _JX, _JY = range(4, 7)
+_PATH_ROWS = 7
+
+
+@_jit
+def _path_workspace(n):
+    """The scratch arrays of `_predict_with` and `_solve_with`: (predict, solve, free)."""
+    work, free = _solver_workspace(n)
+    return np.empty((_PATH_ROWS, n)), work, free
+
+
 @_jit
 def _predict(P, q, h, v0, a0, v1, a1, out):
+    """`_predict_with` on a workspace of its own."""
+    scratch = np.empty((_PATH_ROWS, q.shape[0]))
+    _predict_with(P, q, h, v0, a0, v1, a1, out, scratch)
+
+
+@_jit
+def _predict_with(P, q, h, v0, a0, v1, a1, out, scratch):
     """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t0, t0 + h] from q, into ``out``.
 
     ṗ at the midpoint comes from the cubic Hermite interpolant of ṗ through its end
-    values and slopes (p̈): accurate to O(h⁴), like the RK4 step itself.
+    values and slopes (p̈): accurate to O(h⁴), like the RK4 step itself. ``scratch``:
+    (_PATH_ROWS, n) floats (no allocation here: it runs once per sample of a path).
     """
     # Element loops, not array expressions: the same arithmetic in the same order, and
     # array expressions (with their shape checks) cost seconds to compile.
-    vm = np.empty(2)
-    for j in range(2):
-        vm[j] = 0.5 * (v0[j] + v1[j]) + 0.125 * h * (a0[j] - a1[j])
+    vmx = 0.5 * (v0[0] + v1[0]) + 0.125 * h * (a0[0] - a1[0])
+    vmy = 0.5 * (v0[1] + v1[1]) + 0.125 * h * (a0[1] - a1[1])
     n = q.shape[0]
-    k = np.empty((4, n))
-    qs = np.empty(n)
+    k = scratch
+    qs = scratch[_QS]
+    jx = scratch[_JX]
+    jy = scratch[_JY]
     for stage in range(4):
         if stage == 0:
-            _pinv_rate(P, q, v0, k[0])
+            _pinv_rate(P, q, v0[0], v0[1], k[0], jx, jy)
             continue
         w = 0.5 * h if stage < 3 else h
         for i in range(n):
             qs[i] = q[i] + w * k[stage - 1, i]
-        _pinv_rate(P, qs, vm if stage < 3 else v1, k[stage])
+        if stage < 3:
+            _pinv_rate(P, qs, vmx, vmy, k[stage], jx, jy)
+        else:
+            _pinv_rate(P, qs, v1[0], v1[1], k[stage], jx, jy)
     for i in range(n):
         out[i] = q[i] + (h / 6.0) * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
 
@@ -497,21 +545,119 @@ def _path_kernel(
     """IK of every sample of a tip path into q (K, n), q[0] holding the start pose.
 
     Sample k > 0 starts from sample k − 1 advanced along the pseudoinverse flow
-    (`_predict`). Returns (k, status) of the first sample whose residual exceeds
+    (`_predict_with`). Returns (k, status) of the first sample whose residual exceeds
     ``path_tol`` or whose IK failed on non-finite input (status −1), else (−1, 0).
     """
+    scratch, work, free = _path_workspace(q.shape[1])
+    return _path_with(
+        P,
+        base,
+        times,
+        p,
+        dp,
+        ddp,
+        method,
+        max_iterations,
+        tol,
+        step_tol,
+        damping,
+        path_tol,
+        q,
+        residual,
+        scratch,
+        work,
+        free,
+    )
+
+
+@_jit
+def _path_with(
+    P,
+    base,
+    times,
+    p,
+    dp,
+    ddp,
+    method,
+    max_iterations,
+    tol,
+    step_tol,
+    damping,
+    path_tol,
+    q,
+    residual,
+    scratch,
+    work,
+    free,
+):
+    """`_path_kernel` on a workspace (`_path_workspace`) allocated once by the caller."""
     for k in range(times.shape[0]):
         if k > 0:
-            _predict(
-                P, q[k - 1], times[k] - times[k - 1], dp[k - 1], ddp[k - 1], dp[k], ddp[k], q[k]
+            _predict_with(
+                P,
+                q[k - 1],
+                times[k] - times[k - 1],
+                dp[k - 1],
+                ddp[k - 1],
+                dp[k],
+                ddp[k],
+                q[k],
+                scratch,
             )
-        res, _, status, _ = _solve_kernel(
-            P, base, p[k], q[k], method, max_iterations, tol, step_tol, damping
+        res, _, status, _ = _solve_with(
+            P, base, p[k], q[k], method, max_iterations, tol, step_tol, damping, work, free
         )
         residual[k] = res
         if status < 0 or not res <= path_tol:
             return k, status
     return -1, 0
+
+
+@_jit
+def _paths_kernel(
+    P,
+    base,
+    times,
+    p,
+    dp,
+    ddp,
+    method,
+    max_iterations,
+    tol,
+    step_tol,
+    damping,
+    path_tol,
+    q,
+    residual,
+    failed,
+    status,
+    v0,
+    v1,
+):
+    """`_path_kernel` of paths v0 ≤ v < v1 of a batch (the arm ``P[v]``, ``base[v]``, the
+    path ``p[v]``…, into ``q[v]``, ``residual[v]``, ``failed[v]``, ``status[v]``) on one
+    workspace: every path's samples as its own call would solve them."""
+    scratch, work, free = _path_workspace(q.shape[2])
+    for v in range(v0, v1):
+        failed[v], status[v] = _path_with(
+            P[v],
+            base[v],
+            times,
+            p[v],
+            dp[v],
+            ddp[v],
+            method[v],
+            max_iterations,
+            tol,
+            step_tol,
+            damping,
+            path_tol,
+            q[v],
+            residual[v],
+            scratch,
+            work,
+            free,
+        )
 
 
 @attrs.frozen(eq=False)
@@ -609,6 +755,125 @@ def inverse_kinematics_along_path(
     q.flags.writeable = False
     residual.flags.writeable = False
     return PathIKResult(q, residual, None if failed < 0 else int(failed))
+
+
+def inverse_kinematics_along_paths(
+    models: Sequence[ArmModel],
+    times: ArrayLike,
+    p: ArrayLike,
+    dp: ArrayLike,
+    ddp: ArrayLike,
+    q0: ArrayLike,
+    *,
+    methods: Sequence[str] | str = "lm_sugihara",
+    max_iterations: int = 100,
+    tolerance: float = 1e-6,
+    step_tolerance: float = 1e-9,
+    damping: float = 1e-3,
+    path_tolerance: float = math.inf,
+    threads: int | None = None,
+) -> list[PathIKResult]:
+    """`inverse_kinematics_along_path` of V paths on one time grid, in compiled calls.
+
+    Path v is followed by ``models[v]`` (every model with the same joint count n) from
+    ``q0[v]``: ``times`` (K,), ``p``/``dp``/``ddp`` (V, K, 2), ``q0`` (V, n); ``methods``
+    one per path or one for all. Each result is bit for bit what
+    ``inverse_kinematics_along_path`` gives for that path alone (the same compiled
+    per-path solve, on a workspace allocated once per call instead of per sample). The
+    paths are shared out over ``threads`` threads (default: numba's thread count); a path
+    does not depend on which thread solved it.
+
+    Raises:
+        ValueError: as `inverse_kinematics_along_path`, for the first path at fault.
+    """
+    count = len(models)
+    t = np.array(times, dtype=np.float64).reshape(-1)
+    K = t.shape[0]
+    tips, rates, accels = (np.array(v, dtype=np.float64).reshape(count, K, 2) for v in (p, dp, ddp))
+    names = [methods] * count if isinstance(methods, str) else list(methods)
+    n = models[0].num_joints if count else 0
+    codes = np.empty(count, dtype=np.int64)
+    for v, (model, name) in enumerate(zip(models, names, strict=True)):
+        code = _METHOD_CODES.get(name)
+        if code is None:
+            raise ValueError(f"unknown IK method {name!r}; valid methods: {', '.join(IK_METHODS)}")
+        if model.num_joints != n:
+            raise ValueError(
+                f"every path's arm needs {n} joints, path {v}'s has {model.num_joints}"
+            )
+        if code == _NR and n != 2:
+            raise ValueError(
+                f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
+                f"this arm has {n} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
+            )
+        codes[v] = code
+    starts = np.array(q0, dtype=np.float64)
+    if starts.shape != (count, n):
+        raise ValueError(
+            f"q0 needs shape ({count}, {n}) (one start pose per path), got {starts.shape}"
+        )
+    if max_iterations < 0 or tolerance < 0 or step_tolerance < 0 or damping < 0:
+        raise ValueError(
+            "IK max_iterations, tolerance, step_tolerance and damping must be >= 0, got "
+            f"{max_iterations}, {tolerance}, {step_tolerance}, {damping}"
+        )
+    if count == 0 or K == 0:
+        return [
+            inverse_kinematics_along_path(m, t, tips[v], rates[v], accels[v], starts[v])
+            for v, m in enumerate(models)
+        ]
+    P = np.ascontiguousarray(np.stack([m.packed for m in models]))
+    base = np.array([m.base_length for m in models], dtype=np.float64)
+    q = np.empty((count, K, n))
+    q[:, 0] = starts
+    residual = np.empty((count, K))
+    failed = np.empty(count, dtype=np.int64)
+    status = np.empty(count, dtype=np.int64)
+    lazyjit.materialize()
+    arguments = (
+        P,
+        base,
+        t,
+        tips,
+        rates,
+        accels,
+        codes,
+        int(max_iterations),
+        float(tolerance),
+        float(step_tolerance),
+        float(damping),
+        float(path_tolerance),
+        q,
+        residual,
+        failed,
+        status,
+    )
+    workers = max(1, min(count, threads or _thread_count()))
+    bounds = [count * w // workers for w in range(workers + 1)]
+    if workers == 1:
+        _paths_kernel(*arguments, 0, count)
+    else:
+        with ThreadPoolExecutor(workers) as pool:  # the kernel releases the GIL
+            list(
+                pool.map(
+                    lambda w: _paths_kernel(*arguments, bounds[w], bounds[w + 1]), range(workers)
+                )
+            )
+    results = []
+    for v in range(count):
+        if status[v] < 0:
+            _raise_bad_input(tips[v, failed[v]], q[v, failed[v]], n)
+        qv, rv = q[v], residual[v]
+        qv.flags.writeable = False
+        rv.flags.writeable = False
+        results.append(PathIKResult(qv, rv, None if failed[v] < 0 else int(failed[v])))
+    return results
+
+
+def _thread_count() -> int:
+    import numba
+
+    return int(numba.get_num_threads())
 
 
 # --------------------------------------------------------------------------------------

@@ -48,7 +48,7 @@ from skelarm import (
     TaskTypeSpec,
 )
 from skelarm.config import ConfigError, Problem
-from skelarm.ik import IK_METHODS, inverse_kinematics_along_path
+from skelarm.ik import IK_METHODS, inverse_kinematics_along_paths
 from skelarm.model import ArmModel
 from skelarm.task import (
     Target,
@@ -183,17 +183,19 @@ def build_reaching_references(
     """`build_reaching_reference` of many (task, skeleton, dt) at once, bit for bit.
 
     What a study builds before its runs (`TaskTypeSpec.reference_batch_builder`). The
-    time grids and schedules are evaluated once per (duration, dt, schedule), each path
-    is converted by the one compiled path IK (`inverse_kinematics_along_path`, the
-    single builder's call), and the rates q̇_r, q̈_r of every path on one arm are one
-    vectorised pass over all their samples (the same element-wise arithmetic as one
-    path's). A request this cannot batch (a blended start, a path that fails, a single
-    joint) is None: build it with `build_reaching_reference`, which also reports why.
+    time grids and schedules are evaluated once per (duration, dt, schedule), the
+    straight paths of one grid are one array expression (the single builder's
+    element-wise a + s·d), all the paths of one grid and joint count are converted by
+    one batched path IK (`inverse_kinematics_along_paths`: the single builder's compiled
+    per-path solve, over the cores), and the rates q̇_r, q̈_r of every path on one arm
+    are one vectorised pass over all their samples (the same element-wise arithmetic as
+    one path's). A request this cannot batch (a blended start, a path that fails, a
+    single joint) is None: build it with `build_reaching_reference`, which also reports why.
     """
     out: list[SampledJointReference | None] = [None] * len(requests)
     grids: dict[tuple[float, float, str], tuple[np.ndarray, tuple[np.ndarray, ...]]] = {}
-    solved: dict[bytes, list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {}
-    models: dict[bytes, ArmModel] = {}
+    # (grid, joint count) -> the requests on it: (index, model, start tip, target, q0, method)
+    pending: dict[tuple[tuple[float, float, str], int], list[tuple]] = {}
     for i, (task, skeleton, dt) in enumerate(requests):
         if any(task.params.get(key) is not None for key in _START_KEYS):
             continue
@@ -204,40 +206,51 @@ def build_reaching_references(
         if key not in grids:
             times = reference_grid(task.duration, dt)
             grids[key] = (times, evaluate_schedule(task.schedule, times, task.duration))
+        method = str(task.params.get("ik_method", DEFAULT_IK_METHOD))
+        pending.setdefault((key, model.num_joints), []).append(
+            (i, model, skeleton.tip, task.target, skeleton.q, method)
+        )
+    solved: dict[bytes, list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {}
+    models: dict[bytes, ArmModel] = {}
+    for (key, _), members in pending.items():
         times, (s, ds, dds) = grids[key]
         # straight_line_path with the schedule shared: a + s·d, ṡ·d, s̈·d per path.
-        a = np.asarray(skeleton.tip, dtype=np.float64).reshape(2)
-        d = np.asarray(task.target, dtype=np.float64).reshape(2) - a
-        p, dp, ddp = a + s[:, None] * d, ds[:, None] * d, dds[:, None] * d
+        a = np.array([np.asarray(m[2], dtype=np.float64).reshape(2) for m in members])
+        d = np.array([np.asarray(m[3], dtype=np.float64).reshape(2) for m in members]) - a
+        p = a[:, None, :] + s[None, :, None] * d[:, None, :]
+        dp = ds[None, :, None] * d[:, None, :]
+        ddp = dds[None, :, None] * d[:, None, :]
         try:
-            path = inverse_kinematics_along_path(
-                model,
+            paths = inverse_kinematics_along_paths(
+                [m[1] for m in members],
                 times,
                 p,
                 dp,
                 ddp,
-                skeleton.q,
-                method=str(task.params.get("ik_method", DEFAULT_IK_METHOD)),
+                np.array([m[4] for m in members], dtype=np.float64),
+                methods=[m[5] for m in members],
                 tolerance=IK_TOLERANCE,
                 damping=IK_DAMPING,
                 path_tolerance=PATH_TOLERANCE,
             )
         except ValueError:
-            continue
-        if path.failed is not None:
-            continue
-        arm = model.packed.tobytes() + np.float64(model.base_length).tobytes()
-        models[arm] = model
-        solved.setdefault(arm, []).append((i, times, path.q, dp, ddp))
-    for arm, paths in solved.items():
+            continue  # the single builder then reports the path at fault
+        for v, (member, path) in enumerate(zip(members, paths, strict=True)):
+            if path.failed is not None:
+                continue
+            model = member[1]
+            arm = model.packed.tobytes() + np.float64(model.base_length).tobytes()
+            models[arm] = model
+            solved.setdefault(arm, []).append((member[0], times, path.q, dp[v], ddp[v]))
+    for arm, arm_paths in solved.items():
         rate, accel = joint_rates(
             models[arm],
-            np.concatenate([q for _, _, q, _, _ in paths]),
-            np.concatenate([v for _, _, _, v, _ in paths]),
-            np.concatenate([w for _, _, _, _, w in paths]),
+            np.concatenate([q for _, _, q, _, _ in arm_paths]),
+            np.concatenate([v for _, _, _, v, _ in arm_paths]),
+            np.concatenate([w for _, _, _, _, w in arm_paths]),
         )
         start = 0
-        for i, times, q, _, _ in paths:
+        for i, times, q, _, _ in arm_paths:
             stop = start + q.shape[0]
             dq, ddq = rate[start:stop], accel[start:stop]
             start = stop
