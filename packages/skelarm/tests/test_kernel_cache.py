@@ -20,6 +20,10 @@ def test_kernel_files_are_the_files_defining_kernels_in_skelarm_and_its_plugins(
     assert os.path.abspath(kernel / "batched.py") in files
     assert any(name.endswith("skelarm_ctrl_classic/laws.py") for name in names)
     assert any(name.endswith("skelarm_ctrl_mpc/solver.py") for name in names)
+    # Kernels marked as `@lazyjit.kernel` (the batched metrics, which call each other
+    # across plugins: a stale caller once crashed on its changed callee).
+    assert any(name.endswith("skelarm_ctrl_reaching/metrics.py") for name in names)
+    assert any(name.endswith("skelarm_tasks_reaching/metrics.py") for name in names)
     # Files that define no kernel do not invalidate the kernels' caches.
     assert os.path.abspath(kernel / "tomlio.py") not in files
     assert not any("skelarm_gui" in name for name in names)

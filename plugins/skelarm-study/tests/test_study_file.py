@@ -8,11 +8,13 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import attrs
 import numpy as np
 import pytest
 
 from skelarm import Registry
 from skelarm.config import ConfigError
+from skelarm.scenario import SectionMemo, scenario_from_config
 from skelarm_study import KeyPathError, load_study, parse_key_path, study_from_config
 from skelarm_study.keypaths import get_value, with_values, with_values_shared
 
@@ -205,3 +207,79 @@ def test_studies_pickle(study: Any) -> None:
     s = study(grid={"controller.kp": [1.0, 2.0]})
     again = pickle.loads(pickle.dumps(s))
     assert again.variants == s.variants and again.fingerprint == s.fingerprint
+
+
+def _same_scenario(a: Any, b: Any) -> None:
+    """Two scenarios built from one config are the same scenario (field by field)."""
+    assert a.skeleton is not b.skeleton
+    assert a.skeleton.model.packed.tobytes() == b.skeleton.model.packed.tobytes()
+    assert a.skeleton.model.base_length == b.skeleton.model.base_length
+    assert a.skeleton.q.tobytes() == b.skeleton.q.tobytes()
+    assert a.skeleton.dq.tobytes() == b.skeleton.dq.tobytes()
+    for field in attrs.fields(type(a.simulator)):
+        x, y = getattr(a.simulator, field.name), getattr(b.simulator, field.name)
+        assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y, field.name
+    assert a.source_config == b.source_config
+    assert a.task.type == b.task.type and a.task.duration == b.task.duration
+    assert a.task.target.tobytes() == b.task.target.tobytes()
+    law_a, law_b = a.controller.compiled_law(), b.controller.compiled_law()
+    for name in ("params", "reference", "state", "work"):
+        assert getattr(law_a, name).tobytes() == getattr(law_b, name).tobytes(), name
+
+
+def test_each_checked_scenario_is_what_scenario_from_config_builds(
+    plugins: Registry, study: Any
+) -> None:
+    # Tables shared by runs (built once by the check's memo) and tables that vary.
+    s = study(
+        grid={
+            "skeleton.link.2.mass": [0.8, 1.2],
+            "simulator.dt": [0.002, 0.001],
+            "initial.q": [[34.4, 57.3], [20.0, 70.0]],
+        },
+        zip={"controller.kp": [150.0, 250.0], "task.target.pos": [[0.55, 1.21], [0.5, 1.0]]},
+    )
+    checked = s.check(registry=plugins)
+    assert len(checked) == 16
+    for run, scenario in enumerate(checked):
+        alone = scenario_from_config(s.config(run), base_dir=s.base_dir, registry=plugins)
+        _same_scenario(scenario, alone)
+    # The memo hands every run its own arm: posing run 0 leaves run 1 (same tables) alone.
+    assert checked[0].skeleton.model is checked[1].skeleton.model
+    checked[0].skeleton.set_pose([0.1, 0.2])
+    np.testing.assert_allclose(checked[1].skeleton.q, np.radians([34.4, 57.3]))
+
+
+def test_a_bad_shared_table_is_reported_in_every_run(plugins: Registry, study: Any) -> None:
+    s = study(grid={"skeleton.link.1.mass": [-1.0], "controller.kp": [100.0, 200.0]})
+    with pytest.raises(ConfigError) as info:
+        s.check(registry=plugins)
+    lines = str(info.value).splitlines()
+    assert len(lines) == 2
+    assert all(line.startswith('s.toml: [grid]."skeleton.link.1.mass" = -1.0') for line in lines)
+    assert "(run 0)" in lines[0] and "(run 1)" in lines[1]
+
+
+def test_a_clamped_start_pose_warns_for_every_run(plugins: Registry, study: Any) -> None:
+    from skelarm.model import JointLimitWarning
+
+    s = study(grid={"initial.q": [[34.4, 400.0]], "controller.kp": [100.0, 200.0]})
+    with pytest.warns(JointLimitWarning) as caught:
+        s.check(registry=plugins)
+    assert sum("run 0" in str(w.message) for w in caught) == 1
+    assert sum("run 1" in str(w.message) for w in caught) == 1
+
+
+def test_a_section_memo_builds_a_shared_table_once(plugins: Registry, base: dict[str, Any]) -> None:
+    memo = SectionMemo()
+    first = scenario_from_config(base, registry=plugins, memo=memo)
+    other = copy.deepcopy(base)
+    other["controller"]["kp"] = 300.0
+    second = scenario_from_config(other, registry=plugins, memo=memo)
+    assert len(memo.skeletons) == 1 and len(memo.simulators) == 1
+    assert first.skeleton is not second.skeleton
+    assert first.skeleton.model is second.skeleton.model  # immutable: shared
+    other["skeleton"]["link"][0]["length"] = 1.1
+    third = scenario_from_config(other, registry=plugins, memo=memo)
+    assert len(memo.skeletons) == 2
+    assert third.skeleton.model.lengths[0] == 1.1

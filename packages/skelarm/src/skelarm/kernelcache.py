@@ -32,6 +32,8 @@ MARKERS = (
     b"@inline_function",
     b"@inline_kernel",
     b"@intrinsic",
+    b"@lazyjit.kernel",
+    b"@lazyjit.inline_kernel",
 )
 """A file with none of these defines no kernel (and a kernel's callees are kernels)."""
 

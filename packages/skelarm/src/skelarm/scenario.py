@@ -87,6 +87,7 @@ from skelarm.task import (
 __all__ = [
     "RunSettings",
     "Scenario",
+    "SectionMemo",
     "Simulator",
     "Task",
     "active_target_index",
@@ -419,6 +420,63 @@ def _run_length_problems(
     )
 
 
+class SectionMemo:
+    """The ``[skeleton]``/``[initial]`` and ``[simulator]`` tables already built, by content.
+
+    Many configs that share those tables (a study's variants, which vary the task or
+    the controller) then parse and validate them once: `scenario_from_config` with a
+    memo gives each config its own copy of what it built for the first one with the
+    same tables (`Skeleton.clone`; a `Simulator` is frozen), or the same problems. A
+    table is identified by its ``repr`` — exact for the plain data a TOML file holds
+    (1 and 1.0 and True differ). A skeleton whose pose was clamped into the joint limits
+    is not kept, so every config that asks for it gets its warning.
+    """
+
+    def __init__(self) -> None:
+        self.skeletons: dict[str, Skeleton | list[Problem]] = {}
+        self.simulators: dict[tuple[str, int | None], Simulator | list[Problem]] = {}
+
+    def skeleton(self, config: Mapping[str, Any], source: str | None) -> Skeleton:
+        """`skeleton_from_config` of ``config``, built once per ``[skeleton]``/``[initial]``."""
+        if not isinstance(config.get("skeleton"), Mapping):  # the legacy layout: not kept
+            return skeleton_from_config(config, source=source)
+        key = repr((config["skeleton"], config.get("initial")))
+        known = self.skeletons.get(key)
+        if known is None:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    built: Skeleton | list[Problem] = skeleton_from_config(config, source=source)
+                except ConfigError as exc:
+                    built = list(exc.problems)
+            for warning in caught:
+                warnings.warn_explicit(
+                    warning.message, warning.category, warning.filename, warning.lineno
+                )
+            if caught:
+                if isinstance(built, list):
+                    raise ConfigError(built, source)
+                return built
+            self.skeletons[key] = known = built
+        if isinstance(known, list):
+            raise ConfigError(known, source)
+        return known.clone()
+
+    def simulator(self, table: Any, num_joints: int | None) -> Simulator:
+        """`parse_simulator` of ``table``, parsed once per table and joint count."""
+        key = (repr(table), num_joints)
+        known = self.simulators.get(key)
+        if known is None:
+            try:
+                known = parse_simulator(table, num_joints)
+            except ConfigError as exc:
+                known = list(exc.problems)
+            self.simulators[key] = known
+        if isinstance(known, list):
+            raise ConfigError(known)
+        return known
+
+
 def scenario_from_config(
     data: Mapping[str, Any],
     *,
@@ -427,6 +485,7 @@ def scenario_from_config(
     registry: Registry | None = None,
     controlled: bool = True,
     sources: Mapping[str, str] | None = None,
+    memo: SectionMemo | None = None,
 ) -> Scenario:
     """Build a `Scenario` from a parsed combined config (see `load_scenario`).
 
@@ -436,14 +495,20 @@ def scenario_from_config(
     samples inlined) as ``source_config``.
 
     While it runs, ``registry`` is the default registry, so plugin code that looks
-    something up (a curve, say) sees the same plugins as the scenario.
+    something up (a curve, say) sees the same plugins as the scenario. ``memo`` (a
+    `SectionMemo` shared by many calls) builds the tables it has seen before once.
     """
     registry = registry or get_registry()
     sources = dict(sources or {})
     try:
         with use_registry(registry):
             return _scenario_from_config(
-                data, source=source, base_dir=base_dir, registry=registry, controlled=controlled
+                data,
+                source=source,
+                base_dir=base_dir,
+                registry=registry,
+                controlled=controlled,
+                memo=memo,
             )
     except ConfigError as exc:
         raise _attributed(exc, sources, source) from None
@@ -462,20 +527,26 @@ def _scenario_from_config(
     base_dir: str | Path | None,
     registry: Registry,
     controlled: bool,
+    memo: SectionMemo | None = None,
 ) -> Scenario:
     config = tomlio.copy_data(dict(data))
     base = Path(base_dir) if base_dir is not None else None
     problems = _check_top_level(config, controlled)
     skeleton = None
     try:
-        skeleton = skeleton_from_config(config, source=source)
+        if memo is None:
+            skeleton = skeleton_from_config(config, source=source)
+        else:
+            skeleton = memo.skeleton(config, source)
     except ConfigError as exc:
         problems += exc.problems
     simulator = Simulator()
     try:
-        simulator = parse_simulator(
-            config.get("simulator"), skeleton.num_joints if skeleton else None
-        )
+        joints = skeleton.num_joints if skeleton else None
+        if memo is None:
+            simulator = parse_simulator(config.get("simulator"), joints)
+        else:
+            simulator = memo.simulator(config.get("simulator"), joints)
     except ConfigError as exc:
         problems += exc.problems
     # Bound the run before a task type plans a reference over it (sizes come from here).

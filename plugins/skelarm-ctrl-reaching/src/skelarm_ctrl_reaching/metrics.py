@@ -14,6 +14,7 @@ with each run's values those `human_likeness` gives its log.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -28,6 +29,7 @@ from skelarm import (
     lazyjit,
     multi_target_specs,
 )
+from skelarm_tasks_reaching.metrics import pairwise_sum
 
 __all__ = [
     "INITIAL_WINDOW",
@@ -240,72 +242,133 @@ def _speed_peaks_each(speed: FloatArray, fraction: float) -> NDArray[np.int64]:
     return count
 
 
-def _norm2(x: FloatArray) -> FloatArray:
-    """‖x‖ over axis 1 of (K, 2, A), as ``np.linalg.norm(…, axis=1)`` of one run's (K, 2)."""
-    return np.sqrt(x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1])
+@lazyjit.kernel  # numba.njit(cache=True): loading the plugin imports no numba
+def _gradient_into(f, t, diffx, uniform, out):
+    """``np.gradient(f, t)`` of one run's samples f (K,) into out, numpy's arithmetic:
+    second-order central differences inside (its uniform or its non-uniform formula, as
+    numpy picks by the spacing ``diffx`` = diff(t)), first-order at the two ends."""
+    K = f.shape[0]
+    if uniform:
+        dx = diffx[0]
+        for k in range(1, K - 1):
+            out[k] = (f[k + 1] - f[k - 1]) / (2.0 * dx)
+    else:
+        for k in range(1, K - 1):
+            dx1 = diffx[k - 1]
+            dx2 = diffx[k]
+            a = -(dx2) / (dx1 * (dx1 + dx2))
+            b = (dx2 - dx1) / (dx1 * dx2)
+            c = dx1 / (dx2 * (dx1 + dx2))
+            out[k] = a * f[k - 1] + b * f[k] + c * f[k + 1]
+    out[0] = (f[1] - f[0]) / diffx[0]
+    out[K - 1] = (f[K - 1] - f[K - 2]) / diffx[K - 2]
 
 
-def _row_sums(x: FloatArray) -> FloatArray:
-    """Σ over axis 0 of (K, A), run by run along a contiguous row (numpy's pairwise sum)."""
-    return np.ascontiguousarray(x.T).sum(axis=1)
+@lazyjit.kernel
+def _human_likeness_pass(tip, time, threshold, window, out):
+    """The per-run numbers of `human_likeness` for every run of tip (K, 2, A), time (K, A).
+
+    ``out`` (8, A): path length, chord, peak speed, time of the peak, onset, offset,
+    peak initial acceleration, and speed peaks; each as the single-run functions
+    compute it (their numpy arithmetic, element by element). Runs one at a time on
+    contiguous copies of its columns, so every run costs its own samples only.
+    """
+    K, A = time.shape
+    t = np.empty(K)
+    diffx = np.empty(max(K - 1, 1))
+    x = np.empty(K)
+    y = np.empty(K)
+    vx = np.empty(K)
+    vy = np.empty(K)
+    ax = np.empty(K)
+    ay = np.empty(K)
+    speed = np.empty((K, 1))
+    steps = np.empty(max(K - 1, 1))
+    for a in range(A):
+        for k in range(K):
+            t[k] = time[k, a]
+            x[k] = tip[k, 0, a]
+            y[k] = tip[k, 1, a]
+        uniform = True
+        for k in range(K - 1):
+            diffx[k] = t[k + 1] - t[k]
+            if diffx[k] != diffx[0]:
+                uniform = False
+        _gradient_into(x, t, diffx, uniform, vx)
+        _gradient_into(y, t, diffx, uniform, vy)
+        _gradient_into(vx, t, diffx, uniform, ax)
+        _gradient_into(vy, t, diffx, uniform, ay)
+        top = -np.inf
+        peak = 0
+        initial = -np.inf
+        early = t[0] + window
+        for k in range(K):
+            v = math.sqrt(vx[k] * vx[k] + vy[k] * vy[k])
+            speed[k, 0] = v
+            if v > top:
+                top = v
+                peak = k
+            if t[k] <= early:
+                w = math.sqrt(ax[k] * ax[k] + ay[k] * ay[k])
+                if w > initial:
+                    initial = w
+        onset = offset = math.nan
+        limit = threshold * top
+        for k in range(K):
+            if speed[k, 0] >= limit:
+                onset = t[k]
+                break
+        for k in range(K - 1, -1, -1):
+            if speed[k, 0] >= limit:
+                offset = t[k]
+                break
+        for k in range(K - 1):
+            dx = x[k + 1] - x[k]
+            dy = y[k + 1] - y[k]
+            steps[k] = math.sqrt(dx * dx + dy * dy)
+        cx = x[K - 1] - x[0]
+        cy = y[K - 1] - y[0]
+        out[0, a] = pairwise_sum(steps, 0, K - 1)
+        out[1, a] = math.sqrt(cx * cx + cy * cy)
+        out[2, a] = top
+        out[3, a] = t[peak]
+        out[4, a] = onset
+        out[5, a] = offset
+        out[6, a] = initial
+        out[7, a] = _speed_peaks_each(speed, PEAK_FRACTION)[0]
 
 
 def human_likeness_batch(
     batch: RunBatch, tasks: Sequence[Task]
 ) -> dict[str, list[float | int | None]]:
-    """`human_likeness` of every run of ``batch`` at once ({metric: [value per run]})."""
+    """`human_likeness` of every run of ``batch`` at once ({metric: [value per run]}): one
+    compiled pass over the runs' arrays (`_human_likeness_pass`)."""
     tip, time = batch.tip, batch.time
     K, runs = time.shape
     if K < 2:
         raise ValueError("a trajectory needs at least two samples")
-    velocity = np.empty_like(tip)
-    accel = np.empty(time.shape)
-    # np.gradient along one time axis shared by the runs of one dt (one call per dt).
-    dts: dict[bytes, list[int]] = {}
-    for a in range(runs):
-        dts.setdefault(time[:, a].tobytes(), []).append(a)
-    for members in dts.values():
-        t = time[:, members[0]]
-        v = np.gradient(tip[:, :, members], t, axis=0)
-        velocity[:, :, members] = v
-        accel[:, members] = _norm2(np.gradient(v, t, axis=0))
-    speed = _norm2(velocity)  # (K, A)
-    top = speed.max(axis=0)
-    peak = np.argmax(speed, axis=0)
-    columns = np.arange(runs)
-    t_peak = time[peak, columns]
-    moving = speed >= MOVEMENT_THRESHOLD * top
-    onset = time[np.argmax(moving, axis=0), columns]
-    offset = time[K - 1 - np.argmax(moving[::-1], axis=0), columns]
-    length = _row_sums(_norm2(np.diff(tip, axis=0)))
-    chord = _norm2(tip[-1:] - tip[:1])[0]
-    early = time <= time[0] + INITIAL_WINDOW
-    initial = np.where(early, accel, -np.inf).max(axis=0)
+    out = np.empty((8, runs))
     lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
-    peaks = _speed_peaks_each(np.ascontiguousarray(speed), PEAK_FRACTION)
-    out: dict[str, list[float | int | None]] = {
-        "path_straightness": [],
-        "max_path_deviation": [],
-        "speed_peaks": peaks.tolist(),
-        "peak_speed_time_ratio": [],
-        "peak_speed": top.tolist(),
-        "movement_time": [],
-        "peak_initial_acceleration": initial.tolist(),
-    }
+    _human_likeness_pass(tip, time, MOVEMENT_THRESHOLD, INITIAL_WINDOW, out)
+    length, chord, top, t_peak, onset, offset, initial, peaks = (row.tolist() for row in out)
+    straightness: list[float | int | None] = []
+    movement: list[float | int | None] = []
+    ratio: list[float | int | None] = []
     for a in range(runs):
-        out["path_straightness"].append(
-            float(chord[a]) / float(length[a]) if length[a] > 0.0 else None
-        )
+        straightness.append(chord[a] / length[a] if length[a] > 0.0 else None)
         at_rest = not top[a] > 0.0
-        span = float(offset[a]) - float(onset[a])
-        out["movement_time"].append(None if at_rest else span)
-        out["peak_speed_time_ratio"].append(
-            None
-            if at_rest or not offset[a] > onset[a]
-            else (float(t_peak[a]) - float(onset[a])) / span
-        )
-    out["max_path_deviation"] = _max_path_deviations(tip, [_reach_target(task) for task in tasks])
-    return out
+        span = offset[a] - onset[a]
+        movement.append(None if at_rest else span)
+        ratio.append(None if at_rest or not offset[a] > onset[a] else (t_peak[a] - onset[a]) / span)
+    return {
+        "path_straightness": straightness,
+        "max_path_deviation": _max_path_deviations(tip, [_reach_target(task) for task in tasks]),
+        "speed_peaks": [int(p) for p in peaks],
+        "peak_speed_time_ratio": ratio,
+        "peak_speed": top,
+        "movement_time": movement,
+        "peak_initial_acceleration": initial,
+    }
 
 
 def _max_path_deviations(

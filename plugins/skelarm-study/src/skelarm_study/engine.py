@@ -18,7 +18,7 @@ from typing import Any
 from skelarm.lazyjit import compiling
 from skelarm.plugins import Registry, get_registry
 from skelarm.recording import StateLog
-from skelarm.scenario import Scenario, run_scenario
+from skelarm.scenario import Scenario, SectionMemo, run_scenario
 from skelarm.simulate import SimulationError
 from skelarm.task import Task
 from skelarm_study.batch import Group, arm_log, arm_status, batch_groups, pack, run_group
@@ -79,11 +79,12 @@ def run_chunk(
     missing = [run for run in runs if not scenarios or run not in scenarios]
     if batched and missing:
         prebuild_references(study, missing, registry)
+    memo = SectionMemo()
     built = {
         run: (
             scenarios[run]
             if scenarios and run in scenarios
-            else study.scenario(run, registry=registry)
+            else study.scenario(run, registry=registry, memo=memo)
         )
         for run in runs
     }

@@ -11,6 +11,7 @@ be new (``controller.kd`` when the base ``[controller]`` leaves it at its defaul
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Mapping, MutableMapping, Sequence
 from typing import Any
 
@@ -39,7 +40,14 @@ class KeyPathError(ValueError):
 
 def parse_key_path(text: str) -> tuple[Segment, ...]:
     """``"skeleton.link.1.mass"`` → ``("skeleton", "link", 0, "mass")``."""
-    if not isinstance(text, str) or not text:
+    if isinstance(text, str):
+        return _parsed(text)  # a study parses its few key paths once per run: memoised
+    raise KeyPathError("a key path is a non-empty string such as 'controller.kp'")
+
+
+@functools.lru_cache(maxsize=1024)
+def _parsed(text: str) -> tuple[Segment, ...]:
+    if not text:
         raise KeyPathError("a key path is a non-empty string such as 'controller.kp'")
     segments: list[Segment] = []
     for part in text.split("."):

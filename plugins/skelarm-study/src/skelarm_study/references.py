@@ -96,8 +96,14 @@ class _Memoized:
     @staticmethod
     def key(task: Task, skeleton: Skeleton, dt: float) -> Hashable:
         """The request's identity: the task (less its builder), the arm and its state, dt."""
+        kind: Any = type(task)  # the task's fields less its builder, in field order
         return (
-            fingerprint(attrs.evolve(task, reference_builder=None)),
+            kind.__qualname__,
+            *(
+                fingerprint(getattr(task, n))
+                for n in _field_names(kind)
+                if n != "reference_builder"
+            ),
             fingerprint(skeleton.model),
             fingerprint(skeleton.q),
             fingerprint(skeleton.dq),

@@ -46,7 +46,7 @@ import numpy as np
 
 from skelarm.config import ConfigError, Problem, load_toml
 from skelarm.plugins import Registry
-from skelarm.scenario import Scenario, scenario_from_config
+from skelarm.scenario import Scenario, SectionMemo, scenario_from_config
 from skelarm_study.keypaths import KeyPathError, parse_key_path, set_value, with_values_shared
 
 __all__ = ["Study", "load_study", "study_from_config"]
@@ -121,16 +121,23 @@ class Study:
         table = self.base.get("controller")
         return table.get("type") if isinstance(table, Mapping) else None
 
-    def scenario(self, run: int, *, registry: Registry | None = None) -> Scenario:
+    def scenario(
+        self, run: int, *, registry: Registry | None = None, memo: SectionMemo | None = None
+    ) -> Scenario:
         """Run ``run``'s `Scenario`; its problems are a `ConfigError` naming the study file
-        and the varied key that caused them."""
+        and the varied key that caused them. ``memo`` (shared by the calls for many runs)
+        builds the tables they share once: the scenario is the same either way."""
         try:
             config = self.shared_config(run)  # scenario_from_config copies what it keeps
         except KeyPathError as exc:
             raise ConfigError([self._key_problem(run, exc)], self.source) from None
         try:
             return scenario_from_config(
-                config, source=self._run_source(run), base_dir=self.base_dir, registry=registry
+                config,
+                source=self._run_source(run),
+                base_dir=self.base_dir,
+                registry=registry,
+                memo=memo,
             )
         except ConfigError as exc:
             raise ConfigError(
@@ -141,9 +148,10 @@ class Study:
         """Build every run's scenario; one `ConfigError` listing every problem found."""
         scenarios: list[Scenario] = []
         problems: list[Problem] = []
+        memo = SectionMemo()  # the variants' untouched tables are built once
         for run in range(len(self)):
             try:
-                scenarios.append(self.scenario(run, registry=registry))
+                scenarios.append(self.scenario(run, registry=registry, memo=memo))
             except ConfigError as exc:
                 problems += [p for p in exc.problems if p not in problems]
         if problems:

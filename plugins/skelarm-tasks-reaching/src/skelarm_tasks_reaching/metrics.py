@@ -25,14 +25,21 @@ metric                     unit   meaning
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from skelarm import ArmModel, BatchedMetricSpec, MetricSpec, RunBatch, StateLog, jacobian
+from skelarm import ArmModel, BatchedMetricSpec, MetricSpec, RunBatch, StateLog, jacobian, lazyjit
 from skelarm.task import Task
 
-__all__ = ["REACH_METRICS", "REACH_METRICS_BATCH", "reach_metrics", "reach_metrics_batch"]
+__all__ = [
+    "REACH_METRICS",
+    "REACH_METRICS_BATCH",
+    "pairwise_sum",
+    "reach_metrics",
+    "reach_metrics_batch",
+]
 
 MetricValue = float | bool | None
 
@@ -80,59 +87,171 @@ def reach_metrics(log: StateLog, task: Task) -> dict[str, MetricValue]:
     }
 
 
-def _batch_tip_speed(batch: RunBatch) -> np.ndarray:
-    """‖J(q) q̇‖ per frame and run (K, A): `jacobian`'s arithmetic with each run's
-    lengths, on the (K, n, A) arrays as they are (no per-run copies)."""
-    lengths = np.stack([model.lengths for model in batch.models], axis=-1)  # (n, A)
-    theta = np.cumsum(batch.q, axis=1)
-    rel_x = np.flip(np.cumsum(np.flip(lengths * np.cos(theta), axis=1), axis=1), axis=1)
-    rel_y = np.flip(np.cumsum(np.flip(lengths * np.sin(theta), axis=1), axis=1), axis=1)
-    # J = [[-rel_y], [rel_x]] (2, n) per frame; J q̇ summed over joints in order.
-    vx = -rel_y[:, 0] * batch.dq[:, 0]
-    vy = rel_x[:, 0] * batch.dq[:, 0]
-    for j in range(1, batch.q.shape[1]):
-        vx = vx + -rel_y[:, j] * batch.dq[:, j]
-        vy = vy + rel_x[:, j] * batch.dq[:, j]
-    return np.hypot(vx, vy)
+@lazyjit.kernel
+def _block_sum(a, start, count):
+    """numpy's sum of up to 128 values: in order below 8, else 8 interleaved partial sums."""
+    if count < 8:
+        res = -0.0
+        for i in range(count):
+            res += a[start + i]
+        return res
+    r0, r1, r2, r3 = a[start], a[start + 1], a[start + 2], a[start + 3]
+    r4, r5, r6, r7 = a[start + 4], a[start + 5], a[start + 6], a[start + 7]
+    i = 8
+    while i < count - (count % 8):
+        j = start + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < count:
+        res += a[start + i]
+        i += 1
+    return res
+
+
+@lazyjit.kernel
+def pairwise_sum(a, start, count):
+    """numpy's sum of a[start : start + count] (its pairwise summation, the same rounding).
+
+    Summing a path's steps in order instead would differ from the single run's np.sum
+    in the last bits; this is numpy's algorithm (`_block_sum` up to 128 values, above
+    that the two halves summed alike, the first half's length a multiple of 8), so the
+    batched metrics are the single run's exactly. The halving is walked with an
+    explicit stack: a recursive kernel crashed once cached by numba.
+    """
+    if count == 0:
+        return 0.0  # numpy's identity for an empty sum
+    if count <= 128:
+        return _block_sum(a, start, count)
+    starts = np.empty(64, dtype=np.int64)
+    counts = np.empty(64, dtype=np.int64)
+    stage = np.empty(64, dtype=np.int64)  # 0: split it, 1: left half summing, 2: right half
+    left = np.empty(64)
+    top = 0
+    starts[0], counts[0], stage[0] = start, count, 0
+    value = 0.0
+    while True:
+        n = counts[top]
+        if n <= 128 or stage[top] == 2:
+            # A block, or a right half just summed into value: this range is done.
+            value = _block_sum(a, starts[top], n) if n <= 128 else left[top] + value
+            top -= 1
+            if top < 0:
+                return value
+            if stage[top] == 1:  # that was the left half: now the right one
+                half = counts[top] // 2
+                half -= half % 8
+                left[top] = value
+                stage[top] = 2
+                top += 1
+                starts[top], counts[top], stage[top] = starts[top - 1] + half, n, 0
+                counts[top] = counts[top - 1] - half
+            continue
+        half = n // 2
+        half -= half % 8
+        stage[top] = 1
+        top += 1
+        starts[top], counts[top], stage[top] = starts[top - 1], half, 0
+
+
+@lazyjit.kernel
+def _reach_pass(tip, q, dq, lengths, target, tolerance, out):
+    """The per-run numbers of `reach_metrics` for every run of a batch, one run at a time.
+
+    tip (K, 2, A), q and dq (K, n, A), lengths (n, A), target (2, A), tolerance (A,)
+    (NaN: none). ``out`` (7, A): final tip error, within the tolerance at the end (1/0),
+    the last frame outside it (−1: none), peak tip speed, its frame, path length and the
+    straight distance start → target; each with the single-run arithmetic (np.hypot,
+    `jacobian`'s sums, numpy's pairwise sum of the path).
+    """
+    K, n, A = q.shape
+    steps = np.empty(max(K - 1, 1))
+    theta = np.empty(n)
+    rx = np.empty(n)
+    ry = np.empty(n)
+    for a in range(A):
+        tx = target[0, a]
+        ty = target[1, a]
+        tol = tolerance[a]
+        last_outside = -1
+        error = 0.0
+        top = -np.inf
+        peak = 0
+        for k in range(K):
+            error = math.hypot(tip[k, 0, a] - tx, tip[k, 1, a] - ty)
+            if not error <= tol:
+                last_outside = k
+            # ṗ = J(q) q̇ as `jacobian` builds J: cumulative angles, segments summed from the tip.
+            for j in range(n):
+                theta[j] = q[k, j, a] if j == 0 else theta[j - 1] + q[k, j, a]
+            for j in range(n - 1, -1, -1):
+                sx = lengths[j, a] * math.cos(theta[j])
+                sy = lengths[j, a] * math.sin(theta[j])
+                rx[j] = sx if j == n - 1 else rx[j + 1] + sx
+                ry[j] = sy if j == n - 1 else ry[j + 1] + sy
+            vx = -ry[0] * dq[k, 0, a]
+            vy = rx[0] * dq[k, 0, a]
+            for j in range(1, n):
+                vx = vx + -ry[j] * dq[k, j, a]
+                vy = vy + rx[j] * dq[k, j, a]
+            speed = math.hypot(vx, vy)
+            if speed > top:
+                top = speed
+                peak = k
+            if k > 0:
+                steps[k - 1] = math.hypot(
+                    tip[k, 0, a] - tip[k - 1, 0, a], tip[k, 1, a] - tip[k - 1, 1, a]
+                )
+        out[0, a] = error
+        out[1, a] = 1.0 if error <= tol else 0.0
+        out[2, a] = last_outside
+        out[3, a] = top
+        out[4, a] = peak
+        out[5, a] = pairwise_sum(steps, 0, K - 1)
+        out[6, a] = math.hypot(tx - tip[0, 0, a], ty - tip[0, 1, a])
 
 
 def reach_metrics_batch(batch: RunBatch, tasks: Sequence[Task]) -> dict[str, list[MetricValue]]:
-    """`reach_metrics` of every run of ``batch`` at once ({metric: [value per run]})."""
-    target = np.stack([task.require_target() for task in tasks], axis=-1)  # (2, A)
+    """`reach_metrics` of every run of ``batch`` at once ({metric: [value per run]}): one
+    compiled pass over the runs' arrays (`_reach_pass`), the columns built from its rows."""
+    target = np.ascontiguousarray(np.stack([task.require_target() for task in tasks], axis=-1))
     tolerances = [None if task.tolerance is None else float(task.tolerance) for task in tasks]
-    tip, time = batch.tip, batch.time
-    error = np.hypot(tip[:, 0] - target[0], tip[:, 1] - target[1])  # (K, A)
     tol = np.array([np.nan if v is None else v for v in tolerances])
-    within = error <= tol  # NaN (no tolerance): never within, and not reported
-    last_outside = error.shape[0] - 1 - np.argmax(~within[::-1], axis=0)
-    speed = _batch_tip_speed(batch)
-    peak = np.argmax(speed, axis=0)
+    lengths = np.ascontiguousarray(np.stack([model.lengths for model in batch.models], axis=-1))
+    out = np.empty((7, batch.runs))
+    lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
+    _reach_pass(batch.tip, batch.q, batch.dq, lengths, target, tol, out)
+    error, within, last_outside, top, peak, path_length, straight = out
     runs = np.arange(batch.runs)
-    steps = np.hypot(np.diff(tip[:, 0], axis=0), np.diff(tip[:, 1], axis=0))
-    # Summed per run along a contiguous row: numpy's pairwise sum, as for one log.
-    path_length = np.ascontiguousarray(steps.T).sum(axis=1)
-    straight = np.hypot(target[0] - tip[0, 0], target[1] - tip[0, 1])
+    peak_time = batch.time[peak.astype(np.int64), runs]
+    first = batch.time[0]
+    after = batch.time[np.minimum(last_outside.astype(np.int64) + 1, batch.time.shape[0] - 1), runs]
     reached: list[MetricValue] = []
     time_to_reach: list[MetricValue] = []
     for a, tolerance in enumerate(tolerances):
-        done = None if tolerance is None else bool(within[-1, a])
+        done = None if tolerance is None else bool(within[a])
         reached.append(done)
         if not done:
             time_to_reach.append(None)
-        elif within[:, a].all():
-            time_to_reach.append(float(time[0, a]))
         else:
-            time_to_reach.append(float(time[last_outside[a] + 1, a]))
+            time_to_reach.append(float(first[a] if last_outside[a] < 0 else after[a]))
     return {
-        "final_tip_error": error[-1].tolist(),
+        "final_tip_error": error.tolist(),
         "tolerance": tolerances,
         "reached": reached,
         "time_to_reach": time_to_reach,
-        "peak_tip_speed": speed[peak, runs].tolist(),
-        "peak_tip_speed_time": time[peak, runs].tolist(),
+        "peak_tip_speed": top.tolist(),
+        "peak_tip_speed_time": peak_time.tolist(),
         "path_length": path_length.tolist(),
         "path_length_ratio": [
-            float(length / chord) if chord > 1e-9 else None
+            length / chord if chord > 1e-9 else None
             for length, chord in zip(path_length.tolist(), straight.tolist(), strict=True)
         ],
     }
