@@ -12,9 +12,11 @@
    is the median of the per-repeat ratios. Target ≥ 15×. (MuJoCo does less work here:
    it applies given torques, while ours computes the control law every step.)
    ``--parts`` also times the loop's parts alone, in ns per arm-step, over the same
-   blocks of arms: the law (with its reference sample), the reference sample alone,
-   the plant (link angles and the structure-of-arrays step) and the recording (the
-   tip and the frame copies); the rest of the loop is the whole minus those.
+   blocks of arms, as the two-joint block loop runs them: the law with its reference
+   sample and the checks (the law's form over a block), the reference sample alone,
+   the plant (`skelarm.batched.step2` per arm, the checks, the new link angles' four
+   libm calls) and the recording (the tip from those angles, the frame copies); the
+   rest of the loop is the whole minus those.
 2. A study end to end (parse, every run's scenario and reference, the runs, the
    metrics, the Parquet file) of ``--arms`` variants, against a Python loop doing the
    same per variant with ``run_scenario`` (config → scenario → run_scenario →
@@ -27,6 +29,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import tempfile
 import time
@@ -39,12 +42,23 @@ import numpy as np
 import pandas as pd
 from mujoco import rollout
 
-from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
 from skelarm.compiled import sample_joint_reference_into
 from skelarm.config import load_toml
+from skelarm.integrators import CLAMP
 from skelarm.scenario import run_metrics, run_scenario, scenario_from_config
 from skelarm_study import run_study, study_from_config
-from skelarm_study.batch import BLOCK, _borrowed, batch_groups, pack, run_group
+from skelarm_study.batch import (
+    BLOCK,
+    _angles2,
+    _block2_arrays,
+    _borrowed,
+    _law_pass,
+    _plant2,
+    _record2,
+    batch_groups,
+    pack,
+    run_group,
+)
 from skelarm_study.rows import plain
 
 REPO = Path(__file__).resolve().parents[2]
@@ -96,27 +110,23 @@ def _median_ratio(ours: list[float], theirs: list[float]) -> float:
 
 
 @numba.njit(nogil=True)
-def _law_part(law, P3, params, state, ref, work, q, dq, dt, steps, tau, chan):
-    # As the block loop calls the law: per block, step and arm, on borrowed views.
+def _law_part(law, update, arms, P3, params, state, ref, work, q, dq, dt, steps, tau, chan, T):
+    # As the block loop runs it: per block and step, `_law_pass` (the law's form over
+    # the block, or the law per arm; the checks, the times) on borrowed views.
     P3, params, state, ref = _borrowed(P3), _borrowed(params), _borrowed(state), _borrowed(ref)
     work, q, dq = _borrowed(work), _borrowed(q), _borrowed(dq)
     tau, chan = _borrowed(tau), _borrowed(chan)
     count = q.shape[0]
+    frames = np.zeros(count, dtype=np.int64)
+    failed = np.zeros(count, dtype=np.int64)
     for a0 in range(0, count, BLOCK):
+        B = min(count, a0 + BLOCK) - a0
+        alive = np.ones(B, dtype=np.bool_)
         for k in range(steps + 1):
-            for a in range(a0, min(count, a0 + BLOCK)):
-                law(
-                    k * dt[a],
-                    P3[a],
-                    q[a],
-                    dq[a],
-                    params[a],
-                    state[a],
-                    ref[a],
-                    work[a],
-                    tau[a],
-                    chan[a],
-                )
+            _law_pass(
+                law, update, arms, True, k, dt, P3, q[a0:], dq[a0:], params, state, ref, work,
+                tau[a0:], chan[a0:], a0, B, alive, frames, failed, T,
+            )  # fmt: skip
 
 
 @numba.njit(nogil=True)
@@ -130,53 +140,46 @@ def _reference_part(ref, work, dt, steps):
 
 
 @numba.njit(nogil=True)
-def _plant_part(P, q0, dq0, dt, g, mu, steps):
-    n, count = q0.shape[0], q0.shape[1]
+def _plant_part(P, base, dt, g, mu, q0, dq0, steps, limits):
+    # As the two-joint block loop steps a block: the step of every arm (step2,
+    # vectorised), the finite check and commit, the new link angles (libm).
+    count = q0.shape[0]
+    W = BLOCK
     for a0 in range(0, count, BLOCK):
         a1 = min(count, a0 + BLOCK)
         B = a1 - a0
-        Pb = np.ascontiguousarray(P[:, :, a0:a1])
-        q, dq = np.ascontiguousarray(q0[:, a0:a1]), np.ascontiguousarray(dq0[:, a0:a1])
-        q_next, dq_next = np.empty((n, B)), np.empty((n, B))
-        tau, zero2 = np.zeros((n, B)), np.zeros((2, B))
-        gb, mub = np.ascontiguousarray(g[:, a0:a1]), np.ascontiguousarray(mu[:, a0:a1])
-        dtb, enforce = dt[a0:a1].copy(), np.zeros(B, dtype=np.bool_)
-        ws = workspace(n, B)
+        Pf, gb, mub, x, dtb, _ = _block2_arrays(P, base, dt, g, mu, q0, dq0, a0, a1)
+        nxt, tau, cs = np.zeros(4 * W), np.zeros(2 * W), np.zeros(4 * W)
+        alive = np.ones(B, dtype=np.bool_)
+        _angles2(x, B, cs)
         for _ in range(steps):
-            link_angles_soa(q, ws.cos, ws.sin)
-            step_soa(
-                Pb, q, ws.cos, ws.sin, dq, tau, dtb, gb, zero2, mub, enforce, ws, q_next, dq_next
-            )
-            q, q_next = q_next, q
-            dq, dq_next = dq_next, dq
+            _plant2(Pf, x, tau, cs, dtb, gb, mub, limits == CLAMP, B, nxt)
+            for a in range(B):
+                for r in range(4):
+                    if not math.isfinite(nxt[r * W + a]):
+                        alive[a] = False
+                for r in range(4):
+                    x[r * W + a] = nxt[r * W + a]
+            _angles2(x, B, cs)
 
 
 @numba.njit(nogil=True)
-def _recording_part(P, base, q0, steps, T, Q, DQ, TAU, TIP, CH):
-    # The block loop's recording of a frame (the values copied do not matter here).
-    n, count = q0.shape[0], q0.shape[1]
+def _recording_part(P, base, dt, g, mu, q0, dq0, steps, TIP, Q, DQ, TAU, CH):
+    # The two-joint block loop's recording of a frame (the values copied do not matter).
+    count = q0.shape[0]
     width = CH.shape[1]
+    W = BLOCK
     for a0 in range(0, count, BLOCK):
         a1 = min(count, a0 + BLOCK)
         B = a1 - a0
-        Pb = np.ascontiguousarray(P[:, :, a0:a1])
-        q = np.ascontiguousarray(q0[:, a0:a1])
-        tip, chan = np.empty((2, B)), np.zeros((B, width))
-        basb = base[a0:a1].copy()
-        ws = workspace(n, B)
+        Pf, _, _, x, _, baseb = _block2_arrays(P, base, dt, g, mu, q0, dq0, a0, a1)
+        tau, cs = np.zeros(2 * W), np.zeros(4 * W)
+        chan = np.zeros((B, width))
         for k in range(steps + 1):
-            for a in range(B):
-                T[k, a0 + a] = 0.0
-            link_angles_soa(q, ws.cos, ws.sin)
-            tip_soa(Pb, basb, ws.cos, ws.sin, tip)
-            for j in range(2):
-                for a in range(B):
-                    TIP[k, j, a0 + a] = tip[j, a]
-            for i in range(n):
-                for a in range(B):
-                    Q[k, i, a0 + a] = q[i, a]
-                    DQ[k, i, a0 + a] = q[i, a]
-                    TAU[k, i, a0 + a] = q[i, a]
+            _record2(
+                Pf, baseb, x, tau, cs, B, TIP[k, :, a0:a1], Q[k, 0, a0:a1], Q[k, 1, a0:a1],
+                DQ[k, 0, a0:a1], DQ[k, 1, a0:a1], TAU[k, 0, a0:a1], TAU[k, 1, a0:a1],
+            )  # fmt: skip
             for j in range(width):
                 for a in range(B):
                     CH[k, j, a0 + a] = chan[a, j]
@@ -187,14 +190,15 @@ def bench_loop_parts(group: Any, repeats: int) -> None:
     count, steps = group.q0.shape[0], group.steps
     work = group.work.copy()
     tau, chan = np.empty_like(group.q0), np.empty((count, group.CH.shape[1]))
-    law = group.law
-    q_last = np.ascontiguousarray(group.q0.T)
-    dq_last = np.ascontiguousarray(group.dq0.T)
-    outputs = (group.T, group.Q, group.DQ, group.TAU, group.TIP, group.CH)
+    times = np.empty_like(group.T)
+    limits = group.limits
+    plant_inputs = (group.P, group.base, group.dt, group.gs, group.mus, group.q0, group.dq0)
     parts = {
         "whole loop": lambda: run_group(group, threads=1),
         "law (with its reference)": lambda: _law_part(
-            law,
+            group.law,
+            group.update,
+            group.arms,
             group.P3,
             group.params,
             group.state,
@@ -206,13 +210,12 @@ def bench_loop_parts(group: Any, repeats: int) -> None:
             steps,
             tau,
             chan,
+            times,
         ),
         "reference sample alone": lambda: _reference_part(group.ref, work, group.dt, steps),
-        "plant (angles + step_soa)": lambda: _plant_part(
-            group.P, q_last, dq_last, group.dt, group.gs, group.mus, steps
-        ),
+        "plant (step2 + angles)": lambda: _plant_part(*plant_inputs, steps, limits),
         "recording (tip + frames)": lambda: _recording_part(
-            group.P, group.base, q_last, steps, *outputs
+            *plant_inputs, steps, group.TIP, group.Q, group.DQ, group.TAU, group.CH
         ),
     }
     for part in parts.values():
@@ -232,7 +235,7 @@ def bench_loop_parts(group: Any, repeats: int) -> None:
         per[name]
         for name in (
             "law (with its reference)",
-            "plant (angles + step_soa)",
+            "plant (step2 + angles)",
             "recording (tip + frames)",
         )
     )

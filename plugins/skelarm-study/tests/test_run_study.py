@@ -149,6 +149,7 @@ def test_batched_runs_equal_single_runs_bit_for_bit_for_every_tracker(
             "simulator.gravity": [[0.0, -9.81], [0.0, 0.0]],
             "simulator.friction": [0.05, 0.0],
             "skeleton.link.2.mass": [0.8, 1.3],
+            "skeleton.base_length": [0.3, 0.0],
             "simulator.enforce_limits": [True, False],
         },
     )
@@ -163,6 +164,26 @@ def test_batched_runs_equal_single_runs_bit_for_bit_for_every_tracker(
         assert compare_logs(log, batched[run][1]) == [], study.values(run)
         for name in log.channels:
             assert batched[run][1].info(name) == log.info(name)
+
+
+def test_a_laws_block_form_and_the_law_per_arm_give_the_same_frames(
+    plugins: Registry, make_study: Any
+) -> None:
+    # The trackers offer their law over a block of arms (CompiledLaw.arms, the law
+    # inlined); the block loops call it, or the law per arm for a law without one.
+    from skelarm_study.batch import batch_groups, pack, run_group
+
+    study = make_study(grid=LAW_GRID)
+    groups = batch_groups({run: study.scenario(run) for run in range(len(study))})
+    assert len(groups) == 3
+    for _, arms in groups:
+        with_form = pack(arms)
+        assert with_form.arms is not None
+        per_arm = pack(arms)._replace(arms=None)
+        run_group(with_form)
+        run_group(per_arm)
+        for name in ("T", "Q", "DQ", "TAU", "TIP", "CH", "frames", "failed"):
+            np.testing.assert_array_equal(getattr(with_form, name), getattr(per_arm, name))
 
 
 @pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")

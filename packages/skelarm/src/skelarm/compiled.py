@@ -322,6 +322,15 @@ class CompiledLaw:
     Python (CPU seconds, for `choose_tier`); None means `LAW_COST` per joint, right for
     a law doing a dynamics pass or two.
 
+    ``arms`` (optional) is ``law`` over a block of arms, for a batched loop (e.g.
+    `skelarm_study`): a ``@compiled_function``
+    ``arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count)`` calling
+    ``law`` (an `inline_function`, so it is inlined) for arms a0 … a0 + count − 1 at
+    t = k·dt[arm], with ``P``, ``params``, ``state``, ``ref``, ``work`` and ``dt``
+    indexed by the arm, ``q``, ``dq``, ``tau``, ``chan`` by the block's row (a − a0):
+    one call per block and step instead of one per arm, whose cost is most of a small
+    law's.
+
     The controller's Python `control`/`update` should call `control`/`advance`, so the
     Python loop and the compiled loop run the same law.
     """
@@ -337,6 +346,7 @@ class CompiledLaw:
     work: FloatArray = attrs.field(factory=lambda: np.zeros(1), converter=lambda v: _writable(v, 1))
     num_joints: int = attrs.field(kw_only=True)
     interpreted_cost: float | None = attrs.field(default=None, kw_only=True)
+    arms: Any = attrs.field(default=None, kw_only=True)
     tau: FloatArray = attrs.field(init=False)
     chan: FloatArray = attrs.field(init=False)
     layout: tuple[tuple[str, int, int, bool], ...] = attrs.field(init=False)

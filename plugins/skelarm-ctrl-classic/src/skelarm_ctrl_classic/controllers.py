@@ -47,8 +47,11 @@ from skelarm.compiled import CompiledLaw, joint_reference_table, no_update
 from skelarm.config import Gain, Positive, Vec2, expand_gain, structure
 from skelarm.task import Task
 from skelarm_ctrl_classic.laws import (
+    computed_torque_arms,
     computed_torque_law,
+    inverse_dynamics_pd_arms,
     inverse_dynamics_pd_law,
+    joint_pd_arms,
     joint_pd_law,
     work_size,
 )
@@ -118,6 +121,7 @@ class JointTracker(Controller):
     """
 
     law: Any = None
+    arms: Any = None  # the law over a block of arms (CompiledLaw.arms)
 
     def __init__(
         self,
@@ -156,6 +160,7 @@ class JointTracker(Controller):
             reference=table if table is not None else np.zeros((1, 1 + 3 * num_joints)),
             work=np.zeros(work_size(num_joints)),
             num_joints=num_joints,
+            arms=self.arms,
         )
 
     def channel_info(self) -> Mapping[str, ChannelInfo]:
@@ -186,6 +191,7 @@ class JointPD(JointTracker):
     """
 
     law = staticmethod(joint_pd_law)
+    arms = staticmethod(joint_pd_arms)
 
 
 class InverseDynamicsFeedforwardPD(JointTracker):
@@ -197,6 +203,7 @@ class InverseDynamicsFeedforwardPD(JointTracker):
     """
 
     law = staticmethod(inverse_dynamics_pd_law)
+    arms = staticmethod(inverse_dynamics_pd_arms)
 
 
 class ComputedTorque(JointTracker):
@@ -208,6 +215,7 @@ class ComputedTorque(JointTracker):
     """
 
     law = staticmethod(computed_torque_law)
+    arms = staticmethod(computed_torque_arms)
 
 
 TrackerT = TypeVar("TrackerT", bound="JointTracker")

@@ -29,7 +29,11 @@ tracker gives the torques it always gave, bit for bit.
 
 The trackers have no internal state: their update is `skelarm.compiled.no_update`.
 The Python `control` of each tracker, the compiled single run and the batched loop
-all call these same functions.
+all call these same functions: the first two call the law as a compiled function,
+the batched loop calls its ``_arms`` form (`skelarm.compiled.CompiledLaw.arms`), the
+law over a block of arms, into which the law itself is inlined (each law is an
+`inline_function`, compiled alone too): a call per arm and step of a law taking ten
+arrays costs as much as the two-link law's own arithmetic.
 """
 
 from __future__ import annotations
@@ -39,8 +43,11 @@ from skelarm.kernels import rnea_at
 
 __all__ = [
     "WORK_PER_JOINT",
+    "computed_torque_arms",
     "computed_torque_law",
+    "inverse_dynamics_pd_arms",
     "inverse_dynamics_pd_law",
+    "joint_pd_arms",
     "joint_pd_law",
     "work_size",
 ]
@@ -69,7 +76,7 @@ def _errors(t, q, dq, ref, work, chan):
         chan[n + i] = e
 
 
-@compiled_function
+@inline_function
 def joint_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = Kp e + Kd ė."""
     n = q.shape[0]
@@ -79,7 +86,7 @@ def joint_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
         tau[i] = params[i] * work[at + i] + params[n + i] * work[at + n + i]
 
 
-@compiled_function
+@inline_function
 def inverse_dynamics_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = ID(q_r, q̇_r, q̈_r) + Kp e + Kd ė, ID by RNEA with the plant's gravity and friction."""
     n = q.shape[0]
@@ -108,7 +115,7 @@ def inverse_dynamics_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
         tau[i] = tau[i] + params[i] * work[at + i] + params[n + i] * work[at + n + i]
 
 
-@compiled_function
+@inline_function
 def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = rnea(q, q̇, q̈_r + Kd ė + Kp e) = M(q)(q̈_r + Kd ė + Kp e) + h(q, q̇)."""
     n = q.shape[0]
@@ -138,3 +145,34 @@ def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
         6 * n + 1,
         tau,
     )
+
+
+# The laws over a block of arms (`skelarm.compiled.CompiledLaw.arms`), each law inlined.
+@compiled_function
+def joint_pd_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
+    """`joint_pd_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1) at k·dt."""
+    for a in range(count):
+        i = a0 + a
+        joint_pd_law(
+            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
+        )
+
+
+@compiled_function
+def inverse_dynamics_pd_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
+    """`inverse_dynamics_pd_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1)."""
+    for a in range(count):
+        i = a0 + a
+        inverse_dynamics_pd_law(
+            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
+        )
+
+
+@compiled_function
+def computed_torque_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
+    """`computed_torque_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1)."""
+    for a in range(count):
+        i = a0 + a
+        computed_torque_law(
+            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
+        )

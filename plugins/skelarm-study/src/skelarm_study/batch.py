@@ -34,7 +34,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from skelarm import compiled
-from skelarm.batched import link_angles_soa, step_soa, tip_soa, workspace
+from skelarm.batched import link_angles_soa, step2, step_soa, tip_soa, workspace
 from skelarm.control import Controller
 from skelarm.integrators import CLAMP, NO_LIMITS, SEMI_IMPLICIT_EULER, plant_step
 from skelarm.lazyjit import source_function
@@ -108,10 +108,50 @@ def _block_scratch(group: Group, a0: int, a1: int) -> tuple[np.ndarray, ...]:
     )
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _law_pass(
+    law, update, arms, stateless, k, dt, P3, qa, dqa, params, state, ref, work, tau_a, chan,
+    a0, B, alive, frames, failed, T,
+):  # fmt: skip
+    """Step k's update and law for the block's arms a0 … a0 + B − 1 (arm-major block
+    rows ``qa``, ``dqa``, ``tau_a``, ``chan``), the non-finite-torque check, the times.
+
+    ``arms``: the law's form over a block (`skelarm.compiled.CompiledLaw.arms`, the law
+    inlined), one call; None: the law called per arm (``law``, a first-class function).
+    The updates come first, all of them: the arms are independent.
+    """
+    if not stateless:
+        for a in range(B):
+            arm = a0 + a
+            update(
+                k * dt[arm], dt[arm], P3[arm], qa[a], dqa[a], params[arm], state[arm],
+                ref[arm], work[arm],
+            )  # fmt: skip
+    if arms is not None:
+        arms(k, dt, P3, qa, dqa, params, state, ref, work, tau_a, chan, a0, B)
+    else:
+        for a in range(B):
+            arm = a0 + a
+            law(
+                k * dt[arm], P3[arm], qa[a], dqa[a], params[arm], state[arm], ref[arm],
+                work[arm], tau_a[a], chan[a],
+            )  # fmt: skip
+    n = tau_a.shape[1]
+    for a in range(B):
+        arm = a0 + a
+        for i in range(n):
+            if alive[a] and not math.isfinite(tau_a[a, i]):
+                alive[a] = False  # diverged at step k: frames 0..k-1 kept
+                frames[arm] = k
+                failed[arm] = k
+        T[k, arm] = k * dt[arm]
+
+
 @numba.njit(cache=True, nogil=True)
 def _run_block(
     law,
     update,
+    arms,
     P3,
     P,
     base,
@@ -184,32 +224,13 @@ def _run_block(
     zero = _borrowed(scratch[6])[0]
     alive = np.ones(B, dtype=np.bool_)
     for k in range(steps + 1):
-        for a in range(B):
-            arm = a0 + a
-            t = k * dtb[a]
-            if not stateless:
-                update(
-                    t, dtb[a], P3[arm], qa[a], dqa[a], params[arm], state[arm], ref[arm], work[arm]
-                )
-            law(
-                t,
-                P3[arm],
-                qa[a],
-                dqa[a],
-                params[arm],
-                state[arm],
-                ref[arm],
-                work[arm],
-                tau_a[a],
-                chan[a],
-            )
-            for i in range(n):
-                if alive[a] and not math.isfinite(tau_a[a, i]):
-                    alive[a] = False  # diverged at step k: frames 0..k-1 kept
-                    frames[arm] = k
-                    failed[arm] = k
+        _law_pass(
+            law, update, arms, stateless, k, dt, P3, qa, dqa, params, state, ref, work,
+            tau_a, chan, a0, B, alive, frames, failed, T,
+        )  # fmt: skip
+        for i in range(n):
+            for a in range(B):
                 tau[i, a] = tau_a[a, i]
-            T[k, arm] = t
         link_angles_soa(q, ws.cos, ws.sin)
         tip_soa(Pb, baseb, ws.cos, ws.sin, tip)
         for j in range(2):
@@ -265,6 +286,184 @@ def _run_block(
         dq, dq_next = dq_next, dq
         qa, qa_next = qa_next, qa
         dqa, dqa_next = dqa_next, dqa
+    for a in range(B):
+        if alive[a]:
+            frames[a0 + a] = steps + 1
+            failed[a0 + a] = -1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _plant2(Pf, x, tau, cs, dtb, gb, mub, enforce, count, nxt):
+    """The semi-implicit Euler step (hard stops or none) of arms 0 … count − 1 of a
+    two-joint block, `skelarm.batched.step2` per arm, into ``nxt`` (rows q0, q1, q̇0,
+    q̇1). The block's arrays are flat, row r at r·BLOCK (a compile-time constant, so the
+    compiler proves the rows apart): only arithmetic, the loop vectorises."""
+    W = BLOCK
+    for a in range(count):
+        arm = (
+            Pf[a], Pf[W + a], Pf[2 * W + a], Pf[3 * W + a], Pf[4 * W + a], Pf[5 * W + a],
+            Pf[6 * W + a], Pf[7 * W + a], Pf[8 * W + a], Pf[9 * W + a], Pf[10 * W + a],
+            Pf[11 * W + a], Pf[12 * W + a], Pf[13 * W + a],
+        )  # fmt: skip
+        q0, q1, v0, v1 = step2(
+            arm, x[a], x[W + a], x[2 * W + a], x[3 * W + a], tau[a], tau[W + a],
+            cs[a], cs[2 * W + a], cs[W + a], cs[3 * W + a], dtb[a], gb[a], gb[W + a],
+            0.0, 0.0, mub[a], mub[W + a], enforce,
+        )  # fmt: skip
+        nxt[a] = q0
+        nxt[W + a] = q1
+        nxt[2 * W + a] = v0
+        nxt[3 * W + a] = v1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _record2(Pf, baseb, x, tau, cs, count, TIP, Q0, Q1, DQ0, DQ1, TAU0, TAU1):
+    """A frame's tip (as `skelarm.batched.tip_soa`, from the link angles' cosines and
+    sines ``cs``: rows c0, c1, s0, s1), q, q̇ and τ of a two-joint block into the
+    recording's rows (contiguous over the arms)."""
+    W = BLOCK
+    for a in range(count):
+        TIP[0, a] = baseb[a] + Pf[a] * cs[a] + Pf[7 * W + a] * cs[W + a]
+        TIP[1, a] = 0.0 + Pf[a] * cs[2 * W + a] + Pf[7 * W + a] * cs[3 * W + a]
+        Q0[a] = x[a]
+        Q1[a] = x[W + a]
+        DQ0[a] = x[2 * W + a]
+        DQ1[a] = x[3 * W + a]
+        TAU0[a] = tau[a]
+        TAU1[a] = tau[W + a]
+
+
+@numba.njit(cache=True, nogil=True)
+def _angles2(x, count, cs):
+    """cos and sin of the link angles q0 and q0 + q1 (as `skelarm.batched.link_angles_soa`)
+    of a two-joint block into ``cs`` (rows c0, c1, s0, s1): four libm calls per arm."""
+    W = BLOCK
+    for a in range(count):
+        theta = 0.0 + x[a]
+        cs[a] = math.cos(theta)
+        cs[2 * W + a] = math.sin(theta)
+        theta += x[W + a]
+        cs[W + a] = math.cos(theta)
+        cs[3 * W + a] = math.sin(theta)
+
+
+@numba.njit(cache=True, nogil=True)
+def _block2_arrays(P, base, dt, gs, mus, q0, dq0, a0, a1):
+    """The flat block arrays of `_run_block2` for arms a0 … a1 − 1, row r at r·BLOCK:
+    the models (row 7·i + column of P[i]), gravity, friction, the initial state (rows
+    q0, q1, q̇0, q̇1), dt and the base lengths."""
+    W = BLOCK
+    B = a1 - a0
+    Pf = np.zeros(14 * W)
+    for i in range(2):
+        for c in range(7):
+            for a in range(B):
+                Pf[(7 * i + c) * W + a] = P[i, c, a0 + a]
+    gb = np.zeros(2 * W)
+    mub = np.zeros(2 * W)
+    x = np.zeros(4 * W)
+    for i in range(2):
+        for a in range(B):
+            gb[i * W + a] = gs[i, a0 + a]
+            mub[i * W + a] = mus[i, a0 + a]
+            x[i * W + a] = q0[a0 + a, i]
+            x[(2 + i) * W + a] = dq0[a0 + a, i]
+    dtb = np.zeros(W)
+    baseb = np.zeros(W)
+    dtb[:B] = dt[a0:a1]
+    baseb[:B] = base[a0:a1]
+    return Pf, gb, mub, x, dtb, baseb
+
+
+@numba.njit(cache=True, nogil=True)
+def _run_block2(
+    law,
+    update,
+    arms,
+    P3,
+    P,
+    base,
+    dt,
+    g3,
+    gs,
+    mu3,
+    mus,
+    integrator,
+    limits,
+    params,
+    state,
+    ref,
+    work,
+    q0,
+    dq0,
+    steps,
+    a0,
+    a1,
+    T,
+    Q,
+    DQ,
+    TAU,
+    TIP,
+    CH,
+    frames,
+    failed,
+    scratch,
+    stateless,
+):
+    """`_run_block` for two-joint arms stepped by semi-implicit Euler (hard stops or
+    none), a0 < a1 ≤ a0 + BLOCK: the same steps, the same arithmetic, with the plant
+    as `skelarm.batched.step2` over the block (vectorised) and the link angles' four
+    libm calls made once per arm and step, for the plant and the tip alike."""
+    W = BLOCK
+    B = a1 - a0
+    width = CH.shape[1]
+    Pf, gb, mub, x, dtb, baseb = _block2_arrays(P, base, dt, gs, mus, q0, dq0, a0, a1)
+    enforce = limits == CLAMP
+    nxt = np.zeros(4 * W)
+    tau = np.zeros(2 * W)
+    cs = np.zeros(4 * W)  # the link angles' cosines and sines: rows c0, c1, s0, s1
+    # The arrays the law and update see, per arm, as borrowed views (see `_borrowed`).
+    P3 = _borrowed(P3)  # type: ignore[call-arg]  # an intrinsic: numba passes typingctx
+    params = _borrowed(params)
+    state = _borrowed(state)
+    ref = _borrowed(ref)
+    work = _borrowed(work)
+    qa = _borrowed(scratch[0])  # arm-major state, what the law reads
+    dqa = _borrowed(scratch[1])
+    tau_a = _borrowed(scratch[4])
+    chan = _borrowed(scratch[5])
+    alive = np.ones(B, dtype=np.bool_)
+    _angles2(x, B, cs)
+    for k in range(steps + 1):
+        _law_pass(
+            law, update, arms, stateless, k, dt, P3, qa, dqa, params, state, ref, work,
+            tau_a, chan, a0, B, alive, frames, failed, T,
+        )  # fmt: skip
+        for i in range(2):
+            for a in range(B):
+                tau[i * W + a] = tau_a[a, i]
+        _record2(
+            Pf, baseb, x, tau, cs, B, TIP[k, :, a0:a1], Q[k, 0, a0:a1], Q[k, 1, a0:a1],
+            DQ[k, 0, a0:a1], DQ[k, 1, a0:a1], TAU[k, 0, a0:a1], TAU[k, 1, a0:a1],
+        )  # fmt: skip
+        for j in range(width):
+            for a in range(B):
+                CH[k, j, a0 + a] = chan[a, j]
+        if k == steps:
+            break
+        _plant2(Pf, x, tau, cs, dtb, gb, mub, enforce, B, nxt)
+        for a in range(B):
+            if alive[a]:
+                for r in range(4):
+                    if not math.isfinite(nxt[r * W + a]):
+                        alive[a] = False  # diverged at step k: frames 0..k kept
+                        frames[a0 + a] = k + 1
+                        failed[a0 + a] = k
+                        break
+            for i in range(2):
+                x[i * W + a] = qa[a, i] = nxt[i * W + a]
+                x[(2 + i) * W + a] = dqa[a, i] = nxt[(2 + i) * W + a]
+        _angles2(x, B, cs)
     for a in range(B):
         if alive[a]:
             frames[a0 + a] = steps + 1
@@ -369,6 +568,7 @@ class Group(NamedTuple):
     CH: np.ndarray
     frames: np.ndarray
     failed: np.ndarray
+    arms: Any = None  # the law over a block of arms (CompiledLaw.arms), or None
 
 
 def pack(arms: list[_Arm]) -> Group:
@@ -410,7 +610,23 @@ def pack(arms: list[_Arm]) -> Group:
         CH=np.empty((frames, first.law.channel_width, count)),
         frames=np.zeros(count, dtype=np.int64),
         failed=np.zeros(count, dtype=np.int64),
+        arms=None if first.law.arms is None else _arms_function(first.law),
     )
+
+
+def _arms_function(law: Any) -> Any:
+    """``law.arms`` as a first-class function value for the block loops (compiled, or
+    loaded from the cache, once per process)."""
+    from numba import types
+
+    if "ARMS" not in _SIGNATURE:
+        f64, i64 = types.float64, types.int64
+        a1, a2, a3 = (types.Array(f64, d, "C") for d in (1, 2, 3))
+        _SIGNATURE["ARMS"] = types.void(i64, a1, a3, a2, a2, a2, a2, a3, a2, a2, a2, i64, i64)
+    return compiled._function(law.arms, _SIGNATURE["ARMS"])
+
+
+_SIGNATURE: dict[str, Any] = {}
 
 
 def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -> None:
@@ -418,12 +634,20 @@ def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -
     numba's thread count), each block one compiled call that releases the GIL."""
     count = group.P.shape[2]
     ranges = [(a0, min(count, a0 + block)) for a0 in range(0, count, block)]
-    inputs = group[:19]
-    outputs = group[19:]
+    inputs = (group.law, group.update, group.arms, *group[2:19])
+    outputs = group[19:27]
     stateless = group.update.dispatcher is compiled.no_update  # both numba's by now
 
+    two = (
+        group.q0.shape[1] == 2
+        and group.integrator == SEMI_IMPLICIT_EULER
+        and group.limits <= CLAMP
+        and block <= BLOCK
+    )
+    loop = _run_block2 if two else _run_block
+
     def run(bounds: tuple[int, int]) -> None:
-        _run_block(*inputs, *bounds, *outputs, _block_scratch(group, *bounds), stateless)
+        loop(*inputs, *bounds, *outputs, _block_scratch(group, *bounds), stateless)
 
     workers = max(1, min(len(ranges), threads or numba.get_num_threads() or os.cpu_count() or 1))
     if workers == 1:
