@@ -29,7 +29,7 @@ from skelarm import (
     lazyjit,
     multi_target_specs,
 )
-from skelarm_tasks_reaching.metrics import pairwise_sum
+from skelarm_tasks_reaching.metrics import GATHER, gather, pairwise_sum
 
 __all__ = [
     "INITIAL_WINDOW",
@@ -270,25 +270,30 @@ def _human_likeness_pass(tip, time, threshold, window, out):
 
     ``out`` (8, A): path length, chord, peak speed, time of the peak, onset, offset,
     peak initial acceleration, and speed peaks; each as the single-run functions
-    compute it (their numpy arithmetic, element by element). Runs one at a time on
-    contiguous copies of its columns, so every run costs its own samples only.
+    compute it (their numpy arithmetic, element by element). Runs one at a time, on
+    contiguous copies of their columns gathered `GATHER` runs at a time (the arrays
+    hold the runs innermost: one run's column alone is a strided walk).
     """
     K, A = time.shape
-    t = np.empty(K)
     diffx = np.empty(max(K - 1, 1))
-    x = np.empty(K)
-    y = np.empty(K)
     vx = np.empty(K)
     vy = np.empty(K)
     ax = np.empty(K)
     ay = np.empty(K)
     speed = np.empty((K, 1))
     steps = np.empty(max(K - 1, 1))
+    T = np.empty((GATHER, K))
+    X = np.empty((GATHER, K))
+    Y = np.empty((GATHER, K))
     for a in range(A):
-        for k in range(K):
-            t[k] = time[k, a]
-            x[k] = tip[k, 0, a]
-            y[k] = tip[k, 1, a]
+        b = a % GATHER
+        if b == 0:
+            gather(time, a, T)
+            gather(tip[:, 0], a, X)
+            gather(tip[:, 1], a, Y)
+        t = T[b]
+        x = X[b]
+        y = Y[b]
         uniform = True
         for k in range(K - 1):
             diffx[k] = t[k + 1] - t[k]

@@ -34,8 +34,10 @@ from skelarm import ArmModel, BatchedMetricSpec, MetricSpec, RunBatch, StateLog,
 from skelarm.task import Task
 
 __all__ = [
+    "GATHER",
     "REACH_METRICS",
     "REACH_METRICS_BATCH",
+    "gather",
     "pairwise_sum",
     "reach_metrics",
     "reach_metrics_batch",
@@ -85,6 +87,21 @@ def reach_metrics(log: StateLog, task: Task) -> dict[str, MetricValue]:
         "path_length": path_length,
         "path_length_ratio": path_length / straight if straight > 1e-9 else None,
     }
+
+
+GATHER = 32
+"""Runs whose columns a batched metric pass copies out together (contiguous per run)."""
+
+
+@lazyjit.kernel
+def gather(columns, first, out):
+    """out[b] = columns[:, first + b] for the runs first ≤ first + b < first + GATHER of
+    columns (K, A) (runs past A are left as they are): the copy walks each row once."""
+    K, A = columns.shape
+    count = min(out.shape[0], A - first)
+    for k in range(K):
+        for b in range(count):
+            out[b, k] = columns[k, first + b]
 
 
 @lazyjit.kernel
@@ -176,7 +193,21 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out):
     theta = np.empty(n)
     rx = np.empty(n)
     ry = np.empty(n)
+    # One run's columns, contiguous, gathered GATHER runs at a time.
+    X = np.empty((GATHER, K))
+    Y = np.empty((GATHER, K))
+    Q = np.empty((n, GATHER, K))
+    DQ = np.empty((n, GATHER, K))
     for a in range(A):
+        b = a % GATHER
+        if b == 0:
+            gather(tip[:, 0], a, X)
+            gather(tip[:, 1], a, Y)
+            for j in range(n):
+                gather(q[:, j], a, Q[j])
+                gather(dq[:, j], a, DQ[j])
+        x = X[b]
+        y = Y[b]
         tx = target[0, a]
         ty = target[1, a]
         tol = tolerance[a]
@@ -185,37 +216,35 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out):
         top = -np.inf
         peak = 0
         for k in range(K):
-            error = math.hypot(tip[k, 0, a] - tx, tip[k, 1, a] - ty)
+            error = math.hypot(x[k] - tx, y[k] - ty)
             if not error <= tol:
                 last_outside = k
             # ṗ = J(q) q̇ as `jacobian` builds J: cumulative angles, segments summed from the tip.
             for j in range(n):
-                theta[j] = q[k, j, a] if j == 0 else theta[j - 1] + q[k, j, a]
+                theta[j] = Q[j, b, k] if j == 0 else theta[j - 1] + Q[j, b, k]
             for j in range(n - 1, -1, -1):
                 sx = lengths[j, a] * math.cos(theta[j])
                 sy = lengths[j, a] * math.sin(theta[j])
                 rx[j] = sx if j == n - 1 else rx[j + 1] + sx
                 ry[j] = sy if j == n - 1 else ry[j + 1] + sy
-            vx = -ry[0] * dq[k, 0, a]
-            vy = rx[0] * dq[k, 0, a]
+            vx = -ry[0] * DQ[0, b, k]
+            vy = rx[0] * DQ[0, b, k]
             for j in range(1, n):
-                vx = vx + -ry[j] * dq[k, j, a]
-                vy = vy + rx[j] * dq[k, j, a]
+                vx = vx + -ry[j] * DQ[j, b, k]
+                vy = vy + rx[j] * DQ[j, b, k]
             speed = math.hypot(vx, vy)
             if speed > top:
                 top = speed
                 peak = k
             if k > 0:
-                steps[k - 1] = math.hypot(
-                    tip[k, 0, a] - tip[k - 1, 0, a], tip[k, 1, a] - tip[k - 1, 1, a]
-                )
+                steps[k - 1] = math.hypot(x[k] - x[k - 1], y[k] - y[k - 1])
         out[0, a] = error
         out[1, a] = 1.0 if error <= tol else 0.0
         out[2, a] = last_outside
         out[3, a] = top
         out[4, a] = peak
         out[5, a] = pairwise_sum(steps, 0, K - 1)
-        out[6, a] = math.hypot(tx - tip[0, 0, a], ty - tip[0, 1, a])
+        out[6, a] = math.hypot(tx - x[0], ty - y[0])
 
 
 def reach_metrics_batch(batch: RunBatch, tasks: Sequence[Task]) -> dict[str, list[MetricValue]]:
