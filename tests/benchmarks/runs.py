@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 import skelarm_ctrl_mpc.law as mpc_law
 from skelarm import ConfigError, Simulation, lazyjit, load_scenario, run_metrics, run_scenario
 from skelarm.scenario import Scenario
-from skelarm_ctrl_mpc import solve_mpc_riccati
+from skelarm_ctrl_mpc.clock import monotonic
 
 FloatArray = NDArray[np.float64]
 REPO = Path(__file__).resolve().parents[2]
@@ -289,48 +289,50 @@ def bench_row(scenario_name: str, controller: str, repeats: int) -> dict[str, An
     }
 
 
-@numba.njit  # not cached: numba's cache cannot serve a function of a script
-def _replay(arguments, q0, dq0, Qr, DQr, Tr, tau_prev, U, solve):
-    """Step k's solver inputs (row k of each array) into the law's own solver arrays
-    (``arguments``: `mpc_law`'s 20 views of its params, state and work), then, if
-    ``solve``, `solve_mpc_riccati` on them — the very call the law makes, on the same
-    memory. Returns the iterations taken."""
-    P, base, weights, lo, hi, gravity, friction, settings = arguments[:8]
-    q0v, dq0v, Qrv, DQrv, Trv, target, prev, Uv, Qv, DQv, work, iwork = arguments[8:]
-    iterations = 0
-    for k in range(U.shape[0]):
-        q0v[:] = q0[k]
-        dq0v[:] = dq0[k]
-        Qrv[:, :] = Qr[k]
-        DQrv[:, :] = DQr[k]
-        Trv[:, :] = Tr[k]
-        prev[:] = tau_prev[k]
-        Uv[:, :] = U[k]
-        if solve:
-            iterations += solve_mpc_riccati(
-                P, base, weights, lo, hi, gravity, friction, settings, q0v, dq0v, Qrv, DQrv,
-                Trv, target, prev, Uv, Qv, DQv, work, iwork,
-            )[1]  # fmt: skip
-    return iterations
-
-
-def _recorded_problems(path: Path, table: Path, seconds: float) -> tuple[Any, ...]:
-    """Every step's solver inputs of an MPC run (the Python loop: the same law, the same
-    solves as the compiled run), and the law's solver arguments (its views)."""
+def _recorded_solutions(path: Path, table: Path, steps: int) -> FloatArray:
+    """Every step's solve of an MPC run of ``steps`` steps, one row per step: the
+    solution U (N·n, row-major), then its cost, iterations and status. Recorded from
+    the Python loop (the same law, the same solves as the compiled run)."""
     scenario = load_scenario(path, controller=table)
     controller = scenario.build_controller()
     law = controller.compiled_law()
     sim = Simulation(scenario.skeleton, controller, dt=scenario.simulator.dt)
-    arguments = mpc_law._solver_arguments(law.params, law.state, law.work)
-    rows: list[list[FloatArray]] = []
-    for _ in range(round(seconds / scenario.simulator.dt)):
-        sim.step()  # update (the warm start), then the law; its inputs are still in place
-        q0, dq0, Qr, DQr, Tr, _, tau_prev = arguments[8:15]
-        rows.append([a.copy() for a in (q0, dq0, Qr, DQr, Tr, tau_prev)])
-        # The warm start the law solved from is in the state (U now holds the solution).
-        rows[-1].append(mpc_law.state_views(law.params, law.state)[2].copy())
-    stacked = [np.ascontiguousarray(np.stack(column)) for column in zip(*rows, strict=True)]
-    return arguments, *stacked
+    solution = mpc_law.work_views(law.params, law.work)[5]  # U, a view of law.work
+    rows = []
+    for _ in range(steps + 1):  # the run's steps and its final frame
+        sim.step()
+        slots = law.work[[mpc_law.COST, mpc_law.ITERATIONS, mpc_law.STATUS]]
+        rows.append(np.concatenate([solution.ravel(), slots]))
+    return np.ascontiguousarray(np.array(rows))
+
+
+def law_without_solve(solutions: FloatArray, dt: float) -> Any:
+    """`mpc_law` with its solver call replaced by a look-up of the recorded solve:
+    everything else — `mpc_prepare`, the 20 solver views, the two clock readings,
+    `_record` and `mpc_finish` — is the law's own code, compiled the same way (its
+    per-step helpers are inlined into whichever law calls them). The stand-in writes
+    U, cost, iterations and status of step round(t/dt) (N·n + 3 values), which is all
+    the solver leaves behind that the run reads; so the run takes the same torques,
+    branches and trajectory as the real one."""
+    width = solutions.shape[1] - 3
+
+    @numba.njit(nogil=True)  # not cached: numba's cache cannot serve a function of a script
+    def recorded_solve(t, U):
+        k = int(t / dt + 0.5)
+        flat = U.reshape(width)
+        for j in range(width):
+            flat[j] = solutions[k, j]
+        return solutions[k, width], int(solutions[k, width + 1]), int(solutions[k, width + 2])
+
+    @numba.njit(nogil=True)
+    def law(t, P, q, dq, params, state, ref, work, tau, chan):
+        mpc_law.mpc_prepare(t, q, dq, params, state, ref, work)
+        arguments = mpc_law._solver_arguments(params, state, work)
+        start = monotonic()
+        result = recorded_solve(t, arguments[15])
+        mpc_law._record(result, monotonic() - start, params, state, work, tau, chan)
+
+    return law
 
 
 def mpc_overhead(repeats: int) -> None:
@@ -338,64 +340,60 @@ def mpc_overhead(repeats: int) -> None:
 
     "Beyond the solve" is everything a step of the compiled run costs but the
     `solve_mpc_riccati` call inside `mpc_law`: the loop, the plant step, the recording,
-    the law's own work around the solver (`mpc_update`, `mpc_prepare`, the clock,
-    `mpc_finish`). Measured as marginal costs, in thread CPU time, per extra step:
+    the law's own work around the solver (`mpc_update`, `mpc_prepare`, the solver's
+    views, the clock, `mpc_finish`). It is measured directly, not as a difference of
+    two ~35 µs figures: the compiled run of the same controller with its law swapped
+    for `law_without_solve` (the law's own code, the solve replaced by a look-up of the
+    solutions the real run finds, recorded beforehand), which follows the real run's
+    trajectory exactly (checked: |Δq| printed). Its per-step cost is the marginal
+    cost, in thread CPU time, of the extra steps of a run at three times the task's
+    duration over a run at the task's duration (what a run costs once — building the
+    log, metadata — cancels). It includes the stand-in's copy of the solution
+    (N·n + 3 values), so it slightly overstates the figure.
 
-    * the run: the compiled run at twice the task's duration minus the run at its
-      duration (what a run costs once — building the log, metadata — cancels);
-    * the solve: the extra steps' solver calls replayed (`_replay`) on the law's own
-      arrays — the very problems the run solved, recorded from the Python loop of the
-      same law, copied into the views the law hands the solver — minus the same replay
-      without the solver calls (the copying).
-
-    The replay runs the law's own call on the law's own arrays, so nothing but the
-    solve differs from the run. (The former replay — the run-time-dispatching
-    `solve_mpc` over one-row-per-step tables — took 17-26 µs a step for the problems
-    the law solved in 33 µs, which read as 15-30 µs "beyond" the solve; this one
-    measures the law's solves at what the run spends on them.) Every term is timed in
-    each repeat, interleaved; the fastest and the median of the per-repeat differences
-    are printed (another job on the sibling hardware thread inflates even CPU time by
-    up to 2x, at random).
+    The real run's per-step cost is timed the same way, interleaved in every repeat,
+    for context (the solve = its difference from the figure above). The median and the
+    spread (fastest, slowest) of the repeats are printed: another job on the sibling
+    hardware thread inflates even CPU time by up to 2x, at random.
     """
     path = EXAMPLES / "reach.toml"
     table = EXAMPLES / "controllers" / "mpc.toml"
-    duration = load_scenario(path, controller=table).task.duration
-    arguments, *recorded = _recorded_problems(path, table, 2 * duration)
-    steps = len(recorded[0])
-    first = steps // 2  # the extra steps of the longer run
-    extra = [np.ascontiguousarray(a[first:]) for a in recorded]
+    scenario = load_scenario(path, controller=table)
+    duration, dt = scenario.task.duration, scenario.simulator.dt
+    short_steps = round(duration / dt)
+    long_steps = round(3 * duration / dt)
+    solutions = _recorded_solutions(path, table, long_steps)
+    stand_in = scenario.build_controller()
+    stand_in.compiled_law().law = law_without_solve(solutions, dt)
+    real = scenario.build_controller()
 
-    def replay(solve: bool) -> int:
-        return int(_replay(arguments, *extra, solve))
+    def run(controller: Any, seconds: float) -> tuple[float, Any]:
+        return _cpu(lambda: run_scenario(scenario, controller=controller, duration=seconds))
 
-    def run(seconds: float) -> tuple[float, str]:
-        scenario = load_scenario(path, controller=table)
-        elapsed, log = _cpu(lambda: run_scenario(scenario, duration=seconds))
-        return elapsed, log.extra["run"]["loop"]
-
-    replay(True)  # compile the replay loop
-    replay(False)
-    run(duration)
+    for controller in (real, stand_in):  # compile or load everything
+        run(controller, duration)
+    logs = [run(controller, 3 * duration)[1] for controller in (real, stand_in)]
+    loops = {log.extra["run"]["loop"] for log in logs}
+    difference = float(np.max(np.abs(logs[0]["q"] - logs[1]["q"])))
     print()
-    overheads, per_steps, solves = [], [], []
-    count = steps - first
+    beyond, per_step = [], []
+    count = long_steps - short_steps
     for _ in range(repeats):
         gc.collect()
-        short, loop = run(duration)
-        long, _ = run(2 * duration)
-        solve, _ = _cpu(lambda: replay(True))
-        copy, _ = _cpu(lambda: replay(False))
-        per_steps.append((long - short) / count * 1e6)
-        solves.append((solve - copy) / count * 1e6)
-        overheads.append(per_steps[-1] - solves[-1])
-    for label, pick in (("fastest", min), ("median", statistics.median)):
-        overhead = pick(overheads)
-        ok = overhead <= MPC_OVERHEAD_TARGET_US
-        print(
-            f"mpc on reach ({loop} loop, thread CPU time, {label} of {repeats}): "
-            f"{pick(per_steps):.1f} µs per step, the solve {pick(solves):.1f} µs, beyond it "
-            f"{overhead:.2f} µs (target <= {MPC_OVERHEAD_TARGET_US} µs: {'ok' if ok else 'MISSED'})"
-        )
+        for controller, into in ((stand_in, beyond), (real, per_step)):
+            short, _ = run(controller, duration)
+            long, _ = run(controller, 3 * duration)
+            into.append((long - short) / count * 1e6)
+    median = statistics.median(beyond)
+    ok = median <= MPC_OVERHEAD_TARGET_US
+    solve = statistics.median(p - b for p, b in zip(per_step, beyond, strict=True))
+    print(
+        f"mpc on reach ({'/'.join(sorted(loops))} loop, thread CPU time, {repeats} repeats, "
+        f"{count} steps each): per step {statistics.median(per_step):.1f} µs, the solve "
+        f"{solve:.1f} µs; beyond the solve {median:.2f} µs median "
+        f"(fastest {min(beyond):.2f}, slowest {max(beyond):.2f}; stand-in run's |Δq| "
+        f"{difference:.1e}) (target <= {MPC_OVERHEAD_TARGET_US} µs: {'ok' if ok else 'MISSED'})"
+    )
 
 
 def main() -> None:

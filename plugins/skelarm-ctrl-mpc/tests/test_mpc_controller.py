@@ -368,3 +368,35 @@ def test_the_solver_is_chosen_in_python_so_a_run_compiles_only_its_own(solver: s
     assert "solve_mpc" not in names
     other = "condensed" if solver == "riccati" else "riccati"
     assert f"solve_mpc_{other}" not in names
+
+
+@pytest.mark.parametrize("cost", ["joint_reference", "tip_target"])
+def test_the_solver_arguments_are_the_views_of_the_laws_arrays(cost: str) -> None:
+    # The per-step functions index the flat arrays at `_params_layout`/`_work_layout`
+    # offsets; the views (set-up code, the controller's properties) carve the same
+    # regions: the solver's 20 arguments are those views, on the same memory.
+    mpc = _build({"cost": cost, "horizon": 4}, Skeleton(_arm(), Q0))
+    law = mpc.compiled_law()
+    assert law is not None
+    arguments = mpc_law._solver_arguments(law.params, law.state, law.work)
+    P, weights, lo, hi, gravity, friction, settings, target = mpc_law.params_views(law.params)
+    _, tau_prev, _ = mpc_law.state_views(law.params, law.state)
+    q0, dq0, Qr, DQr, Tr, U, Q, DQ, _, _, _, _, swork, siwork = mpc_law.work_views(
+        law.params, law.work
+    )
+    expected = (P, weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr, target,
+                tau_prev, U, Q, DQ, swork, siwork)  # fmt: skip
+    views = arguments[:1] + arguments[2:]
+    assert arguments[1] == law.params[4]  # the base length
+    for view, region in zip(views, expected, strict=True):
+        assert view.shape == region.shape and view.dtype == region.dtype
+        assert view.__array_interface__["data"][0] == region.__array_interface__["data"][0]
+    # The law writes through its offsets what the views then read.
+    tau = mpc.control(0.0, Skeleton(_arm(), Q0, [0.1, -0.2]))
+    np.testing.assert_array_equal(q0, Q0)
+    np.testing.assert_array_equal(dq0, [0.1, -0.2])
+    np.testing.assert_array_equal(tau, U[0])
+    if cost == "joint_reference":
+        rows = np.minimum(np.arange(Qr.shape[0]), law.reference.shape[0] - 1)
+        np.testing.assert_array_equal(Qr, law.reference[rows, :2])
+        np.testing.assert_array_equal(DQr, law.reference[rows, 2:4])

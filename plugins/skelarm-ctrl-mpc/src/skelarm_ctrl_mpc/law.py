@@ -9,7 +9,10 @@ channels. `mpc_update` hands the solution to the next step:
 Python `control`/`update` and the compiled run loop both call these very functions.
 
 Layouts (n joints, N = horizon; `law_sizes` gives the lengths; `params_views`,
-`state_views`, `work_views` carve the arrays, from compiled code or Python):
+`state_views`, `work_views` carve the arrays, from compiled code or Python; the
+per-step functions index the flat arrays at the same offsets, `_params_layout` and
+`_work_layout`, and are inlined into the law, so that a step makes no views but the
+solver's arguments):
 
 * ``params`` = [n, N, cost mode, feed-forward (1/0), base length, solver floats,
   solver ints, 0] then P (n×7, a writable copy of ``model.packed``), weights (6×n), lo,
@@ -39,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from skelarm.compiled import compiled_function
+from skelarm.compiled import compiled_function, inline_function
 from skelarm.kernels import rnea_into
 from skelarm_ctrl_mpc.clock import monotonic
 from skelarm_ctrl_mpc.solver import (
@@ -96,22 +99,60 @@ def _take(array, at, size):
     return array[at : at + size], at + size
 
 
+# The layouts, in one place. The views below serve set-up code and the solver call;
+# the per-step functions (`mpc_prepare`, `mpc_finish`, `mpc_update`) index the flat
+# arrays at these offsets instead: every view a compiled function makes or passes
+# costs reference counting (runtime calls), more than a two-link step's own copying.
+@inline_function
+def _params_layout(n):
+    """Offsets into ``params`` of P, weights, lo, hi, gravity, friction, settings, the
+    tip target, and its end."""
+    P = int(HEADER)
+    weights = P + 7 * n
+    lo = weights + 6 * n
+    hi = lo + n
+    gravity = hi + n
+    friction = gravity + 2
+    settings = friction + n
+    target = settings + 5
+    return P, weights, lo, hi, gravity, friction, settings, target, target + 2
+
+
+_TAU_PREV = 1
+"""Offset into ``state`` of τ_{−1} (n); the warm start (N×n) follows it."""
+
+
+@inline_function
+def _work_layout(n, N):
+    """Offsets into ``work`` of q0, q̇0, Q_r, Q̇_r, T_r, U, Q, Q̇, the tip, its Jacobian,
+    zero (n), zero2 and the solver's work floats."""
+    q0 = int(_SLOTS)
+    dq0 = q0 + n
+    Qr = dq0 + n
+    DQr = Qr + (N + 1) * n
+    Tr = DQr + (N + 1) * n
+    U = Tr + N * n
+    Q = U + N * n
+    DQ = Q + (N + 1) * n
+    tip = DQ + (N + 1) * n
+    jac = tip + 2
+    zero = jac + 2 * n
+    zero2 = zero + n
+    return q0, dq0, Qr, DQr, Tr, U, Q, DQ, tip, jac, zero, zero2, zero2 + 2
+
+
 @compiled_function
 def params_views(params):
     """(P (n, 7), weights (6, n), lo, hi, gravity, friction, settings, target) of ``params``."""
     n = int(params[0])
-    at = int(HEADER)
-    P, at = _take(params, at, 7 * n)
-    weights, at = _take(params, at, 6 * n)
-    lo, at = _take(params, at, n)
-    hi, at = _take(params, at, n)
-    gravity, at = _take(params, at, int(2))  # noqa: UP018, RUF046
-    friction, at = _take(params, at, n)
-    settings, at = _take(params, at, int(5))  # noqa: UP018, RUF046
-    target, at = _take(params, at, int(2))  # noqa: UP018, RUF046
-    if at > params.shape[0]:
+    P, weights, lo, hi, gravity, friction, settings, target, end = _params_layout(n)
+    if end > params.shape[0]:
         raise ValueError("mpc law: params shorter than law_sizes")
-    return P.reshape((n, 7)), weights.reshape((6, n)), lo, hi, gravity, friction, settings, target
+    return (
+        params[P:weights].reshape((n, 7)), params[weights:lo].reshape((6, n)), params[lo:hi],
+        params[hi:gravity], params[gravity:friction], params[friction:settings],
+        params[settings:target], params[target:end],
+    )  # fmt: skip
 
 
 @compiled_function
@@ -133,103 +174,101 @@ def work_views(params, work):
     iwork (int64)) of ``work``."""
     n = int(params[0])
     N = int(params[1])
-    at = int(_SLOTS)
-    q0, at = _take(work, at, n)
-    dq0, at = _take(work, at, n)
-    Qr, at = _take(work, at, (N + 1) * n)
-    DQr, at = _take(work, at, (N + 1) * n)
-    Tr, at = _take(work, at, N * n)
-    U, at = _take(work, at, N * n)
-    Q, at = _take(work, at, (N + 1) * n)
-    DQ, at = _take(work, at, (N + 1) * n)
-    tip, at = _take(work, at, int(2))  # noqa: UP018, RUF046
-    jac, at = _take(work, at, 2 * n)
-    zero, at = _take(work, at, n)
-    zero2, at = _take(work, at, int(2))  # noqa: UP018, RUF046
-    solver_work, at = _take(work, at, int(params[5]))
-    solver_iwork, at = _take(work, at, int(params[6]))
-    if at > work.shape[0]:
+    q0, dq0, Qr, DQr, Tr, U, Q, DQ, tip, jac, zero, zero2, floats = _work_layout(n, N)
+    ints = floats + int(params[5])
+    end = ints + int(params[6])
+    if end > work.shape[0]:
         raise ValueError("mpc law: work shorter than law_sizes")
     return (
-        q0, dq0, Qr.reshape((N + 1, n)), DQr.reshape((N + 1, n)), Tr.reshape((N, n)),
-        U.reshape((N, n)), Q.reshape((N + 1, n)), DQ.reshape((N + 1, n)), tip,
-        jac.reshape((2, n)), zero, zero2, solver_work, solver_iwork.view(np.int64),
+        work[q0:dq0], work[dq0:Qr], work[Qr:DQr].reshape((N + 1, n)),
+        work[DQr:Tr].reshape((N + 1, n)), work[Tr:U].reshape((N, n)),
+        work[U:Q].reshape((N, n)), work[Q:DQ].reshape((N + 1, n)),
+        work[DQ:tip].reshape((N + 1, n)), work[tip:jac], work[jac:zero].reshape((2, n)),
+        work[zero:zero2], work[zero2:floats], work[floats:ints], work[ints:end].view(np.int64),
     )  # fmt: skip
 
 
-@compiled_function
-def _window(t, t0, dt, ref, Qr, DQr, Tr):
-    """q_r, q̇_r at t + k·dt (k = 0..N) and τ_r (k < N) from the reference table.
+@inline_function
+def _window(t, t0, dt, ref, work, iQr, iDQr, iTr, N, n):
+    """q_r, q̇_r at t + k·dt (k = 0..N) and τ_r (k < N) from the reference table into
+    ``work`` at the offsets iQr, iDQr, iTr (row-major (N+1)×n, N×n).
 
     On the table's grid (the loops' own times): its rows, the last one held. Off the
     grid (a caller's own times): linear interpolation between rows.
     """
-    N1, n = Qr.shape
     last = ref.shape[0] - 1
     local = t - t0
     k0 = math.floor(local / dt + 0.5)
     aligned = k0 >= 0 and abs(k0 * dt - local) <= 1e-9 * max(1.0, abs(local))
-    for k in range(N1):
+    for k in range(N + 1):
+        at = k * n
         if aligned:
             row = min(k0 + k, last)
             for i in range(n):
-                Qr[k, i] = ref[row, i]
-                DQr[k, i] = ref[row, n + i]
-                if k < N1 - 1:
-                    Tr[k, i] = ref[row, 2 * n + i]
+                work[iQr + at + i] = ref[row, i]
+                work[iDQr + at + i] = ref[row, n + i]
+                if k < N:
+                    work[iTr + at + i] = ref[row, 2 * n + i]
             continue
         s = local / dt + k
         row = 0 if s <= 0.0 else (last if s >= last else math.floor(s))
         w = s - row if 0.0 < s < last else 0.0
         nxt = min(row + 1, last)
         for i in range(n):
-            Qr[k, i] = (1.0 - w) * ref[row, i] + w * ref[nxt, i]
-            DQr[k, i] = (1.0 - w) * ref[row, n + i] + w * ref[nxt, n + i]
-            if k < N1 - 1:
-                Tr[k, i] = (1.0 - w) * ref[row, 2 * n + i] + w * ref[nxt, 2 * n + i]
+            work[iQr + at + i] = (1.0 - w) * ref[row, i] + w * ref[nxt, i]
+            work[iDQr + at + i] = (1.0 - w) * ref[row, n + i] + w * ref[nxt, n + i]
+            if k < N:
+                work[iTr + at + i] = (1.0 - w) * ref[row, 2 * n + i] + w * ref[nxt, 2 * n + i]
 
 
-@compiled_function
+@inline_function
 def mpc_prepare(t, q, dq, params, state, ref, work):
     """Load one step's problem: the measured state, the horizon's references, the warm
     start (into the solution array U, which the solver improves in place)."""
-    P, _, _, _, gravity, friction, settings, _ = params_views(params)
-    t0, _, warm = state_views(params, state)
-    q0, dq0, Qr, DQr, Tr, U, _, _, _, _, zero, zero2, _, _ = work_views(params, work)
-    n = q0.shape[0]
+    n = int(params[0])
+    N = int(params[1])
+    q0, dq0, Qr, DQr, Tr, U = _work_layout(n, N)[:6]
     for i in range(n):
-        q0[i] = q[i]
-        dq0[i] = dq[i]
+        work[q0 + i] = q[i]
+        work[dq0 + i] = dq[i]
     if params[2] == 0.0:  # joint_reference
-        _window(t, t0[0], settings[2], ref, Qr, DQr, Tr)
+        dt = params[_params_layout(n)[6] + 2]  # settings[2]
+        _window(t, state[0], dt, ref, work, Qr, DQr, Tr, N, n)
     elif params[3] != 0.0:  # tip_target with feed-forward: hold the current pose
-        rnea_into(P, q0, zero, zero, gravity, zero2, friction, Tr[0])
-        for k in range(1, Tr.shape[0]):
-            for i in range(n):
-                Tr[k, i] = Tr[0, i]
-    U[:, :] = warm
+        _hold_pose(params, work)
+    warm = _TAU_PREV + n
+    for j in range(N * n):
+        work[U + j] = state[warm + j]
 
 
 @compiled_function
+def _hold_pose(params, work):
+    """τ_r of every stage ← the torque holding the pose q0 (tip_target, feed-forward)."""
+    P, _, _, _, gravity, friction, _, _ = params_views(params)
+    q0, _, _, _, Tr, _, _, _, _, _, zero, zero2, _, _ = work_views(params, work)
+    rnea_into(P, q0, zero, zero, gravity, zero2, friction, Tr[0])
+    for k in range(1, Tr.shape[0]):
+        for i in range(q0.shape[0]):
+            Tr[k, i] = Tr[0, i]
+
+
+@inline_function
 def mpc_finish(solve_time, params, state, work, tau, chan):
     """Apply and log the solve in ``work``: τ = U[0]; the channels (joint_reference:
     q_ref, error; tip_target: tip_ref, tip_error; then ``solve_time``, iterations,
     cost, converged); mark the solution pending for `mpc_update`."""
-    P, _, _, _, _, _, _, target = params_views(params)
-    q0, _, Qr, _, _, U, _, _, tip, jac, _, _, _, _ = work_views(params, work)
-    n = q0.shape[0]
+    n = int(params[0])
+    N = int(params[1])
+    q0, _, Qr, _, _, U = _work_layout(n, N)[:6]
     for i in range(n):
-        tau[i] = U[0, i]
+        tau[i] = work[U + i]
     if params[2] == 0.0:
         for i in range(n):
-            chan[i] = Qr[0, i]
-            chan[n + i] = Qr[0, i] - q0[i]
+            chan[i] = work[Qr + i]
+            chan[n + i] = work[Qr + i] - work[q0 + i]
         at = 2 * n
     else:
-        _tip(P, params[4], q0, tip, jac)
-        for c in range(2):
-            chan[c] = target[c]
-            chan[2 + c] = target[c] - tip[c]
+        _tip_channels(params, work, chan)
         at = 4
     work[PENDING] = 1.0
     work[SOLVED] = 1.0
@@ -240,18 +279,39 @@ def mpc_finish(solve_time, params, state, work, tau, chan):
 
 
 @compiled_function
+def _tip_channels(params, work, chan):
+    """tip_ref, tip_error (tip_target): the target and its distance from the tip at q0."""
+    P, _, _, _, _, _, _, target = params_views(params)
+    q0, _, _, _, _, _, _, _, tip, jac, _, _, _, _ = work_views(params, work)
+    _tip(P, params[4], q0, tip, jac)
+    for c in range(2):
+        chan[c] = target[c]
+        chan[2 + c] = target[c] - tip[c]
+
+
+@inline_function
 def _solver_arguments(params, state, work):
     """The 20 arguments of the solver (`solve_mpc`), views of the law's arrays."""
-    P, weights, lo, hi, gravity, friction, settings, target = params_views(params)
-    _, tau_prev, _ = state_views(params, state)
-    q0, dq0, Qr, DQr, Tr, U, Q, DQ, _, _, _, _, swork, siwork = work_views(params, work)
+    n = int(params[0])
+    N = int(params[1])
+    P, weights, lo, hi, gravity, friction, settings, target, pend = _params_layout(n)
+    q0, dq0, Qr, DQr, Tr, U, Q, DQ, tip, _, _, _, floats = _work_layout(n, N)
+    ints = floats + int(params[5])
+    end = ints + int(params[6])
+    if pend > params.shape[0] or end > work.shape[0] or _TAU_PREV + n > state.shape[0]:
+        raise ValueError("mpc law: arrays shorter than law_sizes")
     return (
-        P, params[4], weights, lo, hi, gravity, friction, settings, q0, dq0, Qr, DQr, Tr,
-        target, tau_prev, U, Q, DQ, swork, siwork,
+        params[P:weights].reshape((n, 7)), params[4], params[weights:lo].reshape((6, n)),
+        params[lo:hi], params[hi:gravity], params[gravity:friction],
+        params[friction:settings], params[settings:target], work[q0:dq0], work[dq0:Qr],
+        work[Qr:DQr].reshape((N + 1, n)), work[DQr:Tr].reshape((N + 1, n)),
+        work[Tr:U].reshape((N, n)), params[target:pend], state[_TAU_PREV : _TAU_PREV + n],
+        work[U:Q].reshape((N, n)), work[Q:DQ].reshape((N + 1, n)),
+        work[DQ:tip].reshape((N + 1, n)), work[floats:ints], work[ints:end].view(np.int64),
     )  # fmt: skip
 
 
-@compiled_function
+@inline_function
 def _record(result, elapsed, params, state, work, tau, chan):
     """The solver's (cost, iterations, status) into ``work``, then `mpc_finish`."""
     work[COST] = result[0]
@@ -295,13 +355,14 @@ def mpc_update(t, dt, P, q, dq, params, state, ref, work):
     step earlier with its last torque repeated (the protocol's ``update``)."""
     if work[PENDING] == 0.0:
         return
-    _, tau_prev, warm = state_views(params, state)
-    U = work_views(params, work)[5]
-    N, n = U.shape
+    n = int(params[0])
+    N = int(params[1])
+    U = _work_layout(n, N)[5]
+    warm = _TAU_PREV + n
     for i in range(n):
-        tau_prev[i] = U[0, i]
+        state[_TAU_PREV + i] = work[U + i]
     for k in range(N):
-        src = min(k + 1, N - 1)
+        src = U + min(k + 1, N - 1) * n
         for i in range(n):
-            warm[k, i] = U[src, i]
+            state[warm + k * n + i] = work[src + i]
     work[PENDING] = 0.0
