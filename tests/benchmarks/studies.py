@@ -195,7 +195,7 @@ def bench_loop_parts(group: Any, repeats: int) -> None:
     count, steps = group.q0.shape[0], group.steps
     work = group.work.copy()
     tau, chan = np.empty_like(group.q0), np.empty((count, group.CH.shape[1]))
-    times = np.empty_like(group.T)
+    stamps = np.empty_like(group.T)  # the law part's times (T is the loop's)
     limits = group.limits
     plant_inputs = (group.P, group.base, group.dt, group.gs, group.mus, group.q0, group.dq0)
     parts = {
@@ -215,7 +215,7 @@ def bench_loop_parts(group: Any, repeats: int) -> None:
             steps,
             tau,
             chan,
-            times,
+            stamps,
         ),
         "reference sample alone": lambda: _reference_part(group.ref, work, group.dt, steps),
         "plant (step2 + angles)": lambda: _plant_part(*plant_inputs, steps, limits),
