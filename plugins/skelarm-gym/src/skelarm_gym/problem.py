@@ -11,7 +11,8 @@ uniform offset of ±``pose_noise`` degrees per joint (clipped into the limits); 
 start velocity is the scenario's; a fixed target = the scenario's target + a point
 drawn uniformly from a disk of radius ``target_radius`` (m), drawn again while it lies
 farther than 95 % of the arm's reach from the first joint. Offsets are drawn in
-degrees, the unit of ``[initial]``, so the log's config holds the start exactly.
+degrees, the unit of ``[initial]``, so the log's config holds the start exactly. The
+draws are compiled (`skelarm_gym.starts`), shared by the single and the vector env.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from skelarm.dynamics import _friction
 from skelarm.integrators import NO_LIMITS, integrator_code, limits_code
 from skelarm.kinematics import jacobian, tip_position
 from skelarm.scenario import resolve_run
-from skelarm_gym import kernels
+from skelarm_gym import kernels, starts
 
 __all__ = ["EnvProblem", "Start", "default_tau_max", "load_env_scenario"]
 
@@ -40,7 +41,6 @@ FloatArray = NDArray[np.float64]
 STANDARD_GRAVITY = 9.81
 REACH_MARGIN = 0.95
 MAX_TARGET_DRAWS = 100
-_DEG = math.pi / 180.0  # np.deg2rad's factor (x · (π/180))
 
 
 def load_env_scenario(scenario: str | Path | Scenario) -> Scenario:
@@ -127,26 +127,38 @@ class EnvProblem:
     q0: FloatArray
     dq0: FloatArray
     target0: FloatArray | None
-    # What every start needs, computed once (a reset costs a few array operations).
-    _limits_deg: tuple[list[float], list[float], list[float], list[float]] = attrs.field(init=False)
-    _q0_deg: list[float] = attrs.field(init=False)
+    # What every start needs, computed once (`skelarm_gym.starts`' spec and joints).
+    start_spec: FloatArray = attrs.field(init=False)
+    start_joints: FloatArray = attrs.field(init=False)
     _dq0_deg: FloatArray = attrs.field(init=False)
-    _dq0_from_deg: FloatArray = attrs.field(init=False)
-    _shoulder: tuple[float, float] = attrs.field(init=False)
-    _reach_limit: float = attrs.field(init=False)
 
     def __attrs_post_init__(self) -> None:
         model = self.scenario.skeleton.model
+        n = model.num_joints
         limits = np.asarray(model.limits, dtype=np.float64)
-        lo, hi = limits[:, 0], limits[:, 1]
-        self._limits_deg = (
-            np.rad2deg(lo).tolist(), np.rad2deg(hi).tolist(), lo.tolist(), hi.tolist()
-        )  # fmt: skip
-        self._q0_deg = np.rad2deg(self.q0).tolist()
-        self._dq0_deg = np.rad2deg(self.dq0)
-        self._dq0_from_deg = np.deg2rad(self._dq0_deg)
-        self._shoulder = (float(model.base_length), 0.0)
-        self._reach_limit = REACH_MARGIN * model.reach
+        spec = np.zeros(starts.SPEC_SIZE)
+        spec[starts.S_POSE_NOISE] = self.pose_noise
+        spec[starts.S_TARGET_RADIUS] = self.target_radius
+        if self.target0 is not None:
+            spec[starts.S_TARGET_X : starts.S_TARGET_Y + 1] = self.target0
+            spec[starts.S_HAS_TARGET] = 1.0
+        spec[starts.S_SHOULDER_X] = model.base_length
+        spec[starts.S_REACH] = REACH_MARGIN * model.reach
+        spec[starts.S_TRIES] = MAX_TARGET_DRAWS
+        joints = np.empty((starts.J_ROWS, n))
+        joints[starts.J_Q0_DEG] = np.rad2deg(self.q0)
+        joints[starts.J_LO_DEG] = np.rad2deg(limits[:, 0])
+        joints[starts.J_HI_DEG] = np.rad2deg(limits[:, 1])
+        joints[starts.J_LO] = limits[:, 0]
+        joints[starts.J_HI] = limits[:, 1]
+        joints[starts.J_Q0] = self.q0
+        # With pose noise the start is what loading [initial] in degrees gives (so the
+        # log's config re-creates it): the velocity too goes through degrees.
+        dq_deg = np.rad2deg(self.dq0)
+        joints[starts.J_DQ] = np.deg2rad(dq_deg) if self.pose_noise > 0 else self.dq0
+        self._dq0_deg = dq_deg
+        self.start_spec = spec
+        self.start_joints = joints
 
     @property
     def num_joints(self) -> int:
@@ -241,48 +253,25 @@ class EnvProblem:
 
     # ----------------------------------------------------------------------------------
     def sample_start(self, rng: np.random.Generator) -> Start:
-        """An episode's start drawn with ``rng`` (the module docstring gives the ranges);
-        with ``pose_noise`` and ``target_radius`` zero, the scenario's own start."""
-        q, dq = self.q0.copy(), self.dq0.copy()
-        q_deg = dq_deg = None
-        if self.pose_noise > 0:
-            lo_deg, hi_deg, lo, hi = self._limits_deg
-            noise = rng.uniform(-self.pose_noise, self.pose_noise, self.num_joints)
-            # Clipped into the limits, then what loading [initial] in degrees gives (so
-            # the log's config re-creates it), clipped as ArmModel.clip does: the same
-            # operations as np.clip and np.deg2rad, on floats (a reset is then cheap).
-            degrees = [
-                min(max(a + b, low), high)
-                for a, b, low, high in zip(
-                    self._q0_deg, noise.tolist(), lo_deg, hi_deg, strict=True
-                )
-            ]
-            q_deg = np.array(degrees)
-            q = np.array(
-                [
-                    min(max(d * _DEG, low), high)
-                    for d, low, high in zip(degrees, lo, hi, strict=True)
-                ]
-            )
-            dq_deg = self._dq0_deg.copy()
-            dq = self._dq0_from_deg.copy()
-        target = None if self.target0 is None else self.target0.copy()
-        if target is not None and self.target_radius > 0:
-            target = self._draw_target(rng)
-        return Start(q, dq, target, q_deg, dq_deg)
-
-    def _draw_target(self, rng: np.random.Generator) -> FloatArray:
-        assert self.target0 is not None
-        x0, y0 = float(self.target0[0]), float(self.target0[1])
-        sx, sy = self._shoulder
-        for _ in range(MAX_TARGET_DRAWS):
-            radius = self.target_radius * math.sqrt(rng.uniform())
-            angle = 2.0 * math.pi * rng.uniform()
-            x = x0 + radius * math.cos(angle)
-            y = y0 + radius * math.sin(angle)
-            if math.hypot(x - sx, y - sy) <= self._reach_limit:
-                return np.array([x, y])
-        return self.target0.copy()
+        """An episode's start drawn with ``rng`` (`skelarm_gym.starts.draw_start`; the
+        module docstring gives the ranges); with ``pose_noise`` and ``target_radius``
+        zero, the scenario's own start."""
+        n = self.num_joints
+        q_deg = np.empty(n)
+        q = np.empty(n)
+        target = np.empty(2)
+        starts.draw_start(
+            *starts.bit_generator_addresses(rng), self.start_spec, self.start_joints, q_deg, q,
+            target,
+        )  # fmt: skip
+        noisy = self.pose_noise > 0
+        return Start(
+            q,
+            self.start_joints[starts.J_DQ].copy(),
+            target if self.target0 is not None else None,
+            q_deg if noisy else None,
+            self._dq0_deg.copy() if noisy else None,
+        )
 
     def episode_config(self, start: Start, torques: FloatArray) -> dict[str, Any]:
         """The scenario config of an episode: the scenario's, started at ``start``, aimed

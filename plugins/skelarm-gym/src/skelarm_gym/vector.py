@@ -32,9 +32,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from skelarm import Scenario
 from skelarm.integrators import CLAMP
-from skelarm_gym import kernels
+from skelarm_gym import kernels, starts
 from skelarm_gym.env import observation_bounds
-from skelarm_gym.problem import EnvProblem, Start
+from skelarm_gym.problem import EnvProblem
 
 __all__ = ["DEFAULT_BLOCK", "ENVS_PER_THREAD", "SkelarmVectorEnv", "default_threads"]
 
@@ -153,6 +153,8 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         self._restart = np.zeros(num_envs, dtype=np.bool_)
         self._ended = np.zeros(num_envs, dtype=np.bool_)
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
+        self._rng_functions = np.zeros(num_envs, dtype=np.uintp)
+        self._rng_states = np.zeros(num_envs, dtype=np.uintp)
         self._started = False
         if self._fused:
             self._arrays: tuple[Any, ...] = (
@@ -175,20 +177,14 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         self._pool = ThreadPoolExecutor(threads - 1) if threads > 1 else None
 
     # ----------------------------------------------------------------------------------
-    def _place(self, index: int, start: Start) -> None:
-        b, j = divmod(index, self._per_block)
-        self._Q[b, :, j] = start.q
-        self._DQ[b, :, j] = start.dq
-        self._K[b, j] = 0.0
-        if start.target is not None:
-            self._goal[b, :, j] = start.target
-
-    def _restart_env(self, index: int) -> None:
-        rng = self._rngs[index]
-        if rng is None:
-            rng, _ = seeding.np_random()
-            self._rngs[index] = rng
-        self._place(index, self.problem.sample_start(rng))
+    def _restart_arms(self, arms: NDArray[np.intp]) -> None:
+        """Put the sub-envs ``arms`` at new starts drawn with their generators (one
+        compiled call, `skelarm_gym.starts.restart_arms`)."""
+        problem = self.problem
+        starts.restart_arms(
+            self._rng_functions, self._rng_states, arms, problem.start_spec,
+            problem.start_joints, self._per_block, self._Q, self._DQ, self._K, self._goal,
+        )  # fmt: skip
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -207,8 +203,10 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
                 raise ValueError(f"reset needs {self.num_envs} seeds, got {len(seeds)}")
         for i, s in enumerate(seeds):
             if s is not None or self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(s)
-            self._restart_env(i)
+                rng, _ = seeding.np_random(s)
+                self._rngs[i] = rng  # kept: the compiled draws use its bit generator
+                self._rng_functions[i], self._rng_states[i] = starts.bit_generator_addresses(rng)
+        self._restart_arms(np.arange(self.num_envs))
         kernels.vector_observe(
             self._P, self.problem.cfg, self.problem.path, self._goal, self._K, self._Q,
             self._DQ, self._C, self._S, self._counts, self._per_block, self._obs,
@@ -232,8 +230,7 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         restart = self._restart
         restart[:] = self._ended
         if self._ended.any():
-            for i in np.flatnonzero(self._ended):
-                self._restart_env(int(i))
+            self._restart_arms(np.flatnonzero(self._ended))
         # The outputs: new arrays each step unless copy=False (then the env's own, which
         # the next step overwrites), written by the compiled step directly.
         obs = np.empty_like(self._obs) if self._copy else self._obs
