@@ -153,3 +153,37 @@ def test_vector_env_rejects_bad_input(tmp_path):
         envs.step(np.array([[0.0, 0.0], [np.inf, 0.0]]))
     with pytest.raises(ValueError, match="2 seeds"):
         envs.reset(seed=[1, 2, 3])
+
+
+def test_threads_claiming_blocks_take_each_block_exactly_once():
+    import threading
+
+    import numba
+
+    from skelarm_gym.kernels import claim_block
+
+    @numba.njit(nogil=True)
+    def take(counters, blocks, from_end, seen):
+        while True:
+            b = claim_block(counters, blocks, from_end)
+            if b < 0:
+                return
+            seen[b] += 1
+
+    blocks, threads = 20_000, 4
+    for _ in range(3):
+        counters = np.zeros(3, dtype=np.int64)
+        seen = np.zeros((threads, blocks), dtype=np.int64)
+        take(np.zeros(3, dtype=np.int64), 1, False, seen[0].copy())  # compile first
+        workers = [
+            threading.Thread(target=take, args=(counters, blocks, t % 2 == 1, seen[t]))
+            for t in range(threads)
+        ]
+        for worker in workers:
+            worker.start()
+        for worker in workers:
+            worker.join()
+        np.testing.assert_array_equal(seen.sum(axis=0), np.ones(blocks))
+        front = np.flatnonzero(seen[0] + seen[2])  # the front takers' blocks come first
+        back = np.flatnonzero(seen[1] + seen[3])
+        assert front.size == 0 or back.size == 0 or front.max() < back.min()

@@ -30,10 +30,14 @@ identities, so a step evaluates 2n trigonometric functions.
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from skelarm import kernels  # noqa: F401  (materializes the lazy kernels before the imports below)
 from skelarm.batched import link_angles_soa, sqrt, step2, step_soa, workspace
@@ -48,6 +52,7 @@ __all__ = [
     "CODE_TRUNCATED",
     "C_HEAD",
     "STRIDE",
+    "claim_block",
     "env_observe",
     "env_step",
     "env_step_any",
@@ -88,6 +93,40 @@ STRIDE = 256
 """Columns per block of `vector_step2`'s arrays, a compile-time constant: with the rows
 of a block a constant distance apart, the compiler proves its loops free of aliasing
 and vectorises them (with a run-time stride it gives up)."""
+
+
+@intrinsic
+def _fetch_add_intrinsic(typingctx, counters, index):
+    """``counters[index] += 1`` as one atomic operation (int64 array); the value before."""
+    ok = isinstance(counters, types.Array) and counters.dtype == types.int64
+    if not (ok and counters.ndim == 1 and isinstance(index, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        array = context.make_array(signature.args[0])(context, builder, args[0])
+        position = builder.gep(array.data, [args[1]])
+        one = ir.Constant(ir.IntType(64), 1)
+        return builder.atomic_rmw("add", position, one, "seq_cst")
+
+    return types.int64(counters, index), codegen
+
+
+_fetch_add = cast("Callable[[np.ndarray, int], int]", _fetch_add_intrinsic)
+
+
+@_jit
+def claim_block(counters, blocks, from_end):
+    """The next block of a step for the calling thread, −1 when all are taken: threads
+    share a step's blocks out through ``counters`` (int64 [taken, front, back], zeros
+    before the step), some taking them from the front, the others (``from_end``) from
+    the back. Every claim first counts itself in ``taken``, so the two ends never
+    meet; and each thread keeps finding its own end's blocks in its caches, step
+    after step, while a thread that starts late simply takes fewer."""
+    if _fetch_add(counters, 0) >= blocks:
+        return -1
+    if from_end:
+        return blocks - 1 - _fetch_add(counters, 2)
+    return _fetch_add(counters, 1)
 
 
 def observation_size(n: int, moving: bool) -> int:
@@ -408,19 +447,38 @@ def _block_finish(
 
 
 @_jit
+def _block_ends(codes, a0, count, ends):
+    """Rows terminated, truncated and either of ``ends`` for the block's arms (what
+    the vector env returns, and which sub-envs restart next step); the highest code."""
+    worst = CODE_RUNNING
+    for j in range(count):
+        code = codes[a0 + j]
+        terminated = code == CODE_TERMINATED
+        truncated = code == CODE_TRUNCATED
+        ends[0, a0 + j] = terminated
+        ends[1, a0 + j] = truncated
+        ends[2, a0 + j] = terminated or truncated
+        worst = max(worst, code)
+    return worst
+
+
+@_jit
 def vector_step(
     P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts, per_block,
-    actions, restart, obs, rewards, codes, b0, b1,
+    actions, restart, obs, rewards, codes, ends, flags, counters, from_end,
 ):  # fmt: skip
-    """One step of the arms of blocks b0 … b1 − 1 with the default plant
-    (`skelarm.batched.step_soa`). Releases the GIL: threads may step disjoint block
-    ranges at once.
+    """One step of the arms of the blocks this call claims (`claim_block` on
+    ``counters``, from the back with ``from_end``) with the default plant
+    (`skelarm.batched.step_soa`). Releases the GIL: threads calling it at once with the
+    same arrays share the step's blocks out between them, and the results do not
+    depend on who steps what.
 
     Shapes: P (blocks, n, 7, W); K, dt, enforce (blocks, W); Q, DQ, C, S, friction
     (blocks, n, W); g, f_tip, goal (blocks, 2, W); counts (blocks,) arms in use per
     block; sub-env a0 + j is column j of block b, a0 = b · ``per_block``; actions, obs
-    (B, ·); rewards (B,); codes (B,) int8. C, S hold the link
-    angles' cosines and sines of Q on entry and on return. An arm with ``restart`` set
+    (B, ·); rewards (B,); codes (B,) int8; ends (3, B) bool: terminated, truncated,
+    either (`_block_ends`); flags (blocks,) int8: each block's highest code. C, S hold
+    the link angles' cosines and sines of Q on entry and on return. An arm with ``restart`` set
     was just put at a new start by the caller (Q, DQ, K, goal): it is not stepped, only
     observed (reward 0, code running) — the vector API's next-step autoreset.
     """
@@ -430,7 +488,11 @@ def vector_step(
     effort = np.zeros(width)
     q_out = np.empty((n, width))
     dq_out = np.empty((n, width))
-    for b in range(b0, b1):
+    blocks = counts.shape[0]
+    while True:
+        b = claim_block(counters, blocks, from_end)
+        if b < 0:
+            break
         _block_actions(cfg, actions, b * per_block, counts[b], codes, tau, effort)
         step_soa(
             P[b], Q[b], C[b], S[b], DQ[b], tau, dt[b], g[b], f_tip[b], friction[b],
@@ -440,12 +502,13 @@ def vector_step(
             P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], b * per_block, counts[b],
             restart, effort, q_out, dq_out, obs, rewards, codes,
         )  # fmt: skip
+        flags[b] = _block_ends(codes, b * per_block, counts[b], ends)
 
 
 @_jit
 def vector_step_any(
     P, cfg, path, goal, K, Q, DQ, C, S, dt, g, f_tip, friction, enforce, counts, per_block,
-    actions, restart, obs, rewards, codes, b0, b1,
+    actions, restart, obs, rewards, codes, ends, flags, counters, from_end,
 ):  # fmt: skip
     """`vector_step` with any integrator and limit model (``plant_step`` per arm)."""
     n, width = Q.shape[1], Q.shape[2]
@@ -455,7 +518,11 @@ def vector_step_any(
     effort = np.zeros(width)
     q_out = np.empty((n, width))
     dq_out = np.empty((n, width))
-    for b in range(b0, b1):
+    blocks = counts.shape[0]
+    while True:
+        b = claim_block(counters, blocks, from_end)
+        if b < 0:
+            break
         _block_actions(cfg, actions, b * per_block, counts[b], codes, tau, effort)
         _block_plant_any(
             P[b], Q[b], DQ[b], tau, dt[b], g[b], friction[b], integrator, limits, counts[b],
@@ -465,6 +532,7 @@ def vector_step_any(
             P[b], cfg, path, goal[b], K[b], Q[b], DQ[b], C[b], S[b], b * per_block, counts[b],
             restart, effort, q_out, dq_out, obs, rewards, codes,
         )  # fmt: skip
+        flags[b] = _block_ends(codes, b * per_block, counts[b], ends)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -582,7 +650,7 @@ def _block_observe2(
 @_jit
 def vector_step2(
     P, cfg, path, goal, K, Q, DQ, C, S, counts, per_block, actions, restart, obs, rewards,
-    codes, b0, b1,
+    codes, ends, flags, counters, from_end,
 ):  # fmt: skip
     """`vector_step` for two-joint arms that share one model and plant (the vector env's
     case: P (2, 7) is ``problem.P``; dt, gravity, friction and the stops come from
@@ -610,7 +678,11 @@ def vector_step2(
     moving_target = np.empty(4 * W)
     rows = np.empty(obs.shape[1] * W)
     last = path.shape[0] - 1
-    for b in range(b0, b1):
+    blocks = counts.shape[0]
+    while True:
+        b = claim_block(counters, blocks, from_end)
+        if b < 0:
+            break
         count = counts[b]
         a0 = b * per_block
         # The block's rows as flat views: row r at r·W, a constant distance apart, and
@@ -660,3 +732,4 @@ def vector_step2(
             cfg, l0, l1, target, kb, dq, c, s, effort, state, count, rows,
             obs[a0 : a0 + count], rewards[a0 : a0 + count], codes[a0 : a0 + count],
         )  # fmt: skip
+        flags[b] = _block_ends(codes, a0, count, ends)

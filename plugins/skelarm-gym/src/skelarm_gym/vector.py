@@ -6,20 +6,20 @@ block: structure of arrays). Two-joint arms on the default plant advance with
 `skelarm.batched.step2`), the others with `skelarm_gym.kernels.vector_step` /
 ``vector_step_any`` (`skelarm.batched.step_soa`, ``plant_step``) — each bit-identical
 to the step a single run takes — block by block, on one thread or several
-(``threads``; by default one per 2048 sub-envs up to the cores). Sub-env i behaves
-exactly as a `SkelarmEnv` seeded with seed + i (same starts, observations, rewards and
-episode ends, step for step), with Gymnasium's next-step autoreset: the step after an
+(``threads``, which claim the blocks one at a time; by default one per 2048 sub-envs
+up to the cores). Sub-env i behaves exactly as a `SkelarmEnv` seeded with seed + i
+(same starts, observations, rewards and episode ends, step for step), with Gymnasium's next-step autoreset: the step after an
 episode ends resets that sub-env (its action is ignored; reward 0, not terminated,
 not truncated) and returns its first observation.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
+import threading
+import weakref
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -56,8 +56,8 @@ def default_threads(num_envs: int) -> int:
 
 class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
     """``num_envs`` sub-envs of one scenario (the options are those of `SkelarmEnv`,
-    without rendering); ``block`` arms per block (1 … 256); ``threads`` threads stepping
-    disjoint ranges of blocks (the results do not depend on it; None: `default_threads`);
+    without rendering); ``block`` arms per block (1 … 256); ``threads`` threads sharing
+    each step's blocks out (the results do not depend on it; None: `default_threads`);
     ``copy=False`` returns the env's own observation and reward arrays, which the next
     step overwrites (as ``copy`` of Gymnasium's ``SyncVectorEnv``; default new arrays).
 
@@ -150,8 +150,12 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         self._obs = np.zeros((num_envs, problem.observation_size))
         self._rewards = np.zeros(num_envs)
         self._codes = np.zeros(num_envs, dtype=np.int8)
+        self._ends = np.zeros((3, num_envs), dtype=np.bool_)  # terminated, truncated, either
+        self._flags = np.zeros(blocks, dtype=np.int8)  # each block's highest code
         self._restart = np.zeros(num_envs, dtype=np.bool_)
-        self._ended = np.zeros(num_envs, dtype=np.bool_)
+        self._last_ends = self._ends
+        self._any_ended = False
+        self._restarting = False
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self._rng_functions = np.zeros(num_envs, dtype=np.uintp)
         self._rng_states = np.zeros(num_envs, dtype=np.uintp)
@@ -169,12 +173,13 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
                 self._counts, per_block,
             )  # fmt: skip
             self._step = kernels.step_function(cfg, vector=True)
-        # Threads step disjoint ranges of blocks (the compiled step releases the GIL).
-        threads = min(threads, blocks)
-        edges = np.linspace(0, blocks, threads + 1).round().astype(int)
-        self._ranges = [(int(a), int(b)) for a, b in itertools.pairwise(edges)]
-        self._threads = threads
-        self._pool = ThreadPoolExecutor(threads - 1) if threads > 1 else None
+        # Threads share each step's blocks out (the compiled step releases the GIL):
+        # this one claims them from the front, the pool's from the back.
+        self._counters = np.zeros(3, dtype=np.int64)
+        self._threads = threads = min(threads, blocks)
+        self._helpers = [_Helper() for _ in range(threads - 1)]
+        for helper in self._helpers:  # stopped by close(), or when the env is collected
+            weakref.finalize(self, helper.stop)
 
     # ----------------------------------------------------------------------------------
     def _restart_arms(self, arms: NDArray[np.intp]) -> None:
@@ -212,7 +217,7 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
             self._DQ, self._C, self._S, self._counts, self._per_block, self._obs,
         )  # fmt: skip
         self._restart[:] = False
-        self._ended[:] = False
+        self._any_ended = self._restarting = False
         self._started = True
         return self._obs.copy(), {}
 
@@ -227,39 +232,49 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
             raise ValueError(
                 f"actions need shape {self.action_space.shape} (one row of torques per sub-env), got {tau.shape}"
             )
+        # Sub-envs whose episode ended last step restart (next-step autoreset).
         restart = self._restart
-        restart[:] = self._ended
-        if self._ended.any():
-            self._restart_arms(np.flatnonzero(self._ended))
+        if self._any_ended:
+            np.copyto(restart, self._last_ends[2])
+            self._restart_arms(np.flatnonzero(restart))
+        elif self._restarting:
+            restart[:] = False
+        self._restarting = self._any_ended
         # The outputs: new arrays each step unless copy=False (then the env's own, which
         # the next step overwrites), written by the compiled step directly.
-        obs = np.empty_like(self._obs) if self._copy else self._obs
-        rewards = np.empty_like(self._rewards) if self._copy else self._rewards
-        arrays = (*self._arrays, np.ascontiguousarray(tau), restart, obs, rewards, self._codes)
+        if self._copy:
+            obs, rewards = np.empty_like(self._obs), np.empty_like(self._rewards)
+            ends = np.empty_like(self._ends)
+        else:
+            obs, rewards, ends = self._obs, self._rewards, self._ends
+        self._counters[:] = 0
+        arrays = (
+            *self._arrays, np.ascontiguousarray(tau), restart, obs, rewards, self._codes, ends,
+            self._flags, self._counters,
+        )  # fmt: skip
         step: Callable[..., None] = self._step
-        if self._pool is None:
-            step(*arrays, 0, len(self._counts))
-        else:  # the first range on this thread, the others on the pool's
-            futures = [self._pool.submit(step, *arrays, b0, b1) for b0, b1 in self._ranges[1:]]
-            step(*arrays, *self._ranges[0])
-            for future in futures:
-                future.result()
-        codes = self._codes
-        if codes.max() >= kernels.CODE_DIVERGED:
+        for helper in self._helpers:  # they claim blocks from the back, this thread
+            helper.start(step, arrays)  # from the front
+        try:
+            step(*arrays, False)
+        finally:  # (a step never overlaps the next)
+            for helper in self._helpers:
+                helper.wait()
+        worst = self._flags.max()
+        if worst >= kernels.CODE_DIVERGED:
             self._raise_failure()
-        terminated = codes == kernels.CODE_TERMINATED
-        truncated = codes == kernels.CODE_TRUNCATED
-        np.logical_or(terminated, truncated, out=self._ended)
+        self._any_ended = bool(worst > kernels.CODE_RUNNING)
+        self._last_ends = ends
         infos: dict[str, Any] = {}
-        if self._ended.any():  # Gymnasium's vector info layout: values and a mask
-            infos = {"is_success": terminated.copy(), "_is_success": self._ended.copy()}
-        return obs, rewards, terminated, truncated, infos
+        if self._any_ended:  # Gymnasium's vector info layout: values and a mask
+            infos = {"is_success": ends[0].copy(), "_is_success": ends[2].copy()}
+        return obs, rewards, ends[0], ends[1], infos
 
     def close(self, **kwargs: Any) -> None:
         """Stop the stepping threads (if any)."""
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        for helper in self._helpers:
+            helper.stop()
+        self._helpers = []
         super().close(**kwargs)
 
     def _raise_failure(self) -> None:
@@ -287,3 +302,47 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         used = array[:, :, : self._per_block]
         rows = used.transpose(0, 2, 1).reshape(-1, array.shape[1])
         return rows[: self.num_envs].copy()
+
+
+class _Helper:
+    """A thread that runs ``step(*arrays, True)`` each time it is started: the vector
+    env's other threads. Two locks used as semaphores hand the work over and back —
+    far less Python per step than a thread pool's futures and queue."""
+
+    def __init__(self) -> None:
+        self._go = threading.Lock()
+        self._done = threading.Lock()
+        self._go.acquire()
+        self._done.acquire()
+        self._work: tuple[Callable[..., None], tuple[Any, ...]] | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="skelarm-gym-step", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            self._go.acquire()
+            work = self._work
+            if work is None:
+                return
+            try:
+                work[0](*work[1], True)
+            except BaseException as exc:  # handed to the env's thread by wait()
+                self._error = exc
+            self._done.release()
+
+    def start(self, step: Callable[..., None], arrays: tuple[Any, ...]) -> None:
+        self._work = (step, arrays)
+        self._go.release()
+
+    def wait(self) -> None:
+        self._done.acquire()
+        error, self._error = self._error, None
+        if error is not None:
+            raise error
+
+    def stop(self) -> None:
+        if self._thread.is_alive():
+            self._work = None
+            self._go.release()
+            self._thread.join()
