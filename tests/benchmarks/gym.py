@@ -24,11 +24,12 @@ the table gives medians of three rates:
 * idle projection: CPU × the threads the case steps on (at most the cores) — a
   *projection* of the wall rate on an idle machine, assuming the threads scale (the
   CPU rate of the threaded case already includes its hand-off costs). It is not a
-  measurement, so targets are judged on wall. (Idle, load 0.6–0.9, six runs of this
-  script gave the 4096 two-thread case 7.0–10.0 M steps/s, median 8.1 M, one thread
-  6.9–8.2 M; a plain numba loop scales 1.9× on the same two vCPUs, and the same env
-  stepped alone for 600 steps gave 9.9–17.4 M with two threads: the VM's speed varies
-  up to 1.7× between runs, and what holds the threads back here is not understood.)
+  measurement, so targets are judged on wall.
+
+The sub-envs of a vector case start together, so with these torques (which rarely
+reach the target) nearly all truncate at the seed reach's 1000th step and restart
+together on the next: one step in a thousand restarts some 4096 sub-envs (about 1 ms,
+compiled), which the timings include as training would.
 
 Targets (issue 17): single env ≥ 100k steps/s; vector env ≥ 10 M steps/s at 4096
 sub-envs on this machine's cores. Reacher-v5 is skipped when MuJoCo cannot be imported.
