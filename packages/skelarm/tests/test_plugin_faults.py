@@ -238,13 +238,22 @@ def test_ctrl_c_during_run_save_keeps_what_was_simulated(
     goal.mkdir()
     (goal / "METADATA").write_text("Metadata-Version: 2.1\nName: skelarm-goal\nVersion: 1.0\n")
     (goal / "entry_points.txt").write_text("[skelarm]\ngoal = skelarm_testplugin\n")
-    process = subprocess.Popen(
-        [str(SKELARM_SCRIPT), "run", str(path), "--save", str(saved), "--duration", "100"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
+    # A suite started in the background (`bash .ci/run &`) inherits SIGINT ignored, and
+    # so would the child, which would then run its 100 s to the end. A handler installed
+    # here while the child starts is reset to the default at its exec: the child gets
+    # Ctrl-C as from a terminal whatever this process inherited.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen(
+            [str(SKELARM_SCRIPT), "run", str(path), "--save", str(saved), "--duration", "100"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+    finally:
+        if previous is not None:  # None: a handler installed outside Python, now gone
+            signal.signal(signal.SIGINT, previous)
     assert process.stdout is not None
     assert process.stdout.readline() == "running\n"
     process.send_signal(signal.SIGINT)
