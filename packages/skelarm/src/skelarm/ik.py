@@ -296,9 +296,10 @@ def _solver_workspace(n):
 def _iterate(P, base, target, q, method, max_iterations, tol, step_tol, damping, work, free):
     """Iterate in place on q (already clipped); returns (residual, iterations, r_saved, status).
 
-    Before a singular nudge the pose is saved in ``work[_Q_SAVED]`` with its residual
-    r_saved (inf when there was no nudge), so that the caller can restore it if the nudge
-    did not help. ``work``, ``free``: `_solver_workspace` (no allocation here: a path's
+    On return ``work[0:2]`` holds the Jacobian at the returned q (a path's next
+    prediction starts from it instead of recomputing it). Before a singular nudge the
+    pose is saved in ``work[_Q_SAVED]`` with its residual r_saved (inf when there was no
+    nudge), so that the caller can restore it if the nudge did not help. ``work``, ``free``: `_solver_workspace` (no allocation here: a path's
     samples each call this, and allocating cost more than a polish's arithmetic).
     """
     n = q.shape[0]
@@ -322,17 +323,21 @@ def _iterate(P, base, target, q, method, max_iterations, tol, step_tol, damping,
     ey = target[1] - ty
     res = math.sqrt(ex * ex + ey * ey)
     iterations = 0
+    status = _CONVERGED
     while True:
         if res <= tol:
-            return res, iterations, res_saved, _CONVERGED
+            status = _CONVERGED
+            break
         if iterations >= max_iterations:
-            return res, iterations, res_saved, _MAX_ITERATIONS
+            status = _MAX_ITERATIONS
+            break
 
         solve_failed, rank_deficient = _direction(
             P, q, J, ex, ey, res, method, damping, w0, free, direction
         )
         if solve_failed:
-            return res, iterations, res_saved, _SINGULAR
+            status = _SINGULAR
+            break
 
         # Line search on E(α) = ½‖e(q + αΔq)‖², modelled as E0 + g0 α + κ α² from the
         # slope g0 = ∇E·Δq = −(Jᵀe)·Δq and the last trial. A trial that does not reduce
@@ -370,9 +375,11 @@ def _iterate(P, base, target, q, method, max_iterations, tol, step_tol, damping,
 
         if not accepted:
             if rank_deficient and not damped:
-                return res, iterations, res_saved, _SINGULAR
+                status = _SINGULAR
+                break
             if not (rank_deficient and nudges_left > 0):
-                return res, iterations, res_saved, _STALLED
+                status = _STALLED
+                break
             # Jᵀe = 0 on a singular pose (straight or folded arm): a saddle for a
             # reachable target. Bend every joint a little and try again.
             nudges_left -= 1
@@ -383,7 +390,8 @@ def _iterate(P, base, target, q, method, max_iterations, tol, step_tol, damping,
                 direction[i] = SINGULAR_NUDGE
             step, ex_try, ey_try, res_try = _trial(P, base, target, q, direction, 1.0, q_try, J_try)
             if step < step_tol:
-                return res, iterations, res_saved, _STALLED
+                status = _STALLED
+                break
 
         for i in range(n):
             q[i] = q_try[i]
@@ -392,6 +400,10 @@ def _iterate(P, base, target, q, method, max_iterations, tol, step_tol, damping,
         ey = ey_try
         res = res_try
         iterations += 1
+    for i in range(n):  # J(q) where the caller finds it (J may be any of the three pairs)
+        work[0, i] = J[0, i]
+        work[1, i] = J[1, i]
+    return res, iterations, res_saved, status
 
 
 @_jit
@@ -408,7 +420,8 @@ def _solve_with(P, base, target, q, method, max_iterations, tol, step_tol, dampi
     """Clip q into the limits, solve in place; (residual, iterations, status, joints on a limit).
 
     Status −1: q or the target is not finite (checked here, where it costs nothing).
-    ``work``, ``free``: `_solver_workspace` of the arm's joint count.
+    ``work``, ``free``: `_solver_workspace` of the arm's joint count; on a return with
+    status ≥ 0, ``work[0:2]`` holds the Jacobian at the returned q.
     """
     n = q.shape[0]
     if not (math.isfinite(target[0]) and math.isfinite(target[1])):
@@ -427,6 +440,7 @@ def _solve_with(P, base, target, q, method, max_iterations, tol, step_tol, dampi
         for i in range(n):
             q[i] = q_saved[i]
         res = res_saved
+        _tip_and_jacobian(P, base, q, work[0:2])
     on_limit = 0
     for i in range(n):
         if q[i] == P[i, Q_MIN] or q[i] == P[i, Q_MAX]:
@@ -444,7 +458,8 @@ _FLOW_EPSILON = 1e-12
 
 @_jit
 def _pinv_rate(P, q, vx, vy, out, jx, jy):
-    """out = J⁺(q) v = Jᵀ (JJᵀ)⁻¹ v for one pose, in closed form (jx, jy: scratch (n,))."""
+    """out = J⁺(q) v = Jᵀ (JJᵀ)⁻¹ v for one pose, in closed form (jx, jy: scratch (n,),
+    left holding J's rows: `_tip_and_jacobian`'s arithmetic)."""
     n = q.shape[0]
     theta = 0.0
     for i in range(n):
@@ -459,6 +474,13 @@ def _pinv_rate(P, q, vx, vy, out, jx, jy):
         ry += jy[i]
         jx[i] = -ry
         jy[i] = rx
+    _pinv_apply(jx, jy, vx, vy, out)
+
+
+@_jit
+def _pinv_apply(jx, jy, vx, vy, out):
+    """out = Jᵀ (JJᵀ + εI)⁻¹ v for J's rows jx, jy (n,)."""
+    n = jx.shape[0]
     a = _FLOW_EPSILON
     b = 0.0
     c = _FLOW_EPSILON
@@ -490,16 +512,21 @@ def _path_workspace(n):
 def _predict(P, q, h, v0, a0, v1, a1, out):
     """`_predict_with` on a workspace of its own."""
     scratch = np.empty((_PATH_ROWS, q.shape[0]))
-    _predict_with(P, q, h, v0, a0, v1, a1, out, scratch)
+    J = np.empty((2, q.shape[0]))
+    _tip_and_jacobian(P, 0.0, q, J)
+    _predict_with(P, q, J, h, v0, a0, v1, a1, out, scratch)
 
 
 @_jit
-def _predict_with(P, q, h, v0, a0, v1, a1, out, scratch):
+def _predict_with(P, q, J, h, v0, a0, v1, a1, out, scratch):
     """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t0, t0 + h] from q, into ``out``.
 
-    ṗ at the midpoint comes from the cubic Hermite interpolant of ṗ through its end
-    values and slopes (p̈): accurate to O(h⁴), like the RK4 step itself. ``scratch``:
-    (_PATH_ROWS, n) floats (no allocation here: it runs once per sample of a path).
+    ``J`` is the Jacobian at q (2, n): the polish of q has just computed it, with the
+    arithmetic of `_pinv_rate`, so the first slope reuses it (the same floats, four
+    fewer libm calls per sample of a two-joint path). ṗ at the midpoint comes from the
+    cubic Hermite interpolant of ṗ through its end values and slopes (p̈): accurate to
+    O(h⁴), like the RK4 step itself. ``scratch``: (_PATH_ROWS, n) floats (no
+    allocation here: it runs once per sample of a path).
     """
     # Element loops, not array expressions: the same arithmetic in the same order, and
     # array expressions (with their shape checks) cost seconds to compile.
@@ -512,7 +539,7 @@ def _predict_with(P, q, h, v0, a0, v1, a1, out, scratch):
     jy = scratch[_JY]
     for stage in range(4):
         if stage == 0:
-            _pinv_rate(P, q, v0[0], v0[1], k[0], jx, jy)
+            _pinv_apply(J[0], J[1], v0[0], v0[1], k[0])
             continue
         w = 0.5 * h if stage < 3 else h
         for i in range(n):
@@ -596,6 +623,7 @@ def _path_with(
             _predict_with(
                 P,
                 q[k - 1],
+                work[0:2],  # J(q[k − 1]), left by its polish
                 times[k] - times[k - 1],
                 dp[k - 1],
                 ddp[k - 1],
