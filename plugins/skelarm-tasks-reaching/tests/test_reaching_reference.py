@@ -174,3 +174,38 @@ def test_compiled_reference_positions_are_the_python_loops_bit_for_bit(
     times, p, dp, ddp, ref = reach(skeleton, target)
     expected = python_loop_positions(skeleton, times, p, dp, ddp)
     assert ref.q.tobytes() == expected.tobytes()
+
+
+@pytest.mark.parametrize("make", [two_link, four_link], ids=["two_link", "four_link"])
+def test_joint_rates_are_one_function_in_either_tier_and_any_thread_split(
+    make: Callable[[], Skeleton],
+) -> None:
+    from skelarm import lazyjit
+    from skelarm_tasks_reaching import reference
+
+    skeleton = make()
+    rng = np.random.default_rng(3)
+    count = 9000  # two threads' worth of samples
+    q = skeleton.q + rng.uniform(-0.3, 0.3, (count, skeleton.num_joints))
+    V, A = rng.normal(size=(count, 2)), rng.normal(size=(count, 2)) * 5.0
+    with lazyjit.compiling():
+        compiled = reference.joint_rates(skeleton.model, q, V, A)
+        split = reference.joint_rates(skeleton.model, q, V, A, threads=2)
+    interpreted = (np.empty_like(q), np.empty_like(q))
+    rows = slice(0, 300)  # interpreted, a few hundred samples suffice
+    lazyjit.python_function(reference._rates_kernel)(
+        skeleton.model.lengths, q[rows], V[rows], A[rows], *interpreted
+    )
+    for a, b, c in zip(compiled, split, interpreted, strict=True):
+        assert a.tobytes() == b.tobytes()
+        assert a[rows].tobytes() == c[:300].tobytes()
+    # Against an independent formulation: q̇ = pinv(J) ṗ, and J q̈ = p̈ − J̇q̇ with J̇q̇
+    # from a central difference of J along q̇.
+    model = skeleton.model
+    J = jacobian(model, q)
+    dq, ddq = compiled
+    np.testing.assert_allclose(dq, np.einsum("kij,kj->ki", np.linalg.pinv(J), V), atol=1e-10)
+    h = 1e-6
+    jdot = (jacobian(model, q + h * dq) - jacobian(model, q - h * dq)) / (2 * h)
+    residual = np.einsum("kij,kj->ki", J, ddq) + np.einsum("kij,kj->ki", jdot, dq) - A
+    assert np.max(np.abs(residual)) < 1e-6

@@ -24,10 +24,13 @@ No finite differences of samples are involved: ṗ and p̈ come from the path it
 
 from __future__ import annotations
 
+import math
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm import SampledJointReference, Skeleton, forward_kinematics, jacobian, jdot_qdot
+from skelarm import SampledJointReference, Skeleton, lazyjit
 from skelarm.config import ConfigError, Problem
 from skelarm.ik import inverse_kinematics_along_path
 from skelarm.model import ArmModel
@@ -83,14 +86,6 @@ def straight_line_path(
     s, ds, dds = evaluate_schedule(schedule, np.asarray(times, dtype=np.float64).reshape(-1), T)
     d = b - a
     return a + s[:, None] * d, ds[:, None] * d, dds[:, None] * d
-
-
-def _solve2(A: FloatArray, b: FloatArray) -> FloatArray:
-    """Batched solve of 2×2 systems A (K, 2, 2) x = b (K, 2) in closed form."""
-    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
-    x0 = (A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1]) / det
-    x1 = (A[:, 0, 0] * b[:, 1] - A[:, 1, 0] * b[:, 0]) / det
-    return np.stack([x0, x1], axis=-1)
 
 
 def _unreachable(key_path: KeyPath, t: float, point: FloatArray, residual: float) -> ConfigError:
@@ -190,21 +185,125 @@ def joint_reference_from_tip_path(
 
 
 def joint_rates(
-    model: ArmModel, q: FloatArray, V: FloatArray, A: FloatArray
+    model: ArmModel, q: FloatArray, V: FloatArray, A: FloatArray, *, threads: int = 1
 ) -> tuple[FloatArray, FloatArray]:
-    """q̇ = J⁺ṗ and q̈ = J⁺(p̈ − J̇q̇) + (I − J⁺J) J̇ᵀ(JJᵀ)⁻¹ṗ for every sample at once."""
-    J = jacobian(model, q)  # (K, 2, n)
-    JT = np.swapaxes(J, -1, -2)
-    G = J @ JT + _EPSILON * np.eye(2)
-    w = _solve2(G, V)
-    dq = np.einsum("kji,kj->ki", J, w)
-    ddq = np.einsum("kji,kj->ki", J, _solve2(G, A - jdot_qdot(model, q, dq)))
-    if model.num_joints > 2:
-        # J̇ column i = (tip velocity − joint i velocity) turned by +90°.
-        kin = forward_kinematics(model, q, dq)
-        assert kin.tip_velocity is not None and kin.joint_velocities is not None  # dq was given
-        rel = kin.tip_velocity[:, None, :] - kin.joint_velocities  # (K, n, 2)
-        jdot_t = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)  # J̇ᵀ, (K, n, 2)
-        x = np.einsum("kij,kj->ki", jdot_t, w)
-        ddq += x - np.einsum("kji,kj->ki", J, _solve2(G, np.einsum("kij,kj->ki", J, x)))
-    return dq, ddq
+    """q̇ = J⁺ṗ and q̈ = J⁺(p̈ − J̇q̇) + (I − J⁺J) J̇ᵀ(JJᵀ)⁻¹ṗ for every sample (K, n).
+
+    One pass of `_rates_kernel` over the samples (``q`` (K, n), ``V``/``A`` (K, 2)):
+    compiled, or interpreted while compiling would cost more than it saves (the rule
+    of `skelarm.lazyjit.prefer_python`, as for the path IK). Either tier is the same
+    function, so a single run's reference and a study's batched one are the same floats.
+    ``threads`` > 1 shares the samples out over that many threads when compiled (each
+    sample is computed alone, so the split changes nothing).
+    """
+    qs = np.ascontiguousarray(q, dtype=np.float64)
+    count, n = qs.shape
+    rates = np.empty((count, n))
+    accels = np.empty((count, n))
+    if lazyjit.prefer_python(count * n * _RATE_SAMPLE_COST, _rates_kernel):
+        solve = lazyjit.python_function(_rates_kernel)
+    else:
+        lazyjit.materialize()
+        solve = _rates_kernel
+    arguments = (
+        np.ascontiguousarray(V, dtype=np.float64).reshape(count, 2),
+        np.ascontiguousarray(A, dtype=np.float64).reshape(count, 2),
+        rates,
+        accels,
+    )
+    lengths = model.lengths
+    workers = max(1, min(threads, count // _SAMPLES_PER_THREAD)) if solve is _rates_kernel else 1
+    if workers == 1:
+        solve(lengths, qs, *arguments)
+        return rates, accels
+    bounds = [count * w // workers for w in range(workers + 1)]
+
+    def part(w: int) -> None:
+        rows = slice(bounds[w], bounds[w + 1])
+        solve(lengths, qs[rows], *(x[rows] for x in arguments))
+
+    with ThreadPoolExecutor(workers) as pool:  # the kernel releases the GIL
+        list(pool.map(part, range(workers)))
+    return rates, accels
+
+
+# CPU seconds per sample and joint of `_rates_kernel` run interpreted.
+_RATE_SAMPLE_COST = 8e-6
+# Fewest samples worth a thread of their own (a thread's start costs ~50 samples' work).
+_SAMPLES_PER_THREAD = 4096
+
+
+@lazyjit.kernel
+def _rates_kernel(lengths, q, V, A, dq, ddq):
+    """`joint_rates` of samples q (K, n) into dq, ddq: per sample, J from the link
+    angles θ_i = q_1 + … + q_i (column i: the tip relative to joint i, turned +90°),
+    G = JJᵀ + εI solved in closed form, and for n > 2 the null-space term with
+    J̇ᵀ row i = −Σ_{j≥i} ω_j (x_j, y_j) (ω_j = q̇_1 + … + q̇_j, (x_j, y_j) link j's
+    segment). Element loops in a fixed order: the same floats whichever tier runs it."""
+    K, n = q.shape
+    seg_x = np.empty(n)
+    seg_y = np.empty(n)
+    jx = np.empty(n)  # J's rows
+    jy = np.empty(n)
+    x = np.empty(n)
+    for k in range(K):
+        theta = 0.0
+        for i in range(n):
+            theta += q[k, i]
+            seg_x[i] = lengths[i] * math.cos(theta)
+            seg_y[i] = lengths[i] * math.sin(theta)
+        rx = 0.0
+        ry = 0.0
+        for i in range(n - 1, -1, -1):
+            rx += seg_x[i]
+            ry += seg_y[i]
+            jx[i] = -ry
+            jy[i] = rx
+        a = _EPSILON
+        b = 0.0
+        c = _EPSILON
+        for i in range(n):
+            a += jx[i] * jx[i]
+            b += jx[i] * jy[i]
+            c += jy[i] * jy[i]
+        det = a * c - b * b
+        w0 = (c * V[k, 0] - b * V[k, 1]) / det
+        w1 = (a * V[k, 1] - b * V[k, 0]) / det
+        # J̇q̇ = −Σ_i ω_i² (x_i, y_i), with the rates just found.
+        omega = 0.0
+        jdx = 0.0
+        jdy = 0.0
+        for i in range(n):
+            rate = jx[i] * w0 + jy[i] * w1
+            dq[k, i] = rate
+            omega += rate
+            jdx -= omega * omega * seg_x[i]
+            jdy -= omega * omega * seg_y[i]
+        ax = A[k, 0] - jdx
+        ay = A[k, 1] - jdy
+        u0 = (c * ax - b * ay) / det
+        u1 = (a * ay - b * ax) / det
+        for i in range(n):
+            ddq[k, i] = jx[i] * u0 + jy[i] * u1
+        if n > 2:
+            # + (I − J⁺J) J̇ᵀ w: x = J̇ᵀ w, minus its part J⁺(J x) in the row space.
+            omega = 0.0
+            for i in range(n):
+                omega += dq[k, i]
+                seg_x[i] *= omega  # ω_i (x_i, y_i) from here on
+                seg_y[i] *= omega
+            sx = 0.0
+            sy = 0.0
+            for i in range(n - 1, -1, -1):
+                sx += seg_x[i]
+                sy += seg_y[i]
+                x[i] = -(sx * w0 + sy * w1)
+            y0 = 0.0
+            y1 = 0.0
+            for i in range(n):
+                y0 += jx[i] * x[i]
+                y1 += jy[i] * x[i]
+            z0 = (c * y0 - b * y1) / det
+            z1 = (a * y1 - b * y0) / det
+            for i in range(n):
+                ddq[k, i] += x[i] - (jx[i] * z0 + jy[i] * z1)

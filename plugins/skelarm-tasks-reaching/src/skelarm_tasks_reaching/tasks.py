@@ -248,6 +248,7 @@ def build_reaching_references(
             np.concatenate([q for _, _, q, _, _ in arm_paths]),
             np.concatenate([v for _, _, _, v, _ in arm_paths]),
             np.concatenate([w for _, _, _, _, w in arm_paths]),
+            threads=_thread_count(),
         )
         start = 0
         for i, times, q, _, _ in arm_paths:
@@ -257,6 +258,12 @@ def build_reaching_references(
             if np.all(np.isfinite(dq)) and np.all(np.isfinite(ddq)):
                 out[i] = SampledJointReference(times=times, value=q, rate=dq, accel=ddq)
     return out
+
+
+def _thread_count() -> int:
+    import numba  # loaded already: the batched path IK has run
+
+    return int(numba.get_num_threads())
 
 
 def blended_path(
