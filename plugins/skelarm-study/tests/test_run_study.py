@@ -289,3 +289,29 @@ def test_arms_holding_a_lazy_proxy_or_its_dispatcher_share_one_batched_loop(
     second.law = proxied
     assert first.key() == second.key()
     assert [runs for runs, _ in batch_groups(scenarios)] == [[0, 1]]
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_a_study_pauses_the_cyclic_collector_and_leaves_it_as_it_found_it(
+    plugins: Registry, make_study: Any, monkeypatch: pytest.MonkeyPatch, enabled: bool
+) -> None:
+    import gc
+
+    import skelarm_study.engine as engine
+
+    seen = []
+    original = engine.batch_groups
+    monkeypatch.setattr(
+        engine, "batch_groups", lambda built: seen.append(gc.isenabled()) or original(built)
+    )
+    study = make_study(grid={"controller.kp": [100.0, 200.0]})
+    was = gc.isenabled()
+    try:
+        if not enabled:
+            gc.disable()
+        table = run_study(study)
+        assert gc.isenabled() is enabled
+    finally:
+        if was:
+            gc.enable()
+    assert seen == [False] and list(table["status"]) == ["ok", "ok"]

@@ -11,7 +11,9 @@ Either way a run's log is the one `run_scenario` gives for that run alone.
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping, Sequence
+import gc
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +36,7 @@ from skelarm_study.rows import (
 )
 from skelarm_study.studyfile import Study
 
-__all__ = ["log_path", "run_chunk", "run_single"]
+__all__ = ["collector_paused", "log_path", "run_chunk", "run_single"]
 
 Outcome = tuple[str, StateLog | None]
 """A run's status and its log (complete when ok, partial when it diverged)."""
@@ -50,6 +52,26 @@ def run_single(scenario: Scenario) -> Outcome:
         return status_diverged(exc.time), exc.log
     except Exception as exc:  # a failing run is recorded, the others go on
         return status_error(exc), None
+
+
+@contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off inside, as it was outside.
+
+    Building a study's variants allocates many small objects (configs, tasks,
+    controllers, arrays) while thousands of others stay alive, and each allocation
+    burst runs a collection that walks the live ones: ~10 % of a 1000-variant study's
+    CPU, measured, for no garbage (such a study leaves no reference cycle to collect,
+    measured: `gc.collect()` after it finds 0 objects). Memory is still freed by
+    reference counting; a cycle made inside waits for the next collection after.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def log_path(directory: str | Path, run: int) -> Path:
@@ -74,6 +96,19 @@ def run_chunk(
     that directory (only those in ``log_runs``, when given): a finished run's whole
     log, a diverged run's frames up to the divergence.
     """
+    with collector_paused():
+        return _run_chunk(study, runs, save_logs, log_runs, batched, scenarios, registry)
+
+
+def _run_chunk(
+    study: Study,
+    runs: Sequence[int],
+    save_logs: str | Path | None,
+    log_runs: frozenset[int] | None,
+    batched: bool,
+    scenarios: Mapping[int, Scenario] | None,
+    registry: Registry | None,
+) -> list[dict[str, Any]]:
     base = registry or get_registry()
     registry = study_registry(base)
     missing = [run for run in runs if not scenarios or run not in scenarios]

@@ -24,7 +24,7 @@ from typing import Any
 import pandas as pd
 
 from skelarm.plugins import Registry, get_registry
-from skelarm_study.engine import run_chunk
+from skelarm_study.engine import collector_paused, run_chunk
 from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.store import ResultStore, rows_to_table
 from skelarm_study.studyfile import Study, load_study
@@ -72,9 +72,10 @@ def run_study(
         raise ValueError("give workers (a local cluster) or scheduler (a running one), not both")
     base = registry or get_registry()
     prepared = study_registry(base)
-    if batched:
-        prebuild_references(study, range(len(study)), prepared)
-    built = study.check(registry=prepared)
+    with collector_paused():  # as run_chunk runs (see there)
+        if batched:
+            prebuild_references(study, range(len(study)), prepared)
+        built = study.check(registry=prepared)
     store = ResultStore(study, output) if output is not None else None
     done = store.start(resume=resume) if store is not None else {}
     pending = [run for run in range(len(study)) if run not in done]

@@ -46,6 +46,7 @@ from skelarm import (
     Skeleton,
     TargetMarker,
     TaskTypeSpec,
+    lazyjit,
 )
 from skelarm.config import ConfigError, Problem
 from skelarm.ik import IK_METHODS, inverse_kinematics_along_paths
@@ -243,13 +244,14 @@ def build_reaching_references(
             models[arm] = model
             solved.setdefault(arm, []).append((member[0], times, path.q, dp[v], ddp[v]))
     for arm, arm_paths in solved.items():
-        rate, accel = joint_rates(
-            models[arm],
-            np.concatenate([q for _, _, q, _, _ in arm_paths]),
-            np.concatenate([v for _, _, _, v, _ in arm_paths]),
-            np.concatenate([w for _, _, _, _, w in arm_paths]),
-            threads=_thread_count(),
-        )
+        with lazyjit.compiling():  # a study's work, compiled like its path IK
+            rate, accel = joint_rates(
+                models[arm],
+                np.concatenate([q for _, _, q, _, _ in arm_paths]),
+                np.concatenate([v for _, _, _, v, _ in arm_paths]),
+                np.concatenate([w for _, _, _, _, w in arm_paths]),
+                threads=_thread_count(),
+            )
         start = 0
         for i, times, q, _, _ in arm_paths:
             stop = start + q.shape[0]
