@@ -430,17 +430,25 @@ def _solve_with(P, base, target, q, method, max_iterations, tol, step_tol, dampi
         if not math.isfinite(q[i]):
             return math.nan, 0, -1, 0
         q[i] = min(max(q[i], P[i, Q_MIN]), P[i, Q_MAX])
-    res, iterations, res_saved, status = _iterate(
-        P, base, target, q, method, max_iterations, tol, step_tol, damping, work, free
-    )
-    q_saved = work[_Q_SAVED]
-    if res_saved < res:
-        # The nudge off a singular pose led nowhere better (e.g. the arm stretched
-        # towards an unreachable target is a true minimum): report the earlier pose.
-        for i in range(n):
-            q[i] = q_saved[i]
-        res = res_saved
-        _tip_and_jacobian(P, base, q, work[0:2])
+    # A start that meets the tolerance (a path's predicted sample, nearly always) is
+    # the answer: `_iterate`'s first test, without carving its eight workspace views.
+    tx, ty = _tip_and_jacobian(P, base, q, work[0:2])
+    ex = target[0] - tx
+    ey = target[1] - ty
+    res = math.sqrt(ex * ex + ey * ey)
+    iterations = 0
+    status = _CONVERGED
+    if not res <= tol:
+        res, iterations, res_saved, status = _iterate(
+            P, base, target, q, method, max_iterations, tol, step_tol, damping, work, free
+        )
+        if res_saved < res:
+            # The nudge off a singular pose led nowhere better (e.g. the arm stretched
+            # towards an unreachable target is a true minimum): report the earlier pose.
+            for i in range(n):
+                q[i] = work[_Q_SAVED, i]
+            res = res_saved
+            _tip_and_jacobian(P, base, q, work[0:2])
     on_limit = 0
     for i in range(n):
         if q[i] == P[i, Q_MIN] or q[i] == P[i, Q_MAX]:
@@ -457,42 +465,43 @@ _FLOW_EPSILON = 1e-12
 
 
 @_jit
-def _pinv_rate(P, q, vx, vy, out, jx, jy):
-    """out = J⁺(q) v = Jᵀ (JJᵀ)⁻¹ v for one pose, in closed form (jx, jy: scratch (n,),
-    left holding J's rows: `_tip_and_jacobian`'s arithmetic)."""
-    n = q.shape[0]
+def _stage_slope(P, S, vx, vy, row):
+    """S[row] = J⁺(q) v at the pose q = S[_QS], J's rows left in S[_JX], S[_JY]
+    (`_tip_and_jacobian`'s arithmetic). Rows of one workspace, not views of it: a view
+    costs a pair of reference-count updates, more than this arithmetic's share."""
+    n = S.shape[1]
     theta = 0.0
     for i in range(n):
-        theta += q[i]
-        jx[i] = P[i, LENGTH] * math.cos(theta)
-        jy[i] = P[i, LENGTH] * math.sin(theta)
+        theta += S[_QS, i]
+        S[_JX, i] = P[i, LENGTH] * math.cos(theta)
+        S[_JY, i] = P[i, LENGTH] * math.sin(theta)
     # Column i of J is the tip relative to joint i turned +90°: a suffix sum of segments.
     rx = 0.0
     ry = 0.0
     for i in range(n - 1, -1, -1):
-        rx += jx[i]
-        ry += jy[i]
-        jx[i] = -ry
-        jy[i] = rx
-    _pinv_apply(jx, jy, vx, vy, out)
+        rx += S[_JX, i]
+        ry += S[_JY, i]
+        S[_JX, i] = -ry
+        S[_JY, i] = rx
+    _pinv_apply(S, _JX, _JY, vx, vy, S, row)
 
 
 @_jit
-def _pinv_apply(jx, jy, vx, vy, out):
-    """out = Jᵀ (JJᵀ + εI)⁻¹ v for J's rows jx, jy (n,)."""
-    n = jx.shape[0]
+def _pinv_apply(Jm, jx, jy, vx, vy, out, row):
+    """out[row] = Jᵀ (JJᵀ + εI)⁻¹ v for J's rows Jm[jx], Jm[jy] (n,)."""
+    n = Jm.shape[1]
     a = _FLOW_EPSILON
     b = 0.0
     c = _FLOW_EPSILON
     for i in range(n):
-        a += jx[i] * jx[i]
-        b += jx[i] * jy[i]
-        c += jy[i] * jy[i]
+        a += Jm[jx, i] * Jm[jx, i]
+        b += Jm[jx, i] * Jm[jy, i]
+        c += Jm[jy, i] * Jm[jy, i]
     det = a * c - b * b
     w0 = (c * vx - b * vy) / det
     w1 = (a * vy - b * vx) / det
     for i in range(n):
-        out[i] = jx[i] * w0 + jy[i] * w1
+        out[row, i] = Jm[jx, i] * w0 + Jm[jy, i] * w1
 
 
 # Rows of the path's float workspace (`_path_workspace`): the four RK4 slopes, the
@@ -510,46 +519,56 @@ def _path_workspace(n):
 
 @_jit
 def _predict(P, q, h, v0, a0, v1, a1, out):
-    """`_predict_with` on a workspace of its own."""
-    scratch = np.empty((_PATH_ROWS, q.shape[0]))
-    J = np.empty((2, q.shape[0]))
+    """`_predict_with` of the one step from q (velocities v0 → v1, accelerations a0 → a1)
+    on arrays of its own, into ``out``."""
+    n = q.shape[0]
+    Q = np.empty((2, n))
+    V = np.empty((2, 2))
+    A = np.empty((2, 2))
+    for i in range(n):
+        Q[0, i] = q[i]
+    for j in range(2):
+        V[0, j] = v0[j]
+        V[1, j] = v1[j]
+        A[0, j] = a0[j]
+        A[1, j] = a1[j]
+    J = np.empty((2, n))
     _tip_and_jacobian(P, 0.0, q, J)
-    _predict_with(P, q, J, h, v0, a0, v1, a1, out, scratch)
+    _predict_with(P, Q, 1, J, h, V, A, np.empty((_PATH_ROWS, n)))
+    for i in range(n):
+        out[i] = Q[1, i]
 
 
 @_jit
-def _predict_with(P, q, J, h, v0, a0, v1, a1, out, scratch):
-    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t0, t0 + h] from q, into ``out``.
+def _predict_with(P, Q, k, J, h, V, A, S):
+    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t_{k−1}, t_{k−1} + h] from Q[k − 1] into Q[k].
 
-    ``J`` is the Jacobian at q (2, n): the polish of q has just computed it, with the
-    arithmetic of `_pinv_rate`, so the first slope reuses it (the same floats, four
-    fewer libm calls per sample of a two-joint path). ṗ at the midpoint comes from the
-    cubic Hermite interpolant of ṗ through its end values and slopes (p̈): accurate to
-    O(h⁴), like the RK4 step itself. ``scratch``: (_PATH_ROWS, n) floats (no
-    allocation here: it runs once per sample of a path).
+    ``V``, ``A``: ṗ and p̈ per sample (K, 2). ``J`` holds the Jacobian at Q[k − 1] in
+    its rows 0 and 1: the polish of that sample has just computed it, with the
+    arithmetic of `_stage_slope`, so the first slope reuses it (the same floats, one
+    Jacobian fewer per sample). ṗ at the midpoint comes from the cubic Hermite
+    interpolant of ṗ through its end values and slopes (p̈): accurate to O(h⁴), like
+    the RK4 step itself. ``S``: (_PATH_ROWS, n) floats (no allocation here: it runs
+    once per sample of a path), indexed by row (`_stage_slope`).
     """
     # Element loops, not array expressions: the same arithmetic in the same order, and
     # array expressions (with their shape checks) cost seconds to compile.
-    vmx = 0.5 * (v0[0] + v1[0]) + 0.125 * h * (a0[0] - a1[0])
-    vmy = 0.5 * (v0[1] + v1[1]) + 0.125 * h * (a0[1] - a1[1])
-    n = q.shape[0]
-    k = scratch
-    qs = scratch[_QS]
-    jx = scratch[_JX]
-    jy = scratch[_JY]
+    vmx = 0.5 * (V[k - 1, 0] + V[k, 0]) + 0.125 * h * (A[k - 1, 0] - A[k, 0])
+    vmy = 0.5 * (V[k - 1, 1] + V[k, 1]) + 0.125 * h * (A[k - 1, 1] - A[k, 1])
+    n = Q.shape[1]
     for stage in range(4):
         if stage == 0:
-            _pinv_apply(J[0], J[1], v0[0], v0[1], k[0])
+            _pinv_apply(J, 0, 1, V[k - 1, 0], V[k - 1, 1], S, 0)
             continue
         w = 0.5 * h if stage < 3 else h
         for i in range(n):
-            qs[i] = q[i] + w * k[stage - 1, i]
+            S[_QS, i] = Q[k - 1, i] + w * S[stage - 1, i]
         if stage < 3:
-            _pinv_rate(P, qs, vmx, vmy, k[stage], jx, jy)
+            _stage_slope(P, S, vmx, vmy, stage)
         else:
-            _pinv_rate(P, qs, v1[0], v1[1], k[stage], jx, jy)
+            _stage_slope(P, S, V[k, 0], V[k, 1], stage)
     for i in range(n):
-        out[i] = q[i] + (h / 6.0) * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+        Q[k, i] = Q[k - 1, i] + (h / 6.0) * (S[0, i] + 2.0 * S[1, i] + 2.0 * S[2, i] + S[3, i])
 
 
 @_jit
@@ -620,18 +639,8 @@ def _path_with(
     """`_path_kernel` on a workspace (`_path_workspace`) allocated once by the caller."""
     for k in range(times.shape[0]):
         if k > 0:
-            _predict_with(
-                P,
-                q[k - 1],
-                work[0:2],  # J(q[k − 1]), left by its polish
-                times[k] - times[k - 1],
-                dp[k - 1],
-                ddp[k - 1],
-                dp[k],
-                ddp[k],
-                q[k],
-                scratch,
-            )
+            # From q[k − 1] into q[k]; work's rows 0, 1: J(q[k − 1]), left by its polish.
+            _predict_with(P, q, k, work, times[k] - times[k - 1], dp, ddp, scratch)
         res, _, status, _ = _solve_with(
             P, base, p[k], q[k], method, max_iterations, tol, step_tol, damping, work, free
         )
