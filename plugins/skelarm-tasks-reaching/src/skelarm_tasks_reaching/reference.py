@@ -196,7 +196,9 @@ def joint_rates(
     ``threads`` > 1 shares the samples out over that many threads when compiled (each
     sample is computed alone, so the split changes nothing).
     """
-    qs = np.ascontiguousarray(q, dtype=np.float64)
+    # Fresh writable C-contiguous copies: one compiled specialisation for every caller
+    # (a path IK's q is read-only, a batch's concatenation is not).
+    qs = np.array(q, dtype=np.float64, order="C")
     count, n = qs.shape
     rates = np.empty((count, n))
     accels = np.empty((count, n))
@@ -206,8 +208,8 @@ def joint_rates(
         lazyjit.materialize()
         solve = _rates_kernel
     arguments = (
-        np.ascontiguousarray(V, dtype=np.float64).reshape(count, 2),
-        np.ascontiguousarray(A, dtype=np.float64).reshape(count, 2),
+        np.array(V, dtype=np.float64, order="C").reshape(count, 2),
+        np.array(A, dtype=np.float64, order="C").reshape(count, 2),
         rates,
         accels,
     )
