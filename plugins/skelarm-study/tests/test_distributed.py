@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -76,3 +77,72 @@ def test_resume_after_a_kill_gives_the_full_table_once(
     assert list(table["run"]) == list(range(20))  # every run once, none missing
     fresh = run_study(study_path)
     pd.testing.assert_frame_equal(table, fresh, check_like=False)
+
+
+def test_single_runs_in_local_worker_processes_give_the_local_table(
+    plugins: Registry, base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skelarm_study import execute
+
+    monkeypatch.setenv("SKELARM_LOAD_PLUGINS", PLUGIN_NAMES)
+    study = study_from_config(
+        {
+            "scenario": base,
+            "grid": {
+                "controller.type": ["joint_pd", "computed_torque"],
+                "controller.kp": [100.0, 150.0, 200.0],
+            },
+        },
+        source="s.toml",
+    )
+    local = run_study(study)
+    # Every run single: all of them in the two processes.
+    pd.testing.assert_frame_equal(run_study(study, batched=False, processes=2), local)
+    # Joint PD taken for a law with no compiled form: its runs go to the processes while
+    # the computed-torque runs run batched here, at the same time.
+    sent: list[int] = []
+    real = execute.offers_law_of
+
+    def batchable(scenario: Any) -> bool:
+        return real(scenario) and scenario.controller_type != "joint_pd"
+
+    monkeypatch.setattr(execute, "offers_law_of", batchable)
+    monkeypatch.setattr(execute, "_piece_size", lambda runs, processes: sent.append(runs) or 1)
+    pd.testing.assert_frame_equal(run_study(study, processes=2), local)
+    assert sent == [3]
+
+
+def test_single_runs_get_processes_only_when_they_pay_for_starting_them(
+    plugins: Registry, base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skelarm_study import execute
+    from skelarm_study.execute import PROCESS_START_COST, PYTHON_STEP_COST, RUN_COST
+
+    base["task"]["duration"] = 2.0  # 1000 steps
+    per_run = RUN_COST + 1000 * PYTHON_STEP_COST
+    # Over two processes a run gives back half its time: enough runs to repay a start.
+    enough = math.ceil(2 * PROCESS_START_COST / per_run) + 1
+    study = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [100.0 + i for i in range(enough)]}},
+        source="s.toml",
+    )
+    scenarios = dict(enumerate(study.check()))
+    everything = list(scenarios)
+    monkeypatch.setattr(execute, "_usable_cores", lambda: 2)
+    # Compiled single runs are quick: not worth a process.
+    assert execute.single_processes(scenarios, everything) == 0
+    monkeypatch.setattr(execute, "offers_law_of", lambda scenario: False)
+    assert execute.single_processes(scenarios, everything) == 2
+    assert execute.single_processes(scenarios, everything[: enough // 2]) == 0
+    monkeypatch.setattr(execute, "_usable_cores", lambda: 1)
+    assert execute.single_processes(scenarios, everything) == 0
+
+
+def test_processes_are_refused_beside_a_cluster_and_below_zero(
+    plugins: Registry, base: dict[str, Any]
+) -> None:
+    study = study_from_config({"scenario": base}, source="s.toml")
+    with pytest.raises(ValueError, match="without a cluster"):
+        run_study(study, processes=2, workers=2)
+    with pytest.raises(ValueError, match=">= 0"):
+        run_study(study, processes=-1)

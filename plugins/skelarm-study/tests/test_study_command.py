@@ -147,3 +147,10 @@ def test_progress_is_reported_per_chunk_and_drawn_only_on_a_terminal(
     # ... and a command whose stderr is not a terminal stays quiet there.
     result = cli("study", example, "-o", tmp_path / "quiet.parquet", "--chunk-size", "1")
     assert result.exit_code == 0 and result.stderr == ""
+
+
+def test_processes_takes_a_count_and_not_beside_a_cluster(cli: Any, example: Path) -> None:
+    result = cli("study", example, "--processes", "-1")
+    assert result.exit_code == 2 and "expected a whole number >= 0, got '-1'" in result.stderr
+    result = cli("study", example, "--processes", "1", "--workers", "2")
+    assert result.exit_code == 2 and "not allowed with argument" in result.stderr

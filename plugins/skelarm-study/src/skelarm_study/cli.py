@@ -18,6 +18,7 @@ examples:
   skelarm study sweep.toml -o sweep.parquet --resume        # after Ctrl-C or a kill
   skelarm study sweep.toml -o sweep.parquet --scheduler tcp://10.0.0.5:8786
   skelarm study sweep.toml -o sweep.parquet --save-logs logs/ --log-runs 0,10-19
+  skelarm study sweep.toml -o sweep.parquet --single --processes 4
 
 The study file format and every option: docs/studies.md.
 """
@@ -41,14 +42,22 @@ def parse_runs(text: str) -> frozenset[int]:
     return frozenset(runs)
 
 
-def _positive(text: str) -> int:
+def _whole(text: str, least: int) -> int:
     try:
         value = int(text)
     except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+        value = least - 1
+    if value < least:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {least}, got {text!r}")
     return value
+
+
+def _positive(text: str) -> int:
+    return _whole(text, 1)
+
+
+def _count(text: str) -> int:
+    return _whole(text, 0)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -79,6 +88,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--scheduler",
         metavar="ADDRESS",
         help="run on a Dask cluster, e.g. tcp://HOST:8786 (see docs/studies.md)",
+    )
+    where.add_argument(
+        "--processes",
+        type=_count,
+        metavar="N",
+        help="run the single (not batched) runs in N local processes; 0: all in this one "
+        "(default: as many as the cores when the runs are long enough to be worth it)",
     )
     parser.add_argument(
         "--chunk-size", type=_positive, metavar="N", help="runs per chunk of work (default 256)"
@@ -149,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
             save_logs=args.save_logs,
             log_runs=args.log_runs,
             batched=not args.single,
+            processes=args.processes,
             progress=bar,
         )
     except KeyboardInterrupt:

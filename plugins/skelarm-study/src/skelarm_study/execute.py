@@ -8,14 +8,22 @@ cluster (``workers=N`` starts a local one, ``scheduler="tcp://host:8786"`` joins
 running one). Chunks are saved as they finish, and the table is sorted by run, so it
 is the same table, row for row, wherever and in whatever order the chunks ran.
 
+Without a cluster, the batched runs run here (the batched loop uses every core
+itself) and the single runs — controllers with no compiled law, or every run with
+``batched=False`` — here too, or meanwhile in a pool of local worker processes
+(``processes``; `single_processes` says when they are worth it).
+
 Workers build the scenarios from the study (plain data) with their own installed
 plugins; a registry passed here is used by the local path only.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
+import multiprocessing
+import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,15 +32,28 @@ from typing import Any
 import pandas as pd
 
 from skelarm.plugins import Registry, get_registry
+from skelarm.scenario import Scenario, resolve_run
+from skelarm_study.batch import offers_law
 from skelarm_study.engine import run_chunk
 from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.store import ResultStore, rows_to_table
 from skelarm_study.studyfile import Study, load_study
 
-__all__ = ["DEFAULT_CHUNK", "chunks", "run_study"]
+__all__ = ["DEFAULT_CHUNK", "chunks", "run_study", "single_processes"]
 
 DEFAULT_CHUNK = 256
 """Runs per chunk: enough arms to fill a batched loop, few enough to lose little on a kill."""
+
+PROCESS_START_COST = 2.5
+"""Seconds a fresh worker process takes before its first run (importing skelarm, numba
+and the plugins, loading the kernels from the disk cache)."""
+PYTHON_STEP_COST = 30e-6
+"""Seconds per step of a single run on the Python loop (a controller with no compiled
+law; 29 µs measured for the joint trackers before compiled runs existed)."""
+COMPILED_STEP_COST = 2e-6
+"""Seconds per step of a compiled single run."""
+RUN_COST = 5e-3
+"""Seconds per single run besides its steps (reference, log, metrics)."""
 
 Progress = Callable[[int, int], None]
 
@@ -53,6 +74,7 @@ def run_study(
     save_logs: str | Path | None = None,
     log_runs: Iterable[int] | None = None,
     batched: bool = True,
+    processes: int | None = 0,
     progress: Progress | None = None,
     registry: Registry | None = None,
 ) -> pd.DataFrame:
@@ -63,6 +85,11 @@ def run_study(
     interrupted study. ``save_logs`` keeps each finished run's ``.sklog.npz`` there
     (only the runs in ``log_runs``, when given). ``batched=False`` runs every run
     singly (the reference path the batched loop is checked against).
+    ``processes`` is how many local worker processes run the single runs (0: all in
+    this process; None: as `single_processes` decides; ``skelarm study`` passes
+    None); a cluster (``workers``, ``scheduler``) runs everything instead. Worker
+    processes, local or a local cluster's, start as fresh interpreters that import
+    the main module: a script starting them needs ``if __name__ == "__main__":``.
     ``progress(done, total)`` is called as chunks finish.
     Raises `ConfigError` (naming the study file and key) before running anything.
     """
@@ -70,6 +97,10 @@ def run_study(
         study = load_study(study)
     if workers is not None and scheduler is not None:
         raise ValueError("give workers (a local cluster) or scheduler (a running one), not both")
+    if processes and (workers is not None or scheduler is not None):
+        raise ValueError("processes is for a study run without a cluster (workers, scheduler)")
+    if processes is not None and processes < 0:
+        raise ValueError(f"processes must be >= 0, got {processes}")
     base = registry or get_registry()
     prepared = study_registry(base)
     if batched:
@@ -89,16 +120,29 @@ def run_study(
     if workers is None and scheduler is None:
         size = chunk_size or DEFAULT_CHUNK
         scenarios = dict(enumerate(built))
-        results: Iterator[list[dict[str, Any]]] = (
-            run_chunk(study, chunk, scenarios=scenarios, registry=base, **options)
-            for chunk in chunks(pending, size)
-        )
-        _gather(results, rows, store, progress, total)
+        singles = [run for run in pending if not (batched and offers_law_of(scenarios[run]))]
+        if processes is None:
+            processes = 0 if registry is not None else single_processes(scenarios, singles)
+        elsewhere = set(singles) if processes > 0 else set()
+        here = [run for run in pending if run not in elsewhere]
+        with _process_pool(processes if elsewhere else 0) as pool:
+            # The pool's chunks run while this process runs its own.
+            submitted = [
+                pool.submit(run_chunk, study, piece, **options)
+                for piece in chunks(
+                    sorted(elsewhere), chunk_size or _piece_size(len(elsewhere), processes)
+                )
+            ]
+            local: Iterator[list[dict[str, Any]]] = (
+                run_chunk(study, chunk, scenarios=scenarios, registry=base, **options)
+                for chunk in chunks(here, size)
+            )
+            _gather(itertools.chain(local, _finished(submitted)), rows, store, progress, total)
     else:
         del built  # workers build their own
         with _dask_client(workers, scheduler) as client:
             count = workers or max(1, len(client.scheduler_info().get("workers", {})))
-            size = chunk_size or max(1, min(DEFAULT_CHUNK, math.ceil(len(pending) / (4 * count))))
+            size = chunk_size or _piece_size(len(pending), count)
             _gather(
                 _on_cluster(client, study, chunks(pending, size), options),
                 rows,
@@ -110,6 +154,71 @@ def run_study(
     if store is not None:
         store.finish(table)
     return table
+
+
+def offers_law_of(scenario: Scenario) -> bool:
+    """Whether ``scenario``'s controller can offer a compiled law (a batched run)."""
+    return scenario.controller is not None and offers_law(scenario.controller)
+
+
+def single_processes(scenarios: dict[int, Scenario], singles: Sequence[int]) -> int:
+    """How many local worker processes the single runs ``singles`` are worth: the cores
+    this process may use (at most one per run) when the runs' estimated time alone
+    exceeds what starting that many processes costs and gives back; 0 otherwise.
+
+    A run's estimate is its steps × `PYTHON_STEP_COST` (no compiled law) or
+    `COMPILED_STEP_COST`, plus `RUN_COST`; spread over P processes the work W takes
+    `PROCESS_START_COST` + W / P instead of W.
+    """
+    count = min(_usable_cores(), len(singles))
+    if count < 2:
+        return 0
+    work = 0.0
+    for run in singles:
+        scenario = scenarios[run]
+        try:
+            steps = resolve_run(scenario).steps
+        except Exception:  # the run itself reports it
+            continue
+        step = COMPILED_STEP_COST if offers_law_of(scenario) else PYTHON_STEP_COST
+        work += RUN_COST + steps * step
+    return count if work * (1.0 - 1.0 / count) > PROCESS_START_COST else 0
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _piece_size(runs: int, processes: int) -> int:
+    """Chunks small enough that ``processes`` share the work evenly (four each)."""
+    return max(1, min(DEFAULT_CHUNK, math.ceil(runs / (4 * max(1, processes)))))
+
+
+@contextmanager
+def _process_pool(processes: int) -> Iterator[Any]:
+    """A pool of ``processes`` fresh interpreters (spawned: forking a process whose numba
+    threads are running is unsafe), or None for 0; on the way out (Ctrl-C included)
+    the chunks not started are cancelled and the pool waits for its workers."""
+    if processes == 0:
+        yield None
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _finished(futures: list[Any]) -> Iterator[list[dict[str, Any]]]:
+    from concurrent.futures import as_completed
+
+    for future in as_completed(futures):
+        yield future.result()
 
 
 def _gather(
