@@ -94,7 +94,7 @@ _jit = kernel
 @_jit
 def _derivative_scratch(n):
     """Floats of `_rnea_derivatives`' scratch."""
-    return 6 * n + 12 * n * n + 16 * n
+    return 6 * n + 4 * n * n + 10 * n
 
 
 @_jit
@@ -104,11 +104,10 @@ def _derivative_views(tmp, n):
     Carved once per linearisation, not per stage: a reshape costs as much as a stage's
     arithmetic on a two-link arm.
     """
-    T = 2 * n
     return (
         tmp[: 6 * n].reshape((3, n, 2)),
-        tmp[6 * n : 6 * n + 6 * n * T].reshape((3, n, 2, T)),
-        tmp[6 * n + 6 * n * T : 6 * n + 6 * n * T + 8 * T].reshape((8, T)),
+        tmp[6 * n : 6 * n + 4 * n * n].reshape((4, n, n)),
+        tmp[6 * n + 4 * n * n : 16 * n + 4 * n * n].reshape((10, n)),
     )
 
 
@@ -116,25 +115,33 @@ def _derivative_views(tmp, n):
 def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
     """∂τ/∂(q, q̇) of the planar RNEA at fixed q̈ (forward mode), dtau shape (n, 2n).
 
-    Mirrors `skelarm.dynamics._rnea_kernel` line by line (with f_tip = 0); every
-    scalar carries a tangent row over the 2n directions (q_1…q_n, q̇_1…q̇_n).
-    ``views``: `_derivative_views` (no allocation: it dominates on short arms).
+    Mirrors `skelarm.dynamics._rnea_kernel` line by line (with f_tip = 0), every scalar
+    carrying its tangents along q_j and q̇_j — only those that can be non-zero. On a
+    planar chain ∂θ_i/∂q_j = ∂ω_i/∂q̇_j = 1 for j ≤ i and 0 otherwise, so link i's
+    vectors r_i, s_i turn by (−y, x) along every q_j with j ≤ i and not at all along
+    the others, and ω_i² grows by 2ω_i along every q̇_j with j ≤ i: the tangents of
+    r, s and ω² need no storage, and a term that would multiply an identically zero
+    tangent is left out (which changes no result: adding ±0 or multiplying by 1 is
+    exact). ``views``: `_derivative_views` (no allocation: it dominates on short arms).
     """
     n = q.shape[0]
-    T = 2 * n
-    vals, tangents, acc_t = views
+    vals, dag, acc_t = views
     ag = vals[0]
     r = vals[1]
     s = vals[2]
-    # Every tangent entry is written before it is read; the accumulators start at 0.
-    dag = tangents[0]
-    dr = tangents[1]
-    ds = tangents[2]
+    # dag[0..1][i, j]: link i's COM acceleration (x, y) along q_j, dag[2..3] along q̇_j
+    # (written for j ≤ i; zero for j > i, never read). acc_t rows: the joint
+    # acceleration's tangents along q_j (x, y) and q̇_j (x, y), then the child force's
+    # (x, y) and the moment's tangents along q_j, then along q̇_j.
+    dagq_x = dag[0]
+    dagq_y = dag[1]
+    dagv_x = dag[2]
+    dagv_y = dag[3]
     acc_t[:, :] = 0.0
-    dtheta = acc_t[0]
-    domega = acc_t[1]
-    dw2 = acc_t[2]
-    dap = acc_t[3:5]
+    dapq_x = acc_t[0]
+    dapq_y = acc_t[1]
+    dapv_x = acc_t[2]
+    dapv_y = acc_t[3]
     theta = 0.0
     omega = 0.0
     acc = 0.0
@@ -144,8 +151,6 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
         theta += q[i]
         omega += dq[i]
         acc += ddq[i]
-        dtheta[i] = 1.0
-        domega[n + i] = 1.0
         c = math.cos(theta)
         sn = math.sin(theta)
         rx = P[i, 0] * c
@@ -153,16 +158,18 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
         sx = P[i, 3] * c - P[i, 4] * sn
         sy = P[i, 3] * sn + P[i, 4] * c
         w2 = omega * omega
-        for t in range(T):
-            dw2[t] = 2.0 * omega * domega[t]
-            dr[i, 0, t] = -ry * dtheta[t]
-            dr[i, 1, t] = rx * dtheta[t]
-            ds[i, 0, t] = -sy * dtheta[t]
-            ds[i, 1, t] = sx * dtheta[t]
-            dag[i, 0, t] = dap[0, t] - acc * ds[i, 1, t] - dw2[t] * sx - w2 * ds[i, 0, t]
-            dag[i, 1, t] = dap[1, t] + acc * ds[i, 0, t] - dw2[t] * sy - w2 * ds[i, 1, t]
-            dap[0, t] += -acc * dr[i, 1, t] - dw2[t] * rx - w2 * dr[i, 0, t]
-            dap[1, t] += acc * dr[i, 0, t] - dw2[t] * ry - w2 * dr[i, 1, t]
+        w2d = 2.0 * omega  # ∂ω²/∂q̇_j, j ≤ i
+        for j in range(i + 1):
+            # Along q_j: ∂r = (−ry, rx), ∂s = (−sy, sx), ∂ω² = 0.
+            dagq_x[i, j] = dapq_x[j] - acc * sx + w2 * sy
+            dagq_y[i, j] = dapq_y[j] - acc * sy - w2 * sx
+            dapq_x[j] += -acc * rx + w2 * ry
+            dapq_y[j] += -acc * ry - w2 * rx
+            # Along q̇_j: ∂r = ∂s = 0, ∂ω² = 2ω.
+            dagv_x[i, j] = dapv_x[j] - w2d * sx
+            dagv_y[i, j] = dapv_y[j] - w2d * sy
+            dapv_x[j] -= w2d * rx
+            dapv_y[j] -= w2d * ry
         ag[i, 0] = apx - acc * sy - w2 * sx
         ag[i, 1] = apy + acc * sx - w2 * sy
         apx += -acc * ry - w2 * rx
@@ -173,34 +180,49 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
         s[i, 1] = sy
     fx = 0.0
     fy = 0.0
-    dfx = acc_t[5]
-    dfy = acc_t[6]
-    dm = acc_t[7]
+    dfq_x = acc_t[4]
+    dfq_y = acc_t[5]
+    dmq = acc_t[6]
+    dfv_x = acc_t[7]
+    dfv_y = acc_t[8]
+    dmv = acc_t[9]
     for i in range(n - 1, -1, -1):
         mass = P[i, 1]
         fix = mass * ag[i, 0] + fx
         fiy = mass * ag[i, 1] + fy
-        dx = r[i, 0] - s[i, 0]
-        dy = r[i, 1] - s[i, 1]
-        for t in range(T):
-            dfix = mass * dag[i, 0, t] + dfx[t]
-            dfiy = mass * dag[i, 1, t] + dfy[t]
-            ddx = dr[i, 0, t] - ds[i, 0, t]
-            ddy = dr[i, 1, t] - ds[i, 1, t]
-            dm[t] += (
-                ds[i, 0, t] * fiy
-                + s[i, 0] * dfiy
-                - ds[i, 1, t] * fix
-                - s[i, 1] * dfix
-                + ddx * fy
-                + dx * dfy[t]
-                - ddy * fx
-                - dy * dfx[t]
-            )
-            dfx[t] = dfix
-            dfy[t] = dfiy
-        for t in range(T):
-            dtau[i, t] = dm[t]
+        sx = s[i, 0]
+        sy = s[i, 1]
+        dx = r[i, 0] - sx
+        dy = r[i, 1] - sy
+        # ∂(r − s) along q_j (j ≤ i) is (−dy, dx): the moment's terms in it are
+        # −dy·fy and dx·fx (rounded as (−ry) − (−sy) and rx − sx would be).
+        ddx = -dy
+        for j in range(n):
+            if j <= i:  # along q_j, j ≤ i: link i's vectors turn
+                dfix = mass * dagq_x[i, j] + dfq_x[j]
+                dfiy = mass * dagq_y[i, j] + dfq_y[j]
+                dmq[j] += (
+                    -sy * fiy
+                    + sx * dfiy
+                    - sx * fix
+                    - sy * dfix
+                    + ddx * fy
+                    + dx * dfq_y[j]
+                    - dx * fx
+                    - dy * dfq_x[j]
+                )
+                dfq_x[j] = dfix
+                dfq_y[j] = dfiy
+                dfix = mass * dagv_x[i, j] + dfv_x[j]
+                dfiy = mass * dagv_y[i, j] + dfv_y[j]
+                dmv[j] += sx * dfiy - sy * dfix + dx * dfv_y[j] - dy * dfv_x[j]
+                dfv_x[j] = dfix
+                dfv_y[j] = dfiy
+            else:  # j > i: link i's own accelerations and vectors do not move
+                dmq[j] += sx * dfq_y[j] - sy * dfq_x[j] + dx * dfq_y[j] - dy * dfq_x[j]
+                dmv[j] += sx * dfv_y[j] - sy * dfv_x[j] + dx * dfv_y[j] - dy * dfv_x[j]
+            dtau[i, j] = dmq[j]
+            dtau[i, n + j] = dmv[j]
         dtau[i, n + i] += friction[i]
         fx = fix
         fy = fiy
