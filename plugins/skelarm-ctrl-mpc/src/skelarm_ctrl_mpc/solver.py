@@ -542,11 +542,14 @@ def _linearize(
 ):  # fmt: skip
     """Per-stage derivatives of the problem at U (the Riccati solver's input).
 
-    A[k] (2n, 2n), B[k] (2n, n): x_{k+1} = A x_k + B τ_k to first order (the
-    semi-implicit Euler step of the exact dynamics Jacobians); lx[k], Wx[k]: gradient
-    and GN Hessian of the state terms of stage k ≥ 1; gu[k]: gradient of stage k's
-    torque terms in τ_k (w_τ and the Δτ term with τ_{k−1}); qp[k]: the latter's
-    gradient in τ_{k−1} (k ≥ 1).
+    The semi-implicit Euler step, to first order: δq̇_{k+1} = A_k δx_k + B_k δτ_k and
+    δq_{k+1} = δq_k + dt δq̇_{k+1}, with A[k] (n, 2n) = [dt ∂q̈/∂q, I + dt ∂q̈/∂q̇] and
+    B[k] (n, n) = dt M⁻¹ (the exact dynamics Jacobians). Only the velocity rows are
+    kept: the position rows of the full (2n, 2n) state matrix are the identity plus
+    dt times these, and the Riccati passes use that structure.
+    lx[k], Wx[k]: gradient and GN Hessian of the state terms of stage k ≥ 1; gu[k]:
+    gradient of stage k's torque terms in τ_k (w_τ and the Δτ term with τ_{k−1});
+    qp[k]: the latter's gradient in τ_{k−1} (k ≥ 1).
     """
     N, n = U.shape
     Aq = tmp[: n * n].reshape((n, n))
@@ -563,18 +566,12 @@ def _linearize(
         _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, Aq, Adq, Bm, jviews)
         Ak = A[k]
         Bk = B[k]
-        # q̇' = q̇ + dt (Aq q + Adq q̇ + M⁻¹ τ);  q' = q + dt q̇'.
         for i in range(n):
             for j in range(n):
-                Ak[n + i, j] = dt * Aq[i, j]
-                Ak[n + i, n + j] = dt * Adq[i, j]
-                Bk[n + i, j] = dt * Bm[i, j]
-            Ak[n + i, n + i] += 1.0
-            for j in range(2 * n):
-                Ak[i, j] = dt * Ak[n + i, j]
-            Ak[i, i] += 1.0
-            for j in range(n):
-                Bk[i, j] = dt * Bk[n + i, j]
+                Ak[i, j] = dt * Aq[i, j]
+                Ak[i, n + j] = dt * Adq[i, j]
+                Bk[i, j] = dt * Bm[i, j]
+            Ak[i, n + i] += 1.0
     for k in range(N):
         for i in range(n):
             v = 2.0 * w[W_TAU, i] * (U[k, i] - Tr[k, i])
@@ -588,19 +585,23 @@ def _linearize(
 
 
 @_jit
-def _adjoint_gradient(A, B, lx, gu, qp, grad, tmp):
-    """∇J (N·n) from the stage derivatives by the adjoint recursion λ_k = lx_k + A_kᵀ λ_{k+1}."""
+def _adjoint_gradient(dt, A, B, lx, gu, qp, grad, tmp):
+    """∇J (N·n) from the stage derivatives by the adjoint recursion λ_k = lx_k + Φ_kᵀ λ_{k+1}
+    (Φ_k the full (2n, 2n) state matrix of the linearised step, `_linearize`: λ is
+    pulled back through the position update q' = q + dt q̇' first)."""
     N, n = gu.shape
     nx = 2 * n
     lam = tmp[:nx]
     nxt = tmp[nx : 2 * nx]
     lam[:] = lx[N]
     for k in range(N - 1, -1, -1):
+        for i in range(n):
+            lam[n + i] += dt * lam[i]
         Bk = B[k]
         for i in range(n):
             v = gu[k, i]
-            for r in range(nx):
-                v += Bk[r, i] * lam[r]
+            for r in range(n):
+                v += Bk[r, i] * lam[n + r]
             if k + 1 < N:
                 v += qp[k + 1, i]
             grad[k * n + i] = v
@@ -608,24 +609,35 @@ def _adjoint_gradient(A, B, lx, gu, qp, grad, tmp):
             Ak = A[k]
             for c in range(nx):
                 v = lx[k, c]
-                for r in range(nx):
-                    v += Ak[r, c] * lam[r]
+                if c < n:
+                    v += lam[c]
+                for r in range(n):
+                    v += Ak[r, c] * lam[n + r]
                 nxt[c] = v
             lam[:] = nxt
 
 
 @_jit
-def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp):
+def _riccati_backward(
+    w, has_prev, dt, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
+):  # fmt: skip
     """Backward Riccati pass of the Gauss–Newton subproblem with the fixed torques held.
 
-    The quadratic model of J in the step (δτ_k) with δx_{k+1} = A_k δx_k + B_k δτ_k,
-    δx_0 = 0, and δτ_{k,i} = 0 wherever ``free`` is 0 — the reduced system H_FF d_F =
-    −∇J_F of the condensed solver, solved stage by stage. The Δτ term couples δτ_k
-    with δτ_{k−1}, so the value function is kept over (δx_k, δp_k), δp_k = δτ_{k−1}:
-    V_k = ½[δx; δp]ᵀ[[Vxx, Vxp], [Vpx, Vpp]][δx; δp] + vxᵀδx + vpᵀδp. ``shift`` is added
-    to every free diagonal (= H_FF + shift·I). Gains: δτ_k = kf_k + Kx_k δx_k + Kp_k δp_k
-    (rows of fixed torques zero). Returns (ok, largest free diagonal of the Quu_k).
-    Temporaries live in ``tmp`` (`_SCRATCH` floats) and ``itmp`` (n ints).
+    The quadratic model of J in the step (δτ_k) with the linearised step of
+    `_linearize`, δx_0 = 0, and δτ_{k,i} = 0 wherever ``free`` is 0 — the reduced
+    system H_FF d_F = −∇J_F of the condensed solver, solved stage by stage. The Δτ
+    term couples δτ_k with δτ_{k−1}, so the value function is kept over (δx_k, δp_k),
+    δp_k = δτ_{k−1}: V_k = ½[δx; δp]ᵀ[[Vxx, Vxp], [Vpx, Vpp]][δx; δp] + vxᵀδx + vpᵀδp.
+    ``shift`` is added to every free diagonal (= H_FF + shift·I). Gains: δτ_k = kf_k +
+    Kx_k δx_k + Kp_k δp_k (rows of fixed torques zero). Returns (ok, largest free
+    diagonal of the Quu_k). Temporaries live in ``tmp`` (`_SCRATCH` floats) and
+    ``itmp`` (n ints).
+
+    Each stage first pulls V_{k+1} back through the position update δq_{k+1} = δq_k +
+    dt δq̇_{k+1} (Eᵀ V E with E = [[I, dt I], [0, I]]: onto (δq_k, δq̇_{k+1})), then
+    through the velocity rows A[k], B[k] (`_linearize`): the full state matrix's
+    identity and dt blocks cost no products, about half the arithmetic of a dense
+    (2n, 2n) stage.
     """
     N, n = gu.shape
     nx = 2 * n
@@ -636,8 +648,8 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     VA = VA.reshape((nx, nx))
     Vxp, at = _carve(tmp, at, nx * n)
     Vxp = Vxp.reshape((nx, n))
-    VB, at = _carve(tmp, at, nx * n)
-    VB = VB.reshape((nx, n))
+    VB, at = _carve(tmp, at, n * n)
+    VB = VB.reshape((n, n))
     Qux, at = _carve(tmp, at, n * nx)
     Qux = Qux.reshape((n, nx))
     Vpp, at = _carve(tmp, at, n * n)
@@ -647,6 +659,7 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     L, at = _carve(tmp, at, n * n)
     L = L.reshape((n, n))
     vx, at = _carve(tmp, at, nx)
+    vnew, at = _carve(tmp, at, nx)
     vp, at = _carve(tmp, at, n)
     qu, at = _carve(tmp, at, n)
     rhs, at = _carve(tmp, at, n)
@@ -666,39 +679,57 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     for k in range(N - 1, -1, -1):
         Ak = A[k]
         Bk = B[k]
+        # V_{k+1} onto (δq_k, δq̇_{k+1}): Eᵀ Vxx E (kept symmetric), Eᵀ vx, Eᵀ Vxp —
+        # the q̇-columns, then the q̇-rows, gain dt times the q-ones.
+        for r in range(nx):
+            for i in range(n):
+                Vxx[r, n + i] += dt * Vxx[r, i]
+        for i in range(n):
+            for c in range(nx):
+                Vxx[n + i, c] += dt * Vxx[i, c]
+            vx[n + i] += dt * vx[i]
+            for c in range(n if coupled else 0):
+                Vxp[n + i, c] += dt * Vxp[i, c]
+        for r in range(nx):
+            for c in range(r):
+                Vxx[r, c] = Vxx[c, r]
+        # VA = Ṽ [[I, 0], A_k] and VB = (Ṽ [0; B_k])'s q̇-rows.
         for r in range(nx):
             for c in range(nx):
-                v = 0.0
-                for s in range(nx):
-                    v += Vxx[r, s] * Ak[s, c]
+                v = Vxx[r, c] if c < n else 0.0
+                for s in range(n):
+                    v += Vxx[r, n + s] * Ak[s, c]
                 VA[r, c] = v
+        for r in range(n):
             for c in range(n):
                 v = 0.0
-                for s in range(nx):
-                    v += Vxx[r, s] * Bk[s, c]
+                for s in range(n):
+                    v += Vxx[n + r, n + s] * Bk[s, c]
                 VB[r, c] = v
         for i in range(n):
             D[i] = 2.0 * w[W_DTAU, i] if (k > 0 or has_prev) else 0.0
             for c in range(nx):
                 v = 0.0
-                for s in range(nx):
-                    v += Bk[s, i] * VA[s, c]
+                for s in range(n):
+                    v += Bk[s, i] * VA[n + s, c]
                 if coupled:
-                    for s in range(nx):
-                        v += Vxp[s, i] * Ak[s, c]
+                    if c < n:
+                        v += Vxp[c, i]
+                    for s in range(n):
+                        v += Vxp[n + s, i] * Ak[s, c]
                 Qux[i, c] = v
             for j in range(n):
                 v = Vpp[i, j]
-                for s in range(nx):
+                for s in range(n):
                     v += Bk[s, i] * VB[s, j]
                 if coupled:
-                    for s in range(nx):
-                        v += Bk[s, i] * Vxp[s, j] + Vxp[s, i] * Bk[s, j]
+                    for s in range(n):
+                        v += Bk[s, i] * Vxp[n + s, j] + Vxp[n + s, i] * Bk[s, j]
                 Quu[i, j] = v
             Quu[i, i] += 2.0 * w[W_TAU, i] + D[i]
             v = gu[k, i] + vp[i]
-            for s in range(nx):
-                v += Bk[s, i] * vx[s]
+            for s in range(n):
+                v += Bk[s, i] * vx[n + s]
             qu[i] = v
         m = 0
         for i in range(n):
@@ -740,33 +771,33 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
             for x in range(m):
                 Kp[k, idx[x], idx[y]] = sol[x]
         # V_k from the optimal gains: Vxx = Qxx + Quxᵀ Kx, Vxp = Quxᵀ Kp,
-        # Vpp = diag(D) + Qupᵀ Kp, vx = qx + Quxᵀ kf, vp = qp + Qupᵀ kf.
+        # Vpp = diag(D) + Qupᵀ Kp, vx = qx + Quxᵀ kf, vp = qp + Qupᵀ kf; Qxx and qx
+        # through [[I, 0], A_k] as VA was.
         Wk = Wx[k]
         for r in range(nx):
-            for c in range(r, nx):
-                v = Wk[r, c]
-                for s in range(nx):
-                    v += Ak[s, r] * VA[s, c]
-                for x in range(m):
-                    v += Qux[idx[x], r] * Kx[k, idx[x], c]
-                Vxx[r, c] = v
-        for r in range(nx):
-            for c in range(r):
-                Vxx[r, c] = Vxx[c, r]
-        for r in range(nx):
-            v = lx[k, r]
-            for s in range(nx):
-                v += Ak[s, r] * vx[s]
+            v = lx[k, r] + (vx[r] if r < n else 0.0)
+            for s in range(n):
+                v += Ak[s, r] * vx[n + s]
             for x in range(m):
                 v += Qux[idx[x], r] * kf[k, idx[x]]
-            VB[r, 0] = v  # new vx, kept aside until vx is no longer read
+            vnew[r] = v
             for c in range(n if coupled else 0):
                 v = 0.0
                 for x in range(m):
                     v += Qux[idx[x], r] * Kp[k, idx[x], c]
                 Vxp[r, c] = v
         for r in range(nx):
-            vx[r] = VB[r, 0]
+            vx[r] = vnew[r]
+            for c in range(r, nx):
+                v = Wk[r, c] + (VA[r, c] if r < n else 0.0)
+                for s in range(n):
+                    v += Ak[s, r] * VA[n + s, c]
+                for x in range(m):
+                    v += Qux[idx[x], r] * Kx[k, idx[x], c]
+                Vxx[r, c] = v
+        for r in range(nx):
+            for c in range(r):
+                Vxx[r, c] = Vxx[c, r]
         for i in range(n):
             for j in range(n):
                 Vpp[i, j] = -D[i] * Kp[k, i, j] if free[k * n + i] else 0.0
@@ -776,14 +807,15 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
 
 
 @_jit
-def _riccati_forward(A, B, Kx, Kp, kf, d, tmp):
-    """The step d (N·n) from the gains: δx_0 = 0, δτ_k = kf_k + Kx_k δx_k + Kp_k δτ_{k−1}."""
+def _riccati_forward(dt, A, B, Kx, Kp, kf, d, tmp):
+    """The step d (N·n) from the gains: δx_0 = 0, δτ_k = kf_k + Kx_k δx_k + Kp_k δτ_{k−1},
+    δx_{k+1} by the linearised step (`_linearize`)."""
     N, n = kf.shape
     nx = 2 * n
     dx = tmp[:nx]
-    dxn = tmp[nx : 2 * nx]
-    dp = tmp[2 * nx : 2 * nx + n]
-    du = tmp[2 * nx + n : 2 * nx + 2 * n]
+    dv = tmp[nx : nx + n]
+    dp = tmp[nx + n : nx + 2 * n]
+    du = tmp[nx + 2 * n : nx + 3 * n]
     dx[:] = 0.0
     dp[:] = 0.0
     for k in range(N):
@@ -797,14 +829,16 @@ def _riccati_forward(A, B, Kx, Kp, kf, d, tmp):
             d[k * n + i] = v
         Ak = A[k]
         Bk = B[k]
-        for r in range(nx):
+        for r in range(n):
             v = 0.0
             for c in range(nx):
                 v += Ak[r, c] * dx[c]
             for c in range(n):
                 v += Bk[r, c] * du[c]
-            dxn[r] = v
-        dx[:] = dxn
+            dv[r] = v
+        for r in range(n):
+            dx[n + r] = dv[r]
+            dx[r] += dt * dv[r]
         dp[:] = du
 
 
@@ -899,17 +933,17 @@ def _riccati_direction(
         mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
         friction, A, B, lx, Wx, gu, qp, tmp,
     )  # fmt: skip
-    _adjoint_gradient(A, B, lx, gu, qp, grad, tmp)
+    _adjoint_gradient(dt, A, B, lx, gu, qp, grad, tmp)
     m = _active_set(U, lo, hi, grad, d, free, idx)
     if m == 0:
         return 0, True
     shift = 0.0
     for _attempt in range(12):
         ok, scale = _riccati_backward(
-            w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
+            w, has_prev, dt, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
         )
         if ok:
-            _riccati_forward(A, B, Kx, Kp, kf, d, tmp)
+            _riccati_forward(dt, A, B, Kx, Kp, kf, d, tmp)
             return m, True
         shift = _next_shift(shift, scale)
     return m, False
@@ -923,7 +957,7 @@ def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tu
     if SOLVERS.index(solver) == SOLVER_CONDENSED:
         floats += nx * m + 2 * m * m + 2 * m
     else:
-        floats += N * nx * nx + N * nx * n + (N + 1) * nx + (N + 1) * nx * nx + 2 * N * n
+        floats += N * n * nx + N * n * n + (N + 1) * nx + (N + 1) * nx * nx + 2 * N * n
         floats += N * n * nx + N * n * n + N * n
     return floats, 2 * m + n
 
@@ -932,7 +966,7 @@ def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tu
 def _scratch_size(n):
     """Floats of the per-iteration temporaries: the Riccati passes' (`_riccati_backward`),
     or the linearisation's (three n×n Jacobians and `_jacobian_scratch`)."""
-    return max(17 * n * n + 8 * n, 3 * n * n + _jacobian_scratch(n))
+    return max(16 * n * n + 9 * n, 3 * n * n + _jacobian_scratch(n))
 
 
 @_jit
@@ -962,8 +996,8 @@ def _views(work, iwork, N, n, solver):
     sol, at = _carve(work, at, mc)
     Nr = 0 if solver == SOLVER_CONDENSED else N  # the Riccati solver's stage arrays
     Ns = Nr + 1 if Nr else 0
-    A, at = _carve(work, at, Nr * nx * nx)
-    B, at = _carve(work, at, Nr * nx * n)
+    A, at = _carve(work, at, Nr * n * nx)
+    B, at = _carve(work, at, Nr * n * n)
     lx, at = _carve(work, at, Ns * nx)
     Wx, at = _carve(work, at, Ns * nx * nx)
     gu, at = _carve(work, at, Nr * n)
@@ -977,7 +1011,7 @@ def _views(work, iwork, N, n, solver):
     return (
         Ut.reshape((N, n)), Qt.reshape((N + 1, n)), DQt.reshape((N + 1, n)), grad, d,
         S.reshape((nx, mc)), H.reshape((mc, mc)), L.reshape((mc, mc)), rhs, sol,
-        A.reshape((Nr, nx, nx)), B.reshape((Nr, nx, n)), lx.reshape((Ns, nx)),
+        A.reshape((Nr, n, nx)), B.reshape((Nr, n, n)), lx.reshape((Ns, nx)),
         Wx.reshape((Ns, nx, nx)), gu.reshape((Nr, n)), qp.reshape((Nr, n)),
         Kx.reshape((Nr, n, nx)), Kp.reshape((Nr, n, n)), kf.reshape((Nr, n)),
         tmp, iwork[:m_all], iwork[m_all : 2 * m_all], iwork[2 * m_all : 2 * m_all + n],
