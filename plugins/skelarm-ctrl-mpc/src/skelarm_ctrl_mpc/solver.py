@@ -231,7 +231,7 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
 @_jit
 def _jacobian_scratch(n):
     """Floats of `_dynamics_jacobians`' scratch."""
-    return 3 * n * n + 2 * n + _derivative_scratch(n)
+    return 4 * n * n + 2 * n + _derivative_scratch(n)
 
 
 @_jit
@@ -240,41 +240,43 @@ def _jacobian_views(tmp, n):
     return (
         tmp[: n * n].reshape((n, n)),
         tmp[n * n : 3 * n * n].reshape((n, 2 * n)),
-        tmp[3 * n * n : 3 * n * n + n],
-        tmp[3 * n * n + n : 3 * n * n + 2 * n],
-        _derivative_views(tmp[3 * n * n + 2 * n :], n),
+        tmp[3 * n * n : 4 * n * n].reshape((n, n)),
+        tmp[4 * n * n : 4 * n * n + n],
+        tmp[4 * n * n + n : 4 * n * n + 2 * n],
+        _derivative_views(tmp[4 * n * n + 2 * n :], n),
     )
 
 
 @_jit
-def _dynamics_jacobians(P, q, dq, ddq, g, friction, Aq, Adq, B, views):
-    """∂q̈/∂q (Aq), ∂q̈/∂q̇ (Adq), ∂q̈/∂τ = M⁻¹ (B) of forward dynamics at (q, q̇) and its
-    acceleration q̈ (from the rollout), each (n, n); ``views``: `_jacobian_views`.
+def _dynamics_jacobians(P, q, dq, ddq, g, friction, scale, JA, JB, views):
+    """``scale`` times the Jacobians of forward dynamics at (q, q̇) and its acceleration
+    q̈ (from the rollout): JA (n, 2n) = [∂q̈/∂q, ∂q̈/∂q̇], JB (n, n) = ∂q̈/∂τ = M⁻¹
+    (scale 1: the Jacobians; the step dt: the velocity rows of the linearised
+    semi-implicit Euler step, `_linearize`). ``views``: `_jacobian_views`.
     """
     n = q.shape[0]
-    M, dtau, b, x, derivative_views = views
+    M, dtau, Minv, b, x, derivative_views = views
     _mass_matrix_kernel(P, q, M)
     if not _cholesky_factor(M, n):
-        Aq[:, :] = np.nan
-        Adq[:, :] = np.nan
-        B[:, :] = np.nan
+        JA[:, :] = np.nan
+        JB[:, :] = np.nan
         return
-    # M q̈ + h(q, q̇) = τ holds identically, so ∂q̈/∂x = −M⁻¹ ∂ID/∂x at the current q̈.
+    # M⁻¹ column by column, then ∂q̈/∂x = −M⁻¹ ∂ID/∂x at the current q̈ (M q̈ + h(q, q̇)
+    # = τ holds identically): n substitutions and a product, not 3n substitutions.
     _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, derivative_views)
-    for j in range(3 * n):
+    for j in range(n):
         for i in range(n):
-            if j < 2 * n:
-                b[i] = -dtau[i, j]
-            else:
-                b[i] = 1.0 if i == j - 2 * n else 0.0
+            b[i] = 1.0 if i == j else 0.0
         _cholesky_substitute(M, n, b, x)
         for i in range(n):
-            if j < n:
-                Aq[i, j] = x[i]
-            elif j < 2 * n:
-                Adq[i, j - n] = x[i]
-            else:
-                B[i, j - 2 * n] = x[i]
+            Minv[i, j] = x[i]
+            JB[i, j] = scale * x[i]
+    for i in range(n):
+        for j in range(2 * n):
+            v = 0.0
+            for c in range(n):
+                v -= Minv[i, c] * dtau[c, j]
+            JA[i, j] = scale * v
 
 
 # --------------------------------------------------------------------------------------
@@ -454,9 +456,8 @@ def _gauss_newton_system(
     gx = np.empty(2 * n)
     Wx = np.empty((2 * n, 2 * n))
     T = np.empty((2 * n, m_all))
-    Aq = np.empty((n, n))
-    Adq = np.empty((n, n))
-    B = np.empty((n, n))
+    JA = np.empty((n, 2 * n))
+    JB = np.empty((n, n))
     col = np.empty(2 * n)
     for a in range(m_all):
         grad[a] = 0.0
@@ -489,13 +490,13 @@ def _gauss_newton_system(
                         H[a, b] += v
         if k == N:
             break
-        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, Aq, Adq, B, jviews)
+        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, 1.0, JA, JB, jviews)
         for a in range(m):
-            # Column a of S_{k+1}: q̇' = q̇ + dt (Aq q + Adq q̇);  q' = q + dt q̇'.
+            # Column a of S_{k+1}: q̇' = q̇ + dt (∂q̈/∂q q + ∂q̈/∂q̇ q̇);  q' = q + dt q̇'.
             for i in range(n):
                 v = 0.0
                 for j in range(n):
-                    v += Aq[i, j] * S[j, a] + Adq[i, j] * S[n + j, a]
+                    v += JA[i, j] * S[j, a] + JA[i, n + j] * S[n + j, a]
                 col[n + i] = S[n + i, a] + dt * v
             for i in range(n):
                 S[n + i, a] = col[n + i]
@@ -503,7 +504,7 @@ def _gauss_newton_system(
         for j in range(n):
             a = m + j
             for i in range(n):
-                S[n + i, a] = dt * B[i, j]
+                S[n + i, a] = dt * JB[i, j]
                 S[i, a] = dt * S[n + i, a]
     # Torque terms: w_τ‖τ_k‖² and the chain of differences w_Δτ‖τ_k − τ_{k−1}‖².
     for k in range(N):
@@ -552,10 +553,7 @@ def _linearize(
     qp[k]: the latter's gradient in τ_{k−1} (k ≥ 1).
     """
     N, n = U.shape
-    Aq = tmp[: n * n].reshape((n, n))
-    Adq = tmp[n * n : 2 * n * n].reshape((n, n))
-    Bm = tmp[2 * n * n : 3 * n * n].reshape((n, n))
-    jviews = _jacobian_views(tmp[3 * n * n :], n)
+    jviews = _jacobian_views(tmp, n)
     for k in range(N + 1):
         if k >= 1:
             _stage_cost(
@@ -563,15 +561,9 @@ def _linearize(
             )
         if k == N:
             break
-        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, Aq, Adq, Bm, jviews)
-        Ak = A[k]
-        Bk = B[k]
+        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, dt, A[k], B[k], jviews)
         for i in range(n):
-            for j in range(n):
-                Ak[i, j] = dt * Aq[i, j]
-                Ak[i, n + j] = dt * Adq[i, j]
-                Bk[i, j] = dt * Bm[i, j]
-            Ak[i, n + i] += 1.0
+            A[k, i, n + i] += 1.0
     for k in range(N):
         for i in range(n):
             v = 2.0 * w[W_TAU, i] * (U[k, i] - Tr[k, i])
@@ -772,19 +764,23 @@ def _riccati_backward(
                 Kp[k, idx[x], idx[y]] = sol[x]
         # V_k from the optimal gains: Vxx = Qxx + Quxᵀ Kx, Vxp = Quxᵀ Kp,
         # Vpp = diag(D) + Qupᵀ Kp, vx = qx + Quxᵀ kf, vp = qp + Qupᵀ kf; Qxx and qx
-        # through [[I, 0], A_k] as VA was.
+        # through [[I, 0], A_k] as VA was. The sums over the gains' rows run over every
+        # torque: a fixed one's row is zero and adds nothing (exactly).
         Wk = Wx[k]
+        Kxk = Kx[k]
+        Kpk = Kp[k]
+        kfk = kf[k]
         for r in range(nx):
             v = lx[k, r] + (vx[r] if r < n else 0.0)
             for s in range(n):
                 v += Ak[s, r] * vx[n + s]
-            for x in range(m):
-                v += Qux[idx[x], r] * kf[k, idx[x]]
+            for i in range(n):
+                v += Qux[i, r] * kfk[i]
             vnew[r] = v
             for c in range(n if coupled else 0):
                 v = 0.0
-                for x in range(m):
-                    v += Qux[idx[x], r] * Kp[k, idx[x], c]
+                for i in range(n):
+                    v += Qux[i, r] * Kpk[i, c]
                 Vxp[r, c] = v
         for r in range(nx):
             vx[r] = vnew[r]
@@ -792,8 +788,8 @@ def _riccati_backward(
                 v = Wk[r, c] + (VA[r, c] if r < n else 0.0)
                 for s in range(n):
                     v += Ak[s, r] * VA[n + s, c]
-                for x in range(m):
-                    v += Qux[idx[x], r] * Kx[k, idx[x], c]
+                for i in range(n):
+                    v += Qux[i, r] * Kxk[i, c]
                 Vxx[r, c] = v
         for r in range(nx):
             for c in range(r):
@@ -965,8 +961,8 @@ def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tu
 @_jit
 def _scratch_size(n):
     """Floats of the per-iteration temporaries: the Riccati passes' (`_riccati_backward`),
-    or the linearisation's (three n×n Jacobians and `_jacobian_scratch`)."""
-    return max(16 * n * n + 9 * n, 3 * n * n + _jacobian_scratch(n))
+    or the linearisation's (`_jacobian_scratch`)."""
+    return max(16 * n * n + 9 * n, _jacobian_scratch(n))
 
 
 @_jit
@@ -1511,15 +1507,15 @@ def dynamics_jacobians(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(∂q̈/∂q, ∂q̈/∂q̇, ∂q̈/∂τ) of forward dynamics at one state, each (n, n)."""
     n = model.num_joints
-    out = (np.empty((n, n)), np.empty((n, n)), np.empty((n, n)))
+    JA, JB = np.empty((n, 2 * n)), np.empty((n, n))
     mu = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (n,)))
     ddq = np.asarray(forward_dynamics(model, q, dq, tau, gravity, friction=mu), dtype=float)
     _dynamics_jacobians(
         np.array(model.packed, dtype=float), np.array(q, dtype=float), np.array(dq, dtype=float),
-        ddq, np.array(gravity, dtype=float).reshape(2), mu, *out,
+        ddq, np.array(gravity, dtype=float).reshape(2), mu, 1.0, JA, JB,
         _jacobian_views(np.empty(_jacobian_scratch(n)), n),
     )  # fmt: skip
-    return out
+    return JA[:, :n].copy(), JA[:, n:].copy(), JB
 
 
 def rnea_derivatives(
