@@ -115,22 +115,32 @@ def _median_ratio(ours: list[float], theirs: list[float]) -> float:
 
 
 @numba.njit(nogil=True)
-def _law_part(law, update, arms, P3, params, state, ref, work, q, dq, dt, steps, tau, chan, T):
-    # As the block loop runs it: per block and step, `_law_pass` (the law's form over
-    # the block, or the law per arm; the checks, the times) on borrowed views.
+def _law_part(
+    law, update, arms, P3, P, base, dt, gs, mus, params, state, ref, work, q, dq, steps, tau_a,
+    chan_a, T,
+):  # fmt: skip
+    # As the two-joint block loop runs it: per block and step, `_law_pass` (the law's
+    # form over the block on the block's arms-innermost arrays, or the law per arm; the
+    # checks, the times), the state and link angles held still.
     P3, params, state, ref = _borrowed(P3), _borrowed(params), _borrowed(state), _borrowed(ref)
     work, q, dq = _borrowed(work), _borrowed(q), _borrowed(dq)
-    tau, chan = _borrowed(tau), _borrowed(chan)
+    tau_a, chan_a = _borrowed(tau_a), _borrowed(chan_a)
     count = q.shape[0]
+    W = BLOCK
     frames = np.zeros(count, dtype=np.int64)
     failed = np.zeros(count, dtype=np.int64)
     for a0 in range(0, count, BLOCK):
-        B = min(count, a0 + BLOCK) - a0
+        a1 = min(count, a0 + BLOCK)
+        B = a1 - a0
+        Pf, _, _, x, _, _ = _block2_arrays(P, base, dt, gs, mus, q, dq, a0, a1)
+        cs, tau, chan = np.zeros(4 * W), np.zeros((2, W)), np.zeros((chan_a.shape[1], W))
+        _angles2(x, B, cs)
+        Pv, csv, xv = Pf.reshape((2, 7, W)), cs.reshape((4, W)), x.reshape((4, W))
         alive = np.ones(B, dtype=np.bool_)
         for k in range(steps + 1):
             _law_pass(
                 law, update, arms, True, k, dt, P3, q[a0:], dq[a0:], params, state, ref, work,
-                tau[a0:], chan[a0:], a0, B, alive, frames, failed, T,
+                tau_a[a0:], chan_a[a0:], Pv, csv, xv, tau, chan, a0, B, alive, frames, failed, T,
             )  # fmt: skip
 
 
@@ -205,13 +215,17 @@ def bench_loop_parts(group: Any, repeats: int) -> None:
             group.update,
             group.arms,
             group.P3,
+            group.P,
+            group.base,
+            group.dt,
+            group.gs,
+            group.mus,
             group.params,
             group.state,
             group.ref,
             work,
             group.q0,
             group.dq0,
-            group.dt,
             steps,
             tau,
             chan,

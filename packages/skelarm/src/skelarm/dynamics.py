@@ -70,9 +70,6 @@ def _rnea_at(P, q, iq, dq, idq, ddq, iddq, gx, gy, fx, fy, friction, ifr, w, iw,
     n = P.shape[0]
     # Forward pass: COM accelerations in the world frame. Gravity enters as a base
     # acceleration of -g, the usual RNEA trick.
-    # One flat scratch w (7n) from the caller, 7 values per link (COM acceleration,
-    # joint-to-joint and joint-to-COM vectors, angular acceleration): allocations
-    # dominate the cost on short arms, and a law called every step passes its own.
     theta = 0.0
     omega = 0.0
     acc = 0.0
@@ -82,25 +79,56 @@ def _rnea_at(P, q, iq, dq, idq, ddq, iddq, gx, gy, fx, fy, friction, ifr, w, iw,
         theta += q[iq + i]
         omega += dq[idq + i]
         acc += ddq[iddq + i]
-        c = math.cos(theta)
-        sn = math.sin(theta)
-        rx = P[i, 0] * c
-        ry = P[i, 0] * sn
-        sx = P[i, 3] * c - P[i, 4] * sn
-        sy = P[i, 3] * sn + P[i, 4] * c
-        w2 = omega * omega
-        k = iw + 7 * i
-        w[k] = apx - acc * sy - w2 * sx
-        w[k + 1] = apy + acc * sx - w2 * sy
-        apx += -acc * ry - w2 * rx
-        apy += acc * rx - w2 * ry
-        w[k + 2] = rx
-        w[k + 3] = ry
-        w[k + 4] = sx
-        w[k + 5] = sy
-        w[k + 6] = acc
-    # Backward pass: force f and moment m that link i-1 exerts on link i. The world
-    # pushes on the tip with f_tip, i.e. a "child" force of -f_tip.
+        apx, apy = _rnea_link(P, i, math.cos(theta), math.sin(theta), omega, acc, apx, apy, w, iw)
+    _rnea_backward(P, n, fx, fy, dq, idq, friction, ifr, w, iw, tau)
+
+
+@inline_kernel
+def _rnea_cs_at(P, cs, ic, dq, idq, ddq, iddq, gx, gy, fx, fy, friction, ifr, w, iw, tau):
+    """`_rnea_at` at the state whose absolute link angles have the cosines cs[ic + i]
+    and the sines cs[ic + n + i] (computed once per state by whoever also needs them:
+    the same values `_rnea_at` computes from q, so the same torques, bit for bit)."""
+    n = P.shape[0]
+    omega = 0.0
+    acc = 0.0
+    apx = -gx
+    apy = -gy
+    for i in range(n):
+        omega += dq[idq + i]
+        acc += ddq[iddq + i]
+        apx, apy = _rnea_link(P, i, cs[ic + i], cs[ic + n + i], omega, acc, apx, apy, w, iw)
+    _rnea_backward(P, n, fx, fy, dq, idq, friction, ifr, w, iw, tau)
+
+
+@inline_kernel
+def _rnea_link(P, i, c, sn, omega, acc, apx, apy, w, iw):
+    """RNEA's forward pass at link i (link angle cosine c, sine sn; angular velocity
+    omega and acceleration acc): its 7 values into w[iw + 7i …] (COM acceleration,
+    joint-to-joint and joint-to-COM vectors, angular acceleration); returns the next
+    joint's acceleration (apx, apy). One flat scratch from the caller: allocations
+    dominate the cost on short arms, and a law called every step passes its own."""
+    rx = P[i, 0] * c
+    ry = P[i, 0] * sn
+    sx = P[i, 3] * c - P[i, 4] * sn
+    sy = P[i, 3] * sn + P[i, 4] * c
+    w2 = omega * omega
+    k = iw + 7 * i
+    w[k] = apx - acc * sy - w2 * sx
+    w[k + 1] = apy + acc * sx - w2 * sy
+    apx += -acc * ry - w2 * rx
+    apy += acc * rx - w2 * ry
+    w[k + 2] = rx
+    w[k + 3] = ry
+    w[k + 4] = sx
+    w[k + 5] = sy
+    w[k + 6] = acc
+    return apx, apy
+
+
+@inline_kernel
+def _rnea_backward(P, n, fx, fy, dq, idq, friction, ifr, w, iw, tau):
+    """RNEA's backward pass: force f and moment m that link i-1 exerts on link i. The
+    world pushes on the tip with f_tip = (fx, fy), i.e. a "child" force of -f_tip."""
     fx = -fx
     fy = -fy
     m = 0.0

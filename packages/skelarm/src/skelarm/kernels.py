@@ -24,6 +24,7 @@ com x, com y, q min, q max.
 | `rnea_into` | P, q, dq, ddq, gravity (2,), f_tip (2,), friction (n,), tau_out (n,) |
 | `rnea_work_into` | as `rnea_into`, with a scratch array work (7n,) before tau_out: allocates nothing (for code called every step, such as a control law) |
 | `rnea_at` | P, q, iq, dq, idq, ddq, iddq, gx, gy, fx, fy, friction, ifr, work, iw, tau_out — `rnea_work_into` reading each input at an offset into a flat array (``q[iq + i]``…), gravity and tip force as scalars, scratch at ``work[iw : iw + 7n]``: for a law that keeps everything in its flat params and work (no array views) |
+| `rnea_cs_at` | P, cs, ic, dq, idq, ddq, iddq, gx, gy, fx, fy, friction, ifr, work, iw, tau_out — `rnea_at` at the state whose absolute link angles q1 + … + qi have the cosines ``cs[ic + i]`` and sines ``cs[ic + n + i]``: for a law that shares them with the plant (a batched loop computes them once per state) |
 | `mass_matrix_into` | P, q, M_out (n, n) |
 | `forward_dynamics_into` | P, q, dq, tau, gravity, f_tip, friction, ddq_out (n,) |
 | `step_into` | P, q, dq, tau, dt, gravity, f_tip, friction, enforce_limits, q_out, dq_out — one semi-implicit Euler step with hard stops |
@@ -54,6 +55,9 @@ from skelarm.dynamics import (
     _rnea_at as rnea_at,
 )
 from skelarm.dynamics import (
+    _rnea_cs_at as rnea_cs_at,
+)
+from skelarm.dynamics import (
     _rnea_kernel as rnea_into,
 )
 from skelarm.dynamics import (
@@ -78,6 +82,7 @@ __all__ = [
     "mass_matrix_into",
     "plant_step",
     "rnea_at",
+    "rnea_cs_at",
     "rnea_into",
     "rnea_work_into",
     "step_into",

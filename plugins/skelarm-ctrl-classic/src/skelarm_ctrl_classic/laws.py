@@ -4,7 +4,7 @@ One law per tracker, each ``law(t, P, q, dq, params, state, ref, work, tau, chan
 
 * ``params`` = [Kp (n), Kd (n), gravity (2), friction (n)];
 * ``ref`` = the reference table [t, q_r, q̇_r, q̈_r] (`skelarm.compiled.joint_reference_table`);
-* ``work`` = `work_size` (13n + 1) values, laid out as:
+* ``work`` = `work_size` (15n + 1) values, laid out as:
 
   ===============  ======================================================================
   offset           holds
@@ -14,6 +14,7 @@ One law per tracker, each ``law(t, P, q, dq, params, state, ref, work, tau, chan
   3n + 1, 4n + 1   the errors e = q_r − q, ė = q̇_r − q̇
   5n + 1           the computed-torque command q̈_r + Kd ė + Kp e
   6n + 1           RNEA's scratch (7n, `skelarm.kernels.rnea_at`)
+  13n + 1, 14n + 1 cos and sin of the link angles (computed torque, single run)
   ===============  ======================================================================
 
   so a call allocates nothing;
@@ -38,8 +39,10 @@ arrays costs as much as the two-link law's own arithmetic.
 
 from __future__ import annotations
 
+import math
+
 from skelarm.compiled import compiled_function, inline_function, sample_joint_reference_into
-from skelarm.kernels import rnea_at
+from skelarm.kernels import rnea_at, rnea_cs_at
 
 __all__ = [
     "WORK_PER_JOINT",
@@ -52,8 +55,8 @@ __all__ = [
     "work_size",
 ]
 
-WORK_PER_JOINT = 13
-"""``work`` holds 13 values per joint plus 1 (the reference cursor)."""
+WORK_PER_JOINT = 15
+"""``work`` holds 15 values per joint plus 1 (the reference cursor)."""
 
 
 def work_size(n: int) -> int:
@@ -119,6 +122,30 @@ def inverse_dynamics_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
 def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = rnea(q, q̇, q̈_r + Kd ė + Kp e) = M(q)(q̈_r + Kd ė + Kp e) + h(q, q̇)."""
     n = q.shape[0]
+    at = 13 * n + 1
+    _link_angles(q, work, at)
+    _computed_torque(t, P, work, at, q, dq, params, ref, work, tau, chan)
+
+
+@inline_function
+def _link_angles(q, out, at):
+    """cos and sin of the absolute link angles q1 + … + qi into out[at + i], out[at + n + i]
+    (summed and evaluated as RNEA does: `skelarm.kernels.rnea_cs_at` on them is
+    `skelarm.kernels.rnea_at` on q)."""
+    n = q.shape[0]
+    theta = 0.0
+    for i in range(n):
+        theta += q[i]
+        out[at + i] = math.cos(theta)
+        out[at + n + i] = math.sin(theta)
+
+
+@inline_function
+def _computed_torque(t, P, cs, ic, q, dq, params, ref, work, tau, chan):
+    """`computed_torque_law` at the state whose link angles have the cosines cs[ic + i]
+    and sines cs[ic + n + i]: the single run computes them (`_link_angles`), the
+    batched loop passes the ones its plant computes (the same values)."""
+    n = q.shape[0]
     _errors(t, q, dq, ref, work, chan)
     at = 3 * n + 1
     command = 5 * n + 1
@@ -127,10 +154,10 @@ def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
             work[2 * n + i] + params[n + i] * work[at + n + i] + params[i] * work[at + i]
         )
     g = 2 * n
-    rnea_at(
+    rnea_cs_at(
         P,
-        q,
-        0,
+        cs,
+        ic,
         dq,
         0,
         work,
@@ -147,32 +174,41 @@ def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
     )
 
 
-# The laws over a block of arms (`skelarm.compiled.CompiledLaw.arms`), each law inlined.
+# The laws over a block of arms (`skelarm.compiled.CompiledLaw.arms`), each law inlined:
+# the block's state, link angles, torques and channels have the arms innermost (rows
+# of length W), the law sees one arm's column of each (a strided view).
 @compiled_function
-def joint_pd_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
-    """`joint_pd_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1) at k·dt."""
+def joint_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
+    """`joint_pd_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1) at k·dt."""
+    n = tau.shape[0]
     for a in range(count):
         i = a0 + a
         joint_pd_law(
-            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
-        )
+            k * dt[i], P[:, :, a], x[:n, a], x[n:, a], params[i], state[i], ref[i], work[i],
+            tau[:, a], chan[:, a],
+        )  # fmt: skip
 
 
 @compiled_function
-def inverse_dynamics_pd_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
-    """`inverse_dynamics_pd_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1)."""
+def inverse_dynamics_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
+    """`inverse_dynamics_pd_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1)."""
+    n = tau.shape[0]
     for a in range(count):
         i = a0 + a
         inverse_dynamics_pd_law(
-            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
-        )
+            k * dt[i], P[:, :, a], x[:n, a], x[n:, a], params[i], state[i], ref[i], work[i],
+            tau[:, a], chan[:, a],
+        )  # fmt: skip
 
 
 @compiled_function
-def computed_torque_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
-    """`computed_torque_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1)."""
+def computed_torque_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
+    """`computed_torque_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1),
+    on the link angles' cosines and sines ``cs`` the block loop computed for its plant."""
+    n = tau.shape[0]
     for a in range(count):
         i = a0 + a
-        computed_torque_law(
-            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
-        )
+        _computed_torque(
+            k * dt[i], P[:, :, a], cs[:, a], 0, x[:n, a], x[n:, a], params[i], ref[i],
+            work[i], tau[:, a], chan[:, a],
+        )  # fmt: skip

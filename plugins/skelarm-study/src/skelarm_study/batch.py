@@ -110,15 +110,19 @@ def _block_scratch(group: Group, a0: int, a1: int) -> tuple[np.ndarray, ...]:
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _law_pass(
-    law, update, arms, stateless, k, dt, P3, qa, dqa, params, state, ref, work, tau_a, chan,
-    a0, B, alive, frames, failed, T,
+    law, update, arms, stateless, k, dt, P3, qa, dqa, params, state, ref, work, tau_a, chan_a,
+    P, cs, x, tau, chan, a0, B, alive, frames, failed, T,
 ):  # fmt: skip
-    """Step k's update and law for the block's arms a0 … a0 + B − 1 (arm-major block
-    rows ``qa``, ``dqa``, ``tau_a``, ``chan``), the non-finite-torque check, the times.
+    """Step k's update and law for the block's arms a0 … a0 + B − 1, the
+    non-finite-torque check, the times: the torques into ``tau`` (n, W) and the channels
+    into ``chan`` (width, W), the arms innermost.
 
     ``arms``: the law's form over a block (`skelarm.compiled.CompiledLaw.arms`, the law
-    inlined), one call; None: the law called per arm (``law``, a first-class function).
-    The updates come first, all of them: the arms are independent.
+    inlined), one call on the block's arms-innermost model ``P`` (n, 7, W), link angles
+    ``cs`` (cosines, then sines: 2n, W) and state ``x`` (q, then q̇: 2n, W); None: the
+    law called per arm (``law``, a first-class function) on the arm-major rows ``qa``,
+    ``dqa``, ``tau_a``, ``chan_a``. The updates come first, all of them: the arms are
+    independent.
     """
     if not stateless:
         for a in range(B):
@@ -127,24 +131,30 @@ def _law_pass(
                 k * dt[arm], dt[arm], P3[arm], qa[a], dqa[a], params[arm], state[arm],
                 ref[arm], work[arm],
             )  # fmt: skip
+    n = tau.shape[0]
     if arms is not None:
-        arms(k, dt, P3, qa, dqa, params, state, ref, work, tau_a, chan, a0, B)
+        arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, B)
     else:
         for a in range(B):
             arm = a0 + a
             law(
                 k * dt[arm], P3[arm], qa[a], dqa[a], params[arm], state[arm], ref[arm],
-                work[arm], tau_a[a], chan[a],
+                work[arm], tau_a[a], chan_a[a],
             )  # fmt: skip
-    n = tau_a.shape[1]
-    for a in range(B):
-        arm = a0 + a
         for i in range(n):
-            if alive[a] and not math.isfinite(tau_a[a, i]):
+            for a in range(B):
+                tau[i, a] = tau_a[a, i]
+        for j in range(chan_a.shape[1]):
+            for a in range(B):
+                chan[j, a] = chan_a[a, j]
+    for i in range(n):
+        for a in range(B):
+            if alive[a] and not math.isfinite(tau[i, a]):
                 alive[a] = False  # diverged at step k: frames 0..k-1 kept
-                frames[arm] = k
-                failed[arm] = k
-        T[k, arm] = k * dt[arm]
+                frames[a0 + a] = k
+                failed[a0 + a] = k
+    for a in range(B):
+        T[k, a0 + a] = k * dt[a0 + a]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -209,83 +219,85 @@ def _run_block(
     state = _borrowed(state)
     ref = _borrowed(ref)
     work = _borrowed(work)
-    qa = _borrowed(scratch[0])  # arm-major state, what the law reads
+    qa = _borrowed(scratch[0])  # arm-major state, what a per-arm law and update read
     dqa = _borrowed(scratch[1])
     qa_next = _borrowed(scratch[2])
     dqa_next = _borrowed(scratch[3])
     tau_a = _borrowed(scratch[4])
-    chan = _borrowed(scratch[5])
-    q = np.ascontiguousarray(scratch[0].T)  # arms-innermost state, what the plant advances
-    dq = np.ascontiguousarray(scratch[1].T)
-    q_next, dq_next = np.empty((n, B)), np.empty((n, B))
+    chan_a = _borrowed(scratch[5])
+    # Arms innermost: the state (q, then q̇), what the plant advances and a block law
+    # reads, the link angles' cosines and sines, the torques, the channels.
+    x = np.empty((2 * n, B))
+    x_next = np.empty((2 * n, B))
+    for i in range(n):
+        for a in range(B):
+            x[i, a] = qa[a, i]
+            x[n + i, a] = dqa[a, i]
+    cs = np.empty((2 * n, B))
     tau = np.empty((n, B))
+    chan = np.zeros((chan_a.shape[1], B))
     tip = np.empty((2, B))
     zero2 = np.zeros((2, B))
     zero = _borrowed(scratch[6])[0]
     alive = np.ones(B, dtype=np.bool_)
     for k in range(steps + 1):
+        link_angles_soa(x[:n], cs[:n], cs[n:])
         _law_pass(
             law, update, arms, stateless, k, dt, P3, qa, dqa, params, state, ref, work,
-            tau_a, chan, a0, B, alive, frames, failed, T,
+            tau_a, chan_a, Pb, cs, x, tau, chan, a0, B, alive, frames, failed, T,
         )  # fmt: skip
-        for i in range(n):
-            for a in range(B):
-                tau[i, a] = tau_a[a, i]
-        link_angles_soa(q, ws.cos, ws.sin)
-        tip_soa(Pb, baseb, ws.cos, ws.sin, tip)
+        tip_soa(Pb, baseb, cs[:n], cs[n:], tip)
         for j in range(2):
             for a in range(B):
                 TIP[k, j, a0 + a] = tip[j, a]
         for i in range(n):
             for a in range(B):
-                Q[k, i, a0 + a] = q[i, a]
-                DQ[k, i, a0 + a] = dq[i, a]
+                Q[k, i, a0 + a] = x[i, a]
+                DQ[k, i, a0 + a] = x[n + i, a]
                 TAU[k, i, a0 + a] = tau[i, a]
         for j in range(width):
             for a in range(B):
-                CH[k, j, a0 + a] = chan[a, j]
+                CH[k, j, a0 + a] = chan[j, a]
         if k == steps:
             break
         if arrays_step:
             step_soa(
-                Pb, q, ws.cos, ws.sin, dq, tau, dtb, gb, zero2, mub, enforce, ws, q_next, dq_next
-            )
-            for i in range(n):
-                for a in range(B):
-                    qa_next[a, i] = q_next[i, a]
-                    dqa_next[a, i] = dq_next[i, a]
+                Pb, x[:n], cs[:n], cs[n:], x[n:], tau, dtb, gb, zero2, mub, enforce, ws,
+                x_next[:n], x_next[n:],
+            )  # fmt: skip
         else:
             for a in range(B):
-                arm = a0 + a
+                for i in range(n):
+                    tau_a[a, i] = tau[i, a]
                 plant_step(
-                    P3[arm],
+                    P3[a0 + a],
                     qa[a],
                     dqa[a],
                     tau_a[a],
                     dtb[a],
-                    g3[arm],
+                    g3[a0 + a],
                     zero,
-                    mu3[arm],
+                    mu3[a0 + a],
                     integrator,
                     limits,
                     qa_next[a],
                     dqa_next[a],
                 )
                 for i in range(n):
-                    q_next[i, a] = qa_next[a, i]
-                    dq_next[i, a] = dqa_next[a, i]
+                    x_next[i, a] = qa_next[a, i]
+                    x_next[n + i, a] = dqa_next[a, i]
         for a in range(B):
             if alive[a]:
-                for i in range(n):
-                    if not (math.isfinite(q_next[i, a]) and math.isfinite(dq_next[i, a])):
+                for i in range(2 * n):
+                    if not math.isfinite(x_next[i, a]):
                         alive[a] = False  # diverged at step k: frames 0..k kept
                         frames[a0 + a] = k + 1
                         failed[a0 + a] = k
                         break
-        q, q_next = q_next, q
-        dq, dq_next = dq_next, dq
-        qa, qa_next = qa_next, qa
-        dqa, dqa_next = dqa_next, dqa
+            for i in range(n):
+                qa[a, i] = x_next[i, a]
+                dqa[a, i] = x_next[n + i, a]
+        x, x_next = x_next, x
     for a in range(B):
         if alive[a]:
             frames[a0 + a] = steps + 1
@@ -428,27 +440,28 @@ def _run_block2(
     state = _borrowed(state)
     ref = _borrowed(ref)
     work = _borrowed(work)
-    qa = _borrowed(scratch[0])  # arm-major state, what the law reads
+    qa = _borrowed(scratch[0])  # arm-major state, what a per-arm law and update read
     dqa = _borrowed(scratch[1])
     tau_a = _borrowed(scratch[4])
-    chan = _borrowed(scratch[5])
+    chan_a = _borrowed(scratch[5])
+    chan = np.zeros((chan_a.shape[1], W))
+    # A block law's views of the flat block arrays (rows of W, the arms innermost).
+    Pv, csv, xv, tauv = Pf.reshape((2, 7, W)), cs.reshape((4, W)), x.reshape((4, W)), tau.reshape((2, W))
+    per_arm = arms is None or not stateless  # a law or update reads the arm-major state
     alive = np.ones(B, dtype=np.bool_)
     _angles2(x, B, cs)
     for k in range(steps + 1):
         _law_pass(
             law, update, arms, stateless, k, dt, P3, qa, dqa, params, state, ref, work,
-            tau_a, chan, a0, B, alive, frames, failed, T,
+            tau_a, chan_a, Pv, csv, xv, tauv, chan, a0, B, alive, frames, failed, T,
         )  # fmt: skip
-        for i in range(2):
-            for a in range(B):
-                tau[i * W + a] = tau_a[a, i]
         _record2(
             Pf, baseb, x, tau, cs, B, TIP[k, :, a0:a1], Q[k, 0, a0:a1], Q[k, 1, a0:a1],
             DQ[k, 0, a0:a1], DQ[k, 1, a0:a1], TAU[k, 0, a0:a1], TAU[k, 1, a0:a1],
         )  # fmt: skip
         for j in range(width):
             for a in range(B):
-                CH[k, j, a0 + a] = chan[a, j]
+                CH[k, j, a0 + a] = chan[j, a]
         if k == steps:
             break
         _plant2(Pf, x, tau, cs, dtb, gb, mub, enforce, B, nxt)
@@ -460,9 +473,14 @@ def _run_block2(
                         frames[a0 + a] = k + 1
                         failed[a0 + a] = k
                         break
-            for i in range(2):
-                x[i * W + a] = qa[a, i] = nxt[i * W + a]
-                x[(2 + i) * W + a] = dqa[a, i] = nxt[(2 + i) * W + a]
+        for r in range(4):
+            for a in range(B):
+                x[r * W + a] = nxt[r * W + a]
+        if per_arm:
+            for a in range(B):
+                for i in range(2):
+                    qa[a, i] = x[i * W + a]
+                    dqa[a, i] = x[(2 + i) * W + a]
         _angles2(x, B, cs)
     for a in range(B):
         if alive[a]:
