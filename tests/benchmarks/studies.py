@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 from mujoco import rollout
 
+from skelarm import compiled
 from skelarm.compiled import sample_joint_reference_into
 from skelarm.config import load_toml
 from skelarm.integrators import CLAMP
@@ -56,7 +57,6 @@ from skelarm_study.batch import (
     BLOCK,
     _angles2,
     _block2_arrays,
-    _borrowed,
     _law_pass,
     _plant2,
     _record2,
@@ -122,9 +122,9 @@ def _law_part(
     # As the two-joint block loop runs it: per block and step, `_law_pass` (the law's
     # form over the block on the block's arms-innermost arrays, or the law per arm; the
     # checks, the times), the state and link angles held still.
-    P3, params, state, ref = _borrowed(P3), _borrowed(params), _borrowed(state), _borrowed(ref)
-    work, q, dq = _borrowed(work), _borrowed(q), _borrowed(dq)
-    tau_a, chan_a = _borrowed(tau_a), _borrowed(chan_a)
+    P3, params, state, ref = compiled.borrowed(P3), compiled.borrowed(params), compiled.borrowed(state), compiled.borrowed(ref)
+    work, q, dq = compiled.borrowed(work), compiled.borrowed(q), compiled.borrowed(dq)
+    tau_a, chan_a = compiled.borrowed(tau_a), compiled.borrowed(chan_a)
     count = q.shape[0]
     W = BLOCK
     frames = np.zeros(count, dtype=np.int64)
@@ -146,7 +146,7 @@ def _law_part(
 
 @numba.njit(nogil=True)
 def _reference_part(ref, work, dt, steps):
-    ref, work = _borrowed(ref), _borrowed(work)
+    ref, work = compiled.borrowed(ref), compiled.borrowed(work)
     count = work.shape[0]
     for a0 in range(0, count, BLOCK):
         for k in range(steps + 1):

@@ -49,6 +49,8 @@ __all__ = [
     "PLANT_COST",
     "UPDATE_SIGNATURE",
     "CompiledLaw",
+    "borrowed",
+    "prefetch_row",
     "choose_tier",
     "compiled_function",
     "inline_function",
@@ -114,6 +116,74 @@ inline_function = lazyjit.inline_kernel
 each caller (`skelarm.lazyjit.inline_kernel`), so passing it arrays costs nothing."""
 
 
+def borrowed(array: Any) -> Any:
+    """A view of ``array`` that holds no reference to its memory (a null meminfo, as
+    `numba.carray` makes), valid while the array's owner is alive; in Python, the array.
+
+    For compiled code that makes array views per arm and step, as a batched loop and a
+    law's block form (`CompiledLaw.arms`) do: a view of an owned array takes and drops
+    a reference each (a call outside the compiled code, an atomic operation), most of a
+    small law's cost; views of a borrowed array — and their views, inside an inlined
+    law — take none. Safe when the owner outlives the views (a function's arguments
+    while it runs) and nothing keeps a view beyond that. (Compiled, it is a numba
+    intrinsic, defined when the kernels materialize: refer to it as
+    ``skelarm.compiled.borrowed`` from compiled code.)
+    """
+    return array
+
+
+def prefetch_row(table: Any, row: int) -> None:
+    """Ask the cache for row ``row`` of a 2-D ``table`` ahead of its use (any row: a
+    hint, never a fault); in Python, nothing. For code reading many tables a row at a
+    time, as a batched loop's arms each sample their own reference: more streams than
+    the hardware prefetcher follows. (Compiled, a numba intrinsic, as `borrowed`.)"""
+
+
+def _define_intrinsics() -> None:
+    """Define `borrowed` and `prefetch_row` as numba intrinsics (when the kernels
+    materialize: importing this module imports no numba)."""
+    from llvmlite import ir
+    from numba.core import cgutils, types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def borrowed(typingctx: Any, array: Any) -> Any:
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            source = context.make_array(signature.args[0])(context, builder, value=args[0])
+            view = context.make_array(signature.return_type)(context, builder)
+            cgutils.copy_struct(view, source)
+            view.meminfo = cgutils.get_null_value(view.meminfo.type)
+            view.parent = cgutils.get_null_value(view.parent.type)
+            return view._getvalue()
+
+        return array(array), codegen
+
+    @intrinsic
+    def prefetch_row(typingctx: Any, table: Any, row: Any) -> Any:
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            array = context.make_array(signature.args[0])(context, builder, value=args[0])
+            stride = cgutils.unpack_tuple(builder, array.strides)[0]
+            start = builder.ptrtoint(array.data, stride.type)
+            address = builder.add(start, builder.mul(args[1], stride))
+            i32 = ir.IntType(32)
+            pointer = ir.IntType(8).as_pointer()
+            prototype = ir.FunctionType(ir.VoidType(), [pointer, i32, i32, i32])
+            fn = cgutils.get_or_insert_function(builder.module, prototype, "llvm.prefetch.p0")
+            # read, high locality, data cache: a hint, which never faults
+            builder.call(
+                fn, [builder.inttoptr(address, pointer), *(ir.Constant(i32, v) for v in (0, 3, 1))]
+            )
+            return context.get_dummy_value()
+
+        return types.void(table, types.int64), codegen
+
+    globals()["borrowed"] = borrowed
+    globals()["prefetch_row"] = prefetch_row
+
+
+lazyjit.on_materialize(_define_intrinsics)
+
+
 @compiled_function
 def no_update(t, dt, P, q, dq, params, state, ref, work):
     """The ``update`` of a law without internal state."""
@@ -157,6 +227,10 @@ def sample_joint_reference_into(ref, t, out, at):
     out[c] = _sample(ref, t, out[c], out, at, out, at + n, out, at + 2 * n)
 
 
+_AHEAD = 4
+"""Rows `_sample` asks the cache for ahead of the one it reads (`prefetch_row`)."""
+
+
 @inline_function
 def _sample(ref, t, hint, q_r, iq, dq_r, idq, ddq_r, iddq):
     """The sample at ``t`` into q_r[iq + i], q̇_r[idq + i], q̈_r[iddq + i] (separate
@@ -174,6 +248,9 @@ def _sample(ref, t, hint, q_r, iq, dq_r, idq, ddq_r, iddq):
             row += 1
     else:
         row = _find_row(ref, t)
+    # The rows a run moving forward reads a few steps on: a batched loop's arms each
+    # walk their own table, more streams than the hardware prefetcher follows.
+    prefetch_row(ref, row + _AHEAD)
     n = (ref.shape[1] - 1) // 3
     if row > last:  # after the table: the last value, at rest
         for i in range(n):

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 
+from skelarm import compiled
 from skelarm.compiled import compiled_function, inline_function, sample_joint_reference_into
 from skelarm.kernels import rnea_at, rnea_cs_at
 
@@ -176,10 +177,23 @@ def _computed_torque(t, P, cs, ic, q, dq, params, ref, work, tau, chan):
 
 # The laws over a block of arms (`skelarm.compiled.CompiledLaw.arms`), each law inlined:
 # the block's state, link angles, torques and channels have the arms innermost (rows
-# of length W), the law sees one arm's column of each (a strided view).
+# of length W), the law sees one arm's column of each (a strided view). The views are
+# of borrowed arrays (`skelarm.compiled.borrowed`): a view of an owned one costs a
+# reference count each way, per view, arm and step (the caller owns them all).
+@inline_function
+def _borrow(dt, P, cs, x, params, state, ref, work, tau, chan):
+    b = compiled.borrowed
+    return (
+        b(dt), b(P), b(cs), b(x), b(params), b(state), b(ref), b(work), b(tau), b(chan)
+    )
+
+
 @compiled_function
 def joint_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
     """`joint_pd_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1) at k·dt."""
+    dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
+        dt, P, cs, x, params, state, ref, work, tau, chan
+    )
     n = tau.shape[0]
     for a in range(count):
         i = a0 + a
@@ -192,6 +206,9 @@ def joint_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, coun
 @compiled_function
 def inverse_dynamics_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
     """`inverse_dynamics_pd_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1)."""
+    dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
+        dt, P, cs, x, params, state, ref, work, tau, chan
+    )
     n = tau.shape[0]
     for a in range(count):
         i = a0 + a
@@ -205,6 +222,9 @@ def inverse_dynamics_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, cha
 def computed_torque_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
     """`computed_torque_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1),
     on the link angles' cosines and sines ``cs`` the block loop computed for its plant."""
+    dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
+        dt, P, cs, x, params, state, ref, work, tau, chan
+    )
     n = tau.shape[0]
     for a in range(count):
         i = a0 + a

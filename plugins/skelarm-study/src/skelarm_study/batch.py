@@ -30,8 +30,6 @@ from typing import Any, NamedTuple
 
 import numba
 import numpy as np
-from numba.core import cgutils
-from numba.extending import intrinsic
 
 from skelarm import compiled
 from skelarm.batched import link_angles_soa, step2, step_soa, tip_soa, workspace
@@ -67,30 +65,6 @@ def offers_law(controller: Controller) -> bool:
 # --------------------------------------------------------------------------------------
 # The compiled block loop
 # --------------------------------------------------------------------------------------
-@intrinsic
-def _borrowed(typingctx, array):
-    """A view of ``array`` that holds no reference to its memory (a null meminfo, as
-    `numba.carray` makes), valid while the array's owner is alive.
-
-    The block loop calls a law and an update per arm and step with ten array views;
-    views of an owned array take and drop a reference each (an atomic operation
-    outside the loop's code, twice per view and call: most of a small law's cost).
-    Views of a borrowed array — and their views, inside the law — take none. Safe
-    here: the owners are the block's arguments, alive for the whole call, and a
-    compiled law keeps nothing between calls outside the arrays it is given.
-    """
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        source = context.make_array(signature.args[0])(context, builder, value=args[0])
-        view = context.make_array(signature.return_type)(context, builder)
-        cgutils.copy_struct(view, source)
-        view.meminfo = cgutils.get_null_value(view.meminfo.type)
-        view.parent = cgutils.get_null_value(view.parent.type)
-        return view._getvalue()
-
-    return array(array), codegen
-
-
 def _block_scratch(group: Group, a0: int, a1: int) -> tuple[np.ndarray, ...]:
     """The arm-major arrays the block loop lends the laws, owned by its caller: q, q̇
     (from the initial state), the next q, q̇, τ, the channels, a zero tip force."""
@@ -210,21 +184,21 @@ def _run_block(
     arrays_step = integrator == SEMI_IMPLICIT_EULER and limits <= CLAMP
     enforce = np.full(B, limits == CLAMP)
     ws = workspace(n, B)
-    # The arrays the law and update see, per arm, as borrowed views (see `_borrowed`):
+    # The arrays the law and update see, per arm, as borrowed views (`skelarm.compiled.borrowed`):
     # their owners (the arguments, `scratch` included) outlive this call.
-    P3 = _borrowed(P3)  # type: ignore[call-arg]  # an intrinsic: numba passes typingctx
-    g3 = _borrowed(g3)
-    mu3 = _borrowed(mu3)
-    params = _borrowed(params)
-    state = _borrowed(state)
-    ref = _borrowed(ref)
-    work = _borrowed(work)
-    qa = _borrowed(scratch[0])  # arm-major state, what a per-arm law and update read
-    dqa = _borrowed(scratch[1])
-    qa_next = _borrowed(scratch[2])
-    dqa_next = _borrowed(scratch[3])
-    tau_a = _borrowed(scratch[4])
-    chan_a = _borrowed(scratch[5])
+    P3 = compiled.borrowed(P3)
+    g3 = compiled.borrowed(g3)
+    mu3 = compiled.borrowed(mu3)
+    params = compiled.borrowed(params)
+    state = compiled.borrowed(state)
+    ref = compiled.borrowed(ref)
+    work = compiled.borrowed(work)
+    qa = compiled.borrowed(scratch[0])  # arm-major state, what a per-arm law and update read
+    dqa = compiled.borrowed(scratch[1])
+    qa_next = compiled.borrowed(scratch[2])
+    dqa_next = compiled.borrowed(scratch[3])
+    tau_a = compiled.borrowed(scratch[4])
+    chan_a = compiled.borrowed(scratch[5])
     # Arms innermost: the state (q, then q̇), what the plant advances and a block law
     # reads, the link angles' cosines and sines, the torques, the channels.
     x = np.empty((2 * n, B))
@@ -238,7 +212,7 @@ def _run_block(
     chan = np.zeros((chan_a.shape[1], B))
     tip = np.empty((2, B))
     zero2 = np.zeros((2, B))
-    zero = _borrowed(scratch[6])[0]
+    zero = compiled.borrowed(scratch[6])[0]
     alive = np.ones(B, dtype=np.bool_)
     for k in range(steps + 1):
         link_angles_soa(x[:n], cs[:n], cs[n:])
@@ -434,16 +408,16 @@ def _run_block2(
     nxt = np.zeros(4 * W)
     tau = np.zeros(2 * W)
     cs = np.zeros(4 * W)  # the link angles' cosines and sines: rows c0, c1, s0, s1
-    # The arrays the law and update see, per arm, as borrowed views (see `_borrowed`).
-    P3 = _borrowed(P3)  # type: ignore[call-arg]  # an intrinsic: numba passes typingctx
-    params = _borrowed(params)
-    state = _borrowed(state)
-    ref = _borrowed(ref)
-    work = _borrowed(work)
-    qa = _borrowed(scratch[0])  # arm-major state, what a per-arm law and update read
-    dqa = _borrowed(scratch[1])
-    tau_a = _borrowed(scratch[4])
-    chan_a = _borrowed(scratch[5])
+    # The arrays the law and update see, per arm, as borrowed views (`skelarm.compiled.borrowed`).
+    P3 = compiled.borrowed(P3)
+    params = compiled.borrowed(params)
+    state = compiled.borrowed(state)
+    ref = compiled.borrowed(ref)
+    work = compiled.borrowed(work)
+    qa = compiled.borrowed(scratch[0])  # arm-major state, what a per-arm law and update read
+    dqa = compiled.borrowed(scratch[1])
+    tau_a = compiled.borrowed(scratch[4])
+    chan_a = compiled.borrowed(scratch[5])
     chan = np.zeros((chan_a.shape[1], W))
     # A block law's views of the flat block arrays (rows of W, the arms innermost).
     Pv, csv, xv, tauv = Pf.reshape((2, 7, W)), cs.reshape((4, W)), x.reshape((4, W)), tau.reshape((2, W))
