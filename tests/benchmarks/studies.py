@@ -122,7 +122,12 @@ def _law_part(
     # As the two-joint block loop runs it: per block and step, `_law_pass` (the law's
     # form over the block on the block's arms-innermost arrays, or the law per arm; the
     # checks, the times), the state and link angles held still.
-    P3, params, state, ref = compiled.borrowed(P3), compiled.borrowed(params), compiled.borrowed(state), compiled.borrowed(ref)
+    P3, params, state, ref = (
+        compiled.borrowed(P3),
+        compiled.borrowed(params),
+        compiled.borrowed(state),
+        compiled.borrowed(ref),
+    )
     work, q, dq = compiled.borrowed(work), compiled.borrowed(q), compiled.borrowed(dq)
     tau_a, chan_a = compiled.borrowed(tau_a), compiled.borrowed(chan_a)
     count = q.shape[0]

@@ -1,5 +1,7 @@
 """The public compiled kernels can be called from user numba code and match the wrappers."""
 
+import math
+
 import numba
 import numpy as np
 
@@ -58,3 +60,27 @@ def test_rnea_at_is_rnea_work_into_at_offsets_bit_for_bit():
         assert np.array_equal(got, expected)
         assert np.array_equal(flat[: 4 * n + 2], np.concatenate([[9.0], q, [9.0], dq, ddq, mu]))
         assert flat[iw - 1] == 9.0 and flat[iw + 7 * n] == 9.0  # scratch stays in its place
+
+
+def test_rnea_cs_at_on_the_link_angles_is_rnea_at_bit_for_bit():
+    # The cosines and sines of the absolute link angles, summed as RNEA sums them, at an
+    # offset into one flat array: the torques rnea_at computes from q, bit for bit.
+    rng = np.random.default_rng(6)
+    model = ArmModel.from_links([1.0, 0.5, 0.7], [1.0, 2.0, 0.5], [0.1, 0.2, 0.05])
+    n = 3
+    for _ in range(20):
+        q, dq, ddq, mu = (rng.normal(size=n) for _ in range(4))
+        g, f_tip = rng.normal(size=2), rng.normal(size=2)
+        expected = np.empty(n)
+        kernels.rnea_at(
+            model.packed, q, 0, dq, 0, ddq, 0, g[0], g[1], f_tip[0], f_tip[1], mu, 0,
+            np.empty(7 * n), 0, expected,
+        )  # fmt: skip
+        theta = np.cumsum(q)  # 0.0 + q1, then + q2, …: the same sums in the same order
+        cs = np.concatenate([[9.0], [math.cos(v) for v in theta], [math.sin(v) for v in theta]])
+        got = np.empty(n)
+        kernels.rnea_cs_at(
+            model.packed, cs, 1, dq, 0, ddq, 0, g[0], g[1], f_tip[0], f_tip[1], mu, 0,
+            np.empty(7 * n), 0, got,
+        )  # fmt: skip
+        assert np.array_equal(got, expected)

@@ -186,6 +186,37 @@ def test_a_laws_block_form_and_the_law_per_arm_give_the_same_frames(
             np.testing.assert_array_equal(getattr(with_form, name), getattr(per_arm, name))
 
 
+def test_three_joint_trackers_batched_equal_single_runs_bit_for_bit(
+    plugins: Registry, base: dict[str, Any]
+) -> None:
+    # The general block loop (any joint count): the trackers' block forms outside their
+    # two-joint branch, and the law per arm, give the single runs' logs.
+    from skelarm_study.batch import batch_groups, pack, run_batched, run_group
+    from skelarm_study.engine import run_single
+
+    base["skeleton"]["link"][1]["length"] = 0.5
+    base["skeleton"]["link"].append(
+        {"length": 0.4, "mass": 0.5, "inertia": 0.02, "com": [0.2, 0.0]}
+    )
+    base["initial"]["q"] = [30.0, 40.0, 30.0]
+    base["simulator"]["gravity"] = [0.0, -9.81]
+    study = study_from_config({"scenario": base, "grid": LAW_GRID}, source="s.toml")
+    scenarios = {run: study.scenario(run) for run in range(len(study))}
+    batched = run_batched(scenarios)
+    assert sorted(batched) == list(range(len(study)))
+    for run in range(len(study)):
+        status, log = run_single(study.scenario(run))
+        assert batched[run][0] == status == "ok"
+        assert log is not None
+        assert compare_logs(log, batched[run][1]) == [], study.values(run)
+    for _, arms in batch_groups(scenarios):
+        with_form, per_arm = pack(arms), pack(arms)._replace(arms=None)
+        run_group(with_form)
+        run_group(per_arm)
+        for name in ("T", "Q", "DQ", "TAU", "TIP", "CH", "frames", "failed"):
+            np.testing.assert_array_equal(getattr(with_form, name), getattr(per_arm, name))
+
+
 @pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
 def test_batched_divergence_keeps_the_frames_and_time_of_the_single_run(
     plugins: Registry, make_study: Any

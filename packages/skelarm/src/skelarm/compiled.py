@@ -50,12 +50,12 @@ __all__ = [
     "UPDATE_SIGNATURE",
     "CompiledLaw",
     "borrowed",
-    "prefetch_row",
     "choose_tier",
     "compiled_function",
     "inline_function",
     "joint_reference_table",
     "no_update",
+    "prefetch_row",
     "run_compiled",
     "sample_joint_reference",
     "sample_joint_reference_from",
@@ -132,15 +132,8 @@ def borrowed(array: Any) -> Any:
     return array
 
 
-def prefetch_row(table: Any, row: int) -> None:
-    """Ask the cache for row ``row`` of a 2-D ``table`` ahead of its use (any row: a
-    hint, never a fault); in Python, nothing. For code reading many tables a row at a
-    time, as a batched loop's arms each sample their own reference: more streams than
-    the hardware prefetcher follows. (Compiled, a numba intrinsic, as `borrowed`.)"""
-
-
 def _define_intrinsics() -> None:
-    """Define `borrowed` and `prefetch_row` as numba intrinsics (when the kernels
+    """Define `borrowed` and the intrinsic of `prefetch_row` (when the kernels
     materialize: importing this module imports no numba)."""
     from llvmlite import ir
     from numba.core import cgutils, types
@@ -159,7 +152,7 @@ def _define_intrinsics() -> None:
         return array(array), codegen
 
     @intrinsic
-    def prefetch_row(typingctx: Any, table: Any, row: Any) -> Any:
+    def prefetch(typingctx: Any, table: Any, row: Any) -> Any:
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
             array = context.make_array(signature.args[0])(context, builder, value=args[0])
             stride = cgutils.unpack_tuple(builder, array.strides)[0]
@@ -178,10 +171,23 @@ def _define_intrinsics() -> None:
         return types.void(table, types.int64), codegen
 
     globals()["borrowed"] = borrowed
-    globals()["prefetch_row"] = prefetch_row
+    globals()["_prefetch"] = prefetch
 
 
 lazyjit.on_materialize(_define_intrinsics)
+
+
+def _no_prefetch(table: Any, row: int) -> None:
+    """`prefetch_row` in an interpreted run: nothing to ask."""
+
+
+@lazyjit.kernel(interpreted=_no_prefetch)
+def prefetch_row(table, row):
+    """Ask the cache for row ``row`` of a 2-D ``table`` ahead of its use (any row: a
+    hint, which never faults); interpreted, nothing. For code reading many tables a row
+    at a time, as a batched loop's arms each sample their own reference: more streams
+    than the hardware prefetcher follows."""
+    _prefetch(table, row)  # type: ignore[name-defined]  # noqa: F821  (an intrinsic, above)
 
 
 @compiled_function
@@ -401,12 +407,16 @@ class CompiledLaw:
 
     ``arms`` (optional) is ``law`` over a block of arms, for a batched loop (e.g.
     `skelarm_study`): a ``@compiled_function``
-    ``arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count)`` calling
+    ``arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count)`` calling
     ``law`` (an `inline_function`, so it is inlined) for arms a0 … a0 + count − 1 at
-    t = k·dt[arm], with ``P``, ``params``, ``state``, ``ref``, ``work`` and ``dt``
-    indexed by the arm, ``q``, ``dq``, ``tau``, ``chan`` by the block's row (a − a0):
-    one call per block and step instead of one per arm, whose cost is most of a small
-    law's.
+    t = k·dt[arm]. ``dt``, ``params``, ``state``, ``ref``, ``work`` are indexed by the
+    arm; the block's arrays have the arms innermost, column c = arm − a0 being that
+    arm's: ``P`` (n, 7, W) the models, ``cs`` (2n, W) the cosines then the sines of
+    the absolute link angles at the state (what the plant and a law at q share), ``x``
+    (2n, W) the state q then q̇, and the outputs ``tau`` (n, W) and ``chan``
+    (width, W). Column views (``x[:n, c]``) are the law's arrays; views of arrays made
+    per arm and step should be of `borrowed` arrays. One call per block and step
+    instead of one per arm, whose cost is most of a small law's.
 
     The controller's Python `control`/`update` should call `control`/`advance`, so the
     Python loop and the compiled loop run the same law.

@@ -34,7 +34,10 @@ all call these same functions: the first two call the law as a compiled function
 the batched loop calls its ``_arms`` form (`skelarm.compiled.CompiledLaw.arms`), the
 law over a block of arms, into which the law itself is inlined (each law is an
 `inline_function`, compiled alone too): a call per arm and step of a law taking ten
-arrays costs as much as the two-link law's own arithmetic.
+arrays costs as much as the two-link law's own arithmetic. Computed torque is split
+for it: `_computed_torque` is the law at given cosines and sines of the link angles,
+which the single-run law computes (`_link_angles`, as RNEA would) and the block form
+takes from the batched loop's plant (the same values: its torques are the same bits).
 """
 
 from __future__ import annotations
@@ -183,9 +186,33 @@ def _computed_torque(t, P, cs, ic, q, dq, params, ref, work, tau, chan):
 @inline_function
 def _borrow(dt, P, cs, x, params, state, ref, work, tau, chan):
     b = compiled.borrowed
+    return (b(dt), b(P), b(cs), b(x), b(params), b(state), b(ref), b(work), b(tau), b(chan))
+
+
+@inline_function
+def _two_joints(P, cs, x, ref, tau, chan):
+    """Whether a block's arrays are a two-joint tracker's. Tested as a branch around
+    the loop over the arms: inside it the compiler knows every array length the law
+    reads, so it unrolls the law's loops over the joints (the same code, unrolled)."""
     return (
-        b(dt), b(P), b(cs), b(x), b(params), b(state), b(ref), b(work), b(tau), b(chan)
+        P.shape[0] == 2
+        and cs.shape[0] == 4
+        and x.shape[0] == 4
+        and ref.shape[2] == 7
+        and tau.shape[0] == 2
+        and chan.shape[0] == 4
     )
+
+
+@inline_function
+def _joint_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count):
+    n = tau.shape[0]
+    for a in range(count):
+        i = a0 + a
+        joint_pd_law(
+            k * dt[i], P[:, :, a], x[:n, a], x[n:, a], params[i], state[i], ref[i], work[i],
+            tau[:, a], chan[:, a],
+        )  # fmt: skip
 
 
 @compiled_function
@@ -194,10 +221,18 @@ def joint_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, coun
     dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
         dt, P, cs, x, params, state, ref, work, tau, chan
     )
+    if _two_joints(P, cs, x, ref, tau, chan):
+        _joint_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+    else:
+        _joint_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+
+
+@inline_function
+def _inverse_dynamics_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count):
     n = tau.shape[0]
     for a in range(count):
         i = a0 + a
-        joint_pd_law(
+        inverse_dynamics_pd_law(
             k * dt[i], P[:, :, a], x[:n, a], x[n:, a], params[i], state[i], ref[i], work[i],
             tau[:, a], chan[:, a],
         )  # fmt: skip
@@ -209,12 +244,20 @@ def inverse_dynamics_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, cha
     dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
         dt, P, cs, x, params, state, ref, work, tau, chan
     )
+    if _two_joints(P, cs, x, ref, tau, chan):
+        _inverse_dynamics_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+    else:
+        _inverse_dynamics_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+
+
+@inline_function
+def _computed_torque_columns(k, dt, P, cs, x, params, ref, work, tau, chan, a0, count):
     n = tau.shape[0]
     for a in range(count):
         i = a0 + a
-        inverse_dynamics_pd_law(
-            k * dt[i], P[:, :, a], x[:n, a], x[n:, a], params[i], state[i], ref[i], work[i],
-            tau[:, a], chan[:, a],
+        _computed_torque(
+            k * dt[i], P[:, :, a], cs[:, a], 0, x[:n, a], x[n:, a], params[i], ref[i],
+            work[i], tau[:, a], chan[:, a],
         )  # fmt: skip
 
 
@@ -225,10 +268,7 @@ def computed_torque_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a
     dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
         dt, P, cs, x, params, state, ref, work, tau, chan
     )
-    n = tau.shape[0]
-    for a in range(count):
-        i = a0 + a
-        _computed_torque(
-            k * dt[i], P[:, :, a], cs[:, a], 0, x[:n, a], x[n:, a], params[i], ref[i],
-            work[i], tau[:, a], chan[:, a],
-        )  # fmt: skip
+    if _two_joints(P, cs, x, ref, tau, chan):
+        _computed_torque_columns(k, dt, P, cs, x, params, ref, work, tau, chan, a0, count)
+    else:
+        _computed_torque_columns(k, dt, P, cs, x, params, ref, work, tau, chan, a0, count)

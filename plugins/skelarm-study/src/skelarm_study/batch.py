@@ -8,7 +8,10 @@ compiled and releases the GIL). Within a block:
 
 * the controller's own law and update functions are called for each arm with that
   arm's arrays — the very functions the compiled single run and the Python
-  ``control()`` call, so a law exists once;
+  ``control()`` call, so a law exists once — or the law's form over a block
+  (`skelarm.compiled.CompiledLaw.arms`), one call on the block's arms-innermost state,
+  link-angle cosines and sines (the plant's, computed once per step), torques and
+  channels;
 * the plant advances every arm at once with the arms innermost (structure of arrays,
   `skelarm.batched`) for the semi-implicit Euler step (hard stops or none); other
   integrators and limit models step each arm with the kernel's ``plant_step``.
@@ -420,7 +423,12 @@ def _run_block2(
     chan_a = compiled.borrowed(scratch[5])
     chan = np.zeros((chan_a.shape[1], W))
     # A block law's views of the flat block arrays (rows of W, the arms innermost).
-    Pv, csv, xv, tauv = Pf.reshape((2, 7, W)), cs.reshape((4, W)), x.reshape((4, W)), tau.reshape((2, W))
+    Pv, csv, xv, tauv = (
+        Pf.reshape((2, 7, W)),
+        cs.reshape((4, W)),
+        x.reshape((4, W)),
+        tau.reshape((2, W)),
+    )
     per_arm = arms is None or not stateless  # a law or update reads the arm-major state
     alive = np.ones(B, dtype=np.bool_)
     _angles2(x, B, cs)
