@@ -94,7 +94,7 @@ _jit = kernel
 @_jit
 def _derivative_scratch(n):
     """Floats of `_rnea_derivatives`' scratch."""
-    return 6 * n + 12 * n * n + 16 * n
+    return 6 * n + 4 * n * n + 10 * n
 
 
 @_jit
@@ -104,11 +104,10 @@ def _derivative_views(tmp, n):
     Carved once per linearisation, not per stage: a reshape costs as much as a stage's
     arithmetic on a two-link arm.
     """
-    T = 2 * n
     return (
         tmp[: 6 * n].reshape((3, n, 2)),
-        tmp[6 * n : 6 * n + 6 * n * T].reshape((3, n, 2, T)),
-        tmp[6 * n + 6 * n * T : 6 * n + 6 * n * T + 8 * T].reshape((8, T)),
+        tmp[6 * n : 6 * n + 4 * n * n].reshape((4, n, n)),
+        tmp[6 * n + 4 * n * n : 16 * n + 4 * n * n].reshape((10, n)),
     )
 
 
@@ -116,25 +115,33 @@ def _derivative_views(tmp, n):
 def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
     """∂τ/∂(q, q̇) of the planar RNEA at fixed q̈ (forward mode), dtau shape (n, 2n).
 
-    Mirrors `skelarm.dynamics._rnea_kernel` line by line (with f_tip = 0); every
-    scalar carries a tangent row over the 2n directions (q_1…q_n, q̇_1…q̇_n).
-    ``views``: `_derivative_views` (no allocation: it dominates on short arms).
+    Mirrors `skelarm.dynamics._rnea_kernel` line by line (with f_tip = 0), every scalar
+    carrying its tangents along q_j and q̇_j — only those that can be non-zero. On a
+    planar chain ∂θ_i/∂q_j = ∂ω_i/∂q̇_j = 1 for j ≤ i and 0 otherwise, so link i's
+    vectors r_i, s_i turn by (−y, x) along every q_j with j ≤ i and not at all along
+    the others, and ω_i² grows by 2ω_i along every q̇_j with j ≤ i: the tangents of
+    r, s and ω² need no storage, and a term that would multiply an identically zero
+    tangent is left out (which changes no result: adding ±0 or multiplying by 1 is
+    exact). ``views``: `_derivative_views` (no allocation: it dominates on short arms).
     """
     n = q.shape[0]
-    T = 2 * n
-    vals, tangents, acc_t = views
+    vals, dag, acc_t = views
     ag = vals[0]
     r = vals[1]
     s = vals[2]
-    # Every tangent entry is written before it is read; the accumulators start at 0.
-    dag = tangents[0]
-    dr = tangents[1]
-    ds = tangents[2]
+    # dag[0..1][i, j]: link i's COM acceleration (x, y) along q_j, dag[2..3] along q̇_j
+    # (written for j ≤ i; zero for j > i, never read). acc_t rows: the joint
+    # acceleration's tangents along q_j (x, y) and q̇_j (x, y), then the child force's
+    # (x, y) and the moment's tangents along q_j, then along q̇_j.
+    dagq_x = dag[0]
+    dagq_y = dag[1]
+    dagv_x = dag[2]
+    dagv_y = dag[3]
     acc_t[:, :] = 0.0
-    dtheta = acc_t[0]
-    domega = acc_t[1]
-    dw2 = acc_t[2]
-    dap = acc_t[3:5]
+    dapq_x = acc_t[0]
+    dapq_y = acc_t[1]
+    dapv_x = acc_t[2]
+    dapv_y = acc_t[3]
     theta = 0.0
     omega = 0.0
     acc = 0.0
@@ -144,8 +151,6 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
         theta += q[i]
         omega += dq[i]
         acc += ddq[i]
-        dtheta[i] = 1.0
-        domega[n + i] = 1.0
         c = math.cos(theta)
         sn = math.sin(theta)
         rx = P[i, 0] * c
@@ -153,16 +158,18 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
         sx = P[i, 3] * c - P[i, 4] * sn
         sy = P[i, 3] * sn + P[i, 4] * c
         w2 = omega * omega
-        for t in range(T):
-            dw2[t] = 2.0 * omega * domega[t]
-            dr[i, 0, t] = -ry * dtheta[t]
-            dr[i, 1, t] = rx * dtheta[t]
-            ds[i, 0, t] = -sy * dtheta[t]
-            ds[i, 1, t] = sx * dtheta[t]
-            dag[i, 0, t] = dap[0, t] - acc * ds[i, 1, t] - dw2[t] * sx - w2 * ds[i, 0, t]
-            dag[i, 1, t] = dap[1, t] + acc * ds[i, 0, t] - dw2[t] * sy - w2 * ds[i, 1, t]
-            dap[0, t] += -acc * dr[i, 1, t] - dw2[t] * rx - w2 * dr[i, 0, t]
-            dap[1, t] += acc * dr[i, 0, t] - dw2[t] * ry - w2 * dr[i, 1, t]
+        w2d = 2.0 * omega  # ∂ω²/∂q̇_j, j ≤ i
+        for j in range(i + 1):
+            # Along q_j: ∂r = (−ry, rx), ∂s = (−sy, sx), ∂ω² = 0.
+            dagq_x[i, j] = dapq_x[j] - acc * sx + w2 * sy
+            dagq_y[i, j] = dapq_y[j] - acc * sy - w2 * sx
+            dapq_x[j] += -acc * rx + w2 * ry
+            dapq_y[j] += -acc * ry - w2 * rx
+            # Along q̇_j: ∂r = ∂s = 0, ∂ω² = 2ω.
+            dagv_x[i, j] = dapv_x[j] - w2d * sx
+            dagv_y[i, j] = dapv_y[j] - w2d * sy
+            dapv_x[j] -= w2d * rx
+            dapv_y[j] -= w2d * ry
         ag[i, 0] = apx - acc * sy - w2 * sx
         ag[i, 1] = apy + acc * sx - w2 * sy
         apx += -acc * ry - w2 * rx
@@ -173,34 +180,49 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
         s[i, 1] = sy
     fx = 0.0
     fy = 0.0
-    dfx = acc_t[5]
-    dfy = acc_t[6]
-    dm = acc_t[7]
+    dfq_x = acc_t[4]
+    dfq_y = acc_t[5]
+    dmq = acc_t[6]
+    dfv_x = acc_t[7]
+    dfv_y = acc_t[8]
+    dmv = acc_t[9]
     for i in range(n - 1, -1, -1):
         mass = P[i, 1]
         fix = mass * ag[i, 0] + fx
         fiy = mass * ag[i, 1] + fy
-        dx = r[i, 0] - s[i, 0]
-        dy = r[i, 1] - s[i, 1]
-        for t in range(T):
-            dfix = mass * dag[i, 0, t] + dfx[t]
-            dfiy = mass * dag[i, 1, t] + dfy[t]
-            ddx = dr[i, 0, t] - ds[i, 0, t]
-            ddy = dr[i, 1, t] - ds[i, 1, t]
-            dm[t] += (
-                ds[i, 0, t] * fiy
-                + s[i, 0] * dfiy
-                - ds[i, 1, t] * fix
-                - s[i, 1] * dfix
-                + ddx * fy
-                + dx * dfy[t]
-                - ddy * fx
-                - dy * dfx[t]
-            )
-            dfx[t] = dfix
-            dfy[t] = dfiy
-        for t in range(T):
-            dtau[i, t] = dm[t]
+        sx = s[i, 0]
+        sy = s[i, 1]
+        dx = r[i, 0] - sx
+        dy = r[i, 1] - sy
+        # ∂(r − s) along q_j (j ≤ i) is (−dy, dx): the moment's terms in it are
+        # −dy·fy and dx·fx (rounded as (−ry) − (−sy) and rx − sx would be).
+        ddx = -dy
+        for j in range(n):
+            if j <= i:  # along q_j, j ≤ i: link i's vectors turn
+                dfix = mass * dagq_x[i, j] + dfq_x[j]
+                dfiy = mass * dagq_y[i, j] + dfq_y[j]
+                dmq[j] += (
+                    -sy * fiy
+                    + sx * dfiy
+                    - sx * fix
+                    - sy * dfix
+                    + ddx * fy
+                    + dx * dfq_y[j]
+                    - dx * fx
+                    - dy * dfq_x[j]
+                )
+                dfq_x[j] = dfix
+                dfq_y[j] = dfiy
+                dfix = mass * dagv_x[i, j] + dfv_x[j]
+                dfiy = mass * dagv_y[i, j] + dfv_y[j]
+                dmv[j] += sx * dfiy - sy * dfix + dx * dfv_y[j] - dy * dfv_x[j]
+                dfv_x[j] = dfix
+                dfv_y[j] = dfiy
+            else:  # j > i: link i's own accelerations and vectors do not move
+                dmq[j] += sx * dfq_y[j] - sy * dfq_x[j] + dx * dfq_y[j] - dy * dfq_x[j]
+                dmv[j] += sx * dfv_y[j] - sy * dfv_x[j] + dx * dfv_y[j] - dy * dfv_x[j]
+            dtau[i, j] = dmq[j]
+            dtau[i, n + j] = dmv[j]
         dtau[i, n + i] += friction[i]
         fx = fix
         fy = fiy
@@ -209,7 +231,7 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
 @_jit
 def _jacobian_scratch(n):
     """Floats of `_dynamics_jacobians`' scratch."""
-    return 3 * n * n + 2 * n + _derivative_scratch(n)
+    return 4 * n * n + 2 * n + _derivative_scratch(n)
 
 
 @_jit
@@ -218,41 +240,43 @@ def _jacobian_views(tmp, n):
     return (
         tmp[: n * n].reshape((n, n)),
         tmp[n * n : 3 * n * n].reshape((n, 2 * n)),
-        tmp[3 * n * n : 3 * n * n + n],
-        tmp[3 * n * n + n : 3 * n * n + 2 * n],
-        _derivative_views(tmp[3 * n * n + 2 * n :], n),
+        tmp[3 * n * n : 4 * n * n].reshape((n, n)),
+        tmp[4 * n * n : 4 * n * n + n],
+        tmp[4 * n * n + n : 4 * n * n + 2 * n],
+        _derivative_views(tmp[4 * n * n + 2 * n :], n),
     )
 
 
 @_jit
-def _dynamics_jacobians(P, q, dq, ddq, g, friction, Aq, Adq, B, views):
-    """∂q̈/∂q (Aq), ∂q̈/∂q̇ (Adq), ∂q̈/∂τ = M⁻¹ (B) of forward dynamics at (q, q̇) and its
-    acceleration q̈ (from the rollout), each (n, n); ``views``: `_jacobian_views`.
+def _dynamics_jacobians(P, q, dq, ddq, g, friction, scale, JA, JB, views):
+    """``scale`` times the Jacobians of forward dynamics at (q, q̇) and its acceleration
+    q̈ (from the rollout): JA (n, 2n) = [∂q̈/∂q, ∂q̈/∂q̇], JB (n, n) = ∂q̈/∂τ = M⁻¹
+    (scale 1: the Jacobians; the step dt: the velocity rows of the linearised
+    semi-implicit Euler step, `_linearize`). ``views``: `_jacobian_views`.
     """
     n = q.shape[0]
-    M, dtau, b, x, derivative_views = views
+    M, dtau, Minv, b, x, derivative_views = views
     _mass_matrix_kernel(P, q, M)
     if not _cholesky_factor(M, n):
-        Aq[:, :] = np.nan
-        Adq[:, :] = np.nan
-        B[:, :] = np.nan
+        JA[:, :] = np.nan
+        JB[:, :] = np.nan
         return
-    # M q̈ + h(q, q̇) = τ holds identically, so ∂q̈/∂x = −M⁻¹ ∂ID/∂x at the current q̈.
+    # M⁻¹ column by column, then ∂q̈/∂x = −M⁻¹ ∂ID/∂x at the current q̈ (M q̈ + h(q, q̇)
+    # = τ holds identically): n substitutions and a product, not 3n substitutions.
     _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, derivative_views)
-    for j in range(3 * n):
+    for j in range(n):
         for i in range(n):
-            if j < 2 * n:
-                b[i] = -dtau[i, j]
-            else:
-                b[i] = 1.0 if i == j - 2 * n else 0.0
+            b[i] = 1.0 if i == j else 0.0
         _cholesky_substitute(M, n, b, x)
         for i in range(n):
-            if j < n:
-                Aq[i, j] = x[i]
-            elif j < 2 * n:
-                Adq[i, j - n] = x[i]
-            else:
-                B[i, j - 2 * n] = x[i]
+            Minv[i, j] = x[i]
+            JB[i, j] = scale * x[i]
+    for i in range(n):
+        for j in range(2 * n):
+            v = 0.0
+            for c in range(n):
+                v -= Minv[i, c] * dtau[c, j]
+            JA[i, j] = scale * v
 
 
 # --------------------------------------------------------------------------------------
@@ -432,9 +456,8 @@ def _gauss_newton_system(
     gx = np.empty(2 * n)
     Wx = np.empty((2 * n, 2 * n))
     T = np.empty((2 * n, m_all))
-    Aq = np.empty((n, n))
-    Adq = np.empty((n, n))
-    B = np.empty((n, n))
+    JA = np.empty((n, 2 * n))
+    JB = np.empty((n, n))
     col = np.empty(2 * n)
     for a in range(m_all):
         grad[a] = 0.0
@@ -467,13 +490,13 @@ def _gauss_newton_system(
                         H[a, b] += v
         if k == N:
             break
-        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, Aq, Adq, B, jviews)
+        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, 1.0, JA, JB, jviews)
         for a in range(m):
-            # Column a of S_{k+1}: q̇' = q̇ + dt (Aq q + Adq q̇);  q' = q + dt q̇'.
+            # Column a of S_{k+1}: q̇' = q̇ + dt (∂q̈/∂q q + ∂q̈/∂q̇ q̇);  q' = q + dt q̇'.
             for i in range(n):
                 v = 0.0
                 for j in range(n):
-                    v += Aq[i, j] * S[j, a] + Adq[i, j] * S[n + j, a]
+                    v += JA[i, j] * S[j, a] + JA[i, n + j] * S[n + j, a]
                 col[n + i] = S[n + i, a] + dt * v
             for i in range(n):
                 S[n + i, a] = col[n + i]
@@ -481,7 +504,7 @@ def _gauss_newton_system(
         for j in range(n):
             a = m + j
             for i in range(n):
-                S[n + i, a] = dt * B[i, j]
+                S[n + i, a] = dt * JB[i, j]
                 S[i, a] = dt * S[n + i, a]
     # Torque terms: w_τ‖τ_k‖² and the chain of differences w_Δτ‖τ_k − τ_{k−1}‖².
     for k in range(N):
@@ -520,17 +543,17 @@ def _linearize(
 ):  # fmt: skip
     """Per-stage derivatives of the problem at U (the Riccati solver's input).
 
-    A[k] (2n, 2n), B[k] (2n, n): x_{k+1} = A x_k + B τ_k to first order (the
-    semi-implicit Euler step of the exact dynamics Jacobians); lx[k], Wx[k]: gradient
-    and GN Hessian of the state terms of stage k ≥ 1; gu[k]: gradient of stage k's
-    torque terms in τ_k (w_τ and the Δτ term with τ_{k−1}); qp[k]: the latter's
-    gradient in τ_{k−1} (k ≥ 1).
+    The semi-implicit Euler step, to first order: δq̇_{k+1} = A_k δx_k + B_k δτ_k and
+    δq_{k+1} = δq_k + dt δq̇_{k+1}, with A[k] (n, 2n) = [dt ∂q̈/∂q, I + dt ∂q̈/∂q̇] and
+    B[k] (n, n) = dt M⁻¹ (the exact dynamics Jacobians). Only the velocity rows are
+    kept: the position rows of the full (2n, 2n) state matrix are the identity plus
+    dt times these, and the Riccati passes use that structure.
+    lx[k], Wx[k]: gradient and GN Hessian of the state terms of stage k ≥ 1; gu[k]:
+    gradient of stage k's torque terms in τ_k (w_τ and the Δτ term with τ_{k−1});
+    qp[k]: the latter's gradient in τ_{k−1} (k ≥ 1).
     """
     N, n = U.shape
-    Aq = tmp[: n * n].reshape((n, n))
-    Adq = tmp[n * n : 2 * n * n].reshape((n, n))
-    Bm = tmp[2 * n * n : 3 * n * n].reshape((n, n))
-    jviews = _jacobian_views(tmp[3 * n * n :], n)
+    jviews = _jacobian_views(tmp, n)
     for k in range(N + 1):
         if k >= 1:
             _stage_cost(
@@ -538,21 +561,9 @@ def _linearize(
             )
         if k == N:
             break
-        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, Aq, Adq, Bm, jviews)
-        Ak = A[k]
-        Bk = B[k]
-        # q̇' = q̇ + dt (Aq q + Adq q̇ + M⁻¹ τ);  q' = q + dt q̇'.
+        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, dt, A[k], B[k], jviews)
         for i in range(n):
-            for j in range(n):
-                Ak[n + i, j] = dt * Aq[i, j]
-                Ak[n + i, n + j] = dt * Adq[i, j]
-                Bk[n + i, j] = dt * Bm[i, j]
-            Ak[n + i, n + i] += 1.0
-            for j in range(2 * n):
-                Ak[i, j] = dt * Ak[n + i, j]
-            Ak[i, i] += 1.0
-            for j in range(n):
-                Bk[i, j] = dt * Bk[n + i, j]
+            A[k, i, n + i] += 1.0
     for k in range(N):
         for i in range(n):
             v = 2.0 * w[W_TAU, i] * (U[k, i] - Tr[k, i])
@@ -566,19 +577,23 @@ def _linearize(
 
 
 @_jit
-def _adjoint_gradient(A, B, lx, gu, qp, grad, tmp):
-    """∇J (N·n) from the stage derivatives by the adjoint recursion λ_k = lx_k + A_kᵀ λ_{k+1}."""
+def _adjoint_gradient(dt, A, B, lx, gu, qp, grad, tmp):
+    """∇J (N·n) from the stage derivatives by the adjoint recursion λ_k = lx_k + Φ_kᵀ λ_{k+1}
+    (Φ_k the full (2n, 2n) state matrix of the linearised step, `_linearize`: λ is
+    pulled back through the position update q' = q + dt q̇' first)."""
     N, n = gu.shape
     nx = 2 * n
     lam = tmp[:nx]
     nxt = tmp[nx : 2 * nx]
     lam[:] = lx[N]
     for k in range(N - 1, -1, -1):
+        for i in range(n):
+            lam[n + i] += dt * lam[i]
         Bk = B[k]
         for i in range(n):
             v = gu[k, i]
-            for r in range(nx):
-                v += Bk[r, i] * lam[r]
+            for r in range(n):
+                v += Bk[r, i] * lam[n + r]
             if k + 1 < N:
                 v += qp[k + 1, i]
             grad[k * n + i] = v
@@ -586,24 +601,35 @@ def _adjoint_gradient(A, B, lx, gu, qp, grad, tmp):
             Ak = A[k]
             for c in range(nx):
                 v = lx[k, c]
-                for r in range(nx):
-                    v += Ak[r, c] * lam[r]
+                if c < n:
+                    v += lam[c]
+                for r in range(n):
+                    v += Ak[r, c] * lam[n + r]
                 nxt[c] = v
             lam[:] = nxt
 
 
 @_jit
-def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp):
+def _riccati_backward(
+    w, has_prev, dt, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
+):  # fmt: skip
     """Backward Riccati pass of the Gauss–Newton subproblem with the fixed torques held.
 
-    The quadratic model of J in the step (δτ_k) with δx_{k+1} = A_k δx_k + B_k δτ_k,
-    δx_0 = 0, and δτ_{k,i} = 0 wherever ``free`` is 0 — the reduced system H_FF d_F =
-    −∇J_F of the condensed solver, solved stage by stage. The Δτ term couples δτ_k
-    with δτ_{k−1}, so the value function is kept over (δx_k, δp_k), δp_k = δτ_{k−1}:
-    V_k = ½[δx; δp]ᵀ[[Vxx, Vxp], [Vpx, Vpp]][δx; δp] + vxᵀδx + vpᵀδp. ``shift`` is added
-    to every free diagonal (= H_FF + shift·I). Gains: δτ_k = kf_k + Kx_k δx_k + Kp_k δp_k
-    (rows of fixed torques zero). Returns (ok, largest free diagonal of the Quu_k).
-    Temporaries live in ``tmp`` (`_SCRATCH` floats) and ``itmp`` (n ints).
+    The quadratic model of J in the step (δτ_k) with the linearised step of
+    `_linearize`, δx_0 = 0, and δτ_{k,i} = 0 wherever ``free`` is 0 — the reduced
+    system H_FF d_F = −∇J_F of the condensed solver, solved stage by stage. The Δτ
+    term couples δτ_k with δτ_{k−1}, so the value function is kept over (δx_k, δp_k),
+    δp_k = δτ_{k−1}: V_k = ½[δx; δp]ᵀ[[Vxx, Vxp], [Vpx, Vpp]][δx; δp] + vxᵀδx + vpᵀδp.
+    ``shift`` is added to every free diagonal (= H_FF + shift·I). Gains: δτ_k = kf_k +
+    Kx_k δx_k + Kp_k δp_k (rows of fixed torques zero). Returns (ok, largest free
+    diagonal of the Quu_k). Temporaries live in ``tmp`` (`_SCRATCH` floats) and
+    ``itmp`` (n ints).
+
+    Each stage first pulls V_{k+1} back through the position update δq_{k+1} = δq_k +
+    dt δq̇_{k+1} (Eᵀ V E with E = [[I, dt I], [0, I]]: onto (δq_k, δq̇_{k+1})), then
+    through the velocity rows A[k], B[k] (`_linearize`): the full state matrix's
+    identity and dt blocks cost no products, about half the arithmetic of a dense
+    (2n, 2n) stage.
     """
     N, n = gu.shape
     nx = 2 * n
@@ -614,8 +640,8 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     VA = VA.reshape((nx, nx))
     Vxp, at = _carve(tmp, at, nx * n)
     Vxp = Vxp.reshape((nx, n))
-    VB, at = _carve(tmp, at, nx * n)
-    VB = VB.reshape((nx, n))
+    VB, at = _carve(tmp, at, n * n)
+    VB = VB.reshape((n, n))
     Qux, at = _carve(tmp, at, n * nx)
     Qux = Qux.reshape((n, nx))
     Vpp, at = _carve(tmp, at, n * n)
@@ -625,6 +651,7 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     L, at = _carve(tmp, at, n * n)
     L = L.reshape((n, n))
     vx, at = _carve(tmp, at, nx)
+    vnew, at = _carve(tmp, at, nx)
     vp, at = _carve(tmp, at, n)
     qu, at = _carve(tmp, at, n)
     rhs, at = _carve(tmp, at, n)
@@ -644,39 +671,57 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
     for k in range(N - 1, -1, -1):
         Ak = A[k]
         Bk = B[k]
+        # V_{k+1} onto (δq_k, δq̇_{k+1}): Eᵀ Vxx E (kept symmetric), Eᵀ vx, Eᵀ Vxp —
+        # the q̇-columns, then the q̇-rows, gain dt times the q-ones.
+        for r in range(nx):
+            for i in range(n):
+                Vxx[r, n + i] += dt * Vxx[r, i]
+        for i in range(n):
+            for c in range(nx):
+                Vxx[n + i, c] += dt * Vxx[i, c]
+            vx[n + i] += dt * vx[i]
+            for c in range(n if coupled else 0):
+                Vxp[n + i, c] += dt * Vxp[i, c]
+        for r in range(nx):
+            for c in range(r):
+                Vxx[r, c] = Vxx[c, r]
+        # VA = Ṽ [[I, 0], A_k] and VB = (Ṽ [0; B_k])'s q̇-rows.
         for r in range(nx):
             for c in range(nx):
-                v = 0.0
-                for s in range(nx):
-                    v += Vxx[r, s] * Ak[s, c]
+                v = Vxx[r, c] if c < n else 0.0
+                for s in range(n):
+                    v += Vxx[r, n + s] * Ak[s, c]
                 VA[r, c] = v
+        for r in range(n):
             for c in range(n):
                 v = 0.0
-                for s in range(nx):
-                    v += Vxx[r, s] * Bk[s, c]
+                for s in range(n):
+                    v += Vxx[n + r, n + s] * Bk[s, c]
                 VB[r, c] = v
         for i in range(n):
             D[i] = 2.0 * w[W_DTAU, i] if (k > 0 or has_prev) else 0.0
             for c in range(nx):
                 v = 0.0
-                for s in range(nx):
-                    v += Bk[s, i] * VA[s, c]
+                for s in range(n):
+                    v += Bk[s, i] * VA[n + s, c]
                 if coupled:
-                    for s in range(nx):
-                        v += Vxp[s, i] * Ak[s, c]
+                    if c < n:
+                        v += Vxp[c, i]
+                    for s in range(n):
+                        v += Vxp[n + s, i] * Ak[s, c]
                 Qux[i, c] = v
             for j in range(n):
                 v = Vpp[i, j]
-                for s in range(nx):
+                for s in range(n):
                     v += Bk[s, i] * VB[s, j]
                 if coupled:
-                    for s in range(nx):
-                        v += Bk[s, i] * Vxp[s, j] + Vxp[s, i] * Bk[s, j]
+                    for s in range(n):
+                        v += Bk[s, i] * Vxp[n + s, j] + Vxp[n + s, i] * Bk[s, j]
                 Quu[i, j] = v
             Quu[i, i] += 2.0 * w[W_TAU, i] + D[i]
             v = gu[k, i] + vp[i]
-            for s in range(nx):
-                v += Bk[s, i] * vx[s]
+            for s in range(n):
+                v += Bk[s, i] * vx[n + s]
             qu[i] = v
         m = 0
         for i in range(n):
@@ -718,33 +763,37 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
             for x in range(m):
                 Kp[k, idx[x], idx[y]] = sol[x]
         # V_k from the optimal gains: Vxx = Qxx + Quxᵀ Kx, Vxp = Quxᵀ Kp,
-        # Vpp = diag(D) + Qupᵀ Kp, vx = qx + Quxᵀ kf, vp = qp + Qupᵀ kf.
+        # Vpp = diag(D) + Qupᵀ Kp, vx = qx + Quxᵀ kf, vp = qp + Qupᵀ kf; Qxx and qx
+        # through [[I, 0], A_k] as VA was. The sums over the gains' rows run over every
+        # torque: a fixed one's row is zero and adds nothing (exactly).
         Wk = Wx[k]
+        Kxk = Kx[k]
+        Kpk = Kp[k]
+        kfk = kf[k]
         for r in range(nx):
+            v = lx[k, r] + (vx[r] if r < n else 0.0)
+            for s in range(n):
+                v += Ak[s, r] * vx[n + s]
+            for i in range(n):
+                v += Qux[i, r] * kfk[i]
+            vnew[r] = v
+            for c in range(n if coupled else 0):
+                v = 0.0
+                for i in range(n):
+                    v += Qux[i, r] * Kpk[i, c]
+                Vxp[r, c] = v
+        for r in range(nx):
+            vx[r] = vnew[r]
             for c in range(r, nx):
-                v = Wk[r, c]
-                for s in range(nx):
-                    v += Ak[s, r] * VA[s, c]
-                for x in range(m):
-                    v += Qux[idx[x], r] * Kx[k, idx[x], c]
+                v = Wk[r, c] + (VA[r, c] if r < n else 0.0)
+                for s in range(n):
+                    v += Ak[s, r] * VA[n + s, c]
+                for i in range(n):
+                    v += Qux[i, r] * Kxk[i, c]
                 Vxx[r, c] = v
         for r in range(nx):
             for c in range(r):
                 Vxx[r, c] = Vxx[c, r]
-        for r in range(nx):
-            v = lx[k, r]
-            for s in range(nx):
-                v += Ak[s, r] * vx[s]
-            for x in range(m):
-                v += Qux[idx[x], r] * kf[k, idx[x]]
-            VB[r, 0] = v  # new vx, kept aside until vx is no longer read
-            for c in range(n if coupled else 0):
-                v = 0.0
-                for x in range(m):
-                    v += Qux[idx[x], r] * Kp[k, idx[x], c]
-                Vxp[r, c] = v
-        for r in range(nx):
-            vx[r] = VB[r, 0]
         for i in range(n):
             for j in range(n):
                 Vpp[i, j] = -D[i] * Kp[k, i, j] if free[k * n + i] else 0.0
@@ -754,14 +803,15 @@ def _riccati_backward(w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf
 
 
 @_jit
-def _riccati_forward(A, B, Kx, Kp, kf, d, tmp):
-    """The step d (N·n) from the gains: δx_0 = 0, δτ_k = kf_k + Kx_k δx_k + Kp_k δτ_{k−1}."""
+def _riccati_forward(dt, A, B, Kx, Kp, kf, d, tmp):
+    """The step d (N·n) from the gains: δx_0 = 0, δτ_k = kf_k + Kx_k δx_k + Kp_k δτ_{k−1},
+    δx_{k+1} by the linearised step (`_linearize`)."""
     N, n = kf.shape
     nx = 2 * n
     dx = tmp[:nx]
-    dxn = tmp[nx : 2 * nx]
-    dp = tmp[2 * nx : 2 * nx + n]
-    du = tmp[2 * nx + n : 2 * nx + 2 * n]
+    dv = tmp[nx : nx + n]
+    dp = tmp[nx + n : nx + 2 * n]
+    du = tmp[nx + 2 * n : nx + 3 * n]
     dx[:] = 0.0
     dp[:] = 0.0
     for k in range(N):
@@ -775,14 +825,16 @@ def _riccati_forward(A, B, Kx, Kp, kf, d, tmp):
             d[k * n + i] = v
         Ak = A[k]
         Bk = B[k]
-        for r in range(nx):
+        for r in range(n):
             v = 0.0
             for c in range(nx):
                 v += Ak[r, c] * dx[c]
             for c in range(n):
                 v += Bk[r, c] * du[c]
-            dxn[r] = v
-        dx[:] = dxn
+            dv[r] = v
+        for r in range(n):
+            dx[n + r] = dv[r]
+            dx[r] += dt * dv[r]
         dp[:] = du
 
 
@@ -877,17 +929,17 @@ def _riccati_direction(
         mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
         friction, A, B, lx, Wx, gu, qp, tmp,
     )  # fmt: skip
-    _adjoint_gradient(A, B, lx, gu, qp, grad, tmp)
+    _adjoint_gradient(dt, A, B, lx, gu, qp, grad, tmp)
     m = _active_set(U, lo, hi, grad, d, free, idx)
     if m == 0:
         return 0, True
     shift = 0.0
     for _attempt in range(12):
         ok, scale = _riccati_backward(
-            w, has_prev, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
+            w, has_prev, dt, A, B, lx, Wx, gu, qp, free, shift, Kx, Kp, kf, tmp, itmp
         )
         if ok:
-            _riccati_forward(A, B, Kx, Kp, kf, d, tmp)
+            _riccati_forward(dt, A, B, Kx, Kp, kf, d, tmp)
             return m, True
         shift = _next_shift(shift, scale)
     return m, False
@@ -901,7 +953,7 @@ def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tu
     if SOLVERS.index(solver) == SOLVER_CONDENSED:
         floats += nx * m + 2 * m * m + 2 * m
     else:
-        floats += N * nx * nx + N * nx * n + (N + 1) * nx + (N + 1) * nx * nx + 2 * N * n
+        floats += N * n * nx + N * n * n + (N + 1) * nx + (N + 1) * nx * nx + 2 * N * n
         floats += N * n * nx + N * n * n + N * n
     return floats, 2 * m + n
 
@@ -909,8 +961,8 @@ def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tu
 @_jit
 def _scratch_size(n):
     """Floats of the per-iteration temporaries: the Riccati passes' (`_riccati_backward`),
-    or the linearisation's (three n×n Jacobians and `_jacobian_scratch`)."""
-    return max(17 * n * n + 8 * n, 3 * n * n + _jacobian_scratch(n))
+    or the linearisation's (`_jacobian_scratch`)."""
+    return max(16 * n * n + 9 * n, _jacobian_scratch(n))
 
 
 @_jit
@@ -940,8 +992,8 @@ def _views(work, iwork, N, n, solver):
     sol, at = _carve(work, at, mc)
     Nr = 0 if solver == SOLVER_CONDENSED else N  # the Riccati solver's stage arrays
     Ns = Nr + 1 if Nr else 0
-    A, at = _carve(work, at, Nr * nx * nx)
-    B, at = _carve(work, at, Nr * nx * n)
+    A, at = _carve(work, at, Nr * n * nx)
+    B, at = _carve(work, at, Nr * n * n)
     lx, at = _carve(work, at, Ns * nx)
     Wx, at = _carve(work, at, Ns * nx * nx)
     gu, at = _carve(work, at, Nr * n)
@@ -955,7 +1007,7 @@ def _views(work, iwork, N, n, solver):
     return (
         Ut.reshape((N, n)), Qt.reshape((N + 1, n)), DQt.reshape((N + 1, n)), grad, d,
         S.reshape((nx, mc)), H.reshape((mc, mc)), L.reshape((mc, mc)), rhs, sol,
-        A.reshape((Nr, nx, nx)), B.reshape((Nr, nx, n)), lx.reshape((Ns, nx)),
+        A.reshape((Nr, n, nx)), B.reshape((Nr, n, n)), lx.reshape((Ns, nx)),
         Wx.reshape((Ns, nx, nx)), gu.reshape((Nr, n)), qp.reshape((Nr, n)),
         Kx.reshape((Nr, n, nx)), Kp.reshape((Nr, n, n)), kf.reshape((Nr, n)),
         tmp, iwork[:m_all], iwork[m_all : 2 * m_all], iwork[2 * m_all : 2 * m_all + n],
@@ -1455,15 +1507,15 @@ def dynamics_jacobians(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(∂q̈/∂q, ∂q̈/∂q̇, ∂q̈/∂τ) of forward dynamics at one state, each (n, n)."""
     n = model.num_joints
-    out = (np.empty((n, n)), np.empty((n, n)), np.empty((n, n)))
+    JA, JB = np.empty((n, 2 * n)), np.empty((n, n))
     mu = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (n,)))
     ddq = np.asarray(forward_dynamics(model, q, dq, tau, gravity, friction=mu), dtype=float)
     _dynamics_jacobians(
         np.array(model.packed, dtype=float), np.array(q, dtype=float), np.array(dq, dtype=float),
-        ddq, np.array(gravity, dtype=float).reshape(2), mu, *out,
+        ddq, np.array(gravity, dtype=float).reshape(2), mu, 1.0, JA, JB,
         _jacobian_views(np.empty(_jacobian_scratch(n)), n),
     )  # fmt: skip
-    return out
+    return JA[:, :n].copy(), JA[:, n:].copy(), JB
 
 
 def rnea_derivatives(
