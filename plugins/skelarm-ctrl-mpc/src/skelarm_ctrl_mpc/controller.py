@@ -283,9 +283,11 @@ class JointSpaceMPC(Controller):
             channels=self._channel_info,
             work=np.zeros(sizes[2]),
             num_joints=n,
-            # A step interpreted (for skelarm.compiled.choose_tier): measured 4.7 ms for
-            # 2 joints and a horizon of 6, growing with the horizon's n²N matrix entries.
-            interpreted_cost=2e-4 * n * n * N,
+            # A step interpreted (for skelarm.compiled.choose_tier): measured 3.5 ms for
+            # 2 joints and a horizon of 6 (0.75x the 4.7 ms before the solver used the
+            # step's structure, ratio in one process), growing with the horizon's n²N
+            # matrix entries.
+            interpreted_cost=1.5e-4 * n * n * N,
         )
         P, weights, lo, hi, gravity, friction, settings, self._target = params_views(law.params)
         self._t0, self._tau_prev, self._warm = state_views(law.params, law.state)

@@ -43,8 +43,8 @@ from numpy.typing import ArrayLike, NDArray
 from skelarm import ArmModel, forward_dynamics
 from skelarm.kernels import cholesky_factor as _cholesky_factor
 from skelarm.kernels import cholesky_substitute as _cholesky_substitute
-from skelarm.kernels import forward_dynamics_into as _forward_dynamics_kernel
 from skelarm.kernels import mass_matrix_into as _mass_matrix_kernel
+from skelarm.kernels import rnea_work_into as _rnea_work_kernel
 from skelarm.lazyjit import kernel
 
 __all__ = [
@@ -198,29 +198,35 @@ def _rnea_derivatives(P, q, dq, ddq, g, friction, dtau, views):
         # −dy·fy and dx·fx (rounded as (−ry) − (−sy) and rx − sx would be).
         ddx = -dy
         for j in range(n):
+            # The child's force tangents along q_j and q̇_j (read once: locals are
+            # cheaper than array reads in the interpreted tier).
+            cqx = dfq_x[j]
+            cqy = dfq_y[j]
+            cvx = dfv_x[j]
+            cvy = dfv_y[j]
             if j <= i:  # along q_j, j ≤ i: link i's vectors turn
-                dfix = mass * dagq_x[i, j] + dfq_x[j]
-                dfiy = mass * dagq_y[i, j] + dfq_y[j]
+                dfix = mass * dagq_x[i, j] + cqx
+                dfiy = mass * dagq_y[i, j] + cqy
                 dmq[j] += (
                     -sy * fiy
                     + sx * dfiy
                     - sx * fix
                     - sy * dfix
                     + ddx * fy
-                    + dx * dfq_y[j]
+                    + dx * cqy
                     - dx * fx
-                    - dy * dfq_x[j]
+                    - dy * cqx
                 )
                 dfq_x[j] = dfix
                 dfq_y[j] = dfiy
-                dfix = mass * dagv_x[i, j] + dfv_x[j]
-                dfiy = mass * dagv_y[i, j] + dfv_y[j]
-                dmv[j] += sx * dfiy - sy * dfix + dx * dfv_y[j] - dy * dfv_x[j]
+                dfix = mass * dagv_x[i, j] + cvx
+                dfiy = mass * dagv_y[i, j] + cvy
+                dmv[j] += sx * dfiy - sy * dfix + dx * cvy - dy * cvx
                 dfv_x[j] = dfix
                 dfv_y[j] = dfiy
             else:  # j > i: link i's own accelerations and vectors do not move
-                dmq[j] += sx * dfq_y[j] - sy * dfq_x[j] + dx * dfq_y[j] - dy * dfq_x[j]
-                dmv[j] += sx * dfv_y[j] - sy * dfv_x[j] + dx * dfv_y[j] - dy * dfv_x[j]
+                dmq[j] += sx * cqy - sy * cqx + dx * cqy - dy * cqx
+                dmv[j] += sx * cvy - sy * cvx + dx * cvy - dy * cvx
             dtau[i, j] = dmq[j]
             dtau[i, n + j] = dmv[j]
         dtau[i, n + i] += friction[i]
@@ -250,14 +256,26 @@ def _jacobian_views(tmp, n):
 @_jit
 def _dynamics_jacobians(P, q, dq, ddq, g, friction, scale, JA, JB, views):
     """``scale`` times the Jacobians of forward dynamics at (q, q̇) and its acceleration
-    q̈ (from the rollout): JA (n, 2n) = [∂q̈/∂q, ∂q̈/∂q̇], JB (n, n) = ∂q̈/∂τ = M⁻¹
-    (scale 1: the Jacobians; the step dt: the velocity rows of the linearised
-    semi-implicit Euler step, `_linearize`). ``views``: `_jacobian_views`.
-    """
+    q̈: JA (n, 2n) = [∂q̈/∂q, ∂q̈/∂q̇], JB (n, n) = ∂q̈/∂τ = M⁻¹. ``views``:
+    `_jacobian_views`. Factors M(q) itself; `_factored_jacobians` takes the factor the
+    rollout made."""
     n = q.shape[0]
-    M, dtau, Minv, b, x, derivative_views = views
+    M = views[0]
     _mass_matrix_kernel(P, q, M)
     if not _cholesky_factor(M, n):
+        M[0, 0] = np.nan
+    _factored_jacobians(P, q, dq, ddq, g, friction, M, scale, JA, JB, views)
+
+
+@_jit
+def _factored_jacobians(P, q, dq, ddq, g, friction, L, scale, JA, JB, views):
+    """`_dynamics_jacobians` given L, the Cholesky factor of M(q) (`_rollout`'s; L[0, 0]
+    NaN: M was not positive definite, and the Jacobians are NaN). With ``scale`` the
+    step dt these are the velocity rows of the linearised semi-implicit Euler step
+    (`_linearize`)."""
+    n = q.shape[0]
+    _, dtau, Minv, b, x, derivative_views = views
+    if not L[0, 0] > 0.0:
         JA[:, :] = np.nan
         JB[:, :] = np.nan
         return
@@ -267,7 +285,7 @@ def _dynamics_jacobians(P, q, dq, ddq, g, friction, scale, JA, JB, views):
     for j in range(n):
         for i in range(n):
             b[i] = 1.0 if i == j else 0.0
-        _cholesky_substitute(M, n, b, x)
+        _cholesky_substitute(L, n, b, x)
         for i in range(n):
             Minv[i, j] = x[i]
             JB[i, j] = scale * x[i]
@@ -283,18 +301,33 @@ def _dynamics_jacobians(P, q, dq, ddq, g, friction, scale, JA, JB, views):
 # Rollout and cost
 # --------------------------------------------------------------------------------------
 @_jit
-def _rollout(P, q0, dq0, U, dt, g, friction, Q, DQ, DDQ):
+def _rollout(P, q0, dq0, U, dt, g, friction, Q, DQ, DDQ, MF):
     """Predicted states Q, DQ (N+1, n) and accelerations DDQ (N, n) under U; the same
-    arithmetic as the plant's step."""
+    arithmetic as the plant's step (`skelarm.kernels.forward_dynamics_into`, call for
+    call), keeping each stage's Cholesky factor of M(q_k) in MF (N, n, n) for the
+    linearisation at the same states (MF[k, 0, 0] NaN where M is not positive definite;
+    q̈ is NaN there, as in the plant)."""
     n = q0.shape[0]
     N = U.shape[0]
     zero2 = np.zeros(2)
+    zero = np.zeros(n)
+    w = np.empty(7 * n)
+    rhs = np.empty(n)
     for i in range(n):
         Q[0, i] = q0[i]
         DQ[0, i] = dq0[i]
     for k in range(N):
         ddq = DDQ[k]
-        _forward_dynamics_kernel(P, Q[k], DQ[k], U[k], g, zero2, friction, ddq)
+        _rnea_work_kernel(P, Q[k], DQ[k], zero, g, zero2, friction, w, rhs)
+        for i in range(n):
+            ddq[i] = U[k, i] - rhs[i]
+        M = MF[k]
+        _mass_matrix_kernel(P, Q[k], M)
+        if _cholesky_factor(M, n):
+            _cholesky_substitute(M, n, ddq, ddq)
+        else:
+            ddq[:] = np.nan
+            M[0, 0] = np.nan
         for i in range(n):
             v = DQ[k, i] + ddq[i] * dt
             DQ[k + 1, i] = v
@@ -332,10 +365,8 @@ def _stage_cost(mode, k, N, P, base, w, q, dq, qr, dqr, target, want, gx, Wx):
     n = q.shape[0]
     cost = 0.0
     if want:
-        for a in range(2 * n):
-            gx[a] = 0.0
-            for b in range(2 * n):
-                Wx[a, b] = 0.0
+        gx[:] = 0.0
+        Wx[:, :] = 0.0
     # Position term: w_q on stages k < N, w_f on the terminal stage.
     row = W_TERMINAL if k == N else W_Q
     if mode == 0:
@@ -538,14 +569,15 @@ def _gauss_newton_system(
 # --------------------------------------------------------------------------------------
 @_jit
 def _linearize(
-    mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g, friction,
-    A, B, lx, Wx, gu, qp, tmp,
+    mode, P, base, w, Q, DQ, DDQ, MF, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+    friction, A, B, lx, Wx, gu, qp, tmp,
 ):  # fmt: skip
     """Per-stage derivatives of the problem at U (the Riccati solver's input).
 
     The semi-implicit Euler step, to first order: δq̇_{k+1} = A_k δx_k + B_k δτ_k and
     δq_{k+1} = δq_k + dt δq̇_{k+1}, with A[k] (n, 2n) = [dt ∂q̈/∂q, I + dt ∂q̈/∂q̇] and
-    B[k] (n, n) = dt M⁻¹ (the exact dynamics Jacobians). Only the velocity rows are
+    B[k] (n, n) = dt M⁻¹ (the exact dynamics Jacobians, from the rollout's factors MF
+    of M(q_k): `_factored_jacobians`). Only the velocity rows are
     kept: the position rows of the full (2n, 2n) state matrix are the identity plus
     dt times these, and the Riccati passes use that structure.
     lx[k], Wx[k]: gradient and GN Hessian of the state terms of stage k ≥ 1; gu[k]:
@@ -561,7 +593,7 @@ def _linearize(
             )
         if k == N:
             break
-        _dynamics_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, dt, A[k], B[k], jviews)
+        _factored_jacobians(P, Q[k], DQ[k], DDQ[k], g, friction, MF[k], dt, A[k], B[k], jviews)
         for i in range(n):
             A[k, i, n + i] += 1.0
     for k in range(N):
@@ -736,12 +768,12 @@ def _riccati_backward(
         if not _cholesky_factor(L, m):
             return False, scale
         # Gains (zero rows for the fixed torques).
-        for i in range(n):
-            kf[k, i] = 0.0
-            for c in range(nx):
-                Kx[k, i, c] = 0.0
-            for c in range(n):
-                Kp[k, i, c] = 0.0
+        Kxk = Kx[k]
+        Kpk = Kp[k]
+        kfk = kf[k]
+        kfk[:] = 0.0
+        Kxk[:, :] = 0.0
+        Kpk[:, :] = 0.0
         for x in range(m):
             rhs[x] = -qu[idx[x]]
         _cholesky_substitute(L, m, rhs, sol)
@@ -767,9 +799,6 @@ def _riccati_backward(
         # through [[I, 0], A_k] as VA was. The sums over the gains' rows run over every
         # torque: a fixed one's row is zero and adds nothing (exactly).
         Wk = Wx[k]
-        Kxk = Kx[k]
-        Kpk = Kp[k]
-        kfk = kf[k]
         for r in range(nx):
             v = lx[k, r] + (vx[r] if r < n else 0.0)
             for s in range(n):
@@ -887,8 +916,8 @@ def _active_set(U, lo, hi, grad, d, free, idx):
 @_jit
 def _condensed_direction(
     mode, P, base, w, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, g, friction,
-    U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp,
-    itmp,
+    U, Q, DQ, DDQ, MF, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf,
+    tmp, itmp,
 ):  # fmt: skip
     """The dense (N n)² Gauss–Newton system, one Cholesky factorisation of H_FF."""
     _gauss_newton_system(
@@ -921,12 +950,12 @@ def _condensed_direction(
 @_jit
 def _riccati_direction(
     mode, P, base, w, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt, g, friction,
-    U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp,
-    itmp,
+    U, Q, DQ, DDQ, MF, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf,
+    tmp, itmp,
 ):  # fmt: skip
     """Stage-wise: the linearisation, the adjoint gradient and a Riccati recursion."""
     _linearize(
-        mode, P, base, w, Q, DQ, DDQ, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
+        mode, P, base, w, Q, DQ, DDQ, MF, Qr, DQr, target, U, Tr, tau_prev, has_prev, dt, g,
         friction, A, B, lx, Wx, gu, qp, tmp,
     )  # fmt: skip
     _adjoint_gradient(dt, A, B, lx, gu, qp, grad, tmp)
@@ -949,7 +978,7 @@ def workspace_size(horizon: int, num_joints: int, solver: str = "riccati") -> tu
     """(float64 entries, int64 entries) of the ``work``/``iwork`` arrays `solve_mpc` needs."""
     N, n = int(horizon), int(num_joints)
     m, nx = N * n, 2 * n
-    floats = 5 * m + 2 * (N + 1) * n + _scratch_size(n)
+    floats = 5 * m + 2 * (N + 1) * n + 2 * N * n * n + _scratch_size(n)
     if SOLVERS.index(solver) == SOLVER_CONDENSED:
         floats += nx * m + 2 * m * m + 2 * m
     else:
@@ -1002,6 +1031,8 @@ def _views(work, iwork, N, n, solver):
     Kp, at = _carve(work, at, Nr * n * n)
     kf, at = _carve(work, at, Nr * n)
     tmp, at = _carve(work, at, _scratch_size(n))
+    MF, at = _carve(work, at, N * n * n)
+    MFt, at = _carve(work, at, N * n * n)
     if at > work.shape[0] or 2 * m_all + n > iwork.shape[0]:
         raise ValueError("solve_mpc: work arrays smaller than workspace_size(N, n, solver)")
     return (
@@ -1011,7 +1042,8 @@ def _views(work, iwork, N, n, solver):
         Wx.reshape((Ns, nx, nx)), gu.reshape((Nr, n)), qp.reshape((Nr, n)),
         Kx.reshape((Nr, n, nx)), Kp.reshape((Nr, n, n)), kf.reshape((Nr, n)),
         tmp, iwork[:m_all], iwork[m_all : 2 * m_all], iwork[2 * m_all : 2 * m_all + n],
-        DDQ.reshape((N, n)), DDQt.reshape((N, n)),
+        DDQ.reshape((N, n)), DDQt.reshape((N, n)), MF.reshape((N, n, n)),
+        MFt.reshape((N, n, n)),
     )  # fmt: skip
 
 
@@ -1068,9 +1100,9 @@ def solve_mpc_riccati(
     has_prev = settings[4] != 0.0
     views = _views(work, iwork, N, n, int(settings[1]))
     Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[:19]
-    tmp, free, idx, itmp, DDQ, DDQt = views[19:]
+    tmp, free, idx, itmp, DDQ, DDQt, MF, MFt = views[19:]
     _project(U, lo, hi)
-    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ)
+    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ, MF)
     cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
     status = _RUNNING
     iterations = 0
@@ -1078,12 +1110,13 @@ def solve_mpc_riccati(
         iterations += 1
         m, ok = _riccati_direction(
             mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt,
-            gravity, friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
-            Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+            gravity, friction, U, Q, DQ, DDQ, MF, grad, d, free, S, H, L, rhs, sol, idx, A, B,
+            lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
         )  # fmt: skip
         status, cost = _search(
             m, ok, cost, mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr,
-            DQr, Tr, target, tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
+            DQr, Tr, target, tau_prev, has_prev, U, Q, DQ, DDQ, MF, Ut, Qt, DQt, DDQt, MFt,
+            grad, d,
         )  # fmt: skip
     return cost, iterations, STATUS_MAX_ITER if status == _RUNNING else status
 
@@ -1103,9 +1136,9 @@ def solve_mpc_condensed(
     has_prev = settings[4] != 0.0
     views = _views(work, iwork, N, n, int(settings[1]))
     Ut, Qt, DQt, grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[:19]
-    tmp, free, idx, itmp, DDQ, DDQt = views[19:]
+    tmp, free, idx, itmp, DDQ, DDQt, MF, MFt = views[19:]
     _project(U, lo, hi)
-    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ)
+    _rollout(P, q0, dq0, U, dt, gravity, friction, Q, DQ, DDQ, MF)
     cost = _total_cost(mode, P, base, weights, Q, DQ, Qr, DQr, target, U, Tr, tau_prev, has_prev)
     status = _RUNNING
     iterations = 0
@@ -1113,12 +1146,13 @@ def solve_mpc_condensed(
         iterations += 1
         m, ok = _condensed_direction(
             mode, P, base, weights, Qr, DQr, Tr, target, tau_prev, has_prev, lo, hi, dt,
-            gravity, friction, U, Q, DQ, DDQ, grad, d, free, S, H, L, rhs, sol, idx, A, B, lx,
-            Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+            gravity, friction, U, Q, DQ, DDQ, MF, grad, d, free, S, H, L, rhs, sol, idx, A, B,
+            lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
         )  # fmt: skip
         status, cost = _search(
             m, ok, cost, mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr,
-            DQr, Tr, target, tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
+            DQr, Tr, target, tau_prev, has_prev, U, Q, DQ, DDQ, MF, Ut, Qt, DQt, DDQt, MFt,
+            grad, d,
         )  # fmt: skip
     return cost, iterations, STATUS_MAX_ITER if status == _RUNNING else status
 
@@ -1137,11 +1171,11 @@ _RUNNING = -1
 @_jit
 def _search(
     m, ok, cost, mode, P, base, weights, lo, hi, gravity, friction, dt, q0, dq0, Qr, DQr, Tr,
-    target, tau_prev, has_prev, U, Q, DQ, DDQ, Ut, Qt, DQt, DDQt, grad, d,
+    target, tau_prev, has_prev, U, Q, DQ, DDQ, MF, Ut, Qt, DQt, DDQt, MFt, grad, d,
 ):  # fmt: skip
     """One iteration after its direction (m free torques, ok): the convergence tests,
     then backtracking along the projected arc clip(U + α d) until Armijo's condition
-    holds, and the accepted point into U, Q, DQ, DDQ. Returns (status, cost): `_RUNNING`
+    holds, and the accepted point into U, Q, DQ, DDQ, MF (its rollout). Returns (status, cost): `_RUNNING`
     to go on, else the final status."""
     if m == 0:
         return STATUS_CONVERGED, cost
@@ -1164,7 +1198,7 @@ def _search(
         slope = 0.0
         for a in range(m_all):
             slope += grad[a] * (Utf[a] - Uf[a])
-        _rollout(P, q0, dq0, Ut, dt, gravity, friction, Qt, DQt, DDQt)
+        _rollout(P, q0, dq0, Ut, dt, gravity, friction, Qt, DQt, DDQt, MFt)
         trial = _total_cost(
             mode, P, base, weights, Qt, DQt, Qr, DQr, target, Ut, Tr, tau_prev, has_prev
         )
@@ -1173,6 +1207,7 @@ def _search(
             Q[:, :] = Qt
             DQ[:, :] = DQt
             DDQ[:, :] = DDQt
+            MF[:, :, :] = MFt
             return _RUNNING, trial
         alpha *= 0.5
     # No decrease is representable any more: optimal to rounding if the model predicted
@@ -1191,19 +1226,19 @@ def _step_at(
     solver = int(settings[1])
     views = _views(work, iwork, N, n, solver)
     grad, d, S, H, L, rhs, sol, A, B, lx, Wx, gu, qp, Kx, Kp, kf = views[3:19]
-    tmp, free, idx, itmp, DDQ, _ = views[19:]
-    _rollout(P, q0, dq0, U, settings[2], gravity, friction, Q, DQ, DDQ)
+    tmp, free, idx, itmp, DDQ, _, MF, _ = views[19:]
+    _rollout(P, q0, dq0, U, settings[2], gravity, friction, Q, DQ, DDQ, MF)
     if solver == SOLVER_CONDENSED:
         _, ok = _condensed_direction(
             int(settings[0]), P, base, weights, Qr, DQr, Tr, target, tau_prev,
-            settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, grad, d,
-            free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+            settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, MF, grad,
+            d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
         )  # fmt: skip
     else:
         _, ok = _riccati_direction(
             int(settings[0]), P, base, weights, Qr, DQr, Tr, target, tau_prev,
-            settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, grad, d,
-            free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
+            settings[4] != 0.0, lo, hi, settings[2], gravity, friction, U, Q, DQ, DDQ, MF, grad,
+            d, free, S, H, L, rhs, sol, idx, A, B, lx, Wx, gu, qp, Kx, Kp, kf, tmp, itmp,
         )  # fmt: skip
     grad_out[:] = grad
     step_out[:] = d
@@ -1437,6 +1472,7 @@ class MPCProblem:
         _rollout(
             self._P, np.array(q, dtype=float), np.array(dq, dtype=float),
             np.array(U, dtype=float), self.dt, self.gravity, self.friction, Q, DQ, DDQ,
+            np.empty((self.horizon, n, n)),
         )  # fmt: skip
         return Q, DQ, DDQ
 
