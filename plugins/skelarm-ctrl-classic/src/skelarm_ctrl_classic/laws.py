@@ -4,7 +4,7 @@ One law per tracker, each ``law(t, P, q, dq, params, state, ref, work, tau, chan
 
 * ``params`` = [Kp (n), Kd (n), gravity (2), friction (n)];
 * ``ref`` = the reference table [t, q_r, q̇_r, q̈_r] (`skelarm.compiled.joint_reference_table`);
-* ``work`` = `work_size` (13n + 1) values, laid out as:
+* ``work`` = `work_size` (15n + 1) values, laid out as:
 
   ===============  ======================================================================
   offset           holds
@@ -14,6 +14,7 @@ One law per tracker, each ``law(t, P, q, dq, params, state, ref, work, tau, chan
   3n + 1, 4n + 1   the errors e = q_r − q, ė = q̇_r − q̇
   5n + 1           the computed-torque command q̈_r + Kd ė + Kp e
   6n + 1           RNEA's scratch (7n, `skelarm.kernels.rnea_at`)
+  13n + 1, 14n + 1 cos and sin of the link angles (computed torque, single run)
   ===============  ======================================================================
 
   so a call allocates nothing;
@@ -33,13 +34,19 @@ all call these same functions: the first two call the law as a compiled function
 the batched loop calls its ``_arms`` form (`skelarm.compiled.CompiledLaw.arms`), the
 law over a block of arms, into which the law itself is inlined (each law is an
 `inline_function`, compiled alone too): a call per arm and step of a law taking ten
-arrays costs as much as the two-link law's own arithmetic.
+arrays costs as much as the two-link law's own arithmetic. Computed torque is split
+for it: `_computed_torque` is the law at given cosines and sines of the link angles,
+which the single-run law computes (`_link_angles`, as RNEA would) and the block form
+takes from the batched loop's plant (the same values: its torques are the same bits).
 """
 
 from __future__ import annotations
 
+import math
+
+from skelarm import compiled
 from skelarm.compiled import compiled_function, inline_function, sample_joint_reference_into
-from skelarm.kernels import rnea_at
+from skelarm.kernels import rnea_at, rnea_cs_at
 
 __all__ = [
     "WORK_PER_JOINT",
@@ -52,8 +59,8 @@ __all__ = [
     "work_size",
 ]
 
-WORK_PER_JOINT = 13
-"""``work`` holds 13 values per joint plus 1 (the reference cursor)."""
+WORK_PER_JOINT = 15
+"""``work`` holds 15 values per joint plus 1 (the reference cursor)."""
 
 
 def work_size(n: int) -> int:
@@ -119,6 +126,30 @@ def inverse_dynamics_pd_law(t, P, q, dq, params, state, ref, work, tau, chan):
 def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
     """τ = rnea(q, q̇, q̈_r + Kd ė + Kp e) = M(q)(q̈_r + Kd ė + Kp e) + h(q, q̇)."""
     n = q.shape[0]
+    at = 13 * n + 1
+    _link_angles(q, work, at)
+    _computed_torque(t, P, work, at, q, dq, params, ref, work, tau, chan)
+
+
+@inline_function
+def _link_angles(q, out, at):
+    """cos and sin of the absolute link angles q1 + … + qi into out[at + i], out[at + n + i]
+    (summed and evaluated as RNEA does: `skelarm.kernels.rnea_cs_at` on them is
+    `skelarm.kernels.rnea_at` on q)."""
+    n = q.shape[0]
+    theta = 0.0
+    for i in range(n):
+        theta += q[i]
+        out[at + i] = math.cos(theta)
+        out[at + n + i] = math.sin(theta)
+
+
+@inline_function
+def _computed_torque(t, P, cs, ic, q, dq, params, ref, work, tau, chan):
+    """`computed_torque_law` at the state whose link angles have the cosines cs[ic + i]
+    and sines cs[ic + n + i]: the single run computes them (`_link_angles`), the
+    batched loop passes the ones its plant computes (the same values)."""
+    n = q.shape[0]
     _errors(t, q, dq, ref, work, chan)
     at = 3 * n + 1
     command = 5 * n + 1
@@ -127,10 +158,10 @@ def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
             work[2 * n + i] + params[n + i] * work[at + n + i] + params[i] * work[at + i]
         )
     g = 2 * n
-    rnea_at(
+    rnea_cs_at(
         P,
-        q,
-        0,
+        cs,
+        ic,
         dq,
         0,
         work,
@@ -147,32 +178,97 @@ def computed_torque_law(t, P, q, dq, params, state, ref, work, tau, chan):
     )
 
 
-# The laws over a block of arms (`skelarm.compiled.CompiledLaw.arms`), each law inlined.
-@compiled_function
-def joint_pd_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
-    """`joint_pd_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1) at k·dt."""
+# The laws over a block of arms (`skelarm.compiled.CompiledLaw.arms`), each law inlined:
+# the block's state, link angles, torques and channels have the arms innermost (rows
+# of length W), the law sees one arm's column of each (a strided view). The views are
+# of borrowed arrays (`skelarm.compiled.borrowed`): a view of an owned one costs a
+# reference count each way, per view, arm and step (the caller owns them all).
+@inline_function
+def _borrow(dt, P, cs, x, params, state, ref, work, tau, chan):
+    b = compiled.borrowed
+    return (b(dt), b(P), b(cs), b(x), b(params), b(state), b(ref), b(work), b(tau), b(chan))
+
+
+@inline_function
+def _two_joints(P, cs, x, ref, tau, chan):
+    """Whether a block's arrays are a two-joint tracker's. Tested as a branch around
+    the loop over the arms: inside it the compiler knows every array length the law
+    reads, so it unrolls the law's loops over the joints (the same code, unrolled)."""
+    return (
+        P.shape[0] == 2
+        and cs.shape[0] == 4
+        and x.shape[0] == 4
+        and ref.shape[2] == 7
+        and tau.shape[0] == 2
+        and chan.shape[0] == 4
+    )
+
+
+@inline_function
+def _joint_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count):
+    n = tau.shape[0]
     for a in range(count):
         i = a0 + a
         joint_pd_law(
-            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
-        )
+            k * dt[i], P[:, :, a], x[:n, a], x[n:, a], params[i], state[i], ref[i], work[i],
+            tau[:, a], chan[:, a],
+        )  # fmt: skip
 
 
 @compiled_function
-def inverse_dynamics_pd_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
-    """`inverse_dynamics_pd_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1)."""
+def joint_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
+    """`joint_pd_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1) at k·dt."""
+    dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
+        dt, P, cs, x, params, state, ref, work, tau, chan
+    )
+    if _two_joints(P, cs, x, ref, tau, chan):
+        _joint_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+    else:
+        _joint_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+
+
+@inline_function
+def _inverse_dynamics_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count):
+    n = tau.shape[0]
     for a in range(count):
         i = a0 + a
         inverse_dynamics_pd_law(
-            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
-        )
+            k * dt[i], P[:, :, a], x[:n, a], x[n:, a], params[i], state[i], ref[i], work[i],
+            tau[:, a], chan[:, a],
+        )  # fmt: skip
 
 
 @compiled_function
-def computed_torque_arms(k, dt, P, q, dq, params, state, ref, work, tau, chan, a0, count):
-    """`computed_torque_law` for arms a0 … a0 + count − 1 (block rows 0 … count − 1)."""
+def inverse_dynamics_pd_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
+    """`inverse_dynamics_pd_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1)."""
+    dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
+        dt, P, cs, x, params, state, ref, work, tau, chan
+    )
+    if _two_joints(P, cs, x, ref, tau, chan):
+        _inverse_dynamics_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+    else:
+        _inverse_dynamics_pd_columns(k, dt, P, x, params, state, ref, work, tau, chan, a0, count)
+
+
+@inline_function
+def _computed_torque_columns(k, dt, P, cs, x, params, ref, work, tau, chan, a0, count):
+    n = tau.shape[0]
     for a in range(count):
         i = a0 + a
-        computed_torque_law(
-            k * dt[i], P[i], q[a], dq[a], params[i], state[i], ref[i], work[i], tau[a], chan[a]
-        )
+        _computed_torque(
+            k * dt[i], P[:, :, a], cs[:, a], 0, x[:n, a], x[n:, a], params[i], ref[i],
+            work[i], tau[:, a], chan[:, a],
+        )  # fmt: skip
+
+
+@compiled_function
+def computed_torque_arms(k, dt, P, cs, x, params, state, ref, work, tau, chan, a0, count):
+    """`computed_torque_law` for arms a0 … a0 + count − 1 (block columns 0 … count − 1),
+    on the link angles' cosines and sines ``cs`` the block loop computed for its plant."""
+    dt, P, cs, x, params, state, ref, work, tau, chan = _borrow(
+        dt, P, cs, x, params, state, ref, work, tau, chan
+    )
+    if _two_joints(P, cs, x, ref, tau, chan):
+        _computed_torque_columns(k, dt, P, cs, x, params, ref, work, tau, chan, a0, count)
+    else:
+        _computed_torque_columns(k, dt, P, cs, x, params, ref, work, tau, chan, a0, count)
