@@ -346,3 +346,21 @@ def test_a_study_pauses_the_cyclic_collector_and_leaves_it_as_it_found_it(
         if was:
             gc.enable()
     assert seen == [False] and list(table["status"]) == ["ok", "ok"]
+
+
+def test_single_runs_run_with_the_cyclic_collector_on(
+    plugins: Registry, make_study: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A controller with no compiled law runs its own Python every step: its reference
+    # cycles are collected as in any run.
+    import gc
+
+    import skelarm_study.engine as engine
+
+    seen = []
+    original = engine.run_single
+    monkeypatch.setattr(
+        engine, "run_single", lambda scenario: seen.append(gc.isenabled()) or original(scenario)
+    )
+    table = run_study(make_study(grid={"controller.kp": [100.0, 200.0]}), batched=False)
+    assert seen == [True, True] and list(table["status"]) == ["ok", "ok"]

@@ -96,58 +96,36 @@ def run_chunk(
     that directory (only those in ``log_runs``, when given): a finished run's whole
     log, a diverged run's frames up to the divergence.
     """
-    with collector_paused():
-        return _run_chunk(study, runs, save_logs, log_runs, batched, scenarios, registry)
-
-
-def _run_chunk(
-    study: Study,
-    runs: Sequence[int],
-    save_logs: str | Path | None,
-    log_runs: frozenset[int] | None,
-    batched: bool,
-    scenarios: Mapping[int, Scenario] | None,
-    registry: Registry | None,
-) -> list[dict[str, Any]]:
     base = registry or get_registry()
     registry = study_registry(base)
-    missing = [run for run in runs if not scenarios or run not in scenarios]
-    if batched and missing:
-        prebuild_references(study, missing, registry)
-    memo = SectionMemo()
-    built = {
-        run: (
-            scenarios[run]
-            if scenarios and run in scenarios
-            else study.scenario(run, registry=registry, memo=memo)
-        )
-        for run in runs
-    }
-
-    def wanted(run: int) -> bool:
-        return log_runs is None or run in log_runs
-
     rows: dict[int, dict[str, Any]] = {}
 
     def add(run: int, status: str, metrics: MetricSets | str | None, final: dict) -> None:
         repeat = study.repeat(run) if study.repeats > 1 else None
         rows[run] = make_row(run, study.values(run), repeat, status, metrics, final)
 
-    if batched:
-        for members, arms in batch_groups(built):
-            group = pack(arms)
-            run_group(group)
-            log_of = functools.cache(functools.partial(_arm_log, arms, group))
-            statuses = [arm_status(arm, group, a) for a, arm in enumerate(arms)]
-            finished = [a for a, status in enumerate(statuses) if status == OK]
-            tasks = [_task(built[run]) for run in members]
-            metrics = group_metrics(group, arms, tasks, finished, log_of, registry)
-            for a, run in enumerate(members):
-                # A diverged run keeps the frames recorded before it diverged (as
-                # `skelarm run --save` does).
-                if save_logs is not None and wanted(run):
-                    log_of(a).save(log_path(save_logs, run))
-                add(run, statuses[a], metrics.get(a), _final(group, a))
+    def wanted(run: int) -> bool:
+        return log_runs is None or run in log_runs
+
+    with collector_paused():
+        built = _built(study, runs, batched, scenarios, registry)
+        if batched:
+            for members, arms in batch_groups(built):
+                group = pack(arms)
+                run_group(group)
+                log_of = functools.cache(functools.partial(_arm_log, arms, group))
+                statuses = [arm_status(arm, group, a) for a, arm in enumerate(arms)]
+                finished = [a for a, status in enumerate(statuses) if status == OK]
+                tasks = [_task(built[run]) for run in members]
+                metrics = group_metrics(group, arms, tasks, finished, log_of, registry)
+                for a, run in enumerate(members):
+                    # A diverged run keeps the frames recorded before it diverged (as
+                    # `skelarm run --save` does).
+                    if save_logs is not None and wanted(run):
+                        log_of(a).save(log_path(save_logs, run))
+                    add(run, statuses[a], metrics.get(a), _final(group, a))
+    # The single runs with the collector on: a controller with no compiled law runs its
+    # own Python every step, which may well make reference cycles.
     for run in runs:
         if run in rows:
             continue
@@ -162,6 +140,29 @@ def _run_chunk(
             final_state(log) if log is not None else {},
         )
     return [rows[run] for run in runs]
+
+
+def _built(
+    study: Study,
+    runs: Sequence[int],
+    batched: bool,
+    scenarios: Mapping[int, Scenario] | None,
+    registry: Registry,
+) -> dict[int, Scenario]:
+    """The scenarios of ``runs``: those in ``scenarios``, the others built (their
+    references first, together, when the runs are batched)."""
+    missing = [run for run in runs if not scenarios or run not in scenarios]
+    if batched and missing:
+        prebuild_references(study, missing, registry)
+    memo = SectionMemo()
+    return {
+        run: (
+            scenarios[run]
+            if scenarios and run in scenarios
+            else study.scenario(run, registry=registry, memo=memo)
+        )
+        for run in runs
+    }
 
 
 def _arm_log(arms: Sequence[Any], group: Group, a: int) -> StateLog:
