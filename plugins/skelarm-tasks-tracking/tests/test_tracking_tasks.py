@@ -254,6 +254,35 @@ def test_rerun_after_deleting_the_reference_file_is_bit_identical(
     assert compare_logs(log, run_scenario(load_scenario(exported, registry=registry))) == []
 
 
+def test_a_recording_is_read_once_per_version_of_its_file(
+    registry: Registry, recorded_reach: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+
+    import skelarm_tasks_tracking.tracking as module
+
+    reads: list[Path] = []
+    original = module.load_reference_log
+    monkeypatch.setattr(module, "load_reference_log", lambda p: reads.append(p) or original(p))
+    path = _write_scenario(
+        recorded_reach.parent / "track.toml", _config(_tracking_task("trajectory_tracking"))
+    )
+    first = load_scenario(path, registry=registry).config["task"]["reference"]
+    again = load_scenario(path, registry=registry).config["task"]["reference"]
+    assert len(reads) == 1 and again == first
+    # Rewritten (here: the tip moved 1 cm up), the file is read again.
+    log = StateLog.load(recorded_reach)
+    moved = StateLog.from_channels(
+        {"time": log.time, "q": log["q"], "tip": log["tip"] + [0.0, 0.01]}, geometry=log.geometry
+    )
+    moved.save(recorded_reach)
+    stat = recorded_reach.stat()
+    os.utime(recorded_reach, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
+    changed = load_scenario(path, registry=registry).config["task"]["reference"]
+    assert len(reads) == 2
+    np.testing.assert_array_equal(changed["tip"], np.asarray(first["tip"]) + np.array([0.0, 0.01]))
+
+
 def test_the_embedded_config_holds_the_samples_instead_of_the_file(
     registry: Registry, recorded_reach: Path
 ) -> None:

@@ -74,19 +74,40 @@ _UNIFORM_TOLERANCE = 1e-6
 # --------------------------------------------------------------------------------------
 # prepare: the file's samples into the [task] table
 # --------------------------------------------------------------------------------------
+_RECORDINGS: dict[tuple[Any, ...], tuple[FloatArray, FloatArray]] = {}
+"""`_samples_from_log`'s results by file (path, size, modification time) and channel."""
+_RECORDINGS_KEPT = 16
+
+
+def _recorded_samples(path: Path, channel: str) -> tuple[FloatArray, FloatArray]:
+    """`_samples_from_log`, read once per file version and channel in a process: a
+    study's variants, a GUI's reloads and a notebook's re-runs tracking one recording
+    load it once (~1 ms each time otherwise). A file rewritten since (another size or
+    modification time) is read again. The arrays are read-only."""
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns, channel)
+    if key not in _RECORDINGS:
+        times, values = _samples_from_log(path, channel)
+        times.flags.writeable = values.flags.writeable = False
+        if len(_RECORDINGS) >= _RECORDINGS_KEPT:
+            del _RECORDINGS[next(iter(_RECORDINGS))]
+        _RECORDINGS[key] = (times, values)
+    return _RECORDINGS[key]
+
+
 def _samples_from_log(path: Path, channel: str) -> tuple[FloatArray, FloatArray]:
-    """The ``time`` channel and the ``channel`` samples of the log at ``path``."""
+    """The ``time`` channel and the ``channel`` samples of the log at ``path`` (copies)."""
     try:
         log = load_reference_log(path)
     except FileNotFoundError:
         raise ConfigError([Problem(("task", "file"), f"file not found: {path}")]) from None
-    times = np.asarray(log.time, dtype=float)
+    times = np.array(log.time, dtype=float)
     if channel in log.channels:
-        return times, np.asarray(log[channel], dtype=float)
+        return times, np.array(log[channel], dtype=float)
     if channel == TIP_CHANNEL and JOINT_CHANNEL in log.channels and log.geometry is not None:
         try:
             model = log.skeleton().model
-            return times, np.asarray(tip_position(model, log[JOINT_CHANNEL]), dtype=float)
+            return times, np.array(tip_position(model, log[JOINT_CHANNEL]), dtype=float)
         except ValueError as exc:
             raise ConfigError([Problem(("task", "file"), f"{path}: {exc}")]) from None
     raise ConfigError(
@@ -124,7 +145,7 @@ def prepare_recorded(table: dict[str, Any], base_dir: Path | None, channel: str)
     if not path.is_file():
         where = f" (relative paths start in the scenario's folder {base_dir})" if base_dir else ""
         raise ConfigError([Problem(("task", "file"), f"file not found: {path}{where}")])
-    log_time, values = _samples_from_log(path, channel)
+    log_time, values = _recorded_samples(path, channel)
     prepared = {key: value for key, value in table.items() if key != "file"}
     prepared["reference"] = {"source": given, "time": log_time.tolist(), channel: values.tolist()}
     return prepared
