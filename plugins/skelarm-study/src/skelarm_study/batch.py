@@ -51,6 +51,7 @@ __all__ = [
     "arm_status",
     "batch_groups",
     "offers_law",
+    "offers_law_of",
     "pack",
     "run_batched",
     "run_group",
@@ -63,6 +64,11 @@ BLOCK = 64
 def offers_law(controller: Controller) -> bool:
     """Whether ``controller``'s class can offer a compiled law (it may still decline)."""
     return type(controller).compiled_law is not Controller.compiled_law
+
+
+def offers_law_of(scenario: Scenario) -> bool:
+    """Whether ``scenario``'s controller can offer a compiled law (a batched run)."""
+    return scenario.controller is not None and offers_law(scenario.controller)
 
 
 # --------------------------------------------------------------------------------------
@@ -700,7 +706,7 @@ def batch_groups(scenarios: Mapping[int, Scenario]) -> list[tuple[list[int], lis
     groups: dict[tuple[Any, ...], tuple[list[int], list[_Arm]]] = {}
     for run, scenario in scenarios.items():
         try:
-            if scenario.controller is None or not offers_law(scenario.controller):
+            if not offers_law_of(scenario):
                 continue
             arm = _Arm(scenario)
         except Exception:  # whatever stops a run here is the single path's to report

@@ -33,7 +33,7 @@ import pandas as pd
 
 from skelarm.plugins import Registry, get_registry
 from skelarm.scenario import Scenario, resolve_run
-from skelarm_study.batch import offers_law
+from skelarm_study.batch import offers_law_of
 from skelarm_study.engine import collector_paused, run_chunk
 from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.store import ResultStore, rows_to_table
@@ -124,15 +124,14 @@ def run_study(
         singles = [run for run in pending if not (batched and offers_law_of(scenarios[run]))]
         if processes is None:
             processes = 0 if registry is not None else single_processes(scenarios, singles)
-        elsewhere = set(singles) if processes > 0 else set()
-        here = [run for run in pending if run not in elsewhere]
+        elsewhere = singles if processes > 0 else []
+        sent = set(elsewhere)
+        here = [run for run in pending if run not in sent]
         with _process_pool(processes if elsewhere else 0) as pool:
             # The pool's chunks run while this process runs its own.
             submitted = [
                 pool.submit(run_chunk, study, piece, **options)
-                for piece in chunks(
-                    sorted(elsewhere), chunk_size or _piece_size(len(elsewhere), processes)
-                )
+                for piece in chunks(elsewhere, chunk_size or _piece_size(len(elsewhere), processes))
             ]
             local: Iterator[list[dict[str, Any]]] = (
                 run_chunk(study, chunk, scenarios=scenarios, registry=base, **options)
@@ -155,11 +154,6 @@ def run_study(
     if store is not None:
         store.finish(table)
     return table
-
-
-def offers_law_of(scenario: Scenario) -> bool:
-    """Whether ``scenario``'s controller can offer a compiled law (a batched run)."""
-    return scenario.controller is not None and offers_law(scenario.controller)
 
 
 def single_processes(scenarios: dict[int, Scenario], singles: Sequence[int]) -> int:

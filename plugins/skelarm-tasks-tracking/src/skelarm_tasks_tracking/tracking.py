@@ -96,18 +96,18 @@ def _recorded_samples(path: Path, channel: str) -> tuple[FloatArray, FloatArray]
 
 
 def _samples_from_log(path: Path, channel: str) -> tuple[FloatArray, FloatArray]:
-    """The ``time`` channel and the ``channel`` samples of the log at ``path`` (copies)."""
+    """The ``time`` channel and the ``channel`` samples of the log at ``path``."""
     try:
         log = load_reference_log(path)
     except FileNotFoundError:
         raise ConfigError([Problem(("task", "file"), f"file not found: {path}")]) from None
-    times = np.array(log.time, dtype=float)
+    times = np.asarray(log.time, dtype=float)
     if channel in log.channels:
-        return times, np.array(log[channel], dtype=float)
+        return times, np.asarray(log[channel], dtype=float)
     if channel == TIP_CHANNEL and JOINT_CHANNEL in log.channels and log.geometry is not None:
         try:
             model = log.skeleton().model
-            return times, np.array(tip_position(model, log[JOINT_CHANNEL]), dtype=float)
+            return times, np.asarray(tip_position(model, log[JOINT_CHANNEL]), dtype=float)
         except ValueError as exc:
             raise ConfigError([Problem(("task", "file"), f"{path}: {exc}")]) from None
     raise ConfigError(
