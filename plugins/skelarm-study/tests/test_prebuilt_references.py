@@ -9,7 +9,12 @@ import numpy as np
 
 from skelarm import Registry
 from skelarm_study import study_from_config
-from skelarm_study.references import _Memoized, prebuild_references, study_registry
+from skelarm_study.references import (
+    _asks_for_a_reference,
+    _Memoized,
+    prebuild_references,
+    study_registry,
+)
 
 
 def _study(base: dict[str, Any], **blocks: Any) -> Any:
@@ -32,8 +37,8 @@ def test_prebuilt_references_are_each_runs_own_reference(
     wrapper = prepared.reference_builders["reaching"]
     assert isinstance(wrapper, _Memoized)
     prebuild_references(study, range(len(study)), prepared)
-    # 3 targets × 2 poses: six distinct requests, the probe run's (built to see that
-    # computed_torque asks for one) held with the five built ahead in one call.
+    # 3 targets × 2 poses: six distinct requests, built ahead in one call (the probe
+    # that sees computed_torque ask for one stops at the ask: it builds none).
     assert len(wrapper.prebuilt) == 6
     calls = []
     original = wrapper.builder
@@ -48,6 +53,25 @@ def test_prebuilt_references_are_each_runs_own_reference(
         for name in ("times", "value", "rate", "accel"):
             got = getattr(scenario.controller.reference, name)
             assert np.array_equal(got, getattr(alone.controller.reference, name)), (run, name)
+
+
+def test_the_probe_sees_the_ask_and_builds_no_reference(
+    skelarm_registry: Any, base: dict[str, Any]
+) -> None:
+    registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic", "ctrl_reaching")
+    study = _study(base, grid={"task.target.pos": [[0.55, 1.21], [0.5, 1.0]]})
+    prepared = study_registry(registry)
+    wrapper = prepared.reference_builders["reaching"]
+    assert isinstance(wrapper, _Memoized)
+    wrapper.cache.clear()
+    assert _asks_for_a_reference(study, 0, prepared)
+    assert wrapper.cache == {} and wrapper.prebuilt == {} and not wrapper.probing
+    base["controller"] = {"type": "virtual_spring_damper"}
+    assert not _asks_for_a_reference(_study(base), 0, prepared)
+    # A build that fails is the study's to report, not the probe's.
+    base["controller"] = {"type": "computed_torque", "kp": "stiff"}
+    assert not _asks_for_a_reference(_study(base), 0, prepared)
+    assert not wrapper.probing
 
 
 def test_nothing_is_prebuilt_for_controllers_that_ask_for_no_reference(

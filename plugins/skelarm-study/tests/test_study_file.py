@@ -17,6 +17,7 @@ from skelarm.config import ConfigError
 from skelarm.scenario import SectionMemo, scenario_from_config
 from skelarm_study import KeyPathError, load_study, parse_key_path, study_from_config
 from skelarm_study.keypaths import get_value, with_values, with_values_shared
+from skelarm_study.studyfile import RunMemo
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 
@@ -72,6 +73,39 @@ def test_a_shared_config_is_the_config_and_leaves_the_base_alone(base: dict[str,
     assert shared["skeleton"]["link"][0] is base["skeleton"]["link"][0]
     with pytest.raises(KeyPathError):
         with_values_shared(base, {"skeleton.link.3.mass": 1.0})
+
+
+def test_a_shared_config_equals_the_copied_one_key_for_key(base: dict[str, Any]) -> None:
+    # Several keys under one table (copied once), a new last key, a list position, a
+    # value that must not be shared, and every refusal worded as with_values words it.
+    value = [0.5, 1.0]
+    values = {
+        "controller.kp": 150.0,
+        "controller.ki": 1.0,
+        "task.target.pos": value,
+        "initial.q.2": 12.0,
+        "skeleton.link.1.length": 0.9,
+    }
+    before = copy.deepcopy(base)
+    shared = with_values_shared(base, values)
+    assert shared == with_values(base, values)
+    assert base == before
+    assert shared["task"]["target"]["pos"] is not value
+    for bad in (
+        {"skeleton.link.3.mass": 1.0},
+        {"controller.kp.x": 1.0},
+        {"initial.q.x": 1.0},
+        {"nothing.here": 1.0},
+        {"task.target.pos.3": 1.0},
+        {"simulator.dt.1": 1.0},
+    ):
+        with pytest.raises(KeyPathError) as copied:
+            with_values(base, bad)
+        with pytest.raises(KeyPathError) as shared_error:
+            with_values_shared(base, bad)
+        assert str(shared_error.value) == str(copied.value)
+        assert shared_error.value.key == copied.value.key
+        assert base == before
 
 
 def test_grid_zip_and_random_combine_as_a_product_with_repeats(study: Any) -> None:
@@ -283,3 +317,38 @@ def test_a_section_memo_builds_a_shared_table_once(plugins: Registry, base: dict
     third = scenario_from_config(other, registry=plugins, memo=memo)
     assert len(memo.skeletons) == 2
     assert third.skeleton.model.lengths[0] == 1.1
+
+
+def test_a_task_parsed_ahead_is_the_one_scenario_parse(
+    plugins: Registry, base: dict[str, Any]
+) -> None:
+    memo = SectionMemo()
+    task, problems = memo.task(base["task"], plugins)
+    assert task is not None and problems == []
+    first = scenario_from_config(base, registry=plugins, memo=memo)
+    alone = scenario_from_config(base, registry=plugins)
+    assert first.task is task  # parsed once, and taken by one scenario only
+    assert memo.tasks == {}
+    second = scenario_from_config(base, registry=plugins, memo=memo)
+    assert second.task is not task
+    for built in (first, second):
+        assert built.task is not None and alone.task is not None
+        assert np.array_equal(built.task.target, alone.task.target)
+        assert built.source_config == alone.source_config
+        assert built.source_config["task"] is not base["task"]
+    # Another table (even an equal one), registry or directory parses again.
+    memo.task(base["task"], plugins)
+    other = {**base, "task": copy.deepcopy(base["task"])}
+    assert scenario_from_config(other, registry=plugins, memo=memo).task is not task
+    assert memo._parsed_task(base["task"], plugins, Path("elsewhere")) is None
+
+
+def test_a_run_memo_keeps_a_runs_config_for_its_scenario(plugins: Registry, study: Any) -> None:
+    s = study(grid={"task.target.pos": [[0.55, 1.21], [0.5, 1.0]]})
+    memo = RunMemo()
+    config = memo.config(s, 1)
+    assert config == s.shared_config(1) and memo.config(s, 1) is config
+    task, _ = memo.task(config["task"], plugins, s.base_dir)
+    built = s.check(registry=plugins, memo=memo)
+    assert built[1].task is task and memo.configs == {} and memo.tasks == {}
+    assert np.array_equal(built[1].task.target, s.scenario(1, registry=plugins).task.target)

@@ -435,9 +435,16 @@ class SectionMemo:
     def __init__(self) -> None:
         self.skeletons: dict[str, Skeleton | list[Problem]] = {}
         self.simulators: dict[tuple[str, int | None], Simulator | list[Problem]] = {}
+        # id(table) -> (table, registry, base_dir, what task_from_table gave): see `task`.
+        self.tasks: dict[int, tuple[Any, Registry, Path | None, TaskParse]] = {}
 
     def skeleton(self, config: Mapping[str, Any], source: str | None) -> Skeleton:
         """`skeleton_from_config` of ``config``, built once per ``[skeleton]``/``[initial]``."""
+        return self.shared_skeleton(config, source).clone()
+
+    def shared_skeleton(self, config: Mapping[str, Any], source: str | None) -> Skeleton:
+        """`skeleton`, but the memo's own arm when it keeps one (the same object for
+        every config with those tables): for readers only, never to pose or change."""
         if not isinstance(config.get("skeleton"), Mapping):  # the legacy layout: not kept
             return skeleton_from_config(config, source=source)
         key = repr((config["skeleton"], config.get("initial")))
@@ -460,7 +467,7 @@ class SectionMemo:
             self.skeletons[key] = known = built
         if isinstance(known, list):
             raise ConfigError(known, source)
-        return known.clone()
+        return known
 
     def simulator(self, table: Any, num_joints: int | None) -> Simulator:
         """`parse_simulator` of ``table``, parsed once per table and joint count."""
@@ -475,6 +482,45 @@ class SectionMemo:
         if isinstance(known, list):
             raise ConfigError(known)
         return known
+
+    def task(
+        self, table: Any, registry: Registry, base_dir: str | Path | None = None
+    ) -> tuple[Task | None, list[Problem]]:
+        """`task_from_table` of (a copy of) the ``[task]`` table ``table``, parsed now
+        and kept for the next `scenario_from_config` with this memo whose config holds
+        this very table object (which must not change meanwhile), so that it parses the
+        table once: a study parses a run's task for its reference request and again for
+        its scenario. Kept for one scenario (never shared by two) and not kept when the
+        parse warned (the scenario's parse warns again, as without the memo)."""
+        base = _directory(base_dir)
+        with warnings.catch_warnings(record=True) as caught, use_registry(registry):
+            warnings.simplefilter("always")
+            parsed = task_from_table(tomlio.copy_data(table), registry, base)
+        for warning in caught:
+            warnings.warn_explicit(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
+        if not caught:
+            self.tasks[id(table)] = (table, registry, base, parsed)
+        return parsed[0], parsed[1]
+
+    def _parsed_task(self, table: Any, registry: Registry, base: Path | None) -> TaskParse | None:
+        """What `task` parsed of this very ``table`` (for the same registry and
+        base_dir), taken out; None when it parsed no such table."""
+        kept = self.tasks.pop(id(table), None)
+        if kept is None or kept[0] is not table or kept[1] is not registry or kept[2] != base:
+            return None
+        return kept[3]
+
+
+@functools.lru_cache(maxsize=64)
+def _directory(base_dir: str | Path | None) -> Path | None:
+    # Made once per directory: a study parses a task per run, all in one directory.
+    return Path(base_dir) if base_dir is not None else None
+
+
+TaskParse = tuple[Task | None, list[Problem], Any]
+"""What `task_from_table` returns: the task (None on problems), the problems, the table."""
 
 
 def scenario_from_config(
@@ -529,8 +575,14 @@ def _scenario_from_config(
     controlled: bool,
     memo: SectionMemo | None = None,
 ) -> Scenario:
-    config = tomlio.copy_data(dict(data))
-    base = Path(base_dir) if base_dir is not None else None
+    base = _directory(base_dir)
+    parsed_task = None if memo is None else memo._parsed_task(data.get("task"), registry, base)
+    # The config kept (a copy: the caller's stays theirs); a task table parsed ahead is
+    # replaced below by its own parsed copy.
+    config = {
+        key: value if parsed_task is not None and key == "task" else tomlio.copy_data(value)
+        for key, value in data.items()
+    }
     problems = _check_top_level(config, controlled)
     skeleton = None
     try:
@@ -554,7 +606,9 @@ def _scenario_from_config(
     problems += length_problems
     task = None
     if "task" in config and not length_problems:
-        task, task_problems, config["task"] = task_from_table(config["task"], registry, base)
+        if parsed_task is None:
+            parsed_task = task_from_table(config["task"], registry, base)
+        task, task_problems, config["task"] = parsed_task
         problems += task_problems
     if task is not None and not length_problems:
         problems += _run_length_problems(config, simulator, skeleton, task)

@@ -265,14 +265,21 @@ def parse_task(table: Any) -> tuple[Task, list[Problem]]:
         for k, v in table.items()
         if k not in COMMON_TASK_KEYS and k not in SIMULATOR_ONLY_KEYS
     }
+    aim: dict[str, Any] = {}
+    if target is not None:  # as `Task.with_target` aims it, made at once
+        aim = {
+            "target": target.pos,
+            "label": target.label,
+            "color": target.color,
+            "tolerance": target.tolerance,
+        }
     task = Task(
         type=parsed.type if parsed else str(table.get("type", "?")),
         duration=(parsed.duration if parsed and parsed.duration is not None else DEFAULT_DURATION),
         schedule=parsed.schedule if parsed else DEFAULT_SCHEDULE,
         params=params,
+        **aim,
     )
-    if target is not None:
-        task = task.with_target(target)
     return task, problems
 
 
@@ -321,8 +328,10 @@ def task_from_table(
             problems += exc.problems
         else:
             # A task type may default the duration (e.g. to its reference's length);
-            # an explicit [task].duration always wins.
-            task = validated if not given else attrs.evolve(validated, duration=task.duration)
+            # an explicit [task].duration always wins (the task itself, returned, has it).
+            if given and validated is not task:
+                validated = attrs.evolve(validated, duration=task.duration)
+            task = validated
     return (None if problems else task), problems, table
 
 

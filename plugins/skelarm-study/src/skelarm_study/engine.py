@@ -20,7 +20,7 @@ from typing import Any
 from skelarm.lazyjit import compiling
 from skelarm.plugins import Registry, get_registry
 from skelarm.recording import StateLog
-from skelarm.scenario import Scenario, SectionMemo, run_scenario
+from skelarm.scenario import Scenario, run_scenario
 from skelarm.simulate import SimulationError
 from skelarm.task import Task
 from skelarm_study.batch import Group, arm_log, arm_status, batch_groups, pack, run_group
@@ -34,7 +34,7 @@ from skelarm_study.rows import (
     status_diverged,
     status_error,
 )
-from skelarm_study.studyfile import Study
+from skelarm_study.studyfile import RunMemo, Study
 
 __all__ = ["collector_paused", "log_path", "run_chunk", "run_single"]
 
@@ -152,9 +152,9 @@ def _built(
     """The scenarios of ``runs``: those in ``scenarios``, the others built (their
     references first, together, when the runs are batched)."""
     missing = [run for run in runs if not scenarios or run not in scenarios]
+    memo = RunMemo()  # what the reference requests parse, their scenarios reuse
     if batched and missing:
-        prebuild_references(study, missing, registry)
-    memo = SectionMemo()
+        prebuild_references(study, missing, registry, memo)
     return {
         run: (
             scenarios[run]

@@ -37,7 +37,7 @@ from skelarm_study.batch import offers_law_of
 from skelarm_study.engine import collector_paused, run_chunk
 from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.store import ResultStore, rows_to_table
-from skelarm_study.studyfile import Study, load_study
+from skelarm_study.studyfile import RunMemo, Study, load_study
 
 __all__ = ["DEFAULT_CHUNK", "chunks", "run_study", "single_processes"]
 
@@ -104,9 +104,10 @@ def run_study(
     base = registry or get_registry()
     prepared = study_registry(base)
     with collector_paused():  # as run_chunk runs (see there)
+        memo = RunMemo()  # what the reference requests parse, their scenarios reuse
         if batched:
-            prebuild_references(study, range(len(study)), prepared)
-        built = study.check(registry=prepared)
+            prebuild_references(study, range(len(study)), prepared, memo)
+        built = study.check(registry=prepared, memo=memo)
     store = ResultStore(study, output) if output is not None else None
     done = store.start(resume=resume) if store is not None else {}
     pending = [run for run in range(len(study)) if run not in done]

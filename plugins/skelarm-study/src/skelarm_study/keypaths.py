@@ -15,6 +15,8 @@ import functools
 from collections.abc import Mapping, MutableMapping, Sequence
 from typing import Any
 
+from skelarm.tomlio import copy_data
+
 __all__ = [
     "KeyPathError",
     "get_value",
@@ -70,19 +72,22 @@ def _describe(segments: Sequence[Segment]) -> str:
 
 
 def _child(node: Any, segment: Segment, done: Sequence[Segment], *, last: bool) -> Any:
-    where = _describe(done) or "the config"
     if isinstance(segment, int):
         if not isinstance(node, list):
-            raise KeyPathError(f"{where} is not a list, so it has no position {segment + 1}")
+            raise KeyPathError(f"{_where(done)} is not a list, so it has no position {segment + 1}")
         if segment >= len(node):
-            raise KeyPathError(f"{where} has {len(node)} entries, not {segment + 1}")
+            raise KeyPathError(f"{_where(done)} has {len(node)} entries, not {segment + 1}")
         return node[segment]
     if not isinstance(node, Mapping):
         kind = "a list (use a position such as .1)" if isinstance(node, list) else "not a table"
-        raise KeyPathError(f"{where} is {kind}, so it has no key {segment!r}")
+        raise KeyPathError(f"{_where(done)} is {kind}, so it has no key {segment!r}")
     if segment not in node and not last:
-        raise KeyPathError(f"{where} has no table {segment!r}")
+        raise KeyPathError(f"{_where(done)} has no table {segment!r}")
     return node.get(segment)
+
+
+def _where(done: Sequence[Segment]) -> str:
+    return _describe(done) or "the config"
 
 
 def get_value(config: Mapping[str, Any], path: Sequence[Segment]) -> Any:
@@ -119,23 +124,61 @@ def with_values_shared(config: Mapping[str, Any], values: Mapping[str, Any]) -> 
     are copied, the rest is shared with ``config``. For readers that copy what they
     keep (`skelarm.scenario.scenario_from_config` does): never mutate the result."""
     out = dict(config)
+    made = {id(out)}  # the containers copied here (each copied once, however many keys)
     for text, value in values.items():
         try:
             path = parse_key_path(text)
-            parent: Any = out
-            for i, segment in enumerate(path[:-1]):
-                child = _child(parent, segment, path[:i], last=False)
-                child = (
-                    dict(child)
-                    if isinstance(child, Mapping)
-                    else list(child)
-                    if isinstance(child, list)
-                    else child
-                )
-                parent[segment] = child
-                parent = child
-            _child(parent, path[-1], path[:-1], last=True)
-            parent[path[-1]] = copy.deepcopy(value)
+            if not _set_shared(out, path, value, made):
+                _set_shared_checked(out, path, value)
         except KeyPathError as exc:
             raise KeyPathError(str(exc), text) from None
     return out
+
+
+def _set_shared(out: dict[str, Any], path: tuple[Segment, ...], value: Any, made: set) -> bool:
+    """`_set_shared_checked` for a path through plain dicts and lists that all exist
+    (what a study's key paths are); False, having changed nothing, for any other."""
+    parent: Any = out
+    containers = []
+    for segment in path:  # the whole path checked first: a refusal changes nothing
+        kind = type(parent)
+        if kind is dict and type(segment) is str:
+            child = parent.get(segment, _ABSENT)
+        elif kind is list and type(segment) is int and segment < len(parent):
+            child = parent[segment]
+        else:
+            return False
+        containers.append(parent)
+        parent = child
+    copied: Any = out
+    for segment, original in zip(path[:-1], containers[1:], strict=True):
+        if id(original) in made:
+            copied = original
+            continue
+        child = dict(original) if type(original) is dict else list(original)
+        made.add(id(child))
+        copied[segment] = child
+        copied = child
+    copied[path[-1]] = copy_data(value)
+    return True
+
+
+_ABSENT = object()
+
+
+def _set_shared_checked(parent: Any, path: tuple[Segment, ...], value: Any) -> None:
+    """Set ``path`` in ``parent``, copying the tables and lists on the way (any
+    mapping, a missing or misplaced key: the `KeyPathError` saying why)."""
+    for i, segment in enumerate(path[:-1]):
+        child = _child(parent, segment, path[:i], last=False)
+        child = (
+            dict(child)
+            if isinstance(child, Mapping)
+            else list(child)
+            if isinstance(child, list)
+            else child
+        )
+        parent[segment] = child
+        parent = child
+    _child(parent, path[-1], path[:-1], last=True)
+    parent[path[-1]] = copy.deepcopy(value)

@@ -23,18 +23,17 @@ import copy
 import functools
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping, Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import attrs
 import numpy as np
 
-from skelarm.config import ConfigError, skeleton_from_config
+from skelarm.config import ConfigError
 from skelarm.control import JointReference
 from skelarm.model import Skeleton
-from skelarm.plugins import Registry, use_registry
-from skelarm.task import Task, parse_simulator, task_from_table
-from skelarm.tomlio import copy_data
+from skelarm.plugins import Registry
+from skelarm.task import Task
+from skelarm_study.studyfile import RunMemo
 
 if TYPE_CHECKING:
     from skelarm_study.studyfile import Study
@@ -92,6 +91,7 @@ class _Memoized:
         self.cache: OrderedDict[Hashable, JointReference] = OrderedDict()
         self.prebuilt: dict[Hashable, JointReference] = {}
         self.calls = 0
+        self.probing = False  # a call only counts, and stops the build (`_asks_for_a_reference`)
 
     @staticmethod
     def key(task: Task, skeleton: Skeleton, dt: float) -> Hashable:
@@ -112,6 +112,8 @@ class _Memoized:
 
     def __call__(self, task: Task, skeleton: Skeleton, dt: float) -> JointReference:
         self.calls += 1
+        if self.probing:
+            raise _Asked
         key = self.key(task, skeleton, dt)
         reference = self.cache.get(key)
         if reference is None:
@@ -143,20 +145,17 @@ def study_registry(registry: Registry) -> Registry:
 
 
 def _request(
-    study: Study, run: int, registry: Registry, parsed: dict[Hashable, Any]
+    study: Study, run: int, registry: Registry, memo: RunMemo
 ) -> tuple[Task, Skeleton, float] | None:
     """Run ``run``'s reference request as its scenario would make it (None: it does not
-    parse, or its task type moves the start pose: left to the scenario build)."""
+    parse, or its task type moves the start pose: left to the scenario build). What it
+    parses stays in ``memo`` for the scenario (its config, its task)."""
     try:
-        config = study.shared_config(run)  # read only here
-        base = None if study.base_dir is None else Path(study.base_dir)
-        key = fingerprint([config.get("skeleton"), config.get("initial"), config.get("simulator")])
-        if key not in parsed:
-            skeleton = skeleton_from_config(config)
-            parsed[key] = (skeleton, parse_simulator(config.get("simulator"), skeleton.num_joints))
-        skeleton, simulator = parsed[key]
-        with use_registry(registry):
-            task, problems, _ = task_from_table(copy_data(config["task"]), registry, base)
+        config = memo.config(study, run)  # read only here
+        # One arm for the runs that share its tables (its tip computed once).
+        skeleton = memo.shared_skeleton(config, None)
+        simulator = memo.simulator(config.get("simulator"), skeleton.num_joints)
+        task, problems = memo.task(config["task"], registry, study.base_dir)
     except (ConfigError, KeyError, TypeError, ValueError):
         return None
     if task is None or problems or registry.task_type(task.type).initial_pose is not None:
@@ -164,38 +163,56 @@ def _request(
     return task, skeleton, float(simulator.dt)
 
 
-def prebuild_references(study: Study, runs: Sequence[int], registry: Registry) -> None:
+def prebuild_references(
+    study: Study, runs: Sequence[int], registry: Registry, memo: RunMemo | None = None
+) -> None:
     """Build the references of ``runs`` ahead, many per call (see the module docstring).
 
     ``registry`` is a `study_registry`; what is built waits in its wrappers (until
-    the next call: references built ahead for another study are dropped)."""
+    the next call: references built ahead for another study are dropped). ``memo``
+    keeps what the requests parsed (each run's config and task) for the runs'
+    scenarios, built with it (`Study.check`, `Study.scenario`)."""
+    if memo is None:
+        memo = RunMemo()
     for wrapper in registry.reference_builders.values():
         if isinstance(wrapper, _Memoized):
             wrapper.prebuilt.clear()
     by_controller: dict[Any, list[int]] = {}
     for run in runs:
         by_controller.setdefault(fingerprint(study.controller_type(run)), []).append(run)
-    parsed: dict[Hashable, Any] = {}
     for members in by_controller.values():
         if len(members) < 2 or not _asks_for_a_reference(study, members[0], registry):
             continue
         pending: dict[str, list[tuple[Task, Skeleton, float]]] = {}
-        for run in members[1:]:
-            request = _request(study, run, registry, parsed)
+        for run in members:
+            request = _request(study, run, registry, memo)
             if request is not None:
                 pending.setdefault(request[0].type, []).append(request)
         for kind, requests in pending.items():
             _prebuild(kind, requests, registry)
 
 
+class _Asked(BaseException):
+    """A probed reference builder was called (a BaseException: what a plugin's
+    ``except Exception`` lets through)."""
+
+
 def _asks_for_a_reference(study: Study, run: int, registry: Registry) -> bool:
-    """Whether building run ``run``'s scenario asks a reference builder for a reference."""
+    """Whether building run ``run``'s scenario asks a reference builder for a reference
+    (the build stops at that call: the reference itself is built with the others)."""
     wrappers = [b for b in registry.reference_builders.values() if isinstance(b, _Memoized)]
     before = sum(b.calls for b in wrappers)
+    for wrapper in wrappers:
+        wrapper.probing = True
     try:
         study.scenario(run, registry=registry)
+    except _Asked:
+        return True
     except Exception:  # reported when the study builds it for real
         return False
+    finally:
+        for wrapper in wrappers:
+            wrapper.probing = False
     return sum(b.calls for b in wrappers) > before
 
 

@@ -49,7 +49,7 @@ from skelarm.plugins import Registry
 from skelarm.scenario import Scenario, SectionMemo, scenario_from_config
 from skelarm_study.keypaths import KeyPathError, parse_key_path, set_value, with_values_shared
 
-__all__ = ["Study", "load_study", "study_from_config"]
+__all__ = ["RunMemo", "Study", "load_study", "study_from_config"]
 
 TOP_LEVEL = ("scenario", "repeats", "description", "grid", "zip", "random", "controllers")
 DISTRIBUTIONS = ("uniform", "normal", "choice")
@@ -128,7 +128,10 @@ class Study:
         and the varied key that caused them. ``memo`` (shared by the calls for many runs)
         builds the tables they share once: the scenario is the same either way."""
         try:
-            config = self.shared_config(run)  # scenario_from_config copies what it keeps
+            # scenario_from_config copies what it keeps
+            config = memo.take_config(self, run) if isinstance(memo, RunMemo) else None
+            if config is None:
+                config = self.shared_config(run)
         except KeyPathError as exc:
             raise ConfigError([self._key_problem(run, exc)], self.source) from None
         try:
@@ -144,11 +147,17 @@ class Study:
                 [self._value_problem(run, problem) for problem in exc.problems], self.source
             ) from None
 
-    def check(self, *, registry: Registry | None = None) -> list[Scenario]:
-        """Build every run's scenario; one `ConfigError` listing every problem found."""
+    def check(
+        self, *, registry: Registry | None = None, memo: SectionMemo | None = None
+    ) -> list[Scenario]:
+        """Build every run's scenario; one `ConfigError` listing every problem found.
+
+        ``memo``: what was parsed ahead for these runs (`RunMemo`, from
+        `skelarm_study.references.prebuild_references`); the scenarios are the same."""
         scenarios: list[Scenario] = []
         problems: list[Problem] = []
-        memo = SectionMemo()  # the variants' untouched tables are built once
+        if memo is None:
+            memo = RunMemo()  # the variants' untouched tables are built once
         for run in range(len(self)):
             try:
                 scenarios.append(self.scenario(run, registry=registry, memo=memo))
@@ -195,6 +204,27 @@ class Study:
                 )
         text = str(problem) if problem.path else problem.message
         return Problem((), f"{self._describe_run(run)}: {text}")
+
+
+class RunMemo(SectionMemo):
+    """A `SectionMemo` that also keeps a study run's config, made once for the run's
+    reference request and its scenario (`Study.scenario` takes it: a task parsed ahead
+    with `SectionMemo.task` from that config's very ``[task]`` table is parsed once)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.configs: dict[tuple[Study, int], dict[str, Any]] = {}
+
+    def config(self, study: Study, run: int) -> dict[str, Any]:
+        """``study.shared_config(run)``, kept for the run's `Study.scenario` (read only)."""
+        config = self.configs.get((study, run))
+        if config is None:
+            config = self.configs[study, run] = study.shared_config(run)
+        return config
+
+    def take_config(self, study: Study, run: int) -> dict[str, Any] | None:
+        """The config `config` kept for the run, taken out (None: none kept)."""
+        return self.configs.pop((study, run), None)
 
 
 def _capped(problems: list[Problem]) -> list[Problem]:
