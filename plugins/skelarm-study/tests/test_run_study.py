@@ -164,6 +164,8 @@ def test_batched_runs_equal_single_runs_bit_for_bit_for_every_tracker(
         assert compare_logs(log, batched[run][1]) == [], study.values(run)
         for name in log.channels:
             assert batched[run][1].info(name) == log.info(name)
+        assert batched[run][1].geometry == log.geometry
+        assert batched[run][1].producer == log.producer
 
 
 def test_a_laws_block_form_and_the_law_per_arm_give_the_same_frames(

@@ -725,7 +725,7 @@ def run_compiled(
         EXTERNAL_FORCE,
         RunInterrupted,
         SimulationError,
-        _base_channels,
+        base_channels,
         controller_fault,
     )
 
@@ -817,7 +817,7 @@ def run_compiled(
             progress(stop, steps)
     recorded = k if interrupted else {1: k, 2: k + 1, 3: k, 4: k + 1}.get(code, frames)
     channels: dict[str, FloatArray] = {name: out[name][:recorded] for name in out}
-    infos = _base_channels(n)
+    infos = base_channels(n)
     if record_force:
         channels["f_ext"] = f_out[:recorded]
         infos["f_ext"] = EXTERNAL_FORCE

@@ -24,7 +24,7 @@ from skelarm.control import Controller
 from skelarm.dynamics import _friction
 from skelarm.integrators import NO_LIMITS, advance, integrator_code, limits_code
 from skelarm.kinematics import tip_position
-from skelarm.model import Skeleton
+from skelarm.model import ArmModel, Skeleton
 from skelarm.recording import ChannelInfo, StateLog
 
 __all__ = [
@@ -33,6 +33,8 @@ __all__ = [
     "RunInterrupted",
     "Simulation",
     "SimulationError",
+    "base_channels",
+    "plant_terms",
     "simulate_controlled",
     "step_count",
 ]
@@ -102,7 +104,9 @@ def step_count(duration: float, dt: float) -> int:
     return round(duration / dt)
 
 
-def _base_channels(n: int) -> dict[str, ChannelInfo]:
+def base_channels(n: int) -> dict[str, ChannelInfo]:
+    """The channels every run of an ``n``-joint arm logs (time, q, dq, tau, tip), by
+    name, before the controller's own."""
     joints = tuple(f"q{i + 1}" for i in range(n))
     return {
         "time": ChannelInfo(unit="s", label="time"),
@@ -123,6 +127,14 @@ def plant_codes(integrator: str, limits: str) -> tuple[int, int]:
             f"unknown integrator {integrator!r} or limits {limits!r} "
             "(integrator: semi_implicit_euler, rk4; limits: clamp, constraint)"
         ) from None
+
+
+def plant_terms(
+    model: ArmModel, gravity: ArrayLike, friction: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """The gravity vector (2,) and the per-joint friction (n,) a run's plant steps with
+    (``friction``: one value or one per joint; ValueError for another length)."""
+    return np.array(gravity, dtype=np.float64).reshape(2), _friction(model, friction)
 
 
 EXTERNAL_FORCE = ChannelInfo(unit="N", label="external tip force", columns=("fx", "fy"))
@@ -175,9 +187,8 @@ class Simulation:
         self.initial = skeleton.clone()
         self.controller = controller
         self.dt = float(dt)
-        self.gravity = np.array(gravity, dtype=np.float64).reshape(2)
+        self.gravity, self.friction = plant_terms(skeleton.model, gravity, friction)
         self.enforce_limits = bool(enforce_limits)
-        self.friction = _friction(skeleton.model, friction)
         self.record_external_force = record_external_force
         self.record_external_torque = record_external_torque
         self._extra = dict(extra or {})
@@ -191,7 +202,7 @@ class Simulation:
         self.log = StateLog(
             geometry=self.skeleton.model.to_dict(), producer=self._producer, extra=self._extra
         )
-        channels = _base_channels(self.skeleton.num_joints)
+        channels = base_channels(self.skeleton.num_joints)
         if self.record_external_force:
             channels["f_ext"] = EXTERNAL_FORCE
         if self.record_external_torque:

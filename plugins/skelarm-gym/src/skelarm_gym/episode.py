@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from skelarm import StateLog, scenario_from_config
 from skelarm.scenario import RunSettings, run_metadata
-from skelarm.simulate import _base_channels
+from skelarm.simulate import base_channels
 from skelarm_gym.plugin import TORQUE_SEQUENCE
 from skelarm_gym.problem import EnvProblem, Start
 
@@ -84,6 +84,6 @@ def episode_log(
     log = StateLog.from_channels(
         channels, geometry=problem.scenario.skeleton.model.to_dict(), extra=extra, producer=PRODUCER
     )
-    for name, info in _base_channels(n).items():
+    for name, info in base_channels(n).items():
         log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
     return log

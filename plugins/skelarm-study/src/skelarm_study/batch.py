@@ -41,7 +41,7 @@ from skelarm.integrators import CLAMP, NO_LIMITS, SEMI_IMPLICIT_EULER, plant_ste
 from skelarm.lazyjit import source_function
 from skelarm.recording import StateLog
 from skelarm.scenario import RunSettings, Scenario, resolve_run, run_metadata
-from skelarm.simulate import Simulation, plant_codes
+from skelarm.simulate import base_channels, plant_codes, plant_terms
 from skelarm_study.rows import OK, status_diverged
 
 __all__ = [
@@ -480,8 +480,8 @@ def _run_block2(
 # From scenarios to the loop and back to logs
 # --------------------------------------------------------------------------------------
 class _Arm:
-    """One run's pieces: its settings, controller and compiled law, a template
-    simulation (plant terms, channel metadata), the log metadata `run_scenario` embeds."""
+    """One run's pieces: its settings, controller and compiled law, its plant (the arm
+    at its initial state, dt, gravity, friction), the log metadata `run_scenario` embeds."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.settings: RunSettings = resolve_run(scenario)
@@ -490,20 +490,16 @@ class _Arm:
             s.dt, gravity=s.gravity, friction=s.friction
         )
         self.scenario = scenario
-        # As simulate_controlled does: the controller is reset on the arm, then asked.
-        # (The template's log carries no metadata: `extra` goes to the arm's own log.)
-        self.simulation = Simulation(
-            scenario.skeleton,
-            self.controller,
-            dt=s.dt,
-            gravity=s.gravity,
-            enforce_limits=s.enforce_limits,
-            friction=s.friction,
-            integrator=s.integrator,
-            limits=s.limits,
-        )
-        self.law: Any = self.controller.compiled_law()  # a CompiledLaw (None: single path)
         integrator, limits = plant_codes(s.integrator, s.limits)
+        # The plant as `Simulation` holds it, with no log: a batched run records into
+        # the group's arrays.
+        self.initial = scenario.skeleton.clone()
+        self.dt = float(s.dt)
+        self.gravity, self.friction = plant_terms(self.initial.model, s.gravity, s.friction)
+        # As simulate_controlled does: the controller is reset on (a copy of) the arm,
+        # then asked for its law.
+        self.controller.reset(self.initial.clone())
+        self.law: Any = self.controller.compiled_law()  # a CompiledLaw (None: single path)
         self.codes = (integrator, limits if s.enforce_limits else NO_LIMITS)
         self.n = scenario.skeleton.num_joints
 
@@ -580,11 +576,10 @@ class Group(NamedTuple):
 def pack(arms: list[_Arm]) -> Group:
     """The arrays of one batch of arms with equal `_Arm.key`."""
     first = arms[0]
-    sims = [arm.simulation for arm in arms]
     laws = [arm.law for arm in arms]
     n, steps, count = first.n, first.settings.steps, len(arms)
     frames = steps + 1
-    models = [sim.initial.model for sim in sims]
+    models = [arm.initial.model for arm in arms]
     # As first-class function values of the protocol's signatures (what the compiled
     # single run calls): one block loop for every law, and no law in its cache key.
     law_fn, update_fn = first.law.functions()
@@ -594,19 +589,19 @@ def pack(arms: list[_Arm]) -> Group:
         P3=_arm_first([m.packed for m in models]),
         P=_arm_last([m.packed for m in models]),
         base=np.array([m.base_length for m in models], dtype=np.float64),
-        dt=np.array([sim.dt for sim in sims], dtype=np.float64),
-        g3=_arm_first([sim.gravity for sim in sims]),
-        gs=_arm_last([sim.gravity for sim in sims]),
-        mu3=_arm_first([sim.friction for sim in sims]),
-        mus=_arm_last([sim.friction for sim in sims]),
+        dt=np.array([arm.dt for arm in arms], dtype=np.float64),
+        g3=_arm_first([arm.gravity for arm in arms]),
+        gs=_arm_last([arm.gravity for arm in arms]),
+        mu3=_arm_first([arm.friction for arm in arms]),
+        mus=_arm_last([arm.friction for arm in arms]),
         integrator=first.codes[0],
         limits=first.codes[1],
         params=_arm_first([law.params for law in laws]),
         state=_arm_first([law.state for law in laws]),
         ref=_arm_first([law.reference for law in laws]),
         work=_arm_first([law.work for law in laws]),
-        q0=_arm_first([sim.initial.q for sim in sims]),
-        dq0=_arm_first([sim.initial.dq for sim in sims]),
+        q0=_arm_first([arm.initial.q for arm in arms]),
+        dq0=_arm_first([arm.initial.dq for arm in arms]),
         steps=steps,
         T=np.empty((frames, count)),
         Q=np.empty((frames, n, count)),
@@ -691,12 +686,12 @@ def _logs(arms: list[_Arm], group: Group) -> list[tuple[str, StateLog]]:
 
 
 def _log(arm: _Arm, channels: Mapping[str, np.ndarray]) -> StateLog:
-    template = arm.simulation.log
+    # What a `Simulation` of the arm declares (its log's geometry, producer, channels).
     log = StateLog.from_channels(
-        channels, geometry=template.geometry, producer=template.producer, extra=arm.extra
+        channels, geometry=arm.initial.model.to_dict(), producer="skelarm", extra=arm.extra
     )
-    for name in ("time", "q", "dq", "tau", "tip", *arm.controller.channel_info()):
-        info = template.info(name)
+    infos = {**base_channels(arm.n), **arm.controller.channel_info()}
+    for name, info in infos.items():
         log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
     return log
 

@@ -58,7 +58,7 @@ def run_batch(group: Group, arms: Sequence[_Arm], members: Sequence[int]) -> Run
         dq=group.DQ[:, :, pick],
         tau=group.TAU[:, :, pick],
         tip=group.TIP[:, :, pick],
-        models=[arms[a].simulation.initial.model for a in members],
+        models=[arms[a].initial.model for a in members],
         channels=channels,
     )
 
