@@ -332,3 +332,16 @@ def test_a_loop_the_controller_cannot_run_is_a_clear_error(
         run_scenario(scenario, loop="jit")
     with pytest.raises(ValueError, match="python_loop=True contradicts loop='compiled'"):
         run_scenario(scenario, python_loop=True, loop="compiled")
+
+
+@pytest.mark.parametrize("joints", [1, 2, 3])
+def test_a_reference_table_holds_each_sample_as_one_row(joints: int) -> None:
+    from skelarm.compiled import joint_reference_table
+    from skelarm.control import SampledJointReference
+
+    rng = np.random.default_rng(joints)
+    times = np.cumsum(rng.random(7))
+    value, rate, accel = (rng.standard_normal((7, joints)) for _ in range(3))
+    table = joint_reference_table(SampledJointReference(times, value, rate, accel))
+    assert table is not None and table.flags.c_contiguous and table.dtype == np.float64
+    assert np.array_equal(table, np.column_stack([times, value, rate, accel]))

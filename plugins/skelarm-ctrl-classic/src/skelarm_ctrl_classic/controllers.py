@@ -35,6 +35,7 @@ columns q1..qn.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
@@ -113,6 +114,16 @@ class ComputedTorqueParams(TrackerParams):
     kd: Gain = _CT_KD
 
 
+@functools.cache
+def _channels(num_joints: int) -> dict[str, ChannelInfo]:
+    """The trackers' channels for ``num_joints`` joints (made once: a study builds many)."""
+    columns = tuple(f"q{i + 1}" for i in range(num_joints))
+    return {
+        "q_ref": ChannelInfo(unit="rad", label="joint reference", columns=columns),
+        "error": ChannelInfo(unit="rad", label="joint tracking error", columns=columns),
+    }
+
+
 class JointTracker(Controller):
     """Shared machinery of the joint trackers: the reference, gains, model terms, channels.
 
@@ -139,14 +150,13 @@ class JointTracker(Controller):
         self.gravity = (
             np.zeros(2) if gravity is None else np.array(gravity, dtype=np.float64).reshape(2)
         )
-        self.friction = np.broadcast_to(
-            np.asarray(friction, dtype=np.float64), (num_joints,)
-        ).copy()
-        columns = tuple(f"q{i + 1}" for i in range(num_joints))
-        self._channels = {
-            "q_ref": ChannelInfo(unit="rad", label="joint reference", columns=columns),
-            "error": ChannelInfo(unit="rad", label="joint tracking error", columns=columns),
-        }
+        given = np.asarray(friction, dtype=np.float64)
+        self.friction = (
+            given.copy()
+            if given.shape == (num_joints,)
+            else np.broadcast_to(given, (num_joints,)).copy()
+        )
+        self._channels = dict(_channels(num_joints))  # its own table of shared (frozen) infos
         # A sampled reference is the law's table; any other is sampled in Python per
         # call into a one-row table (then only the Python loop can run it).
         table = joint_reference_table(reference)

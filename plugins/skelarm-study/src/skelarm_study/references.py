@@ -30,7 +30,7 @@ import numpy as np
 
 from skelarm.config import ConfigError
 from skelarm.control import JointReference
-from skelarm.model import Skeleton
+from skelarm.model import ArmModel, Skeleton
 from skelarm.plugins import Registry
 from skelarm.task import Task
 from skelarm_study.studyfile import RunMemo
@@ -81,6 +81,29 @@ def fingerprint(value: Any) -> Hashable:
     return ("repr", repr(value))
 
 
+@functools.cache
+def _key_fields(cls: type) -> tuple[str, ...]:
+    return tuple(n for n in _field_names(cls) if n != "reference_builder")
+
+
+_MODELS: dict[int, tuple[Any, Hashable]] = {}
+"""id(model) -> (model, its fingerprint): an `ArmModel` is immutable, and a study's
+runs share a few (`Skeleton.clone` keeps the model), so each is fingerprinted once."""
+
+
+def _model_fingerprint(model: Any) -> Hashable:
+    if type(model) is not ArmModel:  # only the kernel's own class is known immutable
+        return fingerprint(model)
+    known = _MODELS.get(id(model))
+    if known is not None and known[0] is model:
+        return known[1]
+    if len(_MODELS) >= 64:
+        _MODELS.clear()
+    key = fingerprint(model)
+    _MODELS[id(model)] = (model, key)
+    return key
+
+
 class _Memoized:
     """A reference builder that builds each distinct request once (see the module
     docstring); ``prebuilt`` holds references built ahead by `prebuild_references`."""
@@ -99,12 +122,8 @@ class _Memoized:
         kind: Any = type(task)  # the task's fields less its builder, in field order
         return (
             kind.__qualname__,
-            *(
-                fingerprint(getattr(task, n))
-                for n in _field_names(kind)
-                if n != "reference_builder"
-            ),
-            fingerprint(skeleton.model),
+            *[fingerprint(getattr(task, n)) for n in _key_fields(kind)],
+            _model_fingerprint(skeleton.model),
             fingerprint(skeleton.q),
             fingerprint(skeleton.dq),
             float(dt),
