@@ -19,9 +19,11 @@ from skelarm import (
 )
 from skelarm_tasks_reaching.reference import (
     joint_reference_from_tip_path,
+    joint_references_along_lines,
     reference_grid,
     straight_line_path,
 )
+from skelarm_tasks_reaching.schedules import evaluate_schedule
 
 DT = 0.002
 
@@ -209,3 +211,41 @@ def test_joint_rates_are_one_function_in_either_tier_and_any_thread_split(
     jdot = (jacobian(model, q + h * dq) - jacobian(model, q - h * dq)) / (2 * h)
     residual = np.einsum("kij,kj->ki", J, ddq) + np.einsum("kij,kj->ki", jdot, dq) - A
     assert np.max(np.abs(residual)) < 1e-6
+
+
+@pytest.mark.parametrize("make", [two_link, four_link], ids=["two_link", "four_link"])
+def test_straight_references_are_the_tip_path_conversion_bit_for_bit(
+    make: Callable[[], Skeleton], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skelarm import lazyjit
+
+    skeleton = make()
+    other = skeleton.clone()
+    other.set_pose(skeleton.q + 0.2)
+    arms = [skeleton, other, skeleton, other]
+    reach = skeleton.model.reach
+    targets = [[0.3 * reach, 0.5 * reach], [0.1 * reach, 0.6 * reach], [4 * reach, 0.0], [0.5, 0.2]]
+    methods = ["lm_sugihara", "sr_inverse", "lm_sugihara", "pseudoinverse"]
+    times = reference_grid(0.6, DT)
+    schedule = evaluate_schedule("quintic", times, 0.6)
+    arguments = (
+        [a.model for a in arms], times, schedule, [a.tip for a in arms], targets,
+        [a.q for a in arms], methods,
+    )  # fmt: skip
+    with lazyjit.compiling():
+        compiled = joint_references_along_lines(*arguments, threads=2)
+    with monkeypatch.context() as patch:
+        patch.setattr(lazyjit, "prefer_python", lambda *_: True)
+        interpreted = joint_references_along_lines(*arguments)
+    for v, arm in enumerate(arms):
+        p, dp, ddp = straight_line_path(arm.tip, targets[v], times, 0.6, "quintic")
+        if v == 2:  # out of reach: left to the conversion, which says why
+            assert interpreted[v] is None and compiled[v] is None
+            with pytest.raises(ConfigError, match="cannot follow"):
+                joint_reference_from_tip_path(arm, times, p, dp, ddp, ik_method=methods[v])
+            continue
+        alone = joint_reference_from_tip_path(arm, times, p, dp, ddp, ik_method=methods[v])
+        for built in (interpreted[v], compiled[v]):
+            assert built is not None
+            for name in ("times", "value", "rate", "accel"):
+                assert getattr(built, name).tobytes() == getattr(alone, name).tobytes(), name

@@ -98,9 +98,27 @@ class JointReference(Protocol):
 
 
 def _frozen(value: ArrayLike) -> FloatArray:
+    """``value`` as a read-only float64 array: itself when nothing can write to its
+    memory through it or any array it views (a study's batch of references shares
+    its results so), else a frozen copy."""
+    if _read_only(value):
+        return value  # type: ignore[return-value]
     array = np.array(value, dtype=np.float64)
     array.flags.writeable = False
     return array
+
+
+def _read_only(value: object) -> bool:
+    """Whether ``value`` is a float64 array that neither it nor an array it views can
+    write, down to the array owning the memory."""
+    if type(value) is not np.ndarray or value.dtype != np.float64:
+        return False
+    array: object = value
+    while isinstance(array, np.ndarray):
+        if array.flags.writeable:
+            return False
+        array = array.base
+    return array is None  # the memory is an array's own, not some other buffer's
 
 
 @attrs.frozen(eq=False)

@@ -79,9 +79,12 @@ __all__ = [
     "SINGULAR_NUDGE",
     "IKResult",
     "PathIKResult",
+    "ik_method_code",
     "inverse_kinematics",
     "inverse_kinematics_along_path",
     "inverse_kinematics_along_paths",
+    "path_workspace",
+    "solve_path_with",
     "two_link_ik",
 ]
 
@@ -504,15 +507,18 @@ def _pinv_apply(Jm, jx, jy, vx, vy, out, row):
         out[row, i] = Jm[jx, i] * w0 + Jm[jy, i] * w1
 
 
-# Rows of the path's float workspace (`_path_workspace`): the four RK4 slopes, the
+# Rows of the path's float workspace (`path_workspace`): the four RK4 slopes, the
 # stage pose, the Jacobian's two rows; the solver's workspace follows.
 _QS, _JX, _JY = range(4, 7)
 _PATH_ROWS = 7
 
 
 @_jit
-def _path_workspace(n):
-    """The scratch arrays of `_predict_with` and `_solve_with`: (predict, solve, free)."""
+def path_workspace(n):
+    """The scratch arrays `solve_path_with` needs for an n-joint arm: (predict, solve, free).
+
+    A compiled building block (as `solve_path_with`): a kernel solving many paths
+    allocates one workspace and reuses it for each."""
     work, free = _solver_workspace(n)
     return np.empty((_PATH_ROWS, n)), work, free
 
@@ -594,8 +600,8 @@ def _path_kernel(
     (`_predict_with`). Returns (k, status) of the first sample whose residual exceeds
     ``path_tol`` or whose IK failed on non-finite input (status −1), else (−1, 0).
     """
-    scratch, work, free = _path_workspace(q.shape[1])
-    return _path_with(
+    scratch, work, free = path_workspace(q.shape[1])
+    return solve_path_with(
         P,
         base,
         times,
@@ -617,7 +623,7 @@ def _path_kernel(
 
 
 @_jit
-def _path_with(
+def solve_path_with(
     P,
     base,
     times,
@@ -636,7 +642,12 @@ def _path_with(
     work,
     free,
 ):
-    """`_path_kernel` on a workspace (`_path_workspace`) allocated once by the caller."""
+    """`_path_kernel` on a workspace (`path_workspace`) allocated once by the caller.
+
+    A compiled building block for kernels that make their paths themselves (the
+    straight reaches of skelarm-tasks-reaching): called from compiled code, each path
+    is solved as `inverse_kinematics_along_path` solves it, bit for bit. ``method``
+    is an `ik_method_code`; the other arguments are `_path_kernel`'s."""
     for k in range(times.shape[0]):
         if k > 0:
             # From q[k − 1] into q[k]; work's rows 0, 1: J(q[k − 1]), left by its polish.
@@ -674,9 +685,9 @@ def _paths_kernel(
     """`_path_kernel` of paths v0 ≤ v < v1 of a batch (the arm ``P[v]``, ``base[v]``, the
     path ``p[v]``…, into ``q[v]``, ``residual[v]``, ``failed[v]``, ``status[v]``) on one
     workspace: every path's samples as its own call would solve them."""
-    scratch, work, free = _path_workspace(q.shape[2])
+    scratch, work, free = path_workspace(q.shape[2])
     for v in range(v0, v1):
-        failed[v], status[v] = _path_with(
+        failed[v], status[v] = solve_path_with(
             P[v],
             base[v],
             times,
@@ -740,15 +751,8 @@ def inverse_kinematics_along_path(
         ValueError: as `inverse_kinematics` (including a prediction that is not finite,
             reported as a bad start pose).
     """
-    code = _METHOD_CODES.get(method)
-    if code is None:
-        raise ValueError(f"unknown IK method {method!r}; valid methods: {', '.join(IK_METHODS)}")
     n = model.num_joints
-    if code == _NR and n != 2:
-        raise ValueError(
-            f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
-            f"this arm has {n} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
-        )
+    code = ik_method_code(method, n)
     # Fresh writable C-contiguous float64 arrays: one compiled specialisation for all callers.
     t = np.array(times, dtype=np.float64).reshape(-1)
     count = t.shape[0]
@@ -831,19 +835,11 @@ def inverse_kinematics_along_paths(
     n = models[0].num_joints if count else 0
     codes = np.empty(count, dtype=np.int64)
     for v, (model, name) in enumerate(zip(models, names, strict=True)):
-        code = _METHOD_CODES.get(name)
-        if code is None:
-            raise ValueError(f"unknown IK method {name!r}; valid methods: {', '.join(IK_METHODS)}")
         if model.num_joints != n:
             raise ValueError(
                 f"every path's arm needs {n} joints, path {v}'s has {model.num_joints}"
             )
-        if code == _NR and n != 2:
-            raise ValueError(
-                f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
-                f"this arm has {n} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
-            )
-        codes[v] = code
+        codes[v] = ik_method_code(name, n)
     starts = np.array(q0, dtype=np.float64)
     if starts.shape != (count, n):
         raise ValueError(
@@ -907,6 +903,24 @@ def inverse_kinematics_along_paths(
     return results
 
 
+def ik_method_code(method: str, num_joints: int) -> int:
+    """The code the compiled solvers (`solve_path_with`) take for IK method ``method``
+    on an arm of ``num_joints`` joints.
+
+    Raises:
+        ValueError: an unknown method, or ``nr`` on an arm without exactly 2 joints.
+    """
+    code = _METHOD_CODES.get(method)
+    if code is None:
+        raise ValueError(f"unknown IK method {method!r}; valid methods: {', '.join(IK_METHODS)}")
+    if code == _NR and num_joints != 2:
+        raise ValueError(
+            f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
+            f"this arm has {num_joints} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
+        )
+    return code
+
+
 def _thread_count() -> int:
     import numba
 
@@ -946,15 +960,8 @@ def inverse_kinematics(
     else:
         model = skeleton_or_model.model
         start = skeleton_or_model.q if q0 is None else q0
-    code = _METHOD_CODES.get(method)
-    if code is None:
-        raise ValueError(f"unknown IK method {method!r}; valid methods: {', '.join(IK_METHODS)}")
     n = model.num_joints
-    if code == _NR and n != 2:
-        raise ValueError(
-            f"IK method 'nr' (Newton–Raphson) needs a square Jacobian, i.e. 2 joints; "
-            f"this arm has {n} joints (use 'lm_sugihara', 'sr_inverse' or 'pseudoinverse')"
-        )
+    code = ik_method_code(method, n)
     # Fresh writable C-contiguous copies: one compiled specialisation serves every caller
     # (a read-only or strided target such as `Skeleton.tip` would otherwise compile another).
     goal = np.array(target, dtype=np.float64)

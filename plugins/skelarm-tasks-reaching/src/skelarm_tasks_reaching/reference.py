@@ -25,6 +25,7 @@ No finite differences of samples are involved: ṗ and p̈ come from the path it
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -32,8 +33,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from skelarm import SampledJointReference, Skeleton, lazyjit
 from skelarm.config import ConfigError, Problem
-from skelarm.ik import inverse_kinematics_along_path
-from skelarm.model import ArmModel
+from skelarm.ik import (
+    ik_method_code,
+    inverse_kinematics_along_path,
+    path_workspace,
+    solve_path_with,
+)
+from skelarm.model import LENGTH, ArmModel
 from skelarm_tasks_reaching.schedules import evaluate_schedule
 
 __all__ = [
@@ -42,6 +48,7 @@ __all__ = [
     "PATH_TOLERANCE",
     "joint_rates",
     "joint_reference_from_tip_path",
+    "joint_references_along_lines",
     "reference_grid",
     "straight_line_path",
 ]
@@ -61,6 +68,9 @@ IK_DAMPING = 1e-12
 # Regularisation of JJᵀ (m²) so that a pose exactly on a singularity gives finite rates;
 # six orders of magnitude below JJᵀ of any pose a path can be followed through.
 _EPSILON = 1e-12
+# `inverse_kinematics_along_path`'s defaults, which `joint_reference_from_tip_path` uses.
+_MAX_ITERATIONS = 100
+_STEP_TOLERANCE = 1e-9
 
 
 def reference_grid(duration: float, dt: float) -> FloatArray:
@@ -231,6 +241,9 @@ def joint_rates(
 
 # CPU seconds per sample and joint of `_rates_kernel` run interpreted.
 _RATE_SAMPLE_COST = 8e-6
+# CPU seconds per sample and joint of `_lines_kernel` run interpreted (the path IK's
+# and the rates').
+_LINE_SAMPLE_COST = 48e-6
 # Fewest samples worth a thread of their own (a thread's start costs ~50 samples' work).
 _SAMPLES_PER_THREAD = 4096
 
@@ -309,3 +322,128 @@ def _rates_kernel(lengths, q, V, A, dq, ddq):
             z1 = (a * y1 - b * y0) / det
             for i in range(n):
                 ddq[k, i] += x[i] - (jx[i] * z0 + jy[i] * z1)
+
+
+def joint_references_along_lines(
+    models: Sequence[ArmModel],
+    times: ArrayLike,
+    schedule: tuple[ArrayLike, ArrayLike, ArrayLike],
+    starts: ArrayLike,
+    ends: ArrayLike,
+    q0: ArrayLike,
+    methods: Sequence[str],
+    *,
+    path_tolerance: float = PATH_TOLERANCE,
+    threads: int | None = 1,
+) -> list[SampledJointReference | None]:
+    """`joint_reference_from_tip_path` of V straight tip paths at once, bit for bit.
+
+    Path v runs from ``starts[v]`` to ``ends[v]`` (m, (V, 2)) as p = a + s·(b − a),
+    ṗ = ṡ·(b − a), p̈ = s̈·(b − a) (`straight_line_path`'s arithmetic) for the schedule
+    (s, ṡ, s̈) on ``times`` (K,) that every path shares, and is followed by
+    ``models[v]`` (all of one joint count n ≥ 2) from ``q0[v]`` with IK method
+    ``methods[v]``. One pass per path (`_lines_kernel`, compiled or interpreted as
+    `skelarm.lazyjit.prefer_python` decides, like the single conversion): the path made
+    sample by sample in a scratch the size of one path, the path IK
+    (`skelarm.ik.solve_path_with`) and the rates (`_rates_kernel`) — the functions
+    the single conversion calls — so nothing the size of all paths but the results
+    is ever stored. Compiled, the paths are shared out over ``threads`` threads (None:
+    numba's thread count; the kernel releases the GIL, and a path does not depend on
+    which thread solved it).
+
+    A path that misses a sample by more than ``path_tolerance``, whose start pose is
+    not finite, or whose rates are not (a singular pose), is None: convert it with
+    `joint_reference_from_tip_path`, which says why.
+
+    Raises:
+        ValueError: an unknown IK method, or ``nr`` on an arm without 2 joints.
+    """
+    count = len(models)
+    t = np.array(times, dtype=np.float64).reshape(-1)
+    K = t.shape[0]
+    n = models[0].num_joints if count else 2
+    s, ds, dds = (np.array(v, dtype=np.float64).reshape(K) for v in schedule)
+    a = np.array(starts, dtype=np.float64).reshape(count, 2)
+    d = np.array(ends, dtype=np.float64).reshape(count, 2) - a
+    start = np.array(q0, dtype=np.float64).reshape(count, n)
+    if count == 0 or K == 0:
+        return [None] * count
+    if n < 2 or any(m.num_joints != n for m in models):
+        raise ValueError(f"every path's arm needs the same joint count (>= 2), got {n}")
+    codes = np.array([ik_method_code(m, n) for m in methods], dtype=np.int64)
+    P = np.ascontiguousarray(np.stack([m.packed for m in models]))
+    base = np.array([m.base_length for m in models], dtype=np.float64)
+    lengths = np.ascontiguousarray(P[:, :, LENGTH])
+    q = np.empty((count, K, n))
+    dq = np.empty((count, K, n))
+    ddq = np.empty((count, K, n))
+    ok = np.zeros(count, dtype=np.bool_)
+    arguments = (
+        P, base, lengths, t, s, ds, dds, a, d, start, codes, float(path_tolerance), q, dq, ddq, ok
+    )  # fmt: skip
+    # Compiled, or interpreted while compiling would cost more than it saves (the
+    # rule of `skelarm.lazyjit.prefer_python`, as for one path's IK and rates).
+    if lazyjit.prefer_python(count * K * n * _LINE_SAMPLE_COST, _lines_kernel):
+        solve, workers = lazyjit.python_function(_lines_kernel), 1
+    else:
+        lazyjit.materialize()
+        if threads is None:
+            import numba  # loaded: just materialized
+
+            threads = int(numba.get_num_threads())
+        solve, workers = _lines_kernel, max(1, min(count, threads))
+    if workers == 1:
+        solve(*arguments, 0, count)
+    else:
+        bounds = [count * w // workers for w in range(workers + 1)]
+        with ThreadPoolExecutor(workers) as pool:  # the kernel releases the GIL
+            list(
+                pool.map(
+                    lambda w: _lines_kernel(*arguments, bounds[w], bounds[w + 1]), range(workers)
+                )
+            )
+    for array in (t, q, dq, ddq):
+        array.flags.writeable = False  # shared by the references (which copy no read-only array)
+    return [
+        SampledJointReference(times=t, value=q[v], rate=dq[v], accel=ddq[v]) if ok[v] else None
+        for v in range(count)
+    ]
+
+
+@lazyjit.kernel
+def _lines_kernel(
+    P, base, lengths, times, s, ds, dds, a, d, q0, method, path_tol, q, dq, ddq, ok, v0, v1
+):  # fmt: skip
+    """`joint_references_along_lines` of paths v0 ≤ v < v1: each path made into one
+    scratch (p, ṗ, p̈ per sample), solved (`solve_path_with`, as
+    `inverse_kinematics_along_path` with `joint_reference_from_tip_path`'s settings),
+    its rates (`_rates_kernel`) and ``ok[v]``: every sample reached, every rate finite."""
+    K = times.shape[0]
+    n = q.shape[2]
+    p = np.empty((K, 2))
+    dp = np.empty((K, 2))
+    ddp = np.empty((K, 2))
+    residual = np.empty(K)
+    scratch, work, free = path_workspace(n)
+    for v in range(v0, v1):
+        for k in range(K):
+            for j in range(2):
+                p[k, j] = a[v, j] + s[k] * d[v, j]
+                dp[k, j] = ds[k] * d[v, j]
+                ddp[k, j] = dds[k] * d[v, j]
+        for i in range(n):
+            q[v, 0, i] = q0[v, i]
+        failed, _ = solve_path_with(
+            P[v], base[v], times, p, dp, ddp, method[v], _MAX_ITERATIONS, IK_TOLERANCE,
+            _STEP_TOLERANCE, IK_DAMPING, path_tol, q[v], residual, scratch, work, free,
+        )  # fmt: skip
+        if failed >= 0:
+            ok[v] = False
+            continue
+        _rates_kernel(lengths[v], q[v], dp, ddp, dq[v], ddq[v])
+        finite = True
+        for k in range(K):
+            for i in range(n):
+                if not (math.isfinite(dq[v, k, i]) and math.isfinite(ddq[v, k, i])):
+                    finite = False
+        ok[v] = finite

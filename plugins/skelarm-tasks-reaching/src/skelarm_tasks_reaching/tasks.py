@@ -46,11 +46,9 @@ from skelarm import (
     Skeleton,
     TargetMarker,
     TaskTypeSpec,
-    lazyjit,
 )
 from skelarm.config import ConfigError, Problem
-from skelarm.ik import IK_METHODS, inverse_kinematics_along_paths
-from skelarm.model import ArmModel
+from skelarm.ik import IK_METHODS
 from skelarm.task import (
     Target,
     Task,
@@ -59,11 +57,8 @@ from skelarm.task import (
     multi_target_specs,
 )
 from skelarm_tasks_reaching.reference import (
-    IK_DAMPING,
-    IK_TOLERANCE,
-    PATH_TOLERANCE,
-    joint_rates,
     joint_reference_from_tip_path,
+    joint_references_along_lines,
     reference_grid,
     straight_line_path,
 )
@@ -86,6 +81,8 @@ DEFAULT_IK_METHOD = "lm_sugihara"
 _START_KEYS = ("start_velocity", "start_acceleration")
 _REACHING_KEYS = ("ik_method", *_START_KEYS)
 _MULTI_TARGET_KEYS = ("targets", "active", "ik_method", *_START_KEYS)
+Schedule = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""(s, ṡ, s̈) of a schedule on a time grid."""
 
 
 def _check_keys(task: Task, allowed: tuple[str, ...]) -> list[Problem]:
@@ -160,21 +157,36 @@ def validate_multi_target_reaching(task: Task) -> Task:
 
 
 def build_reaching_reference(task: Task, skeleton: Skeleton, dt: float) -> SampledJointReference:
-    """The joint reference of a reach: the straight tip path from ``skeleton``'s tip to the target."""
+    """The joint reference of a reach: the straight tip path from ``skeleton``'s tip to the target.
+
+    A plain reach (no ``start_*`` blend) is `joint_references_along_lines` of its one
+    path, the function a study's batch of reaches calls too; a blended one, or one that
+    fails there, goes through `joint_reference_from_tip_path`, which also says why.
+    """
     target = task.require_target()
     times = reference_grid(task.duration, dt)
-    p, dp, ddp = straight_line_path(skeleton.tip, target, times, task.duration, task.schedule)
+    method = str(task.params.get("ik_method", DEFAULT_IK_METHOD))
     v0, a0 = (task.params.get(key) for key in _START_KEYS)
+    if v0 is None and a0 is None and skeleton.model.num_joints >= 2:
+        try:
+            (line,) = joint_references_along_lines(
+                [skeleton.model],
+                times,
+                evaluate_schedule(task.schedule, times, task.duration),
+                [skeleton.tip],
+                [target],
+                [skeleton.q],
+                [method],
+            )
+        except ValueError:
+            line = None  # reported below
+        if line is not None:
+            return line
+    p, dp, ddp = straight_line_path(skeleton.tip, target, times, task.duration, task.schedule)
     if v0 is not None or a0 is not None:
         p, dp, ddp = blended_path(p, dp, ddp, times, task.duration / 2, v0, a0)
     return joint_reference_from_tip_path(
-        skeleton,
-        times,
-        p,
-        dp,
-        ddp,
-        ik_method=str(task.params.get("ik_method", DEFAULT_IK_METHOD)),
-        key_path=_target_path(task),
+        skeleton, times, p, dp, ddp, ik_method=method, key_path=_target_path(task)
     )
 
 
@@ -184,21 +196,20 @@ def build_reaching_references(
     """`build_reaching_reference` of many (task, skeleton, dt) at once, bit for bit.
 
     What a study builds before its runs (`TaskTypeSpec.reference_batch_builder`). The
-    time grids and schedules are evaluated once per (duration, dt, schedule), the
-    straight paths of one grid are one array expression (the single builder's
-    element-wise a + s·d), all the paths of one grid and joint count are converted by
-    one batched path IK (`inverse_kinematics_along_paths`: the single builder's compiled
-    per-path solve, over the cores), and the rates q̇_r, q̈_r of every path on one arm
-    are one vectorised pass over all their samples (the same element-wise arithmetic as
-    one path's). A request this cannot batch (a blended start, a path that fails, a
-    single joint) is None: build it with `build_reaching_reference`, which also reports why.
+    time grids and schedules are evaluated once per (duration, dt, schedule), and the
+    reaches of one grid and joint count are one `joint_references_along_lines` call
+    (the single builder's function: per path, the straight path, its IK and rates in
+    one compiled pass, the paths shared out over the cores). A request this cannot
+    batch (a blended start, a path that fails, a single joint) is None: build it with
+    `build_reaching_reference`, which also reports why.
     """
     out: list[SampledJointReference | None] = [None] * len(requests)
-    grids: dict[tuple[float, float, str], tuple[np.ndarray, tuple[np.ndarray, ...]]] = {}
+    grids: dict[tuple[float, float, str], tuple[np.ndarray, Schedule]] = {}
     # (grid, joint count) -> the requests on it: (index, model, start tip, target, q0, method)
     pending: dict[tuple[tuple[float, float, str], int], list[tuple]] = {}
     for i, (task, skeleton, dt) in enumerate(requests):
-        if any(task.params.get(key) is not None for key in _START_KEYS):
+        params = task.params
+        if any(params.get(key) is not None for key in _START_KEYS):
             continue
         model = skeleton.model
         if model.num_joints < 2 or task.target is None:
@@ -207,65 +218,29 @@ def build_reaching_references(
         if key not in grids:
             times = reference_grid(task.duration, dt)
             grids[key] = (times, evaluate_schedule(task.schedule, times, task.duration))
-        method = str(task.params.get("ik_method", DEFAULT_IK_METHOD))
+        method = str(params.get("ik_method", DEFAULT_IK_METHOD))
         pending.setdefault((key, model.num_joints), []).append(
             (i, model, skeleton.tip, task.target, skeleton.q, method)
         )
-    solved: dict[bytes, list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {}
-    models: dict[bytes, ArmModel] = {}
     for (key, _), members in pending.items():
-        times, (s, ds, dds) = grids[key]
-        # straight_line_path with the schedule shared: a + s·d, ṡ·d, s̈·d per path.
-        a = np.array([np.asarray(m[2], dtype=np.float64).reshape(2) for m in members])
-        d = np.array([np.asarray(m[3], dtype=np.float64).reshape(2) for m in members]) - a
-        p = a[:, None, :] + s[None, :, None] * d[:, None, :]
-        dp = ds[None, :, None] * d[:, None, :]
-        ddp = dds[None, :, None] * d[:, None, :]
+        times, schedule = grids[key]
+        columns = list(zip(*members, strict=True))
         try:
-            paths = inverse_kinematics_along_paths(
-                [m[1] for m in members],
+            built = joint_references_along_lines(
+                columns[1],
                 times,
-                p,
-                dp,
-                ddp,
-                np.array([m[4] for m in members], dtype=np.float64),
-                methods=[m[5] for m in members],
-                tolerance=IK_TOLERANCE,
-                damping=IK_DAMPING,
-                path_tolerance=PATH_TOLERANCE,
+                schedule,
+                columns[2],
+                columns[3],
+                columns[4],
+                columns[5],
+                threads=None,
             )
         except ValueError:
-            continue  # the single builder then reports the path at fault
-        for v, (member, path) in enumerate(zip(members, paths, strict=True)):
-            if path.failed is not None:
-                continue
-            model = member[1]
-            arm = model.packed.tobytes() + np.float64(model.base_length).tobytes()
-            models[arm] = model
-            solved.setdefault(arm, []).append((member[0], times, path.q, dp[v], ddp[v]))
-    for arm, arm_paths in solved.items():
-        with lazyjit.compiling():  # a study's work, compiled like its path IK
-            rate, accel = joint_rates(
-                models[arm],
-                np.concatenate([q for _, _, q, _, _ in arm_paths]),
-                np.concatenate([v for _, _, _, v, _ in arm_paths]),
-                np.concatenate([w for _, _, _, _, w in arm_paths]),
-                threads=_thread_count(),
-            )
-        start = 0
-        for i, times, q, _, _ in arm_paths:
-            stop = start + q.shape[0]
-            dq, ddq = rate[start:stop], accel[start:stop]
-            start = stop
-            if np.all(np.isfinite(dq)) and np.all(np.isfinite(ddq)):
-                out[i] = SampledJointReference(times=times, value=q, rate=dq, accel=ddq)
+            continue  # the single builder then reports the request at fault
+        for i, reference in zip(columns[0], built, strict=True):
+            out[i] = reference
     return out
-
-
-def _thread_count() -> int:
-    import numba  # loaded already: the batched path IK has run
-
-    return int(numba.get_num_threads())
 
 
 def blended_path(
