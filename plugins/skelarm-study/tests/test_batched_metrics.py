@@ -145,3 +145,42 @@ def test_a_diverged_arm_leaves_the_batched_metrics_of_the_others(
         for group, metrics in expected.items():
             for name, value in metrics.items():
                 assert _close(rows[run][f"{group}.{name}"], value)
+
+
+def test_batched_metrics_shared_out_over_threads_are_each_runs_own(
+    skelarm_registry: Any, base: dict[str, Any]
+) -> None:
+    from skelarm_ctrl_reaching import metrics as likeness
+    from skelarm_tasks_reaching import metrics as reach
+
+    registry = skelarm_registry(*PLUGINS)
+    base["task"]["duration"] = 0.04  # 20 steps: many runs, quickly
+    study = _study(
+        base,
+        random={
+            "samples": 300,  # more than one thread's share (`RUNS_PER_THREAD`)
+            "seed": 4,
+            "task.target.pos": {"uniform": [[0.45, 1.0], [0.7, 1.3]]},
+            "controller.kp": {"uniform": [100.0, 400.0]},
+        },
+    )
+    rows, over_runs, splits = {}, reach.over_runs, []
+    for threads in (1, 3):  # 3: ranges of unequal length, each on a multiple of GATHER
+
+        def split(pass_: Any, arguments: Any, runs: int, threads: int = threads) -> None:
+            over_runs(pass_, arguments, runs, threads)
+            splits.append((pass_, threads))  # it finished (a failure falls back per run)
+
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(reach, "over_runs", split)
+            patch.setattr(likeness, "over_runs", split)
+            rows[threads] = run_chunk(study, list(range(len(study))), registry=registry)
+    # Each pass ran batched, each way.
+    assert len(splits) == 4 and {t for _, t in splits} == {1, 3}
+    assert rows[1] == rows[3]
+    for run in (0, 31, 32, 150, 299):
+        expected = run_metrics(run_scenario(study.scenario(run, registry=registry)))
+        for group, metrics in expected.items():
+            for name, value in metrics.items():
+                got = rows[3][run][f"{group}.{name}"]
+                assert _close(got, value), (run, f"{group}.{name}", got, value)

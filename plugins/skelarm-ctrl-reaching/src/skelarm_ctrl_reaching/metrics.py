@@ -29,7 +29,7 @@ from skelarm import (
     lazyjit,
     multi_target_specs,
 )
-from skelarm_tasks_reaching.metrics import GATHER, gather, pairwise_sum
+from skelarm_tasks_reaching.metrics import GATHER, gather, over_runs, pairwise_sum
 
 __all__ = [
     "INITIAL_WINDOW",
@@ -265,16 +265,18 @@ def _gradient_into(f, t, diffx, uniform, out):
 
 
 @lazyjit.kernel
-def _human_likeness_pass(tip, time, threshold, window, out):
-    """The per-run numbers of `human_likeness` for every run of tip (K, 2, A), time (K, A).
+def _human_likeness_pass(tip, time, target, threshold, window, out, a0, a1):
+    """The per-run numbers of `human_likeness` for the runs a0 ≤ a < a1 (a0 a multiple
+    of `GATHER`) of tip (K, 2, A), time (K, A), towards target (2, A) (NaN: none).
 
-    ``out`` (8, A): path length, chord, peak speed, time of the peak, onset, offset,
-    peak initial acceleration, and speed peaks; each as the single-run functions
+    ``out`` (9, A): path length, chord, peak speed, time of the peak, onset, offset,
+    peak initial acceleration, speed peaks and the largest path deviation from the
+    segment start → target (NaN without a target); each as the single-run functions
     compute it (their numpy arithmetic, element by element). Runs one at a time, on
     contiguous copies of their columns gathered `GATHER` runs at a time (the arrays
     hold the runs innermost: one run's column alone is a strided walk).
     """
-    K, A = time.shape
+    K = time.shape[0]
     diffx = np.empty(max(K - 1, 1))
     vx = np.empty(K)
     vy = np.empty(K)
@@ -285,7 +287,7 @@ def _human_likeness_pass(tip, time, threshold, window, out):
     T = np.empty((GATHER, K))
     X = np.empty((GATHER, K))
     Y = np.empty((GATHER, K))
-    for a in range(A):
+    for a in range(a0, a1):
         b = a % GATHER
         if b == 0:
             gather(time, a, T)
@@ -341,21 +343,56 @@ def _human_likeness_pass(tip, time, threshold, window, out):
         out[5, a] = offset
         out[6, a] = initial
         out[7, a] = _speed_peaks_each(speed, PEAK_FRACTION)[0]
+        out[8, a] = _deviation(x, y, target[0, a], target[1, a])
+
+
+@lazyjit.kernel
+def _deviation(x, y, tx, ty):
+    """`max_path_deviation` of one run's path (x, y) towards (tx, ty) (NaN: no target),
+    with the arithmetic of the batched form it replaced, element by element."""
+    if math.isnan(tx) or math.isnan(ty):
+        return math.nan
+    cx = tx - x[0]
+    cy = ty - y[0]
+    length2 = cx * cx + cy * cy
+    still = length2 == 0.0
+    scale = 1.0 if still else length2
+    top = -math.inf
+    for k in range(x.shape[0]):
+        s = 0.0
+        if not still:
+            s = min(max(((x[k] - x[0]) * cx + (y[k] - y[0]) * cy) / scale, 0.0), 1.0)
+        dx = x[k] - (x[0] + s * cx)
+        dy = y[k] - (y[0] + s * cy)
+        d = math.sqrt(dx * dx + dy * dy)
+        if d > top or math.isnan(d):  # np.max: a NaN wins
+            top = d
+            if math.isnan(d):
+                break
+    return top
 
 
 def human_likeness_batch(
     batch: RunBatch, tasks: Sequence[Task]
 ) -> dict[str, list[float | int | None]]:
     """`human_likeness` of every run of ``batch`` at once ({metric: [value per run]}): one
-    compiled pass over the runs' arrays (`_human_likeness_pass`)."""
+    compiled pass over the runs' arrays (`_human_likeness_pass`, the runs shared out
+    over the cores by `over_runs`)."""
     tip, time = batch.tip, batch.time
     K, runs = time.shape
     if K < 2:
         raise ValueError("a trajectory needs at least two samples")
-    out = np.empty((8, runs))
-    lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
-    _human_likeness_pass(tip, time, MOVEMENT_THRESHOLD, INITIAL_WINDOW, out)
-    length, chord, top, t_peak, onset, offset, initial, peaks = (row.tolist() for row in out)
+    target = np.full((2, runs), np.nan)
+    for a, task in enumerate(tasks):
+        aim = _reach_target(task)
+        if aim is not None:
+            target[:, a] = np.asarray(aim, dtype=np.float64).reshape(2)
+    out = np.empty((9, runs))
+    arguments = (tip, time, target, MOVEMENT_THRESHOLD, INITIAL_WINDOW, out)
+    over_runs(_human_likeness_pass, arguments, runs)
+    length, chord, top, t_peak, onset, offset, initial, peaks, deviation = (
+        row.tolist() for row in out
+    )
     straightness: list[float | int | None] = []
     movement: list[float | int | None] = []
     ratio: list[float | int | None] = []
@@ -367,38 +404,12 @@ def human_likeness_batch(
         ratio.append(None if at_rest or not offset[a] > onset[a] else (t_peak[a] - onset[a]) / span)
     return {
         "path_straightness": straightness,
-        "max_path_deviation": _max_path_deviations(tip, [_reach_target(task) for task in tasks]),
+        "max_path_deviation": [
+            None if _reach_target(task) is None else deviation[a] for a, task in enumerate(tasks)
+        ],
         "speed_peaks": [int(p) for p in peaks],
         "peak_speed_time_ratio": ratio,
         "peak_speed": top,
         "movement_time": movement,
         "peak_initial_acceleration": initial,
     }
-
-
-def _max_path_deviations(
-    tip: FloatArray, targets: Sequence[FloatArray | None]
-) -> list[float | None]:
-    """`max_path_deviation` of every run of ``tip`` (K, 2, A) towards its target (None:
-    no target, no value), all runs at once."""
-    aimed = [a for a, target in enumerate(targets) if target is not None]
-    out: list[float | None] = [None] * len(targets)
-    if not aimed:
-        return out
-    p = tip[:, :, aimed]  # (K, 2, B)
-    start = p[0]
-    end = np.stack([np.asarray(targets[a], dtype=np.float64).reshape(2) for a in aimed], axis=-1)
-    chord = end - start  # (2, B)
-    length2 = chord[0] * chord[0] + chord[1] * chord[1]
-    still = length2 == 0.0
-    scale = np.where(still, 1.0, length2)
-    s = np.clip(
-        ((p[:, 0] - start[0]) * chord[0] + (p[:, 1] - start[1]) * chord[1]) / scale, 0.0, 1.0
-    )
-    s = np.where(still, 0.0, s)  # a target on the start: the distance from the start
-    dx = p[:, 0] - (start[0] + s * chord[0])
-    dy = p[:, 1] - (start[1] + s * chord[1])
-    deviation = np.sqrt(dx * dx + dy * dy).max(axis=0)
-    for b, a in enumerate(aimed):
-        out[a] = float(deviation[b])
-    return out

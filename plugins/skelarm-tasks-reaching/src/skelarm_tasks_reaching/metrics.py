@@ -26,7 +26,9 @@ metric                     unit   meaning
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +40,7 @@ __all__ = [
     "REACH_METRICS",
     "REACH_METRICS_BATCH",
     "gather",
+    "over_runs",
     "pairwise_sum",
     "reach_metrics",
     "reach_metrics_batch",
@@ -91,6 +94,32 @@ def reach_metrics(log: StateLog, task: Task) -> dict[str, MetricValue]:
 
 GATHER = 32
 """Runs whose columns a batched metric pass copies out together (contiguous per run)."""
+
+
+RUNS_PER_THREAD = 4 * GATHER
+"""Fewest runs worth a thread of their own in a batched metric pass (~1000 samples each)."""
+
+
+def over_runs(
+    pass_: Callable[..., None], arguments: tuple[Any, ...], runs: int, threads: int | None = None
+) -> None:
+    """Call the compiled pass ``pass_(*arguments, a0, a1)`` over runs 0 ≤ a < ``runs``,
+    shared out in ranges over ``threads`` threads (None: numba's thread count); each
+    run's numbers are computed alone, so the split changes none of them. A range
+    starts on a multiple of `GATHER` (the pass gathers its runs that many at a time)."""
+    lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
+    if threads is None:
+        import numba  # loaded: just materialized
+
+        threads = int(numba.get_num_threads())
+    workers = max(1, min(threads, runs // RUNS_PER_THREAD))
+    if workers == 1:
+        pass_(*arguments, 0, runs)
+        return
+    blocks = -(-runs // GATHER)
+    bounds = [min(runs, GATHER * (blocks * w // workers)) for w in range(workers + 1)]
+    with ThreadPoolExecutor(workers) as pool:  # the passes release the GIL
+        list(pool.map(lambda w: pass_(*arguments, bounds[w], bounds[w + 1]), range(workers)))
 
 
 @lazyjit.kernel
@@ -179,8 +208,9 @@ def pairwise_sum(a, start, count):
 
 
 @lazyjit.kernel
-def _reach_pass(tip, q, dq, lengths, target, tolerance, out):
-    """The per-run numbers of `reach_metrics` for every run of a batch, one run at a time.
+def _reach_pass(tip, q, dq, lengths, target, tolerance, out, a0, a1):
+    """The per-run numbers of `reach_metrics` for the runs a0 ≤ a < a1 of a batch, one
+    run at a time (a0 a multiple of `GATHER`).
 
     tip (K, 2, A), q and dq (K, n, A), lengths (n, A), target (2, A), tolerance (A,)
     (NaN: none). ``out`` (7, A): final tip error, within the tolerance at the end (1/0),
@@ -188,7 +218,7 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out):
     straight distance start → target; each with the single-run arithmetic (np.hypot,
     `jacobian`'s sums, numpy's pairwise sum of the path).
     """
-    K, n, A = q.shape
+    K, n, _ = q.shape
     steps = np.empty(max(K - 1, 1))
     theta = np.empty(n)
     rx = np.empty(n)
@@ -198,7 +228,7 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out):
     Y = np.empty((GATHER, K))
     Q = np.empty((n, GATHER, K))
     DQ = np.empty((n, GATHER, K))
-    for a in range(A):
+    for a in range(a0, a1):
         b = a % GATHER
         if b == 0:
             gather(tip[:, 0], a, X)
@@ -249,14 +279,14 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out):
 
 def reach_metrics_batch(batch: RunBatch, tasks: Sequence[Task]) -> dict[str, list[MetricValue]]:
     """`reach_metrics` of every run of ``batch`` at once ({metric: [value per run]}): one
-    compiled pass over the runs' arrays (`_reach_pass`), the columns built from its rows."""
+    compiled pass over the runs' arrays (`_reach_pass`, the runs shared out over the
+    cores by `over_runs`), the columns built from its rows."""
     target = np.ascontiguousarray(np.stack([task.require_target() for task in tasks], axis=-1))
     tolerances = [None if task.tolerance is None else float(task.tolerance) for task in tasks]
     tol = np.array([np.nan if v is None else v for v in tolerances])
     lengths = np.ascontiguousarray(np.stack([model.lengths for model in batch.models], axis=-1))
     out = np.empty((7, batch.runs))
-    lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
-    _reach_pass(batch.tip, batch.q, batch.dq, lengths, target, tol, out)
+    over_runs(_reach_pass, (batch.tip, batch.q, batch.dq, lengths, target, tol, out), batch.runs)
     error, within, last_outside, top, peak, path_length, straight = out
     runs = np.arange(batch.runs)
     peak_time = batch.time[peak.astype(np.int64), runs]
