@@ -3,6 +3,8 @@ run's controller then tracks is bit for bit the reference its scenario builds al
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -99,3 +101,69 @@ def test_a_replaced_reference_builder_is_not_batched(
     prebuild_references(study, range(len(study)), prepared)
     wrapper = prepared.reference_builders["reaching"]
     assert isinstance(wrapper, _Memoized) and wrapper.prebuilt == {}
+
+
+@contextmanager
+def _batch_calls(registry: Registry, fail: bool = False) -> Iterator[list[tuple[str, int]]]:
+    """Record (thread name, requests) of each call of the reaching batch builder
+    (which raises instead when ``fail``) inside the block."""
+    import threading
+
+    spec = registry.task_types["reaching"]  # the plugin's record: restored after
+    batch = spec.reference_batch_builder
+    calls: list[tuple[str, int]] = []
+
+    def recorded(requests: Any) -> Any:
+        calls.append((threading.current_thread().name, len(requests)))
+        if fail:
+            raise RuntimeError("a batch builder that fails")
+        return batch(requests)
+
+    object.__setattr__(spec, "reference_batch_builder", recorded)
+    try:
+        yield calls
+    finally:
+        object.__setattr__(spec, "reference_batch_builder", batch)
+
+
+def test_references_are_built_ahead_in_pieces_on_a_thread_of_their_own(
+    skelarm_registry: Any, base: dict[str, Any]
+) -> None:
+    from skelarm_study.references import PIECE
+
+    registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic")
+    base["task"]["duration"] = 0.02
+    study = _study(
+        base,
+        random={
+            "samples": 2 * PIECE + 5,
+            "seed": 3,
+            "task.target.pos": {"uniform": [[0.45, 1.0], [0.7, 1.3]]},
+        },
+    )
+    prepared = study_registry(registry)
+    with _batch_calls(registry) as calls:
+        prebuild_references(study, range(len(study)), prepared)
+        built = study.check(registry=prepared)
+    assert [count for _, count in calls] == [PIECE, PIECE, 5]
+    assert all(name.startswith("skelarm-references") for name, _ in calls)
+    for run in (0, PIECE - 1, PIECE, 2 * PIECE + 4):
+        alone = study.scenario(run, registry=registry)
+        for name in ("times", "value", "rate", "accel"):
+            got = getattr(built[run].controller.reference, name)
+            assert np.array_equal(got, getattr(alone.controller.reference, name)), (run, name)
+
+
+def test_a_failing_batch_leaves_each_reference_to_the_single_builder(
+    skelarm_registry: Any, base: dict[str, Any]
+) -> None:
+    registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic")
+    study = _study(base, grid={"task.target.pos": [[0.55, 1.21], [0.5, 1.0], [0.9, 0.9]]})
+    prepared = study_registry(registry)
+    with _batch_calls(registry, fail=True) as calls:
+        prebuild_references(study, range(len(study)), prepared)
+        built = study.check(registry=prepared)
+    assert len(calls) == 1
+    for run, scenario in enumerate(built):
+        alone = study.scenario(run, registry=registry)
+        assert np.array_equal(scenario.controller.reference.value, alone.controller.reference.value)

@@ -180,10 +180,20 @@ def materialized() -> bool:
 
 
 def materialize() -> None:
-    """Import numba and turn every pending kernel into its dispatcher (idempotent)."""
-    global _jit
+    """Import numba and turn every pending kernel into its dispatcher (idempotent, and
+    safe from any thread: a study builds references on a thread of its own)."""
     if _jit is not None:
         return
+    with _materialize_lock:
+        if _jit is None:
+            _materialize()
+
+
+_materialize_lock = threading.RLock()
+
+
+def _materialize() -> None:
+    global _jit
     import numba
 
     from skelarm.kernelcache import guard

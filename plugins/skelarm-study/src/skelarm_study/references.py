@@ -15,14 +15,23 @@ building the scenarios finds them instead of building each. It does so only for 
 controller types that ask for a reference (it builds one run of each type first to
 see) and only while the task type's own builder is the one in use; a request the
 batch builder leaves (None), or a run whose config does not parse, is built as before.
+
+The batches run on a thread of their own, `PIECE` requests each, handed over as the
+requests are parsed: the batch builder's compiled work releases the GIL, so on a
+machine with a second core the references are built while this thread parses the
+later requests and builds the runs' scenarios. A scenario whose reference is still
+being built waits for it. A reference does not depend on where or when it was built,
+so neither does anything a study computes from it.
 """
 
 from __future__ import annotations
 
 import copy
 import functools
+import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import attrs
@@ -42,6 +51,11 @@ __all__ = ["fingerprint", "prebuild_references", "study_registry"]
 
 CACHE_SIZE = 512
 """References kept per builder (a two-link 2 s reach at 2 ms is ~50 kB)."""
+
+PIECE = 128
+"""Requests per batch built ahead: small enough that the first runs' references are
+ready soon after their requests are parsed, large enough that a batch's own Python
+(grouping, the references' objects) stays a small part of it."""
 
 Builder = Callable[[Task, Skeleton, float], JointReference]
 
@@ -89,7 +103,7 @@ class _Memoized:
         self.builder = builder
         functools.update_wrapper(self, builder)
         self.cache: OrderedDict[Hashable, JointReference] = OrderedDict()
-        self.prebuilt: dict[Hashable, JointReference] = {}
+        self.prebuilt: dict[Hashable, JointReference | _Ahead] = {}
         self.calls = 0
         self.probing = False  # a call only counts, and stops the build (`_asks_for_a_reference`)
 
@@ -117,7 +131,8 @@ class _Memoized:
         key = self.key(task, skeleton, dt)
         reference = self.cache.get(key)
         if reference is None:
-            reference = self.prebuilt.pop(key, None)
+            ahead = self.prebuilt.pop(key, None)
+            reference = ahead.result() if isinstance(ahead, _Ahead) else ahead
             if reference is None:
                 reference = self.builder(task, skeleton, dt)
             self.cache[key] = reference
@@ -186,8 +201,12 @@ def prebuild_references(
         pending: dict[str, list[tuple[Task, Skeleton, float]]] = {}
         for run in members:
             request = _request(study, run, registry, memo)
-            if request is not None:
-                pending.setdefault(request[0].type, []).append(request)
+            if request is None:
+                continue
+            requests = pending.setdefault(request[0].type, [])
+            requests.append(request)
+            if len(requests) >= PIECE:  # on its way while the next ones are parsed
+                _prebuild(request[0].type, pending.pop(request[0].type), registry)
         for kind, requests in pending.items():
             _prebuild(kind, requests, registry)
 
@@ -238,10 +257,37 @@ def _prebuild(kind: str, requests: list[tuple[Task, Skeleton, float]], registry:
             todo.setdefault(key, request)
     if not todo:
         return
-    try:
-        built = batch(list(todo.values()))
-    except Exception:  # the single builder then builds (and reports) each
-        return
-    for key, reference in zip(todo, built, strict=False):
-        if reference is not None:
-            wrapper.prebuilt[key] = reference
+    built = _builder_thread().submit(batch, list(todo.values()))
+    for index, key in enumerate(todo):
+        wrapper.prebuilt[key] = _Ahead(built, index)
+
+
+class _Ahead:
+    """A reference of a batch on the builder thread (`_builder_thread`)."""
+
+    __slots__ = ("built", "index")
+
+    def __init__(self, built: Future[Sequence[JointReference | None]], index: int) -> None:
+        self.built = built
+        self.index = index
+
+    def result(self) -> JointReference | None:
+        """The reference, once its batch is built (None: the batch failed or left it;
+        the single builder then builds it, and reports what is wrong)."""
+        try:
+            references = self.built.result()
+        except Exception:
+            return None
+        return references[self.index] if self.index < len(references) else None
+
+
+_builder: list[ThreadPoolExecutor] = []
+_builder_lock = threading.Lock()
+
+
+def _builder_thread() -> ThreadPoolExecutor:
+    """The one thread (per process) that builds the batches of references, in order."""
+    with _builder_lock:
+        if not _builder:
+            _builder.append(ThreadPoolExecutor(1, thread_name_prefix="skelarm-references"))
+        return _builder[0]
