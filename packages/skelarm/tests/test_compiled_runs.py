@@ -342,6 +342,12 @@ def test_a_reference_table_holds_each_sample_as_one_row(joints: int) -> None:
     rng = np.random.default_rng(joints)
     times = np.cumsum(rng.random(7))
     value, rate, accel = (rng.standard_normal((7, joints)) for _ in range(3))
-    table = joint_reference_table(SampledJointReference(times, value, rate, accel))
-    assert table is not None and table.flags.c_contiguous and table.dtype == np.float64
-    assert np.array_equal(table, np.column_stack([times, value, rate, accel]))
+    # Also as read-only strided views of one array (kept as they are: a study's batch
+    # of references shares its results so).
+    shared = rng.standard_normal((7, 3, joints + 1))
+    shared.flags.writeable = False
+    views = (shared[:, 0, 1:], shared[:, 1, :joints], shared[::-1, 2, 1:][::-1])
+    for arrays in ((value, rate, accel), views):
+        table = joint_reference_table(SampledJointReference(times, *arrays))
+        assert table is not None and table.flags.c_contiguous and table.dtype == np.float64
+        assert np.array_equal(table, np.column_stack([times, *arrays]))

@@ -438,6 +438,10 @@ class SectionMemo:
         # id(table) -> (table, registry, base_dir, what task_from_table gave): see `task`.
         self.tasks: dict[int, tuple[Any, Registry, Path | None, TaskParse]] = {}
 
+    def _key(self, *tables: Any) -> str:
+        """What identifies ``tables`` (their content)."""
+        return repr(tables)
+
     def skeleton(self, config: Mapping[str, Any], source: str | None) -> Skeleton:
         """`skeleton_from_config` of ``config``, built once per ``[skeleton]``/``[initial]``."""
         return self.shared_skeleton(config, source).clone()
@@ -447,7 +451,7 @@ class SectionMemo:
         every config with those tables): for readers only, never to pose or change."""
         if not isinstance(config.get("skeleton"), Mapping):  # the legacy layout: not kept
             return skeleton_from_config(config, source=source)
-        key = repr((config["skeleton"], config.get("initial")))
+        key = self._key(config["skeleton"], config.get("initial"))
         known = self.skeletons.get(key)
         if known is None:
             with warnings.catch_warnings(record=True) as caught:
@@ -471,7 +475,7 @@ class SectionMemo:
 
     def simulator(self, table: Any, num_joints: int | None) -> Simulator:
         """`parse_simulator` of ``table``, parsed once per table and joint count."""
-        key = (repr(table), num_joints)
+        key = (self._key(table), num_joints)
         known = self.simulators.get(key)
         if known is None:
             try:

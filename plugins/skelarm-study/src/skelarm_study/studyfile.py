@@ -207,13 +207,27 @@ class Study:
 
 
 class RunMemo(SectionMemo):
-    """A `SectionMemo` that also keeps a study run's config, made once for the run's
-    reference request and its scenario (`Study.scenario` takes it: a task parsed ahead
-    with `SectionMemo.task` from that config's very ``[task]`` table is parsed once)."""
+    """A `SectionMemo` for a study's runs: it also keeps a run's config, made once for
+    the run's reference request and its scenario (`Study.scenario` takes it: a task
+    parsed ahead with `SectionMemo.task` from that config's very ``[task]`` table is
+    parsed once), and knows a table it has read before by its identity (the runs share
+    the study's base tables, which do not change while the study builds)."""
 
     def __init__(self) -> None:
         super().__init__()
         self.configs: dict[tuple[Study, int], dict[str, Any]] = {}
+        self._keys: dict[tuple[int, ...], tuple[tuple[Any, ...], str]] = {}
+
+    def _key(self, *tables: Any) -> str:
+        # The runs' configs share the study's base tables (`Study.shared_config`), which
+        # stay as they are while the study builds: each table's content is read once.
+        ids = tuple(map(id, tables))
+        known = self._keys.get(ids)
+        if known is not None and all(a is b for a, b in zip(known[0], tables, strict=True)):
+            return known[1]
+        key = super()._key(*tables)
+        self._keys[ids] = (tables, key)  # holds the tables: their ids stay theirs
+        return key
 
     def config(self, study: Study, run: int) -> dict[str, Any]:
         """``study.shared_config(run)``, kept for the run's `Study.scenario` (read only)."""
