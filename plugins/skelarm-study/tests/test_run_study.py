@@ -350,19 +350,44 @@ def test_a_study_pauses_the_cyclic_collector_and_leaves_it_as_it_found_it(
     assert seen == [False] and list(table["status"]) == ["ok", "ok"]
 
 
-def test_single_runs_run_with_the_cyclic_collector_on(
-    plugins: Registry, make_study: Any, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("enabled", [True, False])
+def test_single_runs_run_with_the_cyclic_collector_as_the_caller_has_it(
+    plugins: Registry,
+    make_study: Any,
+    monkeypatch: pytest.MonkeyPatch,
+    tmp_path: Path,
+    enabled: bool,
 ) -> None:
     # A controller with no compiled law runs its own Python every step: its reference
-    # cycles are collected as in any run.
+    # cycles are collected as in any run (unless the caller turned the collector off),
+    # while the study around them keeps it paused.
     import gc
 
     import skelarm_study.engine as engine
+    from skelarm_study.store import ResultStore
 
     seen = []
     original = engine.run_single
     monkeypatch.setattr(
         engine, "run_single", lambda scenario: seen.append(gc.isenabled()) or original(scenario)
     )
-    table = run_study(make_study(grid={"controller.kp": [100.0, 200.0]}), batched=False)
-    assert seen == [True, True] and list(table["status"]) == ["ok", "ok"]
+    stored = []
+    add = ResultStore.add
+    monkeypatch.setattr(
+        ResultStore, "add", lambda self, rows: stored.append(gc.isenabled()) or add(self, rows)
+    )
+    was = gc.isenabled()
+    try:
+        if not enabled:
+            gc.disable()
+        table = run_study(
+            make_study(grid={"controller.kp": [100.0, 200.0]}),
+            batched=False,
+            output=tmp_path / "out.parquet",
+        )
+        assert gc.isenabled() is enabled
+    finally:
+        if was:
+            gc.enable()
+    assert seen == [enabled, enabled] and list(table["status"]) == ["ok", "ok"]
+    assert stored == [False]

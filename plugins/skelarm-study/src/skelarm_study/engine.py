@@ -36,7 +36,7 @@ from skelarm_study.rows import (
 )
 from skelarm_study.studyfile import RunMemo, Study
 
-__all__ = ["collector_paused", "log_path", "run_chunk", "run_single"]
+__all__ = ["collector_as_outside", "collector_paused", "log_path", "run_chunk", "run_single"]
 
 Outcome = tuple[str, StateLog | None]
 """A run's status and its log (complete when ok, partial when it diverged)."""
@@ -54,6 +54,11 @@ def run_single(scenario: Scenario) -> Outcome:
         return status_error(exc), None
 
 
+_OUTSIDE: list[bool] = []
+"""Whether the collector was on outside the outermost `collector_paused` in progress,
+once per pause in progress."""
+
+
 @contextmanager
 def collector_paused() -> Iterator[None]:
     """Python's cyclic garbage collector off inside, as it was outside.
@@ -66,12 +71,28 @@ def collector_paused() -> Iterator[None]:
     reference counting; a cycle made inside waits for the next collection after.
     """
     enabled = gc.isenabled()
+    _OUTSIDE.append(_OUTSIDE[0] if _OUTSIDE else enabled)
     gc.disable()
     try:
         yield
     finally:
+        _OUTSIDE.pop()
         if enabled:
             gc.enable()
+
+
+@contextmanager
+def collector_as_outside() -> Iterator[None]:
+    """The collector as it was outside every `collector_paused` in progress (on, unless
+    the caller turned it off), and inside as it was."""
+    enabled = gc.isenabled()
+    if _OUTSIDE and _OUTSIDE[0]:
+        gc.enable()
+    try:
+        yield
+    finally:
+        if not enabled:
+            gc.disable()
 
 
 def log_path(directory: str | Path, run: int) -> Path:
@@ -124,12 +145,14 @@ def run_chunk(
                     if save_logs is not None and wanted(run):
                         log_of(a).save(log_path(save_logs, run))
                     add(run, statuses[a], metrics.get(a), _final(group, a))
-    # The single runs with the collector on: a controller with no compiled law runs its
-    # own Python every step, which may well make reference cycles.
+    # The single runs with the collector on (even in a study paused around this): a
+    # controller with no compiled law runs its own Python every step, which may well
+    # make reference cycles.
     for run in runs:
         if run in rows:
             continue
-        status, log = run_single(built[run])
+        with collector_as_outside():
+            status, log = run_single(built[run])
         # A run that failed otherwise than by diverging has no log.
         if save_logs is not None and log is not None and wanted(run):
             log.save(log_path(save_logs, run))

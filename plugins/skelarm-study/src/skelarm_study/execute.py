@@ -19,6 +19,7 @@ plugins; a registry passed here is used by the local path only.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import logging
 import math
@@ -103,57 +104,66 @@ def run_study(
         raise ValueError(f"processes must be >= 0, got {processes}")
     base = registry or get_registry()
     prepared = study_registry(base)
-    with collector_paused():  # as run_chunk runs (see there)
+    with contextlib.ExitStack() as paused:
+        # The collector paused while the study builds and runs here, as run_chunk
+        # pauses it for its batched runs (see there; its single runs run with it on):
+        # one pause, not one per chunk, each of whose ends had the collector walk
+        # every object the study made. A cluster's client runs with it on.
+        paused.enter_context(collector_paused())
         memo = RunMemo()  # what the reference requests parse, their scenarios reuse
         if batched:
             prebuild_references(study, range(len(study)), prepared, memo)
         built = study.check(registry=prepared, memo=memo)
-    store = ResultStore(study, output) if output is not None else None
-    done = store.start(resume=resume) if store is not None else {}
-    pending = [run for run in range(len(study)) if run not in done]
-    total = len(study)
-    if progress is not None:
-        progress(len(done), total)
-    selected = None if log_runs is None else frozenset(log_runs)
-    options: dict[str, Any] = {"save_logs": save_logs, "log_runs": selected, "batched": batched}
-    if save_logs is not None:
-        Path(save_logs).mkdir(parents=True, exist_ok=True)
-    rows = dict(done)
-    if workers is None and scheduler is None:
-        size = chunk_size or DEFAULT_CHUNK
-        scenarios = dict(enumerate(built))
-        singles = [run for run in pending if not (batched and offers_law_of(scenarios[run]))]
-        if processes is None:
-            processes = 0 if registry is not None else single_processes(scenarios, singles)
-        elsewhere = singles if processes > 0 else []
-        sent = set(elsewhere)
-        here = [run for run in pending if run not in sent]
-        with _process_pool(processes if elsewhere else 0) as pool:
-            # The pool's chunks run while this process runs its own.
-            submitted = [
-                pool.submit(run_chunk, study, piece, **options)
-                for piece in chunks(elsewhere, chunk_size or _piece_size(len(elsewhere), processes))
-            ]
-            local: Iterator[list[dict[str, Any]]] = (
-                run_chunk(study, chunk, scenarios=scenarios, registry=base, **options)
-                for chunk in chunks(here, size)
-            )
-            _gather(itertools.chain(local, _finished(submitted)), rows, store, progress, total)
-    else:
-        del built  # workers build their own
-        with _dask_client(workers, scheduler) as client:
-            count = workers or max(1, len(client.scheduler_info().get("workers", {})))
-            size = chunk_size or _piece_size(len(pending), count)
-            _gather(
-                _on_cluster(client, study, chunks(pending, size), options),
-                rows,
-                store,
-                progress,
-                total,
-            )
-    table = rows_to_table(study, rows.values())
-    if store is not None:
-        store.finish(table)
+        if workers is not None or scheduler is not None:
+            paused.close()
+        store = ResultStore(study, output) if output is not None else None
+        done = store.start(resume=resume) if store is not None else {}
+        pending = [run for run in range(len(study)) if run not in done]
+        total = len(study)
+        if progress is not None:
+            progress(len(done), total)
+        selected = None if log_runs is None else frozenset(log_runs)
+        options: dict[str, Any] = {"save_logs": save_logs, "log_runs": selected, "batched": batched}
+        if save_logs is not None:
+            Path(save_logs).mkdir(parents=True, exist_ok=True)
+        rows = dict(done)
+        if workers is None and scheduler is None:
+            size = chunk_size or DEFAULT_CHUNK
+            scenarios = dict(enumerate(built))
+            singles = [run for run in pending if not (batched and offers_law_of(scenarios[run]))]
+            if processes is None:
+                processes = 0 if registry is not None else single_processes(scenarios, singles)
+            elsewhere = singles if processes > 0 else []
+            sent = set(elsewhere)
+            here = [run for run in pending if run not in sent]
+            with _process_pool(processes if elsewhere else 0) as pool:
+                # The pool's chunks run while this process runs its own.
+                submitted = [
+                    pool.submit(run_chunk, study, piece, **options)
+                    for piece in chunks(
+                        elsewhere, chunk_size or _piece_size(len(elsewhere), processes)
+                    )
+                ]
+                local: Iterator[list[dict[str, Any]]] = (
+                    run_chunk(study, chunk, scenarios=scenarios, registry=base, **options)
+                    for chunk in chunks(here, size)
+                )
+                _gather(itertools.chain(local, _finished(submitted)), rows, store, progress, total)
+        else:
+            del built  # workers build their own
+            with _dask_client(workers, scheduler) as client:
+                count = workers or max(1, len(client.scheduler_info().get("workers", {})))
+                size = chunk_size or _piece_size(len(pending), count)
+                _gather(
+                    _on_cluster(client, study, chunks(pending, size), options),
+                    rows,
+                    store,
+                    progress,
+                    total,
+                )
+        table = rows_to_table(study, rows.values())
+        if store is not None:
+            store.finish(table)
     return table
 
 
