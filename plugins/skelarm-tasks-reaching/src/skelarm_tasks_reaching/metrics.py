@@ -244,10 +244,26 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out, a0, a1):
         last_outside = -1
         error = 0.0
         top = -np.inf
+        bar = 0.0  # below this squared speed a frame cannot be the peak (see below)
         peak = 0
+        # A frame's distance decides "within" by its square when that is clearly on one
+        # side of tol² (a margin of 1e-10, far above the roundings of either): the same
+        # answer as np.hypot's distance, which is computed only near the boundary.
+        clear = 1e-150 < tol < 1e150
+        inside = tol * tol * (1.0 - 1e-10) if clear else 0.0
+        outside = tol * tol * (1.0 + 1e-10) if clear else 0.0
         for k in range(K):
-            error = math.hypot(x[k] - tx, y[k] - ty)
-            if not error <= tol:
+            ex = x[k] - tx
+            ey = y[k] - ty
+            if k == K - 1:
+                error = math.hypot(ex, ey)
+                if not error <= tol:
+                    last_outside = k
+            elif clear:
+                d2 = ex * ex + ey * ey
+                if not d2 < inside and (d2 > outside or not math.hypot(ex, ey) <= tol):
+                    last_outside = k
+            elif not math.hypot(ex, ey) <= tol:  # NaN tol: every frame is outside
                 last_outside = k
             # ṗ = J(q) q̇ as `jacobian` builds J: cumulative angles, segments summed from the tip.
             for j in range(n):
@@ -262,10 +278,14 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out, a0, a1):
             for j in range(1, n):
                 vx = vx + -ry[j] * DQ[j, b, k]
                 vy = vy + rx[j] * DQ[j, b, k]
-            speed = math.hypot(vx, vy)
-            if speed > top:
-                top = speed
-                peak = k
+            # The peak by np.hypot's speeds, taking hypot only where the squared speed
+            # could beat the peak so far (with the same margin; near zero, always).
+            if not (top > 1e-150 and vx * vx + vy * vy < bar):
+                speed = math.hypot(vx, vy)
+                if speed > top:
+                    top = speed
+                    peak = k
+                    bar = top * top * (1.0 - 1e-10)
             if k > 0:
                 steps[k - 1] = math.hypot(x[k] - x[k - 1], y[k] - y[k - 1])
         out[0, a] = error
