@@ -331,10 +331,16 @@ def joint_reference_table(reference: Any) -> FloatArray | None:
 
     if not isinstance(reference, SampledJointReference):
         return None
-    times = reference.times.reshape(-1, 1)
-    return np.ascontiguousarray(
-        np.hstack([times, reference.value, reference.rate, reference.accel])
-    )
+    times, value = reference.times, reference.value
+    n = value.shape[1]
+    # Filled by columns (one long copy per row of the transpose, not one short copy per
+    # sample as an hstack does: half the time for a study's thousand references).
+    columns = np.empty((1 + 3 * n, times.shape[0]))
+    columns[0] = times
+    columns[1 : 1 + n] = value.T
+    columns[1 + n : 1 + 2 * n] = reference.rate.T
+    columns[1 + 2 * n :] = reference.accel.T
+    return np.ascontiguousarray(columns.T)
 
 
 # --------------------------------------------------------------------------------------
@@ -725,7 +731,7 @@ def run_compiled(
         EXTERNAL_FORCE,
         RunInterrupted,
         SimulationError,
-        _base_channels,
+        base_channels,
         controller_fault,
     )
 
@@ -817,7 +823,7 @@ def run_compiled(
             progress(stop, steps)
     recorded = k if interrupted else {1: k, 2: k + 1, 3: k, 4: k + 1}.get(code, frames)
     channels: dict[str, FloatArray] = {name: out[name][:recorded] for name in out}
-    infos = _base_channels(n)
+    infos = base_channels(n)
     if record_force:
         channels["f_ext"] = f_out[:recorded]
         infos["f_ext"] = EXTERNAL_FORCE
