@@ -28,6 +28,11 @@
    thread by nature, so the two ratios differ. The target (≥ 50×) is judged on wall
    clock, the time a user waits for the table; on a machine shared with other work the
    wall clock is noisy, and the CPU ratio is the floor of what the cores can give.
+   ``--parts`` then prints the CPU per variant of each step of `run_study`, timed
+   where it is called (process CPU, so every thread's): the references are built on a
+   thread of their own while the scenarios are built, and a scenario waits for its
+   reference, so that thread's CPU counts mostly in the scenarios' part, and the
+   references' part is the parsing of their requests.
 """
 
 from __future__ import annotations
