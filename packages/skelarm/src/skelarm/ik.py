@@ -74,6 +74,8 @@ from skelarm.lazyjit import kernel
 from skelarm.model import LENGTH, Q_MAX, Q_MIN, ArmModel, Skeleton
 
 __all__ = [
+    "DEFAULT_MAX_ITERATIONS",
+    "DEFAULT_STEP_TOLERANCE",
     "IK_METHODS",
     "IK_STATUSES",
     "SINGULAR_NUDGE",
@@ -100,6 +102,11 @@ _METHOD_CODES = {name: code for code, name in enumerate(IK_METHODS)}
 
 SINGULAR_NUDGE = 1e-3
 """Bend (rad) applied to every joint once when a damped method stops on a singular pose."""
+
+DEFAULT_MAX_ITERATIONS = 100
+"""The solvers' default ``max_iterations`` (per pose, per path sample)."""
+DEFAULT_STEP_TOLERANCE = 1e-9
+"""The solvers' default ``step_tolerance`` (rad): a step this short ends the iteration."""
 
 # J is treated as rank-deficient when its smaller singular value squared is below this
 # fraction of the larger one (σ_min/σ_max < 1e-5): the truncation threshold of the
@@ -732,9 +739,9 @@ def inverse_kinematics_along_path(
     q0: ArrayLike,
     *,
     method: str = "lm_sugihara",
-    max_iterations: int = 100,
+    max_iterations: int = DEFAULT_MAX_ITERATIONS,
     tolerance: float = 1e-6,
-    step_tolerance: float = 1e-9,
+    step_tolerance: float = DEFAULT_STEP_TOLERANCE,
     damping: float = 1e-3,
     path_tolerance: float = math.inf,
 ) -> PathIKResult:
@@ -807,9 +814,9 @@ def inverse_kinematics_along_paths(
     q0: ArrayLike,
     *,
     methods: Sequence[str] | str = "lm_sugihara",
-    max_iterations: int = 100,
+    max_iterations: int = DEFAULT_MAX_ITERATIONS,
     tolerance: float = 1e-6,
-    step_tolerance: float = 1e-9,
+    step_tolerance: float = DEFAULT_STEP_TOLERANCE,
     damping: float = 1e-3,
     path_tolerance: float = math.inf,
     threads: int | None = None,
@@ -936,9 +943,9 @@ def inverse_kinematics(
     *,
     method: str = "lm_sugihara",
     q0: ArrayLike | None = None,
-    max_iterations: int = 100,
+    max_iterations: int = DEFAULT_MAX_ITERATIONS,
     tolerance: float = 1e-6,
-    step_tolerance: float = 1e-9,
+    step_tolerance: float = DEFAULT_STEP_TOLERANCE,
     damping: float = 1e-3,
 ) -> IKResult:
     """Joint angles that put the tip on ``target`` (m), iterating from ``q0``.

@@ -686,10 +686,9 @@ def _logs(arms: list[_Arm], group: Group) -> list[tuple[str, StateLog]]:
 
 
 def _log(arm: _Arm, channels: Mapping[str, np.ndarray]) -> StateLog:
-    # What a `Simulation` of the arm declares (its log's geometry, producer, channels).
-    log = StateLog.from_channels(
-        channels, geometry=arm.initial.model.to_dict(), producer="skelarm", extra=arm.extra
-    )
+    # What a `Simulation` of the arm declares (its log's geometry, channels), as the
+    # compiled single run makes it.
+    log = StateLog.from_channels(channels, geometry=arm.initial.model.to_dict(), extra=arm.extra)
     infos = {**base_channels(arm.n), **arm.controller.channel_info()}
     for name, info in infos.items():
         log.declare(name, unit=info.unit, label=info.label, columns=info.columns)

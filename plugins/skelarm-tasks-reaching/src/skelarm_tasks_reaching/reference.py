@@ -34,6 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 from skelarm import SampledJointReference, Skeleton, lazyjit
 from skelarm.config import ConfigError, Problem
 from skelarm.ik import (
+    DEFAULT_MAX_ITERATIONS,
+    DEFAULT_STEP_TOLERANCE,
     ik_method_code,
     inverse_kinematics_along_path,
     path_workspace,
@@ -68,9 +70,6 @@ IK_DAMPING = 1e-12
 # Regularisation of JJᵀ (m²) so that a pose exactly on a singularity gives finite rates;
 # six orders of magnitude below JJᵀ of any pose a path can be followed through.
 _EPSILON = 1e-12
-# `inverse_kinematics_along_path`'s defaults, which `joint_reference_from_tip_path` uses.
-_MAX_ITERATIONS = 100
-_STEP_TOLERANCE = 1e-9
 
 
 def reference_grid(duration: float, dt: float) -> FloatArray:
@@ -434,8 +433,8 @@ def _lines_kernel(
         for i in range(n):
             q[v, 0, i] = q0[v, i]
         failed, _ = solve_path_with(
-            P[v], base[v], times, p, dp, ddp, method[v], _MAX_ITERATIONS, IK_TOLERANCE,
-            _STEP_TOLERANCE, IK_DAMPING, path_tol, q[v], residual, scratch, work, free,
+            P[v], base[v], times, p, dp, ddp, method[v], DEFAULT_MAX_ITERATIONS, IK_TOLERANCE,
+            DEFAULT_STEP_TOLERANCE, IK_DAMPING, path_tol, q[v], residual, scratch, work, free,
         )  # fmt: skip
         if failed >= 0:
             ok[v] = False
