@@ -78,6 +78,8 @@ __all__ = [
     "DEFAULT_STEP_TOLERANCE",
     "IK_METHODS",
     "IK_STATUSES",
+    "SEGMENT_X",
+    "SEGMENT_Y",
     "SINGULAR_NUDGE",
     "IKResult",
     "PathIKResult",
@@ -86,6 +88,7 @@ __all__ = [
     "inverse_kinematics_along_path",
     "inverse_kinematics_along_paths",
     "path_workspace",
+    "solve_path_sample",
     "solve_path_with",
     "two_link_ik",
 ]
@@ -515,9 +518,15 @@ def _pinv_apply(Jm, jx, jy, vx, vy, out, row):
 
 
 # Rows of the path's float workspace (`path_workspace`): the four RK4 slopes, the
-# stage pose, the Jacobian's two rows; the solver's workspace follows.
+# stage pose, the Jacobian's two rows, then the solved sample's link segments
+# (`SEGMENT_X`, `SEGMENT_Y`); the solver's workspace follows.
 _QS, _JX, _JY = range(4, 7)
-_PATH_ROWS = 7
+SEGMENT_X = 7
+"""Row of `path_workspace`'s first array holding l_i cos θ_i of the pose
+`solve_path_sample` just solved (θ_i = q_1 + … + q_i), when asked to keep it."""
+SEGMENT_Y = 8
+"""Row of that array holding l_i sin θ_i of that pose."""
+_PATH_ROWS = 9
 
 
 @_jit
@@ -525,7 +534,9 @@ def path_workspace(n):
     """The scratch arrays `solve_path_with` needs for an n-joint arm: (predict, solve, free).
 
     A compiled building block (as `solve_path_with`): a kernel solving many paths
-    allocates one workspace and reuses it for each."""
+    allocates one workspace and reuses it for each. After `solve_path_sample`, rows 0
+    and 1 of ``solve`` hold the Jacobian at the solved pose, and (when it was asked to
+    keep them) rows `SEGMENT_X`, `SEGMENT_Y` of ``predict`` its link segments."""
     work, free = _solver_workspace(n)
     return np.empty((_PATH_ROWS, n)), work, free
 
@@ -656,16 +667,73 @@ def solve_path_with(
     is solved as `inverse_kinematics_along_path` solves it, bit for bit. ``method``
     is an `ik_method_code`; the other arguments are `_path_kernel`'s."""
     for k in range(times.shape[0]):
-        if k > 0:
-            # From q[k − 1] into q[k]; work's rows 0, 1: J(q[k − 1]), left by its polish.
-            _predict_with(P, q, k, work, times[k] - times[k - 1], dp, ddp, scratch)
-        res, _, status, _ = _solve_with(
-            P, base, p[k], q[k], method, max_iterations, tol, step_tol, damping, work, free
-        )
+        res, status = solve_path_sample(
+            P, base, times, p, dp, ddp, k, method, max_iterations, tol, step_tol, damping,
+            q, scratch, work, free, False,
+        )  # fmt: skip
         residual[k] = res
         if status < 0 or not res <= path_tol:
             return k, status
     return -1, 0
+
+
+@lazyjit.inline_kernel
+def solve_path_sample(
+    P, base, times, p, dp, ddp, k, method, max_iterations, tol, step_tol, damping, q,
+    scratch, work, free, keep_segments,
+):  # fmt: skip
+    """Sample k of `solve_path_with` (samples before it solved): q[k] predicted from
+    q[k − 1] (k > 0; q[0] holds the start pose) and polished; returns (residual, status).
+
+    For a kernel that computes more per sample from the solved pose (the reaching
+    references' rates): ``work``'s rows 0, 1 hold the Jacobian at q[k] on return, and
+    with ``keep_segments`` ``scratch``'s rows `SEGMENT_X`, `SEGMENT_Y` its link
+    segments — the floats a forward-kinematics pass at q[k] would give, so the caller
+    need not compute them again.
+
+    A prediction that already meets ``tol`` (nearly every sample of a fine grid) is
+    checked here, on q's and p's rows, with `_solve_with`'s arithmetic (its clip, its
+    forward kinematics): the same floats, without the views and calls a sample would
+    otherwise cost, more than the check's own arithmetic. Any other sample is
+    `_solve_with`'s to polish (or to refuse, status −1, when it is not finite).
+    """
+    n = q.shape[1]
+    if k > 0:
+        # From q[k − 1] into q[k]; work's rows 0, 1: J(q[k − 1]), left by its polish.
+        _predict_with(P, q, k, work, times[k] - times[k - 1], dp, ddp, scratch)
+    finite = math.isfinite(p[k, 0]) and math.isfinite(p[k, 1])
+    for i in range(n):
+        finite = finite and math.isfinite(q[k, i])
+    if finite:
+        theta = 0.0
+        for i in range(n):
+            q[k, i] = min(max(q[k, i], P[i, Q_MIN]), P[i, Q_MAX])
+            theta += q[k, i]
+            scratch[SEGMENT_X, i] = P[i, LENGTH] * math.cos(theta)
+            scratch[SEGMENT_Y, i] = P[i, LENGTH] * math.sin(theta)
+        # `_tip_and_jacobian`: column i is the tip relative to joint i turned +90°.
+        rx = 0.0
+        ry = 0.0
+        for i in range(n - 1, -1, -1):
+            rx += scratch[SEGMENT_X, i]
+            ry += scratch[SEGMENT_Y, i]
+            work[0, i] = -ry
+            work[1, i] = rx
+        ex = p[k, 0] - (base + rx)
+        ey = p[k, 1] - ry
+        res = math.sqrt(ex * ex + ey * ey)
+        if res <= tol:
+            return res, _CONVERGED
+    res, _, status, _ = _solve_with(
+        P, base, p[k], q[k], method, max_iterations, tol, step_tol, damping, work, free
+    )
+    if keep_segments and status >= 0:
+        theta = 0.0
+        for i in range(n):
+            theta += q[k, i]
+            scratch[SEGMENT_X, i] = P[i, LENGTH] * math.cos(theta)
+            scratch[SEGMENT_Y, i] = P[i, LENGTH] * math.sin(theta)
+    return res, status
 
 
 @_jit

@@ -144,14 +144,21 @@ def kernel(
     return proxy
 
 
-def inline_kernel(func: Callable[..., Any]) -> Any:
+def inline_kernel(
+    func: Callable[..., Any] | None = None, *, interpreted: Callable[..., Any] | None = None
+) -> Any:
     """`kernel`, inlined by numba into every kernel that calls it (``inline="always"``).
 
     For the small helpers a law calls once per arm and step: a call that passes arrays
     costs their reference counting (a runtime call per array, each way), more than a
     two-link helper's own arithmetic; inlined, numba drops those pairs. The caller's
-    code (and its on-disk cache) then holds the helper's body.
+    code (and its on-disk cache) then holds the helper's body. ``interpreted`` as for
+    `kernel`.
     """
+    if func is None:
+        return functools.partial(inline_kernel, interpreted=interpreted)
+    if interpreted is not None:
+        _stand_ins[func] = interpreted
     _inline.add(func)
     if _jit is not None:
         return _jit_inline(func)

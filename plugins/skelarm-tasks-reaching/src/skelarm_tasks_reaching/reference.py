@@ -31,15 +31,17 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm import SampledJointReference, Skeleton, lazyjit
+from skelarm import SampledJointReference, Skeleton, compiled, lazyjit
 from skelarm.config import ConfigError, Problem
 from skelarm.ik import (
     DEFAULT_MAX_ITERATIONS,
     DEFAULT_STEP_TOLERANCE,
+    SEGMENT_X,
+    SEGMENT_Y,
     ik_method_code,
     inverse_kinematics_along_path,
     path_workspace,
-    solve_path_with,
+    solve_path_sample,
 )
 from skelarm.model import LENGTH, ArmModel
 from skelarm_tasks_reaching.schedules import evaluate_schedule
@@ -249,78 +251,86 @@ _SAMPLES_PER_THREAD = 4096
 
 @lazyjit.kernel
 def _rates_kernel(lengths, q, V, A, dq, ddq):
-    """`joint_rates` of samples q (K, n) into dq, ddq: per sample, J from the link
-    angles θ_i = q_1 + … + q_i (column i: the tip relative to joint i, turned +90°),
-    G = JJᵀ + εI solved in closed form, and for n > 2 the null-space term with
-    J̇ᵀ row i = −Σ_{j≥i} ω_j (x_j, y_j) (ω_j = q̇_1 + … + q̇_j, (x_j, y_j) link j's
-    segment). Element loops in a fixed order: the same floats whichever tier runs it."""
+    """`joint_rates` of samples q (K, n) into dq, ddq: per sample, the link segments
+    (x_i, y_i) = l_i (cos θ_i, sin θ_i) with θ_i = q_1 + … + q_i and J from them
+    (column i: the tip relative to joint i, turned +90°), then `_sample_rates`."""
     K, n = q.shape
-    seg_x = np.empty(n)
-    seg_y = np.empty(n)
-    jx = np.empty(n)  # J's rows
-    jy = np.empty(n)
+    S = np.empty((2, n))  # the segments
+    J = np.empty((2, n))
     x = np.empty(n)
     for k in range(K):
         theta = 0.0
         for i in range(n):
             theta += q[k, i]
-            seg_x[i] = lengths[i] * math.cos(theta)
-            seg_y[i] = lengths[i] * math.sin(theta)
+            S[0, i] = lengths[i] * math.cos(theta)
+            S[1, i] = lengths[i] * math.sin(theta)
         rx = 0.0
         ry = 0.0
         for i in range(n - 1, -1, -1):
-            rx += seg_x[i]
-            ry += seg_y[i]
-            jx[i] = -ry
-            jy[i] = rx
-        a = _EPSILON
-        b = 0.0
-        c = _EPSILON
-        for i in range(n):
-            a += jx[i] * jx[i]
-            b += jx[i] * jy[i]
-            c += jy[i] * jy[i]
-        det = a * c - b * b
-        w0 = (c * V[k, 0] - b * V[k, 1]) / det
-        w1 = (a * V[k, 1] - b * V[k, 0]) / det
-        # J̇q̇ = −Σ_i ω_i² (x_i, y_i), with the rates just found.
+            rx += S[0, i]
+            ry += S[1, i]
+            J[0, i] = -ry
+            J[1, i] = rx
+        _sample_rates(J, S, 0, 1, x, V, A, k, dq, ddq)
+
+
+@lazyjit.inline_kernel
+def _sample_rates(J, S, sx, sy, x, V, A, k, dq, ddq):
+    """Sample k's q̇ and q̈ (`joint_rates`) into dq[k], ddq[k], from J (rows 0, 1) and
+    the link segments S[sx], S[sy] of its pose (scaled in place when n > 2): G = JJᵀ + εI
+    solved in closed form, and for n > 2 the null-space term with J̇ᵀ row i =
+    −Σ_{j≥i} ω_j (x_j, y_j) (ω_j = q̇_1 + … + q̇_j); ``x`` (n,) is scratch. Element
+    loops in a fixed order: the same floats whichever tier runs it, and whichever pass
+    (`_rates_kernel`, or the path's own in `_lines_kernel`) computed J and S."""
+    n = J.shape[1]
+    a = _EPSILON
+    b = 0.0
+    c = _EPSILON
+    for i in range(n):
+        a += J[0, i] * J[0, i]
+        b += J[0, i] * J[1, i]
+        c += J[1, i] * J[1, i]
+    det = a * c - b * b
+    w0 = (c * V[k, 0] - b * V[k, 1]) / det
+    w1 = (a * V[k, 1] - b * V[k, 0]) / det
+    # J̇q̇ = −Σ_i ω_i² (x_i, y_i), with the rates just found.
+    omega = 0.0
+    jdx = 0.0
+    jdy = 0.0
+    for i in range(n):
+        rate = J[0, i] * w0 + J[1, i] * w1
+        dq[k, i] = rate
+        omega += rate
+        jdx -= omega * omega * S[sx, i]
+        jdy -= omega * omega * S[sy, i]
+    ax = A[k, 0] - jdx
+    ay = A[k, 1] - jdy
+    u0 = (c * ax - b * ay) / det
+    u1 = (a * ay - b * ax) / det
+    for i in range(n):
+        ddq[k, i] = J[0, i] * u0 + J[1, i] * u1
+    if n > 2:
+        # + (I − J⁺J) J̇ᵀ w: x = J̇ᵀ w, minus its part J⁺(J x) in the row space.
         omega = 0.0
-        jdx = 0.0
-        jdy = 0.0
         for i in range(n):
-            rate = jx[i] * w0 + jy[i] * w1
-            dq[k, i] = rate
-            omega += rate
-            jdx -= omega * omega * seg_x[i]
-            jdy -= omega * omega * seg_y[i]
-        ax = A[k, 0] - jdx
-        ay = A[k, 1] - jdy
-        u0 = (c * ax - b * ay) / det
-        u1 = (a * ay - b * ax) / det
+            omega += dq[k, i]
+            S[sx, i] *= omega  # ω_i (x_i, y_i) from here on
+            S[sy, i] *= omega
+        rx = 0.0
+        ry = 0.0
+        for i in range(n - 1, -1, -1):
+            rx += S[sx, i]
+            ry += S[sy, i]
+            x[i] = -(rx * w0 + ry * w1)
+        y0 = 0.0
+        y1 = 0.0
         for i in range(n):
-            ddq[k, i] = jx[i] * u0 + jy[i] * u1
-        if n > 2:
-            # + (I − J⁺J) J̇ᵀ w: x = J̇ᵀ w, minus its part J⁺(J x) in the row space.
-            omega = 0.0
-            for i in range(n):
-                omega += dq[k, i]
-                seg_x[i] *= omega  # ω_i (x_i, y_i) from here on
-                seg_y[i] *= omega
-            sx = 0.0
-            sy = 0.0
-            for i in range(n - 1, -1, -1):
-                sx += seg_x[i]
-                sy += seg_y[i]
-                x[i] = -(sx * w0 + sy * w1)
-            y0 = 0.0
-            y1 = 0.0
-            for i in range(n):
-                y0 += jx[i] * x[i]
-                y1 += jy[i] * x[i]
-            z0 = (c * y0 - b * y1) / det
-            z1 = (a * y1 - b * y0) / det
-            for i in range(n):
-                ddq[k, i] += x[i] - (jx[i] * z0 + jy[i] * z1)
+            y0 += J[0, i] * x[i]
+            y1 += J[1, i] * x[i]
+        z0 = (c * y0 - b * y1) / det
+        z1 = (a * y1 - b * y0) / det
+        for i in range(n):
+            ddq[k, i] += x[i] - (J[0, i] * z0 + J[1, i] * z1)
 
 
 def joint_references_along_lines(
@@ -413,16 +423,14 @@ def joint_references_along_lines(
 def _lines_kernel(
     P, base, lengths, times, s, ds, dds, a, d, q0, method, path_tol, q, dq, ddq, ok, v0, v1
 ):  # fmt: skip
-    """`joint_references_along_lines` of paths v0 ≤ v < v1: each path made into one
-    scratch (p, ṗ, p̈ per sample), solved (`solve_path_with`, as
-    `inverse_kinematics_along_path` with `joint_reference_from_tip_path`'s settings),
-    its rates (`_rates_kernel`) and ``ok[v]``: every sample reached, every rate finite."""
+    """`joint_references_along_lines` of paths v0 ≤ v < v1, one `_line` each on one
+    workspace: the scratch path (p, ṗ, p̈ per sample) and the path IK's arrays."""
     K = times.shape[0]
     n = q.shape[2]
     p = np.empty((K, 2))
     dp = np.empty((K, 2))
     ddp = np.empty((K, 2))
-    residual = np.empty(K)
+    x = np.empty(n)
     scratch, work, free = path_workspace(n)
     for v in range(v0, v1):
         for k in range(K):
@@ -432,17 +440,57 @@ def _lines_kernel(
                 ddp[k, j] = dds[k] * d[v, j]
         for i in range(n):
             q[v, 0, i] = q0[v, i]
-        failed, _ = solve_path_with(
-            P[v], base[v], times, p, dp, ddp, method[v], DEFAULT_MAX_ITERATIONS, IK_TOLERANCE,
-            DEFAULT_STEP_TOLERANCE, IK_DAMPING, path_tol, q[v], residual, scratch, work, free,
+        ok[v] = _line(
+            P[v], base[v], times, p, dp, ddp, method[v], path_tol, q[v], dq[v], ddq[v], x,
+            scratch, work, free,
         )  # fmt: skip
-        if failed >= 0:
-            ok[v] = False
-            continue
-        _rates_kernel(lengths[v], q[v], dp, ddp, dq[v], ddq[v])
-        finite = True
-        for k in range(K):
-            for i in range(n):
-                if not (math.isfinite(dq[v, k, i]) and math.isfinite(ddq[v, k, i])):
-                    finite = False
-        ok[v] = finite
+
+
+@lazyjit.kernel
+def _line(P, base, times, p, dp, ddp, method, path_tol, q, dq, ddq, x, scratch, work, free):
+    """One path, sample by sample: its pose (`solve_path_sample`, as
+    `inverse_kinematics_along_path` solves it with `joint_reference_from_tip_path`'s
+    settings), then its rates (`_sample_rates`, from the Jacobian and link segments the
+    solve leaves: the floats `_rates_kernel` would compute again). True when every
+    sample is reached and every rate is finite.
+
+    Its arrays are borrowed (`_borrow`: the caller owns them while this runs): the
+    per-sample calls and views of owned arrays would each take and drop a reference,
+    an atomic operation, together more than a sample's arithmetic (measured: 15 % of
+    the batch's time)."""
+    P = _borrow(P)
+    times = _borrow(times)
+    p = _borrow(p)
+    dp = _borrow(dp)
+    ddp = _borrow(ddp)
+    q = _borrow(q)
+    dq = _borrow(dq)
+    ddq = _borrow(ddq)
+    x = _borrow(x)
+    scratch = _borrow(scratch)
+    work = _borrow(work)
+    free = _borrow(free)
+    n = q.shape[1]
+    for k in range(times.shape[0]):
+        res, status = solve_path_sample(
+            P, base, times, p, dp, ddp, k, method, DEFAULT_MAX_ITERATIONS, IK_TOLERANCE,
+            DEFAULT_STEP_TOLERANCE, IK_DAMPING, q, scratch, work, free, True,
+        )  # fmt: skip
+        if status < 0 or not res <= path_tol:
+            return False
+        _sample_rates(work, scratch, SEGMENT_X, SEGMENT_Y, x, dp, ddp, k, dq, ddq)
+        for i in range(n):
+            if not (math.isfinite(dq[k, i]) and math.isfinite(ddq[k, i])):
+                return False
+    return True
+
+
+def _same(array: FloatArray) -> FloatArray:
+    return array
+
+
+@lazyjit.inline_kernel(interpreted=_same)
+def _borrow(array):
+    """`skelarm.compiled.borrowed` of ``array`` compiled (a view holding no reference),
+    the array itself interpreted (where the intrinsic does not run)."""
+    return compiled.borrowed(array)
