@@ -158,7 +158,7 @@ def test_batched_metrics_shared_out_over_threads_are_each_runs_own(
     study = _study(
         base,
         random={
-            "samples": 300,  # more than one thread's share (`RUNS_PER_THREAD`)
+            "samples": 300,  # ranges of several `GATHER` blocks each
             "seed": 4,
             "task.target.pos": {"uniform": [[0.45, 1.0], [0.7, 1.3]]},
             "controller.kp": {"uniform": [100.0, 400.0]},

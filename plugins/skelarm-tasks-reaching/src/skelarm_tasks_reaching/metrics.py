@@ -26,6 +26,7 @@ metric                     unit   meaning
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -96,30 +97,54 @@ GATHER = 32
 """Runs whose columns a batched metric pass copies out together (contiguous per run)."""
 
 
-RUNS_PER_THREAD = 4 * GATHER
-"""Fewest runs worth a thread of their own in a batched metric pass (~1000 samples each)."""
-
-
 def over_runs(
     pass_: Callable[..., None], arguments: tuple[Any, ...], runs: int, threads: int | None = None
 ) -> None:
     """Call the compiled pass ``pass_(*arguments, a0, a1)`` over runs 0 ≤ a < ``runs``,
     shared out in ranges over ``threads`` threads (None: numba's thread count); each
     run's numbers are computed alone, so the split changes none of them. A range
-    starts on a multiple of `GATHER` (the pass gathers its runs that many at a time)."""
+    starts on a multiple of `GATHER` (the pass gathers its runs that many at a time),
+    so every batch of more than `GATHER` runs is split: a run's pass costs ~50 µs (1000
+    frames), a range handed to a waiting thread ~0.1 ms. The threads are one pool kept
+    for the process (`_pool`), not started per pass."""
     lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
     if threads is None:
         import numba  # loaded: just materialized
 
         threads = int(numba.get_num_threads())
-    workers = max(1, min(threads, runs // RUNS_PER_THREAD))
+    blocks = -(-runs // GATHER)
+    workers = max(1, min(threads, blocks))
     if workers == 1:
         pass_(*arguments, 0, runs)
         return
-    blocks = -(-runs // GATHER)
     bounds = [min(runs, GATHER * (blocks * w // workers)) for w in range(workers + 1)]
-    with ThreadPoolExecutor(workers) as pool:  # the passes release the GIL
-        list(pool.map(lambda w: pass_(*arguments, bounds[w], bounds[w + 1]), range(workers)))
+    # This thread takes the first range itself: one hand-over fewer, and the pass
+    # (which releases the GIL) runs here meanwhile.
+    others = [
+        _pool(workers - 1).submit(pass_, *arguments, bounds[w], bounds[w + 1])
+        for w in range(1, workers)
+    ]
+    try:
+        pass_(*arguments, bounds[0], bounds[1])
+    finally:
+        for other in others:
+            other.result()
+
+
+_pools: dict[int, ThreadPoolExecutor] = {}
+_pools_lock = threading.Lock()
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """The process's pool of ``threads`` threads for the batched metric passes (made
+    once: a study runs two passes per chunk, each of which used to start its own)."""
+    with _pools_lock:
+        pool = _pools.get(threads)
+        if pool is None:
+            pool = _pools[threads] = ThreadPoolExecutor(
+                threads, thread_name_prefix="skelarm-metrics"
+            )
+        return pool
 
 
 @lazyjit.kernel
