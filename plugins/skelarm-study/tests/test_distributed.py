@@ -52,7 +52,7 @@ def test_a_local_dask_cluster_gives_the_local_table_row_for_row(
 
 
 def _parts(output: Path) -> list[Path]:
-    return sorted(output.with_name(output.name + ".parts").glob("part-*.json"))
+    return sorted(output.with_name(output.name + ".parts").glob("part-*"))
 
 
 def test_resume_after_a_kill_gives_the_full_table_once(

@@ -238,10 +238,16 @@ class Scenario:
                 )
             return self.controller
         sim = self.simulator
+        # `resolve_run` hands the simulator's own gravity and friction back: the same
+        # objects need no comparing (a study takes a thousand controllers so).
         same_plant = (
             dt == sim.dt
-            and (gravity is None or np.array_equal(gravity, sim.gravity))
-            and (friction is None or np.array_equal(friction, sim.friction))
+            and (gravity is None or gravity is sim.gravity or np.array_equal(gravity, sim.gravity))
+            and (
+                friction is None
+                or friction is sim.friction
+                or np.array_equal(friction, sim.friction)
+            )
         )
         if self.controller is not None and not self._loaded_taken and same_plant:
             self._loaded_taken = True

@@ -105,14 +105,18 @@ def make_row(
 
 def column_order(study_keys: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> list[str]:
     """run, key paths, repeat, status, metrics (first-seen order), final state."""
+    # The rows' distinct key layouts, in first-seen order (a study's rows have a few:
+    # finished, diverged, failed): the names are met in the same order as over every
+    # row, at a fraction of the lookups.
+    layouts = dict.fromkeys(tuple(row) for row in rows)
     head = ["run", *study_keys]
-    if any("repeat" in row for row in rows):
+    if any("repeat" in layout for layout in layouts):
         head.append("repeat")
     head.append("status")
     seen: dict[str, None] = {}
     finals: dict[str, None] = {}
-    for row in rows:
-        for name in row:
+    for layout in layouts:
+        for name in layout:
             if name in head:
                 continue
             (finals if name.startswith("final.") else seen).setdefault(name, None)

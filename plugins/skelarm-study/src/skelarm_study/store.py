@@ -7,6 +7,14 @@ leaves only whole chunks behind. ``--resume`` reads them back and runs only what
 missing; when every run is done the table is written (atomically too) and the parts
 folder removed. A ``manifest.json`` in the folder holds the study's fingerprint, so
 parts of another study are never mixed in.
+
+A chunk file (``part-RUN-ID.rows``) holds its rows by column: a column whose values
+are all floats (or all ints, or all lists of as many floats) as the raw float64
+(int64) values, any other as JSON. The rows read back are the rows written, value
+for value and key order included (floats bit for bit, NaN too), at a fraction of
+the cost of writing each float's digits: a chunk is written on the study's own
+thread between its runs. Chunks written as JSON (``part-*.json``, by earlier
+versions) are read as well; a chunk file that is neither is refused, by name.
 """
 
 from __future__ import annotations
@@ -14,19 +22,29 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import struct
 import tempfile
 import uuid
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import numpy as np
 import pandas as pd
 
 from skelarm.config import ConfigError
 from skelarm_study.rows import column_order
 from skelarm_study.studyfile import Study
 
-__all__ = ["FORMATS", "ResultStore", "read_table", "rows_to_table", "write_table"]
+__all__ = [
+    "FORMATS",
+    "ResultStore",
+    "decode_rows",
+    "encode_rows",
+    "read_table",
+    "rows_to_table",
+    "write_table",
+]
 
 FORMATS = (".parquet", ".csv")
 
@@ -119,8 +137,14 @@ class ResultStore:
                 self.study.source,
             )
         rows: dict[int, dict[str, Any]] = {}
-        for part in sorted(self.parts.glob("part-*.json")):
-            for row in json.loads(part.read_text())["rows"]:
+        for part in sorted(self.parts.glob("part-*")):
+            if part.suffix == ".json":  # a chunk of an earlier version
+                chunk = json.loads(part.read_text())["rows"]
+            elif part.suffix == CHUNK_SUFFIX:
+                chunk = decode_rows(part.read_bytes(), part)
+            else:
+                continue  # not a chunk (a temporary file is named ".part-…")
+            for row in chunk:
                 rows.setdefault(int(row["run"]), row)
         return rows
 
@@ -128,12 +152,122 @@ class ResultStore:
         """Write one finished chunk of rows (atomically)."""
         if not rows:
             return
-        name = f"part-{rows[0]['run']:06d}-{uuid.uuid4().hex[:8]}.json"
-        text = json.dumps({"rows": rows}, allow_nan=True).encode()
-        _atomic_write(self.parts / name, lambda handle: handle.write(text))
+        name = f"part-{rows[0]['run']:06d}-{uuid.uuid4().hex[:8]}{CHUNK_SUFFIX}"
+        data = encode_rows(rows)
+        _atomic_write(self.parts / name, lambda handle: handle.write(data))
 
     def finish(self, table: pd.DataFrame) -> Path:
         """Write the whole table and remove the parts."""
         write_table(table, self.output)
         shutil.rmtree(self.parts, ignore_errors=True)
         return self.output
+
+
+# --------------------------------------------------------------------------------------
+# Chunk files
+# --------------------------------------------------------------------------------------
+CHUNK_SUFFIX = ".rows"
+CHUNK_MAGIC = b"skelarm-study-rows\n"
+CHUNK_VERSION = 1
+_LENGTH = struct.Struct("<Q")
+
+
+def _kind(values: list[Any]) -> str:
+    """How a column's values are stored: "f8", "i8", "f8[]" (lists of as many
+    floats), or "json". Exact types only (a bool is not an int, an int not a float),
+    so that every value reads back as the very type it was."""
+    first = type(values[0])
+    if first is float and all(type(v) is float for v in values):
+        return "f8"
+    if first is int and all(type(v) is int for v in values):
+        return "i8" if all(-(2**63) <= v < 2**63 for v in values) else "json"
+    if first is list and values[0]:
+        width = len(values[0])
+        if all(
+            type(v) is list and len(v) == width and all(type(x) is float for x in v) for v in values
+        ):
+            return "f8[]"
+    return "json"
+
+
+def encode_rows(rows: list[dict[str, Any]]) -> bytes:
+    """A chunk file's bytes for ``rows`` (see the module docstring): the magic line,
+    the length of a JSON header, the header, then the numeric columns' raw values."""
+    layouts: dict[tuple[str, ...], list[int]] = {}
+    for index, row in enumerate(rows):
+        layouts.setdefault(tuple(row), []).append(index)
+    blocks = []
+    blobs: list[bytes] = []
+    offset = 0
+    for keys, members in layouts.items():
+        columns = []
+        for key in keys:
+            values = [rows[i][key] for i in members]
+            kind = _kind(values)
+            if kind == "json":
+                columns.append([kind, values])
+                continue
+            blob = np.array(values, dtype="<i8" if kind == "i8" else "<f8").tobytes()
+            columns.append([kind, offset, len(blob)])
+            blobs.append(blob)
+            offset += len(blob)
+        blocks.append({"keys": list(keys), "rows": members, "columns": columns})
+    header = json.dumps(
+        {"version": CHUNK_VERSION, "count": len(rows), "blocks": blocks}, allow_nan=True
+    ).encode()
+    return b"".join([CHUNK_MAGIC, _LENGTH.pack(len(header)), header, *blobs])
+
+
+def decode_rows(data: bytes, path: str | Path) -> list[dict[str, Any]]:
+    """The rows of a chunk file's bytes (`encode_rows`), in the order written; a file
+    that is not such a chunk is a `ConfigError` naming it."""
+    try:
+        if not data.startswith(CHUNK_MAGIC):
+            raise ValueError("it is not a chunk of study rows")
+        start = len(CHUNK_MAGIC) + _LENGTH.size
+        (length,) = _LENGTH.unpack_from(data, len(CHUNK_MAGIC))
+        header = json.loads(data[start : start + length])
+        if header.get("version") != CHUNK_VERSION:
+            raise ValueError(f"it is of format {header.get('version')!r}, not {CHUNK_VERSION}")
+        body = memoryview(data)[start + length :]
+        rows: list[dict[str, Any] | None] = [None] * int(header["count"])
+        for block in header["blocks"]:
+            members = block["rows"]
+            if not all(type(i) is int and 0 <= i < len(rows) for i in members):
+                raise ValueError("a block names rows that are not in it")
+            built: list[dict[str, Any]] = [{} for _ in members]
+            for key, column in zip(block["keys"], block["columns"], strict=True):
+                values = _column(column, body, len(members))
+                for row, value in zip(built, values, strict=True):
+                    row[key] = value
+            for index, row in zip(members, built, strict=True):
+                rows[index] = row
+        if any(row is None for row in rows):
+            raise ValueError("some of its rows are missing")
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError, struct.error) as exc:
+        raise ConfigError(
+            f"cannot read this chunk of results ({exc}): delete the folder "
+            f"{Path(path).parent} to start the study again",
+            str(path),
+        ) from None
+    return rows  # type: ignore[return-value]
+
+
+def _column(column: list[Any], body: memoryview, count: int) -> list[Any]:
+    kind = column[0]
+    if kind == "json":
+        values = column[1]
+        if not isinstance(values, list) or len(values) != count:
+            raise ValueError("a column has the wrong number of values")
+        return values
+    offset, size = int(column[1]), int(column[2])
+    if kind not in ("f8", "i8", "f8[]") or offset < 0 or offset + size > len(body):
+        raise ValueError(f"a column of kind {kind!r} at {offset}+{size} is not in the file")
+    array = np.frombuffer(body[offset : offset + size], dtype="<i8" if kind == "i8" else "<f8")
+    if kind == "f8[]":
+        if count == 0 or array.size % count:
+            raise ValueError("a column of lists has the wrong number of values")
+        array = array.reshape(count, array.size // count)
+    elif array.size != count:
+        raise ValueError("a column has the wrong number of values")
+    return array.tolist()

@@ -1,0 +1,125 @@
+"""A study's chunk files: the rows read back are the rows written, old JSON chunks too."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from skelarm import Registry
+from skelarm.config import ConfigError
+from skelarm_study import run_study, study_from_config
+from skelarm_study.store import CHUNK_SUFFIX, ResultStore, decode_rows, encode_rows
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal value for value and type for type (NaN equals NaN, -0.0 is not 0.0), with
+    the keys of every dict in the same order."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float):
+        return (math.isnan(a) and math.isnan(b)) or (
+            a == b and math.copysign(1, a) == math.copysign(1, b)
+        )
+    return bool(a == b)
+
+
+def _rows() -> list[dict[str, Any]]:
+    ok = {
+        "run": 0,
+        "controller.kp": 100.0,
+        "task.target.pos": [0.55, 1.21],
+        "status": "ok",
+        "reach.reached": True,
+        "reach.time_to_target": float("nan"),
+        "reach.final_tip_error": -0.0,
+        "reach.peak": float("inf"),
+        "final.q1": 0.1,
+    }
+    return [
+        ok,
+        {**ok, "run": 1, "controller.kp": 2.5e-300, "reach.reached": False},
+        # A failed run has fewer columns; a value of another type makes a column JSON.
+        {"run": 2, "controller.kp": 3, "task.target.pos": [1, 2.0], "status": "error: x"},
+        {**ok, "run": 3, "reach.time_to_target": None, "task.target.pos": [0.5, 1.0, 2.0]},
+        {"run": 2**70, "controller.kp": [[1.0], [2.0]], "status": "ok", "extra": {"a": 1}},
+    ]
+
+
+def test_rows_read_back_as_written_key_order_and_types_included() -> None:
+    rows = _rows()
+    assert _same(decode_rows(encode_rows(rows), "p"), rows)
+    # The columns of plain floats are stored raw, not as digits.
+    header = encode_rows(rows[:2])
+    assert b"0.1" not in header and b"2.5e-300" not in header
+
+
+scalars = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(min_value=-(2**70), max_value=2**70),
+    st.booleans(),
+    st.none(),
+    st.text(max_size=5),
+)
+values = st.one_of(
+    scalars, st.lists(st.floats(allow_nan=True), max_size=3), st.lists(scalars, max_size=3)
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.dictionaries(st.sampled_from(["a", "b", "c", "d"]), values, min_size=1),
+        min_size=1,
+        max_size=6,
+    )
+)
+def test_any_rows_of_plain_values_read_back_as_written(rows: list[dict[str, Any]]) -> None:
+    assert _same(decode_rows(encode_rows(rows), "p"), rows)
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda data: data[:-3],  # a value cut short
+        lambda data: b"{" + data,  # not a chunk
+        lambda data: data.replace(b'"version": 1', b'"version": 9'),
+        lambda data: data.replace(b'"count": 2', b'"count": 3'),  # a row missing
+    ],
+)
+def test_a_damaged_chunk_is_refused_naming_it(damage: Any) -> None:
+    data = encode_rows(_rows()[:2])
+    with pytest.raises(ConfigError, match="cannot read this chunk") as caught:
+        decode_rows(damage(data), "out.parts/part-000000-x.rows")
+    assert caught.value.source == "out.parts/part-000000-x.rows"
+
+
+def test_resume_reads_json_chunks_of_earlier_versions_and_chunks_of_this_one(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    study = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [100.0, 200.0, 300.0]}}, source="s.toml"
+    )
+    output = tmp_path / "r.parquet"
+    fresh = run_study(study, chunk_size=1)
+    rows = fresh.to_dict("records")
+    store = ResultStore(study, output)
+    store.start(resume=False)
+    # Run 0 as an earlier version wrote it, run 1 as this one does; run 2 is missing.
+    (store.parts / "part-000000-old.json").write_text(json.dumps({"rows": [rows[0]]}))
+    store.add([rows[1]])
+    assert sorted(p.suffix for p in store.parts.glob("part-*")) == [".json", CHUNK_SUFFIX]
+    done = ResultStore(study, output).start(resume=True)
+    assert sorted(done) == [0, 1]
+    assert _same(done[1], rows[1])
+    resumed = run_study(study, output=output, resume=True)
+    assert resumed.equals(fresh)
