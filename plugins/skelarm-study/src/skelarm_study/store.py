@@ -200,7 +200,7 @@ def encode_rows(rows: list[dict[str, Any]]) -> bytes:
     blobs: list[bytes] = []
     offset = 0
     for keys, members in layouts.items():
-        columns = []
+        columns: list[list[Any]] = []
         for key in keys:
             values = [rows[i][key] for i in members]
             kind = _kind(values)
