@@ -477,7 +477,7 @@ def _solve_with(P, base, target, q, method, max_iterations, tol, step_tol, dampi
 _FLOW_EPSILON = 1e-12
 
 
-@_jit
+@lazyjit.inline_kernel
 def _stage_slope(P, S, vx, vy, row):
     """S[row] = J⁺(q) v at the pose q = S[_QS], J's rows left in S[_JX], S[_JY]
     (`_tip_and_jacobian`'s arithmetic). Rows of one workspace, not views of it: a view
@@ -499,7 +499,7 @@ def _stage_slope(P, S, vx, vy, row):
     _pinv_apply(S, _JX, _JY, vx, vy, S, row)
 
 
-@_jit
+@lazyjit.inline_kernel
 def _pinv_apply(Jm, jx, jy, vx, vy, out, row):
     """out[row] = Jᵀ (JJᵀ + εI)⁻¹ v for J's rows Jm[jx], Jm[jy] (n,)."""
     n = Jm.shape[1]
@@ -563,9 +563,13 @@ def _predict(P, q, h, v0, a0, v1, a1, out):
         out[i] = Q[1, i]
 
 
-@_jit
+@lazyjit.inline_kernel
 def _predict_with(P, Q, k, J, h, V, A, S):
     """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t_{k−1}, t_{k−1} + h] from Q[k − 1] into Q[k].
+
+    Inlined (with `_stage_slope` and `_pinv_apply`) into the path solves that call it
+    once per sample: as calls, they cost a path's samples ~20 % more time than their
+    arithmetic does inlined (measured on the study's reaches), the floats the same.
 
     ``V``, ``A``: ṗ and p̈ per sample (K, 2). ``J`` holds the Jacobian at Q[k − 1] in
     its rows 0 and 1: the polish of that sample has just computed it, with the
