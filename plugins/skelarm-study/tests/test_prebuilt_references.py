@@ -129,8 +129,9 @@ def _batch_calls(registry: Registry, fail: bool = False) -> Iterator[list[tuple[
 def test_references_are_built_ahead_in_pieces_on_a_thread_of_their_own(
     skelarm_registry: Any, base: dict[str, Any]
 ) -> None:
-    from skelarm_study.references import PIECE
+    from skelarm_study.references import FIRST_PIECE, PIECE
 
+    assert (FIRST_PIECE, PIECE) == (32, 128)  # the sizes below are worked out for these
     registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic")
     base["task"]["duration"] = 0.02
     study = _study(
@@ -145,13 +146,24 @@ def test_references_are_built_ahead_in_pieces_on_a_thread_of_their_own(
     with _batch_calls(registry) as calls:
         prebuild_references(study, range(len(study)), prepared)
         built = study.check(registry=prepared)
-    assert [count for _, count in calls] == [PIECE, PIECE, 5]
+    # 32 first, doubling while more than twice as many are left (up to 128), then
+    # halving: 261 - 96 = 165 left gives 82, then 41, then the last 42 (no batch of 10).
+    assert [count for _, count in calls] == [32, 64, 82, 41, 42]
     assert all(name.startswith("skelarm-references") for name, _ in calls)
-    for run in (0, PIECE - 1, PIECE, 2 * PIECE + 4):
+    for run in (0, 31, 32, 95, 96, 219, 2 * PIECE + 4):
         alone = study.scenario(run, registry=registry)
         for name in ("times", "value", "rate", "accel"):
             got = getattr(built[run].controller.reference, name)
             assert np.array_equal(got, getattr(alone.controller.reference, name)), (run, name)
+
+
+def test_a_thousand_requests_go_in_small_first_and_last_pieces() -> None:
+    from skelarm_study.references import piece_ends
+
+    ends = sorted(piece_ends(1000))
+    sizes = [b - a for a, b in zip([0, *ends], ends, strict=False)]
+    assert sizes == [32, 64, 128, 128, 128, 128, 128, 128, 68, 34, 34]
+    assert sorted(piece_ends(20)) == [20] and sorted(piece_ends(48)) == [32, 48]
 
 
 def test_a_failing_batch_leaves_each_reference_to_the_single_builder(

@@ -53,6 +53,7 @@ __all__ = [
     "choose_tier",
     "compiled_function",
     "inline_function",
+    "joint_reference_rows",
     "joint_reference_table",
     "no_update",
     "prefetch_row",
@@ -327,6 +328,14 @@ def tip_jacobian(P, base_length, q, tip, jac):
 def joint_reference_table(reference: Any) -> FloatArray | None:
     """A sampled joint reference as the table [t, q_r (n), q̇_r (n), q̈_r (n)] per row,
     the ``ref`` a law samples with `sample_joint_reference`; None for other references."""
+    rows = joint_reference_rows(reference)
+    return None if rows is None else np.ascontiguousarray(rows)
+
+
+def joint_reference_rows(reference: Any) -> FloatArray | None:
+    """`joint_reference_table`'s values as a transposed view (not C-contiguous), for a
+    reader that copies them anyway: a `CompiledLaw` given it makes its table in one
+    copy, not two (a study builds a thousand)."""
     from skelarm.control import SampledJointReference
 
     if not isinstance(reference, SampledJointReference):
@@ -340,7 +349,7 @@ def joint_reference_table(reference: Any) -> FloatArray | None:
     columns[1 : 1 + n] = value.T
     columns[1 + n : 1 + 2 * n] = reference.rate.T
     columns[1 + 2 * n :] = reference.accel.T
-    return np.ascontiguousarray(columns.T)
+    return columns.T
 
 
 # --------------------------------------------------------------------------------------
@@ -440,10 +449,13 @@ class CompiledLaw:
     num_joints: int = attrs.field(kw_only=True)
     interpreted_cost: float | None = attrs.field(default=None, kw_only=True)
     arms: Any = attrs.field(default=None, kw_only=True)
-    tau: FloatArray = attrs.field(init=False)
-    chan: FloatArray = attrs.field(init=False)
-    layout: tuple[tuple[str, int, int, bool], ...] = attrs.field(init=False)
-    _ready: bool = attrs.field(init=False, default=False)
+    # Made here, never converted: no on_setattr pipe (a study builds a thousand laws).
+    tau: FloatArray = attrs.field(init=False, on_setattr=attrs.setters.NO_OP)
+    chan: FloatArray = attrs.field(init=False, on_setattr=attrs.setters.NO_OP)
+    layout: tuple[tuple[str, int, int, bool], ...] = attrs.field(
+        init=False, on_setattr=attrs.setters.NO_OP
+    )
+    _ready: bool = attrs.field(init=False, default=False, on_setattr=attrs.setters.NO_OP)
 
     def __attrs_post_init__(self) -> None:
         self.layout = _channel_layout(self.channels)

@@ -57,6 +57,11 @@ PIECE = 128
 ready soon after their requests are parsed, large enough that a batch's own Python
 (grouping, the references' objects) stays a small part of it."""
 
+FIRST_PIECE = 32
+"""The first and last batches' size: the builder starts after that many requests, not
+`PIECE` (the batches then double up to it), and the scenarios left to build once the
+last batch is in are at most that many, not `PIECE` (the batches halve down to it)."""
+
 Builder = Callable[[Task, Skeleton, float], JointReference]
 
 
@@ -217,17 +222,32 @@ def prebuild_references(
     for members in by_controller.values():
         if len(members) < 2 or not _asks_for_a_reference(study, members[0], registry):
             continue
+        ends = piece_ends(len(members))
         pending: dict[str, list[tuple[Task, Skeleton, float]]] = {}
-        for run in members:
+        for parsed, run in enumerate(members, 1):
             request = _request(study, run, registry, memo)
-            if request is None:
-                continue
-            requests = pending.setdefault(request[0].type, [])
-            requests.append(request)
-            if len(requests) >= PIECE:  # on its way while the next ones are parsed
-                _prebuild(request[0].type, pending.pop(request[0].type), registry)
-        for kind, requests in pending.items():
-            _prebuild(kind, requests, registry)
+            if request is not None:
+                pending.setdefault(request[0].type, []).append(request)
+            if parsed in ends:  # on its way while the next ones are parsed
+                for kind, requests in pending.items():
+                    _prebuild(kind, requests, registry)
+                pending.clear()
+
+
+def piece_ends(count: int) -> frozenset[int]:
+    """Where the batches of ``count`` requests end (counted from 1): `FIRST_PIECE`,
+    doubling up to `PIECE`, halving down to about `FIRST_PIECE` at the end."""
+    ends = []
+    start, size = 0, FIRST_PIECE
+    while start < count:
+        left = count - start
+        piece = min(size, PIECE, max(FIRST_PIECE, left // 2), left)
+        if left - piece < FIRST_PIECE // 2:
+            piece = left  # no batch of a few requests at the end
+        start += piece
+        ends.append(start)
+        size *= 2
+    return frozenset(ends)
 
 
 class _Asked(BaseException):

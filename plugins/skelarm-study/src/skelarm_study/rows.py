@@ -19,6 +19,7 @@ the table a local run gives.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -71,11 +72,23 @@ def final_state(log: StateLog) -> dict[str, float]:
 
 def final_columns(q: ArrayLike, dq: ArrayLike, tip: ArrayLike) -> dict[str, float]:
     """The final-state columns of a last frame (q, q̇, tip)."""
-    row = {f"final.q{i + 1}": float(v) for i, v in enumerate(np.asarray(q))}
-    row.update({f"final.dq{i + 1}": float(v) for i, v in enumerate(np.asarray(dq))})
-    x, y = np.asarray(tip)
-    row["final.tip_x"], row["final.tip_y"] = float(x), float(y)
-    return row
+    values = [
+        *np.asarray(q, dtype=np.float64).reshape(-1).tolist(),
+        *np.asarray(dq, dtype=np.float64).reshape(-1).tolist(),
+        *np.asarray(tip, dtype=np.float64).reshape(2).tolist(),
+    ]
+    return dict(zip(_final_names(np.size(q), np.size(dq)), values, strict=True))
+
+
+@functools.cache
+def _final_names(joints: int, rates: int) -> tuple[str, ...]:
+    # Made once per joint count: a study makes a row per run.
+    return (
+        *(f"final.q{i + 1}" for i in range(joints)),
+        *(f"final.dq{i + 1}" for i in range(rates)),
+        "final.tip_x",
+        "final.tip_y",
+    )
 
 
 def make_row(
