@@ -179,3 +179,23 @@ def test_a_failing_batch_leaves_each_reference_to_the_single_builder(
     for run, scenario in enumerate(built):
         alone = study.scenario(run, registry=registry)
         assert np.array_equal(scenario.controller.reference.value, alone.controller.reference.value)
+
+
+def test_a_request_key_is_its_content(skelarm_registry: Any, base: dict[str, Any]) -> None:
+    from skelarm.scenario import scenario_from_config
+
+    registry: Registry = skelarm_registry("tasks_reaching", "ctrl_classic")
+    one, two = (scenario_from_config(base, registry=registry) for _ in range(2))
+    key = _Memoized.key(one.task, one.skeleton, 0.002)
+    same = _Memoized.key(two.task, two.skeleton.clone(), 0.002)  # other objects, same content
+    assert key == same and hash(key) == hash(same) and {key: 1}[same] == 1
+    two.task.tolerance = 0.021
+    moving = one.skeleton.clone()
+    moving.dq = np.ones(moving.num_joints)
+    others = [
+        _Memoized.key(one.task, one.skeleton, 0.001),  # another dt
+        _Memoized.key(two.task, one.skeleton, 0.002),  # another task
+        _Memoized.key(one.task, moving, 0.002),  # the arm in another state
+    ]
+    assert all(key != other and hash(key) != hash(other) for other in others)
+    assert key != key.value  # a key equals keys only

@@ -123,6 +123,24 @@ def _model_fingerprint(model: Any) -> Hashable:
     return key
 
 
+class _Key:
+    """A request's key with its hash computed once: a request's key is looked up in a
+    few tables (built ahead, the cache), and a tuple hashes its nested items (the
+    arm's fingerprint, the task's) again on every lookup."""
+
+    __slots__ = ("hash", "value")
+
+    def __init__(self, value: tuple[Any, ...]) -> None:
+        self.value = value
+        self.hash = hash(value)
+
+    def __hash__(self) -> int:
+        return self.hash
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is _Key and self.hash == other.hash and self.value == other.value
+
+
 class _Memoized:
     """A reference builder that builds each distinct request once (see the module
     docstring); ``prebuilt`` holds references built ahead by `prebuild_references`."""
@@ -139,13 +157,15 @@ class _Memoized:
     def key(task: Task, skeleton: Skeleton, dt: float) -> Hashable:
         """The request's identity: the task (less its builder), the arm and its state, dt."""
         kind: Any = type(task)  # the task's fields less its builder, in field order
-        return (
-            kind.__qualname__,
-            *[fingerprint(getattr(task, n)) for n in _key_fields(kind)],
-            _model_fingerprint(skeleton.model),
-            fingerprint(skeleton.q),
-            fingerprint(skeleton.dq),
-            float(dt),
+        return _Key(
+            (
+                kind.__qualname__,
+                *[fingerprint(getattr(task, n)) for n in _key_fields(kind)],
+                _model_fingerprint(skeleton.model),
+                fingerprint(skeleton.q),
+                fingerprint(skeleton.dq),
+                float(dt),
+            )
         )
 
     def __call__(self, task: Task, skeleton: Skeleton, dt: float) -> JointReference:
