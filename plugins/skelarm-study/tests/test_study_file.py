@@ -352,3 +352,18 @@ def test_a_run_memo_keeps_a_runs_config_for_its_scenario(plugins: Registry, stud
     built = s.check(registry=plugins, memo=memo)
     assert built[1].task is task and memo.configs == {} and memo.tasks == {}
     assert np.array_equal(built[1].task.target, s.scenario(1, registry=plugins).task.target)
+
+
+def test_a_run_memo_reads_the_shared_tables_once_by_identity(plugins: Registry, study: Any) -> None:
+    s = study(grid={"controller.kp": [100.0, 200.0, 300.0], "task.target.pos": [[0.5, 1.0]]})
+    memo = RunMemo()
+    checked = s.check(registry=plugins, memo=memo)
+    # The runs' [skeleton]/[initial] and [simulator] are the study's base tables: read
+    # once each (the memo holds each table it knows by identity), not once per run.
+    assert len(memo._keys) == 2 and len(memo.skeletons) == 1 and len(memo.simulators) == 1
+    for run, scenario in enumerate(checked):
+        alone = scenario_from_config(s.config(run), base_dir=s.base_dir, registry=plugins)
+        _same_scenario(scenario, alone)
+        assert scenario.source_config["skeleton"] is not s.base["skeleton"]
+    # Each scenario keeps its own copy of the tables it shares with the study.
+    assert len({id(scenario.source_config["skeleton"]) for scenario in checked}) == 3

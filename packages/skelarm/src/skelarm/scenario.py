@@ -599,18 +599,21 @@ def _scenario_from_config(
         if memo is None:
             skeleton = skeleton_from_config(config, source=source)
         else:
-            skeleton = memo.skeleton(config, source)
+            # The memo is asked with the caller's tables (the same content as the copies):
+            # a memo that knows a table it has seen before by its identity (a study's
+            # runs share their base tables) then need not read its content again.
+            skeleton = memo.skeleton(data, source)
     except ConfigError as exc:
         problems += exc.problems
-    simulator = Simulator()
     try:
         joints = skeleton.num_joints if skeleton else None
         if memo is None:
             simulator = parse_simulator(config.get("simulator"), joints)
         else:
-            simulator = memo.simulator(config.get("simulator"), joints)
+            simulator = memo.simulator(data.get("simulator"), joints)
     except ConfigError as exc:
         problems += exc.problems
+        simulator = Simulator()
     # Bound the run before a task type plans a reference over it (sizes come from here).
     length_problems = _run_length_problems(config, simulator, skeleton, None)
     problems += length_problems
