@@ -26,15 +26,14 @@ metric                     unit   meaning
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
 from skelarm import ArmModel, BatchedMetricSpec, MetricSpec, RunBatch, StateLog, jacobian, lazyjit
 from skelarm.task import Task
+from skelarm_tasks_reaching.threads import share_out
 
 __all__ = [
     "GATHER",
@@ -105,8 +104,8 @@ def over_runs(
     run's numbers are computed alone, so the split changes none of them. A range
     starts on a multiple of `GATHER` (the pass gathers its runs that many at a time),
     so every batch of more than `GATHER` runs is split: a run's pass costs ~50 µs (1000
-    frames), a range handed to a waiting thread ~0.1 ms. The threads are one pool kept
-    for the process (`_pool`), not started per pass."""
+    frames), a range handed to a waiting thread ~0.1 ms. The threads are the process's
+    (`skelarm_tasks_reaching.threads.share_out`), not started per pass."""
     lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
     if threads is None:
         import numba  # loaded: just materialized
@@ -118,33 +117,7 @@ def over_runs(
         pass_(*arguments, 0, runs)
         return
     bounds = [min(runs, GATHER * (blocks * w // workers)) for w in range(workers + 1)]
-    # This thread takes the first range itself: one hand-over fewer, and the pass
-    # (which releases the GIL) runs here meanwhile.
-    others = [
-        _pool(workers - 1).submit(pass_, *arguments, bounds[w], bounds[w + 1])
-        for w in range(1, workers)
-    ]
-    try:
-        pass_(*arguments, bounds[0], bounds[1])
-    finally:
-        for other in others:
-            other.result()
-
-
-_pools: dict[int, ThreadPoolExecutor] = {}
-_pools_lock = threading.Lock()
-
-
-def _pool(threads: int) -> ThreadPoolExecutor:
-    """The process's pool of ``threads`` threads for the batched metric passes (made
-    once: a study runs two passes per chunk, each of which used to start its own)."""
-    with _pools_lock:
-        pool = _pools.get(threads)
-        if pool is None:
-            pool = _pools[threads] = ThreadPoolExecutor(
-                threads, thread_name_prefix="skelarm-metrics"
-            )
-        return pool
+    share_out(lambda a0, a1: pass_(*arguments, a0, a1), bounds)  # the passes release the GIL
 
 
 @lazyjit.kernel

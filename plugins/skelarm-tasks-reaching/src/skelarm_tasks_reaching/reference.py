@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,6 +44,7 @@ from skelarm.ik import (
 )
 from skelarm.model import LENGTH, ArmModel
 from skelarm_tasks_reaching.schedules import evaluate_schedule
+from skelarm_tasks_reaching.threads import share_out
 
 __all__ = [
     "IK_DAMPING",
@@ -229,14 +229,11 @@ def joint_rates(
     if workers == 1:
         solve(lengths, qs, *arguments)
         return rates, accels
-    bounds = [count * w // workers for w in range(workers + 1)]
 
-    def part(w: int) -> None:
-        rows = slice(bounds[w], bounds[w + 1])
-        solve(lengths, qs[rows], *(x[rows] for x in arguments))
+    def part(k0: int, k1: int) -> None:  # the kernel releases the GIL
+        solve(lengths, qs[k0:k1], *(x[k0:k1] for x in arguments))
 
-    with ThreadPoolExecutor(workers) as pool:  # the kernel releases the GIL
-        list(pool.map(part, range(workers)))
+    share_out(part, [count * w // workers for w in range(workers + 1)])
     return rates, accels
 
 
@@ -401,16 +398,10 @@ def joint_references_along_lines(
 
             threads = int(numba.get_num_threads())
         solve, workers = _lines_kernel, max(1, min(count, threads))
-    if workers == 1:
-        solve(*arguments, 0, count)
-    else:
-        bounds = [count * w // workers for w in range(workers + 1)]
-        with ThreadPoolExecutor(workers) as pool:  # the kernel releases the GIL
-            list(
-                pool.map(
-                    lambda w: _lines_kernel(*arguments, bounds[w], bounds[w + 1]), range(workers)
-                )
-            )
+    # The paths shared out over the process's threads (the kernel releases the GIL).
+    share_out(
+        lambda v0, v1: solve(*arguments, v0, v1), [count * w // workers for w in range(workers + 1)]
+    )
     for array in (t, q, dq, ddq):
         array.flags.writeable = False  # shared by the references (which copy no read-only array)
     return [
