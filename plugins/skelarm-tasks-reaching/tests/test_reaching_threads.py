@@ -49,3 +49,24 @@ def test_an_error_in_a_range_is_raised_once_every_range_is_done() -> None:
     with pytest.raises(ValueError, match="range 4"):
         share_out(failing_then_release, [0, 2, 4, 6])
     assert sorted(done) == [0, 2]
+
+
+def test_a_forked_child_shares_out_on_threads_of_its_own() -> None:
+    import multiprocessing
+
+    share_out(lambda a0, a1: None, [0, 1, 2])  # the parent's pool exists now
+    context = multiprocessing.get_context("fork")
+    with context.Pool(1) as pool:
+        assert pool.apply_async(_shares_out_here).get(timeout=60) == [(0, 1), (1, 2)]
+
+
+def _shares_out_here() -> list[tuple[int, int]]:
+    seen: list[tuple[int, int]] = []
+    lock = threading.Lock()
+
+    def part(a0: int, a1: int) -> None:
+        with lock:
+            seen.append((a0, a1))
+
+    share_out(part, [0, 1, 2])
+    return sorted(seen)
