@@ -195,7 +195,8 @@ class Scenario:
     ) -> Controller:
         """A fresh controller from ``[controller]`` for a plant with this ``dt``,
         ``gravity`` and ``friction`` (each defaulting to ``[simulator]``)."""
-        if self.controller_config is None:
+        table = self.controller_config  # a copy, made once (a study builds a thousand)
+        if table is None:
             raise ConfigError(
                 [Problem(("controller",), "is required for a controlled run")], self.source
             )
@@ -205,7 +206,7 @@ class Scenario:
         try:
             with use_registry(self.registry):
                 return build_controller(
-                    self.controller_config,
+                    table,
                     skeleton=self.skeleton.clone(),
                     task=self.task,
                     dt=sim.dt if dt is None else dt,
@@ -218,7 +219,7 @@ class Scenario:
         except Exception as exc:
             if culprit(exc) == "unknown":
                 raise
-            kind = self.controller_config.get("type")
+            kind = table.get("type")
             raise PluginError(f"building the controller {kind!r}", exc, source=self.source) from exc
 
     def take_controller(

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import operator
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping, Sequence
@@ -101,8 +102,13 @@ def fingerprint(value: Any) -> Hashable:
 
 
 @functools.cache
-def _key_fields(cls: type) -> tuple[str, ...]:
-    return tuple(n for n in _field_names(cls) if n != "reference_builder")
+def _key_fields(cls: type) -> Callable[[Any], tuple[Any, ...]]:
+    """The values of a task class's fields less its builder, in field order (one
+    getter call: a study keys two requests per run)."""
+    names = [n for n in _field_names(cls) if n != "reference_builder"]
+    if len(names) < 2:  # attrgetter gives a tuple for two names or more
+        return lambda task: tuple(getattr(task, n) for n in names)
+    return operator.attrgetter(*names)
 
 
 _MODELS: dict[int, tuple[Any, Hashable]] = {}
@@ -160,7 +166,7 @@ class _Memoized:
         return _Key(
             (
                 kind.__qualname__,
-                *[fingerprint(getattr(task, n)) for n in _key_fields(kind)],
+                *map(fingerprint, _key_fields(kind)(task)),
                 _model_fingerprint(skeleton.model),
                 fingerprint(skeleton.q),
                 fingerprint(skeleton.dq),
