@@ -199,3 +199,36 @@ def test_a_request_key_is_its_content(skelarm_registry: Any, base: dict[str, Any
     ]
     assert all(key != other and hash(key) != hash(other) for other in others)
     assert key != key.value  # a key equals keys only
+
+
+_PARENT: dict[str, Any] = {}
+"""What a forked child finds as its parent left it (the test's registry)."""
+
+
+def _study_in_child(study: Any) -> Any:
+    from skelarm_study import run_study
+
+    return run_study(study, registry=_PARENT["registry"])
+
+
+def test_a_forked_child_builds_its_references_on_a_thread_of_its_own(
+    plugins: Registry, base: dict[str, Any]
+) -> None:
+    # The parent's builder thread exists (its references were built on it): a child
+    # forked now has no such thread, and must not queue its batches for it (it would
+    # wait for them forever). The child's targets are new, so it must build them.
+    import multiprocessing
+
+    from skelarm_study import run_study
+
+    first = _study(base, grid={"task.target.pos": [[0.55, 1.21], [0.5, 1.0], [0.9, 0.9]]})
+    assert list(run_study(first, registry=plugins)["status"]) == ["ok"] * 3
+    second = _study(base, grid={"task.target.pos": [[0.6, 1.2], [0.5, 1.1], [0.8, 0.9]]})
+    _PARENT["registry"] = plugins
+    try:
+        with multiprocessing.get_context("fork").Pool(1) as pool:
+            there = pool.apply_async(_study_in_child, (second,)).get(timeout=120)
+    finally:
+        _PARENT.clear()
+    here = run_study(second, registry=plugins)
+    assert list(here["status"]) == ["ok"] * 3 and there.equals(here)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import copy
 import functools
 import operator
+import os
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping, Sequence
@@ -348,6 +349,18 @@ class _Ahead:
 
 _builder: list[ThreadPoolExecutor] = []
 _builder_lock = threading.Lock()
+
+
+def _forget_builder() -> None:
+    """In a forked child: the parent's builder thread does not exist there, and its
+    pool, which counts that thread as its own, would queue batches nobody builds (a
+    scenario waiting for one would wait forever); the child starts its own."""
+    global _builder_lock
+    _builder_lock = threading.Lock()
+    _builder.clear()
+
+
+os.register_at_fork(after_in_child=_forget_builder)
 
 
 def _builder_thread() -> ThreadPoolExecutor:
