@@ -123,3 +123,31 @@ def test_resume_reads_json_chunks_of_earlier_versions_and_chunks_of_this_one(
     assert _same(done[1], rows[1])
     resumed = run_study(study, output=output, resume=True)
     assert resumed.equals(fresh)
+
+
+@pytest.mark.parametrize(
+    ("name", "text"),
+    [
+        ("part-000000-old.json", '{"rows": [{"run": 0, '),  # an earlier version's, cut short
+        ("part-000000-old.json", '{"rows": [{"status": "ok"}]}'),  # a row with no run
+        ("part-000000-new.rows", "not a chunk"),
+    ],
+)
+def test_a_resume_refuses_a_damaged_chunk_by_name_and_deleting_it_redoes_its_rows(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path, name: str, text: str
+) -> None:
+    study = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [100.0, 200.0]}}, source="s.toml"
+    )
+    output = tmp_path / "r.parquet"
+    fresh = run_study(study, chunk_size=1)
+    store = ResultStore(study, output)
+    store.start(resume=False)
+    store.add([fresh.to_dict("records")[1]])
+    damaged = store.parts / name
+    damaged.write_text(text)
+    with pytest.raises(ConfigError, match="delete it to run its rows again") as caught:
+        run_study(study, output=output, resume=True)
+    assert caught.value.source == str(damaged)
+    damaged.unlink()  # as the message says
+    assert run_study(study, output=output, resume=True).equals(fresh)

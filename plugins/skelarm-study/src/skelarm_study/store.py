@@ -138,14 +138,10 @@ class ResultStore:
             )
         rows: dict[int, dict[str, Any]] = {}
         for part in sorted(self.parts.glob("part-*")):
-            if part.suffix == ".json":  # a chunk of an earlier version
-                chunk = json.loads(part.read_text())["rows"]
-            elif part.suffix == CHUNK_SUFFIX:
-                chunk = decode_rows(part.read_bytes(), part)
-            else:
+            if part.suffix not in (".json", CHUNK_SUFFIX):
                 continue  # not a chunk (a temporary file is named ".part-…")
-            for row in chunk:
-                rows.setdefault(int(row["run"]), row)
+            for run, row in _chunk_rows(part):
+                rows.setdefault(run, row)
         return rows
 
     def add(self, rows: list[dict[str, Any]]) -> None:
@@ -245,12 +241,31 @@ def decode_rows(data: bytes, path: str | Path) -> list[dict[str, Any]]:
         if any(row is None for row in rows):
             raise ValueError("some of its rows are missing")
     except (ValueError, KeyError, TypeError, IndexError, AttributeError, struct.error) as exc:
-        raise ConfigError(
-            f"cannot read this chunk of results ({exc}): delete the folder "
-            f"{Path(path).parent} to start the study again",
-            str(path),
-        ) from None
+        raise _unreadable(path, exc) from None
     return rows  # type: ignore[return-value]
+
+
+def _chunk_rows(part: Path) -> list[tuple[int, dict[str, Any]]]:
+    """A chunk file's rows with their run numbers; a file that does not read as one is a
+    `ConfigError` naming it (never a traceback: a resume reads whatever it finds)."""
+    try:
+        if part.suffix == ".json":  # a chunk of an earlier version
+            chunk = json.loads(part.read_text())["rows"]
+        else:
+            chunk = decode_rows(part.read_bytes(), part)
+        return [(int(row["run"]), row) for row in chunk]
+    except ConfigError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise _unreadable(part, exc) from None
+
+
+def _unreadable(path: str | Path, exc: BaseException) -> ConfigError:
+    return ConfigError(
+        f"cannot read this chunk of results ({exc}): delete it to run its rows again "
+        f"with --resume, or delete the folder {Path(path).parent} to start the study again",
+        str(path),
+    )
 
 
 def _column(column: list[Any], body: memoryview, count: int) -> list[Any]:
