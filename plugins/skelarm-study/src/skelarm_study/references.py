@@ -16,8 +16,9 @@ controller types that ask for a reference (it builds one run of each type first 
 see) and only while the task type's own builder is the one in use; a request the
 batch builder leaves (None), or a run whose config does not parse, is built as before.
 
-The batches run on a thread of their own, `PIECE` requests each, handed over as the
-requests are parsed: the batch builder's compiled work releases the GIL, so on a
+The batches run on a thread of their own, handed over as the requests are parsed
+(`FIRST_PIECE` requests first, doubling up to `PIECE`, halving at the end:
+`piece_ends`): the batch builder's compiled work releases the GIL, so on a
 machine with a second core the references are built while this thread parses the
 later requests and builds the runs' scenarios. A scenario whose reference is still
 being built waits for it. A reference does not depend on where or when it was built,
