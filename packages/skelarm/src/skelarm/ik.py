@@ -62,7 +62,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import attrs
@@ -72,6 +71,7 @@ from numpy.typing import ArrayLike, NDArray
 from skelarm import lazyjit
 from skelarm.lazyjit import kernel
 from skelarm.model import LENGTH, Q_MAX, Q_MIN, ArmModel, Skeleton
+from skelarm.threads import share_out
 
 __all__ = [
     "DEFAULT_MAX_ITERATIONS",
@@ -961,16 +961,10 @@ def inverse_kinematics_along_paths(
         status,
     )
     workers = max(1, min(count, threads or _thread_count()))
-    bounds = [count * w // workers for w in range(workers + 1)]
-    if workers == 1:
-        _paths_kernel(*arguments, 0, count)
-    else:
-        with ThreadPoolExecutor(workers) as pool:  # the kernel releases the GIL
-            list(
-                pool.map(
-                    lambda w: _paths_kernel(*arguments, bounds[w], bounds[w + 1]), range(workers)
-                )
-            )
+    share_out(  # the kernel releases the GIL
+        lambda v0, v1: _paths_kernel(*arguments, v0, v1),
+        [count * w // workers for w in range(workers + 1)],
+    )
     results = []
     for v in range(count):
         if status[v] < 0:

@@ -33,7 +33,7 @@ import numpy as np
 
 from skelarm import ArmModel, BatchedMetricSpec, MetricSpec, RunBatch, StateLog, jacobian, lazyjit
 from skelarm.task import Task
-from skelarm_tasks_reaching.threads import share_out
+from skelarm.threads import share_out
 
 __all__ = [
     "GATHER",
@@ -105,7 +105,7 @@ def over_runs(
     starts on a multiple of `GATHER` (the pass gathers its runs that many at a time),
     so every batch of more than `GATHER` runs is split: a run's pass costs ~50 µs (1000
     frames), a range handed to a waiting thread ~0.1 ms. The threads are the process's
-    (`skelarm_tasks_reaching.threads.share_out`), not started per pass."""
+    (`skelarm.threads.share_out`), not started per pass."""
     lazyjit.materialize()  # a whole batch: compiled, never the interpreted tier
     if threads is None:
         import numba  # loaded: just materialized

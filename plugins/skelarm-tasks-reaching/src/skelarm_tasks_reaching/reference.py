@@ -43,8 +43,8 @@ from skelarm.ik import (
     solve_path_sample,
 )
 from skelarm.model import LENGTH, ArmModel
+from skelarm.threads import share_out
 from skelarm_tasks_reaching.schedules import evaluate_schedule
-from skelarm_tasks_reaching.threads import share_out
 
 __all__ = [
     "IK_DAMPING",
@@ -350,8 +350,8 @@ def joint_references_along_lines(
     ``models[v]`` (all of one joint count n ≥ 2) from ``q0[v]`` with IK method
     ``methods[v]``. One pass per path (`_lines_kernel`, compiled or interpreted as
     `skelarm.lazyjit.prefer_python` decides, like the single conversion): the path made
-    sample by sample in a scratch the size of one path, the path IK
-    (`skelarm.ik.solve_path_with`) and the rates (`_rates_kernel`) — the functions
+    sample by sample in a scratch the size of one path, then per sample its pose
+    (`skelarm.ik.solve_path_sample`) and its rates (`_sample_rates`) — the functions
     the single conversion calls — so nothing the size of all paths but the results
     is ever stored. Compiled, the paths are shared out over ``threads`` threads (None:
     numba's thread count; the kernel releases the GIL, and a path does not depend on

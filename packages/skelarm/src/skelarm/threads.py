@@ -1,14 +1,15 @@
 """Compiled passes shared out over threads: one pool per process, the caller working too.
 
-The reference builder (`skelarm_tasks_reaching.reference`) and the batched metric
-passes (`skelarm_tasks_reaching.metrics`) cut their work into ranges that are computed
-alone, so the split changes no number, and run the ranges of one call at once. In a
-study they run while another thread runs Python (the main thread building scenarios,
-holding the GIL most of the time). Every thread start and every hand-over then waits
-for the GIL — up to the interpreter's switch interval, 5 ms, each — so a pool started
-per call, whose threads each run Python to start and to take their range, cost a batch
-of 128 references ~20 ms of such waits on top of its ~20 ms of work (measured). Here
-the threads are started once, and the calling thread takes the first range itself.
+Kernels that release the GIL (the path IK of many paths, `skelarm.ik`; the reaching
+references and the batched metric passes of skelarm-tasks-reaching) cut their work
+into ranges that are computed alone, so the split changes no number, and run the
+ranges of one call at once. In a study they run while another thread runs Python (the
+main thread building scenarios, holding the GIL most of the time). Every thread start
+and every hand-over then waits for the GIL — up to the interpreter's switch interval,
+5 ms, each — so a pool started per call, whose threads each run Python to start and to
+take their range, cost a batch of 128 references ~20 ms of such waits on top of its
+~20 ms of work (measured). Here the threads are started once, and the calling thread
+takes the first range itself.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ import threading
 
 import pytest
 
-from skelarm_tasks_reaching.threads import share_out
+from skelarm.threads import share_out
 
 
 def test_every_range_runs_once_and_the_first_on_the_calling_thread() -> None:
