@@ -69,6 +69,28 @@ def test_human_mode_without_a_display_is_a_clear_error_at_make(tmp_path):
     assert done.stdout.startswith("refused:") and "display" in done.stdout.lower()
 
 
+def test_rgb_array_without_a_display_draws_offscreen(tmp_path):
+    # A headless training machine: no DISPLAY and no QT_QPA_PLATFORM chosen. Qt would
+    # abort the process (SIGABRT) creating its application on the X11 plugin.
+    script = tmp_path / "headless.py"
+    script.write_text(
+        "import gymnasium as gym, skelarm_gym\n"
+        "env = gym.make('skelarm/Reach-v0', render_mode='rgb_array', width=64, height=48)\n"
+        "env.reset(seed=0)\n"
+        "print(env.render().shape)\n"
+    )
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")
+    }
+    done = subprocess.run(
+        [sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "(48, 64, 3)"
+
+
 def test_the_episode_log_replays_in_the_player_with_the_episodes_target(qtbot):
     from skelarm_gui.player import PlayerWindow
 

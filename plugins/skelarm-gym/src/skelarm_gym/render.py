@@ -8,13 +8,16 @@ window, which needs a display (`skelarm_gui.scene.require_display`).
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 try:
+    from PySide6.QtWidgets import QApplication
     from skelarm_gui.scene import (
+        DisplayUnavailable,
         Scene,
         ViewBox,
         ensure_application,
@@ -39,6 +42,13 @@ class Renderer:
     def __init__(self, env: Any, *, human: bool = False) -> None:
         if human:
             require_display()
+        elif QApplication.instance() is None and "QT_QPA_PLATFORM" not in os.environ:
+            # rgb_array never opens a window: without a usable display (a headless
+            # training machine) Qt would abort the whole process creating the application.
+            try:
+                require_display()
+            except DisplayUnavailable:
+                os.environ["QT_QPA_PLATFORM"] = "offscreen"
         self.app = ensure_application()
         self.width = env.width
         self.height = env.height
