@@ -217,6 +217,24 @@ def test_an_edited_export_changes_the_run(
     assert not np.array_equal(log["q"][-1], edited["q"][-1])
 
 
+def test_compare_logs_names_the_first_differing_frame_and_a_one_sided_nan() -> None:
+    # Frames 1-2 are NaN in both (equal, bit-for-bit semantics); frame 3 is NaN on one
+    # side only, frame 4 differs by 0.5. The report used to say frame 1 and "max |Δ| = 0".
+    a = np.array([[0.0], [np.nan], [np.nan], [1.0], [2.0]])
+    b = np.array([[0.0], [np.nan], [np.nan], [np.nan], [2.5]])
+    first = StateLog.from_channels({"q": a})
+    second = StateLog.from_channels({"q": b})
+    assert compare_logs(first, second) == [
+        "channel 'q' differs from frame 3 (max |Δ| = a NaN against a number)"
+    ]
+    b[3] = 1.0
+    assert compare_logs(first, StateLog.from_channels({"q": b})) == [
+        "channel 'q' differs from frame 4 (max |Δ| = 0.5)"
+    ]
+    assert compare_logs(first, StateLog.from_channels({"q": b}), rtol=1e-6, atol=0.6) == []
+    assert compare_logs(first, StateLog.from_channels({"q": a.copy()})) == []
+
+
 def test_volatile_channels_are_skipped_when_checking_a_rerun(
     plugin_registry: Registry, make_config: MakeConfig
 ) -> None:

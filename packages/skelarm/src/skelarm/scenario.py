@@ -1089,16 +1089,21 @@ def compare_logs(
         a, b = recorded[name], rerun[name]
         if a.shape != b.shape:
             differences.append(f"channel {name!r} shape differs: {a.shape} vs {b.shape}")
-        elif (
-            not np.allclose(a, b, rtol=rtol, atol=atol, equal_nan=True)
-            if (rtol or atol)
-            else not (np.array_equal(a, b, equal_nan=True))
-        ):
-            worst = float(np.nanmax(np.abs(a - b))) if a.size else 0.0
-            frame = int(np.argmax(np.any((a != b).reshape(len(a), -1), axis=1)))
-            differences.append(
-                f"channel {name!r} differs from frame {frame} (max |Δ| = {worst:.3g})"
+        else:
+            same = (
+                np.isclose(a, b, rtol=rtol, atol=atol, equal_nan=True)
+                if (rtol or atol)
+                else (a == b) | (np.isnan(a) & np.isnan(b))
             )
+            if same.all():
+                continue
+            # NaN on one side only is a difference without a size: say so, not "max |Δ| = 0".
+            one_nan = np.isnan(a) != np.isnan(b)
+            worst = (
+                "a NaN against a number" if one_nan.any() else f"{np.abs(a - b)[~same].max():.3g}"
+            )
+            frame = int(np.argmax(~same.reshape(len(a), -1).all(axis=1)))
+            differences.append(f"channel {name!r} differs from frame {frame} (max |Δ| = {worst})")
     return differences
 
 

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 try:
     from PySide6.QtWidgets import QApplication
+
     from skelarm_gui.scene import (
         DisplayUnavailable,
         Scene,
