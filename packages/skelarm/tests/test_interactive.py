@@ -76,6 +76,12 @@ def test_a_push_at_the_tip_as_a_joint_torque_moves_the_plant_like_the_tip_force(
         [{"step": 5, "target": True}],
         [{"step": 8, "target": 1}, {"step": 4, "target": 0}],
         ["nonsense"],
+        # the older [time, target] form with a time that is not a finite number
+        [["abc", 1]],
+        [[float("inf"), 1]],
+        [[float("nan"), 1]],
+        [[10**400, 1]],
+        [[True, 1]],
     ],
 )
 def test_a_hostile_retarget_list_is_refused_with_its_key_path(entries):

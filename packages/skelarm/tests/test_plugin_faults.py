@@ -332,6 +332,36 @@ def test_a_bad_f_ext_channel_is_refused(skelarm_cli: Cli, saved_log: Path, tmp_p
     assert "channel 'f_ext' must hold" in result.stderr
 
 
+@pytest.mark.parametrize("time", ["soon", float("inf"), float("nan")])
+def test_a_retarget_time_that_is_not_a_number_is_refused_naming_the_log(
+    skelarm_cli: Cli, saved_log: Path, tmp_path: Path, time: Any
+) -> None:
+    # The older [time, target] form went through float() and round(): a traceback, exit 1.
+    log = StateLog.load(saved_log)
+    log.extra["run"]["interactive"] = {"retargets": [[time, 0]]}
+    path = log.save(tmp_path / "retarget.sklog.npz")
+    result = skelarm_cli("rerun", path)
+    assert result.exit_code == 2, result.stderr
+    assert f"{path} (embedded run parameters): [run.interactive.retargets][0]" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_a_non_finite_tau_ext_channel_is_bad_input_not_a_diverged_run(
+    skelarm_cli: Cli, saved_log: Path, tmp_path: Path
+) -> None:
+    log = StateLog.load(saved_log)
+    pushes = np.zeros((len(log), 2))
+    pushes[7, 1] = np.nan
+    path = _tampered(log, tmp_path / "tau_ext.sklog.npz", tau_ext=pushes)
+    result = skelarm_cli("rerun", path)
+    assert result.exit_code == 2, result.stderr
+    assert (
+        f"{path} (embedded run parameters): [channels].tau_ext must be finite, row 7 is [0.0, nan]"
+    ) in result.stderr
+    pushes[7, 1] = 0.0
+    assert skelarm_cli("rerun", _tampered(log, path, tau_ext=pushes)).exit_code == 0
+
+
 @pytest.mark.parametrize("command", ["info", "rerun"])
 def test_a_path_named_inside_a_log_is_never_opened(
     skelarm_cli: Cli, saved_log: Path, tmp_path: Path, command: str, monkeypatch: pytest.MonkeyPatch

@@ -22,6 +22,7 @@ controller's clock starts at the retarget (`ShiftedClock`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -151,8 +152,9 @@ def retargets_of(log: StateLog, steps: int, targets: int) -> list[tuple[int, int
     interactive = run.get("interactive", {}) if isinstance(run, Mapping) else {}
     raw = interactive.get("retargets", []) if isinstance(interactive, Mapping) else []
     path: tuple[str | int, ...] = ("run", "interactive", "retargets")
+    source = _source(log)
     if not isinstance(raw, list):
-        raise ConfigError([Problem(path, f"must be a list, got {type(raw).__name__}")], "log")
+        raise ConfigError([Problem(path, f"must be a list, got {type(raw).__name__}")], source)
     dt = run.get("dt") if isinstance(run, Mapping) else None
     out: list[tuple[int, int | None]] = []
     for i, entry in enumerate(raw):
@@ -166,8 +168,17 @@ def retargets_of(log: StateLog, steps: int, targets: int) -> list[tuple[int, int
             target = None
         elif isinstance(entry, Mapping):
             step, target = entry.get("step"), entry.get("target")
-        elif isinstance(entry, list) and len(entry) == 2 and isinstance(dt, float) and dt > 0:
-            step, target = round(float(entry[0]) / dt), entry[1]
+        elif (
+            isinstance(entry, list)
+            and len(entry) == 2
+            and isinstance(entry[0], int | float)
+            and not isinstance(entry[0], bool)
+            and abs(entry[0]) < 1e300  # also False for NaN; a huge int is not converted
+            and isinstance(dt, float)
+            and dt > 0
+            and math.isfinite(entry[0] / dt)
+        ):
+            step, target = round(entry[0] / dt), entry[1]
             target = int(target) if isinstance(target, float) and target.is_integer() else target
         else:
             step = target = None
@@ -186,11 +197,11 @@ def retargets_of(log: StateLog, steps: int, targets: int) -> list[tuple[int, int
                         (*path, i), f"must be {{step = 1..{steps}, target = index}}, got {entry!r}"
                     )
                 ],
-                "log",
+                source,
             )
         out.append((int(step), int(target)))
     if [s for s, _ in out] != sorted(s for s, _ in out):
-        raise ConfigError([Problem(path, "must be in step order")], "log")
+        raise ConfigError([Problem(path, "must be in step order")], source)
     return out
 
 
@@ -205,9 +216,21 @@ def _inputs(log: StateLog, name: str, steps: int, width: int) -> FloatArray | No
                     ("channels", name), f"has shape {values.shape}, expected ({steps + 1}, {width})"
                 )
             ],
-            "log",
+            _source(log),
+        )
+    if not np.all(np.isfinite(values)):
+        # An input the recording could not have applied: bad input, not a diverged run.
+        row = int(np.argmin(np.all(np.isfinite(values), axis=1)))
+        raise ConfigError(
+            [Problem(("channels", name), f"must be finite, row {row} is {values[row].tolist()}")],
+            _source(log),
         )
     return values
+
+
+def _source(log: StateLog) -> str:
+    """What a replay's errors name: the log file (or "log" for one made in memory)."""
+    return f"{log.path} (embedded run parameters)" if log.path is not None else "log"
 
 
 def replay_log(
