@@ -158,6 +158,11 @@ def test_overlay_draws_the_whole_curve_closed(registry: Registry) -> None:
         ({"period": 0.0}, "[task].period must be > 0"),
         ({"curve": "rose", "k": 2.5, "radius": None}, "integer k"),
         ({"center": [5.0, 5.0]}, "[task].start is 'on_path', but the curve's first point"),
+        # values that overflow: a traceback or "a bug in that plugin" before
+        ({"period": 1e308, "loops": 2}, "[task].period × loops is not a finite duration"),
+        ({"loops": 1e308}, "[task].period × loops is not a finite duration"),
+        ({"curve": "ellipse", "radius": None, "a": 0.2, "b": 1e308}, "[task].curve its position"),
+        ({"radius": 1e308, "start": "initial"}, "[task].curve its position"),
     ],
 )
 def test_bad_periodic_keys_are_reported_at_their_key(
@@ -336,6 +341,8 @@ def test_joint_tracking_of_a_recording_with_another_joint_count_is_a_clear_error
     [
         ({"filter": {"kind": "savgol", "window": 8}}, "window must be an odd number"),
         ({"filter": {"kind": "lowpass", "cutoff_hz": 80.0}}, "below the Nyquist frequency 50 Hz"),
+        ({"filter": {"kind": "butterworth", "cutoff_hz": 1e-9}}, "cutoff_hz is too low to filter"),
+        ({"filter": {"kind": "lowpass", "cutoff_hz": 1e-320}}, "cutoff_hz is too low to filter"),
         ({"interpolator": "nearest"}, "[task].interpolator is 'nearest'"),
         ({"smoothing": 3}, "[task].smoothing is not a key of trajectory_tracking"),
     ],

@@ -79,7 +79,9 @@ def lowpass(values: ArrayLike, cutoff_hz: float, sample_rate: float) -> FloatArr
     alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz / sample_rate)
     b, a = [alpha], [1.0, alpha - 1.0]
     # Pad about three time constants so the edges settle like the interior.
-    wanted = max(6, math.ceil(3.0 * sample_rate / (2.0 * math.pi * cutoff_hz)))
+    # Capped at the signal's length before ceil (the pad cannot be longer; a cutoff of
+    # 1e-320 Hz made the ratio inf and ceil raise OverflowError).
+    wanted = max(6, math.ceil(min(3.0 * sample_rate / (2.0 * math.pi * cutoff_hz), len(x))))
     from scipy import signal  # imported here: scipy.signal costs ~2 s at start-up
 
     return np.asarray(signal.filtfilt(b, a, x, axis=0, padlen=_padlen(len(x), wanted)))
@@ -91,7 +93,7 @@ def butterworth(values: ArrayLike, cutoff_hz: float, order: int, sample_rate: fl
     from scipy import signal  # imported here: scipy.signal costs ~2 s at start-up
 
     sos = signal.butter(order, cutoff_hz, btype="low", fs=sample_rate, output="sos")
-    wanted = max(3 * (2 * len(sos) + 1), math.ceil(2.0 * sample_rate / cutoff_hz))
+    wanted = max(3 * (2 * len(sos) + 1), math.ceil(min(2.0 * sample_rate / cutoff_hz, len(x))))
     return np.asarray(signal.sosfiltfilt(sos, x, axis=0, padlen=_padlen(len(x), wanted)))
 
 
@@ -228,10 +230,23 @@ def _check_values(
 def apply_filter(settings: FilterSettings, values: ArrayLike, sample_rate: float) -> FloatArray:
     """``values`` (K, …), uniformly sampled at ``sample_rate`` (Hz), through the filter."""
     x = np.asarray(values, dtype=float)
-    if settings.kind == "lowpass":
-        return lowpass(x, settings.cutoff_hz, sample_rate)
-    if settings.kind == "butterworth":
-        return butterworth(x, settings.cutoff_hz, settings.order, sample_rate)
+    try:
+        if settings.kind == "lowpass":
+            return lowpass(x, settings.cutoff_hz, sample_rate)
+        if settings.kind == "butterworth":
+            return butterworth(x, settings.cutoff_hz, settings.order, sample_rate)
+    except np.linalg.LinAlgError:
+        # The start-up state solve is singular when the cutoff is a vanishing fraction
+        # of the sample rate (about 1e-9 of it): the user's value, not a bug.
+        raise ConfigError(
+            [
+                Problem(
+                    ("task", "filter", "cutoff_hz"),
+                    f"is too low to filter a reference sampled at {sample_rate:g} Hz, "
+                    f"got {settings.cutoff_hz:g}",
+                )
+            ]
+        ) from None
     if settings.kind == "moving_average":
         return moving_average(x, settings.window)
     if settings.kind == "savgol":

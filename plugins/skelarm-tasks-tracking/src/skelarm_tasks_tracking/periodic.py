@@ -160,15 +160,42 @@ def validate_periodic(task: Task) -> Task:
     """Check the keys; with ``period`` given, ``duration`` defaults to loops × period."""
     curve = periodic_curve(task)
     if curve.period is not None:
-        return attrs.evolve(task, duration=curve.loops * curve.period)
+        duration = curve.loops * curve.period
+        if not math.isfinite(duration):
+            raise ConfigError(
+                [
+                    Problem(
+                        ("task", "period"),
+                        f"× loops is not a finite duration ({curve.period:g} s × {curve.loops:g})",
+                    )
+                ]
+            )
+        return attrs.evolve(task, duration=duration)
     return task
+
+
+def _finite_path(
+    path: tuple[FloatArray, FloatArray, FloatArray],
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The curve's (p, ṗ, p̈), refused when a parameter is so large that they overflow."""
+    if not all(np.all(np.isfinite(part)) for part in path):
+        raise ConfigError(
+            [
+                Problem(
+                    ("task", "curve"),
+                    "its position, velocity or acceleration overflows (a curve parameter, "
+                    "or its speed round the curve, is too large)",
+                )
+            ]
+        )
+    return path
 
 
 def build_periodic_reference(task: Task, skeleton: Skeleton, dt: float) -> SampledJointReference:
     """The joint reference that traces the curve for ``task.duration`` on the grid k·dt."""
     curve = periodic_curve(task)
     times = reference_grid(task.duration, dt)
-    p, dp, ddp = curve.path(times, curve.period_for(task.duration))
+    p, dp, ddp = _finite_path(curve.path(times, curve.period_for(task.duration)))
     return joint_reference_from_tip_path(
         skeleton, times, p, dp, ddp, ik_method=curve.ik_method, key_path=("task", "curve")
     )
@@ -180,9 +207,13 @@ def periodic_initial_pose(task: Task, skeleton: Skeleton) -> tuple[FloatArray, F
     curve = periodic_curve(task)
     if curve.start != "on_path":
         return None
-    p, dp, _ = curve.path(np.zeros(1), curve.period_for(task.duration))
+    p, dp, _ = _finite_path(curve.path(np.zeros(1), curve.period_for(task.duration)))
     q0 = pose_at_tip(skeleton, p[0], ik_method=curve.ik_method, what="the curve's first point")
     dq0 = np.linalg.pinv(jacobian(skeleton.model, q0)) @ dp[0]
+    if not np.all(np.isfinite(dq0)):
+        raise ConfigError(
+            [Problem(("task", "curve"), f"its start velocity is too large for the arm ({dq0})")]
+        )
     return q0, dq0
 
 
