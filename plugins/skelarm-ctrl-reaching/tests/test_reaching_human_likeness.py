@@ -140,3 +140,44 @@ def test_the_metric_set_applies_to_reaching_tasks_only():
         "human_likeness"
     ]
     assert registry.metrics_for("periodic_curve") == []
+
+
+def test_the_batched_form_is_each_logs_human_likeness_bit_for_bit_across_time_grids():
+    """Runs on the same k·dt times (numpy's non-uniform formula: k·dt steps differ in
+    their last bits; the batched pass reuses the weights of the previous run's times),
+    a uniform grid between them (dt a power of two: no weights), a different dt, a
+    grid one ulp off in one step, and back: each run's values are `human_likeness` of
+    its log, exactly."""
+    from skelarm import RunBatch
+    from skelarm_ctrl_reaching.metrics import human_likeness_batch
+
+    K = 700
+    k = np.arange(K)
+    grids = [k * 0.002, k * 0.002, k * 0.002, k / 512.0, k * 0.002, k * 0.003, k * 0.002]
+    nudged = k * 0.002
+    nudged[300] = np.nextafter(nudged[300], 1.0)
+    grids += [nudged, k * 0.002]
+    rng = np.random.default_rng(3)
+    time = np.stack(grids, axis=-1)
+    A = time.shape[1]
+    ends = rng.uniform(0.2, 0.6, (A, 2))
+    tip = np.empty((K, 2, A))
+    tasks = []
+    for a in range(A):
+        t = time[:, a]
+        s = minimum_jerk(t, 0.05, 0.8 * t[-1])[:, None]
+        wobble = 0.01 * np.sin(7.0 * t)[:, None] * [1.0, -1.0]
+        tip[:, :, a] = START + s * (ends[a] - START) + wobble
+        tasks.append(Task(type="reaching", target=ends[a], duration=float(t[-1])))
+    batch = RunBatch(
+        time=time, q=np.zeros((K, 2, A)), dq=np.zeros((K, 2, A)), tau=np.zeros((K, 2, A)),
+        tip=tip, models=[None] * A,
+    )  # fmt: skip
+    values = human_likeness_batch(batch, tasks)
+    for a in range(A):
+        log = StateLog.from_channels({"time": time[:, a], "tip": tip[:, :, a]})
+        expected = human_likeness(log, tasks[a])
+        for name, value in expected.items():
+            got = values[name][a]
+            assert type(got) is type(value) and (got == value or got != got), (a, name)
+            assert str(got) == str(value), (a, name, got, value)

@@ -243,10 +243,25 @@ def _speed_peaks_each(speed: FloatArray, fraction: float) -> NDArray[np.int64]:
 
 
 @lazyjit.kernel  # numba.njit(cache=True): loading the plugin imports no numba
-def _gradient_into(f, t, diffx, uniform, out):
+def _gradient_weights(diffx, weights):
+    """The weights of numpy's non-uniform second-order formula at each inner sample k
+    of the spacing ``diffx`` = diff(t): out[k] = w0 f[k−1] + w1 f[k] + w2 f[k+1] with
+    ``weights[:, k]`` = (w0, w1, w2), numpy's arithmetic. They depend on the times
+    alone: a run's four gradients share them, and so do the runs on the same times."""
+    for k in range(1, diffx.shape[0]):
+        dx1 = diffx[k - 1]
+        dx2 = diffx[k]
+        weights[0, k] = -(dx2) / (dx1 * (dx1 + dx2))
+        weights[1, k] = (dx2 - dx1) / (dx1 * dx2)
+        weights[2, k] = dx1 / (dx2 * (dx1 + dx2))
+
+
+@lazyjit.kernel  # numba.njit(cache=True): loading the plugin imports no numba
+def _gradient_into(f, diffx, uniform, weights, out):
     """``np.gradient(f, t)`` of one run's samples f (K,) into out, numpy's arithmetic:
-    second-order central differences inside (its uniform or its non-uniform formula, as
-    numpy picks by the spacing ``diffx`` = diff(t)), first-order at the two ends."""
+    second-order central differences inside (its uniform formula, or its non-uniform
+    one with `_gradient_weights` of the spacing ``diffx`` = diff(t), as numpy picks by
+    the spacing), first-order at the two ends."""
     K = f.shape[0]
     if uniform:
         dx = diffx[0]
@@ -254,14 +269,29 @@ def _gradient_into(f, t, diffx, uniform, out):
             out[k] = (f[k + 1] - f[k - 1]) / (2.0 * dx)
     else:
         for k in range(1, K - 1):
-            dx1 = diffx[k - 1]
-            dx2 = diffx[k]
-            a = -(dx2) / (dx1 * (dx1 + dx2))
-            b = (dx2 - dx1) / (dx1 * dx2)
-            c = dx1 / (dx2 * (dx1 + dx2))
-            out[k] = a * f[k - 1] + b * f[k] + c * f[k + 1]
+            out[k] = weights[0, k] * f[k - 1] + weights[1, k] * f[k] + weights[2, k] * f[k + 1]
     out[0] = (f[1] - f[0]) / diffx[0]
     out[K - 1] = (f[K - 1] - f[K - 2]) / diffx[K - 2]
+
+
+@lazyjit.kernel  # numba.njit(cache=True): loading the plugin imports no numba
+def _spacing_into(t, diffx, known):
+    """diffx = diff(t) in place; returns (uniform: every step equals the first, as numpy
+    tests it; same: ``known`` and every step the one diffx held, bit for bit — a zero's
+    sign too, which a division by it keeps)."""
+    uniform = True
+    same = known
+    for k in range(t.shape[0] - 1):
+        d = t[k + 1] - t[k]
+        old = diffx[k]
+        if same and not (
+            d == old and (d != 0.0 or math.copysign(1.0, d) == math.copysign(1.0, old))
+        ):
+            same = False
+        diffx[k] = d
+        if d != diffx[0]:
+            uniform = False
+    return uniform, same
 
 
 @lazyjit.kernel
@@ -278,6 +308,8 @@ def _human_likeness_pass(tip, time, target, threshold, window, out, a0, a1):
     """
     K = time.shape[0]
     diffx = np.empty(max(K - 1, 1))
+    weights = np.empty((3, max(K - 1, 1)))
+    weighted = False  # whether weights are those of the spacing in diffx
     vx = np.empty(K)
     vy = np.empty(K)
     ax = np.empty(K)
@@ -296,15 +328,18 @@ def _human_likeness_pass(tip, time, target, threshold, window, out, a0, a1):
         t = T[b]
         x = X[b]
         y = Y[b]
-        uniform = True
-        for k in range(K - 1):
-            diffx[k] = t[k + 1] - t[k]
-            if diffx[k] != diffx[0]:
-                uniform = False
-        _gradient_into(x, t, diffx, uniform, vx)
-        _gradient_into(y, t, diffx, uniform, vy)
-        _gradient_into(vx, t, diffx, uniform, ax)
-        _gradient_into(vy, t, diffx, uniform, ay)
+        # A study's runs mostly share their times (k·dt): the weights of the last
+        # non-uniform spacing are kept for the next run on the very same one.
+        uniform, same = _spacing_into(t, diffx, weighted)
+        if uniform:
+            weighted = False  # diffx no longer the spacing the weights were made for
+        elif not same:
+            _gradient_weights(diffx, weights)
+            weighted = True
+        _gradient_into(x, diffx, uniform, weights, vx)
+        _gradient_into(y, diffx, uniform, weights, vy)
+        _gradient_into(vx, diffx, uniform, weights, ax)
+        _gradient_into(vy, diffx, uniform, weights, ay)
         top = -np.inf
         peak = 0
         initial = -np.inf
