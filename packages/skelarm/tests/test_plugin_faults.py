@@ -69,6 +69,33 @@ FAULTY_PLUGIN = textwrap.dedent(
             return {"gain": np.zeros(2 if self.t < 0.05 else 3)}
 
 
+    class Exiting(Controller):
+        def control(self, t, skeleton):
+            if t >= 0.05:
+                raise SystemExit(7)  # sys.exit() mid-run
+            return np.zeros(skeleton.num_joints)
+
+
+    class WrongShape(Controller):
+        def control(self, t, skeleton):
+            return np.zeros(3 if t >= 0.05 else skeleton.num_joints)
+
+
+    class ResetRaises(Controller):
+        def reset(self, skeleton):
+            raise KeyError("the faulty reset")
+
+        def control(self, t, skeleton):
+            return np.zeros(skeleton.num_joints)
+
+
+    class BadDeclaration(Controller):
+        channels = {"gain": 3}  # not a ChannelInfo
+
+        def control(self, t, skeleton):
+            return np.zeros(skeleton.num_joints)
+
+
     class Slow(Controller):
         def control(self, t, skeleton):
             if abs(t - 0.02) < 1e-9:  # some frames are recorded by now
@@ -96,6 +123,10 @@ FAULTY_PLUGIN = textwrap.dedent(
             ControllerSpec("text_torque", plain(TextTorque), "returns text"),
             ControllerSpec("shape_shifter", plain(ShapeShifter), "changes a channel's shape"),
             ControllerSpec("slow", plain(Slow), "sleeps every step"),
+            ControllerSpec("exiting", plain(Exiting), "calls sys.exit at 0.05 s"),
+            ControllerSpec("wrong_shape", plain(WrongShape), "returns 3 torques at 0.05 s"),
+            ControllerSpec("reset_raises", plain(ResetRaises), "its reset raises"),
+            ControllerSpec("bad_declaration", plain(BadDeclaration), "declares a channel badly"),
             ControllerSpec("broken_builder", broken_builder, "its builder raises"),
         ]
 
@@ -134,6 +165,10 @@ def scenario_with(
         ("raising", "ZeroDivisionError: the faulty controller divided by zero"),
         ("text_torque", "returning the torque ['a lot', 'of torque']"),
         ("shape_shifter", "logging its channels: ValueError: channel 'gain'"),
+        # sys.exit() mid-run ended the process (exit 7) and lost the frames
+        ("exiting", "computing the torque: SystemExit: 7"),
+        # a plugin fault, not "simulation diverged"
+        ("wrong_shape", "returning the torque: ValueError: shape (3,), expected (2,)"),
     ],
 )
 def test_a_controller_fault_mid_run_names_the_plugin_and_keeps_the_frames(
@@ -155,6 +190,37 @@ def test_a_controller_fault_mid_run_names_the_plugin_and_keeps_the_frames(
     log = StateLog.load(saved)
     assert len(log) == 25  # frames 0..24, before the faulty step
     assert f"saved the 25 frames recorded before the failure to {saved}" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("controller", "says"),
+    [
+        ("reset_raises", "resetting: KeyError: 'the faulty reset'"),
+        ("bad_declaration", "declaring its channels: AttributeError"),
+    ],
+)
+@pytest.mark.parametrize("loop", ["auto", "python"])
+def test_a_controller_fault_before_the_first_frame_names_the_plugin_and_keeps_the_file(
+    faulty: Registry,
+    skelarm_cli: Cli,
+    make_config: MakeConfig,
+    write_toml: Callable[..., Path],
+    tmp_path: Path,
+    controller: str,
+    says: str,
+    loop: str,
+) -> None:
+    # A traceback before; and an empty log must not replace the one at --save.
+    path = scenario_with(make_config, write_toml, controller, controller={"type": controller})
+    saved_log = StateLog.from_channels({"time": np.arange(3.0)}).save(tmp_path / "old.sklog.npz")
+    before = saved_log.read_bytes()
+    result = skelarm_cli("run", path, "--save", saved_log, "--loop", loop)
+    assert result.exit_code == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    assert "faulty_plugin" in result.stderr and says in result.stderr, result.stderr
+    assert "at t = 0 s (step 0)" in result.stderr
+    assert f"nothing was recorded, so {saved_log} was not written" in result.stderr
+    assert saved_log.read_bytes() == before
 
 
 def test_a_raising_builder_names_the_plugin(

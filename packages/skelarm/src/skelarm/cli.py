@@ -324,9 +324,12 @@ def _save(log: StateLog, path: Path) -> None:
 
 def _report_divergence(exc: SimulationError, save: Path | None) -> int:
     _error(f"run failed: {exc}")
-    if save is not None and exc.log is not None:
+    if save is not None and exc.log is not None and len(exc.log):
         _save(exc.log, save)
         _error(f"saved the {len(exc.log)} frames recorded before the failure to {save}")
+    elif save is not None:
+        # Failed before the first frame: an empty log would only replace the one there.
+        _error(f"nothing was recorded, so {save} was not written")
     return EXIT_RUN_FAILED
 
 

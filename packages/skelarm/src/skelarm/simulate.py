@@ -46,6 +46,12 @@ LOOPS: tuple[str, ...] = ("auto", "compiled", "interpreted", "python")
 """The run paths `simulate_controlled` (and `run_scenario`, ``skelarm run --loop``) offer."""
 
 
+PLUGIN_FAULTS = (Exception, SystemExit)
+"""What a controller's code may raise that stops the run as a `ControllerError` (with the
+frames so far): any error, and ``sys.exit`` (which would end the process and lose the
+frames). KeyboardInterrupt is not one: Ctrl-C stops the run as `RunInterrupted`."""
+
+
 class SimulationError(RuntimeError):
     """The run diverged (a non-finite torque or state). ``log`` holds the frames so far."""
 
@@ -207,10 +213,17 @@ class Simulation:
             channels["f_ext"] = EXTERNAL_FORCE
         if self.record_external_torque:
             channels["tau_ext"] = _external_torque(self.skeleton.num_joints)
-        channels.update(self.controller.channel_info())
-        for name, info in channels.items():
-            self.log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
-        self.controller.reset(self.skeleton)
+        # Plugin code and what it declares: a fault names the controller, as mid-run.
+        try:
+            channels.update(self.controller.channel_info())
+            for name, info in channels.items():
+                self.log.declare(name, unit=info.unit, label=info.label, columns=info.columns)
+        except PLUGIN_FAULTS as exc:
+            raise self._plugin_fault("declaring its channels", exc) from exc
+        try:
+            self.controller.reset(self.skeleton)
+        except PLUGIN_FAULTS as exc:
+            raise self._plugin_fault("resetting", exc) from exc
 
     @property
     def time(self) -> float:
@@ -239,18 +252,15 @@ class Simulation:
         try:
             self.controller.update(t, sk, self.dt)
             raw = self.controller.control(t, sk)
-        except Exception as exc:
+        except PLUGIN_FAULTS as exc:
             raise self._plugin_fault("computing the torque", exc) from exc
         try:
             tau = np.asarray(raw, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise self._plugin_fault(f"returning the torque {raw!r}", exc) from exc
         if tau.shape != (sk.num_joints,):
-            raise self._fail(
-                f"{type(self.controller).__name__}.control returned a torque of shape "
-                f"{tau.shape}, expected ({sk.num_joints},)",
-                "tau",
-            )
+            wrong = ValueError(f"shape {tau.shape}, expected ({sk.num_joints},): {raw!r}")
+            raise self._plugin_fault("returning the torque", wrong)
         if not np.all(np.isfinite(tau)):
             raise self._fail(f"the controller returned a non-finite torque {tau.tolist()}", "tau")
         frame: dict[str, Any] = {
@@ -267,7 +277,7 @@ class Simulation:
         try:
             frame.update(self.controller.log_channels())
             self.log.record(frame)
-        except Exception as exc:
+        except PLUGIN_FAULTS as exc:
             raise self._plugin_fault("logging its channels", exc) from exc
         return tau
 
@@ -371,8 +381,12 @@ def simulate_controlled(
     law = None
     if loop != "python" and type(controller).compiled_law is not Controller.compiled_law:
         work = skeleton.clone()
-        controller.reset(work)
-        law = controller.compiled_law()
+        try:
+            controller.reset(work)
+            law = controller.compiled_law()
+        except PLUGIN_FAULTS as exc:
+            empty = StateLog(geometry=work.model.to_dict(), extra=extra)
+            raise controller_fault(controller, 0.0, 0, "resetting", exc, empty) from exc
     if law is None and loop in ("compiled", "interpreted"):
         kind = type(controller)
         raise ValueError(
