@@ -57,3 +57,49 @@ def test_reach_pass_decides_within_and_the_peak_as_np_hypot_does_near_ties() -> 
         assert out[1, a] == float(within[-1])
         assert out[2, a] == (outside[-1] if outside.size else -1)
         assert out[3, a] == speed.max() and out[4, a] == np.argmax(speed)
+
+
+def test_reach_pass_peak_with_the_speed_bound_is_np_argmax_of_the_jacobian_speeds() -> None:
+    """The pass takes ṗ = J q̇ only at frames whose bound reaches the speed at the frame
+    of the largest bound: on bell-shaped reaches (most frames skipped), a plateau of
+    equal peak speeds after a frame with a larger bound but a smaller speed, joint rates
+    that cancel (a large elbow rate against the shoulder's), runs at rest, a tiny run,
+    NaN and infinite frames and a negative link length, the peak speed and its first
+    frame are np.hypot/np.argmax of `jacobian`'s speeds."""
+    from skelarm import ArmModel, jacobian
+    from skelarm_tasks_reaching import metrics
+
+    rng = np.random.default_rng(11)
+    K, A = 600, 48
+    t = np.linspace(0.0, 1.0, K)
+    bell = (30.0 * t**2 - 60.0 * t**3 + 30.0 * t**4)[:, None]  # minimum-jerk speed shape
+    dq = np.empty((K, 2, A))
+    dq[:, 0] = bell * rng.uniform(-3.0, 3.0, A)
+    dq[:, 1] = bell * rng.uniform(-3.0, 3.0, A)
+    q = np.cumsum(dq, axis=0) * (t[1] - t[0]) + rng.uniform(-1.0, 1.0, (1, 2, A))
+    # Run 1: a plateau of identical frames (equal speeds) after a frame whose bound is
+    # larger (the arm folded, the joints opposed) but whose speed is smaller.
+    q[:, :, 1] = [0.3, 0.9]
+    dq[:, :, 1] = [0.5, 0.2]
+    dq[100, :, 1] = [2.0, -2.0]
+    q[100, :, 1] = [0.3, np.pi]
+    dq[:, :, 2] = 0.0  # at rest: every speed 0, the peak is frame 0
+    dq[:, :, 3] *= 1e-160  # below the bound's range: no floor
+    dq[200:210, 0, 4] = np.nan  # a NaN bound is never skipped
+    q[300:305, 1, 5] = np.inf
+    dq[:, 1, 7] = -dq[:, 0, 7] * (1.0 + 1e-12 * rng.normal(size=K))  # ω of link 2 ≈ 0
+    dq[:, :, 7] *= 1e6
+    lengths = np.ascontiguousarray(np.tile([[0.9], [0.7]], (1, A)))
+    lengths[1, 6] = -0.7
+    tip = np.zeros((K, 2, A))
+    target = np.ascontiguousarray(rng.uniform(0.4, 1.2, (2, A)))
+    out = np.empty((7, A))
+    metrics.over_runs(metrics._reach_pass, (tip, q, dq, lengths, target, np.full(A, 0.01), out), A)
+    for a in range(A):
+        model = ArmModel.from_links(lengths[:, a], [1.0, 0.8], [0.1, 0.05])
+        with np.errstate(invalid="ignore"):  # the infinite angles
+            velocity = np.einsum("kij,kj->ki", jacobian(model, q[:, :, a]), dq[:, :, a])
+        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        finite = np.where(np.isnan(speed), -np.inf, speed)  # the pass: a NaN never peaks
+        assert out[3, a] == finite.max(), a
+        assert out[4, a] == np.argmax(finite), a

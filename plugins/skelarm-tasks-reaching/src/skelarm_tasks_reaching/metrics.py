@@ -206,6 +206,64 @@ def pairwise_sum(a, start, count):
 
 
 @lazyjit.kernel
+def _tip_velocity(Q, DQ, k, lengths, a, theta, rx, ry):
+    """ṗ = J(q) q̇ at frame k of one run (Q, DQ (n, K)) as `jacobian` builds J:
+    cumulative angles, segments summed from the tip (theta, rx, ry: scratch (n,))."""
+    n = Q.shape[0]
+    for j in range(n):
+        theta[j] = Q[j, k] if j == 0 else theta[j - 1] + Q[j, k]
+    for j in range(n - 1, -1, -1):
+        sx = lengths[j, a] * math.cos(theta[j])
+        sy = lengths[j, a] * math.sin(theta[j])
+        rx[j] = sx if j == n - 1 else rx[j + 1] + sx
+        ry[j] = sy if j == n - 1 else ry[j + 1] + sy
+    vx = -ry[0] * DQ[0, k]
+    vy = rx[0] * DQ[0, k]
+    for j in range(1, n):
+        vx = vx + -ry[j] * DQ[j, k]
+        vy = vy + rx[j] * DQ[j, k]
+    return vx, vy
+
+
+@lazyjit.kernel
+def _speed_floor(Q, DQ, lengths, a, bound, theta, rx, ry):
+    """Fill bound[k] > the tip speed `_tip_velocity` computes at each frame k of one run,
+    without its 2n libm calls, and return the floor (0: none) that a frame's bound
+    must reach for the frame to be the peak or tie it.
+
+    ṗ = Σ_i ω_i ⊥(l_i u_i) with ω_i = Σ_{j ≤ i} q̇_j the link's absolute rate and u_i
+    its direction, so ‖ṗ‖ ≤ U = Σ_i |l_i| |ω_i|. The sums of J q̇ as computed may
+    cancel: their rounding is below ε·C with C = Σ_j |q̇_j| Σ_{i ≥ j} |l_i| (the terms'
+    size), so bound = U + 1e-9 (U + C) is above the computed speed by a wide margin.
+    The floor is the computed speed at the frame of the largest bound: a frame whose
+    bound is below it is slower than that frame, so neither the first frame of the
+    peak speed nor a tie for it. Out of range (near zero, huge, NaN) there is no
+    floor, and a NaN bound is never below one."""
+    n, K = DQ.shape
+    for j in range(n - 1, -1, -1):  # the links' reach from joint j to the tip, at most
+        rx[j] = abs(lengths[j, a]) if j == n - 1 else rx[j + 1] + abs(lengths[j, a])
+    best = 0.0
+    frame = -1
+    for k in range(K):
+        omega = 0.0
+        u = 0.0
+        c = 0.0
+        for j in range(n):
+            omega += DQ[j, k]
+            u += abs(lengths[j, a]) * abs(omega)
+            c += rx[j] * abs(DQ[j, k])
+        bound[k] = u + 1e-9 * (u + c)
+        if bound[k] > best:
+            best = bound[k]
+            frame = k
+    if frame < 0 or not best < 1e150:
+        return 0.0
+    vx, vy = _tip_velocity(Q, DQ, frame, lengths, a, theta, rx, ry)
+    speed = math.hypot(vx, vy)
+    return speed if 1e-150 < speed < 1e150 else 0.0
+
+
+@lazyjit.kernel
 def _reach_pass(tip, q, dq, lengths, target, tolerance, out, a0, a1):
     """The per-run numbers of `reach_metrics` for the runs a0 ≤ a < a1 of a batch, one
     run at a time (a0 a multiple of `GATHER`).
@@ -221,6 +279,7 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out, a0, a1):
     theta = np.empty(n)
     rx = np.empty(n)
     ry = np.empty(n)
+    bound = np.empty(K)
     # One run's columns, contiguous, gathered GATHER runs at a time.
     X = np.empty((GATHER, K))
     Y = np.empty((GATHER, K))
@@ -248,6 +307,9 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out, a0, a1):
         # side of tol² (a margin of 1e-10, far above the roundings of either): the same
         # answer as np.hypot's distance, which is computed only near the boundary.
         clear = 1e-150 < tol < 1e150
+        Qb = Q[:, b]
+        DQb = DQ[:, b]
+        floor = _speed_floor(Qb, DQb, lengths, a, bound, theta, rx, ry)
         inside = tol * tol * (1.0 - 1e-10) if clear else 0.0
         outside = tol * tol * (1.0 + 1e-10) if clear else 0.0
         for k in range(K):
@@ -263,27 +325,17 @@ def _reach_pass(tip, q, dq, lengths, target, tolerance, out, a0, a1):
                     last_outside = k
             elif not math.hypot(ex, ey) <= tol:  # NaN tol: every frame is outside
                 last_outside = k
-            # ṗ = J(q) q̇ as `jacobian` builds J: cumulative angles, segments summed from the tip.
-            for j in range(n):
-                theta[j] = Q[j, b, k] if j == 0 else theta[j - 1] + Q[j, b, k]
-            for j in range(n - 1, -1, -1):
-                sx = lengths[j, a] * math.cos(theta[j])
-                sy = lengths[j, a] * math.sin(theta[j])
-                rx[j] = sx if j == n - 1 else rx[j + 1] + sx
-                ry[j] = sy if j == n - 1 else ry[j + 1] + sy
-            vx = -ry[0] * DQ[0, b, k]
-            vy = rx[0] * DQ[0, b, k]
-            for j in range(1, n):
-                vx = vx + -ry[j] * DQ[j, b, k]
-                vy = vy + rx[j] * DQ[j, b, k]
-            # The peak by np.hypot's speeds, taking hypot only where the squared speed
-            # could beat the peak so far (with the same margin; near zero, always).
-            if not (top > 1e-150 and vx * vx + vy * vy < bar):
-                speed = math.hypot(vx, vy)
-                if speed > top:
-                    top = speed
-                    peak = k
-                    bar = top * top * (1.0 - 1e-10)
+            # The peak by np.hypot's speeds: ṗ only where the frame's bound reaches the
+            # floor, hypot only where the squared speed could beat the peak so far
+            # (with the same margin; near zero, always).
+            if not bound[k] < floor:
+                vx, vy = _tip_velocity(Qb, DQb, k, lengths, a, theta, rx, ry)
+                if not (top > 1e-150 and vx * vx + vy * vy < bar):
+                    speed = math.hypot(vx, vy)
+                    if speed > top:
+                        top = speed
+                        peak = k
+                        bar = top * top * (1.0 - 1e-10)
             if k > 0:
                 steps[k - 1] = math.hypot(x[k] - x[k - 1], y[k] - y[k - 1])
         out[0, a] = error
