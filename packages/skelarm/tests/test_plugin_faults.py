@@ -454,3 +454,49 @@ def test_a_path_named_inside_a_log_is_never_opened(
     else:
         assert result.exit_code == 0
         assert "metrics: unavailable" in result.stdout
+
+
+SLEEPY_PLUGIN = 'import time\n\nprint("importing", flush=True)\ntime.sleep(3600)\n'
+
+
+@pytest.mark.parametrize(
+    ("script", "args"),
+    [("skelarm", ["plugins"]), ("skelarm-gui", ["SCENARIO", "--save", "out.sklog.npz"])],
+)
+def test_ctrl_c_while_the_plugins_import_ends_in_one_line_and_130(
+    script: str,
+    args: list[str],
+    fake_site: Any,
+    make_config: MakeConfig,
+    write_toml: Callable[..., Path],
+    tmp_path: Path,
+) -> None:
+    executable = Path(sys.executable).with_name(script)
+    if not executable.exists():
+        pytest.skip(f"{script} is not installed")
+    fake_site.install(
+        "skelarm-sleepy", "1.0", {"sleepy": "sleepy_plugin"}, {"sleepy_plugin": SLEEPY_PLUGIN}
+    )
+    scenario = str(write_toml("reach.toml", make_config()))
+    env = {**os.environ, "PYTHONPATH": str(fake_site.root)}
+    # As in test_ctrl_c_during_run_save_keeps_what_was_simulated: the child gets Ctrl-C's
+    # default behaviour even when this suite was started with SIGINT ignored.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen(
+            [str(executable), *(scenario if a == "SCENARIO" else a for a in args)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            cwd=tmp_path,
+        )
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    assert process.stdout is not None
+    assert process.stdout.readline() == "importing\n"  # the plugin is mid-import now
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate()
+    assert process.returncode == 130, err
+    assert err == f"{script}: interrupted\n"

@@ -2,6 +2,6 @@
 
 import sys
 
-from skelarm.cli import main
+from skelarm.console import main
 
 sys.exit(main())

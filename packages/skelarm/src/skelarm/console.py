@@ -1,15 +1,29 @@
-"""The ``skelarm`` console script: answers ``--version`` at once, else runs `skelarm.cli`.
+"""The console scripts' front door: ``skelarm`` answers ``--version`` at once, else runs
+`skelarm.cli`; every script ends a Ctrl-C with one line and exit code 130.
 
 ``skelarm --version`` must not pay for numpy, the plugin registry (which imports every
 plugin) or numba; `skelarm.cli` imports all of those, so this module stands in front of it.
+A Ctrl-C can arrive anywhere — while the plugins import, while argparse runs, mid-command —
+so the catch is here, around the whole command, and not only around its handler.
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
-__all__ = ["main"]
+__all__ = ["EXIT_INTERRUPTED", "interruptible", "main"]
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention for "ended by Ctrl-C"
+
+
+def interruptible(prog: str, command: Callable[[], int]) -> int:
+    """``command()``'s exit code, or 130 with ``prog: interrupted`` on stderr after a Ctrl-C."""
+    try:
+        return command()
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -21,6 +35,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         print(version_text())
         return 0
-    from skelarm.cli import main as cli_main
 
-    return cli_main(args)
+    def command() -> int:
+        from skelarm.cli import main as cli_main
+
+        return cli_main(args)
+
+    return interruptible("skelarm", command)
