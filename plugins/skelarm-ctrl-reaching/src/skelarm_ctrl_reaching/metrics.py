@@ -392,6 +392,8 @@ def _deviation(x, y, tx, ty):
     length2 = cx * cx + cy * cy
     still = length2 == 0.0
     scale = 1.0 if still else length2
+    # The largest squared distance, its root taken once: a correctly rounded sqrt is
+    # monotone, so the root of the largest square is the largest root, bit for bit.
     top = -math.inf
     for k in range(x.shape[0]):
         s = 0.0
@@ -399,12 +401,12 @@ def _deviation(x, y, tx, ty):
             s = min(max(((x[k] - x[0]) * cx + (y[k] - y[0]) * cy) / scale, 0.0), 1.0)
         dx = x[k] - (x[0] + s * cx)
         dy = y[k] - (y[0] + s * cy)
-        d = math.sqrt(dx * dx + dy * dy)
-        if d > top or math.isnan(d):  # np.max: a NaN wins
-            top = d
-            if math.isnan(d):
+        d2 = dx * dx + dy * dy
+        if d2 > top or math.isnan(d2):  # np.max: a NaN wins
+            top = d2
+            if math.isnan(d2):
                 break
-    return top
+    return math.sqrt(top) if top >= 0.0 else top
 
 
 def human_likeness_batch(
