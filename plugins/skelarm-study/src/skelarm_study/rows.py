@@ -52,8 +52,13 @@ def status_error(exc: BaseException) -> str:
     return f"error: {type(exc).__name__}: {exc}"
 
 
+_PLAIN = frozenset({float, int, bool, str, type(None)})
+
+
 def plain(value: Any) -> Any:
     """Numbers and arrays as plain Python floats, ints, bools and lists."""
+    if type(value) in _PLAIN:  # what the batched metrics give (a study's rows hold ~20 a run)
+        return value
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
