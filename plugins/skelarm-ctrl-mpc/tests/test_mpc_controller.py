@@ -227,6 +227,16 @@ def test_tip_target_follows_a_moved_target() -> None:
     assert np.linalg.norm(log["tip"][-1] - moved) < 2e-3
 
 
+def test_weights_up_to_the_bound_solve_the_same_problem() -> None:
+    # Scaling every weight alike leaves the optimum unchanged: near MAX_WEIGHT the solver
+    # still converges on every step to the torques of the default weights (1e308 did not).
+    weights = {"q_weight": 10.0, "dq_weight": 1.0, "tau_weight": 0.001, "terminal_weight": 50.0}
+    plain, _ = _run(weights, duration=0.3)
+    scaled, _ = _run({k: v * 1e98 for k, v in weights.items()}, duration=0.3)
+    assert np.all(scaled["converged"] == 1)
+    np.testing.assert_allclose(scaled["tau"], plain["tau"], rtol=1e-9, atol=1e-9)
+
+
 @pytest.mark.parametrize(
     ("params", "path", "message"),
     [
@@ -236,6 +246,10 @@ def test_tip_target_follows_a_moved_target() -> None:
         ({"q_weight": -1.0}, "[controller].q_weight", "must be >= 0"),
         ({"dq_weight": [1.0, 2.0, 3.0]}, "[controller].dq_weight", "one per joint"),
         ({"tau_max": 0.0}, "[controller].tau_max", "must be > 0"),
+        ({"tau_max": -1}, "[controller].tau_max", "must be > 0, got -1.0"),
+        ({"tau_max": [1.0, -2.0]}, "[controller].tau_max", "must be > 0, got [1.0, -2.0]"),
+        ({"q_weight": 1e308}, "[controller].q_weight", "must be <= 1e+100, got 1e+308"),
+        ({"dtau_weight": [0.1, 1e200]}, "[controller].dtau_weight", "must be <= 1e+100"),
         ({"tau_max": "big"}, "[controller].tau_max", "must be a number"),
         ({"cost": "energy"}, "[controller].cost", "must be one of"),
         ({"tau_reference": "gravity"}, "[controller].tau_reference", "must be one of"),

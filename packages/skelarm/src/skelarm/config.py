@@ -48,6 +48,7 @@ __all__ = [
     "LinkConfig",
     "NonNegative",
     "Positive",
+    "PositiveGain",
     "Problem",
     "SimulatorConfig",
     "SkeletonConfig",
@@ -207,6 +208,8 @@ Vec2 = NewType("Vec2", tuple)
 """Two finite numbers ``[x, y]``."""
 Gain = NewType("Gain", object)
 """A non-negative gain: one number for every joint, or a list with one per joint."""
+PositiveGain = NewType("PositiveGain", object)
+"""A `Gain` whose values are all > 0 (a bound such as a torque limit)."""
 FiniteList = NewType("FiniteList", tuple)
 """A list of finite numbers."""
 IntegratorName = NewType("IntegratorName", str)
@@ -271,6 +274,15 @@ def _gain(value: Any, _: Any = None) -> float | tuple[float, ...]:
     return _non_negative(value)
 
 
+def _positive_gain(value: Any, _: Any = None) -> float | tuple[float, ...]:
+    if isinstance(value, Sequence) and not isinstance(value, str | bytes):
+        items = _finite_list(value)
+        if any(v <= 0 for v in items):
+            raise _ValueProblem(f"must be > 0, got {list(items)!r}")
+        return items
+    return _positive(value)
+
+
 def _strict_bool(value: Any, _: Any = None) -> bool:
     if not isinstance(value, bool):
         raise _ValueProblem(f"must be true or false, got {_describe(value)}")
@@ -307,6 +319,7 @@ def _make_converter() -> cattrs.Converter:
         (NonNegative, _non_negative),
         (Vec2, _vec2),
         (Gain, _gain),
+        (PositiveGain, _positive_gain),
         (FiniteList, _finite_list),
         (IntegratorName, _one_of(INTEGRATORS)),
         (LimitModel, _one_of(LIMIT_MODELS)),

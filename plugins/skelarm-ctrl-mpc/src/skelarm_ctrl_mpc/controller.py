@@ -12,7 +12,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from skelarm import ArmModel, ChannelInfo, Controller, JointReference, Skeleton, rnea
 from skelarm.compiled import CompiledLaw
-from skelarm.config import ConfigError, Gain, Positive, Problem, Vec2, expand_gain, structure
+from skelarm.config import (
+    ConfigError,
+    Gain,
+    Positive,
+    PositiveGain,
+    Problem,
+    Vec2,
+    expand_gain,
+    structure,
+)
 from skelarm.task import Task
 from skelarm_ctrl_mpc.clock import monotonic
 from skelarm_ctrl_mpc.law import (
@@ -57,6 +66,13 @@ MAX_HORIZON = 10_000
 """Longest prediction horizon (steps) the builder accepts."""
 MAX_ITER = 10_000
 """Most Gauss–Newton iterations per control step the builder accepts."""
+MAX_WEIGHT = 1e100
+"""Largest cost weight the builder accepts. The cost and its Gauss–Newton Hessian are sums,
+over up to `MAX_HORIZON` steps, of a weight times squared errors or squared sensitivities;
+above about 1e154 (√ of the largest float) such a product overflows to inf and the solver
+returns nothing useful (a weight of 1e308 gave zero torques, never converged). 1e100 keeps
+1e200 of headroom for those squares; scaling every weight alike leaves the optimum unchanged,
+so no sensible problem needs more."""
 
 VOLATILE_CHANNELS = ("solve_time",)
 """Channels that hold wall-clock measurements (differ between otherwise identical runs)."""
@@ -71,7 +87,7 @@ class MPCParams:
     dq_weight: Gain = Gain(1.0)
     tau_weight: Gain = Gain(0.001)
     terminal_weight: Gain = Gain(50.0)
-    tau_max: Gain | None = None
+    tau_max: PositiveGain | None = None
     limit_weight: Gain = Gain(0.0)
     max_iter: int = 20
     cost: str = "joint_reference"
@@ -145,7 +161,7 @@ class JointSpaceMPC(Controller):
     previous solution shifted by one step, its last torque repeated; the first step
     starts from the torques that hold the initial pose against gravity.
 
-    Keys of ``[controller]`` (weights: one number or one per joint):
+    Keys of ``[controller]`` (weights: one number or one per joint, each in [0, 1e100]):
 
     ================  ==========  ==========================================================
     key               default     meaning
@@ -531,12 +547,15 @@ def build_mpc(
             gains[key] = expand_gain(getattr(p, key), n, ("controller", key))
         except ConfigError as exc:
             problems += exc.problems
+        else:
+            if np.any(gains[key] > MAX_WEIGHT):
+                problems.append(
+                    _problem(key, f"must be <= {MAX_WEIGHT:g}, got {getattr(p, key)!r}")
+                )
     tau_max = None
     if p.tau_max is not None:
         try:
             tau_max = expand_gain(p.tau_max, n, ("controller", "tau_max"))
-            if np.any(tau_max <= 0):
-                problems.append(_problem("tau_max", f"must be > 0, got {p.tau_max!r}"))
         except ConfigError as exc:
             problems += exc.problems
     friction: ArrayLike = 0.0
