@@ -163,6 +163,15 @@ def test_a_clamped_initial_pose_is_a_one_line_warning(
     assert "warning: " in result.stderr and "200.0 deg -> 180.0 deg" in result.stderr
 
 
+def test_a_huge_clamped_pose_is_printed_compactly(
+    plugin_registry: Registry, skelarm_cli: Cli, scenario_file: Path
+) -> None:
+    result = skelarm_cli("run", scenario_file, "--pose", "1e308,0", "--quiet")
+    assert result.exit_code == 0
+    (warning,) = result.stderr.splitlines()
+    assert warning.endswith("clamped: joint 1: 1e+308 deg -> 180.0 deg"), warning
+
+
 # -- rerun ---------------------------------------------------------------------------------
 def test_rerun_check_exits_0_when_the_rerun_matches(
     skelarm_cli: Cli, saved_log: Path, tmp_path: Path

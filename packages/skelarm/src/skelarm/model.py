@@ -26,6 +26,12 @@ FloatArray = NDArray[np.float64]
 LENGTH, MASS, INERTIA, COM_X, COM_Y, Q_MIN, Q_MAX = range(7)
 
 
+def _degrees(angle: float) -> str:
+    """``angle`` (rad) in degrees for a message: ``200.0``, but ``1e+308`` not 309 digits."""
+    degrees = float(np.rad2deg(angle))
+    return f"{degrees:.1f}" if abs(degrees) < 1e6 else f"{degrees:.6g}"
+
+
 class JointLimitWarning(UserWarning):
     """A requested pose was outside the joint limits and has been clamped."""
 
@@ -205,7 +211,7 @@ class Skeleton:
         requested = self._checked(q, "q")
         clamped = self.model.clip(requested)
         messages = [
-            f"joint {i + 1}: {np.rad2deg(requested[i]):.1f} deg -> {np.rad2deg(clamped[i]):.1f} deg"
+            f"joint {i + 1}: {_degrees(requested[i])} deg -> {_degrees(clamped[i])} deg"
             for i in np.flatnonzero(clamped != requested)
         ]
         if messages:
