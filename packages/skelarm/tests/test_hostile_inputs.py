@@ -34,6 +34,7 @@ from skelarm.config import (
     values_per_step,
 )
 from skelarm.recording import METADATA_KEY, LogFormatError
+from skelarm.scenario import scenario_from_config
 from skelarm.testing import CliResult
 
 Cli = Callable[..., CliResult]
@@ -247,6 +248,24 @@ def test_arrays_nested_past_the_bound_name_their_key(
     path = write_toml("deep.toml", config)
     with pytest.raises(ConfigError, match=r"\[initial\.q\]\[0\]\[0\].*nests more than 32 levels"):
         load_scenario(path)
+
+
+def test_a_python_dict_nested_past_the_recursion_limit_names_its_key(
+    plugin_registry: Registry, make_config: MakeConfig
+) -> None:
+    # No TOML parser stands in front of scenario_from_config: 600 levels used to end in
+    # a RecursionError while the config was copied.
+    config = make_config()
+    deep: dict[str, Any] = {}
+    node = deep
+    for _ in range(600):
+        node["a"] = {}
+        node = node["a"]
+    config["controller"]["extra"] = deep
+    with pytest.raises(
+        ConfigError, match=r"\[controller\.extra(\.a)+\].*nests more than 32 levels"
+    ):
+        scenario_from_config(config, registry=plugin_registry)
 
 
 def test_an_overridden_run_length_is_bounded_too(

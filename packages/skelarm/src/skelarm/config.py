@@ -58,6 +58,7 @@ __all__ = [
     "expand_gain",
     "format_path",
     "load_toml",
+    "nesting_error",
     "run_length_problems",
     "skeleton_from_config",
     "structure",
@@ -417,12 +418,21 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"is not valid TOML: {exc}", str(path)) from None
     except UnicodeDecodeError:
         raise ConfigError("is not valid TOML: not UTF-8 text", str(path)) from None
-    deep = tomlio.too_deep(data, MAX_DEPTH)
+    deep = nesting_error(data, str(path))
     if deep is not None:
-        raise ConfigError(
-            [Problem(deep, f"nests more than {MAX_DEPTH} levels of arrays or tables")], str(path)
-        )
+        raise deep
     return data
+
+
+def nesting_error(data: Any, source: str | None = None) -> ConfigError | None:
+    """A `ConfigError` naming the first key path of ``data`` nested more than `MAX_DEPTH`
+    tables/arrays deep, or None (iterative: any depth is checked without recursion)."""
+    deep = tomlio.too_deep(data, MAX_DEPTH)
+    if deep is None:
+        return None
+    return ConfigError(
+        [Problem(deep, f"nests more than {MAX_DEPTH} levels of arrays or tables")], source
+    )
 
 
 # --------------------------------------------------------------------------------------

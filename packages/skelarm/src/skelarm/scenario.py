@@ -51,6 +51,7 @@ from skelarm.config import (
     SimulatorConfig,
     Vec2,
     load_toml,
+    nesting_error,
     run_length_problems,
     skeleton_from_config,
     structure,
@@ -572,6 +573,11 @@ def scenario_from_config(
     except PluginError:
         raise
     except Exception as exc:  # task hooks, builders, curves: plugin code
+        # A dict built in Python can nest deeper than load_toml allows; checked only after
+        # a RecursionError, so ordinary configs pay nothing for it.
+        deep = nesting_error(data, source) if isinstance(exc, RecursionError) else None
+        if deep is not None:
+            raise _attributed(deep, sources, source) from None
         if culprit(exc) == "unknown":
             raise  # every frame is the kernel's: our bug, keep its traceback
         raise PluginError("loading the scenario", exc, source=source) from exc
