@@ -388,7 +388,9 @@ def structure(data: Any, cls: type[T], *, path: KeyPath = (), source: str | None
         raise ConfigError(_problems_from(exc, path), source) from None
 
 
-def expand_gain(value: Gain | float | Sequence[float], n: int, path: KeyPath) -> np.ndarray:
+def expand_gain(
+    value: Gain | PositiveGain | float | Sequence[float], n: int, path: KeyPath
+) -> np.ndarray:
     """A scalar or per-joint gain as an array of shape (n,); a wrong length is a `ConfigError`."""
     array = np.asarray(value, dtype=float)
     if array.ndim == 0:
