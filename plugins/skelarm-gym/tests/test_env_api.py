@@ -217,6 +217,26 @@ def test_bad_input_gives_clear_errors(tmp_path: Path):
         skelarm_gym.baseline(env, "computed_torq")
 
 
+def test_a_bad_controller_table_does_not_refuse_the_env_only_its_baseline(tmp_path: Path):
+    # docs/gym.md: the env does not use [controller]; the baselines take its gains.
+    text = Path(example_path("reach.toml")).read_text()
+    assert "kp = 200.0" in text
+    bad = tmp_path / "bad_gains.toml"
+    bad.write_text(text.replace("kp = 200.0", "kp = -1.0"))
+    env = gym.make("skelarm/Scenario-v0", scenario=str(bad), pose_noise=0.0).unwrapped
+    good = gym.make(
+        "skelarm/Scenario-v0", scenario=example_path("reach.toml"), pose_noise=0.0
+    ).unwrapped
+    for e in (env, good):
+        e.reset(seed=3)
+    for _ in range(5):
+        step = env.step(np.array([1.0, -0.5]))
+        np.testing.assert_array_equal(step[0], good.step(np.array([1.0, -0.5]))[0])
+    with pytest.raises(ValueError, match=r"kp must be >= 0"):
+        skelarm_gym.baseline(env, "computed_torque")
+    assert skelarm_gym.baseline(good, "computed_torque")[0].success
+
+
 def test_ids_are_registered_with_their_scenarios_and_the_module_form_works():
     for env_id, example in skelarm_gym.registration.EXAMPLES.items():
         spec = gym.spec(env_id)

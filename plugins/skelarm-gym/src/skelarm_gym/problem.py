@@ -27,7 +27,8 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from skelarm import Scenario, load_scenario
+from skelarm import Scenario, scenario_from_config
+from skelarm.config import load_toml
 from skelarm.dynamics import _friction
 from skelarm.integrators import NO_LIMITS, integrator_code, limits_code
 from skelarm.kinematics import jacobian, tip_position
@@ -45,7 +46,11 @@ MAX_TARGET_DRAWS = 100
 
 def load_env_scenario(scenario: str | Path | Scenario) -> Scenario:
     """The scenario an env runs: a loaded `Scenario` as it is, or a scenario file loaded
-    (a `FileNotFoundError` naming a missing file; a `ConfigError` naming file and key)."""
+    (a `FileNotFoundError` naming a missing file; a `ConfigError` naming file and key).
+
+    A file's ``[controller]`` table is not built (the agent is the controller, so a table
+    the env never uses cannot refuse the env); it is kept in ``source_config`` as it is,
+    for `skelarm_gym.baseline`'s default gains, which builds it when asked to."""
     if isinstance(scenario, Scenario):
         return scenario
     if not isinstance(scenario, str | Path):
@@ -55,7 +60,12 @@ def load_env_scenario(scenario: str | Path | Scenario) -> Scenario:
     path = Path(scenario)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such scenario file")
-    return load_scenario(path)
+    config = load_toml(path)
+    table = config.pop("controller", None)
+    loaded = scenario_from_config(config, source=str(path), base_dir=path.parent, controlled=False)
+    if table is not None and loaded.source_config is not None:
+        loaded.source_config["controller"] = table
+    return loaded
 
 
 def default_tau_max(model: Any) -> FloatArray:
