@@ -187,3 +187,56 @@ def test_threads_claiming_blocks_take_each_block_exactly_once():
         front = np.flatnonzero(seen[0] + seen[2])  # the front takers' blocks come first
         back = np.flatnonzero(seen[1] + seen[3])
         assert front.size == 0 or back.size == 0 or front.max() < back.min()
+
+
+def test_reset_mask_restarts_only_those_sub_envs_as_sync_vector_env_does(tmp_path):
+    scenario = short_reach(tmp_path)
+    num_envs = 4
+    vector = SkelarmVectorEnv(num_envs, scenario, block=3)
+    sync = gym.vector.SyncVectorEnv(
+        [lambda: SkelarmEnv(scenario) for _ in range(num_envs)],
+        autoreset_mode=AutoresetMode.NEXT_STEP,
+    )
+    np.testing.assert_array_equal(vector.reset(seed=7)[0], sync.reset(seed=7)[0])
+    rng = np.random.default_rng(2)
+    high = vector.single_action_space.high
+    # Partial resets mid-episode, right after episodes end (pending autoresets, some
+    # cleared by the mask, some kept), seeded and unseeded.
+    resets = {
+        5: ([True, False, False, True], 11),
+        30: ([False, True, False, False], None),  # 1 and 2 ended at step 29: 2 autoresets
+        35: ([True, True, False, False], [1, 2, 3, 4]),  # 0 and 3 ended at 34: 3 autoresets
+        50: ([False, False, True, False], None),
+    }
+    ended = np.zeros(num_envs, dtype=bool)
+    for step in range(70):
+        if step in resets:
+            assert step not in (30, 35) or ended.sum() == 2, ended  # autoresets pending
+            mask, seed = resets[step]
+            options = {"reset_mask": np.array(mask)}
+            ours, _ = vector.reset(seed=seed, options=dict(options))
+            theirs, _ = sync.reset(seed=seed, options=dict(options))
+            np.testing.assert_array_equal(ours, theirs)
+        actions = rng.uniform(-0.6, 0.6, (num_envs, high.size)) * high
+        ours_step = vector.step(actions)
+        theirs_step = sync.step(actions)
+        for mine, expected in zip(ours_step[:4], theirs_step[:4], strict=True):
+            np.testing.assert_array_equal(mine, expected)
+        ended = theirs_step[2] | theirs_step[3]
+    options = {"reset_mask": np.array([True, False, False, False])}
+    vector.reset(options=options)
+    assert "reset_mask" in options  # the caller's options are not consumed
+    with pytest.raises(TypeError, match="numpy array"):
+        vector.reset(options={"reset_mask": [True] * num_envs})
+    with pytest.raises(ValueError, match="shape"):
+        vector.reset(options={"reset_mask": np.ones(3, dtype=bool)})
+    with pytest.raises(TypeError, match="dtype"):
+        vector.reset(options={"reset_mask": np.ones(num_envs)})
+    with pytest.raises(ValueError, match="at least one True"):
+        vector.reset(options={"reset_mask": np.zeros(num_envs, dtype=bool)})
+    with pytest.raises(ValueError, match="not used"):
+        vector.reset(options={"reset_mask": np.ones(num_envs, dtype=bool), "x": 1})
+    with pytest.raises(RuntimeError, match="reset"):
+        SkelarmVectorEnv(2, scenario).reset(options={"reset_mask": np.ones(2, dtype=bool)})
+    vector.close()
+    sync.close()

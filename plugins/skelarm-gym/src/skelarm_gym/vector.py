@@ -195,9 +195,16 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[FloatArray, dict[str, Any]]:
         """Start every sub-env; ``seed`` s seeds sub-env i with s + i (as Gymnasium's
-        synchronous vector env does)."""
+        synchronous vector env does). ``options={"reset_mask": m}`` (a boolean array, one
+        per sub-env, at least one True) restarts only the sub-envs of m, as Gymnasium's
+        `SyncVectorEnv` does: the others keep their state (and a pending autoreset), their
+        rows of the observation are their current ones, and their seeds are unused."""
+        options = dict(options or {})
+        mask = self._reset_mask(options.pop("reset_mask")) if "reset_mask" in options else None
         if options:
             raise ValueError(f"reset options are not used by skelarm envs, got {sorted(options)}")
+        if mask is not None and not self._started:
+            raise RuntimeError("call reset() without a reset_mask before resetting some sub-envs")
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
         elif isinstance(seed, int):
@@ -206,20 +213,41 @@ class SkelarmVectorEnv(VectorEnv[FloatArray, FloatArray, NDArray[Any]]):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"reset needs {self.num_envs} seeds, got {len(seeds)}")
-        for i, s in enumerate(seeds):
+        arms = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        for i in arms:
+            s = seeds[i]
             if s is not None or self._rngs[i] is None:
                 rng, _ = seeding.np_random(s)
                 self._rngs[i] = rng  # kept: the compiled draws use its bit generator
                 self._rng_functions[i], self._rng_states[i] = starts.bit_generator_addresses(rng)
-        self._restart_arms(np.arange(self.num_envs))
+        self._restart_arms(arms)
         kernels.vector_observe(
             self._P, self.problem.cfg, self.problem.path, self._goal, self._K, self._Q,
             self._DQ, self._C, self._S, self._counts, self._per_block, self._obs,
         )  # fmt: skip
-        self._restart[:] = False
-        self._any_ended = self._restarting = False
+        if mask is None:
+            self._restart[:] = False
+            self._any_ended = self._restarting = False
+        else:  # the restarted sub-envs' episode ends no longer trigger an autoreset
+            self._last_ends = self._last_ends.copy()
+            self._last_ends[2][mask] = False
+            self._any_ended = bool(self._last_ends[2].any())
         self._started = True
         return self._obs.copy(), {}
+
+    def _reset_mask(self, mask: Any) -> NDArray[np.bool_]:
+        # The checks (and errors) of Gymnasium's SyncVectorEnv.reset.
+        if not isinstance(mask, np.ndarray):
+            raise TypeError(f"options['reset_mask'] must be a numpy array, got {type(mask)}")
+        if mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}"
+            )
+        if mask.dtype != np.bool_:
+            raise TypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
+        if not mask.any():
+            raise ValueError("options['reset_mask'] must have at least one True value")
+        return mask
 
     def step(
         self, actions: ArrayLike
