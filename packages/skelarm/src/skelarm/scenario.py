@@ -32,6 +32,7 @@ from __future__ import annotations
 import copy
 import functools
 import importlib.metadata
+import math
 import tomllib
 import warnings
 from collections.abc import Mapping, Sequence
@@ -740,8 +741,17 @@ def resolve_run(
     integrator: str | None = None,
     limits: str | None = None,
 ) -> RunSettings:
-    """The run parameters of ``scenario``, each overridden when given."""
+    """The run parameters of ``scenario``, each overridden when given.
+
+    A bad argument is a `ValueError` naming it (the caller's number, not the file's key).
+    """
     sim = scenario.simulator
+    asked = {
+        name: value for name, value in (("duration", duration), ("dt", dt)) if value is not None
+    }
+    for name, value in asked.items():
+        if not math.isfinite(float(value)):
+            raise ValueError(f"{name} must be a finite number of seconds, got {value!r}")
     dt = sim.dt if dt is None else float(dt)
     if duration is None:
         duration = sim.duration
@@ -759,17 +769,30 @@ def resolve_run(
         duration_path=("simulator", "duration"),
         dt_path=("simulator", "dt"),
     )
+    if problems and asked:
+        arguments = ", ".join(f"{name}={value!r}" for name, value in asked.items())
+        raise ConfigError(f"{arguments}: the run {problems[0].message}")
     if problems:
         raise ConfigError(problems, scenario.source)
     return RunSettings(
         duration=float(duration),
         dt=dt,
-        gravity=sim.gravity if gravity is None else np.array(gravity, dtype=float).reshape(2),
+        gravity=sim.gravity if gravity is None else _grav_vec(gravity),
         enforce_limits=sim.enforce_limits if enforce_limits is None else bool(enforce_limits),
         friction=sim.friction if friction is None else friction,
         integrator=sim.integrator if integrator is None else integrator,
         limits=sim.limits if limits is None else limits,
     )
+
+
+def _grav_vec(value: ArrayLike) -> np.ndarray:
+    try:
+        gravity = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        gravity = np.full(0, np.nan)
+    if gravity.shape != (2,) or not np.isfinite(gravity).all():
+        raise ValueError(f"grav_vec must be two finite numbers [gx, gy] (m/s²), got {value!r}")
+    return gravity
 
 
 def run_metadata(

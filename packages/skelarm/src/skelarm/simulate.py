@@ -13,6 +13,7 @@ time, the step and the quantity, and carries the frames recorded so far.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -101,7 +102,10 @@ def step_count(duration: float, dt: float) -> int:
         raise ValueError(f"dt must be > 0, got {dt}")
     if duration < 0:
         raise ValueError(f"duration must be >= 0, got {duration}")
-    return round(duration / dt)
+    steps = duration / dt
+    if not math.isfinite(steps):  # round() of inf/NaN is an OverflowError/ValueError saying neither
+        raise ValueError(f"duration {duration!r} s at dt {dt!r} s is not a finite number of steps")
+    return round(steps)
 
 
 def base_channels(n: int) -> dict[str, ChannelInfo]:
