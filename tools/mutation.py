@@ -332,7 +332,11 @@ def run_mutant(mutant: Mutant, timeout: float) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        description=__doc__,
+        epilog="examples:\n"
+        "  nice uv run python tools/mutation.py --list\n"
+        "  nice uv run python tools/mutation.py --only 3,7 --timeout 600",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--only", help="comma-separated mutant numbers")
     parser.add_argument("--list", action="store_true", help="list the mutants and exit")

@@ -65,6 +65,7 @@ __all__ = [
     "run_simulator_args",
     "run_simulator_script",
     "scenario_from_args",
+    "simulator_epilog",
 ]
 
 EXIT_DIVERGED = 1
@@ -205,21 +206,26 @@ def add_simulator_arguments(parser: argparse.ArgumentParser, *, active: bool = F
     )
 
 
-def build_simulator_parser(
-    prog: str, description: str, *, active: bool = False, example: str = "examples/reach.toml"
-) -> argparse.ArgumentParser:
-    """The parser of a per-task simulator script (see `add_simulator_arguments`)."""
-    epilog = (
+def simulator_epilog(prog: str, example: str = "examples/reach.toml") -> str:
+    """The examples and exit codes ending a simulator command's ``--help`` (a seed script,
+    ``skelarm-gui``, ``skelarm gui``); show it with `argparse.RawDescriptionHelpFormatter`."""
+    return (
         "examples:\n"
         f"  {prog} {example}                          # the interactive simulator\n"
         f"  {prog} {example} --save run.sklog.npz     # headless, keep the log\n"
         f"  {prog} {example} --pose 20,45 --controller examples/controllers/joint_pd.toml\n\n"
         "exit codes: 0 ok, 1 the simulation diverged (frames so far saved), 2 bad input."
     )
+
+
+def build_simulator_parser(
+    prog: str, description: str, *, active: bool = False, example: str = "examples/reach.toml"
+) -> argparse.ArgumentParser:
+    """The parser of a per-task simulator script (see `add_simulator_arguments`)."""
     parser = argparse.ArgumentParser(
         prog=prog,
         description=description,
-        epilog=epilog,
+        epilog=simulator_epilog(prog, example),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_simulator_arguments(parser, active=active)
@@ -387,6 +393,10 @@ def export_config_main(argv: Sequence[str] | None = None) -> int:
         prog="export_config.py",
         description="Write the scenario embedded in a run log as an editable TOML file "
         "that reproduces the run.",
+        epilog="examples:\n"
+        "  export_config.py run.sklog.npz --output edited.toml\n"
+        "  export_config.py run.sklog.npz            # writes run.toml, or run-1.toml… if taken",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("log", metavar="LOG", type=Path, help="run log (.sklog.npz)")
     parser.add_argument(

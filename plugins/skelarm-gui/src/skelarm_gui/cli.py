@@ -83,6 +83,10 @@ def _robot_main(argv: Sequence[str], kind: str) -> int:
             "inspect": "Kinematics inspector: joint sliders, click/drag the tip by IK.",
             "sandbox": "Dynamics sandbox: the arm under zero torque, with friction and energy readouts.",
         }[kind],
+        epilog="examples:\n"
+        f"  skelarm-gui {kind} examples/reach.toml\n"
+        f"  skelarm-gui {kind} examples/reach_four_joint.toml --pose 20,45,30,10 --show-com",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scenario_arguments(parser, controlled=False, metavar="ROBOT")
     add_view_arguments(parser, record=False)

@@ -473,6 +473,11 @@ def build_parser(prog: str = "skelarm-gui play") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=prog,
         description="Replay a skelarm run log (.sklog.npz), or export it as a video with --export.",
+        epilog="examples:\n"
+        f"  {prog} reach.sklog.npz                      # the player window\n"
+        f"  {prog} reach.sklog.npz --speed 0.5 --show-com\n"
+        f"  {prog} reach.sklog.npz --export reach.gif --fps 15 --size 480x384   # no window",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("log", help="run log (.sklog.npz)")
     parser.add_argument(

@@ -15,9 +15,11 @@ __all__ = ["skelarm_commands"]
 
 
 def _configure(parser: argparse.ArgumentParser) -> None:
-    from skelarm.seedcli import add_simulator_arguments
+    from skelarm.seedcli import add_simulator_arguments, simulator_epilog
 
     add_simulator_arguments(parser, active=True)
+    parser.epilog = simulator_epilog("skelarm gui")
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -385,6 +385,11 @@ def build_parser(prog: str = "trajectory_recorder.py") -> argparse.ArgumentParse
         prog=prog,
         description="Record a trajectory by dragging the arm's tip (a reference for the "
         "trajectory_tracking / joint_trajectory_tracking tasks).",
+        epilog="examples:\n"
+        f"  {prog} examples/reach.toml                      # --mode ik\n"
+        f"  {prog} examples/reach.toml --mode dynamics --output teach.sklog.npz\n"
+        f"  {prog} examples/reach.toml --sample-rate 50 --duration 10",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
         "robot", help="robot TOML file ([skeleton], optional [initial], [simulator])"
