@@ -11,7 +11,10 @@ writes ``{doc: null or what failed}`` to REPORT.json.
 What runs:
 
 * ``sh``/``bash``/``shell`` blocks line by line (a trailing ``\\`` joins lines), and the
-  ``$ ``-prompt lines of ``console`` blocks (their other lines are output);
+  ``$ ``-prompt lines of ``console`` blocks, whose other lines are the output the page
+  shows: it must be what the command prints (see `output_matches`: a ``…`` line stands
+  for lines left out, and the few lines that differ run to run, `VOLATILE`, are
+  compared by their label);
 * ``python`` blocks, all of one file in one shared namespace, in document order
   (a tutorial's later blocks use the earlier ones' names);
 * nothing else (``text``, ``toml``…), no block that only includes a file
@@ -59,6 +62,9 @@ FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTAL
 NOT_RUN = re.compile(r"<!--\s*not-run:\s*(\S[^>]*?)\s*-->\s*$")
 EXPECTED_EXIT = re.compile(r"\(exits (\d+)\)")
 SHELL_SYNTAX = re.compile(r"[|&;<>$`()]|^\w+=|\s\w+=\S")
+# Output lines that differ from run to run (timings, dates): only their label must match.
+VOLATILE = re.compile(r"^(wall time|created) ")
+ELIDED = "…"
 
 
 class SnippetError(Exception):
@@ -72,6 +78,53 @@ def blocks(text: str) -> Iterator[tuple[int, str, str, str | None]]:
         before = text[: match.start()].rstrip("\n").rsplit("\n", 1)[-1]
         reason = NOT_RUN.search(before)
         yield line, match.group(1), match.group(2), reason.group(1) if reason else None
+
+
+def console_outputs(body: str) -> list[list[str]]:
+    """The output lines a ``console`` block shows after each of its commands, in order
+    (a continued command's lines are not output)."""
+    outputs: list[list[str]] = []
+    continued = False
+    for line in body.splitlines():
+        if line.startswith("$ ") and not continued:
+            outputs.append([])
+        elif not continued and outputs:
+            outputs[-1].append(line)
+        continued = line.rstrip().endswith("\\") and (continued or line.startswith("$ "))
+    return outputs
+
+
+def _same_line(shown: str, printed: str) -> bool:
+    volatile = VOLATILE.match(shown)
+    return printed.startswith(volatile.group(0)) if volatile else shown == printed
+
+
+def output_matches(shown: list[str], printed: str) -> bool:
+    """Whether the output a page shows is what the command printed: every shown line,
+    in order, with nothing between them unless the page has a ``…`` line there; blank
+    lines and trailing spaces are not compared; output after the last shown line is
+    free (a page may stop early), output before the first one is not."""
+    wanted = [line.rstrip() for line in shown if line.strip()]
+    actual = [line.rstrip() for line in printed.splitlines() if line.strip()]
+    segments: list[list[str]] = [[]]
+    for line in wanted:
+        if line.strip() == ELIDED:
+            segments.append([])
+        else:
+            segments[-1].append(line)
+    start = 0
+    for index, segment in enumerate(segments):
+        if not segment:
+            continue
+        places = [start] if index == 0 else range(start, len(actual) - len(segment) + 1)
+        for at in places:
+            window = actual[at : at + len(segment)]
+            if len(window) == len(segment) and all(map(_same_line, segment, window)):
+                start = at + len(segment)
+                break
+        else:
+            return False
+    return True
 
 
 def command_lines(language: str, body: str) -> Iterator[str]:
@@ -239,6 +292,7 @@ def run_document(doc: Path, workdir: Path) -> list[str]:
     """Run every block of ``doc`` in ``workdir``; returns one line per block run."""
     os.chdir(workdir)
     os.environ["QT_QPA_PLATFORM"] = "offscreen"  # Python blocks that draw need no display
+    os.environ["COLUMNS"] = "80"  # --help output wraps as on the page, whatever the terminal
     namespace: dict[str, object] = {"__name__": "__snippet__"}
     report = []
     for line, language, body, reason in blocks(doc.read_text(encoding="utf-8")):
@@ -263,13 +317,20 @@ def run_document(doc: Path, workdir: Path) -> list[str]:
                 ) from None
             report.append(f"{where}: python ok")
         elif language in (*SHELL_LANGUAGES, "console"):
-            for command in command_lines(language, body):
+            shown = console_outputs(body) if language == "console" else None
+            for index, command in enumerate(command_lines(language, body)):
                 expected = EXPECTED_EXIT.search(command)
                 want = int(expected.group(1)) if expected else 0
                 code, output = run_command(command, workdir)
                 if code != want:
                     raise SnippetError(
                         f"{where}: `{command}` exited {code} (expected {want}):\n{output}"
+                    )
+                if shown is not None and not output_matches(shown[index], output):
+                    page = "\n".join(shown[index])
+                    raise SnippetError(
+                        f"{where}: `{command}` printed other output than the page shows.\n"
+                        f"The page:\n{page}\nThe command:\n{output}"
                     )
                 report.append(f"{where}: `{command}` ok")
     return report

@@ -4,7 +4,8 @@ Collects README.md, docs/**/*.md, every distribution's README and the plugin
 example's README, and runs each file's blocks in order (`tests/snippets.py` says how
 a command line runs) in a scratch directory holding copies of ``examples/`` and
 ``tools/``: the shell blocks of one page share that directory, as a reader's shell
-does, and its Python blocks share one namespace. A block that is deliberately not
+does, and its Python blocks share one namespace. A ``console`` block's output lines
+must be what its command prints (``…`` marks lines left out). A block that is deliberately not
 runnable is preceded by ``<!-- not-run: reason -->``; there are few, and every one
 must give a reason. Two runner processes share the files (each keeps the compiled
 kernels warm across its files).
@@ -112,3 +113,47 @@ def test_not_run_blocks_are_few_and_give_a_reason() -> None:
             f"{_name(doc)}: a not-run marker that is not right before a block"
         )
     assert len(marked) <= MAX_NOT_RUN, marked
+
+
+PRINTED = """scenario    examples/reach.toml
+frames      1001 (1000 steps of 2 ms)
+wall time   0.069 s (29.1× real time)
+metrics
+  reach.final_tip_error                     3.43871e-05
+  reach.tolerance                           0.02
+  reach.reached                             true
+"""
+
+
+@pytest.mark.parametrize(
+    ("shown", "matches"),
+    [
+        (PRINTED.splitlines(), True),
+        (["scenario    examples/reach.toml", "frames      1001 (1000 steps of 2 ms)"], True),
+        (["scenario    examples/reach.toml", "…", "  reach.reached                             true"], True),
+        (["…", "  reach.tolerance                           0.02"], True),
+        # A wall time differs run to run: only its label is compared.
+        (["scenario    examples/reach.toml", "frames      1001 (1000 steps of 2 ms)",
+          "wall time   0.539 s (3.7× real time)"], True),
+        # A stale value, a line left out without a "…", output before the first line shown.
+        (["scenario    examples/reach.toml", "frames      1001 (1000 steps of 1 ms)"], False),
+        (["metrics", "  reach.final_tip_error                     3.43871e-05",
+          "  reach.reached                             true"], False),
+        (["…", "metrics", "  reach.final_tip_error                     3.43871e-05",
+          "  reach.reached                             true"], False),
+        (["frames      1001 (1000 steps of 2 ms)"], False),
+        (["…", "  reach.peak_tip_speed                      0.276568"], False),
+        (["scenario    examples/reach.toml", "frames      1001 (1000 steps of 2 ms)",
+          "wall clock  0.069 s"], False),
+    ],
+)  # fmt: skip
+def test_console_output_is_compared_with_what_the_command_printed(
+    shown: list[str], matches: bool
+) -> None:
+    assert snippets.output_matches(shown, PRINTED) is matches
+
+
+def test_each_console_command_gets_the_lines_under_it() -> None:
+    body = "$ skelarm a\none\n…\n$ skelarm b\n$ skelarm c\ntwo\n"
+    assert snippets.console_outputs(body) == [["one", "…"], [], ["two"]]
+    assert list(snippets.command_lines("console", body)) == ["skelarm a", "skelarm b", "skelarm c"]
