@@ -17,12 +17,14 @@ from typing import Any
 import pytest
 
 from skelarm.scenario import load_scenario, run_scenario
+from skelarm.testing import RegistryFactory
 
 REACH = Path(__file__).resolve().parents[1] / "examples" / "reach.toml"
 
 
-@pytest.fixture(scope="module")
-def reach() -> Any:
+@pytest.fixture
+def reach(skelarm_registry: RegistryFactory) -> Any:
+    skelarm_registry("tasks_reaching", "ctrl_classic")
     return load_scenario(REACH)
 
 
