@@ -146,7 +146,13 @@ VIDEO = FileKind("video", _is_video)
 """GIF, MP4/MOV, WebM/Matroska, AVI or animated WebP."""
 TABLE = FileKind("data table", _is_table)
 """Parquet, or a CSV whose first line names its columns and whose rows are numbers."""
-CONFIG = FileKind("scenario file", lambda path: False)
+
+
+def _never(path: Path) -> bool:
+    return False
+
+
+CONFIG = FileKind("scenario file", _never)
 """Hand-edited TOML: never replaced without ``force``."""
 
 
@@ -183,8 +189,14 @@ def _target(path: Path, kind: FileKind, force: bool, force_hint: str) -> tuple[P
             "skelarm writes only regular files, choose another path"
         )
     if not force and not kind.recognise(target):
+        # A kind that recognises nothing (CONFIG) must not call the user's file something else.
+        what = (
+            f"a {kind.name} may hold hand edits and is never replaced"
+            if kind.recognise is _never
+            else f"is not a {kind.name}"
+        )
         raise SaveRefusedError(
-            f"refusing to replace {target}{via}: it exists and is not a {kind.name}; "
+            f"refusing to replace {target}{via}: it exists and {what}; "
             f"choose another path or remove the file first{force_hint}"
         )
     return target, stat.S_IMODE(info.st_mode)
