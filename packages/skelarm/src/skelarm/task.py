@@ -68,7 +68,15 @@ SIMULATOR_ONLY_KEYS = ("dt", "enforce_limits", "gravity", "friction")
 
 
 def _point(value: ArrayLike) -> NDArray[np.float64]:
-    return np.array(value, dtype=np.float64).reshape(2)
+    try:
+        point = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):  # a string, a ragged list…
+        point = np.empty(0)
+    if point.size != 2:  # Task(…, target=[1, 2, 3]) from code: say so, not "cannot reshape"
+        raise ConfigError(
+            [Problem(("task", "target"), f"must be two numbers [x, y] (m), got {value!r}")]
+        )
+    return point.reshape(2)
 
 
 def _optional_point(value: ArrayLike | None) -> NDArray[np.float64] | None:
@@ -215,12 +223,21 @@ class Task:
         return self.target.copy()
 
     def joint_reference(self, skeleton: Skeleton, dt: float) -> JointReference:
-        """The joint reference q_r(t) this task asks of a tracker, starting at ``skeleton``'s pose."""
-        if self.reference_builder is None:
+        """The joint reference q_r(t) this task asks of a tracker, starting at ``skeleton``'s pose.
+
+        A task built in code (``Task("reaching", target=…)``, not `from_dict`) uses the
+        default registry's builder for its type, as a parsed one does its registry's.
+        """
+        builder = self.reference_builder
+        if builder is None:
+            from skelarm.plugins import get_registry  # plugins imports this module
+
+            builder = get_registry().reference_builder(self.type)
+        if builder is None:
             raise ConfigError(
                 [Problem(("task", "type"), f"{self.type!r} provides no joint reference to track")]
             )
-        return self.reference_builder(self, skeleton, dt)
+        return builder(self, skeleton, dt)
 
     def with_target(self, target: Target | ArrayLike) -> Task:
         """A copy aimed at another target (a `Target`, or a position keeping the label,
