@@ -66,6 +66,7 @@ __all__ = [
     "run_simulator_script",
     "scenario_from_args",
     "simulator_epilog",
+    "warnings_to_stderr",
 ]
 
 EXIT_DIVERGED = 1
@@ -233,7 +234,7 @@ def build_simulator_parser(
 
 
 @contextmanager
-def _warnings_to_stderr() -> Iterator[None]:
+def warnings_to_stderr() -> Iterator[None]:
     """Show warnings (e.g. a pose clamped into the joint limits) as one plain line each."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -350,7 +351,7 @@ def run_simulator_args(args: argparse.Namespace, *, registry: Registry | None = 
     for line in (registry or get_registry()).conflict_warnings():
         print(f"warning: {line}", file=sys.stderr)
     try:
-        with _warnings_to_stderr():
+        with warnings_to_stderr():
             scenario = scenario_from_args(args, registry=registry)
         if args.save is not None:
             return run_headless(scenario, args.save)

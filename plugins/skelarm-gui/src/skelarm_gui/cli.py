@@ -27,6 +27,7 @@ from skelarm.seedcli import (
     add_view_arguments,
     run_simulator_script,
     scenario_from_args,
+    warnings_to_stderr,
 )
 
 __all__ = ["main", "simulator_main"]
@@ -92,7 +93,8 @@ def _robot_main(argv: Sequence[str], kind: str) -> int:
     add_view_arguments(parser, record=False)
     args = parser.parse_args(list(argv))
     try:
-        scenario = scenario_from_args(args)
+        with warnings_to_stderr():  # "warning: FILE: …", not Python's source-line format
+            scenario = scenario_from_args(args)
         from skelarm_gui.app import launch
 
         return launch(
