@@ -19,6 +19,7 @@ import subprocess
 import sys
 from concurrent.futures import Executor
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -157,3 +158,30 @@ def test_each_console_command_gets_the_lines_under_it() -> None:
     body = "$ skelarm a\none\n…\n$ skelarm b\n$ skelarm c\ntwo\n"
     assert snippets.console_outputs(body) == [["one", "…"], [], ["two"]]
     assert list(snippets.command_lines("console", body)) == ["skelarm a", "skelarm b", "skelarm c"]
+
+
+def _toml_blocks() -> list[tuple[str, str]]:
+    found = []
+    for doc in DOCS:
+        for line, lang, body, reason in snippets.blocks(doc.read_text(encoding="utf-8")):
+            if lang == "toml" and reason is None:
+                found.append((f"{_name(doc)}:{line}", body))
+    return found
+
+
+@pytest.mark.parametrize(("where", "body"), _toml_blocks(), ids=[w for w, _ in _toml_blocks()])
+def test_every_toml_block_is_valid_toml_and_a_whole_scenario_loads(
+    where: str, body: str, skelarm_registry: Any
+) -> None:
+    # A reader copies these into files; an include (`--8<--`) is checked where it
+    # lives, and a block showing elided values ("...", "…") is an outline, not a file.
+    import tomllib
+
+    from skelarm.scenario import scenario_from_config
+
+    if body.lstrip().startswith("--8<--") or "..." in body or "…" in body:
+        pytest.skip("an include or an outline")
+    data = tomllib.loads(body)
+    if {"skeleton", "task", "controller"} <= set(data):  # a whole scenario file
+        skelarm_registry("tasks_reaching", "tasks_tracking", "ctrl_classic", "ctrl_reaching")
+        scenario_from_config(data, source=where, base_dir=REPO)
