@@ -65,6 +65,8 @@ __all__ = [
     "run_simulator_args",
     "run_simulator_script",
     "scenario_from_args",
+    "simulator_epilog",
+    "warnings_to_stderr",
 ]
 
 EXIT_DIVERGED = 1
@@ -205,21 +207,26 @@ def add_simulator_arguments(parser: argparse.ArgumentParser, *, active: bool = F
     )
 
 
-def build_simulator_parser(
-    prog: str, description: str, *, active: bool = False, example: str = "examples/reach.toml"
-) -> argparse.ArgumentParser:
-    """The parser of a per-task simulator script (see `add_simulator_arguments`)."""
-    epilog = (
+def simulator_epilog(prog: str, example: str = "examples/reach.toml") -> str:
+    """The examples and exit codes ending a simulator command's ``--help`` (a seed script,
+    ``skelarm-gui``, ``skelarm gui``); show it with `argparse.RawDescriptionHelpFormatter`."""
+    return (
         "examples:\n"
         f"  {prog} {example}                          # the interactive simulator\n"
         f"  {prog} {example} --save run.sklog.npz     # headless, keep the log\n"
         f"  {prog} {example} --pose 20,45 --controller examples/controllers/joint_pd.toml\n\n"
         "exit codes: 0 ok, 1 the simulation diverged (frames so far saved), 2 bad input."
     )
+
+
+def build_simulator_parser(
+    prog: str, description: str, *, active: bool = False, example: str = "examples/reach.toml"
+) -> argparse.ArgumentParser:
+    """The parser of a per-task simulator script (see `add_simulator_arguments`)."""
     parser = argparse.ArgumentParser(
         prog=prog,
         description=description,
-        epilog=epilog,
+        epilog=simulator_epilog(prog, example),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_simulator_arguments(parser, active=active)
@@ -227,7 +234,7 @@ def build_simulator_parser(
 
 
 @contextmanager
-def _warnings_to_stderr() -> Iterator[None]:
+def warnings_to_stderr() -> Iterator[None]:
     """Show warnings (e.g. a pose clamped into the joint limits) as one plain line each."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -344,7 +351,7 @@ def run_simulator_args(args: argparse.Namespace, *, registry: Registry | None = 
     for line in (registry or get_registry()).conflict_warnings():
         print(f"warning: {line}", file=sys.stderr)
     try:
-        with _warnings_to_stderr():
+        with warnings_to_stderr():
             scenario = scenario_from_args(args, registry=registry)
         if args.save is not None:
             return run_headless(scenario, args.save)
@@ -387,6 +394,10 @@ def export_config_main(argv: Sequence[str] | None = None) -> int:
         prog="export_config.py",
         description="Write the scenario embedded in a run log as an editable TOML file "
         "that reproduces the run.",
+        epilog="examples:\n"
+        "  export_config.py run.sklog.npz --output edited.toml\n"
+        "  export_config.py run.sklog.npz            # writes run.toml, or run-1.toml… if taken",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("log", metavar="LOG", type=Path, help="run log (.sklog.npz)")
     parser.add_argument(

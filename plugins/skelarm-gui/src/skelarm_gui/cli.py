@@ -27,6 +27,7 @@ from skelarm.seedcli import (
     add_view_arguments,
     run_simulator_script,
     scenario_from_args,
+    warnings_to_stderr,
 )
 
 __all__ = ["main", "simulator_main"]
@@ -83,12 +84,17 @@ def _robot_main(argv: Sequence[str], kind: str) -> int:
             "inspect": "Kinematics inspector: joint sliders, click/drag the tip by IK.",
             "sandbox": "Dynamics sandbox: the arm under zero torque, with friction and energy readouts.",
         }[kind],
+        epilog="examples:\n"
+        f"  skelarm-gui {kind} examples/reach.toml\n"
+        f"  skelarm-gui {kind} examples/reach_four_joint.toml --pose 20,45,30,10 --show-com",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scenario_arguments(parser, controlled=False, metavar="ROBOT")
     add_view_arguments(parser, record=False)
     args = parser.parse_args(list(argv))
     try:
-        scenario = scenario_from_args(args)
+        with warnings_to_stderr():  # "warning: FILE: …", not Python's source-line format
+            scenario = scenario_from_args(args)
         from skelarm_gui.app import launch
 
         return launch(
