@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -459,6 +460,20 @@ def test_a_path_named_inside_a_log_is_never_opened(
 SLEEPY_PLUGIN = 'import time\n\nprint("importing", flush=True)\ntime.sleep(3600)\n'
 
 
+def _declared_script(name: str) -> str:
+    """The ``module:function`` a workspace pyproject declares for console script ``name``
+    (read from the source, so a stale venv's generated script cannot hide a change)."""
+    root = Path(__file__).resolve().parents[3]
+    for pyproject in [
+        root / "packages/skelarm/pyproject.toml",
+        *root.glob("plugins/*/pyproject.toml"),
+    ]:
+        scripts = tomllib.loads(pyproject.read_text()).get("project", {}).get("scripts", {})
+        if name in scripts:
+            return str(scripts[name])
+    pytest.skip(f"no workspace pyproject declares {name}")
+
+
 @pytest.mark.parametrize(
     ("script", "args"),
     [("skelarm", ["plugins"]), ("skelarm-gui", ["SCENARIO", "--save", "out.sklog.npz"])],
@@ -471,9 +486,9 @@ def test_ctrl_c_while_the_plugins_import_ends_in_one_line_and_130(
     write_toml: Callable[..., Path],
     tmp_path: Path,
 ) -> None:
-    executable = Path(sys.executable).with_name(script)
-    if not executable.exists():
-        pytest.skip(f"{script} is not installed")
+    module, function = _declared_script(script).split(":")
+    # What the installed console script runs (pip's and uv's generated wrapper).
+    launcher = f"import sys\nfrom {module} import {function}\nsys.exit({function}())"
     fake_site.install(
         "skelarm-sleepy", "1.0", {"sleepy": "sleepy_plugin"}, {"sleepy_plugin": SLEEPY_PLUGIN}
     )
@@ -484,7 +499,12 @@ def test_ctrl_c_while_the_plugins_import_ends_in_one_line_and_130(
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         process = subprocess.Popen(
-            [str(executable), *(scenario if a == "SCENARIO" else a for a in args)],
+            [
+                sys.executable,
+                "-c",
+                launcher,
+                *(scenario if a == "SCENARIO" else a for a in args),
+            ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
