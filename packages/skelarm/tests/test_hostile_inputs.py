@@ -274,6 +274,8 @@ def test_an_overridden_run_length_is_bounded_too(
     result = skelarm_cli("run", scenario_file, "--duration", "1e9")
     assert result.exit_code == 2
     assert f"at most {MAX_STEPS:,} steps per run" in result.stderr
+    # The flag set [task].duration: the message blames the flag, not the file's key.
+    assert result.stderr.startswith("--duration: [task].duration is 1e+09 s")
     result = skelarm_cli("run", scenario_file, "--dt", "1e-300")
     assert result.exit_code == 2
     assert "steps per run" in result.stderr

@@ -35,6 +35,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import attrs
+
 from skelarm.config import ConfigError, load_toml
 from skelarm.plugins import Registry, get_registry
 from skelarm.recording import LogFormatError, StateLog
@@ -273,14 +275,27 @@ def scenario_from_args(args: argparse.Namespace, *, registry: Registry | None = 
         config = with_active_target(config, args.active)
     if args.no_joint_limits:
         _with_key(config, "simulator", "enforce_limits", False)
-    return scenario_from_config(
-        config,
-        source=str(path),
-        base_dir=path.parent,
-        registry=registry,
-        controlled=False,
-        sources=sources,
-    )
+    try:
+        return scenario_from_config(
+            config,
+            source=str(path),
+            base_dir=path.parent,
+            registry=registry,
+            controlled=False,
+            sources=sources,
+        )
+    except ConfigError as exc:
+        if getattr(args, "duration", None) is None:
+            raise
+        # The flag set [task].duration: a problem there is the flag's, not the file's.
+        raise ConfigError(
+            [
+                attrs.evolve(p, source="--duration") if p.path == ("task", "duration") else p
+                for p in exc.problems
+            ],
+            exc.source,
+            more=exc.more,
+        ) from None
 
 
 # --------------------------------------------------------------------------------------
