@@ -125,7 +125,12 @@ def launch(
     Raises `skelarm.ConfigError` for a bad scenario (before any window opens).
     """
     scenario = prepare_scenario(scenario_or_path, **overrides)
-    from skelarm_gui.scene import DisplayUnavailable, ensure_application, require_display
+    from skelarm_gui.scene import (
+        DisplayUnavailable,
+        ensure_application,
+        require_display,
+        run_until_closed,
+    )
 
     try:
         require_display()
@@ -149,4 +154,4 @@ def launch(
         reloader=reload,
     )
     window.show()
-    return int(app.exec())
+    return run_until_closed(app, "skelarm-gui")

@@ -51,7 +51,12 @@ from skelarm_gui.argtypes import parse_number
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.player_timeline import SPEEDS, LogPlayback
 from skelarm_gui.plots import ChannelPlot
-from skelarm_gui.scene import DisplayUnavailable, ensure_application, require_display
+from skelarm_gui.scene import (
+    DisplayUnavailable,
+    ensure_application,
+    require_display,
+    run_until_closed,
+)
 from skelarm_gui.video import (
     DEFAULT_FPS,
     DEFAULT_SIZE,
@@ -567,4 +572,4 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "skelarm-gui play") -
     if playback.overlay_note:
         print(f"{name}: {playback.overlay_note}", file=sys.stderr)
     window.show()
-    return int(app.exec())
+    return run_until_closed(app, name)

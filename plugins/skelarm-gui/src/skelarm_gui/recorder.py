@@ -71,6 +71,7 @@ from skelarm_gui.scene import (
     ViewBox,
     ensure_application,
     require_display,
+    run_until_closed,
 )
 from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
@@ -465,4 +466,4 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "trajectory_recorder.
     app = ensure_application()
     window = TeachRecorderWindow(recorder, output=args.output, name=Path(args.robot).name)
     window.show()
-    return int(app.exec())
+    return run_until_closed(app, prog)

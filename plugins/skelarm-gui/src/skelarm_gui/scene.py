@@ -25,6 +25,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
+import signal
 import sys
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -32,7 +33,7 @@ from typing import Any
 import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
 from PySide6.QtGui import (
     QBrush,
     QColor,
@@ -62,6 +63,7 @@ __all__ = [
     "paint_scene",
     "render_scene",
     "require_display",
+    "run_until_closed",
     "screen_to_world",
     "world_to_screen",
     "wrapped_degrees",
@@ -757,6 +759,49 @@ def ensure_application() -> QApplication:
     if app is None:
         app = QApplication([])
     return app  # type: ignore[return-value]
+
+
+EXIT_INTERRUPTED = 130  # as `skelarm.console.EXIT_INTERRUPTED` (128 + SIGINT)
+
+
+def run_until_closed(app: QApplication, prog: str) -> int:
+    """``app.exec()``'s exit code, where a Ctrl-C in the terminal closes the windows as
+    their close buttons do (asking first about a recording not yet exported) and then
+    returns 130 with ``prog: interrupted`` on stderr.
+
+    Without it Python raises KeyboardInterrupt inside whichever Qt slot runs next: a
+    traceback, and the window stays open. A close that the user cancels in the dialog
+    cancels the interrupt too.
+    """
+    interrupted = False
+
+    def close_all() -> None:
+        nonlocal interrupted
+        app.closeAllWindows()  # each window's closeEvent may ask, and may be refused
+        interrupted = not any(w.isVisible() for w in app.topLevelWidgets())
+
+    def on_sigint(signum: int, frame: Any) -> None:
+        QTimer.singleShot(0, close_all)  # in the event loop, not inside whatever ran
+
+    # Python runs a signal handler only between bytecodes: while Qt waits for events
+    # in C++, this timer hands control back often enough for Ctrl-C to act at once.
+    wake = QTimer()
+    wake.timeout.connect(lambda: None)
+    wake.start(100)
+    try:
+        previous = signal.signal(signal.SIGINT, on_sigint)
+    except ValueError:  # not the main thread: Ctrl-C stays as it was
+        previous = None
+    try:
+        code = int(app.exec())
+    finally:
+        wake.stop()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if interrupted:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return code
 
 
 def render_scene(
