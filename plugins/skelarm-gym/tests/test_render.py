@@ -47,6 +47,18 @@ def test_human_mode_shows_a_window_and_returns_nothing():
     env.close()
 
 
+def _run_without_a_display(script):
+    """``script`` in a fresh interpreter with no display and no Qt platform chosen."""
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")
+    }
+    return subprocess.run(
+        [sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300
+    )
+
+
 def test_human_mode_without_a_display_is_a_clear_error_at_make(tmp_path):
     script = tmp_path / "human.py"
     script.write_text(
@@ -57,14 +69,7 @@ def test_human_mode_without_a_display_is_a_clear_error_at_make(tmp_path):
         "except DisplayUnavailable as exc:\n"
         "    print('refused:', exc)\n"
     )
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")
-    }
-    done = subprocess.run(
-        [sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300
-    )
+    done = _run_without_a_display(script)
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("refused:") and "display" in done.stdout.lower()
 
@@ -79,14 +84,7 @@ def test_rgb_array_without_a_display_draws_offscreen(tmp_path):
         "env.reset(seed=0)\n"
         "print(env.render().shape)\n"
     )
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")
-    }
-    done = subprocess.run(
-        [sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300
-    )
+    done = _run_without_a_display(script)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "(48, 64, 3)"
 

@@ -12,9 +12,15 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-__all__ = ["EXIT_INTERRUPTED", "interruptible", "main"]
+__all__ = ["EXIT_INTERRUPTED", "interrupted", "interruptible", "main"]
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention for "ended by Ctrl-C"
+
+
+def interrupted(prog: str) -> int:
+    """Say on stderr that ``prog`` was interrupted; returns `EXIT_INTERRUPTED`."""
+    print(f"{prog}: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def interruptible(prog: str, command: Callable[[], int]) -> int:
@@ -22,8 +28,7 @@ def interruptible(prog: str, command: Callable[[], int]) -> int:
     try:
         return command()
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return interrupted(prog)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

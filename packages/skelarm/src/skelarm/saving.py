@@ -74,10 +74,13 @@ class FileKind:
         name: what the file is, for messages (``"skelarm run log"``, ``"figure"``).
         recognise: whether an existing regular file is of this kind (and so may be
             replaced); it gets the path and must only read a bounded prefix.
+        refusal: why an existing file it does not recognise is kept, for the message
+            (default: it "is not a <name>"); a kind that recognises nothing says why.
     """
 
     name: str
     recognise: Callable[[Path], bool]
+    refusal: str | None = None
 
 
 def _head(path: Path, size: int = _SNIFF_BYTES) -> bytes:
@@ -147,12 +150,11 @@ VIDEO = FileKind("video", _is_video)
 TABLE = FileKind("data table", _is_table)
 """Parquet, or a CSV whose first line names its columns and whose rows are numbers."""
 
-
-def _never(path: Path) -> bool:
-    return False
-
-
-CONFIG = FileKind("scenario file", _never)
+CONFIG = FileKind(
+    "scenario file",
+    lambda path: False,
+    refusal="a scenario file may hold hand edits and is never replaced",
+)
 """Hand-edited TOML: never replaced without ``force``."""
 
 
@@ -189,12 +191,7 @@ def _target(path: Path, kind: FileKind, force: bool, force_hint: str) -> tuple[P
             "skelarm writes only regular files, choose another path"
         )
     if not force and not kind.recognise(target):
-        # A kind that recognises nothing (CONFIG) must not call the user's file something else.
-        what = (
-            f"a {kind.name} may hold hand edits and is never replaced"
-            if kind.recognise is _never
-            else f"is not a {kind.name}"
-        )
+        what = kind.refusal or f"is not a {kind.name}"
         raise SaveRefusedError(
             f"refusing to replace {target}{via}: it exists and {what}; "
             f"choose another path or remove the file first{force_hint}"

@@ -47,7 +47,7 @@ from PySide6.QtGui import (
 )
 from PySide6.QtWidgets import QApplication
 
-from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker
+from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker, console
 from skelarm_gui.display import x_display_problem, xcb_problem
 
 __all__ = [
@@ -761,9 +761,6 @@ def ensure_application() -> QApplication:
     return app  # type: ignore[return-value]
 
 
-EXIT_INTERRUPTED = 130  # as `skelarm.console.EXIT_INTERRUPTED` (128 + SIGINT)
-
-
 def run_until_closed(app: QApplication, prog: str) -> int:
     """``app.exec()``'s exit code, where a Ctrl-C in the terminal closes the windows as
     their close buttons do (asking first about a recording not yet exported) and then
@@ -798,10 +795,7 @@ def run_until_closed(app: QApplication, prog: str) -> int:
         wake.stop()
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
-    if interrupted:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return code
+    return console.interrupted(prog) if interrupted else code
 
 
 def render_scene(
