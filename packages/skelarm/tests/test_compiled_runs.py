@@ -351,3 +351,28 @@ def test_a_reference_table_holds_each_sample_as_one_row(joints: int) -> None:
         table = joint_reference_table(SampledJointReference(times, *arrays))
         assert table is not None and table.flags.c_contiguous and table.dtype == np.float64
         assert np.array_equal(table, np.column_stack([times, *arrays]))
+
+
+def test_a_read_only_reference_is_shared_until_the_law_is_called() -> None:
+    from skelarm.compiled import CompiledLaw, no_update
+
+    spring_law = _load_plugin().spring_law
+    params = [1.0, 1.0, *[np.inf] * 4, 0.0, 0.0]  # k, d, no faults, the goal
+    table = np.arange(12.0).reshape(4, 3)
+    table.flags.writeable = False
+    laws = [
+        CompiledLaw(spring_law, no_update, params=params, state=[0.0], reference=table,
+                    work=[0.0], num_joints=2)
+        for _ in range(2)
+    ]  # fmt: skip
+    assert all(law.reference is table for law in laws)  # built without copying it
+    model = ArmModel.from_links([1.0, 1.0], [1.0, 1.0], [0.1, 0.1])
+    laws[0].control(0.0, model.packed, np.zeros(2), np.zeros(2))  # called
+    laws[1].functions()  # handed to a compiled loop
+    for law in laws:  # now its own writable copy, the same rows
+        assert law.reference is not table and law.reference.flags.writeable
+        assert np.array_equal(law.reference, table) and law.reference.flags.c_contiguous
+    writable = np.arange(12.0).reshape(4, 3)
+    law = CompiledLaw(spring_law, no_update, params=params, state=[0.0], reference=writable,
+                      num_joints=2)  # fmt: skip
+    assert law.reference is not writable  # the caller's writable array: copied at once

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from skelarm import SampledJointReference
 
@@ -42,3 +43,44 @@ def test_arrays_no_one_can_write_are_shared_not_copied() -> None:
     assert first.times is times and second.times is times
     assert np.shares_memory(first.value, batch) and np.shares_memory(second.rate, batch)
     assert np.array_equal(second.value, 2.0 * values)
+
+
+def test_the_table_holds_each_sample_as_one_row_and_is_made_once() -> None:
+    times, values = _samples()
+    reference = SampledJointReference(times=times, value=values, rate=2 * values, accel=-values)
+    table = reference.table
+    assert np.array_equal(table, np.column_stack([times, values, 2 * values, -values]))
+    assert table.flags.c_contiguous and not table.flags.writeable
+    assert reference.table is table
+
+
+def test_a_reference_from_a_table_views_it() -> None:
+    times, values = _samples()
+    rows = np.column_stack([times, values, 2 * values, -values])
+    rows.flags.writeable = False
+    reference = SampledJointReference.from_table(rows)
+    assert reference.table is rows
+    for array, expected in zip(
+        (reference.times, reference.value, reference.rate, reference.accel),
+        (times, values, 2 * values, -values),
+        strict=True,
+    ):
+        assert np.shares_memory(array, rows) and np.array_equal(array, expected)
+    separate = SampledJointReference(times=times, value=values, rate=2 * values, accel=-values)
+    for t in (-1.0, 0.1, 0.25, 9.0):  # the same samples, bit for bit
+        for got, want in zip(reference.sample(t), separate.sample(t), strict=True):
+            assert np.array_equal(got, want)
+
+
+def test_a_writable_table_is_copied_so_the_reference_cannot_change() -> None:
+    times, values = _samples()
+    rows = np.column_stack([times, values, values, values])
+    reference = SampledJointReference.from_table(rows)
+    rows[0, 1] = 42.0
+    assert reference.value[0, 0] == 0.0 and reference.table[0, 1] == 0.0
+    assert not np.shares_memory(reference.table, rows)
+
+
+def test_a_table_of_the_wrong_shape_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"\(K, 1 \+ 3n\)"):
+        SampledJointReference.from_table(np.zeros((4, 6)))

@@ -53,7 +53,6 @@ __all__ = [
     "choose_tier",
     "compiled_function",
     "inline_function",
-    "joint_reference_rows",
     "joint_reference_table",
     "no_update",
     "prefetch_row",
@@ -327,29 +326,12 @@ def tip_jacobian(P, base_length, q, tip, jac):
 
 def joint_reference_table(reference: Any) -> FloatArray | None:
     """A sampled joint reference as the table [t, q_r (n), q̇_r (n), q̈_r (n)] per row,
-    the ``ref`` a law samples with `sample_joint_reference`; None for other references."""
-    rows = joint_reference_rows(reference)
-    return None if rows is None else np.ascontiguousarray(rows)
-
-
-def joint_reference_rows(reference: Any) -> FloatArray | None:
-    """`joint_reference_table`'s values as a transposed view (not C-contiguous), for a
-    reader that copies them anyway: a `CompiledLaw` given it makes its table in one
-    copy, not two (a study builds a thousand)."""
+    the ``ref`` a law samples with `sample_joint_reference`; None for other references.
+    The reference's own read-only `SampledJointReference.table`: a `CompiledLaw`
+    given it makes its own copy."""
     from skelarm.control import SampledJointReference
 
-    if not isinstance(reference, SampledJointReference):
-        return None
-    times, value = reference.times, reference.value
-    n = value.shape[1]
-    # Filled by columns (one long copy per row of the transpose, not one short copy per
-    # sample as an hstack does: half the time for a study's thousand references).
-    columns = np.empty((1 + 3 * n, times.shape[0]))
-    columns[0] = times
-    columns[1 : 1 + n] = value.T
-    columns[1 + n : 1 + 2 * n] = reference.rate.T
-    columns[1 + 2 * n :] = reference.accel.T
-    return columns.T
+    return reference.table if isinstance(reference, SampledJointReference) else None
 
 
 # --------------------------------------------------------------------------------------
@@ -407,6 +389,21 @@ def _writable(value: Any, ndim: int) -> FloatArray:
     return array
 
 
+def _reference(value: Any) -> FloatArray:
+    """A law's ``reference``: a read-only C-contiguous 2-D float64 array as it is (a
+    sampled reference's own `SampledJointReference.table`, shared until the law is
+    called: `CompiledLaw._own_reference`), anything else as the law's own copy."""
+    if (
+        type(value) is np.ndarray
+        and value.ndim == 2
+        and value.dtype == np.float64
+        and value.flags.c_contiguous
+        and not value.flags.writeable
+    ):
+        return value
+    return _writable(value, 2)
+
+
 @attrs.define(eq=False)
 class CompiledLaw:
     """A controller's law as compiled functions and the flat arrays they work on.
@@ -414,7 +411,11 @@ class CompiledLaw:
     ``law`` and ``update`` are ``@compiled_function`` (numba) functions of
     `LAW_SIGNATURE` / `UPDATE_SIGNATURE`; ``params``, ``state``, ``reference`` and
     ``work`` are the controller's own arrays (``state`` is advanced in place, by the
-    compiled loop and by `advance` alike); ``channels`` declares the logged channels in
+    compiled loop and by `advance` alike; a read-only ``reference`` is shared until
+    the law is first called, which then gets its own copy: a study builds a thousand
+    laws, and its batched loop reads their tables once, so each law copying its
+    reference's 1000-row table up front cost 15 % of building the study's scenarios,
+    measured — in page faults mostly); ``channels`` declares the logged channels in
     the order the law writes them (a channel without columns is one scalar).
     ``interpreted_cost`` is what one step of ``law`` and ``update`` costs run as plain
     Python (CPU seconds, for `choose_tier`); None means `LAW_COST` per joint, right for
@@ -442,9 +443,7 @@ class CompiledLaw:
     params: FloatArray = attrs.field(converter=lambda v: _writable(v, 1))
     state: FloatArray = attrs.field(converter=lambda v: _writable(v, 1))
     channels: Mapping[str, ChannelInfo] = attrs.field(factory=dict)
-    reference: FloatArray = attrs.field(
-        factory=lambda: np.zeros((1, 1)), converter=lambda v: _writable(v, 2)
-    )
+    reference: FloatArray = attrs.field(factory=lambda: np.zeros((1, 1)), converter=_reference)
     work: FloatArray = attrs.field(factory=lambda: np.zeros(1), converter=lambda v: _writable(v, 1))
     num_joints: int = attrs.field(kw_only=True)
     interpreted_cost: float | None = attrs.field(default=None, kw_only=True)
@@ -475,6 +474,13 @@ class CompiledLaw:
                 _COMPILED[key] = function
         self._ready = True
 
+    def _own_reference(self) -> None:
+        """A shared (read-only) ``reference`` replaced by the law's own copy: its
+        functions take writable arrays, and a law may write its ``ref``."""
+        if not self.reference.flags.writeable:
+            # Past the converter, which would keep nothing but copy again.
+            object.__setattr__(self, "reference", np.array(self.reference))
+
     def step_cost(self) -> float:
         """CPU seconds of one interpreted step of ``law`` and ``update``."""
         if self.interpreted_cost is not None:
@@ -487,9 +493,11 @@ class CompiledLaw:
         return sum(w for _, _, w, _ in self.layout)
 
     def functions(self) -> tuple[_Function, _Function]:
-        """(law, update) as first-class function values for a compiled loop."""
+        """(law, update) as first-class function values for a compiled loop (which
+        takes the law's arrays: ``reference`` is the law's own from here on)."""
         if not self._ready:
             self._compile()
+        self._own_reference()
         return (
             _function(self.law, _signature("LAW_SIGNATURE")),
             _function(self.update, _signature("UPDATE_SIGNATURE")),
@@ -499,6 +507,7 @@ class CompiledLaw:
         """τ at time ``t`` (a new array) from the read-only state ``q``, ``dq``."""
         if not self._ready:
             self._compile()
+        self._own_reference()
         self.law(
             t, P, q, dq, self.params, self.state, self.reference, self.work, self.tau, self.chan
         )
@@ -508,6 +517,7 @@ class CompiledLaw:
         """One ``update`` of the state."""
         if not self._ready:
             self._compile()
+        self._own_reference()
         self.update(t, dt, P, q, dq, self.params, self.state, self.reference, self.work)
 
     def channel_values(self) -> dict[str, Any]:
@@ -769,6 +779,7 @@ def run_compiled(
         np.array(forces, dtype=np.float64, order="C") if record_force else np.empty((0, 2))
     )
     exceptions: list[BaseException] = []
+    law._own_reference()  # the loop takes the law's arrays (`CompiledLaw.functions`)
     if interpreted:
         loop: Any = lazyjit.python_function(_run_loop)
         law_fn, update_fn, plant_fn = (

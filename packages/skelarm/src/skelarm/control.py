@@ -168,12 +168,55 @@ class _Sampled:
 @attrs.frozen(eq=False)
 class SampledJointReference(_Sampled):
     """A joint reference from samples: ``times`` (K,), ``value`` q_r (K, n), ``rate``
-    q̇_r (K, n), ``accel`` q̈_r (K, n)."""
+    q̇_r (K, n), ``accel`` q̈_r (K, n); all of them as one array: `table`."""
+
+    # `table`, once made: the arrays are read-only, so it never goes stale.
+    _table: FloatArray | None = attrs.field(default=None, init=False, repr=False)
+
+    @classmethod
+    def from_table(cls, table: ArrayLike) -> SampledJointReference:
+        """The reference whose samples are the rows of ``table`` (K, 1 + 3n), each
+        [t, q_r (n), q̇_r (n), q̈_r (n)]: its arrays are views of the (read-only)
+        table, which is its `table` (a builder that writes its results there spares
+        every tracker that follows the reference a copy of them)."""
+        rows = _frozen(table)
+        n = (rows.shape[-1] - 1) // 3
+        if rows.ndim != 2 or rows.shape[1] != 1 + 3 * n:
+            raise ValueError(f"a reference table is (K, 1 + 3n), got shape {rows.shape}")
+        reference = cls(
+            times=rows[:, 0],
+            value=rows[:, 1 : 1 + n],
+            rate=rows[:, 1 + n : 1 + 2 * n],
+            accel=rows[:, 1 + 2 * n :],
+        )
+        object.__setattr__(reference, "_table", rows)
+        return reference
 
     @property
     def q(self) -> FloatArray:
         """The sampled q_r (K, n)."""
         return self.value
+
+    @property
+    def table(self) -> FloatArray:
+        """The samples as one read-only C-contiguous table (K, 1 + 3n), a row
+        [t, q_r (n), q̇_r (n), q̈_r (n)] per sample: what a compiled law samples
+        (`skelarm.compiled.sample_joint_reference`). Made once per reference (the runs
+        of a study that share a reference share it)."""
+        table = self._table
+        if table is None:
+            n = self.value.shape[1]
+            # Filled by columns (one long copy per row of the transpose, not one short
+            # copy per sample as an hstack does), then transposed to rows in one copy.
+            columns = np.empty((1 + 3 * n, self.times.shape[0]))
+            columns[0] = self.times
+            columns[1 : 1 + n] = self.value.T
+            columns[1 + n : 1 + 2 * n] = self.rate.T
+            columns[1 + 2 * n :] = self.accel.T
+            table = np.ascontiguousarray(columns.T)
+            table.flags.writeable = False
+            object.__setattr__(self, "_table", table)
+        return table
 
 
 @attrs.frozen(eq=False)

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from skelarm import ChannelInfo, Controller, JointReference, Skeleton
-from skelarm.compiled import CompiledLaw, joint_reference_rows, no_update
+from skelarm.compiled import CompiledLaw, joint_reference_table, no_update
 from skelarm.config import Gain, Positive, Vec2, expand_gain, structure
 from skelarm.task import Task
 from skelarm_ctrl_classic.laws import (
@@ -157,10 +157,10 @@ class JointTracker(Controller):
             else np.broadcast_to(given, (num_joints,)).copy()
         )
         self._channels = dict(_channels(num_joints))  # its own table of shared (frozen) infos
-        # A sampled reference is the law's table (the law copies the rows into its own);
+        # A sampled reference's table is the law's (the law copies it into its own);
         # any other is sampled in Python per call into a one-row table (then only the
         # Python loop can run it).
-        table = joint_reference_rows(reference)
+        table = joint_reference_table(reference)
         self._sampled = table is not None
         self._compiled = CompiledLaw(
             self.law,

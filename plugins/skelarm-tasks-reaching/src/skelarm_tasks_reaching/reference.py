@@ -380,9 +380,11 @@ def joint_references_along_lines(
     P = np.ascontiguousarray(np.stack([m.packed for m in models]))
     base = np.array([m.base_length for m in models], dtype=np.float64)
     lengths = np.ascontiguousarray(P[:, :, LENGTH])
-    q = np.empty((count, K, n))
-    dq = np.empty((count, K, n))
-    ddq = np.empty((count, K, n))
+    # The results written straight into each reference's table (the rows a tracker's
+    # law samples, `SampledJointReference.table`): a tracker then copies it whole.
+    tables = np.empty((count, K, 1 + 3 * n))
+    tables[:, :, 0] = t
+    q, dq, ddq = (tables[:, :, 1 + j * n : 1 + (j + 1) * n] for j in range(3))
     ok = np.zeros(count, dtype=np.bool_)
     arguments = (
         P, base, lengths, t, s, ds, dds, a, d, start, codes, float(path_tolerance), q, dq, ddq, ok
@@ -402,12 +404,8 @@ def joint_references_along_lines(
     share_out(
         lambda v0, v1: solve(*arguments, v0, v1), [count * w // workers for w in range(workers + 1)]
     )
-    for array in (t, q, dq, ddq):
-        array.flags.writeable = False  # shared by the references (which copy no read-only array)
-    return [
-        SampledJointReference(times=t, value=q[v], rate=dq[v], accel=ddq[v]) if ok[v] else None
-        for v in range(count)
-    ]
+    tables.flags.writeable = False  # the references' own (they copy no read-only array)
+    return [SampledJointReference.from_table(tables[v]) if ok[v] else None for v in range(count)]
 
 
 @lazyjit.kernel
