@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import skelarm
 from skelarm import ConfigError, Registry, load_scenario, run_scenario, scenario_from_config
@@ -318,3 +320,40 @@ def test_unreadable_files_name_the_file(tmp_path: Path, text: str, fragment: str
 def test_a_missing_file_is_a_config_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="file not found"):
         skelarm.load_scenario(tmp_path / "nowhere.toml")
+
+
+class _OtherList(list):  # type: ignore[type-arg]
+    """A list that is not exactly ``list``: parsed by the general path, not the fast one."""
+
+
+class _OtherTuple(tuple):  # type: ignore[type-arg]
+    """Likewise a tuple."""
+
+
+_items = st.one_of(
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.text(max_size=2),
+    st.none(),
+)
+
+
+@given(st.lists(_items, max_size=4), st.booleans())
+def test_the_fast_path_of_a_number_list_parses_as_the_general_one(
+    items: list[Any], as_tuple: bool
+) -> None:
+    from skelarm.config import _finite_list, _vec2
+
+    value: Any = tuple(items) if as_tuple else items
+    for parse in (_finite_list, _vec2):
+        outcomes = []
+        for given_value in (value, (_OtherTuple if as_tuple else _OtherList)(value)):
+            try:
+                outcomes.append(("ok", parse(given_value)))
+            except Exception as exc:  # the same exception, the same message
+                outcomes.append((type(exc).__name__, str(exc)))
+        fast, general = outcomes
+        assert fast == general  # the same floats (none NaN: refused) or the same error
+        if fast[0] == "ok":
+            assert all(type(v) is float for v in fast[1])

@@ -457,11 +457,17 @@ class CompiledLaw:
     _ready: bool = attrs.field(init=False, default=False, on_setattr=attrs.setters.NO_OP)
 
     def __attrs_post_init__(self) -> None:
-        self.layout = _channel_layout(self.channels)
-        width = sum(w for _, _, w, _ in self.layout)
-        self.tau = np.zeros(self.num_joints)
-        self.chan = np.zeros(max(width, 1))
-        self._ready = False
+        # Set past the class's __setattr__, which raises and catches a KeyError for
+        # each field without a setattr hook (a study builds a thousand laws).
+        layout = _channel_layout(self.channels)
+        width = sum(w for _, _, w, _ in layout)
+        for name, value in (
+            ("layout", layout),
+            ("tau", np.zeros(self.num_joints)),
+            ("chan", np.zeros(max(width, 1))),
+            ("_ready", False),
+        ):
+            object.__setattr__(self, name, value)
 
     def _compile(self) -> None:
         # Compile (or load from the cache) for exactly the protocol's signatures, on first

@@ -246,7 +246,20 @@ def _non_negative(value: Any, _: Any = None) -> float:
     return number
 
 
+_NUMBER_TYPES = frozenset({int, float})
+
+
 def _finite_list(value: Any, _: Any = None) -> tuple[float, ...]:
+    # The usual case first, with exact type tests only (a study parses a few lists
+    # per variant; the ABC checks below cost most of such a list's parse): a list or
+    # tuple of finite ints and floats, which the general path accepts as the same.
+    kind = type(value)
+    if (
+        (kind is list or kind is tuple)
+        and _NUMBER_TYPES.issuperset(map(type, value))
+        and all(map(math.isfinite, value))
+    ):
+        return tuple(map(float, value))
     if isinstance(value, str | bytes | Mapping) or not isinstance(value, Sequence):
         raise _ValueProblem(f"must be a list of numbers, got {_describe(value)}")
     bad = [i for i, v in enumerate(value) if isinstance(v, bool) or not isinstance(v, int | float)]
@@ -394,7 +407,7 @@ def expand_gain(
     """A scalar or per-joint gain as an array of shape (n,); a wrong length is a `ConfigError`."""
     array = np.asarray(value, dtype=float)
     if array.ndim == 0:
-        return np.full(n, float(array))
+        return np.array([float(array)] * n)  # as np.full, in a third of its time
     if array.shape != (n,):
         raise ConfigError(
             [Problem(path, f"needs one value or {n} (one per joint), got {array.shape[0]}")]

@@ -136,7 +136,9 @@ class _Sampled:
             raise ValueError(
                 "a sampled reference needs the same number (>= 1) of times and samples"
             )
-        if k > 1 and not np.all(np.diff(self.times) > 0):
+        # t[i + 1] > t[i], as t[i + 1] − t[i] > 0 (no subtraction of floats that
+        # differ gives 0), without the differences' array.
+        if k > 1 and not (self.times[1:] > self.times[:-1]).all():
             raise ValueError("reference sample times must increase")
 
     @property

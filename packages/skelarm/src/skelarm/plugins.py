@@ -32,7 +32,7 @@ import contextlib
 import importlib.metadata
 import os
 import traceback
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -530,16 +530,29 @@ def set_registry(registry: Registry | None) -> None:
     _default = registry
 
 
-@contextlib.contextmanager
-def use_registry(registry: Registry) -> Iterator[Registry]:
-    """Make ``registry`` the default inside a ``with`` block."""
-    global _default
-    previous = _default
-    _default = registry
-    try:
-        yield registry
-    finally:
-        _default = previous
+def use_registry(registry: Registry) -> contextlib.AbstractContextManager[Registry]:
+    """Make ``registry`` the default inside a ``with`` block (which it gives ``as``)."""
+    return _Using(registry)
+
+
+class _Using:
+    """`use_registry`'s context manager: a class, not a generator (a study enters
+    three per variant, and a generator's costs three times as much)."""
+
+    __slots__ = ("previous", "registry")
+
+    def __init__(self, registry: Registry) -> None:
+        self.registry = registry
+        self.previous: Registry | None = None
+
+    def __enter__(self) -> Registry:
+        global _default
+        self.previous, _default = _default, self.registry
+        return self.registry
+
+    def __exit__(self, *exc: object) -> None:
+        global _default
+        _default = self.previous
 
 
 def register_controller(
