@@ -285,13 +285,81 @@ def test_each_checked_scenario_is_what_scenario_from_config_builds(
 
 
 def test_a_bad_shared_table_is_reported_in_every_run(plugins: Registry, study: Any) -> None:
-    s = study(grid={"skeleton.link.1.mass": [-1.0], "controller.kp": [100.0, 200.0]})
+    # Built once by the check's memo, found in every run: one line naming the runs.
+    s = study(grid={"skeleton.link.1.mass": [-1.0], "controller.kp": [100.0, 200.0, 300.0]})
     with pytest.raises(ConfigError) as info:
         s.check(registry=plugins)
-    lines = str(info.value).splitlines()
-    assert len(lines) == 2
-    assert all(line.startswith('s.toml: [grid]."skeleton.link.1.mass" = -1.0') for line in lines)
-    assert "(run 0)" in lines[0] and "(run 1)" in lines[1]
+    assert str(info.value) == (
+        's.toml: [grid]."skeleton.link.1.mass" = -1.0 (runs 0-2): '
+        "[skeleton.link][0].mass must be >= 0, got -1.0"
+    )
+
+
+def test_a_problem_is_blamed_on_the_varied_key_it_is_about(plugins: Registry, study: Any) -> None:
+    # Not on controller.type, which replaces the whole [controller] table.
+    s = study(grid={"controller.type": ["joint_pd", "computed_torque"], "controller.kq": [1.0]})
+    with pytest.raises(ConfigError) as info:
+        s.check(registry=plugins)
+    assert str(info.value) == (
+        's.toml: [grid]."controller.kq" = 1.0 (runs 0, 1): '
+        "[controller] has unknown key 'kq' (valid keys: kp, kd)"
+    )
+
+
+def test_a_controllers_table_mistake_names_that_table(plugins: Registry, study: Any) -> None:
+    s = study(
+        grid={"controller.type": ["joint_pd", "computed_torque"], "controller.kp": [1.0, 2.0]},
+        controllers={"joint_pd": {"kd": "x", "kdd": 1.0}},
+    )
+    with pytest.raises(ConfigError) as info:
+        s.check(registry=plugins)
+    assert str(info.value).splitlines() == [
+        "s.toml: [controllers.joint_pd].kd must be a number, got 'x' (str)",
+        "s.toml: [controllers.joint_pd] has unknown key 'kdd' (valid keys: kp, kd)",
+    ]
+
+
+def test_a_controllers_table_no_run_takes_is_refused(study: Any) -> None:
+    with pytest.raises(ConfigError) as info:
+        study(
+            grid={"controller.type": ["joint_pd"]},
+            controllers={"joint_pd": {}, "computed_torqe": {"kp": -1.0}},
+        )
+    assert str(info.value) == (
+        "s.toml: [controllers.computed_torqe] is for a controller type no run takes "
+        "(the runs take 'joint_pd')"
+    )
+    with pytest.raises(ConfigError, match=r"\[controllers\.joint_pd\] is used only by runs whose"):
+        study(grid={"controller.kp": [1.0]}, controllers={"joint_pd": {"kp": 1.0}})
+    # A random choice's types count.
+    study(
+        random={"samples": 1, "controller.type": {"choice": ["joint_pd", "computed_torque"]}},
+        controllers={"computed_torque": {"kp": 1.0}},
+    )
+
+
+def test_a_base_scenario_mistake_is_named_once_in_its_own_file(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    import tomli_w
+
+    base["skeleton"]["link"][0]["length"] = -1.0
+    (tmp_path / "arm.toml").write_text(tomli_w.dumps(base))
+    (tmp_path / "s.toml").write_text(
+        'scenario = "arm.toml"\n[grid]\n"controller.kp" = [1.0, 2.0]\n'
+    )
+    with pytest.raises(ConfigError) as info:
+        load_study(tmp_path / "s.toml").check(registry=plugins)
+    assert (
+        str(info.value)
+        == f"{tmp_path / 'arm.toml'}: [skeleton.link][0].length must be > 0, got -1.0"
+    )
+    inline = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [1.0, 2.0]}}, source="s.toml"
+    )
+    with pytest.raises(ConfigError) as info:
+        inline.check(registry=plugins)
+    assert str(info.value) == "s.toml: [scenario.skeleton.link][0].length must be > 0, got -1.0"
 
 
 def test_a_clamped_start_pose_warns_for_every_run(plugins: Registry, study: Any) -> None:

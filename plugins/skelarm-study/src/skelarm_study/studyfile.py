@@ -37,6 +37,7 @@ import copy
 import hashlib
 import itertools
 import json
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -79,6 +80,8 @@ class Study:
     repeats: int = 1
     controllers: dict[str, dict[str, Any]] = attrs.field(factory=dict)
     description: str = ""
+    base_source: str | None = None
+    """The base scenario's file (None: inline tables), named by its problems."""
 
     def __len__(self) -> int:
         """Number of runs: variants × repeats."""
@@ -125,45 +128,53 @@ class Study:
         self, run: int, *, registry: Registry | None = None, memo: SectionMemo | None = None
     ) -> Scenario:
         """Run ``run``'s `Scenario`; its problems are a `ConfigError` naming the study file
-        and the varied key that caused them. ``memo`` (shared by the calls for many runs)
+        and the varied key that caused them (or the study's table, or the base scenario
+        file, that holds the mistake). ``memo`` (shared by the calls for many runs)
         builds the tables they share once: the scenario is the same either way."""
+        try:
+            return self._build(run, registry, memo)
+        except _RunProblems as exc:
+            raise ConfigError(_Attribution(self, registry).problems([exc]), self.source) from None
+
+    def _build(self, run: int, registry: Registry | None, memo: SectionMemo | None) -> Scenario:
+        """`scenario`, its problems raised as they are (`_RunProblems`)."""
         try:
             # scenario_from_config copies what it keeps
             config = memo.take_config(self, run) if isinstance(memo, RunMemo) else None
             if config is None:
                 config = self.shared_config(run)
         except KeyPathError as exc:
-            raise ConfigError([self._key_problem(run, exc)], self.source) from None
+            raise _RunProblems(run, key_error=exc) from None
         try:
             return scenario_from_config(
                 config,
-                source=self._run_source(run),
+                source=f"{self.source} (run {run})",
                 base_dir=self.base_dir,
                 registry=registry,
                 memo=memo,
             )
         except ConfigError as exc:
-            raise ConfigError(
-                [self._value_problem(run, problem) for problem in exc.problems], self.source
-            ) from None
+            raise _RunProblems(run, problems=exc.problems) from None
 
     def check(
         self, *, registry: Registry | None = None, memo: SectionMemo | None = None
     ) -> list[Scenario]:
-        """Build every run's scenario; one `ConfigError` listing every problem found.
+        """Build every run's scenario; one `ConfigError` listing every problem found
+        (a problem that many runs share once, with their run numbers).
 
         ``memo``: what was parsed ahead for these runs (`RunMemo`, from
         `skelarm_study.references.prebuild_references`); the scenarios are the same."""
         scenarios: list[Scenario] = []
-        problems: list[Problem] = []
+        failed: list[_RunProblems] = []
         if memo is None:
             memo = RunMemo()  # the variants' untouched tables are built once
         for run in range(len(self)):
             try:
-                scenarios.append(self.scenario(run, registry=registry, memo=memo))
-            except ConfigError as exc:
-                problems += [p for p in exc.problems if p not in problems]
-        if problems:
+                scenarios.append(self._build(run, registry, memo))
+            except _RunProblems as exc:
+                failed.append(exc)
+        if failed:
+            problems = _Attribution(self, registry).problems(failed)
             raise ConfigError(_capped(problems), self.source)
         return scenarios
 
@@ -177,33 +188,6 @@ class Study:
             default=repr,
         )
         return hashlib.sha256(text.encode()).hexdigest()
-
-    # -- error attribution ----------------------------------------------------------------
-    def _run_source(self, run: int) -> str:
-        return f"{self.source} (run {run})"
-
-    def _describe_run(self, run: int) -> str:
-        values = ", ".join(f"{k} = {v!r}" for k, v in self.values(run).items())
-        return f"run {run}" + (f" ({values})" if values else "")
-
-    def _key_problem(self, run: int, exc: KeyPathError) -> Problem:
-        if exc.key in self.origins:
-            return Problem((self.origins[exc.key], _quoted(exc.key)), f"(run {run}): {exc}")
-        return Problem((), f"{self._describe_run(run)}: {exc}")
-
-    def _value_problem(self, run: int, problem: Problem) -> Problem:
-        """Attribute a scenario problem to the varied key whose path it lies on."""
-        for key in self.keys:
-            path = parse_key_path(key)
-            prefix = min(len(path), len(problem.path))
-            if prefix and tuple(problem.path[:prefix]) == tuple(path[:prefix]):
-                value = self.values(run)[key]
-                return Problem(
-                    (self.origins[key], _quoted(key)),
-                    f"= {value!r} (run {run}): {problem if problem.path else problem.message}",
-                )
-        text = str(problem) if problem.path else problem.message
-        return Problem((), f"{self._describe_run(run)}: {text}")
 
 
 class RunMemo(SectionMemo):
@@ -241,6 +225,173 @@ class RunMemo(SectionMemo):
         return self.configs.pop((study, run), None)
 
 
+class _RunProblems(Exception):
+    """What went wrong in one run's build: a key path that does not fit its config, or
+    the scenario's problems (not yet attributed to the study's keys)."""
+
+    def __init__(
+        self,
+        run: int,
+        *,
+        problems: tuple[Problem, ...] = (),
+        key_error: KeyPathError | None = None,
+    ) -> None:
+        super().__init__(run)
+        self.run = run
+        self.problems = problems
+        self.key_error = key_error
+
+
+Blame = tuple[tuple[Any, ...], str, str | None, str | None]
+"""Where a problem is (a key path in the study file), its text before and after the
+run numbers (after: None when it names none) and the file it is in (None: the study's)."""
+
+
+class _Attribution:
+    """Turns the runs' scenario problems into the study file's: each is blamed on the
+    varied key whose path it lies on (the longest such key; for a problem about a
+    table, the key it names), on the ``[controllers.<type>]`` table that holds the bad
+    key, or on the base scenario when the base alone has it (named once, by its file
+    or as ``[scenario…]``); only what none of these explains is told by run and
+    values. A problem that several runs share is one line listing the runs."""
+
+    def __init__(self, study: Study, registry: Registry | None) -> None:
+        self.study = study
+        self.registry = registry
+        self._base: set[tuple[Any, str]] | None = None
+
+    def problems(self, failed: list[_RunProblems]) -> list[Problem]:
+        """The study file's problems for these runs' failures, in the order found."""
+        runs: dict[Blame, list[int]] = {}
+        for failure in failed:
+            for blame in self._blamed(failure):
+                numbers = runs.setdefault(blame, [])
+                if failure.run not in numbers:
+                    numbers.append(failure.run)
+        out = []
+        for (where, before, after, source), numbers in runs.items():
+            text = before if after is None else before + _runs_text(numbers) + after
+            out.append(Problem(where, text, source))
+        return out
+
+    def _blamed(self, failure: _RunProblems) -> list[Blame]:
+        study, run = self.study, failure.run
+        exc = failure.key_error
+        if exc is not None:
+            if exc.key in study.origins:
+                return [((study.origins[exc.key], _quoted(exc.key)), "(", f"): {exc}", None)]
+            return [((), "", f"{self._values(run)}: {exc}", None)]
+        out: list[Blame] = []
+        for problem in failure.problems:
+            text = str(problem) if problem.path else problem.message
+            kind = study.values(run).get("controller.type")
+            key = self._culprit(problem, kind)
+            if key is not None:
+                value = study.values(run)[key]
+                where: tuple[Any, ...] = (study.origins[key], _quoted(key))
+                out.append((where, f"= {value!r} (", f"): {text}", None))
+            elif self._controllers_key(problem, kind) is not None:
+                if len(problem.path) > 1:  # a key of the table
+                    where = ("controllers", kind, *tuple(problem.path)[1:])
+                    out.append((where, problem.message, None, problem.source))
+                else:  # the table: format_path would take its name for a key
+                    out.append(((), f"[controllers.{kind}] {problem.message}", None, None))
+            elif (tuple(problem.path), problem.message) in self._base_problems():
+                out.append(self._base_problem(problem))
+            else:
+                out.append(((), "", f"{self._values(run)}: {text}", None))
+        return out
+
+    def _culprit(self, problem: Problem, kind: Any) -> str | None:
+        """The varied key the problem lies on (None: none, or the run's
+        ``[controllers.<type>]`` table holds the key it is about)."""
+        path = tuple(problem.path)
+        best: tuple[int, str] | None = None
+        for key in self.study.keys:
+            if key == "controller.type":
+                continue
+            segments = parse_key_path(key)
+            if path[: len(segments)] == segments:
+                rank = 2 * len(segments)  # the problem is about the key's value
+            elif segments[: len(path)] == path and _names(problem, segments[len(path)]):
+                rank = 2 * len(path) + 1  # about its table, naming the key
+            else:
+                continue
+            if best is None or rank > best[0]:
+                best = (rank, key)
+        if best is not None:
+            return best[1]
+        if kind is not None and path[:1] == ("controller",):
+            # The run's [controller] table is the varied type's own.
+            return None if self._controllers_key(problem, kind) else "controller.type"
+        # A problem about a table that holds a varied key the problem does not name.
+        for key in self.study.keys:
+            if path and parse_key_path(key)[: len(path)] == path:
+                return key
+        return None
+
+    def _controllers_key(self, problem: Problem, kind: Any) -> str | None:
+        """The key of ``[controllers.<kind>]`` that the problem is about (None: none)."""
+        path = tuple(problem.path)
+        if kind is None or path[:1] != ("controller",):
+            return None
+        table = self.study.controllers.get(kind, {})
+        if len(path) > 1:
+            return str(path[1]) if path[1] in table else None
+        return next((name for name in table if _names(problem, name)), None)
+
+    def _base_problems(self) -> set[tuple[Any, str]]:
+        """The problems of the base scenario alone (built once, only when needed)."""
+        if self._base is None:
+            self._base = set()
+            study = self.study
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # the runs warned already
+                    scenario_from_config(
+                        study.base, base_dir=study.base_dir, registry=self.registry
+                    )
+            except ConfigError as exc:
+                self._base = {(tuple(p.path), p.message) for p in exc.problems}
+        return self._base
+
+    def _base_problem(self, problem: Problem) -> Blame:
+        """A base scenario's problem, named in its file (or under ``[scenario]``)."""
+        if self.study.base_source is not None:
+            return (tuple(problem.path), problem.message, None, self.study.base_source)
+        return (("scenario", *problem.path), problem.message, None, problem.source)
+
+    def _values(self, run: int) -> str:
+        values = ", ".join(f"{k} = {v!r}" for k, v in self.study.values(run).items())
+        return f" ({values})" if values else ""
+
+
+def _names(problem: Problem, segment: Any) -> bool:
+    """Whether a problem about a table names its key ``segment`` (``unknown key 'kp'``)."""
+    return isinstance(segment, str) and f"'{segment}'" in problem.message
+
+
+def _runs_text(runs: list[int]) -> str:
+    """``run 3``, ``runs 0, 2`` or ``runs 0-9, 12`` (at most ten pieces shown)."""
+    ordered = sorted(runs)
+    if len(ordered) == 1:
+        return f"run {ordered[0]}"
+    pieces: list[str] = []
+    start = previous = ordered[0]
+    for number in [*ordered[1:], None]:
+        if number is not None and number == previous + 1:
+            previous = number
+            continue
+        if previous - start > 1:
+            pieces.append(f"{start}-{previous}")
+        else:
+            pieces += [str(n) for n in range(start, previous + 1)]
+        if number is not None:
+            start = previous = number
+    shown = ", ".join(pieces[:10]) + (", …" if len(pieces) > 10 else "")
+    return f"runs {shown}"
+
+
 def _capped(problems: list[Problem]) -> list[Problem]:
     if len(problems) <= MAX_LISTED:
         return problems
@@ -265,7 +416,7 @@ def study_from_config(
     for key in data:
         if key not in TOP_LEVEL:
             problems.append(Problem((key,), f"is not a study key (valid: {', '.join(TOP_LEVEL)})"))
-    base, scenario_dir = _base_scenario(data, base_dir, problems)
+    base, scenario_dir, base_source = _base_scenario(data, base_dir, problems)
     repeats = _whole_number(data.get("repeats", 1), ("repeats",), problems, minimum=1)
     blocks: list[list[dict[str, Any]]] = []
     origins: dict[str, str] = {}
@@ -287,6 +438,7 @@ def study_from_config(
             origins.setdefault(key, name)
         blocks.append(rows)
     controllers = _controller_tables(data.get("controllers", {}), problems)
+    _check_controller_tables_used(data, controllers, "controller.type" in origins, problems)
     if problems:
         raise ConfigError(problems, source)
     variants = tuple(
@@ -304,6 +456,7 @@ def study_from_config(
         repeats=repeats,
         controllers=controllers,
         description=str(data.get("description", "")),
+        base_source=base_source,
     )
     _check_key_paths(study)
     return study
@@ -311,22 +464,24 @@ def study_from_config(
 
 def _base_scenario(
     data: Mapping[str, Any], base_dir: str | Path | None, problems: list[Problem]
-) -> tuple[dict[str, Any], Path | None]:
+) -> tuple[dict[str, Any], Path | None, str | None]:
+    """The base config, the folder its relative paths start from and its file (None:
+    inline)."""
     given = data.get("scenario")
     here = Path(base_dir) if base_dir is not None else None
     if isinstance(given, str):
         path = Path(given) if here is None else here / given
         try:
-            return load_toml(path), path.parent
+            return load_toml(path), path.parent, str(path)
         except ConfigError as exc:
             problems.append(Problem(("scenario",), f"= {given!r}: {exc}"))
-            return {}, None
+            return {}, None, None
     if isinstance(given, Mapping):
-        return copy.deepcopy(dict(given)), here
+        return copy.deepcopy(dict(given)), here, None
     problems.append(
         Problem(("scenario",), "is required: a scenario file name or a [scenario] table")
     )
-    return {}, None
+    return {}, None, None
 
 
 def _whole_number(value: Any, path: tuple[str, ...], problems: list[Problem], minimum: int) -> int:
@@ -428,6 +583,41 @@ def _controller_tables(tables: Any, problems: list[Problem]) -> dict[str, dict[s
         else:
             out[str(kind)] = {k: v for k, v in table.items() if k != "type"}
     return out
+
+
+def _check_controller_tables_used(
+    data: Mapping[str, Any], tables: Mapping[str, Any], varied: bool, problems: list[Problem]
+) -> None:
+    """A ``[controllers.<type>]`` table that no run can take is a mistake (a misspelt
+    type, or a table meant for a varied ``controller.type``): it would never be checked."""
+    if not tables:
+        return
+    if not varied:
+        for kind in tables:
+            problems.append(
+                Problem(
+                    (),
+                    f"[controllers.{kind}] is used only by runs whose controller.type is "
+                    "varied (in [grid], [zip] or [random]), and no run varies it",
+                )
+            )
+        return
+    kinds: list[Any] = []
+    for block in ("grid", "zip"):
+        values = (data.get(block) or {}).get("controller.type")
+        kinds += values if isinstance(values, list) else []
+    spec = (data.get("random") or {}).get("controller.type")
+    if isinstance(spec, Mapping) and isinstance(spec.get("choice"), list):
+        kinds += spec["choice"]
+    for kind in tables:
+        if kind not in kinds:
+            listed = ", ".join(repr(k) for k in dict.fromkeys(kinds) if isinstance(k, str))
+            problems.append(
+                Problem(
+                    (),
+                    f"[controllers.{kind}] is for a controller type no run takes (the runs take {listed})",
+                )
+            )
 
 
 def _check_key_paths(study: Study) -> None:
