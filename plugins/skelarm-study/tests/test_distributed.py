@@ -146,3 +146,44 @@ def test_processes_are_refused_beside_a_cluster_and_below_zero(
         run_study(study, processes=2, workers=2)
     with pytest.raises(ValueError, match=">= 0"):
         run_study(study, processes=-1)
+
+
+def test_save_logs_on_a_cluster_land_where_the_study_runs(
+    plugins: Registry,
+    base: dict[str, Any],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Workers elsewhere (another machine, or only another working directory) write their
+    # logs nowhere the study's user looks: the logs come back with the rows.
+    from dask.distributed import Client, LocalCluster
+
+    from skelarm.recording import StateLog
+    from skelarm.scenario import compare_logs, rerun_differences, rerun_log, run_scenario
+
+    monkeypatch.setenv("SKELARM_LOAD_PLUGINS", PLUGIN_NAMES)
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    monkeypatch.chdir(here)
+    study = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [100.0, 200.0, 300.0]}}, source="s.toml"
+    )
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        client.run(os.chdir, str(there))
+        table = run_study(
+            study, scheduler=cluster.scheduler_address, save_logs="logs", log_runs=[0, 2]
+        )
+    assert list(table["status"]) == ["ok"] * 3
+    assert sorted(p.name for p in (here / "logs").iterdir()) == [
+        "run-000000.sklog.npz",
+        "run-000002.sklog.npz",
+    ]
+    assert list(there.iterdir()) == []
+    for run in (0, 2):
+        kept = StateLog.load(here / "logs" / f"run-{run:06d}.sklog.npz")
+        assert compare_logs(run_scenario(study.scenario(run)), kept) == []
+        assert rerun_differences(kept, rerun_log(kept)) == []

@@ -25,6 +25,7 @@ import logging
 import math
 import multiprocessing
 import os
+import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -37,7 +38,7 @@ from skelarm.scenario import Scenario, resolve_run
 from skelarm_study.batch import offers_law_of
 from skelarm_study.engine import collector_paused, run_chunk
 from skelarm_study.references import prebuild_references, study_registry
-from skelarm_study.store import ResultStore, rows_to_table
+from skelarm_study.store import ResultStore, rows_to_table, write_bytes
 from skelarm_study.studyfile import RunMemo, Study, load_study
 
 __all__ = ["DEFAULT_CHUNK", "chunks", "run_study", "single_processes"]
@@ -270,9 +271,28 @@ def _on_cluster(
     from dask.distributed import as_completed
 
     shared = client.scatter(study, broadcast=True)
-    futures = [client.submit(run_chunk, shared, piece, pure=False, **options) for piece in pieces]
+    save_logs = options["save_logs"]
+    sent = {**options, "save_logs": save_logs is not None}
+    futures = [
+        client.submit(_chunk_and_logs, shared, piece, pure=False, **sent) for piece in pieces
+    ]
     try:
         for future in as_completed(futures):
-            yield future.result()
+            rows, logs = future.result()
+            for name, data in logs.items():
+                write_bytes(Path(save_logs) / name, data)
+            yield rows
     finally:
         client.cancel(futures)
+
+
+def _chunk_and_logs(
+    study: Study, runs: Sequence[int], *, save_logs: bool, **options: Any
+) -> tuple[list[dict[str, Any]], dict[str, bytes]]:
+    """`run_chunk` on a cluster's worker, its logs sent back with its rows (by file
+    name): ``--save-logs DIR`` is a folder where the study was started, which a
+    worker on another machine (or in another working directory) does not see."""
+    with tempfile.TemporaryDirectory(prefix="skelarm-study-logs-") as scratch:
+        rows = run_chunk(study, runs, save_logs=scratch if save_logs else None, **options)
+        logs = {path.name: path.read_bytes() for path in sorted(Path(scratch).iterdir())}
+    return rows, logs

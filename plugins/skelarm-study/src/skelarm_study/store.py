@@ -43,6 +43,7 @@ __all__ = [
     "encode_rows",
     "read_table",
     "rows_to_table",
+    "write_bytes",
     "write_table",
 ]
 
@@ -70,6 +71,13 @@ def _atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
     except BaseException:
         Path(temp).unlink(missing_ok=True)
         raise
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (a temporary file, flushed, then renamed)."""
+    path = Path(path)
+    _atomic_write(path, lambda handle: handle.write(data))
+    return path
 
 
 def write_table(table: pd.DataFrame, path: str | Path) -> Path:
