@@ -233,3 +233,41 @@ def test_a_status_line_too_wide_loses_whole_parts_from_its_end(qtbot):
     shown = fit_status(path, metrics, width)
     assert "…" in shown and shown.startswith("exported") and shown.endswith("npz")
     assert metrics.horizontalAdvance(shown) <= width
+
+
+def test_a_notice_keeps_its_place_when_the_status_line_is_too_wide(qtbot, simulator, tmp_path):
+    # Seen under Xvfb at 1180 px: after an export to a long path, a reset (recording
+    # kept for recovery) or a stop on an absurd state, the bar read "… · ● REC · …":
+    # the notice, the one thing just said, was the part dropped.
+    deep = tmp_path.joinpath(*["a-rather-long-directory-name"] * 6)
+    deep.mkdir(parents=True)
+    simulator.advance(10)
+    written = simulator.export_to(deep / "my-long-named-recording-of-the-reach.sklog.npz")
+    qtbot.wait(10)
+    label = simulator.status_label
+    shown = label.shown()
+    metrics = label.fontMetrics()
+    assert metrics.horizontalAdvance(shown) <= label.contentsRect().width()
+    assert "saved " in shown and shown.endswith(written.name)  # the file's name is there
+    assert shown.startswith("t = ")  # …and the time still leads the line
+    assert str(written) in label.toolTip()
+
+
+def test_fit_status_gives_the_status_parts_up_before_the_notice(qtbot):
+    from PySide6.QtGui import QFont, QFontMetrics
+
+    from skelarm_gui.widgets import fit_status
+
+    metrics = QFontMetrics(QFont())
+    status = "t = 0.010 s · target goal · tip (-1.512, 0.855) m · error 2091.9 mm · ● REC"
+    notice = "stopped at t = 0.010 s: joint 2 spins at 5.75e+04 rad/s"
+    both = f"{status} · {notice}"
+    assert fit_status(status, metrics, metrics.horizontalAdvance(both), notice) == both
+    short = f"t = 0.010 s · target goal · … · {notice}"
+    assert fit_status(status, metrics, metrics.horizontalAdvance(short), notice) == short
+    # Too narrow even for the first part and the whole notice: the notice is elided in
+    # its middle beside the time, both ends kept.
+    width = metrics.horizontalAdvance(f"t = 0.010 s · {notice}") - 40
+    shown = fit_status(status, metrics, width, notice)
+    assert shown.startswith("t = 0.010 s · stopped") and shown.endswith("rad/s")
+    assert "…" in shown and metrics.horizontalAdvance(shown) <= width

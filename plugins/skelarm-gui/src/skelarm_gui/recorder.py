@@ -351,7 +351,7 @@ class TeachRecorderWindow(ViewerWindow):
         self.record_button.setEnabled(rec.state in ("idle", "done"))
         self.stop_button.setEnabled(rec.state in ("armed", "recording"))
         self.save_button.setEnabled(rec.samples > 0 and rec.state != "armed")
-        self.status_label.setText(" · ".join(p for p in (self._state_text(), self.message) if p))
+        self.status_label.set_status(self._state_text(), self.message)
 
     def _state_text(self) -> str:
         rec = self.recorder

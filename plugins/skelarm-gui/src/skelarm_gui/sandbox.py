@@ -133,8 +133,8 @@ class DynamicsSandbox(LiveWindow):
         self.total_label.setText(f"{_joules(ke + pe)} J")
         sk = self.session.skeleton
         q = ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q))
-        notice = f" · {self.message}" if self.message else ""
-        self.status_label.setText(
+        self.status_label.set_status(
             f"t = {self.session.time:.3f} s  ·  q = ({q}) deg  ·  tip ({sk.tip[0]:.3f}, "
-            f"{sk.tip[1]:.3f}) m{notice}"
+            f"{sk.tip[1]:.3f}) m",
+            self.message,
         )

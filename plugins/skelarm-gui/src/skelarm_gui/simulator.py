@@ -328,7 +328,7 @@ class SimulatorWindow(LiveWindow):
         """Status bar: time, target, tip, error, reached; recording state; notices."""
         text = self.session.status().text()
         rec = " · ● REC" if self.session.recording else ""
-        notice = f" · {self.message}" if self.message else ""
-        self.status_label.setText(text + rec + notice)
+        # The notice (saved where, stopped why) keeps its place when the bar is narrow.
+        self.status_label.set_status(text + rec, self.message)
         self.export_button.setEnabled(self.session.has_recording)
         self.video_button.setEnabled(self.session.has_recording)

@@ -9,7 +9,9 @@ and no text can resize a window.
 * `ElidedLabel` — a one-line label for status text: a long text is cut with "…" to
   the space it has (the whole text is its tooltip), and it never asks for more width,
   so a long message (an export to a long path) cannot widen the window. A status line
-  of " · "-separated parts loses whole parts from its end, so no number is cut in two.
+  of " · "-separated parts loses whole parts from its end, so no number is cut in two;
+  a *notice* given with `ElidedLabel.set_status` (what just happened: "saved PATH",
+  "stopped: …") keeps its place, the status parts before it giving way first.
 """
 
 from __future__ import annotations
@@ -32,10 +34,33 @@ __all__ = ["ElidedLabel", "ViewerSpinBox", "fit_status"]
 SEPARATOR = " · "
 
 
-def fit_status(text: str, metrics: QFontMetrics, width: int) -> str:
-    """``text`` cut to ``width`` pixels: the leading " · "-separated parts that fit, then
-    "…"; a single part (or a first part too wide alone) is elided in its middle, which
-    keeps both ends of a file path."""
+def fit_status(text: str, metrics: QFontMetrics, width: int, notice: str = "") -> str:
+    """``text`` (and after it ``notice``) cut to ``width`` pixels.
+
+    Without a notice: the leading " · "-separated parts that fit, then "…"; a single
+    part (or a first part too wide alone) is elided in its middle, which keeps both
+    ends of a file path. A notice is what the user just did or must know (where a file
+    went, why the run stopped): the status parts give way to it first, then it is
+    elided in its middle beside the first part (the time), or alone.
+    """
+    if not notice:
+        return _fit_parts(text, metrics, width)
+    full = text + SEPARATOR + notice if text else notice
+    if metrics.horizontalAdvance(full) <= width:
+        return full
+    parts = text.split(SEPARATOR) if text else []
+    for keep in range(len(parts) - 1, 0, -1):
+        shown = SEPARATOR.join(parts[:keep]) + SEPARATOR + "…" + SEPARATOR + notice
+        if metrics.horizontalAdvance(shown) <= width:
+            return shown
+    head = parts[0] + SEPARATOR if parts else ""
+    room = width - metrics.horizontalAdvance(head)
+    if head and room >= width // 2:
+        return head + metrics.elidedText(notice, Qt.TextElideMode.ElideMiddle, room)
+    return metrics.elidedText(notice, Qt.TextElideMode.ElideMiddle, width)
+
+
+def _fit_parts(text: str, metrics: QFontMetrics, width: int) -> str:
     if metrics.horizontalAdvance(text) <= width:
         return text
     parts = text.split(SEPARATOR)
@@ -112,21 +137,35 @@ class ElidedLabel(QLabel):
 
     def __init__(self, text: str = "", parent: QWidget | None = None) -> None:
         super().__init__(parent)
+        self._status = ""
+        self._notice = ""
         self._full = ""
         self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         self.setText(text)
 
     def setText(self, text: str) -> None:  # Qt API name
-        """Show ``text`` (elided when it does not fit)."""
-        if text == self._full:
+        """Show ``text`` (elided when it does not fit), with no notice."""
+        self.set_status(text)
+
+    def set_status(self, status: str, notice: str = "") -> None:
+        """Show ``status`` then ``notice`` (" · " between): when they do not fit, the
+        notice keeps its place and the status gives way (`fit_status`)."""
+        full = status + SEPARATOR + notice if status and notice else status or notice
+        if (status, notice) == (self._status, self._notice) and full == self._full:
             return
-        self._full = text
-        self.setToolTip(text)
-        super().setText(text)
+        self._status, self._notice, self._full = status, notice, full
+        self.setToolTip(full)
+        super().setText(full)
 
     def text(self) -> str:  # Qt API name
         """The whole text (not the elided one shown)."""
         return self._full
+
+    def shown(self) -> str:
+        """The text as drawn now: elided to the label's width."""
+        return fit_status(
+            self._status, self.fontMetrics(), self.contentsRect().width(), self._notice
+        )
 
     def minimumSizeHint(self) -> QSize:  # Qt API name
         """Any width will do: the text is elided."""
@@ -144,7 +183,7 @@ class ElidedLabel(QLabel):
         try:
             metrics = painter.fontMetrics()
             rect = self.contentsRect()
-            shown = fit_status(self._full, metrics, rect.width())
+            shown = fit_status(self._status, metrics, rect.width(), self._notice)
             painter.drawText(
                 rect, int(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignVCenter), shown
             )
