@@ -59,3 +59,88 @@ def test_a_refused_close_keeps_the_window_and_cancels_the_interrupt(
     assert run_until_closed(app, "skelarm-gui") == 0
     assert window.asked == 2 and not window.isVisible()
     assert capsys.readouterr().err == ""
+
+
+def _second_ctrl_c_when_a_dialog_is_up(app) -> tuple[list[str], QTimer]:
+    """Once a modal dialog is up (the close asking about a recording), send a second
+    SIGINT, as a user pressing Ctrl-C again in the terminal; returns the dialogs'
+    titles seen and the polling timer (stop it after the event loop). If the windows
+    are still open long after that, end the event loop with 99 so a regression fails
+    the test instead of hanging it."""
+    seen: list[str] = []
+    polls_after = [0]
+    poll = QTimer(app)
+
+    def check() -> None:
+        box = app.activeModalWidget()
+        if not seen and box is not None:
+            seen.append(box.windowTitle())
+            os.kill(os.getpid(), signal.SIGINT)
+        elif seen:
+            polls_after[0] += 1
+            if polls_after[0] > 400:
+                poll.stop()
+                app.exit(99)
+
+    poll.timeout.connect(check)
+    poll.start(10)
+    return seen, poll
+
+
+def _simulator_with_a_recording(registry, reach_file):
+    from skelarm import load_scenario
+    from skelarm_gui.simulator import SimulatorWindow
+
+    window = SimulatorWindow(load_scenario(reach_file, registry=registry), autostart=False)
+    window.advance(600)  # 1.2 s recorded, not exported
+    return window
+
+
+def _recorder_with_a_recording(registry, reach_file):
+    import numpy as np
+
+    from skelarm import Skeleton
+    from skelarm_gui.recorder import TeachRecorderWindow
+    from skelarm_gui.recorder_session import TeachRecorder
+
+    arm = Skeleton.from_toml(reach_file)
+    window = TeachRecorderWindow(TeachRecorder(arm, mode="ik"), autostart=False)
+    window.record()
+    window.recorder.grab(arm.tip)
+    window.recorder.drag(arm.tip + np.array([0.0, -0.1]))
+    window.advance(0.5)  # still recording: Ctrl-C must not lose it either
+    return window
+
+
+@pytest.mark.parametrize("opened", [_simulator_with_a_recording, _recorder_with_a_recording])
+def test_a_second_ctrl_c_while_the_close_asks_keeps_the_recording_and_exits_130(
+    qtbot, registry, reach_file, tmp_path, monkeypatch, capsys, opened
+):
+    # Seen under Xvfb: a second Ctrl-C while "save the recording?" was up closed the
+    # dialog as Cancel, the window ran on and the terminal said nothing.
+    from skelarm import StateLog
+    from skelarm_gui.session import recovery_dir
+
+    monkeypatch.undo()  # the real dialogs (conftest answers them otherwise)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    app = ensure_application()
+    window = opened(registry, reach_file)
+    qtbot.addWidget(window)
+    window.show()
+    seen, poll = _second_ctrl_c_when_a_dialog_is_up(app)
+    _interrupt_after(50)
+    code = run_until_closed(app, "skelarm-gui")
+    poll.stop()
+    # A window a regression left open must not ask again when the test closes it.
+    from skelarm_gui.recorder import TeachRecorderWindow
+    from skelarm_gui.simulator import SimulatorWindow
+
+    monkeypatch.setattr(SimulatorWindow, "confirm_close", lambda self: "discard")
+    monkeypatch.setattr(TeachRecorderWindow, "confirm_discard", lambda self: True)
+    assert code == 130
+    assert len(seen) == 1 and not window.isVisible()
+    kept = sorted(recovery_dir().glob("recording-*.sklog.npz"))
+    assert len(kept) == 1 and len(StateLog.load(kept[0])) > 10
+    assert capsys.readouterr().err == (
+        f"skelarm-gui: the unsaved recording is kept in {kept[0]}\nskelarm-gui: interrupted\n"
+    )

@@ -341,3 +341,28 @@ def test_at_640_wide_the_recording_settings_stay_in_the_toolbar(qtbot, open_reco
     assert label.geometry().right() <= window.toolbar.width()
     assert label.toolTip() == label.text()
     assert label.text().startswith(f"{mode} mode") and label.text().endswith(".sklog.npz")
+
+
+@pytest.mark.parametrize("answer", [False, True])
+def test_backspace_or_closing_while_recording_asks_before_discarding(
+    qtbot, open_recorder, arm, answer, monkeypatch
+):
+    # Seen under Xvfb: mid-drag, Backspace or Ctrl+Q threw the recording away unasked
+    # (only a stopped one was "unsaved").
+    window = open_recorder("ik")
+    asked = []
+    monkeypatch.setattr(window, "confirm_discard", lambda: asked.append(True) or answer)
+    window.record()
+    window.recorder.grab(arm.tip)
+    window.recorder.drag(arm.tip + np.array([0.0, -0.2]))
+    window.advance(0.3)
+    samples = window.recorder.samples
+    assert window.recorder.state == "recording" and samples > 5
+    qtbot.keyClick(window.view, Qt.Key.Key_Backspace)
+    assert asked == [True]
+    if not answer:  # kept, stopped: it can still be saved
+        assert window.recorder.state == "done" and window.recorder.samples == samples
+        assert window.save_button.isEnabled()
+        assert not window.close() and window.isVisible() and asked == [True, True]
+    else:
+        assert window.recorder.samples == 0 and window.recorder.state == "idle"

@@ -73,6 +73,7 @@ from skelarm_gui.scene import (
     require_display,
     run_until_closed,
 )
+from skelarm_gui.session import save_for_recovery
 from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
@@ -264,10 +265,18 @@ class TeachRecorderWindow(ViewerWindow):
         self.refresh()
         return path
 
+    def _may_discard(self) -> bool:
+        """Whether the recording may go: one in progress is stopped first (it is then
+        the unsaved one), and an unsaved one goes only once `confirm_discard` agrees."""
+        if self.recorder.state == "recording":
+            self.recorder.stop()
+            self.refresh()
+        return not self.recorder.unsaved or self.confirm_discard()
+
     def reset(self) -> None:
-        """Arm back to the start; an unsaved recording is only discarded once
-        `confirm_discard` agrees."""
-        if self.recorder.unsaved and not self.confirm_discard():
+        """Arm back to the start; a recording (in progress or finished) not saved is
+        only discarded once `confirm_discard` agrees."""
+        if not self._may_discard():
             return
         self.recorder.reset()
         self.message = ""
@@ -364,14 +373,25 @@ class TeachRecorderWindow(ViewerWindow):
         done = f"recorded {rec.recorded_time:.2f} s ({rec.samples} samples)"
         return done if self.message else f"{done} — Save (Ctrl+S) writes {self.output}"
 
+    def keep_unsaved(self) -> Path | None:
+        """The recording not saved yet, saved in the recovery folder
+        (`skelarm_gui.session.recovery_dir`)."""
+        if not self.recorder.unsaved:
+            return None
+        if self.recorder.state == "recording":
+            self.recorder.stop()
+        return save_for_recovery(self.recorder.recorded_log())
+
     def showEvent(self, event: object) -> None:  # Qt API name
         """Focus the arm view so the keys reach the shortcuts."""
         super().showEvent(event)  # type: ignore[arg-type]
         self.view.setFocus()
 
     def closeEvent(self, event: object) -> None:  # Qt API name
-        """Ask before an unsaved recording goes with the window; stop the timer."""
-        if self.recorder.unsaved and not self.confirm_discard():
+        """Ask before a recording not saved (in progress or finished) goes with the
+        window; stop the timer."""
+        # A second Ctrl-C while asking kept the recording and closes regardless.
+        if not self._may_discard() and not self.forced_close:
             event.ignore()  # type: ignore[attr-defined]
             return
         self.timer.stop()

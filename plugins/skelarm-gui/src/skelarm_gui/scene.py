@@ -768,14 +768,33 @@ def run_until_closed(app: QApplication, prog: str) -> int:
 
     Without it Python raises KeyboardInterrupt inside whichever Qt slot runs next: a
     traceback, and the window stays open. A close that the user cancels in the dialog
-    cancels the interrupt too.
+    cancels the interrupt too. A second Ctrl-C while a window asks means "quit now":
+    each window keeps its unsaved recording for recovery (`ViewerWindow.abandon_unsaved`,
+    the path is printed) and closes without an answer.
     """
     interrupted = False
+    closing = False
 
     def close_all() -> None:
-        nonlocal interrupted
-        app.closeAllWindows()  # each window's closeEvent may ask, and may be refused
+        nonlocal interrupted, closing
+        if closing:  # a second Ctrl-C, inside a window's "unsaved recording?" dialog
+            force_close()
+            return
+        closing = True
+        try:
+            app.closeAllWindows()  # each window's closeEvent may ask, and may be refused
+        finally:
+            closing = False
         interrupted = not any(w.isVisible() for w in app.topLevelWidgets())
+
+    def force_close() -> None:
+        for widget in app.topLevelWidgets():
+            abandon = getattr(widget, "abandon_unsaved", None)
+            if callable(abandon) and widget.isVisible():
+                kept = abandon()
+                if kept is not None:
+                    print(f"{prog}: the unsaved recording is kept in {kept}", file=sys.stderr)
+        app.closeAllWindows()  # closes the open dialog: the close it interrupted goes on
 
     def on_sigint(signum: int, frame: Any) -> None:
         QTimer.singleShot(0, close_all)  # in the event loop, not inside whatever ran

@@ -81,6 +81,7 @@ __all__ = [
     "ZeroTorque",
     "interactive_run_extra",
     "recovery_dir",
+    "save_for_recovery",
     "task_overlay",
     "zero_torque_simulation",
 ]
@@ -783,17 +784,23 @@ class ScenarioSession(LiveSession):
         `RECOVERY_KEEP` are kept); returns its path, or None."""
         if self.unsaved_time < minimum:
             return None
-        folder = recovery_dir()
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"recording-{datetime.now(UTC).strftime('%Y%m%d-%H%M%S-%f')}.sklog.npz"
-        written = self.recorded_log().save(path)
-        for old in sorted(folder.glob("recording-*.sklog.npz"))[:-RECOVERY_KEEP]:
-            old.unlink(missing_ok=True)
-        return written
+        return save_for_recovery(self.recorded_log())
 
 
 RECOVERY_KEEP = 5
 """How many dropped recordings `ScenarioSession.keep_for_recovery` keeps."""
+
+
+def save_for_recovery(log: StateLog) -> Path:
+    """Save ``log`` in `recovery_dir` under a new time-stamped name, keeping the newest
+    `RECOVERY_KEEP` there; returns the path written."""
+    folder = recovery_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"recording-{datetime.now(UTC).strftime('%Y%m%d-%H%M%S-%f')}.sklog.npz"
+    written = log.save(path)
+    for old in sorted(folder.glob("recording-*.sklog.npz"))[:-RECOVERY_KEEP]:
+        old.unlink(missing_ok=True)
+    return written
 
 
 def recovery_dir() -> Path:

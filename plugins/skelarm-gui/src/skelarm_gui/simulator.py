@@ -238,10 +238,17 @@ class SimulatorWindow(LiveWindow):
             answer = self.confirm_close()
             if answer == "save":
                 self._export_dialog()
-            if answer == "cancel" or (answer == "save" and self.session.unsaved_time > 0):
+            refused = answer == "cancel" or (answer == "save" and self.session.unsaved_time > 0)
+            # A second Ctrl-C while asking kept the recording and closes regardless.
+            if refused and not self.forced_close:
                 event.ignore()  # type: ignore[attr-defined]
                 return
         super().closeEvent(event)
+
+    def keep_unsaved(self) -> Path | None:
+        """The recording not exported yet (≥ 1 s), saved in the recovery folder."""
+        self.settle()
+        return self.session.keep_for_recovery()
 
     def export_video_to(self, path: str | Path) -> Path:
         """Write the recording as a video (``.mp4`` or ``.gif``); returns the path."""

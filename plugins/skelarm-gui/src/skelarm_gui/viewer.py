@@ -44,6 +44,21 @@ class ViewerWindow(QMainWindow):
     """A main window with an arm view and the shared viewer keys (module docstring)."""
 
     view: ArmView
+    forced_close = False
+    """Set by `abandon_unsaved`: the close in progress goes ahead without asking."""
+
+    # -- a close that must not wait for an answer ----------------------------------
+    def keep_unsaved(self) -> Path | None:
+        """Save a recording the user has not saved yet where it can be recovered;
+        returns its path (None: nothing to keep). Windows that record override this."""
+        return None
+
+    def abandon_unsaved(self) -> Path | None:
+        """A second Ctrl-C while this window asks about an unsaved recording: keep that
+        recording for recovery (`keep_unsaved`) and let the close go ahead without an
+        answer; returns where the recording went."""
+        self.forced_close = True
+        return self.keep_unsaved()
 
     def install_viewer_keys(self) -> None:
         """Bind F, ?, F1, Esc, Ctrl+P, Ctrl+W and Ctrl+Q for this window."""
