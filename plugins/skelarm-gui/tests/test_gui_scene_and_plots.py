@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from PySide6.QtCore import QRectF
@@ -122,3 +124,34 @@ def test_rounding_noise_is_drawn_flat_and_tiny_signals_get_distinct_tick_labels(
     ticks = _ticks(1.695e-6, 1.705e-6, 2e-9)
     labels = [_fmt(v, 2e-9) for v in ticks]
     assert len(ticks) >= 4 and len(set(labels)) == len(labels)
+
+
+@pytest.mark.parametrize("height", [76, 90, 160, 300])
+def test_y_tick_labels_never_print_over_each_other(qtbot, height):
+    # Seen under Xvfb at 640×420: each of the three live plots was ~60 px tall and
+    # still got five labels (0.001 … -0.001) in about 30 px, printed over each other.
+    plot = ChannelPlot(title="joint torque")
+    qtbot.addWidget(plot)
+    plot.resize(190, height)
+    t = np.linspace(0.0, 2.0, 200)
+    plot.set_series("tau", t, np.column_stack([np.zeros_like(t), np.zeros_like(t)]), ("q1", "q2"))
+    plot.grab()  # paint
+    rows = sorted(y for y, _ in plot.painted_y_labels)
+    assert rows  # the axis is still labelled
+    from PySide6.QtGui import QFont, QFontMetricsF
+
+    font = QFont(plot.font())
+    font.setPointSizeF(7.5)  # the plot's tick font
+    line = QFontMetricsF(font).height()
+    gaps = [b - a for a, b in itertools.pairwise(rows)]
+    assert all(gap >= 1.5 * line for gap in gaps), (gaps, line)
+    if height >= 160:
+        assert len(rows) >= 3  # a comfortable plot keeps its usual ticks
+
+
+def test_large_tick_values_read_as_plain_numbers():
+    from skelarm_gui.plots import _fmt
+
+    assert [_fmt(v, 1000.0) for v in (0.0, 1000.0, 2000.0)] == ["0", "1000", "2000"]
+    assert _fmt(30000.0, 10000.0) == "30000"
+    assert _fmt(-4e6, 2e6) == "-4e+06"  # past a million, the exponent is shorter

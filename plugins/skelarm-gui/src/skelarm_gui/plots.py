@@ -115,6 +115,8 @@ class ChannelPlot(QWidget):
         self._cursor: float | None = None
         self._marker: tuple[float, str] | None = None
         self._y_limits: tuple[float, float] | None = None
+        self.painted_y_labels: list[tuple[float, str]] = []
+        """(pixel y, text) of each y tick label drawn by the last `paint`."""
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(160, 64)  # three stacked plots fit a 420 px tall window
 
@@ -262,22 +264,22 @@ class ChannelPlot(QWidget):
         painter.setFont(font)
         metrics = QFontMetricsF(font)
         (x0, x1), (y0, y1) = self.x_range(), self.y_range()
-        y_step = nice_step(y1 - y0, 4)
-        y_ticks = _ticks(y0, y1, y_step)
-        label_width = max(
-            (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
-        )
         legend = self._legend()
         # The legend sits in the header next to the title, never over the data.
         header = self._legend_layout(painter, rect, legend, metrics)
         rows = 1 + max((row for row, _ in header), default=0)
         top = rect.top() + rows * metrics.lineSpacing() + 6
-        plot = QRectF(
-            rect.left() + label_width + 10,
-            top,
-            rect.width() - label_width - 18,
-            rect.bottom() - metrics.height() - 8 - top,
+        height = rect.bottom() - metrics.height() - 8 - top
+        # Only as many y ticks as leave a line of text between their labels: a short
+        # plot (three stacked in a 420 px window) printed five labels over each other.
+        lines = max(1, min(4, int(height / (2.0 * metrics.height()))))
+        y_step = nice_step(y1 - y0, lines)
+        y_ticks = _ticks(y0, y1, y_step)
+        label_width = max(
+            (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
         )
+        plot = QRectF(rect.left() + label_width + 10, top, rect.width() - label_width - 18, height)
+        self.painted_y_labels = []
         if plot.width() < 20 or plot.height() < 20:
             return
 
@@ -295,6 +297,7 @@ class ChannelPlot(QWidget):
             painter.drawLine(QPointF(plot.left(), y), QPointF(plot.right(), y))
             painter.setPen(text)
             label = _fmt(v, y_step)
+            self.painted_y_labels.append((y, label))
             painter.drawText(
                 QPointF(
                     plot.left() - 5 - metrics.horizontalAdvance(label), y + metrics.ascent() / 2 - 1
@@ -413,6 +416,8 @@ def _ticks(lo: float, hi: float, step: float) -> list[float]:
 def _fmt(value: float, step: float) -> str:
     if abs(value) < step * 1e-6:
         value = 0.0
+    if step >= 1000 and abs(value) < 1e6:
+        return f"{value:.0f}"  # "2000" reads better than "2e+03"
     if step >= 1000 or step < 1e-3:
         # Enough significant digits that neighbouring ticks read differently.
         digits = max(2, math.ceil(math.log10(max(abs(value), step) / step - 1e-9)) + 1)
