@@ -155,3 +155,24 @@ def test_large_tick_values_read_as_plain_numbers():
     assert [_fmt(v, 1000.0) for v in (0.0, 1000.0, 2000.0)] == ["0", "1000", "2000"]
     assert _fmt(30000.0, 10000.0) == "30000"
     assert _fmt(-4e6, 2e6) == "-4e+06"  # past a million, the exponent is shorter
+
+
+@pytest.mark.parametrize("angle", np.linspace(0.0, 2 * np.pi, 16, endpoint=False))
+@pytest.mark.parametrize("length", [2.5, 8.0, 40.0])
+def test_a_force_label_clears_the_grabbed_point_and_its_arrow(angle, length):
+    # Seen under Xvfb in the teach recorder: a short spring pull to the left printed
+    # "94.3 N" over the tip it pulled.
+    from skelarm_gui.scene import FORCE_LABEL_CLEARANCE, force_label_box
+
+    tip = np.array([300.0, 200.0])
+    end = tip + length * np.array([np.cos(angle), -np.sin(angle)])
+    box = force_label_box(tip, end, 44.0, 13.0)
+
+    def distance(point: np.ndarray) -> float:  # from the box to a point
+        dx = max(box.left() - point[0], 0.0, point[0] - box.right())
+        dy = max(box.top() - point[1], 0.0, point[1] - box.bottom())
+        return float(np.hypot(dx, dy))
+
+    assert distance(tip) >= FORCE_LABEL_CLEARANCE - 1e-9
+    for s in np.linspace(0.0, 1.0, 50):  # no point of the arrow is under the label
+        assert distance(tip + s * (end - tip)) > 0.0

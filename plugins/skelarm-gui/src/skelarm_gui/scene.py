@@ -51,6 +51,7 @@ from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker, conso
 from skelarm_gui.display import x_display_problem, xcb_problem
 
 __all__ = [
+    "FORCE_LABEL_CLEARANCE",
     "NO_DISPLAY_MESSAGE",
     "DisplayUnavailable",
     "Palette",
@@ -58,6 +59,7 @@ __all__ = [
     "ViewBox",
     "color_of",
     "ensure_application",
+    "force_label_box",
     "hud_box",
     "nice_step",
     "paint_scene",
@@ -591,7 +593,31 @@ def _paint_force(
     font.setBold(True)
     painter.setFont(font)
     painter.setPen(color.darker(120))
-    painter.drawText(QPointF(*(end + direction * 6 + np.array([4.0, 4.0]))), f"{magnitude:.1f} N")
+    text = f"{magnitude:.1f} N"
+    metrics = QFontMetricsF(font)
+    box = force_label_box(tip, end, metrics.horizontalAdvance(text) + 2, metrics.height())
+    painter.drawText(box, int(Qt.AlignmentFlag.AlignCenter), text)
+
+
+FORCE_LABEL_CLEARANCE = 10.0
+"""Pixels between the grabbed point and the nearest edge of a force's label."""
+
+
+def force_label_box(tip: ArrayLike, end: ArrayLike, width: float, height: float) -> QRectF:
+    """Where a force arrow from ``tip`` to ``end`` (pixels) puts its ``width`` ×
+    ``height`` label: beyond the arrow head, on the side the arrow points, never over
+    the arrow nor within `FORCE_LABEL_CLEARANCE` of the grabbed point (a short arrow to
+    the left once printed its label over the tip)."""
+    tip_, end_ = np.asarray(tip, dtype=np.float64), np.asarray(end, dtype=np.float64)
+    vec = end_ - tip_
+    length = float(np.hypot(*vec))
+    direction = vec / length if length > 0 else np.array([1.0, 0.0])
+    # The box's centre is as far along the arrow as the box reaches back (its support
+    # in −direction), plus a gap: its nearest edge clears the head and the tip.
+    reach = abs(direction[0]) * width / 2 + abs(direction[1]) * height / 2
+    gap = max(6.0, FORCE_LABEL_CLEARANCE - length)
+    cx, cy = end_ + direction * (gap + reach)
+    return QRectF(cx - width / 2, cy - height / 2, width, height)
 
 
 def _paint_highlight(painter: QPainter, rect: QRectF, view: ViewBox, point: FloatArray) -> None:
