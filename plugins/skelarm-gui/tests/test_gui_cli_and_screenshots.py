@@ -138,3 +138,37 @@ def test_loading_the_plugin_and_the_cli_does_not_import_qt():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_record_opens_the_teach_recorder_from_the_installed_command(
+    monkeypatch, robot_file, tmp_path, capsys
+):
+    # The recorder was only reachable through the repository's tools/ script:
+    # `skelarm-gui record ROBOT.toml` failed with "unrecognized arguments".
+    from PySide6.QtWidgets import QApplication
+
+    from skelarm_gui import recorder
+
+    opened = []
+
+    def run(app, prog):
+        windows = [w for w in QApplication.topLevelWidgets() if w.isVisible()]
+        opened.extend((prog, w) for w in windows if isinstance(w, recorder.TeachRecorderWindow))
+        for window in windows:
+            window.close()
+        return 0
+
+    monkeypatch.setattr(recorder, "run_until_closed", run)
+    out = tmp_path / "teach.sklog.npz"
+    assert cli.main(["record", str(robot_file), "--mode", "dynamics", "--output", str(out)]) == 0
+    assert len(opened) == 1
+    prog, window = opened[0]
+    assert prog == "skelarm-gui record"
+    assert window.recorder.mode == "dynamics" and window.output == out
+    assert cli.main(["record", str(tmp_path / "missing.toml")]) == 2
+    assert "missing.toml" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["record", "--help"])
+    assert "usage: skelarm-gui record" in capsys.readouterr().out
+    cli.main([])
+    assert "skelarm-gui record ROBOT.toml" in capsys.readouterr().err

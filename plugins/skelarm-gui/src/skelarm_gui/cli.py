@@ -6,6 +6,7 @@
                          [--no-joint-limits] [--show-com] [--speed X] [--no-record]
                          [--save OUT.sklog.npz [--duration S]]        # headless, no window
     skelarm-gui play LOG [player options]       # the log player (skelarm_gui.player)
+    skelarm-gui record ROBOT.toml [recorder options]  # the teach recorder (skelarm_gui.recorder)
     skelarm-gui inspect ROBOT.toml [--initial F] [--pose ...] [--show-com]
     skelarm-gui sandbox ROBOT.toml [--initial F] [--pose ...] [--no-joint-limits] [--show-com] [--speed X]
     skelarm-gui --version                       # this and the kernel's versions, the plugins
@@ -32,11 +33,12 @@ from skelarm.seedcli import (
 
 __all__ = ["main", "simulator_main"]
 
-SUBCOMMANDS = ("play", "inspect", "sandbox")
+SUBCOMMANDS = ("play", "record", "inspect", "sandbox")
 
 USAGE = """\
 usage: skelarm-gui SCENARIO.toml [options]      open the interactive simulator
        skelarm-gui play LOG.sklog.npz [options]  replay a run log (or --export a video)
+       skelarm-gui record ROBOT.toml [options]   teach recorder: drag the tip, save a reference
        skelarm-gui inspect ROBOT.toml            kinematics inspector (sliders, drag-to-IK)
        skelarm-gui sandbox ROBOT.toml            the arm under zero torque, to feel its dynamics
 
@@ -52,6 +54,7 @@ Examples:
   skelarm-gui examples/reach.toml
   skelarm-gui examples/multi_target.toml --paused --speed 0.5
   skelarm-gui play run.sklog.npz --export run.mp4
+  skelarm-gui record examples/robots/two_link.toml --output teach.sklog.npz
 
 In a window, press ? or F1 for the keys and mouse actions."""
 
@@ -131,6 +134,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args and args[0] == "play":
         return _play_main(args[1:])
+    if args and args[0] == "record":
+        from skelarm_gui.recorder import main as recorder_main
+
+        return recorder_main(args[1:], prog="skelarm-gui record")
     if args and args[0] in ("inspect", "sandbox"):
         return _robot_main(args[1:], args[0])
     if args and args[0] == "run":  # ``skelarm-gui run SCENARIO`` reads naturally too
