@@ -169,3 +169,33 @@ def test_a_speed_off_the_menu_is_added_to_it(open_player, reach_log):
     window.play()
     window.advance(0.1)
     assert window.time == pytest.approx(0.075)
+
+
+def test_after_a_target_switch_the_player_shows_the_target_then_active(
+    registry, multi_spring_file, open_player, tmp_path
+):
+    # Seen under Xvfb: a simulator recording switched from target 1 to 2 at 0.5 s
+    # played with target 1 highlighted (and its plan drawn) to the end.
+    from skelarm_gui.simulator import SimulatorWindow
+
+    sim = SimulatorWindow(load_scenario(multi_spring_file, registry=registry), autostart=False)
+    sim.advance(100)
+    sim.retarget(1)  # key 2 at step 100
+    sim.advance(150)
+    sim.retarget(2)  # key 3 at step 250
+    sim.advance(50)
+    log = StateLog.load(sim.export_to(tmp_path / "switched.sklog.npz"))
+    sim.close()
+    window = open_player(log)
+
+    def active_at(frame: int) -> list[bool]:
+        window.seek_frame(frame)
+        return [marker.active for marker in window.view.scene().overlay.targets]
+
+    assert active_at(0) == [True, False, False]
+    assert active_at(99) == [True, False, False]
+    assert active_at(100) == [False, True, False]
+    assert active_at(249) == [False, True, False]
+    assert active_at(len(log) - 1) == [False, False, True]
+    # Scrubbing back shows the first target again.
+    assert active_at(10) == [True, False, False]

@@ -34,7 +34,8 @@ from skelarm import (
     StateLog,
     tip_position,
 )
-from skelarm.overlays import log_overlay
+from skelarm.overlays import log_overlay, switched_overlays
+from skelarm.specs import Overlay
 from skelarm_gui.scene import Scene, ViewBox
 
 __all__ = ["SPEEDS", "LogPlayback", "log_overlay"]
@@ -97,6 +98,12 @@ class LogPlayback:
         self.task, self.overlay, self.overlay_note = log_overlay(
             log, self._skeleton, registry=registry
         )
+        # After a target switch (keys 1..9 in the simulator) the overlay shows the target
+        # then active, not the one the run started with.
+        self._switches = [
+            (float(self.times[frame]), overlay)
+            for frame, overlay in switched_overlays(log, self.task, registry)
+        ]
         peak = 0.0 if self.forces is None else float(np.max(np.hypot(*self.forces.T)))
         # Scale arrows to the run's largest push, so small and large forces both read.
         self.force_scale = _ARROW_FRACTION * self.model.reach / peak if peak > 1e-9 else 0.01
@@ -143,6 +150,15 @@ class LogPlayback:
         return (1.0 - w) * self.q[i] + w * self.q[i + 1]
 
     # -- drawing -------------------------------------------------------------------
+    def overlay_at(self, t: float) -> Overlay:
+        """The task overlay at ``t``: the log's, or that of the last target switch at
+        or before ``t``."""
+        shown = self.overlay
+        for start, overlay in self._switches:
+            if start <= float(t) + _TIME_TOLERANCE:
+                shown = overlay
+        return shown
+
     def skeleton_at(self, t: float) -> Skeleton:
         """The arm posed at time ``t`` (velocity of the frame shown)."""
         dq = self.log["dq"][self.frame_at(t)] if "dq" in self.log else np.zeros(self.q.shape[1])
@@ -192,7 +208,7 @@ class LogPlayback:
         force = self.force_at(t) if show_force else None
         return Scene.from_skeleton(
             skeleton,
-            overlay=self.overlay,
+            overlay=self.overlay_at(t),
             show_com=show_com,
             tip_force=force,
             force_scale=self.force_scale,
