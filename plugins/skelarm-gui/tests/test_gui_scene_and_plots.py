@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from PySide6.QtCore import QRectF
@@ -122,3 +124,55 @@ def test_rounding_noise_is_drawn_flat_and_tiny_signals_get_distinct_tick_labels(
     ticks = _ticks(1.695e-6, 1.705e-6, 2e-9)
     labels = [_fmt(v, 2e-9) for v in ticks]
     assert len(ticks) >= 4 and len(set(labels)) == len(labels)
+
+
+@pytest.mark.parametrize("height", [76, 90, 160, 300])
+def test_y_tick_labels_never_print_over_each_other(qtbot, height):
+    # Seen under Xvfb at 640×420: each of the three live plots was ~60 px tall and
+    # still got five labels (0.001 … -0.001) in about 30 px, printed over each other.
+    plot = ChannelPlot(title="joint torque")
+    qtbot.addWidget(plot)
+    plot.resize(190, height)
+    t = np.linspace(0.0, 2.0, 200)
+    plot.set_series("tau", t, np.column_stack([np.zeros_like(t), np.zeros_like(t)]), ("q1", "q2"))
+    plot.grab()  # paint
+    rows = sorted(y for y, _ in plot.painted_y_labels)
+    assert rows  # the axis is still labelled
+    from PySide6.QtGui import QFont, QFontMetricsF
+
+    font = QFont(plot.font())
+    font.setPointSizeF(7.5)  # the plot's tick font
+    line = QFontMetricsF(font).height()
+    gaps = [b - a for a, b in itertools.pairwise(rows)]
+    assert all(gap >= 1.5 * line for gap in gaps), (gaps, line)
+    if height >= 160:
+        assert len(rows) >= 3  # a comfortable plot keeps its usual ticks
+
+
+def test_large_tick_values_read_as_plain_numbers():
+    from skelarm_gui.plots import _fmt
+
+    assert [_fmt(v, 1000.0) for v in (0.0, 1000.0, 2000.0)] == ["0", "1000", "2000"]
+    assert _fmt(30000.0, 10000.0) == "30000"
+    assert _fmt(-4e6, 2e6) == "-4e+06"  # past a million, the exponent is shorter
+
+
+@pytest.mark.parametrize("angle", np.linspace(0.0, 2 * np.pi, 16, endpoint=False))
+@pytest.mark.parametrize("length", [2.5, 8.0, 40.0])
+def test_a_force_label_clears_the_grabbed_point_and_its_arrow(angle, length):
+    # Seen under Xvfb in the teach recorder: a short spring pull to the left printed
+    # "94.3 N" over the tip it pulled.
+    from skelarm_gui.scene import FORCE_LABEL_CLEARANCE, force_label_box
+
+    tip = np.array([300.0, 200.0])
+    end = tip + length * np.array([np.cos(angle), -np.sin(angle)])
+    box = force_label_box(tip, end, 44.0, 13.0)
+
+    def distance(point: np.ndarray) -> float:  # from the box to a point
+        dx = max(box.left() - point[0], 0.0, point[0] - box.right())
+        dy = max(box.top() - point[1], 0.0, point[1] - box.bottom())
+        return float(np.hypot(dx, dy))
+
+    assert distance(tip) >= FORCE_LABEL_CLEARANCE - 1e-9
+    for s in np.linspace(0.0, 1.0, 50):  # no point of the arrow is under the label
+        assert distance(tip + s * (end - tip)) > 0.0
