@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import struct
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skelarm import Registry
 from skelarm.config import ConfigError
-from skelarm_study import run_study, study_from_config
+from skelarm_study import read_table, run_study, study_from_config
 from skelarm_study.store import CHUNK_SUFFIX, ResultStore, decode_rows, encode_rows
 
 
@@ -92,7 +95,7 @@ def test_any_rows_of_plain_values_read_back_as_written(rows: list[dict[str, Any]
     [
         lambda data: data[:-3],  # a value cut short
         lambda data: b"{" + data,  # not a chunk
-        lambda data: data.replace(b'"version": 1', b'"version": 9'),
+        lambda data: data.replace(b'"version": 2', b'"version": 9'),
         lambda data: data.replace(b'"count": 2', b'"count": 3'),  # a row missing
     ],
 )
@@ -151,3 +154,55 @@ def test_a_resume_refuses_a_damaged_chunk_by_name_and_deleting_it_redoes_its_row
     assert caught.value.source == str(damaged)
     damaged.unlink()  # as the message says
     assert run_study(study, output=output, resume=True).equals(fresh)
+
+
+def test_a_chunk_damaged_after_it_was_written_is_refused() -> None:
+    # A flipped bit in a raw float still parses: the digest at the end catches it.
+    data = bytearray(encode_rows(_rows()[:2]))
+    raw = data.index(struct.pack("<d", 0.1))
+    data[raw] ^= 0x01
+    with pytest.raises(ConfigError, match="SHA-256 does not match"):
+        decode_rows(bytes(data), "out.parts/part-000000-x.rows")
+
+
+def test_a_chunk_of_the_previous_format_without_a_digest_is_read() -> None:
+    rows = _rows()[:2]
+    data = encode_rows(rows)[: -hashlib.sha256().digest_size]
+    old = data.replace(b'"version": 2', b'"version": 1')
+    assert _same(decode_rows(old, "p"), rows)
+
+
+def test_a_chunk_holding_runs_the_study_does_not_have_is_refused(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    study = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [100.0, 200.0]}}, source="s.toml"
+    )
+    output = tmp_path / "r.parquet"
+    store = ResultStore(study, output)
+    store.start(resume=False)
+    store.add([{"run": 7, "status": "ok"}])
+    with pytest.raises(ConfigError, match="it holds run 7, not in this study"):
+        ResultStore(study, output).start(resume=True)
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".csv"])
+def test_read_table_gives_back_the_table_run_study_returned(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path, suffix: str
+) -> None:
+    study = study_from_config(
+        {
+            "scenario": base,
+            "grid": {
+                "controller.type": ["joint_pd", "computed_torque"],
+                "task.target.pos": [[0.55, 1.21], [0.5, 1.0]],
+            },
+        },
+        source="s.toml",
+    )
+    output = tmp_path / f"r{suffix}"
+    table = run_study(study, output=output)
+    again = read_table(output)
+    assert again["task.target.pos"].tolist() == [[0.55, 1.21], [0.5, 1.0]] * 2
+    assert again["controller.type"].tolist() == table["controller.type"].tolist()
+    pd.testing.assert_frame_equal(again, table, check_dtype=False)

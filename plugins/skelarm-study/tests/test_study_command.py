@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -154,3 +158,218 @@ def test_processes_takes_a_count_and_not_beside_a_cluster(cli: Any, example: Pat
     assert result.exit_code == 2 and "expected a whole number >= 0, got '-1'" in result.stderr
     result = cli("study", example, "--processes", "1", "--workers", "2")
     assert result.exit_code == 2 and "not allowed with argument" in result.stderr
+
+
+def test_help_says_what_each_exit_code_means(cli: Any) -> None:
+    result = cli("study", "--help")
+    assert result.exit_code == 0
+    text = result.stdout
+    assert "exit status:" in text
+    for code in ("0 ", "1 ", "2 ", "130"):
+        assert f"\n  {code}" in text
+
+
+def test_resume_without_output_and_log_runs_without_logs_are_refused(
+    cli: Any, example: Path
+) -> None:
+    result = cli("study", example, "--resume")
+    assert result.exit_code == 2
+    assert "--resume needs -o RESULTS" in result.stderr and result.stdout == ""
+    result = cli("study", example, "--log-runs", "1", "--dry-run")
+    assert result.exit_code == 2 and "--log-runs needs --save-logs DIR" in result.stderr
+
+
+def test_a_plot_that_cannot_be_drawn_is_refused_before_the_study_runs(
+    cli: Any, example: Path, tmp_path: Path
+) -> None:
+    output = tmp_path / "r.parquet"
+    # A misspelt metric set: no run is made for it.
+    result = cli("study", example, "-o", output, "--plot", "raech.final_tip_error")
+    assert result.exit_code == 2 and not output.exists()
+    assert "--plot raech.final_tip_error: no such column" in result.stderr
+    assert "reach.…" in result.stderr
+    # Three varied keys: neither a line nor a heatmap.
+    three = example.with_name("three.toml")
+    three.write_text(example.read_text() + '"controller.kd" = [30.0]\n')
+    result = cli("study", three, "-o", output, "--plot", "reach.final_tip_error")
+    assert result.exit_code == 2 and not output.exists()
+    assert "this study varies 3 key(s)" in result.stderr
+    # A metric its set does not compute is known once the runs are done: the table is
+    # kept, the exit code is still a usage error's, not a failed run's.
+    result = cli("study", example, "-o", output, "--plot", "reach.final_tip_eror")
+    assert result.exit_code == 2 and output.exists()
+    assert "the results have no such column; the table is written to" in result.stderr
+
+
+def test_study_progress_counts_runs_and_times_only_the_runs_done_here() -> None:
+    import io
+
+    from skelarm_study.cli import StudyProgress
+
+    now = [0.0]
+    stream = io.StringIO()
+    bar = StudyProgress(stream, delay=1.0, enabled=True, clock=lambda: now[0])
+    now[0] = 5.0  # checking took 5 s; a resume read 2 of 10 runs back
+    bar(2, 10)
+    assert "2/10 runs" in stream.getvalue() and "ETA" not in stream.getvalue()
+    now[0] = 7.0  # 2 runs in 2 s here: 6 left, 6 s
+    bar(4, 10)
+    assert stream.getvalue().endswith("4/10 runs  40%  ETA   6.0 s")
+    bar.close()
+    assert stream.getvalue().endswith("\n")
+    quiet = io.StringIO()
+    early = StudyProgress(quiet, delay=1.0, enabled=True, clock=lambda: 0.5)
+    early(1, 2)  # a study done within the delay draws nothing
+    early.close()
+    assert quiet.getvalue() == ""
+
+
+def _study_command(study: Path, *args: str) -> list[str]:
+    return [sys.executable, "-m", "skelarm.cli", "study", str(study), *args]
+
+
+def _plugins_env() -> dict[str, str]:
+    return {**os.environ, "SKELARM_LOAD_PLUGINS": "tasks_reaching,ctrl_classic,study"}
+
+
+def test_the_bar_is_drawn_on_a_terminal_and_not_into_a_pipe(tmp_path: Path) -> None:
+    import pty
+
+    # Long enough (12 reaches of 10 s, 5000 steps each) that the bar's 1 s delay passes.
+    text = (EXAMPLES / "reach.toml").read_text().replace("duration = 2.0 ", "duration = 10.0 ")
+    (tmp_path / "reach.toml").write_text(text)
+    study = tmp_path / "slow.toml"
+    kps = ", ".join(str(100.0 + i) for i in range(12))
+    study.write_text(f'scenario = "reach.toml"\n[grid]\n"controller.kp" = [{kps}]\n')
+    command = _study_command(study, "--single", "--chunk-size", "1", "--processes", "0")
+    leader, follower = pty.openpty()
+    drawn = bytearray()
+
+    def read() -> None:  # as a terminal shows it, while the study runs
+        while True:
+            try:
+                piece = os.read(leader, 65536)
+            except OSError:  # the terminal's last writer closed it
+                return
+            if not piece:
+                return
+            drawn.extend(piece)
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    try:
+        process = subprocess.run(
+            [*command, "-o", str(tmp_path / "a.parquet")],
+            stdout=subprocess.PIPE,
+            stderr=follower,
+            env=_plugins_env(),
+            check=False,
+        )
+    finally:
+        os.close(follower)
+        reader.join()
+        os.close(leader)
+    assert process.returncode == 0, process.stdout
+    assert b"12/12 runs 100%" in drawn and b"ETA" in drawn, bytes(drawn)
+    piped = subprocess.run(
+        [*command, "-o", str(tmp_path / "b.parquet")],
+        capture_output=True,
+        env=_plugins_env(),
+        check=False,
+    )
+    assert piped.returncode == 0 and piped.stderr == b""
+
+
+def _cmdline(pid: str) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:  # gone already
+        return b""
+
+
+def test_a_killed_worker_process_stops_the_study_saying_how_to_resume(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    text = (EXAMPLES / "reach.toml").read_text()
+    (tmp_path / "reach.toml").write_text(text)
+    study = tmp_path / "s.toml"
+    kps = ", ".join(str(100.0 + i) for i in range(40))
+    study.write_text(f'scenario = "reach.toml"\n[grid]\n"controller.kp" = [{kps}]\n')
+    output = tmp_path / "r.parquet"
+    command = _study_command(
+        study, "-o", str(output), "--single", "--processes", "2", "--chunk-size", "2", "-q"
+    )
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, env=_plugins_env())
+    parts = output.with_name(output.name + ".parts")
+    children = Path(f"/proc/{process.pid}/task/{process.pid}/children")
+    while process.poll() is None:
+        workers = [
+            pid
+            for pid in (children.read_text().split() if children.exists() else [])
+            if b"spawn_main" in _cmdline(pid)  # a pool worker, not the resource tracker
+        ]
+        if workers and len(list(parts.glob("part-*"))) >= 1:
+            os.kill(int(workers[-1]), signal.SIGKILL)
+            break
+        time.sleep(0.01)
+    _, stderr = process.communicate()
+    assert process.returncode == 1, "the study finished before a worker could be killed"
+    message = stderr.decode()
+    assert "skelarm study: a worker process died" in message
+    assert "--processes 2 --chunk-size 2 --single -q --resume`" in message
+    assert "Traceback" not in message
+    assert not output.exists()
+    resumed = subprocess.run([*command, "--resume"], env=_plugins_env(), check=False)
+    assert resumed.returncode == 0
+    assert list(read_table(output)["run"]) == list(range(40))
+
+
+def test_axes_carry_units_and_cells_tell_their_values_apart(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import matplotlib.axes
+    import matplotlib.figure
+
+    labels: list[str] = []
+    texts: list[str] = []
+    for name in ("set_xlabel", "set_ylabel"):
+        real = getattr(matplotlib.axes.Axes, name)
+
+        def spy(self: Any, label: str, *a: Any, _real: Any = real, **kw: Any) -> Any:
+            labels.append(label)
+            return _real(self, label, *a, **kw)
+
+        monkeypatch.setattr(matplotlib.axes.Axes, name, spy)
+    real_text = matplotlib.axes.Axes.text
+
+    def text_spy(self: Any, x: Any, y: Any, s: str, *a: Any, **kw: Any) -> Any:
+        texts.append(s)
+        return real_text(self, x, y, s, *a, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "text", text_spy)
+    bars: list[str] = []
+    real_colorbar = matplotlib.figure.Figure.colorbar
+
+    def colorbar_spy(self: Any, *a: Any, label: str = "", **kw: Any) -> Any:
+        bars.append(label)
+        return real_colorbar(self, *a, label=label, **kw)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "colorbar", colorbar_spy)
+    grid = pd.DataFrame(
+        {
+            "run": [0, 1, 2, 3],
+            "skeleton.link.2.mass": [0.8, 0.8, 1.2, 1.2],
+            "simulator.dt": [0.001, 0.002, 0.001, 0.002],
+            "status": ["ok"] * 4,
+            "reach.time_to_reach": [1.576, 1.578, 1.58, 1.5761],
+        }
+    )
+    plot_study(grid, "reach.time_to_reach", tmp_path / "grid.png")
+    assert labels[:2] == ["simulator.dt (s)", "skeleton.link.2.mass (kg)"]  # then the colorbar's
+    assert bars == ["reach.time_to_reach"]  # a plugin's metric: no unit known
+    assert sorted(texts) == ["1.576", "1.5761", "1.578", "1.58"]
+    labels.clear()
+    line = grid.iloc[:2].drop(columns="skeleton.link.2.mass").assign(**{"final.tip_x": [0.1, 0.2]})
+    plot_study(line, "final.tip_x", tmp_path / "line.png")
+    assert labels == ["simulator.dt (s)", "final.tip_x (m)"]

@@ -59,8 +59,24 @@ def test_key_paths_count_list_positions_from_one(base: dict[str, Any]) -> None:
     assert config["skeleton"]["link"][1]["mass"] == 3.0
     assert config["initial"]["q"] == [10.0, 57.3]
     assert get_value(config, parse_key_path("controller.kd")) == 30.0
-    with pytest.raises(KeyPathError, match="count from 1"):
+    with pytest.raises(
+        KeyPathError, match=r"'skeleton\.link\.0\.mass' list positions count from 1"
+    ):
         parse_key_path("skeleton.link.0.mass")
+
+
+@pytest.mark.parametrize(
+    ("key", "reason"),
+    [
+        ("skeleton.link.0.mass", "list positions count from 1, got 0"),
+        ("controller..kp", "has an empty segment"),
+        ("1.kp", "must start with a section name such as 'controller'"),
+    ],
+)
+def test_a_malformed_key_path_in_a_study_is_named_once(study: Any, key: str, reason: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        study(grid={key: [1.0]})
+    assert str(info.value) == f's.toml: [grid]."{key}" {reason}'
 
 
 def test_a_shared_config_is_the_config_and_leaves_the_base_alone(base: dict[str, Any]) -> None:

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
+import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TextIO
 
 from skelarm.config import ConfigError
 
-__all__ = ["configure", "parse_runs", "run"]
+__all__ = ["StudyProgress", "configure", "parse_runs", "run", "runs_text"]
 
 EXAMPLES = """\
 examples:
@@ -19,6 +23,15 @@ examples:
   skelarm study sweep.toml -o sweep.parquet --scheduler tcp://10.0.0.5:8786
   skelarm study sweep.toml -o sweep.parquet --save-logs logs/ --log-runs 0,10-19
   skelarm study sweep.toml -o sweep.parquet --single --processes 4
+
+exit status:
+  0    every run is ok (the table is written)
+  1    some run diverged or failed: its row's status says how (the table is written);
+       or the study stopped because a worker process died (finished chunks are kept:
+       run the same command with --resume)
+  2    a bad study file or option: nothing ran (a --plot METRIC that is no column of
+       the table is found once the table is written)
+  130  interrupted (Ctrl-C): finished chunks are kept; --resume continues
 
 The study file format and every option: docs/studies.md.
 """
@@ -40,6 +53,20 @@ def parse_runs(text: str) -> frozenset[int]:
             f"expected run numbers such as 0,3,10-19, got {text!r}"
         ) from None
     return frozenset(runs)
+
+
+def runs_text(runs: Iterable[int]) -> str:
+    """Run numbers as `parse_runs` reads them: ``{0, 3, 10, …, 19}`` → ``"0,3,10-19"``."""
+    pieces: list[str] = []
+    ordered = sorted(runs)
+    start = 0
+    for i, run in enumerate(ordered):
+        if i + 1 < len(ordered) and ordered[i + 1] == run + 1:
+            continue
+        first = ordered[start]
+        pieces.append(str(first) if first == run else f"{first}-{run}")
+        start = i + 1
+    return ",".join(pieces)
 
 
 def _whole(text: str, least: int) -> int:
@@ -124,6 +151,68 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
 
 
+class StudyProgress:
+    """The study's progress on a terminal: ``[######........] 120/400 runs  30%  ETA 12 s``.
+
+    Drawn on ``stream`` only when it is a terminal and the study has taken ``delay``
+    seconds (a short study, or output to a pipe or a file, stays clean). The ETA is
+    the time per run of the runs done since the runs started (not the check before,
+    not the rows a ``--resume`` read back), and is shown from the first chunk done.
+    """
+
+    def __init__(
+        self,
+        stream: TextIO,
+        *,
+        delay: float = 1.0,
+        width: int = 30,
+        enabled: bool | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.stream = stream
+        self.delay = delay
+        self.width = width
+        self.enabled = _is_terminal(stream) if enabled is None else enabled
+        self.clock = clock
+        self.created = clock()
+        self._start: tuple[float, int] | None = None
+        self._last = ""
+        self.drawn = False
+
+    def __call__(self, done: int, total: int) -> None:
+        """Report ``done`` of ``total`` runs finished (called as the chunks finish)."""
+        now = self.clock()
+        if self._start is None:
+            self._start = (now, done)  # the runs start: what is done now was done before
+        if not self.enabled or now - self.created < self.delay:
+            return
+        fraction = 1.0 if total <= 0 else min(1.0, done / total)
+        filled = round(self.width * fraction)
+        line = f"[{'#' * filled}{'.' * (self.width - filled)}] {done}/{total} runs {100 * fraction:3.0f}%"
+        started, before = self._start
+        if done > before:
+            line += f"  ETA {(now - started) / (done - before) * (total - done):5.1f} s"
+        if line != self._last:
+            self.stream.write("\r" + line + " " * max(0, len(self._last) - len(line)))
+            self.stream.flush()
+            self._last = line
+            self.drawn = True
+
+    def close(self) -> None:
+        """End the bar's line (if one was drawn)."""
+        if self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.drawn = False
+
+
+def _is_terminal(stream: TextIO) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
 def _plot_path(args: argparse.Namespace) -> Path:
     if args.plot_file is not None:
         return Path(args.plot_file)
@@ -131,15 +220,78 @@ def _plot_path(args: argparse.Namespace) -> Path:
     return stem.with_name(f"{stem.name}.{args.plot}.png")
 
 
+def _check_options(args: argparse.Namespace) -> None:
+    """Options that cannot work together: refused before anything is built or runs."""
+    if args.log_runs is not None and args.save_logs is None:
+        raise ConfigError("--log-runs needs --save-logs DIR")
+    if args.resume and args.output is None:
+        raise ConfigError(
+            "--resume needs -o RESULTS: the output whose finished chunks it continues"
+        )
+    if args.plot is not None:
+        from skelarm_study.plot import check_plot_available
+
+        try:
+            check_plot_available()
+        except ImportError as exc:
+            raise ConfigError(f"--plot: {exc}") from None
+
+
+def _resume_command(args: argparse.Namespace) -> str:
+    """The command that continues this study: the same options, with ``--resume``."""
+    words = ["skelarm", "study", str(args.study), "-o", str(args.output)]
+    for flag, value in (
+        ("--workers", args.workers),
+        ("--scheduler", args.scheduler),
+        ("--processes", args.processes),
+        ("--chunk-size", args.chunk_size),
+        ("--save-logs", args.save_logs),
+        ("--log-runs", None if args.log_runs is None else runs_text(args.log_runs)),
+        ("--plot", args.plot),
+        ("--plot-file", args.plot_file),
+    ):
+        if value is not None:
+            words += [flag, str(value)]
+    words += [flag for flag, on in (("--single", args.single), ("-q", args.quiet)) if on]
+    return shlex.join([*words, "--resume"])
+
+
+def _stopped(args: argparse.Namespace, why: str) -> None:
+    """Say why the study stopped and how it continues (or that nothing was kept)."""
+    if args.output is not None:
+        print(
+            f"{why}: finished chunks are kept; continue with `{_resume_command(args)}`",
+            file=sys.stderr,
+        )
+    else:
+        print(f"{why}: nothing is kept (with -o, finished chunks are)", file=sys.stderr)
+
+
+def _worker_lost(exc: BaseException) -> bool:
+    """Whether ``exc`` says a worker process died (killed, out of memory) mid-study."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, BrokenProcessPool):
+        return True
+    distributed = sys.modules.get("distributed")
+    killed = getattr(distributed, "KilledWorker", None)
+    return isinstance(killed, type) and isinstance(exc, killed)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``skelarm study``; returns the exit code (0 ok, 1 some run failed, 2 bad input)."""
     import pandas as pd
 
-    from skelarm.cli import ProgressBar
     from skelarm_study.execute import run_study
     from skelarm_study.studyfile import load_study, study_rows_preview
 
+    _check_options(args)
     study = load_study(args.study)
+    if args.plot is not None:
+        from skelarm.plugins import get_registry
+        from skelarm_study.plot import check_plot
+
+        check_plot(study, args.plot, get_registry())
     if args.dry_run:
         study.check()
         preview = pd.DataFrame.from_records(study_rows_preview(study))
@@ -147,13 +299,7 @@ def run(args: argparse.Namespace) -> int:
         with pd.option_context("display.max_rows", None, "display.width", 200):
             print(preview.to_string(index=False))
         return 0
-    if args.log_runs is not None and args.save_logs is None:
-        raise ConfigError("--log-runs needs --save-logs DIR")
-    if args.plot is not None:
-        from skelarm_study.plot import check_plot_available
-
-        check_plot_available()
-    bar = None if args.quiet else ProgressBar(sys.stderr)
+    bar = None if args.quiet else StudyProgress(sys.stderr)
     try:
         table = run_study(
             study,
@@ -172,18 +318,27 @@ def run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
         if args.output is not None:
-            print(
-                f"interrupted: finished chunks are kept; continue with "
-                f"`skelarm study {args.study} -o {args.output} --resume`",
-                file=sys.stderr,
-            )
+            _stopped(args, "interrupted")
         raise
+    except Exception as exc:
+        if not _worker_lost(exc):
+            raise
+        if bar is not None:
+            bar.close()
+        _stopped(args, f"skelarm study: a worker process died ({type(exc).__name__}: {exc})")
+        return 1
     if bar is not None:
         bar.close()
     failed = int((table["status"] != "ok").sum())
     if args.plot is not None:
         from skelarm_study.plot import plot_study
 
+        if args.plot not in table.columns:
+            written = f"; the table is written to {args.output}" if args.output else ""
+            raise ConfigError(
+                f"--plot {args.plot}: the results have no such column{written}; "
+                f"its columns: {', '.join(map(str, table.columns))}"
+            )
         plot_study(table, args.plot, _plot_path(args), study=study)
     if not args.quiet:
         if args.output is None:

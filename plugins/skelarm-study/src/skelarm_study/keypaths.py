@@ -33,11 +33,13 @@ Segment = str | int
 class KeyPathError(ValueError):
     """A key path that does not name a value of the config (the message says why).
 
-    ``key`` is the key path text, when known."""
+    ``key`` is the key path text, when known; ``reason`` the message without it (for a
+    caller that names the key itself, as a study file's error does)."""
 
-    def __init__(self, message: str, key: str | None = None) -> None:
+    def __init__(self, message: str, key: str | None = None, *, reason: str | None = None) -> None:
         super().__init__(message)
         self.key = key
+        self.reason = message if reason is None else reason
 
 
 def parse_key_path(text: str) -> tuple[Segment, ...]:
@@ -54,17 +56,21 @@ def _parsed(text: str) -> tuple[Segment, ...]:
     segments: list[Segment] = []
     for part in text.split("."):
         if not part:
-            raise KeyPathError(f"{text!r} has an empty segment")
+            raise _malformed(text, "has an empty segment")
         if part.isdigit():
             index = int(part)
             if index < 1:
-                raise KeyPathError(f"{text!r}: list positions count from 1, got {part}")
+                raise _malformed(text, f"list positions count from 1, got {part}")
             segments.append(index - 1)
         else:
             segments.append(part)
     if not isinstance(segments[0], str):
-        raise KeyPathError(f"{text!r} must start with a section name such as 'controller'")
+        raise _malformed(text, "must start with a section name such as 'controller'")
     return tuple(segments)
+
+
+def _malformed(text: str, reason: str) -> KeyPathError:
+    return KeyPathError(f"{text!r} {reason}", text, reason=reason)
 
 
 def _describe(segments: Sequence[Segment]) -> str:

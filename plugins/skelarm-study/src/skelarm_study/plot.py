@@ -3,11 +3,14 @@
 Needs matplotlib (``pip install skelarm-study[plot]``). Runs that did not finish
 (status other than ``ok``) are left out (a gap in the line, an empty cell); repeats of
 a variant are averaged. Vector values (``task.target.pos``) are categories, labelled
-by their text.
+by their text. Axes are labelled with the column names and, where the kernel defines
+them, their units (``simulator.dt (s)``, ``final.tip_x (m)``); a plugin's metric or
+gain is labelled by its name alone (plugins declare no units).
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, cast
@@ -15,9 +18,32 @@ from typing import Any, cast
 import numpy as np
 import pandas as pd
 
+from skelarm.config import ConfigError
+from skelarm.plugins import Registry
+from skelarm.simulate import base_channels
 from skelarm_study.studyfile import Study
 
-__all__ = ["check_plot_available", "plot_study", "varied_columns"]
+__all__ = ["check_plot", "check_plot_available", "plot_study", "unit_of", "varied_columns"]
+
+_CHANNELS = base_channels(1)
+UNITS = {
+    r"skeleton\.base_length": "m",
+    r"skeleton\.link\.\d+\.(length|com(\.\d+)?)": "m",
+    r"skeleton\.link\.\d+\.mass": "kg",
+    r"skeleton\.link\.\d+\.inertia": "kg·m²",
+    r"initial\.q(\.\d+)?": "deg",
+    r"initial\.dq(\.\d+)?": "deg/s",
+    r"simulator\.dt": "s",
+    r"simulator\.gravity(\.\d+)?": "m/s²",
+    r"task\.duration": "s",
+    r"task\.target(\.pos(\.\d+)?)?": "m",
+    r"task\.target\.tolerance": "m",
+    r"final\.q\d+": _CHANNELS["q"].unit,
+    r"final\.dq\d+": _CHANNELS["dq"].unit,
+    r"final\.tip_[xy]": _CHANNELS["tip"].unit,
+}
+"""The units of the kernel's config keys (as docs/scenario.md gives them; angles in a
+file are degrees) and of the final-state columns (the log channels' units)."""
 
 
 def check_plot_available() -> None:
@@ -26,6 +52,52 @@ def check_plot_available() -> None:
         import matplotlib  # noqa: F401
     except ImportError:
         raise ImportError("plots need matplotlib: pip install 'skelarm-study[plot]'") from None
+
+
+def unit_of(column: str) -> str:
+    """The unit of a results column ("" when the kernel does not define one)."""
+    for pattern, unit in UNITS.items():
+        if re.fullmatch(pattern, column):
+            return unit
+    return ""
+
+
+def _axis_label(column: str) -> str:
+    unit = unit_of(column)
+    return f"{column} ({unit})" if unit else column
+
+
+def check_plot(study: Study, metric: str, registry: Registry) -> None:
+    """Refuse, before a study runs, a ``--plot`` it cannot draw: a study that is not a
+    1-D sweep or a 2-D grid, or a column that is no metric set's, key path or final
+    state (a metric's own name is known only once the runs computed it)."""
+    count = len(study.keys)
+    if count not in (1, 2):
+        raise ConfigError(
+            f"--plot {metric}: a plot shows a 1-D sweep or a 2-D grid; "
+            f"this study varies {count} key(s)",
+            study.source,
+        )
+    group = metric.partition(".")[0]
+    if metric in study.keys or re.fullmatch(r"final\.(q\d+|dq\d+|tip_[xy])", metric):
+        return
+    if "." in metric and group in registry.metrics:
+        return
+    sets = ", ".join(f"{name}.…" for name in sorted(registry.metrics))
+    raise ConfigError(
+        f"--plot {metric}: no such column; a metric column is named SET.METRIC as "
+        f"`skelarm run` prints it (the metric sets: {sets}), or final.q1, final.tip_x, …",
+        study.source,
+    )
+
+
+def _cell_labels(values: np.ndarray) -> int:
+    """Significant digits that tell the heatmap's distinct values apart (3 to 8)."""
+    finite = np.unique(values[np.isfinite(values)])
+    for digits in range(3, 9):
+        if len({f"{v:.{digits}g}" for v in finite}) == len(finite):
+            return digits
+    return 8
 
 
 def varied_columns(table: pd.DataFrame, study: Study | None = None) -> list[str]:
@@ -83,8 +155,8 @@ def plot_study(
         ax.plot(x, y, marker="o")
         if not numeric:
             ax.set_xticks(x, levels, rotation=30, ha="right")
-        ax.set_xlabel(keys[0])
-        ax.set_ylabel(metric)
+        ax.set_xlabel(_axis_label(keys[0]))
+        ax.set_ylabel(_axis_label(metric))
         ax.grid(True, alpha=0.3)
     else:
         rows, cols = _levels(list(table[keys[0]])), _levels(list(table[keys[1]]))
@@ -95,17 +167,19 @@ def plot_study(
         image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right")
         ax.set_yticks(range(len(rows)), rows)
-        ax.set_xlabel(keys[1])
-        ax.set_ylabel(keys[0])
-        fig.colorbar(image, ax=ax, label=metric)
+        ax.set_xlabel(_axis_label(keys[1]))
+        ax.set_ylabel(_axis_label(keys[0]))
+        fig.colorbar(image, ax=ax, label=_axis_label(metric))
         if grid.size <= 100:
             finite = grid[np.isfinite(grid)]
             middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
+            digits = _cell_labels(grid)
             for i in range(len(rows)):
                 for j in range(len(cols)):
                     if np.isfinite(grid[i, j]):
                         colour = "black" if grid[i, j] > middle else "white"
-                        ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color=colour)
+                        text = f"{grid[i, j]:.{digits}g}"
+                        ax.text(j, i, text, ha="center", va="center", color=colour)
     title = study.source if study is not None else table.attrs.get("study", "study")
     ax.set_title(f"{metric}\n{Path(str(title)).name}", fontsize=10)
     fig.tight_layout()

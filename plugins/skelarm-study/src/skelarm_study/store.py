@@ -13,12 +13,16 @@ are all floats (or all ints, or all lists of as many floats) as the raw float64
 (int64) values, any other as JSON. The rows read back are the rows written, value
 for value and key order included (floats bit for bit, NaN too), at a fraction of
 the cost of writing each float's digits: a chunk is written on the study's own
-thread between its runs. Chunks written as JSON (``part-*.json``, by earlier
-versions) are read as well; a chunk file that is neither is refused, by name.
+thread between its runs. The file ends with the SHA-256 of everything before it, so a
+chunk damaged after it was written (a flipped bit in a raw value, which would still
+parse) is refused, as is one cut short or holding runs the study does not have.
+Chunks of earlier versions (``part-*.json``, and ``.rows`` without the digest) are
+read as well; a chunk file that is none of these is refused, by name.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -93,9 +97,36 @@ def write_table(table: pd.DataFrame, path: str | Path) -> Path:
 
 
 def read_table(path: str | Path) -> pd.DataFrame:
-    """Read a results table written by `write_table`."""
+    """Read a results table written by `write_table`: the table it was, a vector value
+    (``task.target.pos``) a list again (CSV holds it as text, Parquet as an array)."""
     path = Path(path)
-    return pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    if path.suffix == ".parquet":
+        table = pd.read_parquet(path)
+        for name in _other_columns(table):
+            column = table[name]
+            if any(isinstance(v, np.ndarray) for v in column):
+                table[name] = [_listed(v) for v in column]
+        return table
+    table = pd.read_csv(path)
+    for name in _other_columns(table):
+        texts = [v for v in table[name] if isinstance(v, str)]
+        if not texts or len(texts) != table[name].notna().sum():
+            continue
+        if all(v.startswith("[") and v.endswith("]") for v in texts):
+            try:
+                table[name] = [json.loads(v) if isinstance(v, str) else v for v in table[name]]
+            except ValueError:
+                continue  # text that only looks like a list
+    return table
+
+
+def _other_columns(table: pd.DataFrame) -> list[str]:
+    """The columns that are neither numbers, bools nor times (text, lists, mixed)."""
+    return [name for name in table.columns if table[name].dtype.kind not in "biufcmM"]
+
+
+def _listed(value: Any) -> Any:
+    return [_listed(v) for v in value] if isinstance(value, np.ndarray) else value
 
 
 class ResultStore:
@@ -149,6 +180,8 @@ class ResultStore:
             if part.suffix not in (".json", CHUNK_SUFFIX):
                 continue  # not a chunk (a temporary file is named ".part-…")
             for run, row in _chunk_rows(part):
+                if not 0 <= run < len(self.study):
+                    raise _unreadable(part, ValueError(f"it holds run {run}, not in this study"))
                 rows.setdefault(run, row)
         return rows
 
@@ -172,8 +205,10 @@ class ResultStore:
 # --------------------------------------------------------------------------------------
 CHUNK_SUFFIX = ".rows"
 CHUNK_MAGIC = b"skelarm-study-rows\n"
-CHUNK_VERSION = 1
+CHUNK_VERSION = 2
+"""2: the SHA-256 of the file at its end; 1 (read too): without it."""
 _LENGTH = struct.Struct("<Q")
+_DIGEST = hashlib.sha256().digest_size
 
 
 def _kind(values: list[Any]) -> str:
@@ -196,7 +231,8 @@ def _kind(values: list[Any]) -> str:
 
 def encode_rows(rows: list[dict[str, Any]]) -> bytes:
     """A chunk file's bytes for ``rows`` (see the module docstring): the magic line,
-    the length of a JSON header, the header, then the numeric columns' raw values."""
+    the length of a JSON header, the header, the numeric columns' raw values, then
+    the SHA-256 of all that."""
     layouts: dict[tuple[str, ...], list[int]] = {}
     for index, row in enumerate(rows):
         layouts.setdefault(tuple(row), []).append(index)
@@ -219,7 +255,8 @@ def encode_rows(rows: list[dict[str, Any]]) -> bytes:
     header = json.dumps(
         {"version": CHUNK_VERSION, "count": len(rows), "blocks": blocks}, allow_nan=True
     ).encode()
-    return b"".join([CHUNK_MAGIC, _LENGTH.pack(len(header)), header, *blobs])
+    data = b"".join([CHUNK_MAGIC, _LENGTH.pack(len(header)), header, *blobs])
+    return data + hashlib.sha256(data).digest()
 
 
 def decode_rows(data: bytes, path: str | Path) -> list[dict[str, Any]]:
@@ -231,9 +268,15 @@ def decode_rows(data: bytes, path: str | Path) -> list[dict[str, Any]]:
         start = len(CHUNK_MAGIC) + _LENGTH.size
         (length,) = _LENGTH.unpack_from(data, len(CHUNK_MAGIC))
         header = json.loads(data[start : start + length])
-        if header.get("version") != CHUNK_VERSION:
-            raise ValueError(f"it is of format {header.get('version')!r}, not {CHUNK_VERSION}")
-        body = memoryview(data)[start + length :]
+        version = header.get("version")
+        if version not in (1, CHUNK_VERSION):
+            raise ValueError(f"it is of format {version!r}, not {CHUNK_VERSION}")
+        end = len(data)
+        if version == CHUNK_VERSION:
+            end -= _DIGEST
+            if end < start + length or hashlib.sha256(data[:end]).digest() != data[end:]:
+                raise ValueError("its SHA-256 does not match its content: it was damaged")
+        body = memoryview(data)[start + length : end]
         rows: list[dict[str, Any] | None] = [None] * int(header["count"])
         for block in header["blocks"]:
             members = block["rows"]

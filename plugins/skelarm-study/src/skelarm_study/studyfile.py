@@ -634,7 +634,7 @@ def _check_key_paths(study: Study) -> None:
                 continue  # the table depends on the varied type: checked per run
             set_value(probe, path, None)
         except KeyPathError as exc:
-            problems.append(Problem(where, str(exc)))
+            problems.append(Problem(where, exc.reason))  # the key is named by `where`
     if problems:
         raise ConfigError(problems, study.source)
 
