@@ -6,7 +6,6 @@ import os
 import shutil
 import subprocess
 import sys
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +14,7 @@ import pytest
 
 from skelarm.testing import RegistryFactory
 from skelarm_study import read_table
+from skelarm_study.cli import StudyProgress
 from skelarm_study.plot import plot_study
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
@@ -204,8 +204,6 @@ def test_a_plot_that_cannot_be_drawn_is_refused_before_the_study_runs(
 def test_study_progress_counts_runs_and_times_only_the_runs_done_here() -> None:
     import io
 
-    from skelarm_study.cli import StudyProgress
-
     now = [0.0]
     stream = io.StringIO()
     bar = StudyProgress(stream, delay=1.0, enabled=True, clock=lambda: now[0])
@@ -232,52 +230,44 @@ def _plugins_env() -> dict[str, str]:
     return {**os.environ, "SKELARM_LOAD_PLUGINS": "tasks_reaching,ctrl_classic,study"}
 
 
-def test_the_bar_is_drawn_on_a_terminal_and_not_into_a_pipe(tmp_path: Path) -> None:
+def test_the_bar_is_drawn_on_a_terminal_and_not_into_a_pipe(
+    cli: Any, example: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import functools
     import pty
 
-    # Long enough (12 reaches of 10 s, 5000 steps each) that the bar's 1 s delay passes.
-    text = (EXAMPLES / "reach.toml").read_text().replace("duration = 2.0 ", "duration = 10.0 ")
-    (tmp_path / "reach.toml").write_text(text)
-    study = tmp_path / "slow.toml"
-    kps = ", ".join(str(100.0 + i) for i in range(12))
-    study.write_text(f'scenario = "reach.toml"\n[grid]\n"controller.kp" = [{kps}]\n')
-    command = _study_command(study, "--single", "--chunk-size", "1", "--processes", "0")
+    from skelarm.cli import main
+    from skelarm_study import cli as study_cli
+
+    # No 1 s delay (a study of this size may take less): what is tested is the device.
+    monkeypatch.setattr(study_cli, "StudyProgress", functools.partial(StudyProgress, delay=0.0))
+    command = ["study", str(example), "--chunk-size", "1"]
     leader, follower = pty.openpty()
-    drawn = bytearray()
+    with os.fdopen(follower, "w") as terminal:
+        monkeypatch.setattr(sys, "stderr", terminal)
+        assert main([*command, "-o", str(tmp_path / "a.parquet")]) == 0
+    drawn = _drain(leader)
+    assert "4/4 runs 100%" in drawn and "ETA" in drawn, drawn
+    reading, writing = os.pipe()
+    with os.fdopen(writing, "w") as pipe:
+        monkeypatch.setattr(sys, "stderr", pipe)
+        assert main([*command, "-o", str(tmp_path / "b.parquet")]) == 0
+    assert _drain(reading) == ""
 
-    def read() -> None:  # as a terminal shows it, while the study runs
-        while True:
-            try:
-                piece = os.read(leader, 65536)
-            except OSError:  # the terminal's last writer closed it
-                return
-            if not piece:
-                return
-            drawn.extend(piece)
 
-    reader = threading.Thread(target=read)
-    reader.start()
-    try:
-        process = subprocess.run(
-            [*command, "-o", str(tmp_path / "a.parquet")],
-            stdout=subprocess.PIPE,
-            stderr=follower,
-            env=_plugins_env(),
-            check=False,
-        )
-    finally:
-        os.close(follower)
-        reader.join()
-        os.close(leader)
-    assert process.returncode == 0, process.stdout
-    assert b"12/12 runs 100%" in drawn and b"ETA" in drawn, bytes(drawn)
-    piped = subprocess.run(
-        [*command, "-o", str(tmp_path / "b.parquet")],
-        capture_output=True,
-        env=_plugins_env(),
-        check=False,
-    )
-    assert piped.returncode == 0 and piped.stderr == b""
+def _drain(fd: int) -> str:
+    """What was written to a pty's or pipe's other end, its writer closed."""
+    data = b""
+    while True:
+        try:
+            piece = os.read(fd, 65536)
+        except OSError:  # a pty whose follower is closed
+            break
+        if not piece:
+            break
+        data += piece
+    os.close(fd)
+    return data.decode()
 
 
 def _cmdline(pid: str) -> bytes:
