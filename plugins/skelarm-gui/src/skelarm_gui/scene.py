@@ -51,6 +51,7 @@ from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker, conso
 from skelarm_gui.display import x_display_problem, xcb_problem
 
 __all__ = [
+    "FORCE_LABEL_CLEARANCE",
     "NO_DISPLAY_MESSAGE",
     "DisplayUnavailable",
     "Palette",
@@ -58,6 +59,7 @@ __all__ = [
     "ViewBox",
     "color_of",
     "ensure_application",
+    "force_label_box",
     "hud_box",
     "nice_step",
     "paint_scene",
@@ -591,7 +593,31 @@ def _paint_force(
     font.setBold(True)
     painter.setFont(font)
     painter.setPen(color.darker(120))
-    painter.drawText(QPointF(*(end + direction * 6 + np.array([4.0, 4.0]))), f"{magnitude:.1f} N")
+    text = f"{magnitude:.1f} N"
+    metrics = QFontMetricsF(font)
+    box = force_label_box(tip, end, metrics.horizontalAdvance(text) + 2, metrics.height())
+    painter.drawText(box, int(Qt.AlignmentFlag.AlignCenter), text)
+
+
+FORCE_LABEL_CLEARANCE = 10.0
+"""Pixels between the grabbed point and the nearest edge of a force's label."""
+
+
+def force_label_box(tip: ArrayLike, end: ArrayLike, width: float, height: float) -> QRectF:
+    """Where a force arrow from ``tip`` to ``end`` (pixels) puts its ``width`` ×
+    ``height`` label: beyond the arrow head, on the side the arrow points, never over
+    the arrow nor within `FORCE_LABEL_CLEARANCE` of the grabbed point (a short arrow to
+    the left once printed its label over the tip)."""
+    tip_, end_ = np.asarray(tip, dtype=np.float64), np.asarray(end, dtype=np.float64)
+    vec = end_ - tip_
+    length = float(np.hypot(*vec))
+    direction = vec / length if length > 0 else np.array([1.0, 0.0])
+    # The box's centre is as far along the arrow as the box reaches back (its support
+    # in −direction), plus a gap: its nearest edge clears the head and the tip.
+    reach = abs(direction[0]) * width / 2 + abs(direction[1]) * height / 2
+    gap = max(6.0, FORCE_LABEL_CLEARANCE - length)
+    cx, cy = end_ + direction * (gap + reach)
+    return QRectF(cx - width / 2, cy - height / 2, width, height)
 
 
 def _paint_highlight(painter: QPainter, rect: QRectF, view: ViewBox, point: FloatArray) -> None:
@@ -768,14 +794,33 @@ def run_until_closed(app: QApplication, prog: str) -> int:
 
     Without it Python raises KeyboardInterrupt inside whichever Qt slot runs next: a
     traceback, and the window stays open. A close that the user cancels in the dialog
-    cancels the interrupt too.
+    cancels the interrupt too. A second Ctrl-C while a window asks means "quit now":
+    each window keeps its unsaved recording for recovery (`ViewerWindow.abandon_unsaved`,
+    the path is printed) and closes without an answer.
     """
     interrupted = False
+    closing = False
 
     def close_all() -> None:
-        nonlocal interrupted
-        app.closeAllWindows()  # each window's closeEvent may ask, and may be refused
+        nonlocal interrupted, closing
+        if closing:  # a second Ctrl-C, inside a window's "unsaved recording?" dialog
+            force_close()
+            return
+        closing = True
+        try:
+            app.closeAllWindows()  # each window's closeEvent may ask, and may be refused
+        finally:
+            closing = False
         interrupted = not any(w.isVisible() for w in app.topLevelWidgets())
+
+    def force_close() -> None:
+        for widget in app.topLevelWidgets():
+            abandon = getattr(widget, "abandon_unsaved", None)
+            if callable(abandon) and widget.isVisible():
+                kept = abandon()
+                if kept is not None:
+                    print(f"{prog}: the unsaved recording is kept in {kept}", file=sys.stderr)
+        app.closeAllWindows()  # closes the open dialog: the close it interrupted goes on
 
     def on_sigint(signum: int, frame: Any) -> None:
         QTimer.singleShot(0, close_all)  # in the event loop, not inside whatever ran
