@@ -37,6 +37,7 @@ import copy
 import hashlib
 import itertools
 import json
+import operator
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -207,7 +208,9 @@ class RunMemo(SectionMemo):
         # stay as they are while the study builds: each table's content is read once.
         ids = tuple(map(id, tables))
         known = self._keys.get(ids)
-        if known is not None and all(a is b for a, b in zip(known[0], tables, strict=True)):
+        # Equal ids: as many tables. Compared by identity in C (map, not a generator:
+        # four lookups per run).
+        if known is not None and all(map(operator.is_, known[0], tables)):
             return known[1]
         key = super()._key(*tables)
         self._keys[ids] = (tables, key)  # holds the tables: their ids stay theirs
