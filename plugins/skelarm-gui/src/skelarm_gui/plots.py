@@ -270,9 +270,9 @@ class ChannelPlot(QWidget):
         rows = 1 + max((row for row, _ in header), default=0)
         top = rect.top() + rows * metrics.lineSpacing() + 6
         height = rect.bottom() - metrics.height() - 8 - top
-        # Only as many y ticks as leave a line of text between their labels: a short
+        # Only as many y ticks as leave half a line between their labels: a short
         # plot (three stacked in a 420 px window) printed five labels over each other.
-        lines = max(1, min(4, int(height / (2.0 * metrics.height()))))
+        lines = max(1, min(4, int(height / (1.6 * metrics.height()))))
         y_step = nice_step(y1 - y0, lines)
         y_ticks = _ticks(y0, y1, y_step)
         label_width = max(
