@@ -80,12 +80,19 @@ def test_help_overlay_lists_the_keys_and_esc_hides_it(qtbot, open_simulator, mul
     qtbot.keyClick(window.view, Qt.Key.Key_F1)
     assert window.view.help_shown
     text = "\n".join(window.help_lines())
-    for key in ("Space", "Backspace", "wheel", "right / middle drag", "F5", "1 … 9", "Ctrl+P"):
+    for key in ("Space", "Backspace", "wheel", "right / middle drag", "F5", "1 … 3", "Ctrl+P"):
         assert key in text
     image = window.view.grab().toImage()
     assert image.pixelColor(window.view.width() // 2, window.view.height() // 2).alpha() == 255
     qtbot.keyClick(window.view, Qt.Key.Key_Escape)
     assert not window.view.help_shown
+
+
+def test_the_help_lists_number_keys_only_for_a_task_with_targets(qtbot, open_simulator, reach_file):
+    # Seen under Xvfb: the single-target reach's help offered "1 … 9 make that target
+    # active", keys that only answer "this task has no target list".
+    text = "\n".join(open_simulator(reach_file).help_lines())
+    assert "make that target active" not in text and "F5" in text
 
 
 def test_ctrl_p_saves_a_screenshot_and_ctrl_w_closes(
@@ -154,6 +161,17 @@ def test_the_task_end_is_marked_and_a_looped_periodic_task_reruns_bit_for_bit(
     speed = np.hypot(*np.diff(log["tip"], axis=0).T) / log.time[1]
     assert speed[steps + 5] > 0.5 * speed[steps - 5]
     assert compare_logs(log, rerun_log(log, registry=installed)) == []
+
+
+def test_the_loop_box_stands_apart_from_the_video_button(qtbot, open_simulator):
+    # Seen under Xvfb: "Video…☐ loop", the box's tick touching the button.
+    from PySide6.QtCore import QPoint
+
+    window = open_simulator(EXAMPLES / "ellipse.toml", Registry.from_entry_points())
+    qtbot.wait(10)
+    button_end = window.video_button.mapTo(window, QPoint(window.video_button.width(), 0)).x()
+    box_start = window.loop_box.mapTo(window, QPoint(0, 0)).x()
+    assert box_start - button_end >= 6
 
 
 def test_an_unlooped_task_says_it_ended(qtbot, open_simulator, reach_file):

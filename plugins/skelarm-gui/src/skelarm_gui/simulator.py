@@ -101,6 +101,7 @@ class SimulatorWindow(LiveWindow):
         self.record_bar.addWidget(self.video_button)
         self.loop_box: QCheckBox | None = None
         if session.periodic:
+            self.record_bar.addSeparator()  # apart from Video…, as the target box is
             self.loop_box = QCheckBox("loop")
             self.loop_box.setToolTip("Start the periodic task over at its end instead of stopping")
             self.loop_box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
@@ -138,8 +139,9 @@ class SimulatorWindow(LiveWindow):
     # -- help, reload ------------------------------------------------------------------
     def window_help(self) -> list[str]:
         """The live windows' keys plus the simulator's own."""
+        targets = self.session.targets
         extra = [
-            "1 … 9\tmake that target active (multi-target tasks)",
+            *([f"1 … {min(len(targets), 9)}\tmake that target active"] if targets else []),
             "F5\treload the scenario from its file(s)",
             "Record / Export… / Video…\tkeep the run; save it as a log / a video",
         ]
