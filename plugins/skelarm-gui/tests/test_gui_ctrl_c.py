@@ -112,12 +112,14 @@ def _recorder_with_a_recording(registry, reach_file):
     return window
 
 
+@pytest.mark.parametrize("first", ["ctrl-c", "ctrl-q"])
 @pytest.mark.parametrize("opened", [_simulator_with_a_recording, _recorder_with_a_recording])
-def test_a_second_ctrl_c_while_the_close_asks_keeps_the_recording_and_exits_130(
-    qtbot, registry, reach_file, tmp_path, monkeypatch, capsys, opened
+def test_a_ctrl_c_while_the_close_asks_keeps_the_recording_and_exits_130(
+    qtbot, registry, reach_file, tmp_path, monkeypatch, capsys, opened, first
 ):
-    # Seen under Xvfb: a second Ctrl-C while "save the recording?" was up closed the
-    # dialog as Cancel, the window ran on and the terminal said nothing.
+    # Seen under Xvfb: a Ctrl-C while "save the recording?" was up (the second one, or
+    # one after Ctrl+Q asked) closed the dialog as Cancel, the window ran on and the
+    # terminal said nothing.
     from skelarm import StateLog
     from skelarm_gui.session import recovery_dir
 
@@ -128,7 +130,10 @@ def test_a_second_ctrl_c_while_the_close_asks_keeps_the_recording_and_exits_130(
     qtbot.addWidget(window)
     window.show()
     seen, poll = _second_ctrl_c_when_a_dialog_is_up(app)
-    _interrupt_after(50)
+    if first == "ctrl-c":
+        _interrupt_after(50)
+    else:
+        QTimer.singleShot(50, window.close)  # what Ctrl+Q does
     code = run_until_closed(app, "skelarm-gui")
     poll.stop()
     # A window a regression left open must not ask again when the test closes it.

@@ -391,7 +391,9 @@ class TeachRecorderWindow(ViewerWindow):
         """Ask before a recording not saved (in progress or finished) goes with the
         window; stop the timer."""
         # A second Ctrl-C while asking kept the recording and closes regardless.
-        if not self._may_discard() and not self.forced_close:
+        with self.asking():
+            may = self._may_discard()
+        if not may and not self.forced_close:
             event.ignore()  # type: ignore[attr-defined]
             return
         self.timer.stop()

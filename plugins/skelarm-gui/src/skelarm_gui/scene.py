@@ -794,16 +794,18 @@ def run_until_closed(app: QApplication, prog: str) -> int:
 
     Without it Python raises KeyboardInterrupt inside whichever Qt slot runs next: a
     traceback, and the window stays open. A close that the user cancels in the dialog
-    cancels the interrupt too. A second Ctrl-C while a window asks means "quit now":
-    each window keeps its unsaved recording for recovery (`ViewerWindow.abandon_unsaved`,
-    the path is printed) and closes without an answer.
+    cancels the interrupt too. A Ctrl-C while a window asks (a second Ctrl-C, or one
+    after Ctrl+Q opened the question) means "quit now": each window keeps its unsaved
+    recording for recovery (`ViewerWindow.abandon_unsaved`, the path is printed) and
+    closes without an answer.
     """
     interrupted = False
     closing = False
 
     def close_all() -> None:
         nonlocal interrupted, closing
-        if closing:  # a second Ctrl-C, inside a window's "unsaved recording?" dialog
+        asking = any(getattr(w, "asking_to_close", False) for w in app.topLevelWidgets())
+        if closing or asking:  # inside a window's "unsaved recording?" question
             force_close()
             return
         closing = True
@@ -814,6 +816,8 @@ def run_until_closed(app: QApplication, prog: str) -> int:
         interrupted = not any(w.isVisible() for w in app.topLevelWidgets())
 
     def force_close() -> None:
+        nonlocal interrupted
+        interrupted = True
         for widget in app.topLevelWidgets():
             abandon = getattr(widget, "abandon_unsaved", None)
             if callable(abandon) and widget.isVisible():

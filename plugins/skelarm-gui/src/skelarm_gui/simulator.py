@@ -237,9 +237,10 @@ class SimulatorWindow(LiveWindow):
         """Ask before an unsaved recording of ≥ 1 s is thrown away with the window."""
         self.settle()
         if self.session.unsaved_time >= 1.0:
-            answer = self.confirm_close()
-            if answer == "save":
-                self._export_dialog()
+            with self.asking():
+                answer = self.confirm_close()
+                if answer == "save":
+                    self._export_dialog()
             refused = answer == "cancel" or (answer == "save" and self.session.unsaved_time > 0)
             # A second Ctrl-C while asking kept the recording and closes regardless.
             if refused and not self.forced_close:

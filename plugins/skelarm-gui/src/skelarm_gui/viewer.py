@@ -14,6 +14,8 @@ in `window_help` and shows notices with `notify`.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
 
@@ -46,12 +48,24 @@ class ViewerWindow(QMainWindow):
     view: ArmView
     forced_close = False
     """Set by `abandon_unsaved`: the close in progress goes ahead without asking."""
+    asking_to_close = False
+    """True while a close waits for the user's answer about an unsaved recording (a
+    Ctrl-C in the terminal then quits at once, `skelarm_gui.scene.run_until_closed`)."""
 
     # -- a close that must not wait for an answer ----------------------------------
     def keep_unsaved(self) -> Path | None:
         """Save a recording the user has not saved yet where it can be recovered;
         returns its path (None: nothing to keep). Windows that record override this."""
         return None
+
+    @contextmanager
+    def asking(self) -> Iterator[None]:
+        """Mark the window as asking whether it may close (`asking_to_close`)."""
+        self.asking_to_close = True
+        try:
+            yield
+        finally:
+            self.asking_to_close = False
 
     def abandon_unsaved(self) -> Path | None:
         """A second Ctrl-C while this window asks about an unsaved recording: keep that
