@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +14,7 @@ import pytest
 
 from skelarm.testing import RegistryFactory
 from skelarm_study import read_table
+from skelarm_study.cli import StudyProgress
 from skelarm_study.plot import plot_study
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
@@ -154,3 +158,208 @@ def test_processes_takes_a_count_and_not_beside_a_cluster(cli: Any, example: Pat
     assert result.exit_code == 2 and "expected a whole number >= 0, got '-1'" in result.stderr
     result = cli("study", example, "--processes", "1", "--workers", "2")
     assert result.exit_code == 2 and "not allowed with argument" in result.stderr
+
+
+def test_help_says_what_each_exit_code_means(cli: Any) -> None:
+    result = cli("study", "--help")
+    assert result.exit_code == 0
+    text = result.stdout
+    assert "exit status:" in text
+    for code in ("0 ", "1 ", "2 ", "130"):
+        assert f"\n  {code}" in text
+
+
+def test_resume_without_output_and_log_runs_without_logs_are_refused(
+    cli: Any, example: Path
+) -> None:
+    result = cli("study", example, "--resume")
+    assert result.exit_code == 2
+    assert "--resume needs -o RESULTS" in result.stderr and result.stdout == ""
+    result = cli("study", example, "--log-runs", "1", "--dry-run")
+    assert result.exit_code == 2 and "--log-runs needs --save-logs DIR" in result.stderr
+
+
+def test_a_plot_that_cannot_be_drawn_is_refused_before_the_study_runs(
+    cli: Any, example: Path, tmp_path: Path
+) -> None:
+    output = tmp_path / "r.parquet"
+    # A misspelt metric set: no run is made for it.
+    result = cli("study", example, "-o", output, "--plot", "raech.final_tip_error")
+    assert result.exit_code == 2 and not output.exists()
+    assert "--plot raech.final_tip_error: no such column" in result.stderr
+    assert "reach.…" in result.stderr
+    # Three varied keys: neither a line nor a heatmap.
+    three = example.with_name("three.toml")
+    three.write_text(example.read_text() + '"controller.kd" = [30.0]\n')
+    result = cli("study", three, "-o", output, "--plot", "reach.final_tip_error")
+    assert result.exit_code == 2 and not output.exists()
+    assert "this study varies 3 key(s)" in result.stderr
+    # A metric its set does not compute is known once the runs are done: the table is
+    # kept, the exit code is still a usage error's, not a failed run's.
+    result = cli("study", example, "-o", output, "--plot", "reach.final_tip_eror")
+    assert result.exit_code == 2 and output.exists()
+    assert "the results have no such column; the table is written to" in result.stderr
+
+
+def test_study_progress_counts_runs_and_times_only_the_runs_done_here() -> None:
+    import io
+
+    now = [0.0]
+    stream = io.StringIO()
+    bar = StudyProgress(stream, delay=1.0, enabled=True, clock=lambda: now[0])
+    now[0] = 5.0  # checking took 5 s; a resume read 2 of 10 runs back
+    bar(2, 10)
+    assert "2/10 runs" in stream.getvalue() and "ETA" not in stream.getvalue()
+    now[0] = 7.0  # 2 runs in 2 s here: 6 left, 6 s
+    bar(4, 10)
+    assert stream.getvalue().endswith("4/10 runs  40%  ETA   6.0 s")
+    bar.close()
+    assert stream.getvalue().endswith("\n")
+    quiet = io.StringIO()
+    early = StudyProgress(quiet, delay=1.0, enabled=True, clock=lambda: 0.5)
+    early(1, 2)  # a study done within the delay draws nothing
+    early.close()
+    assert quiet.getvalue() == ""
+
+
+def _study_command(study: Path, *args: str) -> list[str]:
+    return [sys.executable, "-m", "skelarm.cli", "study", str(study), *args]
+
+
+def _plugins_env() -> dict[str, str]:
+    return {**os.environ, "SKELARM_LOAD_PLUGINS": "tasks_reaching,ctrl_classic,study"}
+
+
+def test_the_bar_is_drawn_on_a_terminal_and_not_into_a_pipe(
+    cli: Any, example: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import functools
+    import pty
+
+    from skelarm.cli import main
+    from skelarm_study import cli as study_cli
+
+    # No 1 s delay (a study of this size may take less): what is tested is the device.
+    monkeypatch.setattr(study_cli, "StudyProgress", functools.partial(StudyProgress, delay=0.0))
+    command = ["study", str(example), "--chunk-size", "1"]
+    leader, follower = pty.openpty()
+    with os.fdopen(follower, "w") as terminal:
+        monkeypatch.setattr(sys, "stderr", terminal)
+        assert main([*command, "-o", str(tmp_path / "a.parquet")]) == 0
+    drawn = _drain(leader)
+    assert "4/4 runs 100%" in drawn and "ETA" in drawn, drawn
+    reading, writing = os.pipe()
+    with os.fdopen(writing, "w") as pipe:
+        monkeypatch.setattr(sys, "stderr", pipe)
+        assert main([*command, "-o", str(tmp_path / "b.parquet")]) == 0
+    assert _drain(reading) == ""
+
+
+def _drain(fd: int) -> str:
+    """What was written to a pty's or pipe's other end, its writer closed."""
+    data = b""
+    while True:
+        try:
+            piece = os.read(fd, 65536)
+        except OSError:  # a pty whose follower is closed
+            break
+        if not piece:
+            break
+        data += piece
+    os.close(fd)
+    return data.decode()
+
+
+def _cmdline(pid: str) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:  # gone already
+        return b""
+
+
+def test_a_killed_worker_process_stops_the_study_saying_how_to_resume(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    text = (EXAMPLES / "reach.toml").read_text()
+    (tmp_path / "reach.toml").write_text(text)
+    study = tmp_path / "s.toml"
+    kps = ", ".join(str(100.0 + i) for i in range(40))
+    study.write_text(f'scenario = "reach.toml"\n[grid]\n"controller.kp" = [{kps}]\n')
+    output = tmp_path / "r.parquet"
+    command = _study_command(
+        study, "-o", str(output), "--single", "--processes", "2", "--chunk-size", "2", "-q"
+    )
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, env=_plugins_env())
+    parts = output.with_name(output.name + ".parts")
+    children = Path(f"/proc/{process.pid}/task/{process.pid}/children")
+    while process.poll() is None:
+        workers = [
+            pid
+            for pid in (children.read_text().split() if children.exists() else [])
+            if b"spawn_main" in _cmdline(pid)  # a pool worker, not the resource tracker
+        ]
+        if workers and len(list(parts.glob("part-*"))) >= 1:
+            os.kill(int(workers[-1]), signal.SIGKILL)
+            break
+        time.sleep(0.01)
+    _, stderr = process.communicate()
+    assert process.returncode == 1, "the study finished before a worker could be killed"
+    message = stderr.decode()
+    assert "skelarm study: a worker process died" in message
+    assert "--processes 2 --chunk-size 2 --single -q --resume`" in message
+    assert "Traceback" not in message
+    assert not output.exists()
+    resumed = subprocess.run([*command, "--resume"], env=_plugins_env(), check=False)
+    assert resumed.returncode == 0
+    assert list(read_table(output)["run"]) == list(range(40))
+
+
+def test_axes_carry_units_and_cells_tell_their_values_apart(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import matplotlib.axes
+    import matplotlib.figure
+
+    labels: list[str] = []
+    texts: list[str] = []
+    for name in ("set_xlabel", "set_ylabel"):
+        real = getattr(matplotlib.axes.Axes, name)
+
+        def spy(self: Any, label: str, *a: Any, _real: Any = real, **kw: Any) -> Any:
+            labels.append(label)
+            return _real(self, label, *a, **kw)
+
+        monkeypatch.setattr(matplotlib.axes.Axes, name, spy)
+    real_text = matplotlib.axes.Axes.text
+
+    def text_spy(self: Any, x: Any, y: Any, s: str, *a: Any, **kw: Any) -> Any:
+        texts.append(s)
+        return real_text(self, x, y, s, *a, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "text", text_spy)
+    bars: list[str] = []
+    real_colorbar = matplotlib.figure.Figure.colorbar
+
+    def colorbar_spy(self: Any, *a: Any, label: str = "", **kw: Any) -> Any:
+        bars.append(label)
+        return real_colorbar(self, *a, label=label, **kw)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "colorbar", colorbar_spy)
+    grid = pd.DataFrame(
+        {
+            "run": [0, 1, 2, 3],
+            "skeleton.link.2.mass": [0.8, 0.8, 1.2, 1.2],
+            "simulator.dt": [0.001, 0.002, 0.001, 0.002],
+            "status": ["ok"] * 4,
+            "reach.time_to_reach": [1.576, 1.578, 1.58, 1.5761],
+        }
+    )
+    plot_study(grid, "reach.time_to_reach", tmp_path / "grid.png")
+    assert labels[:2] == ["simulator.dt (s)", "skeleton.link.2.mass (kg)"]  # then the colorbar's
+    assert bars == ["reach.time_to_reach"]  # a plugin's metric: no unit known
+    assert sorted(texts) == ["1.576", "1.5761", "1.578", "1.58"]
+    labels.clear()
+    line = grid.iloc[:2].drop(columns="skeleton.link.2.mass").assign(**{"final.tip_x": [0.1, 0.2]})
+    plot_study(line, "final.tip_x", tmp_path / "line.png")
+    assert labels == ["simulator.dt (s)", "final.tip_x (m)"]
