@@ -206,3 +206,13 @@ def test_read_table_gives_back_the_table_run_study_returned(
     assert again["task.target.pos"].tolist() == [[0.55, 1.21], [0.5, 1.0]] * 2
     assert again["controller.type"].tolist() == table["controller.type"].tolist()
     pd.testing.assert_frame_equal(again, table, check_dtype=False)
+    # Whole tables as values: a varied list of [[skeleton.link]] tables, arrays inside.
+    links = base["skeleton"]["link"]
+    longer = [{**links[0], "length": 1.1}, links[1]]
+    study = study_from_config(
+        {"scenario": base, "grid": {"skeleton.link": [links, longer]}}, source="s.toml"
+    )
+    table = run_study(study, output=output)
+    again = read_table(output)
+    assert again["skeleton.link"].tolist() == [links, longer]
+    pd.testing.assert_frame_equal(again, table, check_dtype=False)

@@ -363,3 +363,17 @@ def test_axes_carry_units_and_cells_tell_their_values_apart(
     line = grid.iloc[:2].drop(columns="skeleton.link.2.mass").assign(**{"final.tip_x": [0.1, 0.2]})
     plot_study(line, "final.tip_x", tmp_path / "line.png")
     assert labels == ["simulator.dt (s)", "final.tip_x (m)"]
+
+
+def test_a_scheduler_that_cannot_be_reached_is_a_bad_option(cli: Any, example: Path) -> None:
+    import socket
+
+    import dask
+
+    with socket.socket() as probe:  # a port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        result = cli("study", example, "--scheduler", f"tcp://127.0.0.1:{port}", "-q")
+    assert result.exit_code == 2
+    assert f"--scheduler tcp://127.0.0.1:{port}: cannot reach the Dask scheduler" in result.stderr

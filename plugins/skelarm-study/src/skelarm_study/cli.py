@@ -29,8 +29,9 @@ exit status:
   1    some run diverged or failed: its row's status says how (the table is written);
        or the study stopped because a worker process died (finished chunks are kept:
        run the same command with --resume)
-  2    a bad study file or option: nothing ran (a --plot METRIC that is no column of
-       the table is found once the table is written)
+  2    a bad study file or option (a --scheduler that cannot be reached too): nothing
+       ran (a --plot METRIC that is no column of the table is found once the table
+       is written)
   130  interrupted (Ctrl-C): finished chunks are kept; --resume continues
 
 The study file format and every option: docs/studies.md.
@@ -320,6 +321,10 @@ def run(args: argparse.Namespace) -> int:
         if args.output is not None:
             _stopped(args, "interrupted")
         raise
+    except ConnectionError as exc:
+        if args.scheduler is None:
+            raise
+        raise ConfigError(f"--scheduler {args.scheduler}: {exc}") from None
     except Exception as exc:
         if not _worker_lost(exc):
             raise

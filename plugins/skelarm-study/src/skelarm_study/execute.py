@@ -249,7 +249,11 @@ def _dask_client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
-        with Client(scheduler) as client:
+        try:
+            client = Client(scheduler)
+        except OSError as exc:  # distributed's own text is "Timed out trying to connect…"
+            raise ConnectionError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+        with client:
             yield client
         return
     with (

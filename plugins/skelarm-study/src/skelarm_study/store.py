@@ -90,7 +90,8 @@ def write_table(table: pd.DataFrame, path: str | Path) -> Path:
     if path.suffix == ".parquet":
         _atomic_write(path, lambda handle: table.to_parquet(handle, index=False))
     elif path.suffix == ".csv":
-        _atomic_write(path, lambda handle: handle.write(table.to_csv(index=False).encode()))
+        text = _json_cells(table).to_csv(index=False)
+        _atomic_write(path, lambda handle: handle.write(text.encode()))
     else:
         raise ValueError(f"{path}: results are written as {' or '.join(FORMATS)}")
     return path
@@ -98,13 +99,14 @@ def write_table(table: pd.DataFrame, path: str | Path) -> Path:
 
 def read_table(path: str | Path) -> pd.DataFrame:
     """Read a results table written by `write_table`: the table it was, a vector value
-    (``task.target.pos``) a list again (CSV holds it as text, Parquet as an array)."""
+    (``task.target.pos``) a list again and a table a dict (CSV holds them as JSON
+    text, Parquet as arrays and structs)."""
     path = Path(path)
     if path.suffix == ".parquet":
         table = pd.read_parquet(path)
         for name in _other_columns(table):
             column = table[name]
-            if any(isinstance(v, np.ndarray) for v in column):
+            if any(isinstance(v, np.ndarray | dict) for v in column):
                 table[name] = [_listed(v) for v in column]
         return table
     table = pd.read_csv(path)
@@ -112,7 +114,7 @@ def read_table(path: str | Path) -> pd.DataFrame:
         texts = [v for v in table[name] if isinstance(v, str)]
         if not texts or len(texts) != table[name].notna().sum():
             continue
-        if all(v.startswith("[") and v.endswith("]") for v in texts):
+        if all(v[:1] + v[-1:] in ("[]", "{}") for v in texts):
             try:
                 table[name] = [json.loads(v) if isinstance(v, str) else v for v in table[name]]
             except ValueError:
@@ -126,7 +128,26 @@ def _other_columns(table: pd.DataFrame) -> list[str]:
 
 
 def _listed(value: Any) -> Any:
-    return [_listed(v) for v in value] if isinstance(value, np.ndarray) else value
+    """A Parquet cell as the plain value it was written from (arrays as lists, inside
+    tables too: a varied ``skeleton.link``)."""
+    if isinstance(value, np.ndarray | list):
+        return [_listed(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _listed(v) for k, v in value.items()}
+    return value
+
+
+def _json_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with its list and table cells as JSON text (what `read_table` reads
+    back), not Python's repr (``{'length': 1.0}``, which no CSV reader parses)."""
+    out = table.copy()
+    for name in _other_columns(table):
+        if any(isinstance(v, list | dict) for v in table[name]):
+            out[name] = [
+                json.dumps(v, allow_nan=True) if isinstance(v, list | dict) else v
+                for v in table[name]
+            ]
+    return out
 
 
 class ResultStore:
