@@ -101,6 +101,7 @@ class SimulatorWindow(LiveWindow):
         self.record_bar.addWidget(self.video_button)
         self.loop_box: QCheckBox | None = None
         if session.periodic:
+            self.record_bar.addSeparator()  # apart from Video…, as the target box is
             self.loop_box = QCheckBox("loop")
             self.loop_box.setToolTip("Start the periodic task over at its end instead of stopping")
             self.loop_box.setFocusPolicy(Qt.FocusPolicy.NoFocus)
@@ -138,8 +139,9 @@ class SimulatorWindow(LiveWindow):
     # -- help, reload ------------------------------------------------------------------
     def window_help(self) -> list[str]:
         """The live windows' keys plus the simulator's own."""
+        targets = self.session.targets
         extra = [
-            "1 … 9\tmake that target active (multi-target tasks)",
+            *([f"1 … {min(len(targets), 9)}\tmake that target active"] if targets else []),
             "F5\treload the scenario from its file(s)",
             "Record / Export… / Video…\tkeep the run; save it as a log / a video",
         ]
@@ -235,9 +237,10 @@ class SimulatorWindow(LiveWindow):
         """Ask before an unsaved recording of ≥ 1 s is thrown away with the window."""
         self.settle()
         if self.session.unsaved_time >= 1.0:
-            answer = self.confirm_close()
-            if answer == "save":
-                self._export_dialog()
+            with self.asking():
+                answer = self.confirm_close()
+                if answer == "save":
+                    self._export_dialog()
             refused = answer == "cancel" or (answer == "save" and self.session.unsaved_time > 0)
             # A second Ctrl-C while asking kept the recording and closes regardless.
             if refused and not self.forced_close:
