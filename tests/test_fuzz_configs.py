@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from skelarm import ConfigError, Registry
+from skelarm import ConfigError, Registry, load_scenario
 from skelarm.config import MAX_STEPS
 from skelarm.scenario import resolve_run, scenario_from_config
 
@@ -31,7 +31,10 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCENARIOS = sorted(p for p in EXAMPLES.glob("*.toml"))
 
 hostile_numbers = st.sampled_from(
-    [0, -1, 1e300, -1e300, 1e-300, 2**63 - 1, -(2**63), math.nan, math.inf, -math.inf, 1e6, 0.5]
+    [
+        *(0, -1, 1e300, -1e300, 1e-300, 2**63 - 1, -(2**63), math.nan, math.inf, -math.inf),
+        *(1e6, 0.5, 10**400, -(10**400)),  # TOML integers have no bound: beyond a float
+    ]
 )
 hostile_values = st.one_of(
     hostile_numbers,
@@ -157,3 +160,31 @@ def test_the_issues_named_values_are_config_errors(
     config = replaced(tomllib.loads((EXAMPLES / file).read_text()), path, value)
     with pytest.raises(ConfigError, match=re.escape(message)):
         scenario_from_config(config, source="attack.toml", base_dir=EXAMPLES, registry=plugins)
+
+
+_HUGE = "1" + "0" * 400  # a TOML integer (they have no bound) beyond a float's range
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "where"),
+    [
+        ("kp = 200.0", f"kp = {_HUGE}", "[controller].kp must be finite"),
+        ("dt = 0.002", f"dt = {_HUGE}", "[simulator].dt must be finite"),
+        ("mass = 1.0", f"mass = {_HUGE}", "[skeleton.link][0].mass must be finite"),
+        ("pos = [0.55, 1.21]", f"pos = [{_HUGE}, 1.21]", "[task.target].pos must contain"),
+    ],
+    ids=["scalar gain", "simulator number", "link number", "number list"],
+)
+def test_an_integer_beyond_a_float_is_a_config_error(
+    plugins: Registry, tmp_path: Path, old: str, new: str, where: str
+) -> None:
+    # It raised OverflowError inside the parse, reported as a bug in the plugin.
+    text = (EXAMPLES / "reach.toml").read_text()
+    assert old in text
+    path = tmp_path / "huge.toml"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    with pytest.raises(ConfigError) as caught:
+        load_scenario(path, registry=plugins)
+    message = str(caught.value)
+    assert message.startswith(f"{path}: {where}")
+    assert "an integer of 401 digits (beyond a float's range)" in message

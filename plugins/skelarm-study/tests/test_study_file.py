@@ -451,3 +451,58 @@ def test_a_run_memo_reads_the_shared_tables_once_by_identity(plugins: Registry, 
         assert scenario.source_config["skeleton"] is not s.base["skeleton"]
     # Each scenario keeps its own copy of the tables it shares with the study.
     assert len({id(scenario.source_config["skeleton"]) for scenario in checked}) == 3
+
+
+_HUGE = 10**400  # a TOML integer (they have no bound)
+_TEN = [float(v) for v in range(1, 11)]
+
+
+@pytest.mark.parametrize(
+    ("blocks", "message"),
+    [
+        ({"repeats": _HUGE}, "s.toml: repeats must be at most 10,000,000, got a number of 401"),
+        (
+            {"random": {"samples": 10**8, "controller.kp": {"uniform": [1.0, 2.0]}}},
+            "s.toml: [random].samples must be at most 10,000,000, got 100,000,000",
+        ),
+        (
+            {
+                "grid": {
+                    k: _TEN
+                    for k in (
+                        "controller.kp",
+                        "controller.kd",
+                        "initial.q.1",
+                        "initial.q.2",
+                        "initial.dq.1",
+                        "initial.dq.2",
+                        "task.duration",
+                        "simulator.dt",
+                    )
+                }
+            },
+            "s.toml: [grid] has 100,000,000 combinations; at most 10,000,000",
+        ),
+        (
+            {
+                "repeats": 20,
+                "grid": {"controller.kp": _TEN, "controller.kd": _TEN},
+                "random": {"samples": 10**5, "initial.q.1": {"uniform": [0.0, 1.0]}},
+            },
+            "s.toml: has 200,000,000 runs; at most 10,000,000 fit in one study",
+        ),
+        (
+            {"random": {"samples": 2, "controller.kp": {"uniform": [1.0, _HUGE]}}},
+            '[random."controller.kp"].uniform must be two finite numbers',
+        ),
+    ],
+    ids=["repeats", "samples", "grid", "product", "integer bound"],
+)
+def test_a_study_too_large_or_beyond_a_float_is_refused_before_it_is_made(
+    study: Any, blocks: dict[str, Any], message: str
+) -> None:
+    # They crashed (OverflowError, "Maximum allowed dimension exceeded") or would have
+    # made 10⁸ variants in memory before anything checked them.
+    with pytest.raises(ConfigError) as info:
+        study(**blocks)
+    assert message in str(info.value)

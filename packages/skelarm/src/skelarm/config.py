@@ -224,11 +224,27 @@ LIMIT_MODELS = ("clamp", "constraint")
 """``[simulator].limits`` values: how an enforced joint limit acts."""
 
 
+def _is_finite(value: int | float) -> bool:
+    """`math.isfinite`, an int too large for a float (TOML integers have no bound)
+    counting as not finite instead of raising OverflowError."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _shown(value: Any) -> str:
+    """A value for a message: an int of hundreds of digits by its size."""
+    if type(value) is int and not _is_finite(value):
+        return f"an integer of {len(str(abs(value)))} digits (beyond a float's range)"
+    return repr(value)
+
+
 def _finite(value: Any, _: Any = None) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _ValueProblem(f"must be a number, got {_describe(value)}")
-    if not math.isfinite(value):
-        raise _ValueProblem(f"must be finite, got {value!r}")
+    if not _is_finite(value):
+        raise _ValueProblem(f"must be finite, got {_shown(value)}")
     return float(value)
 
 
@@ -257,7 +273,7 @@ def _finite_list(value: Any, _: Any = None) -> tuple[float, ...]:
     if (
         (kind is list or kind is tuple)
         and _NUMBER_TYPES.issuperset(map(type, value))
-        and all(map(math.isfinite, value))
+        and all(map(_is_finite, value))
     ):
         return tuple(map(float, value))
     if isinstance(value, str | bytes | Mapping) or not isinstance(value, Sequence):
@@ -267,8 +283,9 @@ def _finite_list(value: Any, _: Any = None) -> tuple[float, ...]:
         raise _ValueProblem(
             f"must be a list of numbers, item {bad[0]} is {_describe(value[bad[0]])}"
         )
-    if not all(math.isfinite(v) for v in value):
-        raise _ValueProblem(f"must contain only finite numbers, got {list(value)!r}")
+    if not all(_is_finite(v) for v in value):
+        shown = ", ".join(_shown(v) for v in value)
+        raise _ValueProblem(f"must contain only finite numbers, got [{shown}]")
     return tuple(float(v) for v in value)
 
 
@@ -637,7 +654,7 @@ def run_length_problems(
     for value in (duration, dt):
         if isinstance(value, bool) or not isinstance(value, int | float):
             return []
-        if not (math.isfinite(value) and value > 0):
+        if not (_is_finite(value) and value > 0):
             return []
         numbers.append(float(value))
     duration, dt = numbers

@@ -37,6 +37,7 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import operator
 import warnings
 from collections.abc import Mapping
@@ -57,6 +58,9 @@ TOP_LEVEL = ("scenario", "repeats", "description", "grid", "zip", "random", "con
 DISTRIBUTIONS = ("uniform", "normal", "choice")
 MAX_LISTED = 20
 """Problems listed in one error before the rest are counted."""
+MAX_RUNS = 10_000_000
+"""The most runs one study may have: its variants are made up front and kept in memory
+(a grid of ten keys with ten values each would be 10¹⁰ of them)."""
 
 
 def _quoted(key: str) -> str:
@@ -420,7 +424,10 @@ def study_from_config(
         if key not in TOP_LEVEL:
             problems.append(Problem((key,), f"is not a study key (valid: {', '.join(TOP_LEVEL)})"))
     base, scenario_dir, base_source = _base_scenario(data, base_dir, problems)
-    repeats = _whole_number(data.get("repeats", 1), ("repeats",), problems, minimum=1)
+    repeats = _whole_number(
+        data.get("repeats", 1), ("repeats",), problems, minimum=1, maximum=MAX_RUNS
+    )
+    runs = repeats
     blocks: list[list[dict[str, Any]]] = []
     origins: dict[str, str] = {}
     for name, parse in (("grid", _grid), ("zip", _zipped), ("random", _random)):
@@ -431,6 +438,7 @@ def study_from_config(
             problems.append(Problem((name,), "must be a table"))
             continue
         rows = parse(table, problems)
+        runs *= max(len(rows), 1)
         for key in table:
             if name == "random" and key in ("samples", "seed"):
                 continue
@@ -440,6 +448,10 @@ def study_from_config(
                 )
             origins.setdefault(key, name)
         blocks.append(rows)
+    if runs > MAX_RUNS:
+        problems.append(
+            Problem((), f"has {runs:,} runs; at most {MAX_RUNS:,} fit in one study (split it)")
+        )
     controllers = _controller_tables(data.get("controllers", {}), problems)
     _check_controller_tables_used(data, controllers, "controller.type" in origins, problems)
     if problems:
@@ -487,9 +499,19 @@ def _base_scenario(
     return {}, None, None
 
 
-def _whole_number(value: Any, path: tuple[str, ...], problems: list[Problem], minimum: int) -> int:
+def _whole_number(
+    value: Any,
+    path: tuple[str, ...],
+    problems: list[Problem],
+    minimum: int,
+    maximum: int | None = None,
+) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         problems.append(Problem(path, f"must be a whole number >= {minimum}, got {value!r}"))
+        return minimum
+    if maximum is not None and value > maximum:
+        shown = f"{value:,}" if value < 10**30 else f"a number of {len(str(value))} digits"
+        problems.append(Problem(path, f"must be at most {maximum:,}, got {shown}"))
         return minimum
     return value
 
@@ -505,6 +527,12 @@ def _value_list(table: Mapping[str, Any], key: str, block: str, problems: list[P
 def _grid(table: Mapping[str, Any], problems: list[Problem]) -> list[dict[str, Any]]:
     keys = list(table)
     lists = [_value_list(table, key, "grid", problems) for key in keys]
+    points = math.prod(max(len(values), 1) for values in lists)
+    if points > MAX_RUNS:  # refused before itertools.product makes them
+        problems.append(
+            Problem((), f"[grid] has {points:,} combinations; at most {MAX_RUNS:,} fit in a study")
+        )
+        return []
     return [dict(zip(keys, point, strict=True)) for point in itertools.product(*lists)]
 
 
@@ -520,7 +548,9 @@ def _zipped(table: Mapping[str, Any], problems: list[Problem]) -> list[dict[str,
 
 
 def _random(table: Mapping[str, Any], problems: list[Problem]) -> list[dict[str, Any]]:
-    samples = _whole_number(table.get("samples"), ("random", "samples"), problems, minimum=1)
+    samples = _whole_number(
+        table.get("samples"), ("random", "samples"), problems, minimum=1, maximum=MAX_RUNS
+    )
     seed = _whole_number(table.get("seed", 0), ("random", "seed"), problems, minimum=0)
     rng = np.random.default_rng(seed)
     columns: dict[str, list[Any]] = {}
@@ -557,7 +587,7 @@ def _draw(
         a, b = (np.array(v, dtype=np.float64) for v in args)
         if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
             raise ValueError
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond a float
         problems.append(
             Problem((*where, kind), "must be two finite numbers (or two lists of one length)")
         )
