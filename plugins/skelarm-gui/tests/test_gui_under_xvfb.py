@@ -216,3 +216,28 @@ def test_the_simulator_under_a_real_x_server(display, tmp_path):
             app.kill()
         _out, err = app.communicate()
     assert "Reinstalling" not in err, err
+
+
+PROBE_THEN_QT = """
+from skelarm_gui import display
+from skelarm_gui.scene import ensure_application, require_display
+require_display()
+assert len(display._HELD) == 1, "the display check's connection must stay open"
+app = ensure_application()
+assert app.platformName() == "xcb" and not display._HELD
+print("connected")
+"""
+
+
+def test_the_display_check_keeps_its_connection_until_qt_has_its_own(display):
+    # Seen under Xvfb on a loaded machine: the check's connection, closed just before
+    # Qt opened its own, made Qt's fail in about half the starts ("could not connect to
+    # display", then Qt's abort asking to reinstall: exit 134).
+    env = {**os.environ, "DISPLAY": display}
+    env.pop("QT_QPA_PLATFORM", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    for _ in range(3):
+        done = subprocess.run(
+            [sys.executable, "-c", PROBE_THEN_QT], env=env, capture_output=True, text=True
+        )
+        assert done.returncode == 0 and done.stdout.strip() == "connected", done.stderr

@@ -25,6 +25,7 @@ __all__ = [
     "can_connect",
     "missing_xcb_libraries",
     "package_of",
+    "release_probe",
     "uses_xcb",
     "x_display_problem",
     "xcb_plugin",
@@ -134,9 +135,18 @@ def xcb_problem(prog: str = "skelarm-gui") -> str | None:
     )
 
 
+_HELD: list[tuple[ctypes.CDLL, int]] = []
+"""Successful probe connections, open until Qt has its own (`release_probe`)."""
+
+
 def can_connect(display: str) -> bool | None:
     """Whether the X server of ``display`` accepts a connection (libxcb's own
-    ``xcb_connect``, as Qt's plugin uses); None when libxcb cannot be loaded."""
+    ``xcb_connect``, as Qt's plugin uses); None when libxcb cannot be loaded.
+
+    A connection that works is kept open until `release_probe`: closed just before Qt
+    opened its own, it made Qt's fail ("could not connect to display", then Qt's
+    abort) in about half the starts on a loaded machine under Xvfb.
+    """
     try:
         xcb = ctypes.CDLL("libxcb.so.1")
     except OSError:
@@ -146,9 +156,17 @@ def can_connect(display: str) -> bool | None:
     xcb.xcb_connection_has_error.argtypes = [ctypes.c_void_p]
     xcb.xcb_disconnect.argtypes = [ctypes.c_void_p]
     connection = xcb.xcb_connect(display.encode(), None)
-    try:
-        return int(xcb.xcb_connection_has_error(connection)) == 0
-    finally:
+    if int(xcb.xcb_connection_has_error(connection)) != 0:
+        xcb.xcb_disconnect(connection)
+        return False
+    _HELD.append((xcb, connection))
+    return True
+
+
+def release_probe() -> None:
+    """Close the connections `can_connect` kept (once Qt is connected)."""
+    while _HELD:
+        xcb, connection = _HELD.pop()
         xcb.xcb_disconnect(connection)
 
 

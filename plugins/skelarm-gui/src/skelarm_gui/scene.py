@@ -48,7 +48,7 @@ from PySide6.QtGui import (
 from PySide6.QtWidgets import QApplication
 
 from skelarm import ArmModel, Overlay, PathMarker, Skeleton, TargetMarker, console
-from skelarm_gui.display import x_display_problem, xcb_problem
+from skelarm_gui.display import release_probe, x_display_problem, xcb_problem
 
 __all__ = [
     "FORCE_LABEL_CLEARANCE",
@@ -784,6 +784,7 @@ def ensure_application() -> QApplication:
     app = QApplication.instance()
     if app is None:
         app = QApplication([])
+        release_probe()  # the display check's connection, kept until Qt had its own
     return app  # type: ignore[return-value]
 
 
