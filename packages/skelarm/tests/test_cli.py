@@ -451,8 +451,8 @@ def test_progress_bar_stays_silent_for_the_first_second_then_shows_percent_and_e
     assert stream.getvalue() == ""
     clock.now = 2.0
     bar(50, 100)
-    # Half done after 2 s: 2 s to go.
-    assert stream.getvalue() == "\r[#####.....]  50%  ETA   2.0 s"
+    # 40 steps in the 1.5 s since the first report: 50 more take 1.875 s.
+    assert stream.getvalue() == "\r[#####.....]  50%  ETA   1.9 s"
     bar.close()
     assert stream.getvalue().endswith("\n")
 

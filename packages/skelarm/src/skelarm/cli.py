@@ -115,8 +115,12 @@ def run_arguments(args: argparse.Namespace) -> dict[str, Any]:
 class ProgressBar:
     """A one-line text progress bar (percent and ETA) for `run_scenario`'s ``progress``.
 
-    Nothing is drawn unless the stream is a terminal and the run has already taken
-    ``delay`` seconds, so short runs and redirected output stay clean.
+    Nothing is drawn unless the stream is a terminal and the work has already taken
+    ``delay`` seconds, so short runs and redirected output stay clean. ``unit`` (e.g.
+    ``"runs"``) adds the count, ``12/40 runs``. The ETA is the time per unit of what was
+    done since the first report (so neither set-up before it nor work a caller reports
+    as done at the start, such as a resumed study's finished runs, skews it), shown
+    once something is done.
     """
 
     def __init__(
@@ -127,30 +131,36 @@ class ProgressBar:
         width: int = 30,
         enabled: bool | None = None,
         clock: Callable[[], float] = time.monotonic,
+        unit: str | None = None,
     ) -> None:
         self.stream = stream
         self.delay = delay
         self.width = width
         self.enabled = _is_tty(stream) if enabled is None else enabled
         self.clock = clock
+        self.unit = unit
         self.start = clock()
         self.drawn = False
+        self._first: tuple[float, int] | None = None
         self._last = ""
 
     def __call__(self, done: int, total: int) -> None:
-        """Report that ``done`` of ``total`` steps are finished."""
-        if not self.enabled:
-            return
-        elapsed = self.clock() - self.start
-        if elapsed < self.delay:
+        """Report that ``done`` of ``total`` are finished."""
+        now = self.clock()
+        if self._first is None:
+            self._first = (now, done)
+        if not self.enabled or now - self.start < self.delay:
             return
         fraction = 1.0 if total <= 0 else min(1.0, done / total)
         filled = round(self.width * fraction)
-        bar = "#" * filled + "." * (self.width - filled)
-        eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float("inf")
-        line = f"[{bar}] {100 * fraction:3.0f}%  ETA {eta:5.1f} s"
+        count = "" if self.unit is None else f" {done}/{total} {self.unit}"
+        line = f"[{'#' * filled}{'.' * (self.width - filled)}]{count} {100 * fraction:3.0f}%"
+        since, before = self._first
+        if done > before:
+            line += f"  ETA {(now - since) / (done - before) * (total - done):5.1f} s"
         if line != self._last:
-            self.stream.write("\r" + line)
+            # Blanks over the rest of a longer line drawn before (the ETA comes and goes).
+            self.stream.write("\r" + line + " " * max(0, len(self._last) - len(line)))
             self.stream.flush()
             self._last = line
             self.drawn = True

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
+from skelarm.cli import ProgressBar
 from skelarm.config import ConfigError
 
 __all__ = ["StudyProgress", "configure", "parse_runs", "run", "runs_text"]
@@ -152,66 +152,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
 
 
-class StudyProgress:
-    """The study's progress on a terminal: ``[######........] 120/400 runs  30%  ETA 12 s``.
+class StudyProgress(ProgressBar):
+    """The study's progress on a terminal: ``[######........] 120/400 runs  30%  ETA 12 s``
+    (the kernel's `skelarm.cli.ProgressBar` counting runs). Its ETA is timed from the
+    first chunk reported: not the check before, not the rows a ``--resume`` read back."""
 
-    Drawn on ``stream`` only when it is a terminal and the study has taken ``delay``
-    seconds (a short study, or output to a pipe or a file, stays clean). The ETA is
-    the time per run of the runs done since the runs started (not the check before,
-    not the rows a ``--resume`` read back), and is shown from the first chunk done.
-    """
-
-    def __init__(
-        self,
-        stream: TextIO,
-        *,
-        delay: float = 1.0,
-        width: int = 30,
-        enabled: bool | None = None,
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
-        self.stream = stream
-        self.delay = delay
-        self.width = width
-        self.enabled = _is_terminal(stream) if enabled is None else enabled
-        self.clock = clock
-        self.created = clock()
-        self._start: tuple[float, int] | None = None
-        self._last = ""
-        self.drawn = False
-
-    def __call__(self, done: int, total: int) -> None:
-        """Report ``done`` of ``total`` runs finished (called as the chunks finish)."""
-        now = self.clock()
-        if self._start is None:
-            self._start = (now, done)  # the runs start: what is done now was done before
-        if not self.enabled or now - self.created < self.delay:
-            return
-        fraction = 1.0 if total <= 0 else min(1.0, done / total)
-        filled = round(self.width * fraction)
-        line = f"[{'#' * filled}{'.' * (self.width - filled)}] {done}/{total} runs {100 * fraction:3.0f}%"
-        started, before = self._start
-        if done > before:
-            line += f"  ETA {(now - started) / (done - before) * (total - done):5.1f} s"
-        if line != self._last:
-            self.stream.write("\r" + line + " " * max(0, len(self._last) - len(line)))
-            self.stream.flush()
-            self._last = line
-            self.drawn = True
-
-    def close(self) -> None:
-        """End the bar's line (if one was drawn)."""
-        if self.drawn:
-            self.stream.write("\n")
-            self.stream.flush()
-            self.drawn = False
-
-
-def _is_terminal(stream: TextIO) -> bool:
-    try:
-        return stream.isatty()
-    except (AttributeError, ValueError):
-        return False
+    def __init__(self, stream: TextIO, **options: Any) -> None:
+        super().__init__(stream, unit="runs", **options)
 
 
 def _plot_path(args: argparse.Namespace) -> Path:
