@@ -28,11 +28,16 @@
    thread by nature, so the two ratios differ. The target (≥ 50×) is judged on wall
    clock, the time a user waits for the table; on a machine shared with other work the
    wall clock is noisy, and the CPU ratio is the floor of what the cores can give.
+   The ceiling is the wall-clock ratio the study would have if everything but its
+   batched loop took no time: the anchor's wall / (the batched loops' process CPU,
+   measured in the same runs, / the threads), the most that cutting the rest can give.
    ``--parts`` then prints the CPU per variant of each step of `run_study`, timed
    where it is called (process CPU, so every thread's): the references are built on a
    thread of their own while the scenarios are built, and a scenario waits for its
    reference, so that thread's CPU counts mostly in the scenarios' part, and the
-   references' part is the parsing of their requests.
+   references' part is the parsing of their requests. The second column is the main
+   thread's own CPU in each part (``time.thread_time``): the Python that runs in
+   series, without the reference thread's or the loop's worker threads' CPU.
 """
 
 from __future__ import annotations
@@ -324,10 +329,38 @@ def _loop(study: Any, variants: range, path: Path) -> list[str]:
     return loops
 
 
+class _LoopClock:
+    """Process CPU spent in the study's batched loops (`engine.run_group`, wrapped while
+    the clock is on: a few calls per study, one per group of a chunk)."""
+
+    def __init__(self) -> None:
+        import skelarm_study.engine as engine
+
+        self.engine = engine
+        self.original = engine.run_group
+        self.cpu = 0.0
+
+    def __enter__(self) -> _LoopClock:
+        original = self.original
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.process_time()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.cpu += time.process_time() - start
+
+        self.engine.run_group = timed
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.engine.run_group = self.original
+
+
 def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     loop = min(loop, arms)
-    ours: dict[str, list[float]] = {"cpu": [], "wall": []}
+    ours: dict[str, list[float]] = {"cpu": [], "wall": [], "loop": []}
     theirs: dict[str, list[float]] = {"cpu": [], "wall": []}
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch) / "study.parquet"
@@ -348,10 +381,12 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
             # Fresh variants each repeat: a study's references stay cached in the
             # process, and a repeat of the same study would find them built.
             study = _study(arms, steps, seed=10 + repeat)
-            wall, cpu = time.perf_counter(), time.process_time()
-            table = run_study(study, output=out)
-            ours["wall"].append(time.perf_counter() - wall)
-            ours["cpu"].append(time.process_time() - cpu)
+            with _LoopClock() as clock:
+                wall, cpu = time.perf_counter(), time.process_time()
+                table = run_study(study, output=out)
+                ours["wall"].append(time.perf_counter() - wall)
+                ours["cpu"].append(time.process_time() - cpu)
+            ours["loop"].append(clock.cpu)
             wall, cpu = time.perf_counter(), time.process_time()
             paths = _loop(study, range(loop), out)
             theirs["wall"].append((time.perf_counter() - wall) * arms / loop)
@@ -379,6 +414,14 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
         f"   ratio {wall_ratio:.1f}x wall clock (the target, >= {STUDY_TARGET:.0f}x), "
         f"{cpu_ratio:.1f}x process CPU"
     )
+    # The ceiling: the study's batched loops alone, their CPU spread over the threads.
+    ceiling = statistics.median(
+        t / (o / threads) for o, t in zip(ours["loop"], theirs["wall"], strict=True)
+    )
+    print(
+        f"   ceiling {ceiling:.1f}x wall clock: the ratio if all but the batched loop took no "
+        f"time (the loop's {statistics.median(ours['loop']):.2f} s CPU over {threads} threads)"
+    )
 
 
 def bench_parts(arms: int, steps: int) -> None:
@@ -390,6 +433,7 @@ def bench_parts(arms: int, steps: int) -> None:
     from skelarm_study.studyfile import Study
 
     spent: dict[str, float] = {}
+    own: dict[str, float] = {}  # the calling (main) thread's own CPU
     patched: list[tuple[Any, str, Any]] = []
 
     def timed(owner: Any, name: str, label: str) -> None:
@@ -397,11 +441,12 @@ def bench_parts(arms: int, steps: int) -> None:
 
         @functools.wraps(original)
         def call(*args: Any, **kwargs: Any) -> Any:
-            start = time.process_time()
+            start, mine = time.process_time(), time.thread_time()
             try:
                 return original(*args, **kwargs)
             finally:
                 spent[label] = spent.get(label, 0.0) + time.process_time() - start
+                own[label] = own.get(label, 0.0) + time.thread_time() - mine
 
         patched.append((owner, name, original))
         setattr(owner, name, call)
@@ -419,17 +464,21 @@ def bench_parts(arms: int, steps: int) -> None:
         with tempfile.TemporaryDirectory() as scratch:
             run_study(_study(4, steps), output=Path(scratch) / "warm.parquet")
             spent.clear()
-            start = time.process_time()
+            own.clear()
+            start, mine = time.process_time(), time.thread_time()
             # Its own variants: none of the references the timed studies left cached.
             run_study(_study(arms, steps, seed=2), output=Path(scratch) / "study.parquet")
-            total = time.process_time() - start
+            total, total_own = time.process_time() - start, time.thread_time() - mine
     finally:
         for owner, name, original in patched:
             setattr(owner, name, original)
-    print(f"   per variant by part ({arms} variants, CPU):")
-    for label, seconds in [*spent.items(), ("other", total - sum(spent.values()))]:
-        print(f"     {label:32s} {seconds / arms * 1e3:7.3f} ms")
-    print(f"     {'total':32s} {total / arms * 1e3:7.3f} ms")
+    print(
+        f"   per variant by part ({arms} variants, CPU: the process's, then the main thread's own)"
+    )
+    rest = ("other", total - sum(spent.values()), total_own - sum(own.values()))
+    for label, seconds, mine in [*((k, v, own[k]) for k, v in spent.items()), rest]:
+        print(f"     {label:32s} {seconds / arms * 1e3:7.3f} ms  {mine / arms * 1e3:7.3f} ms")
+    print(f"     {'total':32s} {total / arms * 1e3:7.3f} ms  {total_own / arms * 1e3:7.3f} ms")
 
 
 def main() -> None:
