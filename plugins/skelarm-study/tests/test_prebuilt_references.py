@@ -14,6 +14,7 @@ from skelarm_study import study_from_config
 from skelarm_study.references import (
     _asks_for_a_reference,
     _Memoized,
+    fingerprint,
     prebuild_references,
     study_registry,
 )
@@ -232,3 +233,13 @@ def test_a_forked_child_builds_its_references_on_a_thread_of_its_own(
         _PARENT.clear()
     here = run_study(second, registry=plugins)
     assert list(here["status"]) == ["ok"] * 3 and there.equals(here)
+
+
+def test_a_fingerprint_tells_apart_what_compares_equal_across_types() -> None:
+    values = [1, 1.0, True, "1", None, [1], {"a": 1}]
+    assert len({fingerprint(v) for v in values}) == len(values)
+    # Arrays of one shape and the same bytes, another dtype; equal arrays agree.
+    arrays = [np.zeros(1, dtype="<i8"), np.zeros(1, dtype="<f8"), np.zeros(1, dtype=">f8")]
+    assert len({fingerprint(a) for a in arrays}) == len(arrays)
+    assert fingerprint(np.array([0.5, 1.0])) == fingerprint(np.array([0.5, 1.0]).copy())
+    assert fingerprint(np.array([0.5, 1.0])) != fingerprint(np.array([0.5, 1.0]).reshape(2, 1))

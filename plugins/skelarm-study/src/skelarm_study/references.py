@@ -79,17 +79,19 @@ def _field_names(cls: type) -> tuple[str, ...]:
 def fingerprint(value: Any) -> Hashable:
     """A hashable, exact key for plain config data, attrs objects and arrays."""
     kind = type(value)
-    # The common exact types first (a reference key fingerprints a whole task per run).
+    # The common exact types first (a reference key fingerprints a whole task per run),
+    # each by its type object (not its name) and an array by its dtype object (not
+    # ``dtype.str``, which makes a string per call: ~1 µs of a key's ~10): as exact.
     if kind in _PLAIN:
-        return (kind.__name__, value)
+        return (kind, value)
     if kind is np.ndarray:
-        return ("ndarray", value.dtype.str, value.shape, value.tobytes())
+        return ("ndarray", value.dtype, value.shape, value.tobytes())
     if kind is dict:
         return ("map", *sorted((str(k), fingerprint(v)) for k, v in value.items()))
     if kind is list or kind is tuple:
         return ("seq", *(fingerprint(v) for v in value))
     if isinstance(value, np.ndarray):
-        return ("ndarray", value.dtype.str, value.shape, value.tobytes())
+        return ("ndarray", value.dtype, value.shape, value.tobytes())
     if attrs.has(kind):
         return (kind.__qualname__, *(fingerprint(getattr(value, n)) for n in _field_names(kind)))
     if isinstance(value, Mapping):
@@ -97,7 +99,7 @@ def fingerprint(value: Any) -> Hashable:
     if isinstance(value, list | tuple):
         return ("seq", *(fingerprint(v) for v in value))
     if isinstance(value, float | int | str | bool):
-        return (kind.__name__, value)
+        return (kind, value)
     if callable(value):
         return ("callable", id(value))
     return ("repr", repr(value))
