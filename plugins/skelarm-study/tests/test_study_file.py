@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import pickle
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -298,6 +299,54 @@ def test_each_checked_scenario_is_what_scenario_from_config_builds(
     assert checked[0].skeleton.model is checked[1].skeleton.model
     checked[0].skeleton.set_pose([0.1, 0.2])
     np.testing.assert_allclose(checked[1].skeleton.q, np.radians([34.4, 57.3]))
+
+
+def _containers(value: Any) -> Iterator[Any]:
+    """Every table and list in ``value`` (itself included)."""
+    if isinstance(value, dict | list):
+        yield value
+        for item in value.values() if isinstance(value, dict) else value:
+            yield from _containers(item)
+
+
+def _same_data(a: Any, b: Any) -> bool:
+    """Equal value for value and type for type, keys in the same order."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(_same_data(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same_data(x, y) for x, y in zip(a, b, strict=True))
+    return bool(a == b)
+
+
+def test_checked_scenarios_keep_configs_of_their_own(plugins: Registry, study: Any) -> None:
+    # The runs share the study's [skeleton], [initial], [simulator] and [task] tables
+    # (only [controller] varies); each scenario keeps a copy of them all, whether
+    # built by a memo that knows the study's tables (as run_study builds) or not.
+    s = study(grid={"controller.kp": [100.0, 200.0]})
+    for memo in (None, RunMemo()):
+        checked = s.check(registry=plugins, memo=memo)
+        for run, scenario in enumerate(checked):
+            assert _same_data(scenario.source_config, s.config(run))
+        first, second = (set(map(id, _containers(c.source_config))) for c in checked)
+        assert not first & second and not first & set(map(id, _containers(s.base)))
+        checked[0].source_config["skeleton"]["link"][0]["mass"] = 5.0
+        assert checked[1].source_config["skeleton"]["link"][0]["mass"] == 1.0
+        assert s.base["skeleton"]["link"][0]["mass"] == 1.0
+    # Any plain data, copied value for value (a list met twice is copied twice); any
+    # other (a tuple, an array) as tomlio.copy_data copies it.
+    twice = [-0.0, 2**70]
+    s.base["plain"] = {"a": [1, 1.0, True, None, "x", twice, twice], "b": {"c": float("inf")}}
+    s.base["other"] = {"a": (1, 2), "b": np.arange(3.0)}
+    memo = RunMemo()
+    assert memo.take_config(s, 0) is None  # (the memo now knows the study's tables)
+    plain = memo.copy(s.base["plain"])
+    assert _same_data(plain, s.base["plain"]) and plain["a"][5] is not plain["a"][6]
+    assert not set(map(id, _containers(plain))) & set(map(id, _containers(s.base)))
+    other = memo.copy(s.base["other"])
+    assert other["a"] == (1, 2) and type(other["b"]) is np.ndarray
+    assert other["b"] is not s.base["other"]["b"]
 
 
 def test_a_bad_shared_table_is_reported_in_every_run(plugins: Registry, study: Any) -> None:

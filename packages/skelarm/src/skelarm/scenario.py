@@ -253,7 +253,7 @@ class Scenario:
             )
         )
         if self.controller is not None and not self._loaded_taken and same_plant:
-            self._loaded_taken = True
+            _set_fields(self, _loaded_taken=True)  # a study takes one per run
             return self.controller
         fresh = self.build_controller(dt, gravity=gravity, friction=friction)
         self.controller = self._loaded = fresh
@@ -451,6 +451,11 @@ class SectionMemo:
         """What identifies ``tables`` (their content)."""
         return repr(tables)
 
+    def copy(self, table: Any) -> Any:
+        """The copy of a config table that a scenario keeps (`tomlio.copy_data`); a memo
+        that knows a table may copy it faster, to the same data."""
+        return tomlio.copy_data(table)
+
     def skeleton(self, config: Mapping[str, Any], source: str | None) -> Skeleton:
         """`skeleton_from_config` of ``config``, built once per ``[skeleton]``/``[initial]``."""
         return self.shared_skeleton(config, source).clone()
@@ -597,8 +602,9 @@ def _scenario_from_config(
     parsed_task = None if memo is None else memo._parsed_task(data.get("task"), registry, base)
     # The config kept (a copy: the caller's stays theirs); a task table parsed ahead is
     # replaced below by its own parsed copy.
+    copy = tomlio.copy_data if memo is None else memo.copy
     config = {
-        key: value if parsed_task is not None and key == "task" else tomlio.copy_data(value)
+        key: value if parsed_task is not None and key == "task" else copy(value)
         for key, value in data.items()
     }
     problems = _check_top_level(config, controlled)
@@ -672,8 +678,17 @@ def _scenario_from_config(
     )
     if controller_config is not None and task is not None:
         # Built now: its parameter errors belong to loading.
-        scenario.controller = scenario._loaded = scenario.build_controller()
+        controller = scenario.build_controller()
+        _set_fields(scenario, controller=controller, _loaded=controller)
     return scenario
+
+
+def _set_fields(instance: Any, **values: Any) -> None:
+    """Set fields that have no on-setattr hooks (no converter, no validator) past attrs'
+    ``__setattr__``, which raises and catches a KeyError for each (~3 µs; a study
+    builds a scenario per run): the same as setting them."""
+    for name, value in values.items():
+        object.__setattr__(instance, name, value)
 
 
 # --------------------------------------------------------------------------------------

@@ -332,7 +332,9 @@ def task_from_table(
     if spec is None or problems:
         return None, problems, table
     try:
-        task.reference_builder = registry.reference_builder(spec.name)
+        # Set past attrs' __setattr__, which for a field without hooks raises and
+        # catches a KeyError (~3 µs; a study parses a task per run): the same set.
+        object.__setattr__(task, "reference_builder", registry.reference_builder(spec.name))
     except ConfigError as exc:
         return None, problems + list(exc.problems), table
     if spec.requires_target and task.target is None:

@@ -37,6 +37,7 @@ import copy
 import hashlib
 import itertools
 import json
+import marshal
 import math
 import operator
 import warnings
@@ -206,6 +207,29 @@ class RunMemo(SectionMemo):
         super().__init__()
         self.configs: dict[tuple[Study, int], dict[str, Any]] = {}
         self._keys: dict[tuple[int, ...], tuple[tuple[Any, ...], str]] = {}
+        # id(base table) -> (the table, its content marshalled): see `copy`.
+        self._copies: dict[int, tuple[Any, bytes]] = {}
+        self._noted: Study | None = None
+
+    def _note(self, study: Study) -> None:
+        """Know ``study``'s base tables (the tables its runs' configs share), once."""
+        if study is self._noted:
+            return
+        self._noted = study
+        for table in study.base.values():
+            data = _marshalled(table)
+            if data is not None:
+                self._copies[id(table)] = (table, data)
+
+    def copy(self, table: Any) -> Any:
+        """`SectionMemo.copy`; a base table of a study built with this memo (which stays
+        as it is while the study builds) from its content marshalled once: the same
+        plain data (`marshal` keeps every value and key order exactly), a third of the
+        time of copying it item by item (a study's scenarios keep a copy per run)."""
+        known = self._copies.get(id(table))
+        if known is not None and known[0] is table:
+            return marshal.loads(known[1])
+        return super().copy(table)
 
     def _key(self, *tables: Any) -> str:
         # The runs' configs share the study's base tables (`Study.shared_config`), which
@@ -222,6 +246,7 @@ class RunMemo(SectionMemo):
 
     def config(self, study: Study, run: int) -> dict[str, Any]:
         """``study.shared_config(run)``, kept for the run's `Study.scenario` (read only)."""
+        self._note(study)
         config = self.configs.get((study, run))
         if config is None:
             config = self.configs[study, run] = study.shared_config(run)
@@ -229,7 +254,32 @@ class RunMemo(SectionMemo):
 
     def take_config(self, study: Study, run: int) -> dict[str, Any] | None:
         """The config `config` kept for the run, taken out (None: none kept)."""
+        self._note(study)
         return self.configs.pop((study, run), None)
+
+
+_PLAIN_TYPES = frozenset({str, int, float, bool, type(None)})
+
+
+def _plain(value: Any) -> bool:
+    """Whether ``value`` is TOML-like data of exact built-in types only: tables with
+    string keys, lists, strings, numbers, booleans (what `marshal` gives back as is)."""
+    kind = type(value)
+    if kind is dict:
+        return all(type(k) is str and _plain(v) for k, v in value.items())
+    if kind is list:
+        return all(map(_plain, value))
+    return kind in _PLAIN_TYPES
+
+
+def _marshalled(table: Any) -> bytes | None:
+    """``table`` marshalled (format 2: no shared references, so a list that appears
+    twice reads back as two, as `skelarm.tomlio.copy_data` copies it), or None when it
+    is not plain data (`_plain`)."""
+    try:
+        return marshal.dumps(table, 2) if _plain(table) else None
+    except (RecursionError, ValueError):
+        return None
 
 
 class _RunProblems(Exception):
