@@ -216,3 +216,48 @@ def test_read_table_gives_back_the_table_run_study_returned(
     again = read_table(output)
     assert again["skeleton.link"].tolist() == [links, longer]
     pd.testing.assert_frame_equal(again, table, check_dtype=False)
+
+
+def test_a_background_store_writes_every_chunk_handed_to_it_and_raises_a_failed_write(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    study = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [100.0, 200.0, 300.0]}}, source="s.toml"
+    )
+    rows = run_study(study, chunk_size=1).to_dict("records")
+    output = tmp_path / "r.parquet"
+    store = ResultStore(study, output, background=True)
+    store.start(resume=False)
+    for row in rows:
+        store.add([row])
+    store.wait()  # every chunk on disk: a resume finds them all
+    done = ResultStore(study, output).start(resume=True)
+    assert sorted(done) == [0, 1, 2] and all(_same(done[r["run"]], r) for r in rows)
+    # A chunk that cannot be written (its folder is a file now): the next wait raises it.
+    for part in store.parts.iterdir():
+        part.unlink()
+    store.parts.rmdir()
+    store.parts.write_text("not a folder")
+    store.add([rows[0]])
+    with pytest.raises(OSError):
+        store.wait()
+
+
+def test_a_study_interrupted_between_chunks_keeps_every_chunk_finished_before(
+    plugins: Registry, base: dict[str, Any], tmp_path: Path
+) -> None:
+    study = study_from_config(
+        {"scenario": base, "grid": {"controller.kp": [100.0, 200.0, 300.0]}}, source="s.toml"
+    )
+    output = tmp_path / "r.parquet"
+
+    def interrupt(done: int, total: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(study, output=output, chunk_size=1, progress=interrupt)
+    # The chunks handed to the store's writer were written before run_study returned.
+    assert sorted(ResultStore(study, output).start(resume=True)) == [0, 1]
+    resumed = run_study(study, output=output, resume=True)
+    assert resumed.equals(run_study(study))

@@ -105,7 +105,7 @@ def run_study(
         raise ValueError(f"processes must be >= 0, got {processes}")
     base = registry or get_registry()
     prepared = study_registry(base)
-    with contextlib.ExitStack() as paused:
+    with contextlib.ExitStack() as paused, contextlib.ExitStack() as writing:
         # The collector paused while the study builds and runs here, as run_chunk
         # pauses it for its batched runs (see there; its single runs run with it on):
         # one pause, not one per chunk, each of whose ends had the collector walk
@@ -117,7 +117,9 @@ def run_study(
         built = study.check(registry=prepared, memo=memo)
         if workers is not None or scheduler is not None:
             paused.close()
-        store = ResultStore(study, output) if output is not None else None
+        # The chunk files written on a thread of the store's while the study goes on.
+        store = ResultStore(study, output, background=True) if output is not None else None
+        writing.enter_context(_chunks_written(store))
         done = store.start(resume=resume) if store is not None else {}
         pending = [run for run in range(len(study)) if run not in done]
         total = len(study)
@@ -171,6 +173,21 @@ def run_study(
         if store is not None:
             store.finish(table)
     return table
+
+
+@contextmanager
+def _chunks_written(store: ResultStore | None) -> Iterator[None]:
+    """On the way out by an exception (Ctrl-C included), the chunks handed to the
+    store's writer are waited for (so that ``--resume`` finds them; a failed write is
+    not raised over the exception). On the way out otherwise, `ResultStore.finish`
+    has waited for them."""
+    try:
+        yield
+    except BaseException:
+        if store is not None:
+            with contextlib.suppress(Exception):
+                store.wait()
+        raise
 
 
 def single_processes(scenarios: dict[int, Scenario], singles: Sequence[int]) -> int:

@@ -23,6 +23,7 @@ read as well; a chunk file that is none of these is refused, by name.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 import shutil
@@ -30,6 +31,7 @@ import struct
 import tempfile
 import uuid
 from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -151,9 +153,20 @@ def _json_cells(table: pd.DataFrame) -> pd.DataFrame:
 
 
 class ResultStore:
-    """The chunk files of one study's output (see the module docstring)."""
+    """The chunk files of one study's output (see the module docstring).
 
-    def __init__(self, study: Study, output: str | Path) -> None:
+    ``background=True`` (what `run_study` asks): `add` encodes a chunk and leaves
+    writing it (the write, the flush to disk, the rename) to a thread of the store's
+    own, in order, so that the study's thread goes on with the next chunk meanwhile
+    (a flush to disk is milliseconds of waiting: 3-10 ms measured on a VM's disk, a
+    chunk every 256 runs). `wait` (which `finish` calls first) waits for them all and
+    raises the first write that failed; an `add` after a failed write raises it too.
+    Each chunk is still written atomically: a study killed at any moment leaves only
+    whole chunks (only the ones still being written are lost, and run again by
+    ``--resume``).
+    """
+
+    def __init__(self, study: Study, output: str | Path, *, background: bool = False) -> None:
         self.study = study
         self.output = Path(output)
         if self.output.suffix not in FORMATS:
@@ -162,6 +175,9 @@ class ResultStore:
                 "(by the file name's suffix)"
             )
         self.parts = self.output.with_name(self.output.name + ".parts")
+        self.background = background
+        self._writer: ThreadPoolExecutor | None = None
+        self._writes: list[Future[None]] = []
 
     @property
     def interrupted(self) -> bool:
@@ -212,10 +228,40 @@ class ResultStore:
             return
         name = f"part-{rows[0]['run']:06d}-{uuid.uuid4().hex[:8]}{CHUNK_SUFFIX}"
         data = encode_rows(rows)
-        _atomic_write(self.parts / name, lambda handle: handle.write(data))
+        if not self.background:
+            _atomic_write(self.parts / name, lambda handle: handle.write(data))
+            return
+        self._raise_failed(done_only=True)
+        if self._writer is None:
+            self._writer = ThreadPoolExecutor(1, thread_name_prefix="skelarm-study-chunks")
+        path = self.parts / name
+        self._writes.append(
+            self._writer.submit(_atomic_write, path, lambda handle: handle.write(data))
+        )
+
+    def wait(self) -> None:
+        """Wait until every chunk `add` handed to the writer is written (or failed: the
+        first failure is raised), and stop the writer."""
+        try:
+            self._raise_failed(done_only=False)
+        finally:
+            if self._writer is not None:
+                self._writer.shutdown(wait=True)
+                self._writer = None
+
+    def _raise_failed(self, *, done_only: bool) -> None:
+        """Raise the first failed write of the chunks handed over (``done_only``: of
+        those already written; otherwise waiting for each)."""
+        for future in self._writes:
+            if done_only and not future.done():
+                break
+            future.result()
+        self._writes = [future for future in self._writes if not future.done()]
 
     def finish(self, table: pd.DataFrame) -> Path:
-        """Write the whole table and remove the parts."""
+        """Write the whole table and remove the parts (the chunks still being written
+        first waited for: `wait`)."""
+        self.wait()
         write_table(table, self.output)
         shutil.rmtree(self.parts, ignore_errors=True)
         return self.output
@@ -236,16 +282,18 @@ def _kind(values: list[Any]) -> str:
     """How a column's values are stored: "f8", "i8", "f8[]" (lists of as many
     floats), or "json". Exact types only (a bool is not an int, an int not a float),
     so that every value reads back as the very type it was."""
-    first = type(values[0])
-    if first is float and all(type(v) is float for v in values):
+    # The types and lengths gathered in C (sets of `map`s), not tested value by value
+    # in Python: a chunk's ~25 columns of 256 values each, between the study's chunks.
+    kinds = set(map(type, values))
+    if kinds == {float}:
         return "f8"
-    if first is int and all(type(v) is int for v in values):
-        return "i8" if all(-(2**63) <= v < 2**63 for v in values) else "json"
-    if first is list and values[0]:
+    if kinds == {int}:
+        return "i8" if min(values) >= -(2**63) and max(values) < 2**63 else "json"
+    if kinds == {list} and values[0]:
         width = len(values[0])
-        if all(
-            type(v) is list and len(v) == width and all(type(x) is float for x in v) for v in values
-        ):
+        if set(map(len, values)) == {width} and set(
+            map(type, itertools.chain.from_iterable(values))
+        ) == {float}:
             return "f8[]"
     return "json"
 
