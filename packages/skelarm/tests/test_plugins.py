@@ -658,3 +658,39 @@ def test_testing_plugin_isolates_each_test_from_installed_and_earlier_registries
     )
     result = pytester.runpytest_inprocess("-p", "no:cacheprovider")
     result.assert_outcomes(passed=2)
+
+
+def test_a_metric_set_may_declare_its_metrics_ahead_and_need_not() -> None:
+    from skelarm import BatchedMetricSpec, MetricSpec
+
+    def compute(log: Any, task: Any) -> dict[str, float]:
+        return {"peak_tau": 1.0}
+
+    # A record as third-party plugins wrote it before (positional, no declaration).
+    old = MetricSpec("effort", compute, None, "peak torque")
+    assert old.metrics is None and old.summary == "peak torque"
+    declared = MetricSpec("effort", compute, metrics={"peak_tau": "N·m"})
+    assert declared.metrics == {"peak_tau": "N·m"}
+    with pytest.raises(TypeError, match="unit strings"):
+        MetricSpec("effort", compute, metrics={"peak_tau": None})  # type: ignore[dict-item]
+    with pytest.raises(TypeError, match="a mapping"):
+        MetricSpec("effort", compute, metrics=["peak_tau"])  # type: ignore[arg-type]
+
+    class Plugin:
+        def __init__(self, spec: MetricSpec, batched: BatchedMetricSpec | None) -> None:
+            self.spec, self.batched = spec, batched
+
+        @skelarm.hookimpl
+        def skelarm_metrics(self) -> list[MetricSpec]:
+            return [self.spec]
+
+        @skelarm.hookimpl
+        def skelarm_batched_metrics(self) -> list[BatchedMetricSpec]:
+            return [self.batched] if self.batched is not None else []
+
+    batch = BatchedMetricSpec("effort", lambda b, t: {}, metrics={"peak_tau": "N·m"})
+    assert build_registry(Plugin(old, None)).declared_metrics("effort") is None
+    assert build_registry(Plugin(declared, None)).declared_metrics("effort") == {"peak_tau": "N·m"}
+    # The batched record's declaration serves a per-run record without one.
+    assert build_registry(Plugin(old, batch)).declared_metrics("effort") == {"peak_tau": "N·m"}
+    assert build_registry(Plugin(old, batch)).declared_metrics("other") is None

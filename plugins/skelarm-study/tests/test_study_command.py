@@ -194,11 +194,113 @@ def test_a_plot_that_cannot_be_drawn_is_refused_before_the_study_runs(
     result = cli("study", three, "-o", output, "--plot", "reach.final_tip_error")
     assert result.exit_code == 2 and not output.exists()
     assert "this study varies 3 key(s)" in result.stderr
-    # A metric its set does not compute is known once the runs are done: the table is
-    # kept, the exit code is still a usage error's, not a failed run's.
+    # A misspelt metric of a set that declares its metrics: refused before any run,
+    # naming the close one and listing the set's metrics with their units.
     result = cli("study", example, "-o", output, "--plot", "reach.final_tip_eror")
+    assert result.exit_code == 2 and not output.exists() and result.stdout == ""
+    assert (
+        f"{example}: --plot reach.final_tip_eror: the metric set 'reach' has no metric "
+        "'final_tip_eror' (did you mean reach.final_tip_error?); its metrics: "
+        "reach.final_tip_error (m), reach.tolerance (m), reach.reached, "
+        "reach.time_to_reach (s), "
+    ) in result.stderr
+    # A set that is not computed for the study's task type gives no column either.
+    result = cli("study", example, "-o", output, "--plot", "tracking.rms_tip_error")
+    assert result.exit_code == 2 and not output.exists(), result.stderr
+
+
+def test_a_plot_of_an_undeclared_metric_is_checked_once_the_table_is_written(
+    skelarm_registry: RegistryFactory, skelarm_cli: Any, example: Path, tmp_path: Path
+) -> None:
+    import skelarm
+    from skelarm import MetricSpec
+
+    class Undeclared:
+        """A third-party metric set that declares no metric names (as before they could)."""
+
+        @skelarm.hookimpl
+        def skelarm_metrics(self) -> list[MetricSpec]:
+            return [
+                MetricSpec("effort", lambda log, task: {"peak_tau": float(abs(log["tau"]).max())})
+            ]
+
+    skelarm_registry("tasks_reaching", "ctrl_classic", "study", Undeclared())
+    output = tmp_path / "r.parquet"
+    # Its metrics are known once computed: the table is kept, the exit code is still a
+    # usage error's, not a failed run's.
+    result = skelarm_cli("study", example, "-o", output, "--plot", "effort.peak_taw", "-q")
     assert result.exit_code == 2 and output.exists()
     assert "the results have no such column; the table is written to" in result.stderr
+    # Its right name plots.
+    other = tmp_path / "s.parquet"
+    result = skelarm_cli("study", example, "-o", other, "--plot", "effort.peak_tau", "-q")
+    assert result.exit_code == 0, result.stderr
+    assert (tmp_path / "s.effort.peak_tau.png").exists()
+
+
+def test_plot_axes_carry_the_units_a_metric_set_declares(
+    skelarm_registry: RegistryFactory, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import matplotlib.axes
+    import matplotlib.figure
+
+    import skelarm
+    from skelarm import MetricSpec
+    from skelarm_study.plot import unit_of
+
+    class Undeclared:
+        @skelarm.hookimpl
+        def skelarm_metrics(self) -> list[MetricSpec]:
+            return [MetricSpec("effort", lambda log, task: {"peak_tau": 0.0})]
+
+    registry = skelarm_registry("tasks_reaching", "ctrl_reaching", Undeclared())
+    assert unit_of("reach.final_tip_error", registry) == "m"
+    assert unit_of("reach.peak_tip_speed", registry) == "m/s"
+    assert unit_of("human_likeness.peak_initial_acceleration", registry) == "m/s²"
+    assert unit_of("reach.reached", registry) == ""  # a boolean: no unit
+    assert unit_of("effort.peak_tau", registry) == ""  # declares none
+    assert unit_of("simulator.dt", registry) == "s"
+    labels: list[str] = []
+    set_ylabel = matplotlib.axes.Axes.set_ylabel
+    colorbar = matplotlib.figure.Figure.colorbar
+    monkeypatch.setattr(
+        matplotlib.axes.Axes,
+        "set_ylabel",
+        lambda self, text, **kw: labels.append(text) or set_ylabel(self, text, **kw),
+    )
+    monkeypatch.setattr(
+        matplotlib.figure.Figure,
+        "colorbar",
+        lambda self, image, **kw: labels.append(kw["label"]) or colorbar(self, image, **kw),
+    )
+    line = pd.DataFrame(
+        {
+            "run": [0, 1],
+            "controller.kp": [1.0, 2.0],
+            "status": ["ok", "ok"],
+            "reach.time_to_reach": [0.5, 0.4],
+        }
+    )
+    plot_study(line, "reach.time_to_reach", tmp_path / "line.png")  # the default registry
+    grid = pd.DataFrame(
+        {
+            "run": [0, 1],
+            "controller.kp": [1.0, 2.0],
+            "simulator.dt": [0.001, 0.002],
+            "status": ["ok", "ok"],
+            "human_likeness.peak_speed": [0.3, 0.2],
+            "effort.peak_tau": [1.0, 2.0],
+        }
+    )
+    plot_study(grid, "human_likeness.peak_speed", tmp_path / "grid.png", registry=registry)
+    plot_study(grid, "effort.peak_tau", tmp_path / "effort.png", registry=registry)
+    # (the colour bar sets its axis' label too)
+    assert set(labels) == {
+        "reach.time_to_reach (s)",
+        "controller.kp",
+        "human_likeness.peak_speed (m/s)",
+        "effort.peak_tau",
+    }
 
 
 def test_study_progress_counts_runs_and_times_only_the_runs_done_here() -> None:

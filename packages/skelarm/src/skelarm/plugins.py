@@ -434,6 +434,17 @@ class Registry:
         ambiguous one counts as none: the per-run metric set is used)."""
         return self.batched_metrics.get(name)
 
+    def declared_metrics(self, name: str) -> Mapping[str, str] | None:
+        """The metric set ``name``'s declared {metric: unit} (`MetricSpec.metrics`, else
+        its batched form's); None when the set declares none or is not provided."""
+        spec = self.metrics.get(name)
+        if spec is None:
+            return None
+        if spec.metrics is not None:
+            return spec.metrics
+        batched = self.batched_metrics.get(name)
+        return batched.metrics if batched is not None else None
+
     def conflict_warnings(self) -> list[str]:
         """One line per ambiguous name (for ``skelarm run``, ``plugins``, the seed scripts)."""
         return [

@@ -62,6 +62,22 @@ def _frozen_mapping(value: Mapping[str, Any] | None) -> Mapping[str, Any]:
     return dict(value or {})
 
 
+def _declared_metrics(value: Mapping[str, str] | None) -> Mapping[str, str] | None:
+    """A metric set's declared {metric: unit} (None: not declared), checked and copied."""
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise TypeError(f"metrics must be a mapping {{name: unit}} or None, got {value!r}")
+    declared: dict[str, str] = {}
+    for name, unit in value.items():
+        if not isinstance(name, str) or not isinstance(unit, str):
+            raise TypeError(
+                f"metrics maps metric names to unit strings ('' for none), got {name!r}: {unit!r}"
+            )
+        declared[name] = unit
+    return declared
+
+
 @attrs.frozen
 class ControllerSpec:
     """A controller type.
@@ -168,6 +184,13 @@ class MetricSpec:
     """Metrics computed from a finished run: ``compute(log, task) -> {name: value}``.
 
     ``task_types`` limits them to some task types (None: every task).
+
+    ``metrics`` declares, ahead of any run, the names ``compute`` returns and their
+    units: ``{"final_tip_error": "m", "reached": ""}`` ("" for a ratio, a count or a
+    boolean). With it a ``skelarm study --plot SET.NAME`` naming no metric of the set
+    is refused before the study runs, and plots and ``skelarm run`` show the units.
+    None (the default): not declared, the names are known once computed. A
+    declaration must list exactly the names ``compute`` returns, for every task.
     """
 
     name: str
@@ -176,6 +199,7 @@ class MetricSpec:
         default=None, converter=lambda v: None if v is None else tuple(v)
     )
     summary: str = ""
+    metrics: Mapping[str, str] | None = attrs.field(default=None, converter=_declared_metrics)
 
 
 @attrs.frozen(eq=False)
@@ -215,11 +239,15 @@ class BatchedMetricSpec:
     ``batch`` is a `RunBatch` and ``tasks[a]`` run ``a``'s task. Each run's values must
     be those ``MetricSpec.compute(log, task)`` gives for that run's log (exactly, or
     within 1e-12 for floats): a study uses this instead of the per-run computation.
+
+    ``metrics``: the names and units ``compute`` returns, as `MetricSpec.metrics` (None:
+    not declared; the `MetricSpec`'s declaration, when it has one, is the set's).
     """
 
     name: str
     compute: Callable[[RunBatch, Sequence[Task]], BatchedMetricValues]
     summary: str = ""
+    metrics: Mapping[str, str] | None = attrs.field(default=None, converter=_declared_metrics)
 
 
 # --------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ from skelarm import (
 from skelarm_tasks_reaching.metrics import GATHER, gather, over_runs, pairwise_sum
 
 __all__ = [
+    "HUMAN_LIKENESS_UNITS",
     "INITIAL_WINDOW",
     "MOVEMENT_THRESHOLD",
     "PEAK_FRACTION",
@@ -58,6 +59,17 @@ MOVEMENT_THRESHOLD = 0.05
 
 INITIAL_WINDOW = 0.1
 """Length (s) of the initial phase over which the peak initial acceleration is taken."""
+
+HUMAN_LIKENESS_UNITS = {
+    "path_straightness": "",
+    "max_path_deviation": "m",
+    "speed_peaks": "",
+    "peak_speed_time_ratio": "",
+    "peak_speed": "m/s",
+    "movement_time": "s",
+    "peak_initial_acceleration": "m/s²",
+}
+"""The human-likeness metrics and their units, as the ``human_likeness`` records declare them."""
 
 
 def _trajectory(time: ArrayLike, tip: ArrayLike) -> tuple[FloatArray, FloatArray]:

@@ -17,7 +17,11 @@ from skelarm_ctrl_reaching.builders import (
     build_virtual_spring_damper,
     defaults_of,
 )
-from skelarm_ctrl_reaching.metrics import human_likeness, human_likeness_batch
+from skelarm_ctrl_reaching.metrics import (
+    HUMAN_LIKENESS_UNITS,
+    human_likeness,
+    human_likeness_batch,
+)
 
 REACHING_TASK_TYPES = ("reaching", "multi_target_reaching")
 
@@ -74,6 +78,7 @@ def skelarm_metrics() -> list[MetricSpec]:
             compute=human_likeness,
             task_types=REACHING_TASK_TYPES,
             summary="path straightness, speed peaks, peak-speed timing, peak initial acceleration",
+            metrics=HUMAN_LIKENESS_UNITS,
         )
     ]
 
@@ -86,5 +91,6 @@ def skelarm_batched_metrics() -> list[BatchedMetricSpec]:
             name="human_likeness",
             compute=human_likeness_batch,
             summary="the human-likeness metrics of many runs at once",
+            metrics=HUMAN_LIKENESS_UNITS,
         )
     ]

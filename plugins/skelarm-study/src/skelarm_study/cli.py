@@ -30,8 +30,8 @@ exit status:
        or the study stopped because a worker process died (finished chunks are kept:
        run the same command with --resume)
   2    a bad study file or option (a --scheduler that cannot be reached too): nothing
-       ran (a --plot METRIC that is no column of the table is found once the table
-       is written)
+       ran (a --plot METRIC of a plugin's metric set that declares no metric names is
+       found once the table is written)
   130  interrupted (Ctrl-C): finished chunks are kept; --resume continues
 
 The study file format and every option: docs/studies.md.
@@ -283,6 +283,7 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     failed = int((table["status"] != "ok").sum())
     if args.plot is not None:
+        from skelarm.plugins import get_registry
         from skelarm_study.plot import plot_study
 
         if args.plot not in table.columns:
@@ -291,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
                 f"--plot {args.plot}: the results have no such column{written}; "
                 f"its columns: {', '.join(map(str, table.columns))}"
             )
-        plot_study(table, args.plot, _plot_path(args), study=study)
+        plot_study(table, args.plot, _plot_path(args), study=study, registry=get_registry())
     if not args.quiet:
         if args.output is None:
             with pd.option_context("display.max_rows", None, "display.width", 200):

@@ -3,15 +3,18 @@
 Needs matplotlib (``pip install skelarm-study[plot]``). Runs that did not finish
 (status other than ``ok``) are left out (a gap in the line, an empty cell); repeats of
 a variant are averaged. Vector values (``task.target.pos``) are categories, labelled
-by their text. Axes are labelled with the column names and, where the kernel defines
-them, their units (``simulator.dt (s)``, ``final.tip_x (m)``); a plugin's metric or
-gain is labelled by its name alone (plugins declare no units).
+by their text. Axes are labelled with the column names and their units where they
+are known: the kernel's keys and the final state (``simulator.dt (s)``,
+``final.tip_x (m)``) and the metrics of a set that declares them
+(`skelarm.specs.MetricSpec.metrics`: ``reach.final_tip_error (m)``); a plugin's gain,
+or a metric of a set that declares none, is labelled by its name alone.
 """
 
 from __future__ import annotations
 
+import difflib
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -19,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from skelarm.config import ConfigError
-from skelarm.plugins import Registry
+from skelarm.plugins import Registry, get_registry
 from skelarm.simulate import base_channels
 from skelarm_study.studyfile import Study
 
@@ -54,23 +57,50 @@ def check_plot_available() -> None:
         raise ImportError("plots need matplotlib: pip install 'skelarm-study[plot]'") from None
 
 
-def unit_of(column: str) -> str:
-    """The unit of a results column ("" when the kernel does not define one)."""
+def unit_of(column: str, registry: Registry | None = None) -> str:
+    """The unit of a results column: a kernel key's or a final-state column's, or a
+    metric's that its set declares in ``registry`` ("" when none is known, or the
+    quantity has none: a ratio, a count, a boolean)."""
     for pattern, unit in UNITS.items():
         if re.fullmatch(pattern, column):
             return unit
+    if registry is not None:
+        group, _, name = column.partition(".")
+        declared = registry.declared_metrics(group) if name else None
+        if declared is not None:
+            return declared.get(name, "")
     return ""
 
 
-def _axis_label(column: str) -> str:
-    unit = unit_of(column)
+def _axis_label(column: str, registry: Registry | None = None) -> str:
+    unit = unit_of(column, registry)
     return f"{column} ({unit})" if unit else column
+
+
+def _listed(group: str, declared: Mapping[str, str]) -> str:
+    """``final_tip_error (m), reached, …``: a set's declared metrics with their units."""
+    return ", ".join(f"{group}.{n} ({u})" if u else f"{group}.{n}" for n, u in declared.items())
+
+
+def _task_types(study: Study) -> set[str] | None:
+    """The task types the study's runs have (None: not known before the runs are built)."""
+    task = study.base.get("task")
+    kinds: set[Any] = set()
+    if "task.type" in study.keys:
+        kinds = {values.get("task.type") for values in study.variants}
+    elif isinstance(task, Mapping):
+        kinds = {task.get("type")}
+    if not kinds or not all(isinstance(kind, str) for kind in kinds):
+        return None
+    return {str(kind) for kind in kinds}
 
 
 def check_plot(study: Study, metric: str, registry: Registry) -> None:
     """Refuse, before a study runs, a ``--plot`` it cannot draw: a study that is not a
-    1-D sweep or a 2-D grid, or a column that is no metric set's, key path or final
-    state (a metric's own name is known only once the runs computed it)."""
+    1-D sweep or a 2-D grid, or a column that is no key path, final state or metric:
+    no metric set's, a set that applies to none of the study's task types, or a name
+    the set does not declare (a set that declares none: its names are known only once
+    the runs computed them)."""
     count = len(study.keys)
     if count not in (1, 2):
         raise ConfigError(
@@ -78,17 +108,41 @@ def check_plot(study: Study, metric: str, registry: Registry) -> None:
             f"this study varies {count} key(s)",
             study.source,
         )
-    group = metric.partition(".")[0]
+    group, _, name = metric.partition(".")
     if metric in study.keys or re.fullmatch(r"final\.(q\d+|dq\d+|tip_[xy])", metric):
         return
-    if "." in metric and group in registry.metrics:
-        return
-    sets = ", ".join(f"{name}.…" for name in sorted(registry.metrics))
-    raise ConfigError(
-        f"--plot {metric}: no such column; a metric column is named SET.METRIC as "
-        f"`skelarm run` prints it (the metric sets: {sets}), or final.q1, final.tip_x, …",
-        study.source,
-    )
+    spec = registry.metrics.get(group) if name else None
+    if spec is None:
+        sets = ", ".join(f"{s}.…" for s in sorted(registry.metrics))
+        guess = _guess(group, list(registry.metrics))
+        raise ConfigError(
+            f"--plot {metric}: no such column{guess}; a metric column is named SET.METRIC "
+            f"as `skelarm run` prints it (the metric sets: {sets}), or final.q1, "
+            "final.tip_x, …",
+            study.source,
+        )
+    kinds = _task_types(study)
+    if spec.task_types is not None and kinds is not None and not kinds & set(spec.task_types):
+        raise ConfigError(
+            f"--plot {metric}: the metric set {group!r} is computed for task types "
+            f"{', '.join(spec.task_types)}, and this study's runs are "
+            f"{', '.join(sorted(kinds))}",
+            study.source,
+        )
+    declared = registry.declared_metrics(group)
+    if declared is not None and name not in declared:
+        raise ConfigError(
+            f"--plot {metric}: the metric set {group!r} has no metric {name!r}"
+            f"{_guess(name, list(declared), group + '.')}; its metrics: "
+            f"{_listed(group, declared)}",
+            study.source,
+        )
+
+
+def _guess(word: str, names: Sequence[str], prefix: str = "") -> str:
+    """`` (did you mean reach?)``, or nothing when no name is close."""
+    close = difflib.get_close_matches(word, names, n=1)
+    return f" (did you mean {prefix}{close[0]}?)" if close else ""
 
 
 def _cell_labels(values: np.ndarray) -> int:
@@ -122,9 +176,16 @@ def _levels(values: Sequence[Any]) -> list[str]:
 
 
 def plot_study(
-    table: pd.DataFrame, metric: str, path: str | Path, *, study: Study | None = None
+    table: pd.DataFrame,
+    metric: str,
+    path: str | Path,
+    *,
+    study: Study | None = None,
+    registry: Registry | None = None,
 ) -> Path:
-    """Draw ``metric`` over the study's varied values to the PNG ``path``; returns it."""
+    """Draw ``metric`` over the study's varied values to the PNG ``path``; returns it.
+
+    ``registry`` gives the metrics' declared units (default: the installed plugins')."""
     check_plot_available()
     import matplotlib
 
@@ -139,6 +200,7 @@ def plot_study(
         raise ValueError(
             f"a plot shows a 1-D sweep or a 2-D grid; this study varies {len(keys)} key(s)"
         )
+    registry = registry if registry is not None else get_registry()
     table = table.reset_index(drop=True)  # a filtered table: rows by position, not label
     frame = pd.DataFrame({k: [_label(v) for v in table[k]] for k in keys})
     ok = table["status"] == "ok"
@@ -156,7 +218,7 @@ def plot_study(
         if not numeric:
             ax.set_xticks(x, levels, rotation=30, ha="right")
         ax.set_xlabel(_axis_label(keys[0]))
-        ax.set_ylabel(_axis_label(metric))
+        ax.set_ylabel(_axis_label(metric, registry))
         ax.grid(True, alpha=0.3)
     else:
         rows, cols = _levels(list(table[keys[0]])), _levels(list(table[keys[1]]))
@@ -169,7 +231,7 @@ def plot_study(
         ax.set_yticks(range(len(rows)), rows)
         ax.set_xlabel(_axis_label(keys[1]))
         ax.set_ylabel(_axis_label(keys[0]))
-        fig.colorbar(image, ax=ax, label=_axis_label(metric))
+        fig.colorbar(image, ax=ax, label=_axis_label(metric, registry))
         if grid.size <= 100:
             finite = grid[np.isfinite(grid)]
             middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0

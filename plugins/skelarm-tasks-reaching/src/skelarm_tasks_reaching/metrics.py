@@ -39,6 +39,7 @@ __all__ = [
     "GATHER",
     "REACH_METRICS",
     "REACH_METRICS_BATCH",
+    "REACH_UNITS",
     "gather",
     "over_runs",
     "pairwise_sum",
@@ -386,15 +387,31 @@ def reach_metrics_batch(batch: RunBatch, tasks: Sequence[Task]) -> dict[str, lis
     }
 
 
+REACH_UNITS = {
+    "final_tip_error": "m",
+    "tolerance": "m",
+    "reached": "",
+    "time_to_reach": "s",
+    "peak_tip_speed": "m/s",
+    "peak_tip_speed_time": "s",
+    "path_length": "m",
+    "path_length_ratio": "",
+}
+"""The reach metrics and their units (the table above), as the records declare them."""
+
 REACH_METRICS = MetricSpec(
     name="reach",
     compute=reach_metrics,
     task_types=("reaching", "multi_target_reaching"),
     summary="final tip error, reached, time to reach, peak tip speed, path length ratio",
+    metrics=REACH_UNITS,
 )
 """The ``reach`` metric set record."""
 
 REACH_METRICS_BATCH = BatchedMetricSpec(
-    name="reach", compute=reach_metrics_batch, summary="the reach metrics of many runs at once"
+    name="reach",
+    compute=reach_metrics_batch,
+    summary="the reach metrics of many runs at once",
+    metrics=REACH_UNITS,
 )
 """The batched form of ``reach`` (the ``skelarm_batched_metrics`` hook)."""

@@ -19,7 +19,7 @@ from skelarm.kinematics import tip_position
 from skelarm_tasks_tracking.periodic import periodic_curve
 from skelarm_tasks_tracking.tracking import JOINT_CHANNEL, TIP_CHANNEL, recorded_reference
 
-__all__ = ["TRACKING_TASK_TYPES", "reference_tip", "tracking_metrics"]
+__all__ = ["TRACKING_TASK_TYPES", "TRACKING_UNITS", "reference_tip", "tracking_metrics"]
 
 FloatArray = NDArray[np.float64]
 
@@ -46,6 +46,9 @@ _REFERENCE_TIP: Mapping[str, Callable[[Task, StateLog], FloatArray]] = {
     "joint_trajectory_tracking": _recorded_joint_tip,
 }
 TRACKING_TASK_TYPES = tuple(_REFERENCE_TIP)
+
+TRACKING_UNITS = {"rms_tip_error": "m", "max_tip_error": "m", "final_tip_error": "m"}
+"""The tracking metrics and their units, as the ``tracking`` record declares them."""
 
 
 def reference_tip(log: StateLog, task: Task) -> FloatArray:

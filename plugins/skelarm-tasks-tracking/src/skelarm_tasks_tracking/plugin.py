@@ -12,7 +12,7 @@ import skelarm
 from skelarm import CurveSpec, MetricSpec, TaskTypeSpec
 from skelarm_tasks_tracking import periodic, tracking
 from skelarm_tasks_tracking.curves import BUILTIN_CURVES
-from skelarm_tasks_tracking.metrics import TRACKING_TASK_TYPES, tracking_metrics
+from skelarm_tasks_tracking.metrics import TRACKING_TASK_TYPES, TRACKING_UNITS, tracking_metrics
 
 __all__ = ["skelarm_curves", "skelarm_metrics", "skelarm_task_types"]
 
@@ -68,5 +68,6 @@ def skelarm_metrics() -> Sequence[MetricSpec]:
             tracking_metrics,
             task_types=TRACKING_TASK_TYPES,
             summary="RMS, maximum and final tip distance from the reference path (m)",
+            metrics=TRACKING_UNITS,
         )
     ]
