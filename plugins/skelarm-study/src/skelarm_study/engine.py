@@ -17,6 +17,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from skelarm.lazyjit import compiling
 from skelarm.plugins import Registry, get_registry
 from skelarm.recording import StateLog
@@ -28,7 +30,7 @@ from skelarm_study.metrics import MetricSets, group_metrics, log_metrics
 from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.rows import (
     OK,
-    final_columns,
+    final_columns_of,
     final_state,
     make_row,
     status_diverged,
@@ -139,12 +141,13 @@ def run_chunk(
                 finished = [a for a, status in enumerate(statuses) if status == OK]
                 tasks = [_task(built[run]) for run in members]
                 metrics = group_metrics(group, arms, tasks, finished, log_of, registry)
+                finals = _finals(group)
                 for a, run in enumerate(members):
                     # A diverged run keeps the frames recorded before it diverged (as
                     # `skelarm run --save` does).
                     if save_logs is not None and wanted(run):
                         log_of(a).save(log_path(save_logs, run))
-                    add(run, statuses[a], metrics.get(a), _final(group, a))
+                    add(run, statuses[a], metrics.get(a), finals[a])
     # The single runs with the collector on (even in a study paused around this): a
     # controller with no compiled law runs its own Python every step, which may well
     # make reference cycles.
@@ -197,11 +200,12 @@ def _task(scenario: Scenario) -> Task:
     return scenario.task
 
 
-def _final(group: Group, a: int) -> dict[str, float]:
-    """Arm ``a``'s final-state columns: its last kept frame."""
-    kept = int(group.frames[a])
-    if kept == 0:
-        return {}
-    return final_columns(
-        group.Q[kept - 1, :, a], group.DQ[kept - 1, :, a], group.TIP[kept - 1, :, a]
-    )
+def _finals(group: Group) -> list[dict[str, float]]:
+    """Each arm's final-state columns: its last kept frame (none: no columns), every
+    arm's gathered at once (one index per array, not three per arm)."""
+    kept = group.frames.tolist()
+    arms = np.arange(len(kept))
+    last = np.maximum(group.frames - 1, 0)  # an arm with no frame is left out below
+    q, dq, tip = (array[last, :, arms] for array in (group.Q, group.DQ, group.TIP))
+    finals = final_columns_of(q, dq, tip)
+    return [final if frames > 0 else {} for final, frames in zip(finals, kept, strict=True)]

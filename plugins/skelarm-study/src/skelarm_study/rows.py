@@ -32,6 +32,7 @@ from skelarm.recording import StateLog
 __all__ = [
     "OK",
     "final_columns",
+    "final_columns_of",
     "final_state",
     "make_row",
     "plain",
@@ -83,6 +84,14 @@ def final_columns(q: ArrayLike, dq: ArrayLike, tip: ArrayLike) -> dict[str, floa
         *np.asarray(tip, dtype=np.float64).reshape(2).tolist(),
     ]
     return dict(zip(_final_names(np.size(q), np.size(dq)), values, strict=True))
+
+
+def final_columns_of(q: np.ndarray, dq: np.ndarray, tip: np.ndarray) -> list[dict[str, float]]:
+    """`final_columns` of many last frames at once: row ``i`` of ``q``, ``dq`` (m, n)
+    and ``tip`` (m, 2) is frame ``i`` (the same floats, one conversion per array)."""
+    names = _final_names(q.shape[1], dq.shape[1])
+    rows = zip(q.tolist(), dq.tolist(), tip.tolist(), strict=True)
+    return [dict(zip(names, [*a, *b, *c], strict=True)) for a, b, c in rows]
 
 
 @functools.cache
