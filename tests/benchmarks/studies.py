@@ -30,7 +30,9 @@
    wall clock is noisy, and the CPU ratio is the floor of what the cores can give.
    The ceiling is the wall-clock ratio the study would have if everything but its
    batched loop took no time: the anchor's wall / (the batched loops' process CPU,
-   measured in the same runs, / the threads), the most that cutting the rest can give.
+   measured in the same runs, / the threads), the most that cutting the rest can give
+   (and on CPU, the anchor's CPU / the loops' CPU; the anchor's wall clock, and so the
+   wall-clock ceiling, grows with the machine's load, the CPU one much less).
    ``--parts`` then prints the CPU per variant of each step of `run_study`, timed
    where it is called (process CPU, so every thread's): the references are built on a
    thread of their own while the scenarios are built, and a scenario waits for its
@@ -415,12 +417,15 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
         f"{cpu_ratio:.1f}x process CPU"
     )
     # The ceiling: the study's batched loops alone, their CPU spread over the threads.
-    ceiling = statistics.median(
-        t / (o / threads) for o, t in zip(ours["loop"], theirs["wall"], strict=True)
+    ceiling = _median_ratio([o / threads for o in ours["loop"]], theirs["wall"])
+    on_cpu = _median_ratio(ours["loop"], theirs["cpu"])
+    print(
+        f"   ceiling {ceiling:.1f}x wall clock ({on_cpu:.1f}x process CPU): the ratio if all "
+        "but the batched loop took no time"
     )
     print(
-        f"   ceiling {ceiling:.1f}x wall clock: the ratio if all but the batched loop took no "
-        f"time (the loop's {statistics.median(ours['loop']):.2f} s CPU over {threads} threads)"
+        f"     (the anchor's wall over the batched loop's {statistics.median(ours['loop']):.2f} s "
+        f"of CPU on {threads} threads, measured in these runs: no cut elsewhere gets past it)"
     )
 
 
