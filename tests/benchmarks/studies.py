@@ -331,7 +331,8 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     theirs: dict[str, list[float]] = {"cpu": [], "wall": []}
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch) / "study.parquet"
-        run_study(_study(4, steps), output=out)  # compile / load caches
+        with compiling():  # compile / load the batched loop's kernels, not tier a short study
+            run_study(_study(4, steps), output=out)
         # The anchor warmed until run_scenario runs compiled: a process looping over
         # 1000 runs interprets only its first few (tiered runs, docs/kernel.md), which
         # the --loop variants timed here, scaled to 1000, would overstate tenfold. One

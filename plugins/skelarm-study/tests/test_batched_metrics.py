@@ -28,7 +28,7 @@ def _study(base: dict[str, Any], **blocks: Any) -> Any:
 
 
 def _assert_rows_hold_single_run_metrics(study: Any) -> list[dict[str, Any]]:
-    rows = run_chunk(study, list(range(len(study))))
+    rows = run_chunk(study, list(range(len(study))), batched=True)
     for run, row in enumerate(rows):
         assert row["status"] == "ok"
         expected = run_metrics(run_scenario(study.scenario(run)))
@@ -104,7 +104,7 @@ def test_metric_sets_without_a_batched_form_and_failing_batched_forms_run_per_ru
 
     registry.register(BatchedMetricSpec("human_likeness", broken))
     study = _study(base, grid={"controller.kp": [100.0, 300.0]})
-    rows = run_chunk(study, [0, 1])
+    rows = run_chunk(study, [0, 1], batched=True)
     for run, row in enumerate(rows):
         expected = run_metrics(run_scenario(study.scenario(run)))
         assert expected["effort"]["mean_abs_tau"] == row["effort.mean_abs_tau"]
@@ -137,7 +137,7 @@ def test_a_diverged_arm_leaves_the_batched_metrics_of_the_others(
     skelarm_registry(*PLUGINS)
     base["simulator"]["enforce_limits"] = False
     study = _study(base, grid={"controller.kp": [1e300, 200.0, 150.0]})
-    rows = run_chunk(study, [0, 1, 2])
+    rows = run_chunk(study, [0, 1, 2], batched=True)
     assert rows[0]["status"].startswith("diverged at t = ")
     assert not any(name.startswith("reach.") for name in rows[0])
     for run in (1, 2):
@@ -174,7 +174,9 @@ def test_batched_metrics_shared_out_over_threads_are_each_runs_own(
         with pytest.MonkeyPatch.context() as patch:
             patch.setattr(reach, "over_runs", split)
             patch.setattr(likeness, "over_runs", split)
-            rows[threads] = run_chunk(study, list(range(len(study))), registry=registry)
+            rows[threads] = run_chunk(
+                study, list(range(len(study))), batched=True, registry=registry
+            )
     # Each pass ran batched, each way.
     assert len(splits) == 4 and {t for _, t in splits} == {1, 3}
     assert rows[1] == rows[3]

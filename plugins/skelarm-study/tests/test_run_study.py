@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
 import pickle
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +15,7 @@ import pandas as pd
 import pytest
 
 from skelarm import Registry
+from skelarm.plugins import use_registry
 from skelarm.recording import StateLog
 from skelarm.scenario import compare_logs, rerun_differences, rerun_log, run_metrics, run_scenario
 from skelarm.simulate import SimulationError
@@ -245,7 +249,7 @@ def test_batched_divergence_keeps_the_frames_and_time_of_the_single_run(
 
 def test_the_batched_table_equals_the_single_table(plugins: Registry, make_study: Any) -> None:
     study = make_study(grid=LAW_GRID)
-    pd.testing.assert_frame_equal(run_study(study), run_study(study, batched=False))
+    pd.testing.assert_frame_equal(run_study(study, batched=True), run_study(study, batched=False))
 
 
 def test_skelarm_study_is_run_study_imported_on_call(
@@ -292,7 +296,7 @@ def test_every_controller_type_batched_or_single_equals_its_single_run(
     scenarios = {run: study.scenario(run) for run in range(len(study))}
     batched = run_batched(scenarios)
     assert set(batched) == set(range(len(types)))  # every built-in type offers a compiled law
-    rows = run_chunk(study, list(range(len(study))))
+    rows = run_chunk(study, list(range(len(study))), batched=True)
     for run in range(len(study)):
         status, alone = run_single(study.scenario(run))
         assert status == "ok" and alone is not None
@@ -342,7 +346,7 @@ def test_a_study_pauses_the_cyclic_collector_and_leaves_it_as_it_found_it(
     try:
         if not enabled:
             gc.disable()
-        table = run_study(study)
+        table = run_study(study, batched=True)
         assert gc.isenabled() is enabled
     finally:
         if was:
@@ -369,7 +373,9 @@ def test_single_runs_run_with_the_cyclic_collector_as_the_caller_has_it(
     seen = []
     original = engine.run_single
     monkeypatch.setattr(
-        engine, "run_single", lambda scenario: seen.append(gc.isenabled()) or original(scenario)
+        engine,
+        "run_single",
+        lambda scenario, **how: seen.append(gc.isenabled()) or original(scenario, **how),
     )
     stored = []
     add = ResultStore.add
@@ -391,3 +397,53 @@ def test_single_runs_run_with_the_cyclic_collector_as_the_caller_has_it(
             gc.enable()
     assert seen == [enabled, enabled] and list(table["status"]) == ["ok", "ok"]
     assert stored == [False]
+
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def test_a_short_study_on_a_cold_kernel_cache_runs_singly_and_equals_the_batched_table(
+    tmp_path: Path,
+) -> None:
+    # A fresh process with an empty numba cache, as the first study after installing
+    # or upgrading: its four runs go singly on the loop run_scenario picks (the
+    # interpreted one), instead of waiting ~50 s for the batched loop to compile.
+    example = REPO / "examples" / "studies" / "reach_gains.toml"
+    cold = tmp_path / "cold"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    command = [sys.executable, "-m", "skelarm", "study", str(example), "--quiet"]
+    command += ["-o", str(tmp_path / "cold.parquet"), "--save-logs", str(cold)]
+    done = subprocess.run(command, capture_output=True, text=True, check=False, env=env)
+    assert done.returncode == 0, done.stderr
+    loops = {StateLog.load(path).extra["run"]["loop"] for path in cold.iterdir()}
+    assert loops == {"interpreted"}
+    # The runs the batched loop gives here (with every installed plugin, as the command
+    # had): the same trajectories, bit for bit, and so the same final states; the
+    # metrics as the batched metric passes agree with the per-run ones (to 1e-12).
+    with use_registry(Registry.from_entry_points()):
+        batched = run_study(example, batched=True, save_logs=tmp_path / "batched")
+    for run in range(4):
+        kept = StateLog.load(log_path(tmp_path / "batched", run))
+        assert kept.extra["run"]["loop"] == "batched"
+        assert compare_logs(StateLog.load(log_path(cold, run)), kept) == []
+    table = read_table(tmp_path / "cold.parquet")
+    final = [name for name in table.columns if name.startswith("final.")]
+    pd.testing.assert_frame_equal(table[final], batched[final], check_exact=True)
+    pd.testing.assert_frame_equal(table, batched, check_exact=False, rtol=0.0, atol=1e-12)
+
+
+def test_a_long_study_or_compiled_kernels_are_batched_even_on_a_cold_cache(
+    plugins: Registry, make_study: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skelarm import lazyjit
+    from skelarm_study.batch import _Arm, quicker_singly
+
+    arm = _Arm(make_study(grid={"controller.kp": [100.0]}).scenario(0))  # 100 steps
+    monkeypatch.setattr(lazyjit, "_spent", {})
+    monkeypatch.setattr(lazyjit, "compiled_here", lambda function: False)
+    monkeypatch.setattr(lazyjit, "cached_on_disk", lambda function: False)
+    assert quicker_singly([arm] * 4)  # ~30 ms interpreted against a minute compiling
+    # Beyond what the kernel ever interprets (lazyjit.INTERPRETED_LIMIT): batched.
+    assert not quicker_singly([arm] * 2000)
+    monkeypatch.setattr(lazyjit, "compiled_here", lambda function: True)
+    assert not quicker_singly([arm] * 4)  # compiled in this process: batched

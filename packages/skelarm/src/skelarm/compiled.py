@@ -53,6 +53,7 @@ __all__ = [
     "choose_tier",
     "compiled_function",
     "inline_function",
+    "interpreted_step_cost",
     "joint_reference_table",
     "no_update",
     "prefetch_row",
@@ -561,17 +562,22 @@ LOOP_COST = 10e-6
 """CPU seconds per step of the interpreted loop's own work (recording, checks)."""
 
 
+def interpreted_step_cost(law: CompiledLaw, integrator: int, limits: int) -> float:
+    """The estimated CPU seconds of one interpreted step of ``law`` on the plant
+    ``integrator``/``limits``: `LOOP_COST` + the law's `CompiledLaw.step_cost` +
+    `PLANT_COST` per joint (×4 for RK4, ×3 for constraint limits)."""
+    factor = 4.0 if integrator != SEMI_IMPLICIT_EULER else 1.0
+    factor *= 3.0 if limits == CONSTRAINT else 1.0
+    return LOOP_COST + law.step_cost() + factor * PLANT_COST * law.num_joints
+
+
 def choose_tier(law: CompiledLaw, steps: int, integrator: int, limits: int) -> str:
     """``"interpreted"`` or ``"compiled"``: the quicker way to run ``law`` for ``steps``
     steps in this process: `skelarm.lazyjit.prefer_python` on the estimated interpreted
-    cost (`LOOP_COST` + the law's `CompiledLaw.step_cost` + `PLANT_COST` per step)
-    against getting the loop, law, update and plant compiled (already here; cached on
-    disk; or to be compiled)."""
-    n = law.num_joints
+    cost (`interpreted_step_cost` per step) against getting the loop, law, update and
+    plant compiled (already here; cached on disk; or to be compiled)."""
     plant = _plant_kernel(integrator, limits)
-    factor = 4.0 if integrator != SEMI_IMPLICIT_EULER else 1.0
-    factor *= 3.0 if limits == CONSTRAINT else 1.0
-    per_step = LOOP_COST + law.step_cost() + factor * PLANT_COST * n
+    per_step = interpreted_step_cost(law, integrator, limits)
     functions = (_run_loop, law.law, law.update, plant)
     return "interpreted" if lazyjit.prefer_python(steps * per_step, *functions) else "compiled"
 

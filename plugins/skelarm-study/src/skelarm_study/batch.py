@@ -38,7 +38,7 @@ from skelarm import compiled
 from skelarm.batched import link_angles_soa, step2, step_soa, tip_soa, workspace
 from skelarm.control import Controller
 from skelarm.integrators import CLAMP, NO_LIMITS, SEMI_IMPLICIT_EULER, plant_step
-from skelarm.lazyjit import source_function
+from skelarm.lazyjit import prefer_python, source_function
 from skelarm.recording import StateLog
 from skelarm.scenario import RunSettings, Scenario, resolve_run, run_metadata
 from skelarm.simulate import base_channels, plant_codes, plant_terms
@@ -53,6 +53,7 @@ __all__ = [
     "offers_law",
     "offers_law_of",
     "pack",
+    "quicker_singly",
     "run_batched",
     "run_group",
 ]
@@ -639,12 +640,7 @@ def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -
     outputs = group[19:27]
     stateless = group.update.dispatcher is compiled.no_update  # both numba's by now
 
-    two = (
-        group.q0.shape[1] == 2
-        and group.integrator == SEMI_IMPLICIT_EULER
-        and group.limits <= CLAMP
-        and block <= BLOCK
-    )
+    two = _two_joint_loop(group.q0.shape[1], group.integrator, group.limits) and block <= BLOCK
     loop = _run_block2 if two else _run_block
 
     def run(bounds: tuple[int, int]) -> None:
@@ -657,6 +653,29 @@ def run_group(group: Group, *, threads: int | None = None, block: int = BLOCK) -
         return
     with ThreadPoolExecutor(workers) as pool:
         list(pool.map(run, ranges))
+
+
+def _two_joint_loop(joints: int, integrator: int, limits: int) -> bool:
+    """Whether the two-joint block loop runs such arms (else the general one)."""
+    return joints == 2 and integrator == SEMI_IMPLICIT_EULER and limits <= CLAMP
+
+
+def quicker_singly(arms: list[_Arm]) -> bool:
+    """Whether the arms of one batch (equal `_Arm.key`) get done sooner one by one, each
+    on the loop `run_scenario` picks, than batched: the kernel's rule for a single run
+    (`skelarm.lazyjit.prefer_python`) on their estimated interpreted time against
+    getting the batched loop's kernels (its block loop, the law's block form and
+    update) compiled. So a short study in a process with a cold kernel cache — the
+    first after installing or upgrading — runs in seconds, not after the minute that
+    compiling those kernels takes; a long one, or one whose kernels are cached, is
+    batched."""
+    first = arms[0]
+    law = first.law
+    per_step = compiled.interpreted_step_cost(law, *first.codes)
+    estimate = len(arms) * first.settings.steps * per_step
+    two = _two_joint_loop(first.n, *first.codes)
+    kernels = (_run_block2 if two else _run_block, law.law if law.arms is None else law.arms)
+    return prefer_python(estimate, *kernels, law.update)
 
 
 def arm_status(arm: _Arm, group: Group, a: int) -> str:

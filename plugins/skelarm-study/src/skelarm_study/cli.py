@@ -258,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
             chunk_size=args.chunk_size,
             save_logs=args.save_logs,
             log_runs=args.log_runs,
-            batched=not args.single,
+            batched=False if args.single else None,
             processes=args.processes,
             progress=bar,
         )

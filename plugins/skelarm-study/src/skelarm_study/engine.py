@@ -10,6 +10,7 @@ Either way a run's log is the one `run_scenario` gives for that run alone.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import gc
 from collections.abc import Iterator, Mapping, Sequence
@@ -23,7 +24,15 @@ from skelarm.recording import StateLog
 from skelarm.scenario import Scenario, run_scenario
 from skelarm.simulate import SimulationError
 from skelarm.task import Task
-from skelarm_study.batch import Group, arm_log, arm_status, batch_groups, pack, run_group
+from skelarm_study.batch import (
+    Group,
+    arm_log,
+    arm_status,
+    batch_groups,
+    pack,
+    quicker_singly,
+    run_group,
+)
 from skelarm_study.metrics import MetricSets, group_metrics, log_metrics
 from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.rows import (
@@ -42,11 +51,13 @@ Outcome = tuple[str, StateLog | None]
 """A run's status and its log (complete when ok, partial when it diverged)."""
 
 
-def run_single(scenario: Scenario) -> Outcome:
-    """Run one scenario with `run_scenario`, compiled (a study's runs are many, and the
-    batched loop runs compiled too); divergence and errors become a status."""
+def run_single(scenario: Scenario, *, compiled: bool = True) -> Outcome:
+    """Run one scenario with `run_scenario`; divergence and errors become a status.
+
+    ``compiled``: on the compiled loop (a study's runs are many, and the batched loop
+    runs compiled too); else on the loop `run_scenario` picks (`quicker_singly`)."""
     try:
-        with compiling():
+        with compiling() if compiled else contextlib.nullcontext():
             return OK, run_scenario(scenario)
     except SimulationError as exc:
         return status_diverged(exc.time), exc.log
@@ -106,12 +117,15 @@ def run_chunk(
     *,
     save_logs: str | Path | None = None,
     log_runs: frozenset[int] | None = None,
-    batched: bool = True,
+    batched: bool | None = None,
     scenarios: Mapping[int, Scenario] | None = None,
     registry: Registry | None = None,
 ) -> list[dict[str, Any]]:
     """The rows of ``runs`` (in that order).
 
+    ``batched``: True runs every run with a compiled law in the batched loop, False
+    every run singly, None (the default) batched where that is sooner than running
+    them one by one (`quicker_singly`: a short study on a cold kernel cache).
     ``scenarios`` are already built scenarios to reuse (a local study built them all
     to check them); the others are built here. ``save_logs`` keeps the runs' logs in
     that directory (only those in ``log_runs``, when given): a finished run's whole
@@ -128,10 +142,14 @@ def run_chunk(
     def wanted(run: int) -> bool:
         return log_runs is None or run in log_runs
 
+    tiered: set[int] = set()  # runs left to run_scenario's own choice of loop
     with collector_paused():
-        built = _built(study, runs, batched, scenarios, registry)
-        if batched:
+        built = _built(study, runs, batched is not False, scenarios, registry)
+        if batched is not False:
             for members, arms in batch_groups(built):
+                if batched is None and quicker_singly(arms):
+                    tiered.update(members)
+                    continue
                 group = pack(arms)
                 run_group(group)
                 log_of = functools.cache(functools.partial(_arm_log, arms, group))
@@ -152,7 +170,7 @@ def run_chunk(
         if run in rows:
             continue
         with collector_as_outside():
-            status, log = run_single(built[run])
+            status, log = run_single(built[run], compiled=run not in tiered)
         # A run that failed otherwise than by diverging has no log.
         if save_logs is not None and log is not None and wanted(run):
             log.save(log_path(save_logs, run))

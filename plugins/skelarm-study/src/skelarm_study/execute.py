@@ -75,7 +75,7 @@ def run_study(
     chunk_size: int | None = None,
     save_logs: str | Path | None = None,
     log_runs: Iterable[int] | None = None,
-    batched: bool = True,
+    batched: bool | None = None,
     processes: int | None = 0,
     progress: Progress | None = None,
     registry: Registry | None = None,
@@ -86,7 +86,12 @@ def run_study(
     finished chunks kept beside it meanwhile so that ``resume=True`` continues an
     interrupted study. ``save_logs`` keeps each finished run's ``.sklog.npz`` there
     (only the runs in ``log_runs``, when given). ``batched=False`` runs every run
-    singly (the reference path the batched loop is checked against).
+    singly (the reference path the batched loop is checked against), ``batched=True``
+    every run with a compiled law in the batched loop; the default, None, batches
+    them unless running them one by one is sooner: a short study in a process whose
+    kernel cache is cold (the first after installing or upgrading skelarm) runs each
+    run on the loop `run_scenario` picks, rather than wait a minute for the batched
+    loop to compile (`skelarm_study.batch.quicker_singly`).
     ``processes`` is how many local worker processes run the single runs (0: all in
     this process; None: as `single_processes` decides; ``skelarm study`` passes
     None); a cluster (``workers``, ``scheduler``) runs everything instead. Worker
@@ -112,7 +117,7 @@ def run_study(
         # every object the study made. A cluster's client runs with it on.
         paused.enter_context(collector_paused())
         memo = RunMemo()  # what the reference requests parse, their scenarios reuse
-        if batched:
+        if batched is not False:
             prebuild_references(study, range(len(study)), prepared, memo)
         built = study.check(registry=prepared, memo=memo)
         if workers is not None or scheduler is not None:
@@ -131,7 +136,11 @@ def run_study(
         if workers is None and scheduler is None:
             size = chunk_size or DEFAULT_CHUNK
             scenarios = dict(enumerate(built))
-            singles = [run for run in pending if not (batched and offers_law_of(scenarios[run]))]
+            singles = [
+                run
+                for run in pending
+                if not (batched is not False and offers_law_of(scenarios[run]))
+            ]
             if processes is None:
                 processes = 0 if registry is not None else single_processes(scenarios, singles)
             elsewhere = singles if processes > 0 else []
