@@ -466,6 +466,36 @@ def test_progress_bar_is_off_when_the_stream_is_not_a_terminal() -> None:
     assert stream.getvalue() == ""
 
 
+def test_a_progress_bar_note_shows_after_the_bar_at_once_and_goes_again() -> None:
+    stream, clock = io.StringIO(), _Clock()
+    bar = ProgressBar(stream, enabled=True, clock=clock, width=10, unit="runs")
+    bar(0, 4)  # within the first second: no bar yet
+    bar.note("compiling numba kernels, 3 s")  # but a note is news: drawn now
+    assert stream.getvalue() == "\r[..........] 0/4 runs   0%  compiling numba kernels, 3 s"
+    bar.note(None)  # the bar alone, the note's place blanked
+    line = "[..........] 0/4 runs   0%"
+    assert stream.getvalue().endswith("\r" + line + " " * 30)
+    bar.close()
+    assert stream.getvalue().endswith("\n")
+
+
+def test_a_note_without_a_bar_leaves_no_empty_line() -> None:
+    stream = io.StringIO()
+    bar = ProgressBar(stream, enabled=True)
+    bar.note("compiling")
+    bar.note(None)
+    bar.close()  # the line was blanked: nothing to end
+    assert stream.getvalue() == "\rcompiling" + "\r" + " " * len("compiling") + "\r"
+
+
+def test_a_note_on_a_stream_that_is_no_terminal_draws_nothing() -> None:
+    stream = io.StringIO()
+    bar = ProgressBar(stream)
+    bar.note("compiling")
+    bar.close()
+    assert stream.getvalue() == ""
+
+
 # -- the installed console script ----------------------------------------------------------------
 def _script(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     if not SKELARM_SCRIPT.exists():

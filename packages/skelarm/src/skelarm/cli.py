@@ -27,6 +27,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -120,7 +121,8 @@ class ProgressBar:
     ``"runs"``) adds the count, ``12/40 runs``. The ETA is the time per unit of what was
     done since the first report (so neither set-up before it nor work a caller reports
     as done at the start, such as a resumed study's finished runs, skews it), shown
-    once something is done.
+    once something is done. `note` adds a line's worth of news after the bar (a
+    long compile, `skelarm.compilewatch.compile_notice`), drawn at once.
     """
 
     def __init__(
@@ -143,34 +145,57 @@ class ProgressBar:
         self.drawn = False
         self._first: tuple[float, int] | None = None
         self._last = ""
+        self._state: tuple[int, int] | None = None  # the last report
+        self._note: str | None = None
+        self._lock = threading.Lock()  # a note comes from a thread of its own
 
     def __call__(self, done: int, total: int) -> None:
         """Report that ``done`` of ``total`` are finished."""
         now = self.clock()
         if self._first is None:
             self._first = (now, done)
+        self._state = (done, total)
         if not self.enabled or now - self.start < self.delay:
             return
-        fraction = 1.0 if total <= 0 else min(1.0, done / total)
-        filled = round(self.width * fraction)
-        count = "" if self.unit is None else f" {done}/{total} {self.unit}"
-        line = f"[{'#' * filled}{'.' * (self.width - filled)}]{count} {100 * fraction:3.0f}%"
-        since, before = self._first
-        if done > before:
-            line += f"  ETA {(now - since) / (done - before) * (total - done):5.1f} s"
-        if line != self._last:
-            # Blanks over the rest of a longer line drawn before (the ETA comes and goes).
-            self.stream.write("\r" + line + " " * max(0, len(self._last) - len(line)))
-            self.stream.flush()
-            self._last = line
-            self.drawn = True
+        self._draw(now)
+
+    def note(self, text: str | None) -> None:
+        """Show ``text`` after the bar until the next note (None: no note)."""
+        self._note = text
+        if self.enabled:
+            self._draw(self.clock())
+
+    def _draw(self, now: float) -> None:
+        line = ""
+        if self._state is not None:
+            done, total = self._state
+            fraction = 1.0 if total <= 0 else min(1.0, done / total)
+            filled = round(self.width * fraction)
+            count = "" if self.unit is None else f" {done}/{total} {self.unit}"
+            line = f"[{'#' * filled}{'.' * (self.width - filled)}]{count} {100 * fraction:3.0f}%"
+            assert self._first is not None
+            since, before = self._first
+            if done > before:
+                line += f"  ETA {(now - since) / (done - before) * (total - done):5.1f} s"
+        if self._note is not None:
+            line += ("  " if line else "") + self._note
+        with self._lock:
+            if line != self._last:
+                # Blanks over the rest of a longer line drawn before (the ETA and a note
+                # come and go); a line blanked out is no line.
+                blank = " " * max(0, len(self._last) - len(line))
+                self.stream.write("\r" + line + blank + ("" if line else "\r"))
+                self.stream.flush()
+                self._last = line
+                self.drawn = bool(line)
 
     def close(self) -> None:
         """End the bar's line (if one was drawn)."""
-        if self.drawn:
-            self.stream.write("\n")
-            self.stream.flush()
-            self.drawn = False
+        with self._lock:
+            if self.drawn:
+                self.stream.write("\n")
+                self.stream.flush()
+                self.drawn = False
 
 
 def _is_tty(stream: TextIO) -> bool:
@@ -182,12 +207,19 @@ def _is_tty(stream: TextIO) -> bool:
 
 @contextlib.contextmanager
 def _progress(enabled: bool) -> Iterator[ProgressBar | None]:
-    bar = ProgressBar(sys.stderr) if enabled else None
+    """A progress bar on stderr (None when not ``enabled``) that also tells of a long
+    compile (`skelarm.compilewatch.compile_notice`)."""
+    if not enabled:
+        yield None
+        return
+    from skelarm.compilewatch import compile_notice
+
+    bar = ProgressBar(sys.stderr)
     try:
-        yield bar
+        with compile_notice(bar.note) if bar.enabled else contextlib.nullcontext():
+            yield bar
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
 
 
 # --------------------------------------------------------------------------------------

@@ -6,10 +6,12 @@ import argparse
 import shlex
 import sys
 from collections.abc import Iterable
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any, TextIO
 
 from skelarm.cli import ProgressBar
+from skelarm.compilewatch import compile_notice
 from skelarm.config import ConfigError
 
 __all__ = ["StudyProgress", "configure", "parse_runs", "run", "runs_text"]
@@ -248,20 +250,24 @@ def run(args: argparse.Namespace) -> int:
             print(preview.to_string(index=False))
         return 0
     bar = None if args.quiet else StudyProgress(sys.stderr)
+    # A study's first after an install or upgrade compiles its batched loop for up to a
+    # minute before any run is done: the bar says so meanwhile.
+    watch = compile_notice(bar.note) if bar is not None and bar.enabled else nullcontext()
     try:
-        table = run_study(
-            study,
-            output=args.output,
-            resume=args.resume,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            chunk_size=args.chunk_size,
-            save_logs=args.save_logs,
-            log_runs=args.log_runs,
-            batched=False if args.single else None,
-            processes=args.processes,
-            progress=bar,
-        )
+        with watch:
+            table = run_study(
+                study,
+                output=args.output,
+                resume=args.resume,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                chunk_size=args.chunk_size,
+                save_logs=args.save_logs,
+                log_runs=args.log_runs,
+                batched=False if args.single else None,
+                processes=args.processes,
+                progress=bar,
+            )
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()

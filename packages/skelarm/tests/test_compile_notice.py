@@ -1,0 +1,61 @@
+"""The compile notice: a long stretch of numba compiling is reported while it lasts."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from skelarm.compilewatch import GAP, compile_notice, notice_text
+
+numba = pytest.importorskip("numba")
+from numba.core import event  # noqa: E402
+
+
+class _Notes:
+    def __init__(self) -> None:
+        self.seen: list[str | None] = []
+        self.changed = threading.Condition()
+
+    def __call__(self, text: str | None) -> None:
+        with self.changed:
+            self.seen.append(text)
+            self.changed.notify_all()
+
+    def wait_for(self, predicate: object, timeout: float = 30.0) -> bool:
+        with self.changed:
+            return self.changed.wait_for(lambda: predicate(self.seen), timeout)  # type: ignore[operator]
+
+
+def test_a_long_compile_is_noted_while_it_lasts_and_cleared_after() -> None:
+    notes = _Notes()
+    with compile_notice(notes, after=0.2, every=0.2):
+        event.start_event("numba:compile", data={})
+        # A compile of two kernels, nested (a loop and its callee), as numba reports them.
+        event.start_event("numba:compile", data={})
+        assert notes.wait_for(lambda seen: len(seen) >= 2)  # noted, then again with the time
+        event.end_event("numba:compile", data={})
+        event.end_event("numba:compile", data={})
+        assert notes.wait_for(lambda seen: seen[-1] is None)
+    texts = notes.seen[:-1]
+    assert all(text is not None and text.startswith("compiling numba kernels, ") for text in texts)
+    assert notes.seen.count(None) == 1
+
+
+def test_a_short_compile_is_not_noted_and_nothing_is_watched_after_leaving() -> None:
+    notes = _Notes()
+    with compile_notice(notes, after=30.0):
+        event.start_event("numba:compile", data={})
+        event.end_event("numba:compile", data={})
+        time.sleep(GAP + 0.3)  # the stretch is over before it was worth a note
+    event.start_event("numba:compile", data={})
+    event.end_event("numba:compile", data={})
+    assert notes.seen == []
+
+
+def test_the_notice_says_what_and_why() -> None:
+    assert notice_text(41.6) == (
+        "compiling numba kernels, 42 s (first use after an install or upgrade; "
+        "cached for later runs)"
+    )
