@@ -479,3 +479,28 @@ def test_a_scheduler_that_cannot_be_reached_is_a_bad_option(cli: Any, example: P
         result = cli("study", example, "--scheduler", f"tcp://127.0.0.1:{port}", "-q")
     assert result.exit_code == 2
     assert f"--scheduler tcp://127.0.0.1:{port}: cannot reach the Dask scheduler" in result.stderr
+
+
+def test_run_numbers_are_written_one_way_everywhere_and_read_back() -> None:
+    import argparse
+    import shlex
+
+    from skelarm_study import cli as study_cli
+    from skelarm_study.runs import parse_runs, runs_text
+
+    assert runs_text([5, 0, 1, 2]) == "0-2, 5"
+    assert runs_text([7, 8]) == "7, 8" and runs_text([3]) == "3" and runs_text([]) == ""
+    assert runs_text(range(0, 40, 2), limit=3) == "0, 2, 4, …"
+    for numbers in ({0, 1, 2, 5}, {3}, {0, 3, *range(10, 20)}, {7, 8}):
+        assert parse_runs(runs_text(numbers)) == numbers
+    with pytest.raises(ValueError, match="expected run numbers such as 0,3,10-19"):
+        parse_runs("3-1")
+    # The command that resumes a study gives its --log-runs the same way (quoted for
+    # the shell), and reading that command back gives the same runs.
+    parser = argparse.ArgumentParser()
+    study_cli.configure(parser)
+    given = ["s.toml", "-o", "r.parquet", "--save-logs", "logs", "--log-runs", "19,0,3,10-18"]
+    command = study_cli._resume_command(parser.parse_args(given))
+    assert "--log-runs '0, 3, 10-19'" in command
+    again = parser.parse_args(shlex.split(command)[2:])
+    assert again.log_runs == frozenset({0, 3, *range(10, 20)}) and again.resume

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, TextIO
 
 from skelarm.cli import ProgressBar
 from skelarm.config import ConfigError
+from skelarm_study import runs
+from skelarm_study.runs import runs_text
 
 __all__ = ["StudyProgress", "configure", "parse_runs", "run", "runs_text"]
 
@@ -39,35 +40,12 @@ The study file format and every option: docs/studies.md.
 
 
 def parse_runs(text: str) -> frozenset[int]:
-    """``"0,3,10-19"`` → those run numbers."""
-    runs: set[int] = set()
+    """``"0,3,10-19"`` → those run numbers (`skelarm_study.runs.parse_runs`, as an
+    argparse type: a bad list is a usage error)."""
     try:
-        for part in text.split(","):
-            first, _, last = part.strip().partition("-")
-            lo = int(first)
-            hi = int(last) if last else lo
-            if lo < 0 or hi < lo:
-                raise ValueError
-            runs.update(range(lo, hi + 1))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected run numbers such as 0,3,10-19, got {text!r}"
-        ) from None
-    return frozenset(runs)
-
-
-def runs_text(runs: Iterable[int]) -> str:
-    """Run numbers as `parse_runs` reads them: ``{0, 3, 10, …, 19}`` → ``"0,3,10-19"``."""
-    pieces: list[str] = []
-    ordered = sorted(runs)
-    start = 0
-    for i, run in enumerate(ordered):
-        if i + 1 < len(ordered) and ordered[i + 1] == run + 1:
-            continue
-        first = ordered[start]
-        pieces.append(str(first) if first == run else f"{first}-{run}")
-        start = i + 1
-    return ",".join(pieces)
+        return runs.parse_runs(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _whole(text: str, least: int) -> int:

@@ -51,6 +51,7 @@ from skelarm.config import ConfigError, Problem, load_toml
 from skelarm.plugins import Registry
 from skelarm.scenario import Scenario, SectionMemo, scenario_from_config
 from skelarm_study.keypaths import KeyPathError, parse_key_path, set_value, with_values_shared
+from skelarm_study.runs import runs_text
 
 __all__ = ["RunMemo", "Study", "load_study", "study_from_config"]
 
@@ -379,24 +380,8 @@ def _names(problem: Problem, segment: Any) -> bool:
 
 
 def _runs_text(runs: list[int]) -> str:
-    """``run 3``, ``runs 0, 2`` or ``runs 0-9, 12`` (at most ten pieces shown)."""
-    ordered = sorted(runs)
-    if len(ordered) == 1:
-        return f"run {ordered[0]}"
-    pieces: list[str] = []
-    start = previous = ordered[0]
-    for number in [*ordered[1:], None]:
-        if number is not None and number == previous + 1:
-            previous = number
-            continue
-        if previous - start > 1:
-            pieces.append(f"{start}-{previous}")
-        else:
-            pieces += [str(n) for n in range(start, previous + 1)]
-        if number is not None:
-            start = previous = number
-    shown = ", ".join(pieces[:10]) + (", …" if len(pieces) > 10 else "")
-    return f"runs {shown}"
+    """``run 3``, ``runs 0, 2`` or ``runs 0-9, 12`` (`runs_text`, at most ten pieces shown)."""
+    return f"{'run' if len(runs) == 1 else 'runs'} {runs_text(runs, limit=10)}"
 
 
 def _capped(problems: list[Problem]) -> list[Problem]:
