@@ -46,8 +46,49 @@ def test_dry_run_lists_the_four_runs_of_the_example(cli: Any, example: Path) -> 
     assert result.exit_code == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0].endswith("study.toml: 4 run(s)")
-    assert "controller.kp" in lines[1] and "task.target.pos" in lines[1]
-    assert len(lines) == 6
+    assert lines[1] == "varied: controller.kp, task.target.pos ([grid])"
+    assert "controller.kp" in lines[2] and "task.target.pos" in lines[2]
+    assert [line.split()[0] for line in lines[3:]] == ["0", "1", "2", "3"]
+
+
+def _sweep(example: Path, values: int, repeats: int = 1) -> Path:
+    """A study of ``values`` gains × ``repeats`` beside the example's reach."""
+    kps = ", ".join(str(100.0 + i) for i in range(values))
+    path = example.with_name(f"sweep{values}x{repeats}.toml")
+    path.write_text(
+        f'scenario = "reach.toml"\nrepeats = {repeats}\n[grid]\n"controller.kp" = [{kps}]\n'
+    )
+    return path
+
+
+def test_dry_run_of_a_big_study_lists_its_first_and_last_runs(cli: Any, example: Path) -> None:
+    # Up to 50 runs: every one.
+    result = cli("study", _sweep(example, 25, repeats=2), "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[1] == "varied: controller.kp ([grid]); each variant 2 times (repeats = 2)"
+    assert [line.split()[0] for line in lines[3:]] == [str(run) for run in range(50)]
+    # More: the first and last ten, and a line saying what is left out and how to see it.
+    big = _sweep(example, 51)
+    result = cli("study", big, "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].endswith("sweep51x1.toml: 51 run(s)")
+    runs = [line.split()[0] for line in lines[3:-1]]
+    assert runs == [*map(str, range(10)), "…", *map(str, range(41, 51))]
+    assert lines[-1] == (
+        "… 31 of 51 runs not shown (runs 10-40): --dry-run --all lists every run "
+        "(pipe it to a pager or a file)"
+    )
+    # --all: every run; without --dry-run it is a usage error.
+    result = cli("study", big, "--dry-run", "--all")
+    assert result.exit_code == 0, result.stderr
+    assert [line.split()[0] for line in result.stdout.splitlines()[3:]] == [
+        str(run) for run in range(51)
+    ]
+    result = cli("study", big, "--all")
+    assert result.exit_code == 2 and "--all needs --dry-run" in result.stderr
+    assert result.stdout == ""
 
 
 def test_study_writes_the_table_and_logs_that_rerun(

@@ -5,19 +5,24 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from skelarm.cli import ProgressBar
 from skelarm.config import ConfigError
 from skelarm_study import runs
 from skelarm_study.runs import runs_text
 
+if TYPE_CHECKING:
+    from skelarm_study.studyfile import Study
+
 __all__ = ["StudyProgress", "configure", "parse_runs", "run", "runs_text"]
 
 EXAMPLES = """\
 examples:
   skelarm study examples/studies/reach_gains.toml --dry-run
+  skelarm study sweep.toml --dry-run --all | less    # every run of a big study
   skelarm study examples/studies/reach_gains.toml -o results.parquet
   skelarm study examples/studies/reach_gains.toml -o results.csv --workers 2 --plot reach.final_tip_error
   skelarm study sweep.toml -o sweep.parquet --resume        # after Ctrl-C or a kill
@@ -37,6 +42,12 @@ exit status:
 
 The study file format and every option: docs/studies.md.
 """
+
+
+DRY_RUN_ALL = 50
+"""``--dry-run`` lists every run of a study of at most this many runs …"""
+DRY_RUN_ENDS = 10
+"""… and of a bigger one the first and the last this many (``--all``: every run)."""
 
 
 def parse_runs(text: str) -> frozenset[int]:
@@ -72,7 +83,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EXAMPLES
     parser.add_argument("study", metavar="STUDY", type=Path, help="a study TOML file")
     parser.add_argument(
-        "--dry-run", action="store_true", help="list the runs (their varied values) and stop"
+        "--dry-run",
+        action="store_true",
+        help=f"check every run, list them (their varied values) and stop; more than "
+        f"{DRY_RUN_ALL} runs: the first and last {DRY_RUN_ENDS}",
+    )
+    parser.add_argument(
+        "--all", action="store_true", help="with --dry-run: list every run, however many"
     )
     parser.add_argument(
         "-o",
@@ -150,6 +167,8 @@ def _check_options(args: argparse.Namespace) -> None:
     """Options that cannot work together: refused before anything is built or runs."""
     if args.log_runs is not None and args.save_logs is None:
         raise ConfigError("--log-runs needs --save-logs DIR")
+    if args.all and not args.dry_run:
+        raise ConfigError("--all needs --dry-run: it lists every run instead of the first and last")
     if args.resume and args.output is None:
         raise ConfigError(
             "--resume needs -o RESULTS: the output whose finished chunks it continues"
@@ -204,12 +223,48 @@ def _worker_lost(exc: BaseException) -> bool:
     return isinstance(killed, type) and isinstance(exc, killed)
 
 
+def _dry_run(study: Study, every: bool) -> None:
+    """Print ``--dry-run``'s listing: the count, the varied keys, the runs (all of them,
+    or the first and last few of a big study with a line saying what is left out)."""
+    import pandas as pd
+
+    from skelarm_study.studyfile import study_rows_preview
+
+    total = len(study)
+    print(f"{study.source}: {total:,} run(s)")
+    blocks: dict[str, list[str]] = {}
+    for key in study.keys:
+        blocks.setdefault(study.origins[key], []).append(key)
+    varied = [f"{', '.join(keys)} ([{block}])" for block, keys in blocks.items()]
+    if study.repeats > 1:
+        varied.append(f"each variant {study.repeats} times (repeats = {study.repeats})")
+    print(f"varied: {'; '.join(varied) or 'nothing (every run is the base scenario)'}")
+    shown: Sequence[int]
+    if every or total <= DRY_RUN_ALL:
+        shown = range(total)
+    else:
+        shown = [*range(DRY_RUN_ENDS), *range(total - DRY_RUN_ENDS, total)]
+    preview = pd.DataFrame.from_records(study_rows_preview(study, runs=shown))
+    with pd.option_context("display.max_rows", None, "display.width", 200):
+        lines = preview.to_string(index=False).splitlines()
+    if len(shown) == total:
+        print("\n".join(lines))
+        return
+    hidden = total - len(shown)
+    print("\n".join([*lines[: DRY_RUN_ENDS + 1], "…", *lines[DRY_RUN_ENDS + 1 :]]))
+    print(
+        f"… {hidden:,} of {total:,} runs not shown (runs {DRY_RUN_ENDS}-"
+        f"{total - DRY_RUN_ENDS - 1}): --dry-run --all lists every run (pipe it to a "
+        "pager or a file)"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``skelarm study``; returns the exit code (0 ok, 1 some run failed, 2 bad input)."""
     import pandas as pd
 
     from skelarm_study.execute import run_study
-    from skelarm_study.studyfile import load_study, study_rows_preview
+    from skelarm_study.studyfile import load_study
 
     _check_options(args)
     study = load_study(args.study)
@@ -220,10 +275,7 @@ def run(args: argparse.Namespace) -> int:
         check_plot(study, args.plot, get_registry())
     if args.dry_run:
         study.check()
-        preview = pd.DataFrame.from_records(study_rows_preview(study))
-        print(f"{study.source}: {len(study)} run(s)")
-        with pd.option_context("display.max_rows", None, "display.width", 200):
-            print(preview.to_string(index=False))
+        _dry_run(study, every=args.all)
         return 0
     bar = None if args.quiet else StudyProgress(sys.stderr)
     try:

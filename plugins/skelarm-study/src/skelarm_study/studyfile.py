@@ -40,7 +40,7 @@ import json
 import math
 import operator
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -657,11 +657,15 @@ def _check_key_paths(study: Study) -> None:
         raise ConfigError(problems, study.source)
 
 
-def study_rows_preview(study: Study, limit: int | None = None) -> list[dict[str, Any]]:
-    """The runs as rows of {run, key paths…, repeat}, for ``--dry-run``."""
-    count = len(study) if limit is None else min(limit, len(study))
+def study_rows_preview(
+    study: Study, limit: int | None = None, *, runs: Iterable[int] | None = None
+) -> list[dict[str, Any]]:
+    """The runs as rows of {run, key paths…, repeat}, for ``--dry-run``: the first
+    ``limit`` (None: all), or the runs ``runs``."""
+    if runs is None:
+        runs = range(len(study) if limit is None else min(limit, len(study)))
     rows = []
-    for run in range(count):
+    for run in runs:
         row: dict[str, Any] = {"run": run, **study.values(run)}
         if study.repeats > 1:
             row["repeat"] = study.repeat(run)
