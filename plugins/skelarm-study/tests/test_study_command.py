@@ -46,8 +46,49 @@ def test_dry_run_lists_the_four_runs_of_the_example(cli: Any, example: Path) -> 
     assert result.exit_code == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0].endswith("study.toml: 4 run(s)")
-    assert "controller.kp" in lines[1] and "task.target.pos" in lines[1]
-    assert len(lines) == 6
+    assert lines[1] == "varied: controller.kp, task.target.pos ([grid])"
+    assert "controller.kp" in lines[2] and "task.target.pos" in lines[2]
+    assert [line.split()[0] for line in lines[3:]] == ["0", "1", "2", "3"]
+
+
+def _sweep(example: Path, values: int, repeats: int = 1) -> Path:
+    """A study of ``values`` gains × ``repeats`` beside the example's reach."""
+    kps = ", ".join(str(100.0 + i) for i in range(values))
+    path = example.with_name(f"sweep{values}x{repeats}.toml")
+    path.write_text(
+        f'scenario = "reach.toml"\nrepeats = {repeats}\n[grid]\n"controller.kp" = [{kps}]\n'
+    )
+    return path
+
+
+def test_dry_run_of_a_big_study_lists_its_first_and_last_runs(cli: Any, example: Path) -> None:
+    # Up to 50 runs: every one.
+    result = cli("study", _sweep(example, 25, repeats=2), "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[1] == "varied: controller.kp ([grid]); each variant 2 times (repeats = 2)"
+    assert [line.split()[0] for line in lines[3:]] == [str(run) for run in range(50)]
+    # More: the first and last ten, and a line saying what is left out and how to see it.
+    big = _sweep(example, 51)
+    result = cli("study", big, "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].endswith("sweep51x1.toml: 51 run(s)")
+    runs = [line.split()[0] for line in lines[3:-1]]
+    assert runs == [*map(str, range(10)), "…", *map(str, range(41, 51))]
+    assert lines[-1] == (
+        "… 31 of 51 runs not shown (runs 10-40): --dry-run --all lists every run "
+        "(pipe it to a pager or a file)"
+    )
+    # --all: every run; without --dry-run it is a usage error.
+    result = cli("study", big, "--dry-run", "--all")
+    assert result.exit_code == 0, result.stderr
+    assert [line.split()[0] for line in result.stdout.splitlines()[3:]] == [
+        str(run) for run in range(51)
+    ]
+    result = cli("study", big, "--all")
+    assert result.exit_code == 2 and "--all needs --dry-run" in result.stderr
+    assert result.stdout == ""
 
 
 def test_study_writes_the_table_and_logs_that_rerun(
@@ -194,11 +235,113 @@ def test_a_plot_that_cannot_be_drawn_is_refused_before_the_study_runs(
     result = cli("study", three, "-o", output, "--plot", "reach.final_tip_error")
     assert result.exit_code == 2 and not output.exists()
     assert "this study varies 3 key(s)" in result.stderr
-    # A metric its set does not compute is known once the runs are done: the table is
-    # kept, the exit code is still a usage error's, not a failed run's.
+    # A misspelt metric of a set that declares its metrics: refused before any run,
+    # naming the close one and listing the set's metrics with their units.
     result = cli("study", example, "-o", output, "--plot", "reach.final_tip_eror")
+    assert result.exit_code == 2 and not output.exists() and result.stdout == ""
+    assert (
+        f"{example}: --plot reach.final_tip_eror: the metric set 'reach' has no metric "
+        "'final_tip_eror' (did you mean reach.final_tip_error?); its metrics: "
+        "reach.final_tip_error (m), reach.tolerance (m), reach.reached, "
+        "reach.time_to_reach (s), "
+    ) in result.stderr
+    # A set that is not computed for the study's task type gives no column either.
+    result = cli("study", example, "-o", output, "--plot", "tracking.rms_tip_error")
+    assert result.exit_code == 2 and not output.exists(), result.stderr
+
+
+def test_a_plot_of_an_undeclared_metric_is_checked_once_the_table_is_written(
+    skelarm_registry: RegistryFactory, skelarm_cli: Any, example: Path, tmp_path: Path
+) -> None:
+    import skelarm
+    from skelarm import MetricSpec
+
+    class Undeclared:
+        """A third-party metric set that declares no metric names (as before they could)."""
+
+        @skelarm.hookimpl
+        def skelarm_metrics(self) -> list[MetricSpec]:
+            return [
+                MetricSpec("effort", lambda log, task: {"peak_tau": float(abs(log["tau"]).max())})
+            ]
+
+    skelarm_registry("tasks_reaching", "ctrl_classic", "study", Undeclared())
+    output = tmp_path / "r.parquet"
+    # Its metrics are known once computed: the table is kept, the exit code is still a
+    # usage error's, not a failed run's.
+    result = skelarm_cli("study", example, "-o", output, "--plot", "effort.peak_taw", "-q")
     assert result.exit_code == 2 and output.exists()
     assert "the results have no such column; the table is written to" in result.stderr
+    # Its right name plots.
+    other = tmp_path / "s.parquet"
+    result = skelarm_cli("study", example, "-o", other, "--plot", "effort.peak_tau", "-q")
+    assert result.exit_code == 0, result.stderr
+    assert (tmp_path / "s.effort.peak_tau.png").exists()
+
+
+def test_plot_axes_carry_the_units_a_metric_set_declares(
+    skelarm_registry: RegistryFactory, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import matplotlib.axes
+    import matplotlib.figure
+
+    import skelarm
+    from skelarm import MetricSpec
+    from skelarm_study.plot import unit_of
+
+    class Undeclared:
+        @skelarm.hookimpl
+        def skelarm_metrics(self) -> list[MetricSpec]:
+            return [MetricSpec("effort", lambda log, task: {"peak_tau": 0.0})]
+
+    registry = skelarm_registry("tasks_reaching", "ctrl_reaching", Undeclared())
+    assert unit_of("reach.final_tip_error", registry) == "m"
+    assert unit_of("reach.peak_tip_speed", registry) == "m/s"
+    assert unit_of("human_likeness.peak_initial_acceleration", registry) == "m/s²"
+    assert unit_of("reach.reached", registry) == ""  # a boolean: no unit
+    assert unit_of("effort.peak_tau", registry) == ""  # declares none
+    assert unit_of("simulator.dt", registry) == "s"
+    labels: list[str] = []
+    set_ylabel = matplotlib.axes.Axes.set_ylabel
+    colorbar = matplotlib.figure.Figure.colorbar
+    monkeypatch.setattr(
+        matplotlib.axes.Axes,
+        "set_ylabel",
+        lambda self, text, **kw: labels.append(text) or set_ylabel(self, text, **kw),
+    )
+    monkeypatch.setattr(
+        matplotlib.figure.Figure,
+        "colorbar",
+        lambda self, image, **kw: labels.append(kw["label"]) or colorbar(self, image, **kw),
+    )
+    line = pd.DataFrame(
+        {
+            "run": [0, 1],
+            "controller.kp": [1.0, 2.0],
+            "status": ["ok", "ok"],
+            "reach.time_to_reach": [0.5, 0.4],
+        }
+    )
+    plot_study(line, "reach.time_to_reach", tmp_path / "line.png")  # the default registry
+    grid = pd.DataFrame(
+        {
+            "run": [0, 1],
+            "controller.kp": [1.0, 2.0],
+            "simulator.dt": [0.001, 0.002],
+            "status": ["ok", "ok"],
+            "human_likeness.peak_speed": [0.3, 0.2],
+            "effort.peak_tau": [1.0, 2.0],
+        }
+    )
+    plot_study(grid, "human_likeness.peak_speed", tmp_path / "grid.png", registry=registry)
+    plot_study(grid, "effort.peak_tau", tmp_path / "effort.png", registry=registry)
+    # (the colour bar sets its axis' label too)
+    assert set(labels) == {
+        "reach.time_to_reach (s)",
+        "controller.kp",
+        "human_likeness.peak_speed (m/s)",
+        "effort.peak_tau",
+    }
 
 
 def test_study_progress_counts_runs_and_times_only_the_runs_done_here() -> None:
@@ -377,3 +520,28 @@ def test_a_scheduler_that_cannot_be_reached_is_a_bad_option(cli: Any, example: P
         result = cli("study", example, "--scheduler", f"tcp://127.0.0.1:{port}", "-q")
     assert result.exit_code == 2
     assert f"--scheduler tcp://127.0.0.1:{port}: cannot reach the Dask scheduler" in result.stderr
+
+
+def test_run_numbers_are_written_one_way_everywhere_and_read_back() -> None:
+    import argparse
+    import shlex
+
+    from skelarm_study import cli as study_cli
+    from skelarm_study.runs import parse_runs, runs_text
+
+    assert runs_text([5, 0, 1, 2]) == "0-2, 5"
+    assert runs_text([7, 8]) == "7, 8" and runs_text([3]) == "3" and runs_text([]) == ""
+    assert runs_text(range(0, 40, 2), limit=3) == "0, 2, 4, …"
+    for numbers in ({0, 1, 2, 5}, {3}, {0, 3, *range(10, 20)}, {7, 8}):
+        assert parse_runs(runs_text(numbers)) == numbers
+    with pytest.raises(ValueError, match="expected run numbers such as 0,3,10-19"):
+        parse_runs("3-1")
+    # The command that resumes a study gives its --log-runs the same way (quoted for
+    # the shell), and reading that command back gives the same runs.
+    parser = argparse.ArgumentParser()
+    study_cli.configure(parser)
+    given = ["s.toml", "-o", "r.parquet", "--save-logs", "logs", "--log-runs", "19,0,3,10-18"]
+    command = study_cli._resume_command(parser.parse_args(given))
+    assert "--log-runs '0, 3, 10-19'" in command
+    again = parser.parse_args(shlex.split(command)[2:])
+    assert again.log_runs == frozenset({0, 3, *range(10, 20)}) and again.resume
