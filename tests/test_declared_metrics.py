@@ -8,7 +8,9 @@ so a declaration cannot drift from the code.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -85,3 +87,24 @@ def test_every_declaring_set_is_checked_on_a_task_type(plugins: Registry) -> Non
     for name in declaring:
         kinds = plugins.metrics[name].task_types
         assert kinds is not None and set(kinds) <= set(BY_TASK_TYPE), name
+
+
+def test_skelarm_run_prints_the_declared_units_and_json_the_numbers_alone(
+    plugins: Registry, skelarm_cli: Any
+) -> None:
+    path = EXAMPLES / "reach.toml"
+    text = skelarm_cli("run", path, "--duration", "0.3")
+    assert text.exit_code == 0, text.stderr
+    lines = text.stdout.splitlines()
+    rows = dict(line.split(None, 1) for line in lines[lines.index("metrics") + 1 :])
+    value, unit = rows["reach.final_tip_error"].split()
+    assert unit == "m" and float(value) > 0
+    assert rows["reach.peak_tip_speed"].endswith(" m/s")
+    assert rows["human_likeness.peak_initial_acceleration"].endswith(" m/s²")
+    assert rows["reach.reached"] in ("true", "false")  # a boolean: no unit
+    assert len(rows["reach.path_length_ratio"].split()) == 1  # a ratio: none
+    result = skelarm_cli("run", path, "--duration", "0.3", "--json")
+    assert result.exit_code == 0, result.stderr
+    metrics = json.loads(result.stdout)["metrics"]
+    assert isinstance(metrics["reach"]["final_tip_error"], float)
+    assert float(value) == pytest.approx(metrics["reach"]["final_tip_error"], rel=1e-5)

@@ -195,9 +195,8 @@ def test_skelarm_info_prints_the_metrics_of_a_saved_log(
     metrics = lines[lines.index("metrics") + 1 :]
     rows = dict(line.split(None, 1) for line in metrics)
     assert rows["reach.reached"].strip() == "true"
-    assert (
-        float(rows["reach.final_tip_error"]) < read_toml(REACH_PATH)["task"]["target"]["tolerance"]
-    )
+    value, unit = rows["reach.final_tip_error"].split()  # the unit reach declares
+    assert unit == "m" and float(value) < read_toml(REACH_PATH)["task"]["target"]["tolerance"]
     assert any(line.split()[:1] == ["q_ref"] for line in lines)  # the controller's channels
     assert "controller  computed_torque (kp = 200.0, kd = 30.0)" in lines
 

@@ -229,12 +229,21 @@ def _rows(rows: Sequence[tuple[str, str]], indent: str = "") -> None:
         print(f"{indent}{key.ljust(width)}  {value}")
 
 
-def _metrics_rows(metrics: Mapping[str, Mapping[str, Any]]) -> list[tuple[str, str]]:
-    return [
-        (f"{group}.{name}", _fmt_value(value))
-        for group, values in metrics.items()
-        for name, value in values.items()
-    ]
+def _metrics_rows(
+    metrics: Mapping[str, Mapping[str, Any]], registry: Registry | None = None
+) -> list[tuple[str, str]]:
+    """``(SET.NAME, value)`` rows; a number of a set that declares its metrics' units
+    (`skelarm.specs.MetricSpec.metrics`) carries its unit (``3.43871e-05 m``)."""
+    rows = []
+    for group, values in metrics.items():
+        declared = registry.declared_metrics(group) if registry is not None else None
+        for name, value in values.items():
+            text = _fmt_value(value)
+            unit = declared.get(name, "") if declared is not None else ""
+            if unit and isinstance(value, int | float | np.number) and not isinstance(value, bool):
+                text += f" {unit}"
+            rows.append((f"{group}.{name}", text))
+    return rows
 
 
 def _safe_metrics(
@@ -286,7 +295,7 @@ def _run_summary(
     }
 
 
-def _print_summary(summary: Mapping[str, Any]) -> None:
+def _print_summary(summary: Mapping[str, Any], registry: Registry | None = None) -> None:
     arm = summary["arm"]
     lengths = ", ".join(f"{v:.3f}" for v in arm["lengths"])
     task = summary["task"]
@@ -310,12 +319,13 @@ def _print_summary(summary: Mapping[str, Any]) -> None:
     if summary["final_tip"] is not None:
         rows.append(("final tip", f"{_fmt_vec(summary['final_tip'])} m"))
     _rows(rows)
-    _print_metrics(summary)
+    _print_metrics(summary, registry)
 
 
-def _print_metrics(report: Mapping[str, Any]) -> None:
-    """The ``metrics`` block of a run summary or a log description."""
-    metric_rows = _metrics_rows(report["metrics"])
+def _print_metrics(report: Mapping[str, Any], registry: Registry | None = None) -> None:
+    """The ``metrics`` block of a run summary or a log description (with the units
+    the metric sets in ``registry`` declare)."""
+    metric_rows = _metrics_rows(report["metrics"], registry)
     if metric_rows:
         print("metrics")
         _rows(metric_rows, indent="  ")
@@ -369,7 +379,7 @@ def _finish_run(
     if args.json:
         return summary
     if not args.quiet:
-        _print_summary(summary)
+        _print_summary(summary, registry)
         if args.save is not None:
             print(f"saved       {args.save}")
     return summary
@@ -674,7 +684,7 @@ def _cmd_info(args: argparse.Namespace, registry: Registry) -> int:
         rows = [(k, str(v)) for k, v in provenance.items() if k != "plugins"]
         rows += [(f"plugin {k}", str(v)) for k, v in plugins.items()]
         _rows(rows, indent="  ")
-    _print_metrics(info)
+    _print_metrics(info, registry)
     return EXIT_OK
 
 
