@@ -84,7 +84,8 @@ def _assert_reach_summary(stdout: str, controller: str) -> None:
     tip = [float(v) for v in re.findall(r"-?\d+\.\d+", rows["final tip"])]
     target = REACH["task"]["target"]
     assert np.hypot(*np.subtract(tip, target["pos"])) < target["tolerance"]
-    assert float(rows["reach.final_tip_error"]) < target["tolerance"]
+    value, unit = rows["reach.final_tip_error"].split()  # the unit reach declares
+    assert unit == "m" and float(value) < target["tolerance"]
     assert "human_likeness.path_straightness" in rows
 
 
