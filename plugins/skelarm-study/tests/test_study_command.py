@@ -245,6 +245,10 @@ def test_a_plot_that_cannot_be_drawn_is_refused_before_the_study_runs(
         "reach.final_tip_error (m), reach.tolerance (m), reach.reached, "
         "reach.time_to_reach (s), "
     ) in result.stderr
+    # A metric's name without its set: the sets that declare it are named.
+    result = cli("study", example, "-o", output, "--plot", "final_tip_error")
+    assert result.exit_code == 2 and not output.exists()
+    assert "no such column (did you mean reach.final_tip_error?)" in result.stderr
     # A set that is not computed for the study's task type gives no column either.
     result = cli("study", example, "-o", output, "--plot", "tracking.rms_tip_error")
     assert result.exit_code == 2 and not output.exists(), result.stderr

@@ -115,6 +115,13 @@ def check_plot(study: Study, metric: str, registry: Registry) -> None:
     if spec is None:
         sets = ", ".join(f"{s}.…" for s in sorted(registry.metrics))
         guess = _guess(group, list(registry.metrics))
+        if not name:  # a metric's name without its set: the sets that declare it
+            owners = [
+                f"{s}.{metric}"
+                for s in sorted(registry.metrics)
+                if metric in (registry.declared_metrics(s) or {})
+            ]
+            guess = f" (did you mean {' or '.join(owners)}?)" if owners else ""
         raise ConfigError(
             f"--plot {metric}: no such column{guess}; a metric column is named SET.METRIC "
             f"as `skelarm run` prints it (the metric sets: {sets}), or final.q1, "
