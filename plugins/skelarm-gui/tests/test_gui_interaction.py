@@ -165,7 +165,7 @@ def test_a_raising_controller_pauses_once_with_a_message_naming_it(
     window.set_running(True)
     window.advance(100)
     assert not window.running
-    text = window.status_label.toolTip() or window.status_label.text()
+    text = window.status_label.text()  # the whole text (the tooltip is it, wrapped)
     assert "'raising'" in text and "ZeroDivisionError" in text and "gain schedule" in text
     steps = window.session.simulation.step_index
     window._tick()  # paused: no further calls, no traceback every tick

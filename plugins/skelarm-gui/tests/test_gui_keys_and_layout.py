@@ -271,3 +271,29 @@ def test_fit_status_gives_the_status_parts_up_before_the_notice(qtbot):
     shown = fit_status(status, metrics, width, notice)
     assert shown.startswith("t = 0.010 s · stopped") and shown.endswith("rad/s")
     assert "…" in shown and metrics.horizontalAdvance(shown) <= width
+
+
+def test_the_status_tooltip_is_wrapped_to_a_readable_width(qtbot, simulator, tmp_path):
+    # Seen under Xvfb: hovering the status bar after an export showed the whole line
+    # (time, target, tip, error, REC and "saved PATH") as one tooltip line across the
+    # screen. Now: one part a line, none wider than TOOLTIP_COLUMNS but the path itself.
+    from skelarm_gui.widgets import TOOLTIP_COLUMNS
+
+    deep = tmp_path.joinpath(*["a-rather-long-directory-name"] * 3)
+    deep.mkdir(parents=True)
+    simulator.advance(10)
+    written = simulator.export_to(deep / "run.sklog.npz")
+    simulator.notify(
+        f"saved {written} — the recording goes on; Export… again writes what follows, "
+        "and a reset (Backspace) starts a new one"
+    )
+    label = simulator.status_label
+    lines = label.toolTip().split("\n")
+    assert len(lines) >= 4
+    for line in lines:
+        assert len(line) <= TOOLTIP_COLUMNS or " " not in line, line
+    assert str(written) in lines  # the path is whole, on a line of its own
+    assert lines[0].startswith("t = ") and "● REC" in lines
+    # Nothing lost: the same words as the one-line text the bar elides.
+    words = label.text().replace(" · ", " ").replace("  ·  ", " ").split()
+    assert " ".join(lines).split() == [w for w in words if w != "·"]

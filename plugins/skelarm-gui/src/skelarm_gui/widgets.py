@@ -11,11 +11,15 @@ and no text can resize a window.
   so a long message (an export to a long path) cannot widen the window. A status line
   of " · "-separated parts loses whole parts from its end, so no number is cut in two;
   a *notice* given with `ElidedLabel.set_status` (what just happened: "saved PATH",
-  "stopped: …") keeps its place, the status parts before it giving way first.
+  "stopped: …") keeps its place, the status parts before it giving way first. The
+  tooltip is the whole text wrapped to a readable width (`wrap_tooltip`): one part a
+  line, no line longer than `TOOLTIP_COLUMNS` characters unless one word (a path) is.
 """
 
 from __future__ import annotations
 
+import re
+import textwrap
 from collections.abc import Callable
 
 from PySide6.QtCore import QEvent, QSize, Qt
@@ -29,9 +33,28 @@ from PySide6.QtGui import (
 )
 from PySide6.QtWidgets import QDoubleSpinBox, QLabel, QSizePolicy, QWidget
 
-__all__ = ["ElidedLabel", "ViewerSpinBox", "fit_status"]
+__all__ = ["TOOLTIP_COLUMNS", "ElidedLabel", "ViewerSpinBox", "fit_status", "wrap_tooltip"]
 
 SEPARATOR = " · "
+TOOLTIP_COLUMNS = 72
+"""The widest line (characters) of a status tooltip: Qt shows a plain-text tooltip on
+one line however long, across the whole screen."""
+
+
+def wrap_tooltip(text: str, columns: int = TOOLTIP_COLUMNS) -> str:
+    """``text`` as a tooltip: each " · "-separated part on a line of its own, a part
+    wider than ``columns`` characters wrapped between words (a word is never cut, so a
+    path stays whole and copyable)."""
+    lines: list[str] = []
+    for part in re.split(r"\s+·\s+", text):  # not the "·" of a unit such as N·m
+        part = " ".join(part.split())
+        if part:
+            lines.extend(
+                textwrap.wrap(
+                    part, columns, break_long_words=False, break_on_hyphens=False
+                )
+            )
+    return "\n".join(lines)
 
 
 def fit_status(text: str, metrics: QFontMetrics, width: int, notice: str = "") -> str:
@@ -154,7 +177,7 @@ class ElidedLabel(QLabel):
         if (status, notice) == (self._status, self._notice) and full == self._full:
             return
         self._status, self._notice, self._full = status, notice, full
-        self.setToolTip(full)
+        self.setToolTip(wrap_tooltip(full))
         super().setText(full)
 
     def text(self) -> str:  # Qt API name
