@@ -176,3 +176,76 @@ def test_a_force_label_clears_the_grabbed_point_and_its_arrow(angle, length):
     assert distance(tip) >= FORCE_LABEL_CLEARANCE - 1e-9
     for s in np.linspace(0.0, 1.0, 50):  # no point of the arrow is under the label
         assert distance(tip + s * (end - tip)) > 0.0
+
+
+def _rows_in_color(image, color: str, rows: range, columns: range) -> set[int]:
+    """The pixel rows of ``rows`` × ``columns`` (the data area) where ``color`` is drawn
+    (antialiased: at least half its strength over the white background)."""
+    want = QColor(color)
+
+    def near(x: int, y: int) -> bool:
+        got = QColor(image.pixel(x, y))
+        return all(
+            abs(a - b) <= (255 - b) // 2
+            for a, b in zip(
+                (got.red(), got.green(), got.blue()),
+                (want.red(), want.green(), want.blue()),
+                strict=True,
+            )
+        )
+
+    return {y for y in rows for x in columns if near(x, y)}
+
+
+def test_a_settled_live_channel_is_drawn_flat_not_as_its_rounding_noise(qtbot):
+    # Seen in the simulator (examples/reach.toml) as the arm settled: the tip error
+    # (mm) and joint velocity plots autoscaled to what was left of them, 1e-9 … 1e-8,
+    # and drew that at full height as if it were a signal.
+    from skelarm.recording import ChannelInfo
+    from skelarm_gui.live import LivePlots
+    from skelarm_gui.plots import SERIES_COLORS
+
+    plots = LivePlots(["tip_error", "dq"])
+    qtbot.addWidget(plots)
+    plots.resize(320, 420)
+    error = ChannelInfo(unit="mm", label="tip error")
+    dq = ChannelInfo(unit="rad/s", label="joint velocity", columns=("q1", "q2"))
+    rng = np.random.default_rng(3)
+    for k in range(300):  # 5 s at 60 Hz, settled: rounding noise only
+        t = k / 60.0
+        plots.feed(
+            t,
+            {
+                "tip_error": (np.array([1.3e-9 + 4e-9 * np.exp(-t)]), error),
+                "dq": (3e-9 * rng.standard_normal(2), dq),
+            },
+        )
+    for plot, colors in zip(plots.plots, (SERIES_COLORS[:1], SERIES_COLORS[:2]), strict=True):
+        lo, hi = plot.y_range()
+        assert hi - lo >= 2e-3  # a sensible span for the unit, not 1e-8
+        image = plot.grab().toImage()
+        ys = [y for y, _ in plot.painted_y_labels]  # the data area: between the
+        area = range(int(min(ys)), int(max(ys)))  # top and bottom tick labels, right of them
+        columns = range(60, image.width() - 12)
+        # Both joint velocities are ~0: the second line covers the first.
+        rows = set().union(*(_rows_in_color(image, c, area, columns) for c in colors))
+        assert rows and max(rows) - min(rows) <= 2  # a flat line, not a band of noise
+
+    # A real change still fills the plot: an angle moving by 0.05 rad.
+    solo = LivePlots(["q"])
+    qtbot.addWidget(solo)
+    one = ChannelInfo(unit="rad", label="joint angle", columns=("q1",))
+    for k in range(300):
+        solo.feed(k / 60.0, {"q": (np.array([0.7 + 0.05 * k / 300]), one)})
+    lo, hi = solo.plots[0].y_range()
+    assert 0.05 < hi - lo < 0.06
+
+
+def test_minimum_span_follows_the_unit_and_the_magnitude() -> None:
+    from skelarm_gui.plots import minimum_span
+
+    assert minimum_span(["rad"], 1.2) == pytest.approx(0.012)  # 1 % of the value
+    assert minimum_span(["rad"], 0.0) == pytest.approx(2e-3)  # the unit's floor
+    assert minimum_span(["mm"], 0.0) == pytest.approx(2e-2)
+    assert minimum_span(["m"], 0.0) == pytest.approx(2e-4)
+    assert minimum_span(["N·m", "mm"], 0.0) == pytest.approx(2e-2)  # the widest unit

@@ -15,7 +15,9 @@ For live data, `append` adds samples and, with a ``window`` (s), only the last
     plot = ChannelPlot(window=5.0)
     plot.append("error", t, [err_mm], column_labels=("tip",), unit="mm")
 
-The y range follows the visible data (autoscale, padded, never zero height); x covers
+The y range follows the visible data (autoscale, padded), but never narrower than
+`minimum_span`: a settled signal with rounding noise (a joint angle of 1.2 rad ± 1e-9)
+is drawn as the flat line it is, not as noise blown up to full height; x covers
 every series (or the rolling window). A legend in the header, next to the title (never
 over the data), lists ``label column [unit]``. `set_marker` draws a labelled vertical
 line (e.g. the end of the task).
@@ -35,7 +37,7 @@ from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from skelarm_gui.scene import nice_step
 
-__all__ = ["SERIES_COLORS", "ChannelPlot", "Series"]
+__all__ = ["RELATIVE_SPAN", "SERIES_COLORS", "UNIT_SPANS", "ChannelPlot", "Series", "minimum_span"]
 
 FloatArray = NDArray[np.float64]
 
@@ -50,6 +52,34 @@ SERIES_COLORS = (
     "#17becf",
 )
 """Line colours, in the order columns are drawn (the matplotlib 'tab10' order)."""
+
+
+UNIT_SPANS: dict[str, float] = {
+    "rad": 2e-3,  # 0.11°
+    "rad/s": 2e-3,
+    "rad/s²": 2e-2,
+    "m": 2e-4,  # 0.2 mm
+    "mm": 2e-2,  # 20 µm
+    "m/s": 2e-4,
+    "m/s²": 2e-3,
+    "N·m": 2e-3,
+    "N": 2e-2,
+    "J": 2e-3,
+    "s": 2e-3,
+}
+"""The narrowest y range (in the unit) a plot autoscales to, by unit: variation below
+it is not worth the whole height (other units: ``DEFAULT_SPAN``)."""
+DEFAULT_SPAN = 2e-3
+RELATIVE_SPAN = 0.01
+"""…nor narrower than this fraction of the largest magnitude shown (1 % of 20 N·m)."""
+
+
+def minimum_span(units: Sequence[str], magnitude: float) -> float:
+    """The narrowest y range a plot of series in ``units`` whose largest absolute value
+    is ``magnitude`` autoscales to: the widest of the units' `UNIT_SPANS` and
+    `RELATIVE_SPAN` × ``magnitude``."""
+    floor = max((UNIT_SPANS.get(u, DEFAULT_SPAN) for u in units), default=DEFAULT_SPAN)
+    return max(floor, RELATIVE_SPAN * abs(magnitude))
 
 
 @attrs.define(eq=False)
@@ -223,11 +253,12 @@ class ChannelPlot(QWidget):
         return (float(lo), float(hi))
 
     def y_range(self) -> tuple[float, float]:
-        """The value range shown: the fixed limits, or the visible data padded by 8 %."""
+        """The value range shown: the fixed limits, or the visible data padded by 8 %,
+        at least `minimum_span` wide (about the data's middle)."""
         if self._y_limits is not None:
             return self._y_limits
         lo_t, hi_t = self.x_range()
-        lows, highs = [], []
+        lows, highs, units = [], [], []
         for s in self._series.values():
             mask = (s.t >= lo_t) & (s.t <= hi_t)
             v = s.values[mask]
@@ -235,15 +266,17 @@ class ChannelPlot(QWidget):
             if v.size:
                 lows.append(float(v.min()))
                 highs.append(float(v.max()))
+                units.append(s.unit)
         if not lows:
             return (-1.0, 1.0)
         lo, hi = min(lows), max(highs)
         span = hi - lo
-        if span < 1e-9:
-            # Flat, or rounding noise (a torque of ±4e-12 N·m at rest): not a signal
-            # worth zooming in on, so show it as the flat line it is.
-            pad = max(abs(hi) * 0.1, 1e-3)
-            return (lo - pad, hi + pad)
+        least = minimum_span(units, max(abs(lo), abs(hi)))
+        if span < least:
+            # Flat, or rounding noise (a settled joint angle of 1.2 rad ± 1e-9, a torque
+            # of ±4e-12 N·m at rest): not worth the whole height, so drawn as flat as it is.
+            middle = 0.5 * (lo + hi)
+            lo, hi, span = middle - 0.5 * least, middle + 0.5 * least, least
         return (lo - 0.08 * span, hi + 0.08 * span)
 
     # -- drawing -------------------------------------------------------------------
