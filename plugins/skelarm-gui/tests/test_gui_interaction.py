@@ -144,6 +144,8 @@ def test_a_slow_controller_gets_a_bounded_step_budget_per_tick_and_the_rtf_drops
     clock = _CLOCK
     window = open_simulator(_reach(scenario_file, "slow"), slow_registry, clock=lambda: clock[0])
     window.set_running(True)
+    window.start_first_step()  # the first step runs in the worker (it may compile)
+    window.settle()
     per_tick = []
     for _ in range(30):
         before = window.session.simulation.step_index

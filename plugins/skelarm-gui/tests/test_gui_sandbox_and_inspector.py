@@ -51,7 +51,8 @@ def test_sandbox_without_friction_keeps_the_total_energy_nearly_constant(sandbox
 
 
 def test_sandbox_step_and_reset(qtbot, sandbox):
-    sandbox.step_once()
+    sandbox.step_once()  # the first step: in the worker (it may compile)
+    sandbox.settle()
     assert sandbox.session.simulation.step_index == 1
     sandbox.reset()
     assert sandbox.session.time == 0.0

@@ -91,7 +91,8 @@ def test_space_pauses_and_resumes_right_arrow_steps_once_backspace_resets(
     window = open_simulator(reach_file)
     dt = window.session.simulation.dt
     q0 = window.session.skeleton.q.copy()
-    qtbot.keyClick(window, Qt.Key.Key_Right)
+    qtbot.keyClick(window, Qt.Key.Key_Right)  # the first step: in the worker
+    window.settle()
     assert window.session.simulation.step_index == 1
     assert window.session.time == pytest.approx(dt)
     qtbot.keyClick(window, Qt.Key.Key_Space)

@@ -83,8 +83,13 @@ def test_a_step_slower_than_the_budget_runs_in_a_worker_and_every_tick_redraws(q
     gate.set()
     window._tick()  # the first tick: wall clock starts
     clock.now += 0.016
+    window._tick()  # the first step, in the worker (it may compile: its cost is not counted)
+    window.settle()
+    assert made[-1].calls == 1 and window.step_cost == 0.0
+    window._tick()  # the run's pacing starts now (nothing owed for the wait)
+    clock.now += 0.016
     window._tick()  # one step inline; it took 0.461 s of the (fake) wall clock
-    assert made[-1].calls == 1
+    assert made[-1].calls == 2
     assert window.step_cost == pytest.approx(STEP_SECONDS) and window.step_cost > STEP_BUDGET
 
     # From now on a step runs in the worker thread; hold it inside the controller.
@@ -110,12 +115,12 @@ def test_a_step_slower_than_the_budget_runs_in_a_worker_and_every_tick_redraws(q
     np.testing.assert_allclose(anchor, view.world_at(tip.x() + 2 * 29, tip.y() - 29), atol=1e-9)
     assert view.help_shown
     assert any(line.startswith("computing a step") for line in view.scene().hud)
-    # …and the plant waited for its step: nothing moved, one control call so far.
-    assert made[-1].calls == 1 and window.session.simulation.step_index == 1
+    # …and the plant waited for its step: nothing moved, two control calls so far.
+    assert made[-1].calls == 2 and window.session.simulation.step_index == 2
 
     gate.set()
     window.settle()  # what the next tick does once the batch is done
-    assert window.session.simulation.step_index == 2
+    assert window.session.simulation.step_index == 3
     assert window.session.grip is not None  # the grab made mid-step holds the arm
     # The real-time factor says honestly how slow it is (one 2 ms step per ~0.5 s).
     assert window.pacer.rtf is not None and window.pacer.rtf < 0.01
@@ -127,6 +132,8 @@ def test_reset_while_a_slow_step_runs_waits_for_it_and_then_resets(qtbot, slow):
     window = SimulatorWindow(scenario, autostart=False, record=False, clock=clock)
     qtbot.addWidget(window)
     gate.set()
+    window.start_first_step()  # the first step: in the worker (it may compile)
+    window.settle()
     window._tick()
     clock.now += 0.016
     window._tick()
@@ -143,6 +150,8 @@ def test_reset_while_a_slow_step_runs_waits_for_it_and_then_resets(qtbot, slow):
 def test_a_fast_controller_stays_on_the_gui_thread(qtbot, reach_file, registry):
     window = SimulatorWindow(load_scenario(reach_file, registry=registry), autostart=False)
     qtbot.addWidget(window)
+    window.start_first_step()  # the first step: in the worker (it may compile)
+    window.settle()
     window._tick()
     window.clock = lambda: 1e9  # any later time: the tick owes max_lag of steps
     window._tick()
@@ -156,3 +165,90 @@ def test_the_hud_gives_a_steps_cost_in_milliseconds_below_a_second() -> None:
     assert _duration_text(0.0131) == "13 ms"  # just over the budget: not "0.01 s"
     assert _duration_text(0.461) == "461 ms"
     assert _duration_text(2.5) == "2.50 s"
+
+
+class CompilingSpring(Controller):
+    """An endpoint spring whose first `control` compiles a numba function (cache off, so
+    it really compiles in every test run), then, while ``gate`` is closed, waits: a
+    first step that takes as long as the test wants, as a cold-cache compile does. On
+    the GUI thread it never waits (the window would hang): it notes the thread."""
+
+    def __init__(self, target: np.ndarray, gate: threading.Event) -> None:
+        import numba
+
+        self.target = np.asarray(target, dtype=float)
+        self.gate = gate
+        self.threads: list[threading.Thread] = []
+        self.compiled = threading.Event()
+        self.gain = numba.njit(cache=False)(lambda k: 150.0 * k)
+
+    def control(self, t: float, skeleton: Skeleton) -> np.ndarray:
+        self.threads.append(threading.current_thread())
+        k = self.gain(1.0)  # compiles at the first call
+        self.compiled.set()
+        if threading.current_thread() is not threading.main_thread():
+            assert self.gate.wait(60), "the test never opened the gate"
+        force = k * (self.target - skeleton.tip) - 25.0 * skeleton.tip_velocity
+        return skeleton.jacobian().T @ force
+
+
+def test_the_first_step_compiles_in_a_worker_and_the_window_says_so(
+    qtbot, registry_with, scenario_file
+):
+    # Seen with a cold numba cache: skelarm-gui examples/reach.toml with the MPC froze
+    # the window for its first step (7 s here, ~50 s on a loaded machine): no redraw,
+    # no keys, no word of why.
+    clock, gate = FakeClock(), threading.Event()
+    made: list[CompilingSpring] = []
+
+    def build(params: dict[str, Any], skeleton: Skeleton, task: Any) -> Controller:
+        made.append(CompilingSpring(task.require_target(), gate))
+        return made[-1]
+
+    reg = registry_with(ControllerSpec("gui_compiling", build))
+    path = scenario_file(
+        "compiling.toml",
+        {"type": "gui_reach", "target": {"pos": [0.3, 0.6], "tolerance": 0.02}},
+        {"type": "gui_compiling"},
+    )
+    window = SimulatorWindow(load_scenario(path, registry=reg), autostart=False, clock=clock)
+    qtbot.addWidget(window)
+    with qtbot.waitExposed(window):
+        window.show()
+    redraws: list[object] = []
+    real_set_scene = window.view.set_scene
+    window.view.set_scene = lambda scene: (redraws.append(scene), real_set_scene(scene))[1]
+
+    window._tick()
+    clock.now += 0.016
+    window._tick()  # steps are due: the first runs in the worker
+    assert made[-1].compiled.wait(60)
+    assert made[-1].threads[0] is not threading.main_thread()
+    before = len(redraws)
+    for _ in range(30):  # half a second of timer ticks while it compiles
+        clock.now += 0.016
+        window._tick()
+    assert len(redraws) - before >= 30  # every tick redrew
+    notice = "compiling the gui_compiling controller (first use only)…"
+    assert notice in window.status_label.text()
+    assert window.view.scene().hud[-1] == notice
+    assert window.session.simulation.step_index == 0  # the arm waits for its first step
+    qtbot.keyClick(window.view, Qt.Key.Key_F1)  # the keys work
+    assert window.view.help_shown
+    qtbot.keyClick(window.view, Qt.Key.Key_Backspace)  # kept for when it is done
+    assert "Backspace resets as soon as it is done" in window.status_label.text()
+    assert window.background is not None and not window.background.done()
+
+    gate.set()
+    qtbot.waitUntil(window.background.done, timeout=60_000)
+    clock.now += 0.016
+    window._tick()  # takes the first step, then does the reset it kept
+    assert window.background is None and window.session.simulation.step_index == 0
+    assert window.status_label.text().endswith("reset — recording")
+    for _ in range(3):
+        clock.now += 0.016
+        window._tick()
+    # From then on it runs as any run does: on the GUI thread, a step costing ~0 here.
+    assert window.session.simulation.step_index > 0 and window.background is None
+    assert made[-1].threads[-1] is threading.main_thread()
+

@@ -339,7 +339,7 @@ def test_at_640_wide_the_recording_settings_stay_in_the_toolbar(qtbot, open_reco
     # Shortened in place, not pushed into the toolbar's overflow menu (hidden there).
     assert label.isVisible()
     assert label.geometry().right() <= window.toolbar.width()
-    assert label.toolTip() == label.text()
+    assert label.toolTip().split("\n") == label.text().split(" · ")  # the whole, a part a line
     assert label.text().startswith(f"{mode} mode") and label.text().endswith(".sklog.npz")
 
 

@@ -2,6 +2,13 @@
 driving a `LiveSession`, the arm view with the drag spring, the pause / step / reset
 controls and keys, and a panel of live channel plots.
 
+The session's first step runs in a worker thread (`skelarm_gui.stepping`): it is the
+one that compiles the controller's and the plant's kernels (seconds to a minute with
+a cold numba cache). The window keeps drawing and taking input meanwhile, says what is
+happening in the status bar and the HUD, and holds the arm until the step is done;
+what would change the run meanwhile (reset, retarget, reload, Record) is done as soon
+as it is, closing the window is not held up.
+
 Keys: Space pauses/resumes, → steps once while paused, Backspace resets, F fits the
 view, ? or F1 shows the help, Ctrl+P saves a screenshot, Ctrl+W / Ctrl+Q close.
 Mouse: left-drag on the arm pulls it, the wheel zooms, right or middle drag pans.
@@ -36,7 +43,7 @@ from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox
 from skelarm_gui.session import LiveSession, Pacer, RunStopped
-from skelarm_gui.stepping import BackgroundStep
+from skelarm_gui.stepping import BackgroundStep, compiles_started
 from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 
@@ -184,6 +191,12 @@ class LiveWindow(ViewerWindow):
         self.background: BackgroundStep[tuple[int, float]] | None = None
         self._batch_started = 0.0
         self._snapshot: Skeleton | None = None
+        # The session's first step may compile (numba): it runs in the worker, and what
+        # would change the run meanwhile waits in `_deferred` (not on the GUI thread).
+        self.first_step_pending = True
+        self._first_batch = False  # the batch in the worker is that first step
+        self._compiles_before = 0  # numba compilations started before it
+        self._deferred: list[Callable[[], object]] = []
         self.view = ArmView()
         # The arm view holds the keyboard focus, so Space, arrows, Backspace and digits
         # reach the shortcuts instead of being typed into a spin box.
@@ -313,12 +326,18 @@ class LiveWindow(ViewerWindow):
             if not self.background.done():
                 self.refresh()  # the slow step goes on: redraw, the input is handled
                 return
+            first = self._first_batch
             self._finish_batch()
+            if first:
+                return  # the run's pacing starts from the next tick
         if not self.running:
             return
         steps = self.pacer.due(elapsed)
         if steps <= 0:
             self.refresh()
+            return
+        if self.first_step_pending:
+            self.start_first_step(now)
             return
         if self.step_cost > STEP_BUDGET:
             self._start_batch(steps, now)
@@ -333,16 +352,66 @@ class LiveWindow(ViewerWindow):
         spent = self.clock() - start
         return done, spent
 
-    def _start_batch(self, steps: int, now: float) -> None:
+    def _start_batch(self, steps: int, now: float, *, first: bool = False) -> None:
         # The worker owns the plant from here: draw and pick on a copy of this state.
         self._snapshot = self.session.skeleton.clone()
         self._batch_started = now
-        self.background = BackgroundStep(lambda: self._timed_steps(steps, now + STEP_BUDGET))
+        self._first_batch = first
+        if first:
+            self._compiles_before = compiles_started()
+            self.background = BackgroundStep(self._first_steps)
+        else:
+            self.background = BackgroundStep(lambda: self._timed_steps(steps, now + STEP_BUDGET))
         self.refresh()
+
+    def start_first_step(self, now: float | None = None) -> None:
+        """Run the session's first plant step in the worker thread (it compiles the
+        kernels the run needs when they are not compiled yet); the run goes on, paced
+        from then, once it is done."""
+        self.settle()
+        self._start_batch(1, self.clock() if now is None else now, first=True)
+
+    def _first_steps(self) -> tuple[int, float]:
+        done, spent = self._timed_steps(1, None)
+        self.session.warm_up()  # what the GUI calls later (a push on a link): compiled here too
+        return done, spent
+
+    @property
+    def compiling(self) -> bool:
+        """Whether the session's first step (which compiles) is running in the worker."""
+        return self._first_batch and self.background is not None and not self.background.done()
+
+    def _compiled_yet(self) -> bool:
+        """Whether the first step has started a numba compilation."""
+        return compiles_started() > self._compiles_before
+
+    def first_step_text(self) -> str:
+        """What the window says while the first step runs."""
+        if self._compiled_yet():
+            return f"compiling {self.session.compiled_subject()} (first use only)…"
+        return "computing the first step…"
 
     def _finish_batch(self) -> None:
         batch, self.background, self._snapshot = self.background, None, None
+        first, self._first_batch = self._first_batch, False
         if batch is None:
+            return
+        if first:
+            self.first_step_pending = False
+            took = self.clock() - self._batch_started
+            compiled = self._compiled_yet()
+            self._handled(batch.result, cost=False)  # the compile is not a step's cost
+            self.pacer.restart()  # the run starts now: nothing owed for the wait
+            self._last_wall = None
+            if compiled and not self.message.startswith("stopped"):
+                self.message = (
+                    f"compiled {self.session.compiled_subject()} in {took:.1f} s "
+                    "(kept in numba's cache for the next time)"
+                )
+            deferred, self._deferred = self._deferred, []
+            self.refresh()
+            for action in deferred:
+                action()
             return
         done = self._handled(batch.result)
         self.pacer.note(self.clock() - self._batch_started, done)
@@ -355,24 +424,38 @@ class LiveWindow(ViewerWindow):
         if self.background is not None:
             self._finish_batch()
 
+    def when_compiled(self, action: Callable[[], object], what: str) -> bool:
+        """While the first step compiles in the worker, keep ``action`` for when it is
+        done (the GUI thread must not wait for a compile) and say so; True when kept,
+        False when there is nothing to wait for (the caller goes on at once)."""
+        if not self.compiling:
+            return False
+        self._deferred.append(action)
+        self.message = f"{self.first_step_text()} — {what} as soon as it is done"
+        self._show_first_step()
+        return True
+
     def advance(self, steps: int, *, until: float | None = None) -> int:
-        """Run up to ``steps`` plant steps now (with ``until``, only while the wall clock
-        is before it) and redraw; returns the steps done. A divergence, a plugin's
-        exception or an absurd state pauses the run with a message."""
+        """Run up to ``steps`` plant steps now, on this thread (with ``until``, only
+        while the wall clock is before it) and redraw; returns the steps done. A
+        divergence, a plugin's exception or an absurd state pauses the run with a
+        message."""
         self.settle()
         done = 0
         if steps > 0:
+            self.first_step_pending = False
             done = self._handled(lambda: self._timed_steps(steps, until))
         self.refresh()
         return done
 
-    def _handled(self, run: Callable[[], tuple[int, float]]) -> int:
+    def _handled(self, run: Callable[[], tuple[int, float]], *, cost: bool = True) -> int:
         """The steps ``run`` did (it returns (steps, wall seconds)), noting the cost of a
-        step; a divergence, a plugin's exception or an absurd state pauses the run."""
+        step (unless not ``cost``); a divergence, a plugin's exception or an absurd
+        state pauses the run."""
         done = 0
         try:
             done, spent = run()
-            if done > 0:
+            if done > 0 and cost:
                 self.step_cost = spent / done
         except SimulationError as exc:
             self.message = f"stopped: {exc}"
@@ -400,12 +483,18 @@ class LiveWindow(ViewerWindow):
         self.refresh()
 
     def step_once(self) -> None:
-        """One plant step (only while paused)."""
-        if not self.running:
+        """One plant step (only while paused; the session's first in the worker)."""
+        if self.running or self.when_compiled(self.step_once, "→ steps"):
+            return
+        if self.first_step_pending:
+            self.start_first_step()
+        else:
             self.advance(1)
 
     def reset(self) -> None:
         """Back to the initial state (the run stays paused or running as it was)."""
+        if self.when_compiled(self.reset, "Backspace resets"):
+            return
         self.settle()
         self.session.reset()
         if self.message.startswith("stopped"):
@@ -488,15 +577,36 @@ class LiveWindow(ViewerWindow):
         self.refresh_readouts()
 
     def _refresh_while_stepping(self) -> None:
-        scene = self.view.scene()
-        if scene is not None:
-            hud = [line for line in scene.hud if not line.startswith("computing")]
-            hud.append(f"computing a step (the last took {_duration_text(self.step_cost)})")
-            self.view.set_scene(
-                attrs.evolve(scene, drag_anchor=self.session.spring.anchor, hud=hud)
-            )
+        if self._first_batch:
+            self._show_first_step()
+            return
+        self._evolve_hud(f"computing a step (the last took {_duration_text(self.step_cost)})")
         rtf = self.pacer.rtf
         self.rtf_label.setText("RTF –" if rtf is None else f"RTF {rtf:.3g}×")
+
+    def _evolve_hud(self, line: str) -> None:
+        """Redraw the last picture with the drag spring where the mouse is now and
+        ``line`` as the HUD's last line (the worker owns the plant)."""
+        scene = self.view.scene()
+        if scene is not None:
+            hud = [
+                kept
+                for kept in scene.hud
+                if not kept.startswith(("computing", "compiling", "paused"))
+            ]
+            if not self.running:
+                hud.append("paused")
+            self.view.set_scene(
+                attrs.evolve(scene, drag_anchor=self.session.spring.anchor, hud=[*hud, line])
+            )
+
+    def _show_first_step(self) -> None:
+        """The HUD and the status bar while the first step runs: compiling what."""
+        text = self.first_step_text()
+        self._evolve_hud(text)
+        notice = self.message if self.message.startswith(text) else text
+        self.status_label.set_status(self.status_label.status, notice)
+        self.rtf_label.setText("paused" if not self.running else "RTF –")
 
     def showEvent(self, event: object) -> None:  # Qt API name
         """Focus the arm view when the window appears (the keys go to it)."""

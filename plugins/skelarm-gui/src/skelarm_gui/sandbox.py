@@ -104,6 +104,8 @@ class DynamicsSandbox(LiveWindow):
 
     def set_friction(self, value: float) -> None:
         """Viscous joint friction (N·m·s/rad) on every joint, from now on."""
+        if self.when_compiled(lambda: self.set_friction(value), "the friction is set"):
+            return
         self.settle()  # a step running in the worker thread owns the plant
         self.session.set_friction(float(value))
         self.refresh()

@@ -468,6 +468,19 @@ class LiveSession:
     def _each_step(self) -> None:
         """Hook after every plant step (a looping task starts over exactly at its end)."""
 
+    def compiled_subject(self) -> str:
+        """What the first step compiles, for the window's "compiling …" notice."""
+        return "the plant's dynamics"
+
+    def warm_up(self) -> None:
+        """Call, once, what the window computes from the state besides the steps (the
+        readouts, a push on a link), so that the kernels they need are compiled here:
+        the window runs this in its worker thread right after the first step."""
+        sk = self.skeleton
+        n = sk.num_joints
+        point_force_torque(sk.model, sk.q, n - 1, 0.5 * float(sk.model.lengths[-1]), np.zeros(2))
+        self.live_channels()
+
     def _after_steps(self, done: int) -> None:
         sim = self.simulation
         if done > 0 and len(sim.log):
@@ -615,6 +628,15 @@ class ScenarioSession(LiveSession):
                 f"recording stopped at its {minutes:g} min limit — Export… saves it, "
                 "Backspace starts a new one"
             )
+
+    def compiled_subject(self) -> str:
+        """The controller, for the window's "compiling …" notice."""
+        return f"the {self.scenario.controller_type} controller"
+
+    def warm_up(self) -> None:
+        """As `LiveSession.warm_up`, and the status (its error to the goal)."""
+        super().warm_up()
+        self.status()
 
     def describe_fault(self, exc: Exception) -> str:
         """Names the controller and the plugin distribution that provides it."""

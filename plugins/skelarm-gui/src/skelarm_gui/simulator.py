@@ -151,7 +151,10 @@ class SimulatorWindow(LiveWindow):
 
     def reload(self) -> bool:
         """Read the scenario again (after editing its file) and restart with it; a bad
-        file leaves the current run as it is and says why. Returns whether it reloaded."""
+        file leaves the current run as it is and says why. Returns whether it reloaded
+        (False, and done later, while the first step compiles)."""
+        if self.when_compiled(self.reload, "F5 reloads"):
+            return False
         self.settle()
         try:
             if self.reloader is not None:
@@ -174,6 +177,7 @@ class SimulatorWindow(LiveWindow):
             return False
         fresh.loop = self.session.loop
         self.session = fresh
+        self.first_step_pending = True  # another controller, maybe: its first step compiles
         self.pacer = Pacer(fresh.simulation.dt, speed=self.pacer.speed)
         self.plots.clear()
         self.fit_view(ViewBox.fit(scenario.skeleton.model, fresh.overlay))
@@ -185,6 +189,8 @@ class SimulatorWindow(LiveWindow):
     def retarget(self, index: int) -> None:
         """Make target ``index`` (0-based: the window's target ``index + 1``, key
         ``index + 1``) active; a target that is not there is said in the status bar."""
+        if self.when_compiled(lambda: self.retarget(index), f"key {index + 1} switches"):
+            return
         self.settle()
         if self.session.retarget(index):
             if self.target_box is not None:
@@ -202,6 +208,8 @@ class SimulatorWindow(LiveWindow):
         self.session.loop = bool(on)
 
     def _set_recording(self, on: bool) -> None:
+        if self.when_compiled(lambda: self._set_recording(on), f"Record {'on' if on else 'off'}"):
+            return
         self.settle()
         kept = None if on else self.session.keep_for_recovery()
         self.message = self.session.set_recording(on)
@@ -211,6 +219,8 @@ class SimulatorWindow(LiveWindow):
 
     def reset(self) -> None:
         """As `LiveWindow.reset`; an unsaved recording (≥ 1 s) is kept for recovery first."""
+        if self.when_compiled(self.reset, "Backspace resets"):
+            return
         self.settle()
         kept = self.session.keep_for_recovery()
         super().reset()
@@ -234,7 +244,12 @@ class SimulatorWindow(LiveWindow):
         return "save" if clicked is save else "discard" if clicked is discard else "cancel"
 
     def closeEvent(self, event: object) -> None:  # Qt API name
-        """Ask before an unsaved recording of ≥ 1 s is thrown away with the window."""
+        """Ask before an unsaved recording of ≥ 1 s is thrown away with the window (not
+        while the first step compiles: nothing is recorded yet, and the close waits for
+        nothing)."""
+        if self.compiling:
+            super().closeEvent(event)
+            return
         self.settle()
         if self.session.unsaved_time >= 1.0:
             with self.asking():
@@ -250,6 +265,8 @@ class SimulatorWindow(LiveWindow):
 
     def keep_unsaved(self) -> Path | None:
         """The recording not exported yet (≥ 1 s), saved in the recovery folder."""
+        if self.compiling:
+            return None  # the first step: nothing recorded yet
         self.settle()
         return self.session.keep_for_recovery()
 

@@ -50,9 +50,7 @@ def wrap_tooltip(text: str, columns: int = TOOLTIP_COLUMNS) -> str:
         part = " ".join(part.split())
         if part:
             lines.extend(
-                textwrap.wrap(
-                    part, columns, break_long_words=False, break_on_hyphens=False
-                )
+                textwrap.wrap(part, columns, break_long_words=False, break_on_hyphens=False)
             )
     return "\n".join(lines)
 
@@ -183,6 +181,11 @@ class ElidedLabel(QLabel):
     def text(self) -> str:  # Qt API name
         """The whole text (not the elided one shown)."""
         return self._full
+
+    @property
+    def status(self) -> str:
+        """The status part of the text (without the notice)."""
+        return self._status
 
     def shown(self) -> str:
         """The text as drawn now: elided to the label's width."""
