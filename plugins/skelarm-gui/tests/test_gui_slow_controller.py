@@ -252,3 +252,37 @@ def test_the_first_step_compiles_in_a_worker_and_the_window_says_so(
     assert window.session.simulation.step_index > 0 and window.background is None
     assert made[-1].threads[-1] is threading.main_thread()
 
+
+RESET_PROBE = """
+import os, sys
+os.environ["QT_QPA_PLATFORM"] = "offscreen"
+from skelarm import ik
+from skelarm_gui.app import open_window, prepare_scenario
+
+window = open_window(prepare_scenario(sys.argv[1]), record=False)
+before = len(ik._solve_kernel.signatures)
+window.reset()
+print(before, len(ik._solve_kernel.signatures), window.session.time)
+"""
+
+
+def test_a_reset_of_the_ellipse_compiles_no_ik(tmp_path):
+    # Seen with examples/ellipse.toml: the first Backspace froze the window for ~4 s.
+    # Its start = "on_path" pose is one IK solve, run interpreted when the scenario
+    # was first read (numba not loaded yet) but compiled at the reset, numba being
+    # loaded by then. In a process of its own: what this one compiled must not count.
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    ellipse = Path(__file__).resolve().parents[3] / "examples" / "ellipse.toml"
+    done = subprocess.run(
+        [sys.executable, "-c", RESET_PROBE, str(ellipse)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    before, after, time = done.stdout.split()
+    assert (before, after, float(time)) == ("0", "0", 0.0)  # reset, nothing compiled

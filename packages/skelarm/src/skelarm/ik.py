@@ -126,6 +126,9 @@ _WORK_ROWS = 10
 # CPU seconds per sample and joint of `_path_kernel` run interpreted (measured on the
 # reaching paths: a prediction and an IK polish of one or two iterations).
 _PATH_SAMPLE_COST = 40e-6
+# CPU seconds per iteration and joint of `_solve_kernel` run interpreted, at most (an
+# iteration is about a path sample's polish).
+_SOLVE_ITERATION_COST = 40e-6
 
 
 @attrs.frozen(eq=False)
@@ -1046,7 +1049,13 @@ def inverse_kinematics(
             "IK max_iterations, tolerance, step_tolerance and damping must be >= 0, got "
             f"{max_iterations}, {tolerance}, {step_tolerance}, {damping}"
         )
-    residual, iterations, status, on_limit = _solve_kernel(
+    # One solve is done sooner interpreted than numba compiles (or loads) the kernel: a
+    # scenario rebuilt after numba was loaded (the GUI's reset) must not compile it.
+    if lazyjit.prefer_python(max_iterations * n * _SOLVE_ITERATION_COST, _solve_kernel):
+        solve = lazyjit.python_function(_solve_kernel)
+    else:
+        solve = _solve_kernel
+    residual, iterations, status, on_limit = solve(
         model.packed,
         model.base_length,
         goal,
