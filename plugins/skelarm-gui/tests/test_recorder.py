@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import tomli_w
-from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtCore import QEvent, QPointF, QRectF, Qt
 from PySide6.QtGui import QImage, QMouseEvent
 from PySide6.QtWidgets import QApplication
 
@@ -366,3 +366,45 @@ def test_backspace_or_closing_while_recording_asks_before_discarding(
         assert not window.close() and window.isVisible() and asked == [True, True]
     else:
         assert window.recorder.samples == 0 and window.recorder.state == "idle"
+
+
+def test_the_force_label_keeps_off_the_recorded_path(qtbot, open_recorder):
+    # Seen under Xvfb in `skelarm-gui record`: "31.1 N" printed over the path just
+    # recorded, the label going straight beyond the arrow head where the path ran.
+    import attrs
+
+    from skelarm import Overlay, PathMarker
+    from skelarm_gui.recorder import RECORDING_COLOR
+    from skelarm_gui.scene import screen_to_world, world_to_screen
+
+    window = open_recorder("dynamics")
+    view = window.view
+    rect = QRectF(view.rect())
+    tip = window.recorder.skeleton.tip.copy()
+    force = np.array([20.0, 12.0])  # N: the pull the spring gives (0.01 m/N)
+    at, end = world_to_screen(view._view, rect, np.array([tip, tip + 0.01 * force]))
+    ahead = (end - at) / np.hypot(*(end - at))
+    across = np.array([-ahead[1], ahead[0]])
+    # A recorded stroke crossing the arrow's line 20 px beyond its head.
+    stroke = end + 20.0 * ahead + np.linspace(-80.0, 80.0, 41)[:, None] * across
+    path = screen_to_world(view._view, rect, stroke)
+    scene = attrs.evolve(
+        window.make_scene(),
+        overlay=Overlay(paths=[PathMarker(path, color=RECORDING_COLOR, style="solid")]),
+        tip_force=force,
+        drag_anchor=tip + 0.01 * force,
+    )
+    view.set_scene(scene)
+    view.repaint()
+    box = view.painted_labels["force"]
+    dense = end + 20.0 * ahead + np.linspace(-80.0, 80.0, 321)[:, None] * across  # 0.5 px
+    inside = (
+        (dense[:, 0] >= box.left())
+        & (dense[:, 0] <= box.right())
+        & (dense[:, 1] >= box.top())
+        & (dense[:, 1] <= box.bottom())
+    )
+    assert not inside.any()  # clear of the recorded path…
+    assert not box.adjusted(-4, -4, 4, 4).contains(QPointF(*at))  # …and of the tip
+    arrow = at + (end - at) * np.linspace(0, 1, 30)[:, None]
+    assert not any(box.contains(QPointF(*p)) for p in arrow)  # …and of its arrow

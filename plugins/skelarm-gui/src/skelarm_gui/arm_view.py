@@ -55,6 +55,8 @@ class ArmView(QWidget):
         self._dragging = False
         self._panning: QPointF | None = None
         self._help: list[str] = []
+        self.painted_labels: dict[str, QRectF] = {}
+        """Where the last paint put its labels (``"force"``: the push's, in pixels)."""
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(320, 260)
         self.setMouseTracking(False)
@@ -150,7 +152,9 @@ class ArmView(QWidget):
         painter = QPainter(self)
         try:
             if self._scene is not None:
-                paint_scene(painter, QRectF(self.rect()), self._scene, self._view)
+                self.painted_labels = paint_scene(
+                    painter, QRectF(self.rect()), self._scene, self._view
+                )
             if self._help:
                 _paint_help(painter, QRectF(self.rect()), self._help)
         finally:

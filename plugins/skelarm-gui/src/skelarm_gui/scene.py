@@ -545,8 +545,14 @@ def _paint_trail(
 
 
 def _paint_force(
-    painter: QPainter, rect: QRectF, view: ViewBox, scene: Scene, palette: Palette
-) -> None:
+    painter: QPainter,
+    rect: QRectF,
+    view: ViewBox,
+    scene: Scene,
+    palette: Palette,
+    avoid: FloatArray | None = None,
+) -> QRectF | None:
+    """Draw the drag spring and the force arrow; returns where its label went."""
     color = QColor(palette.force)
     at = scene.tip if scene.force_point is None else scene.force_point
     tip = world_to_screen(view, rect, at)
@@ -559,15 +565,15 @@ def _paint_force(
         painter.drawEllipse(QPointF(*anchor), 4.0, 4.0)
     force = scene.tip_force
     if force is None:
-        return
+        return None
     magnitude = float(np.hypot(*force))
     if magnitude < 1e-9:
-        return
+        return None
     end = world_to_screen(view, rect, at + force * scene.force_scale)
     vec = end - tip
     length = float(np.hypot(*vec))
     if length < 2.0:
-        return
+        return None
     direction = vec / length
     normal = np.array([-direction[1], direction[0]])
     head = min(12.0, 0.45 * length)
@@ -595,29 +601,86 @@ def _paint_force(
     painter.setPen(color.darker(120))
     text = f"{magnitude:.1f} N"
     metrics = QFontMetricsF(font)
-    box = force_label_box(tip, end, metrics.horizontalAdvance(text) + 2, metrics.height())
+    box = force_label_box(
+        tip, end, metrics.horizontalAdvance(text) + 2, metrics.height(), avoid=avoid
+    )
     painter.drawText(box, int(Qt.AlignmentFlag.AlignCenter), text)
+    return box
 
 
 FORCE_LABEL_CLEARANCE = 10.0
 """Pixels between the grabbed point and the nearest edge of a force's label."""
 
 
-def force_label_box(tip: ArrayLike, end: ArrayLike, width: float, height: float) -> QRectF:
+LABEL_TURNS = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
+"""Directions (degrees from the arrow's) a force's label tries around the arrow head,
+in order, until one is clear of the trail, the paths and the arm."""
+
+
+def force_label_box(
+    tip: ArrayLike,
+    end: ArrayLike,
+    width: float,
+    height: float,
+    *,
+    avoid: ArrayLike | None = None,
+) -> QRectF:
     """Where a force arrow from ``tip`` to ``end`` (pixels) puts its ``width`` ×
     ``height`` label: beyond the arrow head, on the side the arrow points, never over
     the arrow nor within `FORCE_LABEL_CLEARANCE` of the grabbed point (a short arrow to
-    the left once printed its label over the tip)."""
+    the left once printed its label over the tip). With ``avoid`` (pixels (K, 2) along
+    the trail, the recorded path, the arm), the first place around the head
+    (`LABEL_TURNS`) whose box holds none of them; the straight-ahead one when none is."""
     tip_, end_ = np.asarray(tip, dtype=np.float64), np.asarray(end, dtype=np.float64)
     vec = end_ - tip_
     length = float(np.hypot(*vec))
     direction = vec / length if length > 0 else np.array([1.0, 0.0])
-    # The box's centre is as far along the arrow as the box reaches back (its support
-    # in −direction), plus a gap: its nearest edge clears the head and the tip.
+    ahead = _label_box_towards(end_, direction, length, width, height)
+    points = None if avoid is None else np.asarray(avoid, dtype=np.float64).reshape(-1, 2)
+    if points is None or not _holds_any(ahead, points):
+        return ahead
+    shaft = tip_ + vec * np.linspace(0.0, 1.0, max(2, int(length / 3) + 2))[:, None]
+    for turn in LABEL_TURNS[1:]:
+        a = math.radians(turn)
+        c, s = math.cos(a), math.sin(a)
+        d = np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]])
+        box = _label_box_towards(end_, d, length, width, height)
+        near = box.adjusted(
+            -FORCE_LABEL_CLEARANCE,
+            -FORCE_LABEL_CLEARANCE,
+            FORCE_LABEL_CLEARANCE,
+            FORCE_LABEL_CLEARANCE,
+        )
+        if near.contains(QPointF(*tip_)) or _holds_any(box, shaft) or _holds_any(box, points):
+            continue
+        return box
+    return ahead
+
+
+def _label_box_towards(
+    end: FloatArray, direction: FloatArray, length: float, width: float, height: float
+) -> QRectF:
+    # The box's centre is as far along ``direction`` as the box reaches back (its
+    # support in −direction), plus a gap: its nearest edge clears the head and the tip.
     reach = abs(direction[0]) * width / 2 + abs(direction[1]) * height / 2
     gap = max(6.0, FORCE_LABEL_CLEARANCE - length)
-    cx, cy = end_ + direction * (gap + reach)
+    cx, cy = end + direction * (gap + reach)
     return QRectF(cx - width / 2, cy - height / 2, width, height)
+
+
+def _holds_any(box: QRectF, points: FloatArray, margin: float = 2.0) -> bool:
+    """Whether any of ``points`` (pixels) lies in ``box`` grown by ``margin``."""
+    if len(points) == 0:
+        return False
+    x, y = points[:, 0], points[:, 1]
+    return bool(
+        np.any(
+            (x >= box.left() - margin)
+            & (x <= box.right() + margin)
+            & (y >= box.top() - margin)
+            & (y <= box.bottom() + margin)
+        )
+    )
 
 
 def _paint_highlight(painter: QPainter, rect: QRectF, view: ViewBox, point: FloatArray) -> None:
@@ -698,10 +761,13 @@ def _paint_hud(
         y += metrics.lineSpacing()
 
 
-def _avoid_points(rect: QRectF, view: ViewBox, scene: Scene) -> FloatArray:
-    """Pixels along the overlay paths and the arm, sampled every few pixels."""
+def _avoid_points(rect: QRectF, view: ViewBox, scene: Scene, *, trail: bool = False) -> FloatArray:
+    """Pixels along the overlay paths and the arm (and with ``trail``, the trail),
+    sampled every few pixels."""
     polylines = [np.asarray(p.points, dtype=np.float64).reshape(-1, 2) for p in scene.overlay.paths]
     polylines.append(scene.points)
+    if trail and scene.trail is not None:
+        polylines.append(scene.trail)
     out = []
     for line in polylines:
         if len(line) == 0:
@@ -716,10 +782,11 @@ def _avoid_points(rect: QRectF, view: ViewBox, scene: Scene) -> FloatArray:
 
 def paint_scene(
     painter: QPainter, rect: QRectF, scene: Scene, view: ViewBox, palette: Palette = DEFAULT_PALETTE
-) -> None:
+) -> dict[str, QRectF]:
     """Draw ``scene`` into ``rect`` of ``painter``: background, metre grid, overlay paths
     and targets, trail, base, links, joints, COMs, force arrow, target labels (over the
-    arm, so it never hides them) and HUD (in that order)."""
+    arm, so it never hides them) and HUD (in that order). Returns where labels went
+    (``"force"``: the force's, when one is drawn)."""
     painter.save()
     painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
     painter.setRenderHint(QPainter.RenderHint.TextAntialiasing, True)
@@ -736,7 +803,16 @@ def paint_scene(
     if scene.trail is not None:
         _paint_trail(painter, rect, view, scene.trail, palette)
     _paint_arm(painter, rect, view, scene, palette)
-    _paint_force(painter, rect, view, scene, palette)
+    # The force's label keeps off the trail (the recorder's recorded path is an overlay
+    # path), the paths and the arm, as it keeps off the grabbed point.
+    painted: dict[str, QRectF] = {}
+    if scene.tip_force is not None:
+        clear = _avoid_points(rect, view, scene, trail=True)
+        box = _paint_force(painter, rect, view, scene, palette, clear)
+        if box is not None:
+            painted["force"] = box
+    else:
+        _paint_force(painter, rect, view, scene, palette)
     avoid = _avoid_points(rect, view, scene)
     for i in order:
         _paint_target_label(painter, rect, view, targets[i], i if len(targets) > 1 else -1, avoid)
@@ -744,6 +820,7 @@ def paint_scene(
         _paint_highlight(painter, rect, view, scene.highlight)
     _paint_hud(painter, hud_box(rect, view, scene), list(scene.hud), palette)
     painter.restore()
+    return painted
 
 
 NO_DISPLAY_MESSAGE = """\
