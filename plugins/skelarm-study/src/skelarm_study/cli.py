@@ -6,10 +6,12 @@ import argparse
 import shlex
 import sys
 from collections.abc import Sequence
+from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 from skelarm.cli import ProgressBar
+from skelarm.compilewatch import compile_notice
 from skelarm.config import ConfigError
 from skelarm_study import runs
 from skelarm_study.runs import runs_text
@@ -278,20 +280,24 @@ def run(args: argparse.Namespace) -> int:
         _dry_run(study, every=args.all)
         return 0
     bar = None if args.quiet else StudyProgress(sys.stderr)
+    # A study's first after an install or upgrade compiles its batched loop for up to a
+    # minute before any run is done: the bar says so meanwhile.
+    watch = compile_notice(bar.note) if bar is not None and bar.enabled else nullcontext()
     try:
-        table = run_study(
-            study,
-            output=args.output,
-            resume=args.resume,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            chunk_size=args.chunk_size,
-            save_logs=args.save_logs,
-            log_runs=args.log_runs,
-            batched=not args.single,
-            processes=args.processes,
-            progress=bar,
-        )
+        with watch:
+            table = run_study(
+                study,
+                output=args.output,
+                resume=args.resume,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                chunk_size=args.chunk_size,
+                save_logs=args.save_logs,
+                log_runs=args.log_runs,
+                batched=False if args.single else None,
+                processes=args.processes,
+                progress=bar,
+            )
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
