@@ -59,3 +59,13 @@ def test_the_notice_says_what_and_why() -> None:
         "compiling numba kernels, 42 s (first use after an install or upgrade; "
         "cached for later runs)"
     )
+
+
+def test_compiles_started_counts_each_compilation_numba_starts() -> None:
+    from skelarm.compilewatch import compiles_started
+
+    before = compiles_started()
+    event.start_event("numba:compile", data={})
+    event.end_event("numba:compile", data={})
+    numba.njit(lambda x: x + 1)(1)  # a real compile, of a function never seen
+    assert compiles_started() == before + 2

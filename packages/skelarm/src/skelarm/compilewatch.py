@@ -9,7 +9,9 @@ holds the caller's thread), reports a stretch of compiling that lasts: ``notify(
 after ``after`` seconds and every ``every`` seconds after with the time so far, and
 ``notify(None)`` when it is over. `skelarm.cli.ProgressBar.note` shows it on the bar's
 line. Nothing is imported and no thread started until then: a command that never
-compiles pays nothing.
+compiles pays nothing. `compiles_started` counts the compilations instead, for a
+program that asks (the GUI says "compiling" rather than "computing" while its first
+step runs).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from typing import Any
 
 from skelarm import lazyjit
 
-__all__ = ["GAP", "compile_notice", "notice_text"]
+__all__ = ["GAP", "compile_notice", "compiles_started", "notice_text"]
 
 GAP = 0.5
 """Seconds between two kernels' compiles that still count as one stretch of compiling
@@ -135,3 +137,40 @@ def compile_notice(
         yield
     finally:
         watch.close()
+
+
+_compiles = 0
+_counting = False
+_count_lock = threading.Lock()
+
+
+def compiles_started() -> int:
+    """How many numba compilations (not loads from its on-disk cache) have started in
+    this process, on any thread, since the first call of this function; counted from
+    when skelarm's kernels import numba if it is not imported yet (this imports no
+    numba)."""
+    global _counting
+    with _count_lock:
+        start = not _counting
+        _counting = True
+    if start:
+        if "numba" in sys.modules:
+            _count()
+        else:
+            lazyjit.on_materialize(_count)
+    return _compiles
+
+
+def _count() -> None:
+    from numba.core import event
+
+    class Counter(event.Listener):
+        def on_start(self, _event: Any) -> None:
+            global _compiles
+            with _count_lock:
+                _compiles += 1
+
+        def on_end(self, _event: Any) -> None:
+            pass
+
+    event.register("numba:compile", Counter())

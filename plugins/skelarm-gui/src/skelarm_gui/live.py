@@ -38,12 +38,13 @@ from PySide6.QtWidgets import (
 )
 
 from skelarm import Overlay, SimulationError, Skeleton
+from skelarm.compilewatch import compiles_started
 from skelarm.recording import ChannelInfo
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox
 from skelarm_gui.session import LiveSession, Pacer, RunStopped
-from skelarm_gui.stepping import BackgroundStep, compiles_started
+from skelarm_gui.stepping import BackgroundStep
 from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
 

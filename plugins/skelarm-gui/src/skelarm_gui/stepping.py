@@ -10,9 +10,9 @@ and anything that changes the run first waits for the batch (`LiveWindow.settle`
 
 The *first* step of a session always runs in the worker, whatever its cost: it is
 the one that compiles (numba compiles a kernel at its first call with a signature, in
-seconds to a minute when the on-disk cache is cold). `compiles_started` counts numba's
-compilations (cache misses, in any thread), so the window can say that it is
-compiling rather than just computing.
+seconds to a minute when the on-disk cache is cold). The kernel's
+`skelarm.compilewatch.compiles_started` counts numba's compilations (cache misses, on
+any thread), so the window can say that it is compiling rather than just computing.
 
 A daemon thread per batch (not a pool): a controller that never returns must not
 keep the program from exiting when its window is closed.
@@ -20,46 +20,13 @@ keep the program from exiting when its window is closed.
 
 from __future__ import annotations
 
-import sys
 import threading
 from collections.abc import Callable
-from typing import Any, Generic, TypeVar
+from typing import Generic, TypeVar
 
-__all__ = ["BackgroundStep", "compiles_started"]
+__all__ = ["BackgroundStep"]
 
 T = TypeVar("T")
-
-_compiles = 0
-_watching = False
-_watch_lock = threading.Lock()
-
-
-def compiles_started() -> int:
-    """How many numba compilations (not loads from its on-disk cache) have started in
-    this process since numba was first seen here; 0 while numba is not imported (this
-    imports no numba)."""
-    global _watching
-    if not _watching and "numba" in sys.modules:
-        with _watch_lock:
-            if not _watching:
-                _watch_compiles()
-                _watching = True
-    return _compiles
-
-
-def _watch_compiles() -> None:
-    from numba.core import event
-
-    class _Counter(event.Listener):
-        def on_start(self, _event: Any) -> None:
-            global _compiles
-            with _watch_lock:  # compiles start on whichever thread calls a kernel
-                _compiles += 1
-
-        def on_end(self, _event: Any) -> None:
-            pass
-
-    event.register("numba:compile", _Counter())
 
 
 class BackgroundStep(Generic[T]):
