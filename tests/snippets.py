@@ -1,12 +1,14 @@
 """Run every fenced shell and Python block of one Markdown file, in order, in one directory.
 
-    python tests/snippets.py REPORT.json DOC.md WORKDIR [DOC.md WORKDIR ...]
+    python tests/snippets.py REPORT.json [--claims DIR] DOC.md WORKDIR [DOC.md WORKDIR ...]
 
 The test `tests/test_doc_snippets.py` gives each documentation file its own scratch
 directory holding copies of ``examples/`` and ``tools/`` (the paths the docs use), so
 the blocks of one page build on each other's files as a reader's shell does. One
 process runs several files one after the other (the compiled kernels load once) and
-writes ``{doc: null or what failed}`` to REPORT.json.
+writes ``{doc: null or what failed}`` to REPORT.json. With ``--claims DIR`` several
+runners share one list of files: each runs the next file no other runner has claimed
+(a file created in DIR), so they finish at about the same time whatever each file costs.
 
 What runs:
 
@@ -29,9 +31,13 @@ How a command line runs, as a user's would with skelarm installed:
   ``skelarm-gui … --save``/``play … --export`` run in this process (the same entry
   points the console scripts call; one process keeps the compiled kernels warm, which
   keeps the whole suite of snippets quick);
-* a command that opens a window (other ``skelarm-gui`` lines, the ``tools/`` simulator
-  scripts without ``--save``) runs offscreen for `GUI_SECONDS`: still running then
-  counts as success, an earlier non-zero exit as a failure;
+* a command that opens a window (other ``skelarm-gui`` lines, the ``tools/`` simulator,
+  player and recorder scripts without ``--save``) runs offscreen for `GUI_SECONDS`: still running then
+  counts as success, an earlier non-zero exit as a failure. The windows of one block
+  run side by side (at most `WINDOWS_AT_ONCE`) with the block's later commands, which
+  only read what the windows read; the block ends when each has had its `GUI_SECONDS`
+  (a window waits idle most of that time: one after the other they cost minutes). A
+  ``console`` line whose output the page shows runs alone;
 * ``pip install …`` is skipped (the environment has every distribution; the wheels
   themselves are checked by ``.ci/check-wheels``), and ``pytest`` is not started from
   inside the test suite;
@@ -52,11 +58,15 @@ import runpy
 import shlex
 import subprocess
 import sys
+import tempfile
+import time
 import traceback
 from collections.abc import Iterator
 from pathlib import Path
 
 GUI_SECONDS = 6.0
+NO_WINDOW = ("tools/export_config.py",)  # the one script in tools/ that opens no window
+WINDOWS_AT_ONCE = 2  # per runner: each window process is busy for a few seconds of its six
 SHELL_LANGUAGES = ("sh", "bash", "shell")
 FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
 NOT_RUN = re.compile(r"<!--\s*not-run:\s*(\S[^>]*?)\s*-->\s*$")
@@ -202,7 +212,12 @@ def _opens_window(words: list[str]) -> bool:
         return False
     if words[0] == "skelarm-gui" or words[:2] == ["skelarm", "gui"]:
         return True
-    return len(words) > 1 and words[0] == "python" and words[1].startswith("tools/")
+    return (
+        len(words) > 1
+        and words[0] == "python"
+        and words[1].startswith("tools/")
+        and words[1] not in NO_WINDOW
+    )
 
 
 SHELL_PRELUDE = r"""
@@ -262,34 +277,87 @@ def _subprocess(argv: list[str], cwd: Path) -> tuple[int, str]:
     return result.returncode, result.stdout + result.stderr
 
 
-def _run_window(words: list[str], cwd: Path) -> tuple[int, str]:
+def _window_argv(words: list[str]) -> list[str]:
     if words[0] == "python":
-        words = [sys.executable, *words[1:]]
-    elif words[0] == "skelarm-gui":
-        words = [sys.executable, "-m", "skelarm_gui.cli", *words[1:]]
-    else:
-        words = [sys.executable, "-m", "skelarm", *words[1:]]
-    try:
-        return _subprocess_limited(words, cwd)
-    except subprocess.TimeoutExpired:
-        return 0, f"(window open after {GUI_SECONDS} s: ok)"
+        return [sys.executable, *words[1:]]
+    if words[0] == "skelarm-gui":
+        return [sys.executable, "-m", "skelarm_gui.cli", *words[1:]]
+    return [sys.executable, "-m", "skelarm", *words[1:]]
 
 
-def _subprocess_limited(argv: list[str], cwd: Path) -> tuple[int, str]:
-    result = subprocess.run(
-        argv,
-        cwd=cwd,
-        env=_environment(),
-        capture_output=True,
-        text=True,
-        timeout=GUI_SECONDS,
-        check=False,
-    )
-    return result.returncode, result.stdout + result.stderr
+class Window:
+    """A command that opens a window, started in the background: `finish` waits until
+    it has run for `GUI_SECONDS` (then stops it: success) or has exited before."""
+
+    def __init__(self, words: list[str], cwd: Path) -> None:
+        # Closed by finish or stop; a file, not a pipe, so a chatty window never blocks.
+        self.output = tempfile.TemporaryFile(mode="w+", encoding="utf-8")  # noqa: SIM115
+        self.started = time.monotonic()
+        self.process = subprocess.Popen(
+            _window_argv(words),
+            cwd=cwd,
+            env=_environment(),
+            stdout=self.output,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+
+    def finish(self) -> tuple[int, str]:
+        """Its exit code and output, or 0 when it was still running after `GUI_SECONDS`."""
+        left = self.started + GUI_SECONDS - time.monotonic()
+        try:
+            code = self.process.wait(timeout=max(left, 0.0))
+        except subprocess.TimeoutExpired:
+            self.stop()
+            return 0, f"(window open after {GUI_SECONDS} s: ok)"
+        self.output.seek(0)
+        printed = self.output.read()
+        self.output.close()
+        return code, printed
+
+    def stop(self) -> None:
+        """Kill it now (and wait for it: no process outlives its document)."""
+        self.process.kill()
+        self.process.wait()
+        self.output.close()
+
+
+def _run_window(words: list[str], cwd: Path) -> tuple[int, str]:
+    return Window(words, cwd).finish()
+
+
+def _window_words(command: str, cwd: Path) -> list[str] | None:
+    """The words of ``command`` when it is one that opens a window (else None)."""
+    code_part = re.sub(r"\s+#.*$", "", command)
+    if SHELL_SYNTAX.search(code_part):
+        return None
+    words = _expand(_strip_uv(shlex.split(code_part)), cwd)
+    return words if words and _opens_window(words) else None
 
 
 def run_document(doc: Path, workdir: Path) -> list[str]:
     """Run every block of ``doc`` in ``workdir``; returns one line per block run."""
+    windows: list[tuple[Window, str, str, int]] = []  # (window, where, command, exit wanted)
+    try:
+        return _run_blocks(doc, workdir, windows)
+    finally:
+        for window, *_ in windows:
+            window.stop()
+
+
+def _finish_windows(windows: list[tuple[Window, str, str, int]], keep: int) -> list[str]:
+    """Finish the oldest windows until at most ``keep`` run; one report line each."""
+    report = []
+    while len(windows) > keep:
+        window, where, command, want = windows.pop(0)
+        code, output = window.finish()
+        if code != want:
+            raise SnippetError(f"{where}: `{command}` exited {code} (expected {want}):\n{output}")
+        report.append(f"{where}: `{command}` ok")
+    return report
+
+
+def _run_blocks(doc: Path, workdir: Path, windows: list[tuple[Window, str, str, int]]) -> list[str]:
     os.chdir(workdir)
     os.environ["QT_QPA_PLATFORM"] = "offscreen"  # Python blocks that draw need no display
     os.environ["COLUMNS"] = "80"  # --help output wraps as on the page, whatever the terminal
@@ -321,6 +389,11 @@ def run_document(doc: Path, workdir: Path) -> list[str]:
             for index, command in enumerate(command_lines(language, body)):
                 expected = EXPECTED_EXIT.search(command)
                 want = int(expected.group(1)) if expected else 0
+                window = _window_words(command, workdir)
+                if window is not None and not (shown and any(s.strip() for s in shown[index])):
+                    report += _finish_windows(windows, WINDOWS_AT_ONCE - 1)
+                    windows.append((Window(window, workdir), where, command, want))
+                    continue
                 code, output = run_command(command, workdir)
                 if code != want:
                     raise SnippetError(
@@ -333,14 +406,32 @@ def run_document(doc: Path, workdir: Path) -> list[str]:
                         f"The page:\n{page}\nThe command:\n{output}"
                     )
                 report.append(f"{where}: `{command}` ok")
+            report += _finish_windows(windows, 0)  # a block's windows end with it
     return report
+
+
+def _claim(claims: Path | None, index: int) -> bool:
+    """Whether this runner takes file ``index`` (always, without a claims directory)."""
+    if claims is None:
+        return True
+    try:
+        os.close(os.open(claims / str(index), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return False
+    return True
 
 
 def main(argv: list[str]) -> int:
     report_path = Path(argv[0]).resolve()
-    pairs = [Path(arg).resolve() for arg in argv[1:]]  # before any block changes directory
+    rest = argv[1:]
+    claims = None
+    if rest[:1] == ["--claims"]:
+        claims, rest = Path(rest[1]).resolve(), rest[2:]
+    pairs = [Path(arg).resolve() for arg in rest]  # before any block changes directory
     results: dict[str, str | None] = {}
-    for doc, workdir in zip(pairs[::2], pairs[1::2], strict=True):
+    for index, (doc, workdir) in enumerate(zip(pairs[::2], pairs[1::2], strict=True)):
+        if not _claim(claims, index):
+            continue
         try:
             for line in run_document(doc, workdir):
                 print(line, flush=True)

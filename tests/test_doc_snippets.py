@@ -8,12 +8,13 @@ does, and its Python blocks share one namespace. A ``console`` block's output li
 must be what its command prints (``…`` marks lines left out). A block that is deliberately not
 runnable is preceded by ``<!-- not-run: reason -->``; there are few, and every one
 must give a reason. Two runner processes share the files (each keeps the compiled
-kernels warm across its files).
+kernels warm across its files, and takes the next file the other has not taken).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -65,7 +66,20 @@ def _workdir(root: Path, doc: Path) -> Path:
     return work
 
 
-WORKERS = 2  # processes; each runs its share of the files one after the other
+WORKERS = 2  # processes; each runs the next file not yet taken, one after the other
+
+
+def _cost(doc: Path) -> float:
+    """A rough guess of a file's running time: its text, and seconds per window."""
+    text = doc.read_text(encoding="utf-8")
+    windows = 0
+    for _, lang, body, reason in snippets.blocks(text):
+        if lang in (*snippets.SHELL_LANGUAGES, "console") and reason is None:
+            windows += sum(
+                snippets._window_words(command, REPO) is not None
+                for command in snippets.command_lines(lang, body)
+            )
+    return len(text) / 1000 + windows * snippets.GUI_SECONDS / snippets.WINDOWS_AT_ONCE
 
 
 @pytest.fixture(scope="module")
@@ -75,25 +89,32 @@ def results(
     """{doc: None when every block ran, else what failed}, for every runnable doc."""
     root = tmp_path_factory.mktemp("snippets")
     docs = [doc for doc in DOCS if _runnable(doc)]
-    # Largest first, dealt round-robin: the workers finish at about the same time.
-    docs.sort(key=lambda doc: -len(doc.read_text(encoding="utf-8")))
-    shares = [docs[i::WORKERS] for i in range(WORKERS)]
+    # The costliest first: each worker takes the next file not yet taken (a claim file
+    # in `claims`), so the workers finish at about the same time.
+    docs.sort(key=lambda doc: -_cost(doc))
+    claims = root / "claims"
+    claims.mkdir()
+    pairs = [str(part) for doc in docs for part in (doc, _workdir(root, doc))]
 
-    def run(index: int, share: list[Path]) -> dict[str, str | None]:
+    def run(index: int) -> tuple[dict[str, str | None], str]:
         report = root / f"report{index}.json"
-        argv = [sys.executable, str(RUNNER), str(report)]
-        for doc in share:
-            argv += [str(doc), str(_workdir(root, doc))]
+        argv = [sys.executable, str(RUNNER), str(report), "--claims", str(claims), *pairs]
         done = subprocess.run(argv, capture_output=True, text=True, timeout=3600, check=False)
         if not report.exists():
-            return {str(doc): f"the runner died:\n{done.stderr[-4000:]}" for doc in share}
+            return {}, f"runner {index} died:\n{done.stderr[-4000:]}"
         found: dict[str, str | None] = json.loads(report.read_text(encoding="utf-8"))
-        return found
+        return found, ""
 
-    futures = [command_pool.submit(run, i, share) for i, share in enumerate(shares) if share]
+    futures = [command_pool.submit(run, i) for i in range(WORKERS)]
     merged: dict[str, str | None] = {}
+    deaths = []
     for future in futures:
-        merged.update(future.result())
+        found, death = future.result()
+        merged.update(found)
+        deaths += [death] if death else []
+    # A file no report names was taken by a runner that died before it wrote one.
+    for doc in docs:
+        merged.setdefault(str(doc), "\n".join(deaths) or "no runner reported it")
     return merged
 
 
@@ -185,3 +206,37 @@ def test_every_toml_block_is_valid_toml_and_a_whole_scenario_loads(
     if {"skeleton", "task", "controller"} <= set(data):  # a whole scenario file
         skelarm_registry("tasks_reaching", "tasks_tracking", "ctrl_classic", "ctrl_reaching")
         scenario_from_config(data, source=where, base_dir=REPO)
+
+
+def test_windows_run_side_by_side_and_each_still_counts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Stand-ins for window commands (a `tools/` script without --save): one that stays
+    # open, one that dies early. The staying one is stopped once it has had its time,
+    # the early death fails its document, naming the block and the exit code.
+    monkeypatch.setattr(snippets, "GUI_SECONDS", 1.0)
+    monkeypatch.chdir(tmp_path)  # run_document changes directory
+    tools = tmp_path / "tools"
+    tools.mkdir()
+    (tools / "stay.py").write_text(
+        "import pathlib, os, time\n"
+        "pathlib.Path(f'pid{os.getpid()}').write_text('')\n"
+        "time.sleep(60)\n"
+    )
+    (tools / "die.py").write_text("import sys, time\ntime.sleep(0.2)\nsys.exit(3)\n")
+    doc = tmp_path / "doc.md"
+    doc.write_text("```sh\npython tools/stay.py\npython tools/stay.py\necho next\n```\n")
+    report = snippets.run_document(doc, tmp_path)
+    assert report == [
+        "doc.md:1: `echo next` ok",
+        "doc.md:1: `python tools/stay.py` ok",
+        "doc.md:1: `python tools/stay.py` ok",
+    ]
+    pids = [int(p.name[3:]) for p in tmp_path.glob("pid*")]
+    assert len(pids) == 2  # both ran, side by side with the block's last command
+    for pid in pids:  # and neither outlives its document
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    doc.write_text("```sh\npython tools/stay.py\n```\n\n```sh\npython tools/die.py\n```\n")
+    with pytest.raises(snippets.SnippetError, match=r"doc.md:5: `python tools/die.py` exited 3"):
+        snippets.run_document(doc, tmp_path)
