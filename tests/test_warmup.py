@@ -1,0 +1,29 @@
+"""The background warm-up (`tests/warmup.py`, started by the root ``conftest.py``)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _warmup() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("skelarm_warmup", REPO / "tests" / "warmup.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_warm_up_runs_shipped_mpc_examples() -> None:
+    # It discards its output: a renamed example would make it fail unseen, and the
+    # suite would silently compile cold again.
+    warmup = _warmup()
+    for scenario, controller in warmup.CASES:
+        assert (warmup.EXAMPLES / scenario).is_file()
+        override = warmup.EXAMPLES / "controllers" / controller
+        assert 'type = "mpc"' in override.read_text(encoding="utf-8")
