@@ -91,6 +91,62 @@ def test_dry_run_of_a_big_study_lists_its_first_and_last_runs(cli: Any, example:
     assert result.stdout == ""
 
 
+def _grid(example: Path, name: str, kps: list[float]) -> Path:
+    """A study of the gains ``kps`` x 20 kd x 3 masses beside the example's reach."""
+    path = example.with_name(name)
+    kds = ", ".join(str(10.0 + i) for i in range(20))
+    path.write_text(
+        f'scenario = "reach.toml"\n[grid]\n"controller.kp" = {kps}\n'
+        f'"controller.kd" = [{kds}]\n"skeleton.link.2.mass" = [0.5, 0.8, 1.2]\n'
+    )
+    return path
+
+
+def test_a_dry_run_of_a_big_study_checks_each_value_not_each_combination(
+    cli: Any, example: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import skelarm_study.studyfile
+
+    built: list[str] = []
+    build = skelarm_study.studyfile.scenario_from_config
+
+    def counted(config: Any, **kw: Any) -> Any:
+        built.append(kw.get("source") or "")
+        return build(config, **kw)
+
+    monkeypatch.setattr(skelarm_study.studyfile, "scenario_from_config", counted)
+    big = _grid(example, "big.toml", [100.0 + i for i in range(20)])  # 1,200 runs
+    result = cli("study", big, "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    # 20 gains, 20 kd, 3 masses: run 0 has the first of each, 19 + 19 + 2 runs more
+    # (run 0 is built twice: once to see whether its controller asks for a reference).
+    assert len(set(built)) == 41 and len(built) == 42
+    lines = result.stdout.splitlines()
+    assert lines[0].endswith("big.toml: 1,200 run(s)")
+    assert lines[2] == (
+        "checked 41 of 1,200 runs: each distinct value of each varied key once, not every "
+        "combination (a real run checks every run before it runs any)"
+    )
+    # A bad value is still refused by file and key, and the error says what was checked.
+    bad = _grid(example, "bad.toml", [100.0 + i for i in range(6)] + [-5.0] + [200.0] * 13)
+    built.clear()
+    result = cli("study", bad, "--dry-run")
+    assert result.exit_code == 2 and result.stdout == ""
+    errors = result.stderr.splitlines()
+    assert errors[0].startswith(f'{bad}: [grid]."controller.kp" = -5.0 (run 360): ')
+    assert errors[-1] == (
+        f"{bad}: (--dry-run checked 29 of 1,200 runs: each distinct value of each varied "
+        "key once, not every combination; other runs may have these problems too)"
+    )
+    # A study of at most 1,000 runs is checked whole, and says nothing of it.
+    built.clear()
+    small = _grid(example, "small.toml", [100.0 + i for i in range(16)])  # 960 runs
+    result = cli("study", small, "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    assert len(set(built)) == 960
+    assert not result.stdout.splitlines()[2].startswith("checked")
+
+
 def test_study_writes_the_table_and_logs_that_rerun(
     cli: Any, example: Path, tmp_path: Path
 ) -> None:

@@ -143,6 +143,27 @@ def test_grid_zip_and_random_combine_as_a_product_with_repeats(study: Any) -> No
     assert {v["skeleton.link.2.mass"] for v in again.variants} == masses  # seeded
 
 
+def test_probe_runs_take_each_distinct_value_of_each_key_once(study: Any) -> None:
+    s = study(
+        grid={"controller.kp": [100.0, 200.0, 300.0], "task.target.pos": [[0.5, 1.0], [0.4, 1.1]]},
+        zip={"controller.kd": [20.0, 20.0, 30.0], "simulator.dt": [0.002, 0.001, 0.002]},
+        repeats=2,
+    )
+    # 3 gains x 2 targets x 3 zip rows, each variant twice: run = 2 * variant.
+    # kp 200, 300 first at variants 6, 12; target [0.4, 1.1] at 3; the second zip row
+    # (kd 20 again, a new dt) at 1, the third (kd 30) at 2; variant 0 has every first value.
+    assert s.probe_runs() == [0, 2, 4, 6, 12, 24]
+    probed = [s.values(run) for run in s.probe_runs()]
+    for key in s.keys:
+        every = {repr(s.values(run)[key]) for run in range(len(s))}
+        assert {repr(v[key]) for v in probed} == every, key
+    assert all(s.repeat(run) == 0 for run in s.probe_runs())
+    # A value equal to another but of another type is a value of its own (1 vs 1.0).
+    s = study(zip={"controller.kp": [100, 100.0, 100]})
+    assert s.probe_runs() == [0, 1]
+    assert study().probe_runs() == [0]  # nothing varied: the base scenario
+
+
 def test_random_normal_and_choice_draw_vectors_and_values(study: Any) -> None:
     s = study(
         random={

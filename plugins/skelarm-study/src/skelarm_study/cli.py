@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 from skelarm.cli import ProgressBar
 from skelarm.compilewatch import compile_notice
-from skelarm.config import ConfigError
+from skelarm.config import ConfigError, Problem
 from skelarm_study import runs
 from skelarm_study.runs import runs_text
 
@@ -50,6 +50,9 @@ DRY_RUN_ALL = 50
 """``--dry-run`` lists every run of a study of at most this many runs …"""
 DRY_RUN_ENDS = 10
 """… and of a bigger one the first and the last this many (``--all``: every run)."""
+DRY_RUN_CHECK_ALL = 1000
+"""``--dry-run`` builds (and so checks) every run of a study of at most this many runs;
+of a bigger one, one run per distinct value of each varied key (`Study.probe_runs`)."""
 
 
 def parse_runs(text: str) -> frozenset[int]:
@@ -87,8 +90,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dry-run",
         action="store_true",
-        help=f"check every run, list them (their varied values) and stop; more than "
-        f"{DRY_RUN_ALL} runs: the first and last {DRY_RUN_ENDS}",
+        help=f"check the runs (every run of a study of at most {DRY_RUN_CHECK_ALL:,}; "
+        "of a bigger one, one run per distinct value of each varied key), list them "
+        f"(their varied values) and stop; more than {DRY_RUN_ALL} runs: the first and "
+        f"last {DRY_RUN_ENDS}",
     )
     parser.add_argument(
         "--all", action="store_true", help="with --dry-run: list every run, however many"
@@ -225,9 +230,46 @@ def _worker_lost(exc: BaseException) -> bool:
     return isinstance(killed, type) and isinstance(exc, killed)
 
 
-def _dry_run(study: Study, every: bool) -> None:
-    """Print ``--dry-run``'s listing: the count, the varied keys, the runs (all of them,
-    or the first and last few of a big study with a line saying what is left out)."""
+def _dry_run_check(study: Study) -> int:
+    """Build the runs ``--dry-run`` checks, as a real run builds them (references made
+    ahead in batches): every run of a study of at most `DRY_RUN_CHECK_ALL` runs, else
+    `Study.probe_runs`. Returns how many were checked; a `ConfigError` as a real run's
+    (the runs it names are those checked, and a last line says so when not all were)."""
+    from skelarm.plugins import get_registry
+    from skelarm_study.engine import collector_paused
+    from skelarm_study.references import prebuild_references, study_registry
+    from skelarm_study.studyfile import RunMemo
+
+    total = len(study)
+    runs: Sequence[int] = range(total) if total <= DRY_RUN_CHECK_ALL else study.probe_runs()
+    registry = study_registry(get_registry())
+    memo = RunMemo()
+    try:
+        with collector_paused():
+            prebuild_references(study, runs, registry, memo)
+            study.check(registry=registry, memo=memo, runs=runs)
+    except ConfigError as exc:
+        if len(runs) == total:
+            raise
+        note = (
+            f"(--dry-run checked {_checked_text(len(runs), total)}; other runs may have "
+            "these problems too)"
+        )
+        raise ConfigError([*exc.problems, Problem((), note)], exc.source, more=exc.more) from None
+    return len(runs)
+
+
+def _checked_text(checked: int, total: int) -> str:
+    return (
+        f"{checked:,} of {total:,} runs: each distinct value of each varied key once, "
+        "not every combination"
+    )
+
+
+def _dry_run(study: Study, every: bool, checked: int | None = None) -> None:
+    """Print ``--dry-run``'s listing: the count, the varied keys, how many runs were
+    checked when not all (``checked``), the runs (all of them, or the first and last
+    few of a big study with a line saying what is left out)."""
     import pandas as pd
 
     from skelarm_study.studyfile import study_rows_preview
@@ -241,6 +283,11 @@ def _dry_run(study: Study, every: bool) -> None:
     if study.repeats > 1:
         varied.append(f"each variant {study.repeats} times (repeats = {study.repeats})")
     print(f"varied: {'; '.join(varied) or 'nothing (every run is the base scenario)'}")
+    if checked is not None and checked < total:
+        print(
+            f"checked {_checked_text(checked, total)} (a real run checks every run "
+            "before it runs any)"
+        )
     shown: Sequence[int]
     if every or total <= DRY_RUN_ALL:
         shown = range(total)
@@ -276,8 +323,7 @@ def run(args: argparse.Namespace) -> int:
 
         check_plot(study, args.plot, get_registry())
     if args.dry_run:
-        study.check()
-        _dry_run(study, every=args.all)
+        _dry_run(study, every=args.all, checked=_dry_run_check(study))
         return 0
     bar = None if args.quiet else StudyProgress(sys.stderr)
     # A study's first after an install or upgrade compiles its batched loop for up to a

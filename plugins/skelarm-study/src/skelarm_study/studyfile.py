@@ -164,18 +164,23 @@ class Study:
             raise _RunProblems(run, problems=exc.problems) from None
 
     def check(
-        self, *, registry: Registry | None = None, memo: SectionMemo | None = None
+        self,
+        *,
+        registry: Registry | None = None,
+        memo: SectionMemo | None = None,
+        runs: Iterable[int] | None = None,
     ) -> list[Scenario]:
         """Build every run's scenario; one `ConfigError` listing every problem found
         (a problem that many runs share once, with their run numbers).
 
         ``memo``: what was parsed ahead for these runs (`RunMemo`, from
-        `skelarm_study.references.prebuild_references`); the scenarios are the same."""
+        `skelarm_study.references.prebuild_references`); the scenarios are the same.
+        ``runs``: build only these runs (e.g. `probe_runs`), in this order; None: all."""
         scenarios: list[Scenario] = []
         failed: list[_RunProblems] = []
         if memo is None:
             memo = RunMemo()  # the variants' untouched tables are built once
-        for run in range(len(self)):
+        for run in range(len(self)) if runs is None else runs:
             try:
                 scenarios.append(self._build(run, registry, memo))
             except _RunProblems as exc:
@@ -184,6 +189,27 @@ class Study:
             problems = _Attribution(self, registry).problems(failed)
             raise ConfigError(_capped(problems), self.source)
         return scenarios
+
+    def probe_runs(self) -> list[int]:
+        """The runs a quick check builds (``skelarm study --dry-run`` of a big study):
+        for each varied key path and each of its distinct values (told apart by
+        ``repr``), the first run that takes it; run 0 when nothing is varied. Every
+        value of every key is checked in some run, but not every combination of them
+        (each variant's repeats build the same scenario, so only its first is taken)."""
+        first: set[int] = {0}
+        for key in self.keys:
+            values = list(map(operator.itemgetter(key), self.variants))
+            # The variants share each grid value's object: one lookup per object (the
+            # reversed pairs leave each object's first variant), then one per value.
+            variants = range(len(values) - 1, -1, -1)
+            by_object = dict(zip(map(id, reversed(values)), variants, strict=True))
+            seen: set[str] = set()
+            for variant in sorted(by_object.values()):
+                token = repr(values[variant])
+                if token not in seen:
+                    seen.add(token)
+                    first.add(variant)
+        return [variant * self.repeats for variant in sorted(first)]
 
     @property
     def fingerprint(self) -> str:
