@@ -328,6 +328,28 @@ def test_arms_holding_a_lazy_proxy_or_its_dispatcher_share_one_batched_loop(
     assert [runs for runs, _ in batch_groups(scenarios)] == [[0, 1]]
 
 
+def test_a_batched_arm_copies_its_scenarios_skeleton_once(
+    plugins: Registry, make_study: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The arm's own copy is what its controller is reset on and what the loop starts
+    # from (`run_scenario` resets the controller on the skeleton it steps).
+    from skelarm.model import Skeleton
+    from skelarm_study.batch import _Arm
+
+    scenario = make_study(grid={"controller.kp": [100.0]}).scenario(0)
+    clones: list[Skeleton] = []
+    clone = Skeleton.clone
+
+    def counted(self: Skeleton) -> Skeleton:
+        clones.append(clone(self))
+        return clones[-1]
+
+    monkeypatch.setattr(Skeleton, "clone", counted)
+    arm = _Arm(scenario)
+    assert clones == [arm.initial] and arm.initial is not scenario.skeleton
+    np.testing.assert_array_equal(arm.initial.q, scenario.skeleton.q)
+
+
 @pytest.mark.parametrize("enabled", [True, False])
 def test_a_study_pauses_the_cyclic_collector_and_leaves_it_as_it_found_it(
     plugins: Registry, make_study: Any, monkeypatch: pytest.MonkeyPatch, enabled: bool

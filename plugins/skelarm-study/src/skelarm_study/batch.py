@@ -497,9 +497,9 @@ class _Arm:
         self.initial = scenario.skeleton.clone()
         self.dt = float(s.dt)
         self.gravity, self.friction = plant_terms(self.initial.model, s.gravity, s.friction)
-        # As simulate_controlled does: the controller is reset on (a copy of) the arm,
-        # then asked for its law.
-        self.controller.reset(self.initial.clone())
+        # As simulate_controlled does: the controller is reset on the arm it starts
+        # from (this run's own copy, which the loop only reads), then asked for its law.
+        self.controller.reset(self.initial)
         self.law: Any = self.controller.compiled_law()  # a CompiledLaw (None: single path)
         self.codes = (integrator, limits if s.enforce_limits else NO_LIMITS)
         self.n = scenario.skeleton.num_joints
