@@ -694,3 +694,63 @@ def test_a_metric_set_may_declare_its_metrics_ahead_and_need_not() -> None:
     # The batched record's declaration serves a per-run record without one.
     assert build_registry(Plugin(old, batch)).declared_metrics("effort") == {"peak_tau": "N·m"}
     assert build_registry(Plugin(old, batch)).declared_metrics("other") is None
+
+
+def test_a_metric_sets_per_run_and_batched_declarations_must_agree() -> None:
+    from skelarm import BatchedMetricSpec, MetricSpec
+    from skelarm.plugins import MetricDeclarationError
+
+    def compute(log: Any, task: Any) -> dict[str, float]:
+        return {"peak_tau": 1.0, "mean_tau": 0.5}
+
+    def batched(batch: Any, tasks: Any) -> dict[str, list[float]]:
+        return {"peak_tau": [1.0], "mean_tau": [0.5]}
+
+    declared = {"peak_tau": "N·m", "mean_tau": "N·m"}
+    per_run = MetricSpec("effort", compute, metrics=declared)
+    other_names = BatchedMetricSpec("effort", batched, metrics={"peak_tau": "N·m", "rms": "N·m"})
+    other_units = BatchedMetricSpec("effort", batched, metrics={"peak_tau": "N·m", "mean_tau": "N"})
+    good = _plugin("good", skelarm_metrics=[MetricSpec("speed", compute, metrics=declared)])
+    # One plugin giving both records, declaring other names: reported and skipped, and
+    # the other plugins load.
+    both = _plugin("both", skelarm_metrics=[per_run], skelarm_batched_metrics=[other_names])
+    registry = Registry.from_plugins(both, good, strict=False)
+    (broken,) = registry.errors
+    assert broken.name == "both" and broken.error is not None
+    assert broken.error == (
+        "skelarm.plugins.MetricDeclarationError: metric set 'effort': its MetricSpec.metrics "
+        "and its BatchedMetricSpec.metrics declare different metrics (only per run: "
+        "mean_tau; only batched: rms), both in both"
+    )
+    assert "effort" not in registry.metrics and "effort" not in registry.batched_metrics
+    assert registry.declared_metrics("speed") == declared
+    # Other units, the batched record in a plugin loaded after the per-run one's: the
+    # later plugin is the broken one.
+    late = _plugin("late", skelarm_batched_metrics=[other_units])
+    registry = Registry.from_plugins(
+        _plugin("first", skelarm_metrics=[per_run]), late, strict=False
+    )
+    (broken,) = registry.errors
+    assert broken.name == "late" and broken.error is not None
+    assert broken.error.endswith(
+        "(other units: mean_tau ('N·m' per run, 'N' batched)); the per-run record is first's"
+    )
+    assert registry.metrics["effort"] is per_run and "effort" not in registry.batched_metrics
+    # The other way round: the per-run record is the later plugin's.
+    registry = Registry.from_plugins(
+        _plugin("batch", skelarm_batched_metrics=[other_units]),
+        _plugin("runs", skelarm_metrics=[per_run]),
+        strict=False,
+    )
+    assert [info.name for info in registry.errors] == ["runs"]
+    assert str(registry.errors[0].error).endswith("the batched record is batch's")
+    # Strict: raised.
+    with pytest.raises(MetricDeclarationError, match="metric set 'effort'"):
+        Registry.from_plugins(both, strict=True)
+    # Equal declarations (in any order), or one side undeclared, are fine.
+    for record in (
+        BatchedMetricSpec("effort", batched, metrics={"mean_tau": "N·m", "peak_tau": "N·m"}),
+        BatchedMetricSpec("effort", batched),
+    ):
+        fine = _plugin("fine", skelarm_metrics=[per_run], skelarm_batched_metrics=[record])
+        assert Registry.from_plugins(fine, strict=True).batched_metric("effort") is record

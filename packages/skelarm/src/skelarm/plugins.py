@@ -62,6 +62,7 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "AmbiguousNameError",
     "DuplicateNameError",
+    "MetricDeclarationError",
     "PluginInfo",
     "Registry",
     "UnknownTypeError",
@@ -106,6 +107,37 @@ BUILTIN_PROVIDERS: dict[str, dict[str, str]] = {
 
 class DuplicateNameError(RuntimeError):
     """One plugin provides the same name twice, differently (the plugin is broken)."""
+
+
+class MetricDeclarationError(RuntimeError):
+    """A metric set's per-run and batched records (`MetricSpec.metrics`,
+    `BatchedMetricSpec.metrics`) declare different metrics (the plugin is broken)."""
+
+
+def _declaration_mismatch(
+    name: str, per_run: Mapping[str, str], batched: Mapping[str, str]
+) -> str | None:
+    """What differs between a set's two declarations (None: they agree)."""
+    if dict(per_run) == dict(batched):
+        return None
+    parts = []
+    only = [metric for metric in per_run if metric not in batched]
+    if only:
+        parts.append(f"only per run: {', '.join(only)}")
+    only = [metric for metric in batched if metric not in per_run]
+    if only:
+        parts.append(f"only batched: {', '.join(only)}")
+    units = [
+        f"{metric} ({per_run[metric]!r} per run, {batched[metric]!r} batched)"
+        for metric in per_run
+        if metric in batched and per_run[metric] != batched[metric]
+    ]
+    if units:
+        parts.append(f"other units: {', '.join(units)}")
+    return (
+        f"metric set {name!r}: its MetricSpec.metrics and its BatchedMetricSpec.metrics "
+        f"declare different metrics ({'; '.join(parts)})"
+    )
 
 
 class UnknownTypeError(ConfigError):
@@ -349,6 +381,8 @@ class Registry:
                     f"{key[0]} {key[1]!r} is provided twice by {provider} (two different records)"
                 )
             mine[key] = record
+        if not replace:
+            self._check_metric_declarations(mine, provider)
         provides: dict[str, list[str]] = {}
         for hook_name, record in staged:
             kind, table = self._table(hook_name)
@@ -372,6 +406,39 @@ class Registry:
             table[name] = record.builder if isinstance(record, ReferenceBuilderSpec) else record
             self.providers[key] = provider
         return {k: tuple(v) for k, v in provides.items()}
+
+    def _check_metric_declarations(
+        self, mine: Mapping[tuple[str, str], Any], provider: str
+    ) -> None:
+        """A `MetricDeclarationError` when a metric set's per-run and batched records
+        (both this provider's, or one of them another's registered before) both declare
+        their metrics and the declarations differ: a study's batched table and a single
+        run's would not have the same columns, and ``--plot`` checks names against one."""
+        for kind, name in mine:
+            if kind not in ("metric set", "batched metric set"):
+                continue
+            if kind == "batched metric set" and ("metric set", name) in mine:
+                continue  # compared from its per-run record
+            own_per_run = kind == "metric set"
+            per_run = mine[kind, name] if own_per_run else self.metrics.get(name)
+            other_kind = "batched metric set" if own_per_run else "metric set"
+            batched = (
+                mine.get((other_kind, name), self.batched_metrics.get(name))
+                if own_per_run
+                else mine[kind, name]
+            )
+            if per_run is None or batched is None:
+                continue
+            if per_run.metrics is None or batched.metrics is None:
+                continue
+            problem = _declaration_mismatch(name, per_run.metrics, batched.metrics)
+            if problem is None:
+                continue
+            if (other_kind, name) in mine:
+                raise MetricDeclarationError(f"{problem}, both in {provider}")
+            other = self.providers.get((other_kind, name))
+            which = "batched" if own_per_run else "per-run"
+            raise MetricDeclarationError(f"{problem}; the {which} record is {other}'s")
 
     @staticmethod
     def _record_name(record: Any) -> str:
