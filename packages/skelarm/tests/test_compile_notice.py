@@ -69,3 +69,39 @@ def test_compiles_started_counts_each_compilation_numba_starts() -> None:
     event.end_event("numba:compile", data={})
     numba.njit(lambda x: x + 1)(1)  # a real compile, of a function never seen
     assert compiles_started() == before + 2
+
+
+def test_before_numba_is_imported_both_start_listening_when_the_kernels_import_it() -> None:
+    # In a fresh process: the notice and the counter are set up before numba is
+    # imported (as `skelarm run` and the GUI do), and numba's events reach both once
+    # skelarm's kernels import it.
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent(
+        """
+        import sys
+        from skelarm import lazyjit
+        from skelarm.compilewatch import compile_notice, compiles_started
+
+        notes = []
+        assert compiles_started() == 0
+        with compile_notice(notes.append, after=0.0, every=60.0):
+            assert "numba" not in sys.modules
+            lazyjit.materialize()
+            from numba.core import event
+            event.start_event("numba:compile", data={})
+            import time
+            deadline = time.monotonic() + 30
+            while not notes and time.monotonic() < deadline:
+                time.sleep(0.05)
+            event.end_event("numba:compile", data={})
+        print(compiles_started(), notes[0] is not None and notes[0][:24], notes[-1])
+        """
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["1", "compiling", "numba", "kernels,", "None"]

@@ -41,7 +41,7 @@ def notice_text(elapsed: float) -> str:
 
 
 class _Watch:
-    """The compile events' listener and the thread that reports a long stretch."""
+    """One `compile_notice`'s state and the thread that reports a long stretch."""
 
     def __init__(self, notify: Callable[[str | None], None], after: float, every: float) -> None:
         self.notify = notify
@@ -52,10 +52,9 @@ class _Watch:
         self.since: float | None = None  # when the current stretch began
         self.ended = 0.0  # when the last compile ended
         self.stop = threading.Event()
-        self.listener: Any = None
         self.thread: threading.Thread | None = None
 
-    # The listener's side (numba calls these on the compiling thread).
+    # What `_events` calls, on the compiling thread.
     def started(self) -> None:
         with self.lock:
             self.depth += 1
@@ -68,24 +67,12 @@ class _Watch:
             if self.depth == 0:
                 self.ended = time.monotonic()
 
-    def listen(self) -> None:
-        """Register with numba's events (numba is imported by now) and start reporting."""
-        if self.stop.is_set() or self.listener is not None:
-            return
-        from numba.core import event
-
-        watch = self
-
-        class Listener(event.Listener):
-            def on_start(self, _event: Any) -> None:
-                watch.started()
-
-            def on_end(self, _event: Any) -> None:
-                watch.finished()
-
-        self.listener = Listener()
-        event.register("numba:compile", self.listener)
-        self.thread = threading.Thread(target=self._report, name="compile-notice", daemon=True)
+    def begin(self) -> None:
+        """Start reporting (once numba's events reach `_events`)."""
+        with self.lock:
+            if self.stop.is_set() or self.thread is not None:
+                return
+            self.thread = threading.Thread(target=self._report, name="compile-notice", daemon=True)
         self.thread.start()
 
     def _report(self) -> None:
@@ -109,13 +96,84 @@ class _Watch:
             self.notify(None)
 
     def close(self) -> None:
-        self.stop.set()
-        if self.thread is not None:
-            self.thread.join()
-        if self.listener is not None:
-            from numba.core import event
+        with self.lock:
+            self.stop.set()
+            thread = self.thread
+        if thread is not None:
+            thread.join()
 
-            event.unregister("numba:compile", self.listener)
+
+class _Events:
+    """numba's compile events, listened to once per process (from the first call of
+    `compile_notice` or `compiles_started`): they count the compilations and reach every
+    open watch."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.compiles = 0
+        self.watches: list[_Watch] = []
+        self.asked = False  # listening has been asked for (now, or once numba is imported)
+        self.listening = False  # registered with numba
+
+    def listen(self) -> None:
+        """Register with numba's events now if numba is imported, else when skelarm's
+        kernels import it (`skelarm.lazyjit.on_materialize`); once."""
+        with self.lock:
+            if self.asked:
+                return
+            self.asked = True
+        if "numba" in sys.modules:
+            self._register()
+        else:
+            lazyjit.on_materialize(self._register)
+
+    def _register(self) -> None:
+        from numba.core import event
+
+        events = self
+
+        class Listener(event.Listener):
+            def on_start(self, _event: Any) -> None:
+                events.started()
+
+            def on_end(self, _event: Any) -> None:
+                events.finished()
+
+        event.register("numba:compile", Listener())
+        with self.lock:
+            self.listening = True
+            watches = list(self.watches)
+        for watch in watches:
+            watch.begin()
+
+    def add(self, watch: _Watch) -> None:
+        with self.lock:
+            self.watches.append(watch)
+            listening = self.listening
+        if listening:
+            watch.begin()
+        else:
+            self.listen()
+
+    def drop(self, watch: _Watch) -> None:
+        with self.lock:
+            self.watches.remove(watch)
+
+    def started(self) -> None:
+        with self.lock:
+            self.compiles += 1
+            watches = list(self.watches)
+        for watch in watches:
+            watch.started()
+
+    def finished(self) -> None:
+        with self.lock:
+            watches = list(self.watches)
+        for watch in watches:
+            watch.finished()
+
+
+_events = _Events()
 
 
 @contextmanager
@@ -129,48 +187,19 @@ def compile_notice(
     kernels import it (`skelarm.lazyjit.on_materialize`); nothing is watched after
     leaving."""
     watch = _Watch(notify, after, every)
-    if "numba" in sys.modules:
-        watch.listen()
-    else:
-        lazyjit.on_materialize(watch.listen)
+    _events.add(watch)
     try:
         yield
     finally:
+        _events.drop(watch)
         watch.close()
-
-
-_compiles = 0
-_counting = False
-_count_lock = threading.Lock()
 
 
 def compiles_started() -> int:
     """How many numba compilations (not loads from its on-disk cache) have started in
-    this process, on any thread, since the first call of this function; counted from
-    when skelarm's kernels import numba if it is not imported yet (this imports no
-    numba)."""
-    global _counting
-    with _count_lock:
-        start = not _counting
-        _counting = True
-    if start:
-        if "numba" in sys.modules:
-            _count()
-        else:
-            lazyjit.on_materialize(_count)
-    return _compiles
-
-
-def _count() -> None:
-    from numba.core import event
-
-    class Counter(event.Listener):
-        def on_start(self, _event: Any) -> None:
-            global _compiles
-            with _count_lock:
-                _compiles += 1
-
-        def on_end(self, _event: Any) -> None:
-            pass
-
-    event.register("numba:compile", Counter())
+    this process, on any thread, since skelarm began listening to numba's compile events
+    (the first call of this function or of `compile_notice`; from when skelarm's kernels
+    import numba, if it is not imported yet: this imports no numba)."""
+    _events.listen()
+    with _events.lock:
+        return _events.compiles
