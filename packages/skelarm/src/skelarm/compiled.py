@@ -40,6 +40,7 @@ from skelarm import lazyjit
 from skelarm.dynamics import _friction, _step_kernel
 from skelarm.integrators import CLAMP, CONSTRAINT, SEMI_IMPLICIT_EULER, plant_step
 from skelarm.kinematics import _tip_kernel
+from skelarm.plainfields import set_plain
 from skelarm.recording import ChannelInfo
 
 __all__ = [
@@ -458,17 +459,15 @@ class CompiledLaw:
     _ready: bool = attrs.field(init=False, default=False, on_setattr=attrs.setters.NO_OP)
 
     def __attrs_post_init__(self) -> None:
-        # Set past the class's __setattr__, which raises and catches a KeyError for
-        # each field without a setattr hook (a study builds a thousand laws).
         layout = _channel_layout(self.channels)
         width = sum(w for _, _, w, _ in layout)
-        for name, value in (
-            ("layout", layout),
-            ("tau", np.zeros(self.num_joints)),
-            ("chan", np.zeros(max(width, 1))),
-            ("_ready", False),
-        ):
-            object.__setattr__(self, name, value)
+        set_plain(
+            self,
+            layout=layout,
+            tau=np.zeros(self.num_joints),
+            chan=np.zeros(max(width, 1)),
+            _ready=False,
+        )
 
     def _compile(self) -> None:
         # Compile (or load from the cache) for exactly the protocol's signatures, on first

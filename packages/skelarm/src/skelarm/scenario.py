@@ -61,6 +61,7 @@ from skelarm.config import (
 from skelarm.control import Controller
 from skelarm.faults import PluginError, culprit
 from skelarm.model import Skeleton
+from skelarm.plainfields import set_plain
 from skelarm.plugins import (
     Registry,
     build_controller,
@@ -253,7 +254,7 @@ class Scenario:
             )
         )
         if self.controller is not None and not self._loaded_taken and same_plant:
-            _set_fields(self, _loaded_taken=True)  # a study takes one per run
+            set_plain(self, _loaded_taken=True)  # a study takes one per run
             return self.controller
         fresh = self.build_controller(dt, gravity=gravity, friction=friction)
         self.controller = self._loaded = fresh
@@ -679,16 +680,8 @@ def _scenario_from_config(
     if controller_config is not None and task is not None:
         # Built now: its parameter errors belong to loading.
         controller = scenario.build_controller()
-        _set_fields(scenario, controller=controller, _loaded=controller)
+        set_plain(scenario, controller=controller, _loaded=controller)
     return scenario
-
-
-def _set_fields(instance: Any, **values: Any) -> None:
-    """Set fields that have no on-setattr hooks (no converter, no validator) past attrs'
-    ``__setattr__``, which raises and catches a KeyError for each (~3 µs; a study
-    builds a scenario per run): the same as setting them."""
-    for name, value in values.items():
-        object.__setattr__(instance, name, value)
 
 
 # --------------------------------------------------------------------------------------

@@ -33,6 +33,7 @@ from skelarm.config import (
     load_toml,
     structure,
 )
+from skelarm.plainfields import set_plain
 from skelarm.tomlio import copy_data
 
 if TYPE_CHECKING:
@@ -332,9 +333,7 @@ def task_from_table(
     if spec is None or problems:
         return None, problems, table
     try:
-        # Set past attrs' __setattr__, which for a field without hooks raises and
-        # catches a KeyError (~3 µs; a study parses a task per run): the same set.
-        object.__setattr__(task, "reference_builder", registry.reference_builder(spec.name))
+        set_plain(task, reference_builder=registry.reference_builder(spec.name))
     except ConfigError as exc:
         return None, problems + list(exc.problems), table
     if spec.requires_target and task.target is None:
