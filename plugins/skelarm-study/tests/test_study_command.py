@@ -549,3 +549,22 @@ def test_run_numbers_are_written_one_way_everywhere_and_read_back() -> None:
     assert "--log-runs '0, 3, 10-19'" in command
     again = parser.parse_args(shlex.split(command)[2:])
     assert again.log_runs == frozenset({0, 3, *range(10, 20)}) and again.resume
+
+
+def test_a_heatmaps_cells_share_one_notation_and_tell_values_apart() -> None:
+    import numpy as np
+
+    from skelarm_study.plot import _cell_format
+
+    def labels(values: list[float]) -> list[str]:
+        spec = _cell_format(np.array(values))
+        return [format(v, spec) for v in values]
+
+    # The final tip errors of the four-run study: %g alone printed 8.3e-05
+    # beside 0.000137.
+    tip_errors = [3.44e-05, 5.55e-05, 8.302e-05, 0.000137]
+    assert labels(tip_errors) == ["3.44e-05", "5.55e-05", "8.30e-05", "1.37e-04"]
+    assert labels([0.5, 0.25, 1.75]) == ["0.5", "0.25", "1.75"]
+    # Values that three digits do not tell apart get more, in the same notation.
+    assert labels([1.0001, 1.0002, float("nan")])[:2] == ["1.0001", "1.0002"]
+    assert labels([1.00001e-5, 1.00002e-5]) == ["1.00001e-05", "1.00002e-05"]

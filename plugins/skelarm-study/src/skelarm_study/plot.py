@@ -152,13 +152,20 @@ def _guess(word: str, names: Sequence[str], prefix: str = "") -> str:
     return f" (did you mean {prefix}{close[0]}?)" if close else ""
 
 
-def _cell_labels(values: np.ndarray) -> int:
-    """Significant digits that tell the heatmap's distinct values apart (3 to 8)."""
+def _cell_format(values: np.ndarray) -> str:
+    """The format spec of a heatmap's cell labels: the fewest significant digits (3 to
+    8) that tell its distinct values apart, and one notation for every cell: ``g``, or
+    ``e`` when any value would print with an exponent (``8.30e-05`` beside ``1.37e-04``,
+    not ``8.3e-05`` beside ``0.000137``)."""
     finite = np.unique(values[np.isfinite(values)])
-    for digits in range(3, 9):
-        if len({f"{v:.{digits}g}" for v in finite}) == len(finite):
-            return digits
-    return 8
+    digits = 8
+    for tried in range(3, 9):
+        if len({f"{v:.{tried}g}" for v in finite}) == len(finite):
+            digits = tried
+            break
+    if any("e" in f"{v:.{digits}g}" for v in finite):
+        return f".{digits - 1}e"
+    return f".{digits}g"
 
 
 def varied_columns(table: pd.DataFrame, study: Study | None = None) -> list[str]:
@@ -242,12 +249,12 @@ def plot_study(
         if grid.size <= 100:
             finite = grid[np.isfinite(grid)]
             middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
-            digits = _cell_labels(grid)
+            spec = _cell_format(grid)
             for i in range(len(rows)):
                 for j in range(len(cols)):
                     if np.isfinite(grid[i, j]):
                         colour = "black" if grid[i, j] > middle else "white"
-                        text = f"{grid[i, j]:.{digits}g}"
+                        text = format(grid[i, j], spec)
                         ax.text(j, i, text, ha="center", va="center", color=colour)
     title = study.source if study is not None else table.attrs.get("study", "study")
     ax.set_title(f"{metric}\n{Path(str(title)).name}", fontsize=10)
