@@ -252,6 +252,51 @@ def test_the_batched_table_equals_the_single_table(plugins: Registry, make_study
     pd.testing.assert_frame_equal(run_study(study, batched=True), run_study(study, batched=False))
 
 
+def test_a_studys_chunks_reuse_their_frame_arrays_and_give_the_same_rows_and_logs(
+    plugins: Registry, make_study: Any, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from skelarm_study.batch import FramePool
+
+    study = make_study(grid={"controller.kp": [100.0, 150.0, 200.0, 250.0, 300.0, 350.0]})
+    whole = run_study(study, chunk_size=6, batched=True, save_logs=tmp_path / "whole")
+    # Chunks of two: the second and third reuse the first's frame arrays, filled with
+    # NaN here, so that an element the loop left unwritten would show.
+    reused: list[tuple[int, ...]] = []
+    empty = FramePool.empty
+
+    def poisoned(self: FramePool, shape: tuple[int, ...]) -> np.ndarray:
+        spare = bool(self._spare.get(shape))
+        array = empty(self, shape)
+        if spare:
+            reused.append(shape)
+            array.fill(np.nan)
+        return array
+
+    monkeypatch.setattr(FramePool, "empty", poisoned)
+    pieces = run_study(study, chunk_size=2, batched=True, save_logs=tmp_path / "pieces")
+    assert len(reused) == 2 * 6  # two chunks, six frame arrays each
+    pd.testing.assert_frame_equal(pieces, whole, check_exact=True)
+    for run in range(len(study)):
+        one, other = (StateLog.load(log_path(tmp_path / d, run)) for d in ("whole", "pieces"))
+        assert compare_logs(one, other) == [], run
+
+
+def test_a_frame_array_something_still_views_is_not_reused(
+    plugins: Registry, make_study: Any
+) -> None:
+    from skelarm_study.batch import FramePool, _Arm, pack
+
+    study = make_study(grid={"controller.kp": [100.0, 200.0]})
+    arms = [_Arm(study.scenario(run)) for run in range(2)]
+    pool = FramePool()
+    group = pack(arms, pool)
+    held = group.Q[:, 0, 1]  # a log's channel, say
+    assert pool.release(group) == 5
+    again = pack(arms, pool)
+    assert again.T is group.T and again.CH is group.CH and again.Q is not group.Q
+    assert held.base is group.Q
+
+
 def test_skelarm_study_is_run_study_imported_on_call(
     plugins: Registry, base: dict[str, Any], tmp_path: Path
 ) -> None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import sys
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
@@ -46,6 +47,7 @@ from skelarm_study.rows import OK, status_diverged
 
 __all__ = [
     "BLOCK",
+    "FramePool",
     "Group",
     "arm_log",
     "arm_status",
@@ -574,8 +576,56 @@ class Group(NamedTuple):
     arms: Any = None  # the law over a block of arms (CompiledLaw.arms), or None
 
 
-def pack(arms: list[_Arm]) -> Group:
-    """The arrays of one batch of arms with equal `_Arm.key`."""
+class FramePool:
+    """The frame arrays (``T``, ``Q``, ``DQ``, ``TAU``, ``TIP``, ``CH``) of finished
+    groups, kept for the next `pack` of the same shape.
+
+    A fresh array's pages are faulted in (and zeroed) by the operating system as the
+    loop first writes them: ~5,000 page faults for a chunk of 256 two-joint arms × 1,000
+    steps, 10–25 ms of CPU, every chunk (freed, the memory goes back to the system). A
+    reused array's are in already. The block loops write every element of these arrays
+    (every frame of every arm of a block, a diverged arm's too), so what a reused array
+    held before is never read: the numbers are those of a fresh one.
+    """
+
+    def __init__(self) -> None:
+        self._spare: dict[tuple[int, ...], list[np.ndarray]] = {}
+
+    def empty(self, shape: tuple[int, ...]) -> np.ndarray:
+        """An array of ``shape`` (float64, C order, any content): a spare one, else new."""
+        spare = self._spare.get(shape)
+        return spare.pop() if spare else np.empty(shape)
+
+    def release(self, group: Group) -> int:
+        """Keep ``group``'s frame arrays that nothing else holds (no log, batch or view
+        of them is left: CPython's reference count tells), for the next group of their
+        shape; the caller uses none of ``group``'s frame arrays after. Returns how many
+        were kept."""
+        arrays = [group.T, group.Q, group.DQ, group.TAU, group.TIP, group.CH]
+        kept = 0
+        for i in range(len(arrays)):
+            if _references(arrays, i) <= _ALONE:
+                self._spare.setdefault(arrays[i].shape, []).append(arrays[i])
+                kept += 1
+        return kept
+
+
+def _references(arrays: list[np.ndarray], i: int) -> int:
+    return sys.getrefcount(arrays[i])
+
+
+# What `_references` counts for an array that a group tuple and a list alone hold (as
+# in `FramePool.release`), measured rather than assumed: a view of an array, a log's
+# channel say, holds one more (its ``base``).
+_PROBE = (np.empty(0),)
+_ALONE = _references([_PROBE[0]], 0)
+del _PROBE
+
+
+def pack(arms: list[_Arm], pool: FramePool | None = None) -> Group:
+    """The arrays of one batch of arms with equal `_Arm.key` (the frame arrays from
+    ``pool`` when it has some of their shape)."""
+    empty = np.empty if pool is None else pool.empty
     first = arms[0]
     laws = [arm.law for arm in arms]
     n, steps, count = first.n, first.settings.steps, len(arms)
@@ -604,12 +654,12 @@ def pack(arms: list[_Arm]) -> Group:
         q0=_arm_first([arm.initial.q for arm in arms]),
         dq0=_arm_first([arm.initial.dq for arm in arms]),
         steps=steps,
-        T=np.empty((frames, count)),
-        Q=np.empty((frames, n, count)),
-        DQ=np.empty((frames, n, count)),
-        TAU=np.empty((frames, n, count)),
-        TIP=np.empty((frames, 2, count)),
-        CH=np.empty((frames, first.law.channel_width, count)),
+        T=empty((frames, count)),
+        Q=empty((frames, n, count)),
+        DQ=empty((frames, n, count)),
+        TAU=empty((frames, n, count)),
+        TIP=empty((frames, 2, count)),
+        CH=empty((frames, first.law.channel_width, count)),
         frames=np.zeros(count, dtype=np.int64),
         failed=np.zeros(count, dtype=np.int64),
         arms=None if first.law.arms is None else _arms_function(first.law),

@@ -27,6 +27,7 @@ from skelarm.scenario import Scenario, run_scenario
 from skelarm.simulate import SimulationError
 from skelarm.task import Task
 from skelarm_study.batch import (
+    FramePool,
     Group,
     arm_log,
     arm_status,
@@ -122,6 +123,7 @@ def run_chunk(
     batched: bool | None = None,
     scenarios: Mapping[int, Scenario] | None = None,
     registry: Registry | None = None,
+    frames: FramePool | None = None,
 ) -> list[dict[str, Any]]:
     """The rows of ``runs`` (in that order).
 
@@ -131,9 +133,12 @@ def run_chunk(
     ``scenarios`` are already built scenarios to reuse (a local study built them all
     to check them); the others are built here. ``save_logs`` keeps the runs' logs in
     that directory (only those in ``log_runs``, when given): a finished run's whole
-    log, a diverged run's frames up to the divergence.
+    log, a diverged run's frames up to the divergence. ``frames``: the frame arrays
+    of the batched groups are taken from there and given back (a study's chunks reuse
+    them); None: a pool for this chunk's groups alone.
     """
     base = registry or get_registry()
+    pool = FramePool() if frames is None else frames
     registry = study_registry(base)
     rows: dict[int, dict[str, Any]] = {}
 
@@ -152,7 +157,7 @@ def run_chunk(
                 if batched is None and quicker_singly(arms):
                     tiered.update(members)
                     continue
-                group = pack(arms)
+                group = pack(arms, pool)
                 run_group(group)
                 log_of = functools.cache(functools.partial(_arm_log, arms, group))
                 statuses = [arm_status(arm, group, a) for a, arm in enumerate(arms)]
@@ -166,6 +171,8 @@ def run_chunk(
                     if save_logs is not None and wanted(run):
                         log_of(a).save(log_path(save_logs, run))
                     add(run, statuses[a], metrics.get(a), finals[a])
+                log_of.cache_clear()  # its logs are views of the frames
+                pool.release(group)
     # The single runs with the collector on (even in a study paused around this): a
     # controller with no compiled law runs its own Python every step, which may well
     # make reference cycles.

@@ -35,7 +35,7 @@ import pandas as pd
 
 from skelarm.plugins import Registry, get_registry
 from skelarm.scenario import Scenario, resolve_run
-from skelarm_study.batch import offers_law_of
+from skelarm_study.batch import FramePool, offers_law_of
 from skelarm_study.engine import collector_paused, run_chunk
 from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.store import ResultStore, rows_to_table, write_bytes
@@ -156,8 +156,11 @@ def run_study(
                         elsewhere, chunk_size or _piece_size(len(elsewhere), processes)
                     )
                 ]
+                frames = FramePool()  # the chunks here reuse their frame arrays
                 local: Iterator[list[dict[str, Any]]] = (
-                    run_chunk(study, chunk, scenarios=scenarios, registry=base, **options)
+                    run_chunk(
+                        study, chunk, scenarios=scenarios, registry=base, frames=frames, **options
+                    )
                     for chunk in chunks(here, size)
                 )
                 _gather(itertools.chain(local, _finished(submitted)), rows, store, progress, total)
