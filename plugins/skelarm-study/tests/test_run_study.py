@@ -259,8 +259,8 @@ def test_a_studys_chunks_reuse_their_frame_arrays_and_give_the_same_rows_and_log
 
     study = make_study(grid={"controller.kp": [100.0, 150.0, 200.0, 250.0, 300.0, 350.0]})
     whole = run_study(study, chunk_size=6, batched=True, save_logs=tmp_path / "whole")
-    # Chunks of two: the second and third reuse the first's frame arrays, filled with
-    # NaN here, so that an element the loop left unwritten would show.
+    # Chunks of two: the second and third reuse the first's frame arrays and stacked
+    # references, filled with NaN here, so that an element left unwritten would show.
     reused: list[tuple[int, ...]] = []
     empty = FramePool.empty
 
@@ -274,7 +274,7 @@ def test_a_studys_chunks_reuse_their_frame_arrays_and_give_the_same_rows_and_log
 
     monkeypatch.setattr(FramePool, "empty", poisoned)
     pieces = run_study(study, chunk_size=2, batched=True, save_logs=tmp_path / "pieces")
-    assert len(reused) == 2 * 6  # two chunks, six frame arrays each
+    assert len(reused) == 2 * 7  # two chunks, six frame arrays and the references each
     pd.testing.assert_frame_equal(pieces, whole, check_exact=True)
     for run in range(len(study)):
         one, other = (StateLog.load(log_path(tmp_path / d, run)) for d in ("whole", "pieces"))
@@ -291,9 +291,9 @@ def test_a_frame_array_something_still_views_is_not_reused(
     pool = FramePool()
     group = pack(arms, pool)
     held = group.Q[:, 0, 1]  # a log's channel, say
-    assert pool.release(group) == 5
+    assert pool.release(group) == 6
     again = pack(arms, pool)
-    assert again.T is group.T and again.CH is group.CH and again.Q is not group.Q
+    assert again.T is group.T and again.ref is group.ref and again.Q is not group.Q
     assert held.base is group.Q
 
 

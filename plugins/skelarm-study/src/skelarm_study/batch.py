@@ -537,6 +537,13 @@ def _arm_last(rows: list[np.ndarray]) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(np.stack(rows), 0, -1), dtype=np.float64)
 
 
+def _arm_first_into(rows: list[np.ndarray], empty: Any) -> np.ndarray:
+    """`_arm_first` of float64 rows of one shape, into ``empty(shape)`` (a `FramePool`'s:
+    the references' rows are as big as a run's frames)."""
+    out = empty((len(rows), *rows[0].shape))
+    return np.stack(rows, out=out)
+
+
 def _arm_first(rows: list[np.ndarray]) -> np.ndarray:
     return np.ascontiguousarray(np.stack(rows), dtype=np.float64)
 
@@ -577,15 +584,16 @@ class Group(NamedTuple):
 
 
 class FramePool:
-    """The frame arrays (``T``, ``Q``, ``DQ``, ``TAU``, ``TIP``, ``CH``) of finished
-    groups, kept for the next `pack` of the same shape.
+    """The frame arrays (``T``, ``Q``, ``DQ``, ``TAU``, ``TIP``, ``CH``) and the stacked
+    references (``ref``) of finished groups, kept for the next `pack` of the same shape.
 
     A fresh array's pages are faulted in (and zeroed) by the operating system as the
     loop first writes them: ~5,000 page faults for a chunk of 256 two-joint arms × 1,000
     steps, 10–25 ms of CPU, every chunk (freed, the memory goes back to the system). A
-    reused array's are in already. The block loops write every element of these arrays
-    (every frame of every arm of a block, a diverged arm's too), so what a reused array
-    held before is never read: the numbers are those of a fresh one.
+    reused array's are in already. The block loops write every element of the frame
+    arrays (every frame of every arm of a block, a diverged arm's too) and `pack` every
+    element of ``ref``, so what a reused array held before is never read: the numbers
+    are those of a fresh one.
     """
 
     def __init__(self) -> None:
@@ -597,11 +605,11 @@ class FramePool:
         return spare.pop() if spare else np.empty(shape)
 
     def release(self, group: Group) -> int:
-        """Keep ``group``'s frame arrays that nothing else holds (no log, batch or view
-        of them is left: CPython's reference count tells), for the next group of their
-        shape; the caller uses none of ``group``'s frame arrays after. Returns how many
+        """Keep ``group``'s frame arrays and ``ref`` that nothing else holds (no log,
+        batch or view of them is left: CPython's reference count tells), for the next
+        group of their shape; the caller uses none of them after. Returns how many
         were kept."""
-        arrays = [group.T, group.Q, group.DQ, group.TAU, group.TIP, group.CH]
+        arrays = [group.T, group.Q, group.DQ, group.TAU, group.TIP, group.CH, group.ref]
         kept = 0
         for i in range(len(arrays)):
             if _references(arrays, i) <= _ALONE:
@@ -649,7 +657,7 @@ def pack(arms: list[_Arm], pool: FramePool | None = None) -> Group:
         limits=first.codes[1],
         params=_arm_first([law.params for law in laws]),
         state=_arm_first([law.state for law in laws]),
-        ref=_arm_first([law.reference for law in laws]),
+        ref=_arm_first_into([law.reference for law in laws], empty),
         work=_arm_first([law.work for law in laws]),
         q0=_arm_first([arm.initial.q for arm in arms]),
         dq0=_arm_first([arm.initial.dq for arm in arms]),
