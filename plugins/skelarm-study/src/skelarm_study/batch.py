@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import sys
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
@@ -46,6 +47,7 @@ from skelarm_study.rows import OK, status_diverged
 
 __all__ = [
     "BLOCK",
+    "FramePool",
     "Group",
     "arm_log",
     "arm_status",
@@ -497,9 +499,9 @@ class _Arm:
         self.initial = scenario.skeleton.clone()
         self.dt = float(s.dt)
         self.gravity, self.friction = plant_terms(self.initial.model, s.gravity, s.friction)
-        # As simulate_controlled does: the controller is reset on (a copy of) the arm,
-        # then asked for its law.
-        self.controller.reset(self.initial.clone())
+        # As simulate_controlled does: the controller is reset on the arm it starts
+        # from (this run's own copy, which the loop only reads), then asked for its law.
+        self.controller.reset(self.initial)
         self.law: Any = self.controller.compiled_law()  # a CompiledLaw (None: single path)
         self.codes = (integrator, limits if s.enforce_limits else NO_LIMITS)
         self.n = scenario.skeleton.num_joints
@@ -533,6 +535,13 @@ class _Arm:
 
 def _arm_last(rows: list[np.ndarray]) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(np.stack(rows), 0, -1), dtype=np.float64)
+
+
+def _arm_first_into(rows: list[np.ndarray], empty: Any) -> np.ndarray:
+    """`_arm_first` of float64 rows of one shape, into ``empty(shape)`` (a `FramePool`'s:
+    the references' rows are as big as a run's frames)."""
+    out = empty((len(rows), *rows[0].shape))
+    return np.stack(rows, out=out)
 
 
 def _arm_first(rows: list[np.ndarray]) -> np.ndarray:
@@ -574,8 +583,57 @@ class Group(NamedTuple):
     arms: Any = None  # the law over a block of arms (CompiledLaw.arms), or None
 
 
-def pack(arms: list[_Arm]) -> Group:
-    """The arrays of one batch of arms with equal `_Arm.key`."""
+class FramePool:
+    """The frame arrays (``T``, ``Q``, ``DQ``, ``TAU``, ``TIP``, ``CH``) and the stacked
+    references (``ref``) of finished groups, kept for the next `pack` of the same shape.
+
+    A fresh array's pages are faulted in (and zeroed) by the operating system as the
+    loop first writes them: ~5,000 page faults for a chunk of 256 two-joint arms × 1,000
+    steps, 10–25 ms of CPU, every chunk (freed, the memory goes back to the system). A
+    reused array's are in already. The block loops write every element of the frame
+    arrays (every frame of every arm of a block, a diverged arm's too) and `pack` every
+    element of ``ref``, so what a reused array held before is never read: the numbers
+    are those of a fresh one.
+    """
+
+    def __init__(self) -> None:
+        self._spare: dict[tuple[int, ...], list[np.ndarray]] = {}
+
+    def empty(self, shape: tuple[int, ...]) -> np.ndarray:
+        """An array of ``shape`` (float64, C order, any content): a spare one, else new."""
+        spare = self._spare.get(shape)
+        return spare.pop() if spare else np.empty(shape)
+
+    def release(self, group: Group) -> int:
+        """Keep ``group``'s frame arrays and ``ref`` that nothing else holds (no log,
+        batch or view of them is left: CPython's reference count tells), for the next
+        group of their shape; the caller uses none of them after. Returns how many
+        were kept."""
+        arrays = [group.T, group.Q, group.DQ, group.TAU, group.TIP, group.CH, group.ref]
+        kept = 0
+        for i in range(len(arrays)):
+            if _references(arrays, i) <= _ALONE:
+                self._spare.setdefault(arrays[i].shape, []).append(arrays[i])
+                kept += 1
+        return kept
+
+
+def _references(arrays: list[np.ndarray], i: int) -> int:
+    return sys.getrefcount(arrays[i])
+
+
+# What `_references` counts for an array that a group tuple and a list alone hold (as
+# in `FramePool.release`), measured rather than assumed: a view of an array, a log's
+# channel say, holds one more (its ``base``).
+_PROBE = (np.empty(0),)
+_ALONE = _references([_PROBE[0]], 0)
+del _PROBE
+
+
+def pack(arms: list[_Arm], pool: FramePool | None = None) -> Group:
+    """The arrays of one batch of arms with equal `_Arm.key` (the frame arrays from
+    ``pool`` when it has some of their shape)."""
+    empty = np.empty if pool is None else pool.empty
     first = arms[0]
     laws = [arm.law for arm in arms]
     n, steps, count = first.n, first.settings.steps, len(arms)
@@ -599,17 +657,17 @@ def pack(arms: list[_Arm]) -> Group:
         limits=first.codes[1],
         params=_arm_first([law.params for law in laws]),
         state=_arm_first([law.state for law in laws]),
-        ref=_arm_first([law.reference for law in laws]),
+        ref=_arm_first_into([law.reference for law in laws], empty),
         work=_arm_first([law.work for law in laws]),
         q0=_arm_first([arm.initial.q for arm in arms]),
         dq0=_arm_first([arm.initial.dq for arm in arms]),
         steps=steps,
-        T=np.empty((frames, count)),
-        Q=np.empty((frames, n, count)),
-        DQ=np.empty((frames, n, count)),
-        TAU=np.empty((frames, n, count)),
-        TIP=np.empty((frames, 2, count)),
-        CH=np.empty((frames, first.law.channel_width, count)),
+        T=empty((frames, count)),
+        Q=empty((frames, n, count)),
+        DQ=empty((frames, n, count)),
+        TAU=empty((frames, n, count)),
+        TIP=empty((frames, 2, count)),
+        CH=empty((frames, first.law.channel_width, count)),
         frames=np.zeros(count, dtype=np.int64),
         failed=np.zeros(count, dtype=np.int64),
         arms=None if first.law.arms is None else _arms_function(first.law),
