@@ -6,7 +6,7 @@ loaded from installed entry points implicitly) and the ``skelarm_registry`` /
 
 A session that runs both the kernel's tests and the MPC plugin's starts
 ``tests/warmup.py`` in the background when numba's disk cache lacks the MPC law (a
-fresh clone, an edited kernel): it compiles the longest compiles of the suite on the
+fresh clone; after an edit its index is still there, and it does not start): it compiles the longest compiles of the suite on the
 second core while the kernel's tests run, so the MPC tests load them instead.
 
 Hypothesis runs without its wall-clock checks (no deadline, no "generation is slow"

@@ -4,7 +4,7 @@ to compile, so that the suite's own process later loads them from numba's disk c
     python tests/warmup.py
 
 The root ``conftest.py`` starts this in the background when a test session begins
-with those kernels missing from the cache (a fresh clone, an edited kernel): numba
+with those kernels missing from the cache (a fresh clone): numba
 compiles on one core, and pytest runs the kernel's own tests on the other in the
 meantime. It runs only what users run, the shipped MPC examples on both loop paths
 and with both solvers, so what it caches is exactly what those runs would cache;
