@@ -158,6 +158,8 @@ def test_active_is_the_files_0_based_key_and_the_window_numbers_targets_from_1(
     assert "target 3" in window.view.scene().hud
     assert "target 3" in window.status_label.text()
     qtbot.keyClick(window.view, Qt.Key.Key_1)
+    # Target 1's reference is not built yet: the new start is built in the worker.
+    qtbot.waitUntil(lambda: window.background is None, timeout=60_000)
     assert session.active_index == 0 and window.target_box.currentText() == "target 1"
     assert "target 1" in window.view.scene().hud
     qtbot.keyClick(window.view, Qt.Key.Key_7)

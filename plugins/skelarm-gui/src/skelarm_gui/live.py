@@ -9,6 +9,13 @@ happening in the status bar and the HUD, and holds the arm until the step is don
 what would change the run meanwhile (reset, retarget, reload, Record) is done as soon
 as it is, closing the window is not held up.
 
+A reset (and a new start toward another target, and a loop of a periodic task) is
+done on the GUI thread when what it needs is built already (`skelarm_gui.references`
+keeps the task's reference), and in the worker thread, as that first step, when it
+must build a reference: the window holds the arm meanwhile, says *resetting: building
+the task's reference…* when it takes long, and keeps the keys pressed meanwhile for
+when it is done.
+
 Keys: Space pauses/resumes, → steps once while paused, Backspace resets, F fits the
 view, ? or F1 shows the help, Ctrl+P saves a screenshot, Ctrl+W / Ctrl+Q close.
 Mouse: left-drag on the arm pulls it, the wheel zooms, right or middle drag pans.
@@ -42,6 +49,7 @@ from skelarm.compilewatch import compiles_started
 from skelarm.recording import ChannelInfo
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
+from skelarm_gui.references import NeedsBuild, building_held_off
 from skelarm_gui.scene import Scene, ViewBox
 from skelarm_gui.session import LiveSession, Pacer, RunStopped
 from skelarm_gui.stepping import BackgroundStep
@@ -59,6 +67,11 @@ falls behind real time (the RTF label says by how much) while the window keeps
 redrawing and taking input at every tick. Once a single step costs more than this,
 the steps run in a worker thread (`skelarm_gui.stepping`) and the ticks only redraw
 and handle input until the batch is done."""
+JOB_NOTICE_AFTER = 0.15
+"""Wall seconds a rebuild in the worker thread (a reset that builds the task's
+reference) runs before the HUD and the status bar say what the window waits for."""
+WORKER_LINES = ("computing", "compiling", "paused", "resetting", "looping", "switching")
+"""How the HUD lines the window adds while the worker runs start (replaced each tick)."""
 PICK_RADIUS_PX = 14.0
 """A left press grabs the arm only this close (pixels) to a link or the tip."""
 
@@ -198,6 +211,10 @@ class LiveWindow(ViewerWindow):
         self._first_batch = False  # the batch in the worker is that first step
         self._compiles_before = 0  # numba compilations started before it
         self._deferred: list[Callable[[], object]] = []
+        # A rebuild in the worker (a reset that builds a reference): what it is, for the
+        # HUD, and what the GUI thread does once it is done.
+        self._job: str | None = None
+        self._job_then: Callable[[], object] | None = None
         self.view = ArmView()
         # The arm view holds the keyboard focus, so Space, arrows, Backspace and digits
         # reach the shortcuts instead of being typed into a spin box.
@@ -327,9 +344,9 @@ class LiveWindow(ViewerWindow):
             if not self.background.done():
                 self.refresh()  # the slow step goes on: redraw, the input is handled
                 return
-            first = self._first_batch
+            quiet = self._first_batch or self._job is not None
             self._finish_batch()
-            if first:
+            if quiet:
                 return  # the run's pacing starts from the next tick
         if not self.running:
             return
@@ -343,7 +360,7 @@ class LiveWindow(ViewerWindow):
         if self.step_cost > STEP_BUDGET:
             self._start_batch(steps, now)
             return
-        done = self.advance(steps, until=now + STEP_BUDGET)
+        done = self.advance(steps, until=now + STEP_BUDGET, hold_builds=True)
         # Only the steps that ran count: the RTF drops honestly when the budget ran out.
         self.pacer.note(elapsed, done)
 
@@ -373,6 +390,7 @@ class LiveWindow(ViewerWindow):
         self._start_batch(1, self.clock() if now is None else now, first=True)
 
     def _first_steps(self) -> tuple[int, float]:
+        self.session.prime()  # a reset's reference, built here, not on the GUI thread
         done, spent = self._timed_steps(1, None)
         self.session.warm_up()  # what the GUI calls later (a push on a link): compiled here too
         return done, spent
@@ -381,6 +399,28 @@ class LiveWindow(ViewerWindow):
     def compiling(self) -> bool:
         """Whether the session's first step (which compiles) is running in the worker."""
         return self._first_batch and self.background is not None and not self.background.done()
+
+    @property
+    def rebuilding(self) -> bool:
+        """Whether a rebuild (a reset that builds the task's reference) runs in the worker."""
+        return self._job is not None and self.background is not None and not self.background.done()
+
+    def in_worker(self, work: Callable[[], object], what: str, then: Callable[[], object]) -> None:
+        """Run ``work`` (it changes the session: a reset that builds a reference) in the
+        worker thread, the arm held meanwhile (drawn as it is now); once it is done,
+        ``then()`` on the GUI thread and the actions kept meanwhile (`when_compiled`).
+        ``what`` is what the HUD says if it takes long."""
+        self.settle()
+        self._snapshot = self.session.skeleton.clone()
+        self._batch_started = self.clock()
+        self._job, self._job_then = what, then
+
+        def job() -> tuple[int, float]:
+            work()
+            return 0, 0.0
+
+        self.background = BackgroundStep(job)
+        self.refresh()
 
     def _compiled_yet(self) -> bool:
         """Whether the first step has started a numba compilation."""
@@ -395,7 +435,24 @@ class LiveWindow(ViewerWindow):
     def _finish_batch(self) -> None:
         batch, self.background, self._snapshot = self.background, None, None
         first, self._first_batch = self._first_batch, False
+        job, then, self._job, self._job_then = self._job, self._job_then, None, None
         if batch is None:
+            return
+        if job is not None:
+            try:
+                batch.result()
+            except Exception as exc:  # a plugin raised while rebuilding: say so, paused
+                self.message = f"{job.split(':')[0]} failed: {type(exc).__name__}: {exc}"
+                self.set_running(False)
+            else:
+                if then is not None:
+                    then()
+            self.pacer.restart()  # nothing owed for the wait
+            self._last_wall = None
+            deferred, self._deferred = self._deferred, []
+            self.refresh()
+            for action in deferred:
+                action()
             return
         if first:
             self.first_step_pending = False
@@ -426,28 +483,56 @@ class LiveWindow(ViewerWindow):
             self._finish_batch()
 
     def when_compiled(self, action: Callable[[], object], what: str) -> bool:
-        """While the first step compiles in the worker, keep ``action`` for when it is
-        done (the GUI thread must not wait for a compile) and say so; True when kept,
-        False when there is nothing to wait for (the caller goes on at once)."""
-        if not self.compiling:
+        """While the first step compiles in the worker, or a rebuild runs there
+        (`in_worker`), keep ``action`` for when it is done (the GUI thread must not
+        wait for it) and say so; True when kept, False when there is nothing to wait
+        for (the caller goes on at once). Kept actions run in the order they came."""
+        if not (self.compiling or self.rebuilding):
             return False
         self._deferred.append(action)
-        self.message = f"{self.first_step_text()} — {what} as soon as it is done"
+        self.message = f"{self.waiting_text()} — {what} as soon as it is done"
         self._show_first_step()
         return True
 
-    def advance(self, steps: int, *, until: float | None = None) -> int:
+    def waiting_text(self) -> str:
+        """What the worker is doing that the window waits for."""
+        return self._job if self._job is not None else self.first_step_text()
+
+    def advance(self, steps: int, *, until: float | None = None, hold_builds: bool = False) -> int:
         """Run up to ``steps`` plant steps now, on this thread (with ``until``, only
         while the wall clock is before it) and redraw; returns the steps done. A
         divergence, a plugin's exception or an absurd state pauses the run with a
-        message."""
+        message. With ``hold_builds`` (the timer's ticks, →), a loop restart whose
+        reference is not built yet stops the steps there and is built in the worker."""
         self.settle()
         done = 0
         if steps > 0:
             self.first_step_pending = False
-            done = self._handled(lambda: self._timed_steps(steps, until))
+            if hold_builds:
+                done = self._handled(lambda: self._held_steps(steps, until))
+            else:
+                done = self._handled(lambda: self._timed_steps(steps, until))
+        if getattr(self.session, "restart_owed", False) and self.background is None:
+            # A loop restart needs a reference not built yet: built in the worker.
+            self.in_worker(
+                lambda: self.session.step(0),
+                "looping: building the task's reference…",
+                self.refresh,
+            )
+            return done
         self.refresh()
         return done
+
+    def _held_steps(self, steps: int, until: float | None) -> tuple[int, float]:
+        """`_timed_steps` on the GUI thread: a reference not built yet is not built
+        here (a loop restart that needs one stops the steps there, `restart_owed`)."""
+        start = self.clock()
+        try:
+            with building_held_off():
+                return self._timed_steps(steps, until)
+        except NeedsBuild:
+            # The steps up to the loop's end were done; the restart waits (`restart_owed`).
+            return self.session.last_steps, self.clock() - start
 
     def _handled(self, run: Callable[[], tuple[int, float]], *, cost: bool = True) -> int:
         """The steps ``run`` did (it returns (steps, wall seconds)), noting the cost of a
@@ -490,14 +575,26 @@ class LiveWindow(ViewerWindow):
         if self.first_step_pending:
             self.start_first_step()
         else:
-            self.advance(1)
+            self.advance(1, hold_builds=True)
 
     def reset(self) -> None:
-        """Back to the initial state (the run stays paused or running as it was)."""
+        """Back to the initial state (the run stays paused or running as it was). On
+        this thread when the run's reference is built already, else in the worker
+        (`in_worker`), the arm held until it is done."""
         if self.when_compiled(self.reset, "Backspace resets"):
             return
         self.settle()
-        self.session.reset()
+        try:
+            with building_held_off():
+                self.session.reset()
+        except NeedsBuild:
+            self.in_worker(
+                self.session.reset, "resetting: building the task's reference…", self._was_reset
+            )
+            return
+        self._was_reset()
+
+    def _was_reset(self) -> None:
         if self.message.startswith("stopped"):
             self.message = ""  # the divergence is gone with the run it stopped
         self.pacer.restart()
@@ -581,6 +678,10 @@ class LiveWindow(ViewerWindow):
         if self._first_batch:
             self._show_first_step()
             return
+        if self._job is not None:
+            if self.clock() - self._batch_started >= JOB_NOTICE_AFTER or self._deferred:
+                self._show_first_step()
+            return
         self._evolve_hud(f"computing a step (the last took {_duration_text(self.step_cost)})")
         rtf = self.pacer.rtf
         self.rtf_label.setText("RTF –" if rtf is None else f"RTF {rtf:.3g}×")
@@ -590,11 +691,7 @@ class LiveWindow(ViewerWindow):
         ``line`` as the HUD's last line (the worker owns the plant)."""
         scene = self.view.scene()
         if scene is not None:
-            hud = [
-                kept
-                for kept in scene.hud
-                if not kept.startswith(("computing", "compiling", "paused"))
-            ]
+            hud = [kept for kept in scene.hud if not kept.startswith(WORKER_LINES)]
             if not self.running:
                 hud.append("paused")
             self.view.set_scene(
@@ -602,8 +699,9 @@ class LiveWindow(ViewerWindow):
             )
 
     def _show_first_step(self) -> None:
-        """The HUD and the status bar while the first step runs: compiling what."""
-        text = self.first_step_text()
+        """The HUD and the status bar while the first step (or a rebuild) runs in the
+        worker: compiling what, or building what."""
+        text = self.waiting_text()
         self._evolve_hud(text)
         notice = self.message if self.message.startswith(text) else text
         self.status_label.set_status(self.status_label.status, notice)

@@ -23,6 +23,12 @@ logged (step, target) and `skelarm.rerun_log` replays it, so a recording with
 retargets re-runs bit for bit. Before the first step the whole run simply restarts
 with the new target. A reset (Backspace) restarts from the scenario's initial state,
 keeping the chosen target.
+
+A reset, a loop of a periodic task and a new start toward another target reuse what
+they built before when nothing it depends on changed (`skelarm_gui.references`): the
+scenario parsed from the same config, and the same joint reference (a reset of the
+ellipse example rebuilt its reference every time, ~0.2 s). Only what is new is built,
+and the window builds that in its worker thread.
 """
 
 from __future__ import annotations
@@ -64,6 +70,7 @@ from skelarm.recording import ChannelInfo
 from skelarm.scenario import resolve_run, run_metadata
 from skelarm.simulate import ControllerError
 from skelarm.task import with_active_target
+from skelarm_gui.references import KEPT, MemoBuilder, NeedsBuild, fingerprint, memo_registry
 
 __all__ = [
     "ABSURD_JOINT_SPEED",
@@ -357,6 +364,7 @@ class LiveSession:
         self.trail: list[FloatArray] = []
         self.recording = False
         self.force_applied = False
+        self.last_steps = 0  # the steps the last `step` did (also when it raised)
 
     @property
     def skeleton(self) -> Skeleton:
@@ -462,6 +470,7 @@ class LiveSession:
         except Exception as exc:  # a plugin's bug: stop the run, name the plugin
             raise RunStopped(self.describe_fault(exc)) from exc
         finally:
+            self.last_steps = done
             self._after_steps(done)
         return done
 
@@ -471,6 +480,10 @@ class LiveSession:
     def compiled_subject(self) -> str:
         """What the first step compiles, for the window's "compiling …" notice."""
         return "the plant's dynamics"
+
+    def prime(self) -> None:
+        """Before the first step, in the window's worker thread: what the session builds
+        ahead so that later resets and loops need not (nothing here)."""
 
     def warm_up(self) -> None:
         """Call, once, what the window computes from the state besides the steps (the
@@ -532,7 +545,17 @@ class ScenarioSession(LiveSession):
         if scenario.task is None or scenario.controller_config is None:
             raise ConfigError("the simulator needs a scenario with [task] and [controller] tables")
         self.base_config = copy.deepcopy(scenario.config)
-        self.registry = scenario.registry
+        # Every reference builder of the session's registry keeps what it built, so a
+        # reset or a loop asks for the same reference again and gets it at once.
+        self.registry = memo_registry(scenario.registry)
+        self._primed = scenario.registry is self.registry  # its first reference is kept
+        self._scenarios: dict[Any, Scenario] = {}  # by the config's fingerprint
+        self.restart_owed = False  # a loop restart that waits for its reference
+        task = scenario.task
+        if task is not None and not isinstance(task.reference_builder, MemoBuilder):
+            memo = self.registry.reference_builders.get(task.type)
+            if isinstance(memo, MemoBuilder) and memo.builder is task.reference_builder:
+                task.reference_builder = memo  # its loops then reuse its reference
         self.source = scenario.source
         self.record_requested = bool(record)
         self._targets = _targets_of(scenario.task)
@@ -543,14 +566,19 @@ class ScenarioSession(LiveSession):
 
     # -- lifecycle -----------------------------------------------------------------
     def _start(self, scenario: Scenario) -> None:
+        sim = scenario.simulator
+        # First (it may raise NeedsBuild): nothing of the session has changed then.
+        controller = scenario.take_controller(sim.dt)
         self.scenario = scenario  # the scenario the current run started from
         assert scenario.task is not None  # checked in __init__
         self.task: Task = scenario.task
         self.overlay = task_overlay(scenario)
-        sim = scenario.simulator
+        self.restart_owed = False
+        if scenario.registry is self.registry:
+            self._primed = True  # its controller was built through the kept references
         self.simulation = Simulation(
             scenario.skeleton,
-            scenario.take_controller(sim.dt),
+            controller,
             dt=sim.dt,
             gravity=sim.gravity,
             enforce_limits=sim.enforce_limits,
@@ -573,16 +601,28 @@ class ScenarioSession(LiveSession):
         self.trail = []
 
     def _scenario_for(self, config: Mapping[str, Any]) -> Scenario:
-        return scenario_from_config(config, source=self.source, registry=self.registry)
+        """The scenario of ``config``: parsed once per distinct config (a parse is a
+        pure function of it), each run then taking a fresh controller from it."""
+        key = fingerprint(config)
+        known = self._scenarios.get(key)
+        if known is None:
+            known = scenario_from_config(config, source=self.source, registry=self.registry)
+            self._scenarios[key] = known
+            while len(self._scenarios) > KEPT:
+                del self._scenarios[next(iter(self._scenarios))]
+        return known
 
     def reset(self) -> None:
         """Back to the scenario's initial state at t = 0 (keeping the chosen target);
-        a new recording starts when Record is on."""
+        a new recording starts when Record is on.
+
+        Under `skelarm_gui.references.building_held_off` it raises `NeedsBuild`, having
+        changed nothing, when the run's reference is not built yet."""
         config = self.base_config
         if self.active_index is not None:
             config = with_active_target(config, self.active_index)
-        self.release()
         self._start(self._scenario_for(config))
+        self.release()
 
     def set_recording(self, on: bool) -> str:
         """Turn recording on or off; returns a message for the status bar.
@@ -608,14 +648,6 @@ class ScenarioSession(LiveSession):
         the length limit)."""
         return self._capped is not None or (self.recording and len(self.simulation.log) > 0)
 
-    def step(self, count: int = 1, *, until: float | None = None, clock: Any = None) -> int:
-        """As `LiveSession.step`; a recording reaching ``max_recording_time`` stops there
-        (its frames are kept for export) and leaves a notice for `take_notice`."""
-        try:
-            return super().step(count, until=until, clock=clock)
-        finally:
-            self._cap_recording()
-
     def _cap_recording(self) -> None:
         sim = self.simulation
         limit = round(self.max_recording_time / sim.dt) + 1  # frames of t = 0 … limit
@@ -637,6 +669,18 @@ class ScenarioSession(LiveSession):
         """As `LiveSession.warm_up`, and the status (its error to the goal)."""
         super().warm_up()
         self.status()
+
+    def prime(self) -> None:
+        """Before the first step, when the scenario was built without the session's
+        registry (`skelarm_gui.references`): start the run again with a controller built
+        through it, so that its reference is kept for the resets and the loops. Nothing
+        has run yet, so it is the same run (a reset at t = 0). The window calls this in
+        its worker thread, with the first step."""
+        if self._primed or self.simulation.step_index != 0:
+            return
+        self._primed = True
+        if self.scenario.controller_from_config:
+            self._start(self.scenario)
 
     def describe_fault(self, exc: Exception) -> str:
         """Names the controller and the plugin distribution that provides it."""
@@ -665,9 +709,9 @@ class ScenarioSession(LiveSession):
             return False
         sim = self.simulation
         if sim.step_index == 0:
-            self.active_index = index
             config = with_active_target(self.base_config, index)
             self._start(self._scenario_for(config))  # nothing ran yet: a clean new run
+            self.active_index = index  # after: a NeedsBuild leaves the session as it was
             return True
         previous = self.last_frame.get("dq", sim.skeleton.dq)
         scenario = retarget(
@@ -699,16 +743,33 @@ class ScenarioSession(LiveSession):
         """Whether the task repeats (a periodic curve): it can be looped."""
         return "period" in self.task.params
 
+    def step(self, count: int = 1, *, until: float | None = None, clock: Any = None) -> int:
+        """As `LiveSession.step`; a recording reaching ``max_recording_time`` stops there
+        (its frames are kept for export) and leaves a notice for `take_notice`. A loop
+        restart that raised `NeedsBuild` at the last step (`restart_owed`) is done
+        first, before any step."""
+        if self.restart_owed:
+            self.loop_task()
+        try:
+            return super().step(count, until=until, clock=clock)
+        finally:
+            self._cap_recording()
+
     def _each_step(self) -> None:
         if self.loop and self.periodic and self.time >= self.task_end - 1e-9:
-            self.loop_task()
+            try:
+                self.loop_task()
+            except NeedsBuild:
+                self.restart_owed = True  # the next `step` (in a worker) does it first
+                raise
 
     def loop_task(self) -> None:
         """Start the task over now, from the motion in progress (a periodic task's
         reference repeats): the controller is rebuilt from the run's config, its clock
         starting now; logged like a retarget, so a re-run replays it."""
         sim = self.simulation
-        restart(sim, self.scenario)
+        restart(sim, self.scenario)  # a NeedsBuild from here changed nothing
+        self.restart_owed = False
         self.task_started = sim.time
         self.retargets.append({"step": sim.step_index, "time": sim.time, "restart": True})
 

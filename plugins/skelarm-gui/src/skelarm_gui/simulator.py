@@ -35,6 +35,7 @@ from PySide6.QtWidgets import (
 
 from skelarm import ConfigError, Scenario, load_scenario
 from skelarm_gui.live import LivePlots, LiveWindow
+from skelarm_gui.references import NeedsBuild, building_held_off
 from skelarm_gui.scene import Scene, ViewBox
 from skelarm_gui.session import Pacer, ScenarioSession
 
@@ -76,6 +77,7 @@ class SimulatorWindow(LiveWindow):
         session = ScenarioSession(scenario, record=record, stiffness=stiffness)
         super().__init__(session, speed=speed, autostart=autostart, clock=clock)
         self.session: ScenarioSession = session
+        self._kept_at_reset: Path | None = None  # the recording a reset kept for recovery
         name = Path(scenario.source).name if scenario.source else "scenario"
         self.setWindowTitle(f"skelarm — {name} ({session.task.type}, {scenario.controller_type})")
         # A second row: the window stays usable down to 640 px wide, every control shown.
@@ -192,7 +194,26 @@ class SimulatorWindow(LiveWindow):
         if self.when_compiled(lambda: self.retarget(index), f"key {index + 1} switches"):
             return
         self.settle()
-        if self.session.retarget(index):
+        if self.session.simulation.step_index == 0:
+            # Before the first step a retarget starts a new run: as a reset, built in the
+            # worker when its reference is not built yet. (Mid-run it plans from the
+            # motion in progress, here, as before.)
+            try:
+                with building_held_off():
+                    switched = self.session.retarget(index)
+            except NeedsBuild:
+                self.in_worker(
+                    lambda: self.session.retarget(index),
+                    f"switching to target {index + 1}: building its reference…",
+                    lambda: self._retargeted(index, True),
+                )
+                return
+        else:
+            switched = self.session.retarget(index)
+        self._retargeted(index, switched)
+
+    def _retargeted(self, index: int, switched: bool) -> None:
+        if switched:
             if self.target_box is not None:
                 self.target_box.setCurrentIndex(index)
             # The status text already names the active target: no second "target N".
@@ -222,11 +243,8 @@ class SimulatorWindow(LiveWindow):
         if self.when_compiled(self.reset, "Backspace resets"):
             return
         self.settle()
-        kept = self.session.keep_for_recovery()
+        self._kept_at_reset = self.session.keep_for_recovery()
         super().reset()
-        if kept is not None:
-            self.message = f"reset — the previous recording is kept in {kept}"
-            self.refresh()
 
     def confirm_close(self) -> str:
         """Ask what to do with an unsaved recording: "save", "discard" or "cancel"."""
@@ -337,6 +355,9 @@ class SimulatorWindow(LiveWindow):
         """Clear the plots; the recording restarts with the run."""
         self.plots.clear()
         self.message = "reset" + (" — recording" if self.session.recording else "")
+        kept, self._kept_at_reset = self._kept_at_reset, None
+        if kept is not None:
+            self.message = f"reset — the previous recording is kept in {kept}"
 
     def make_scene(self) -> Scene:
         """The arm, the task overlay, the drag spring and force, the trail and a HUD."""
