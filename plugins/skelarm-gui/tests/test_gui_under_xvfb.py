@@ -11,6 +11,13 @@ the mouse went); Ctrl+P saves a screenshot of the window; Ctrl+Q closes it (exit
 
 Skipped, saying which, when Xvfb, xdotool or ImageMagick's import is not installed
 (``.ci/run`` installs them).
+
+No step waits a fixed time for the program: each one polls the screen until what it
+expects is there (`Screen.until`), for up to `PATIENCE` — a loaded machine (it once
+failed at load 5, the arm not yet moved 0.8 s after Space, its first step still
+running in the worker, and nothing recorded yet when Backspace came) only makes it
+slower. The simulated time the reset must find recorded (≥ 1 s) is read off the live
+plots: a curve drawn past their *task end* line (t = 2 s).
 """
 
 from __future__ import annotations
@@ -32,6 +39,8 @@ from skelarm import StateLog
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 TOOLS = ("Xvfb", "xdotool", "import")
 TIP_RGB = (0xE0, 0x8A, 0x00)  # the tip's fill (skelarm_gui.scene.Palette.tip)
+CURVE_RGB = (0x1F, 0x77, 0xB4)  # a live plot's first curve (skelarm_gui.plots)
+MARKER_RGB = (0x7A, 0x82, 0x91)  # the plots' "task end" line
 PATIENCE = 180.0  # s: liveness only (a program that never shows a window); never a speed bound
 
 pytestmark = pytest.mark.skipif(
@@ -115,8 +124,22 @@ class Screen:
     def key(self, *keys: str) -> None:
         self.run("xdotool", "key", "--delay", "60", *keys)
 
-    def settle(self) -> None:
-        time.sleep(0.8)  # let the window redraw (what is checked is the picture, not speed)
+    def until(self, window: str, what: str, check: Callable[[np.ndarray], bool]) -> np.ndarray:
+        """The window's picture once ``check(picture)`` holds (polled, up to `PATIENCE`)."""
+        found = wait_for(what, lambda: [p for p in [self.shot(window)] if check(p)])
+        return found[0]  # type: ignore[index]
+
+    def still(self, window: str, what: str) -> np.ndarray:
+        """The window's picture once it is a real one (not blank) and two in a row agree
+        (nothing left to redraw)."""
+        previous: list[np.ndarray] = []
+
+        def same_twice(picture: np.ndarray) -> bool:
+            agree = bool(previous) and np.array_equal(previous[-1], picture)
+            previous[:] = [picture]
+            return agree and len(np.unique(picture.reshape(-1, 3), axis=0)) > 100
+
+        return self.until(window, what, same_twice)
 
 
 def tip_pixel(picture: np.ndarray) -> tuple[int, int]:
@@ -126,6 +149,28 @@ def tip_pixel(picture: np.ndarray) -> tuple[int, int]:
     ys, xs = np.nonzero(mask)
     assert len(xs) > 20, "no tip drawn in the window"
     return int(np.median(xs)), int(np.median(ys))
+
+
+def plotted(picture: np.ndarray) -> np.ndarray:
+    """Where the live plots (the window's right third) draw their first curve."""
+    right = picture[:, picture.shape[1] * 2 // 3 :].astype(int)
+    return np.abs(right - CURVE_RGB).sum(axis=2) < 60
+
+
+def plotted_past_the_task_end(picture: np.ndarray) -> bool:
+    """Whether the live plots show the run past its task end (t = 2 s of examples/
+    reach.toml): a curve right of the dashed *task end* line within its height, or
+    that line scrolled out of the plots' last 5 s."""
+    curve = plotted(picture)
+    if curve.sum() < 50:
+        return False  # nothing plotted yet
+    marker = np.all(picture[:, picture.shape[1] * 2 // 3 :] == MARKER_RGB, axis=2)
+    counts = marker.sum(axis=0)
+    if counts.max() < 20:
+        return True
+    column = int(np.argmax(counts))
+    rows = np.flatnonzero(marker[:, column])
+    return bool(curve[rows.min() : rows.max() + 1, column + 3 :].sum() > 10)
 
 
 def test_the_simulator_under_a_real_x_server(display, tmp_path):
@@ -151,17 +196,16 @@ def test_the_simulator_under_a_real_x_server(display, tmp_path):
         window = str(wait_for("the simulator window", lambda: screen.window("skelarm —")))
         assert screen.geometry(window)[2:] == (1180, 680)  # its default size
         screen.run("xdotool", "windowfocus", "--sync", window)
-        screen.settle()
-        paused = screen.shot(window)
-        assert len(np.unique(paused.reshape(-1, 3), axis=0)) > 100  # a real picture
+        paused = screen.still(window, "a real picture of the paused run")
+        assert plotted(paused).sum() < 50  # nothing plotted before the first step
 
         screen.key("F1")
-        screen.settle()
-        helped = screen.shot(window)
-        assert np.mean(np.any(helped != paused, axis=2)) > 0.02  # the help panel is up
+        # The help panel is up: a good part of the window changed.
+        screen.until(
+            window, "the help panel", lambda p: np.mean(np.any(p != paused, axis=2)) > 0.02
+        )
         screen.key("question")  # Shift+/ on a US keyboard: toggles the help off
-        screen.settle()
-        assert np.array_equal(screen.shot(window), paused)
+        screen.until(window, "the help panel gone", lambda p: np.array_equal(p, paused))
 
         # Grab the tip while paused (it stays where the picture shows it), pull it 120 px
         # left and 80 px down, run with the spring pulling, let go, pause.
@@ -172,16 +216,17 @@ def test_the_simulator_under_a_real_x_server(display, tmp_path):
             screen.run(
                 "xdotool", "mousemove", "--sync", str(x0 + tx - 6 * step), str(y0 + ty + 4 * step)
             )
-        screen.settle()
-        pulling = screen.shot(window)
-        assert not np.array_equal(pulling, paused)  # the spring and its force are drawn
-        screen.key("space")  # run: the spring pulls the arm
-        screen.settle()
-        running = screen.shot(window)
-        assert not np.array_equal(tip_pixel(running), (tx, ty))  # the tip moved
-        time.sleep(1.0)
+        # The spring and its force are drawn.
+        screen.until(window, "the drag spring", lambda p: not np.array_equal(p, paused))
+        screen.key("space")  # run: the spring pulls the arm (from its first step on)
+        screen.until(
+            window,
+            "the run under way with the tip pulled",
+            lambda p: plotted(p).sum() >= 50 and tip_pixel(p) != (tx, ty),
+        )
         screen.run("xdotool", "mouseup", "1")
-        time.sleep(1.0)  # ≥ 1 s of simulated time (at --speed 4): a reset keeps it
+        # ≥ 1 s of simulated time recorded, so that a reset keeps it.
+        screen.until(window, "the run past its task end (t > 2 s)", plotted_past_the_task_end)
         screen.key("space")  # pause
         screen.key("ctrl+p")
         wait_for("the Ctrl+P screenshot", lambda: list(tmp_path.glob("skelarm-*.png")))
@@ -204,10 +249,9 @@ def test_the_simulator_under_a_real_x_server(display, tmp_path):
 
         # The smallest size the issue asks for: every control still there, a real picture.
         screen.run("xdotool", "windowsize", "--sync", window, "640", "420")
-        screen.settle()
         assert screen.geometry(window)[2:] == (640, 420)
-        small = screen.shot(window)
-        assert len(np.unique(small.reshape(-1, 3), axis=0)) > 100
+        small = screen.still(window, "a real picture at 640×420")
+        assert small.shape[:2] == (420, 640)
 
         screen.key("ctrl+q")
         assert app.wait(PATIENCE) == 0
