@@ -142,6 +142,30 @@ def test_backspace_and_record_off_keep_an_unsaved_recording_for_recovery(
     assert len(list((tmp_path / "skelarm-gui" / "recovered").glob("*.sklog.npz"))) == 2
 
 
+def test_a_notice_gives_the_status_back_once_the_run_has_gone_on(
+    qtbot, open_simulator, reach_file, tmp_path, monkeypatch
+):
+    # Seen under Xvfb: "t = 2.248 s · tip (…) m · … · reset — the previous recording is
+    # kept in /…/recording-….sklog.npz" for the rest of the session, the error and
+    # ● REC elided away by a notice about a reset long past.
+    from skelarm_gui.live import NOTICE_SECONDS
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    window = open_simulator(reach_file)
+    window.resize(900, 600)
+    window.advance(600)
+    qtbot.keyClick(window.view, Qt.Key.Key_Backspace)
+    assert "kept in" in window.status_label.shown()
+    assert "error" not in window.status_label.shown()  # the long notice took its room
+    steps = round(NOTICE_SECONDS / window.session.simulation.dt)
+    window.advance(steps - 1)
+    assert "kept in" in window.status_label.shown()  # still there a moment later
+    window.advance(1)
+    shown = window.status_label.shown()
+    assert "kept in" not in shown and window.message == ""
+    assert "error" in shown and shown.endswith("● REC")
+
+
 def test_the_task_end_is_marked_and_a_looped_periodic_task_reruns_bit_for_bit(
     qtbot, open_simulator, tmp_path
 ):

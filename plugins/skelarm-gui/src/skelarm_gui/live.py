@@ -67,6 +67,10 @@ falls behind real time (the RTF label says by how much) while the window keeps
 redrawing and taking input at every tick. Once a single step costs more than this,
 the steps run in a worker thread (`skelarm_gui.stepping`) and the ticks only redraw
 and handle input until the batch is done."""
+NOTICE_SECONDS = 10.0
+"""Simulated seconds a status-bar notice (saved where, reset, recording…) stays while
+the run goes on: the notice takes the room of the status parts (the error, ● REC), so
+one left there for good hid them for the rest of the session."""
 JOB_NOTICE_AFTER = 0.15
 """Wall seconds a rebuild in the worker thread (a reset that builds the task's
 reference) runs before the HUD and the status bar say what the window waits for."""
@@ -260,7 +264,8 @@ class LiveWindow(ViewerWindow):
         bar.addWidget(self.status_label, 1)
         bar.addPermanentWidget(self.rtf_label)
         self.setStatusBar(bar)
-        self.message = ""  # the last notice (errors, recording state), shown in the status bar
+        self._message = ""
+        self._notice_age = 0.0  # simulated seconds run since the notice was set
 
         self.key(Qt.Key.Key_Space, self.toggle_pause)
         self.key(Qt.Key.Key_Right, self.step_once)
@@ -271,6 +276,23 @@ class LiveWindow(ViewerWindow):
             self.timer.start()
 
     # -- help and notices ------------------------------------------------------------
+    @property
+    def message(self) -> str:
+        """The last notice (errors, recording state), shown in the status bar after the
+        status; it goes once the run has gone on `NOTICE_SECONDS` past it."""
+        return self._message
+
+    @message.setter
+    def message(self, text: str) -> None:
+        self._message = text
+        self._notice_age = 0.0
+
+    def _age_notice(self, steps: int) -> None:
+        if steps > 0 and self._message:
+            self._notice_age += steps * self.session.simulation.dt
+            if self._notice_age >= NOTICE_SECONDS:
+                self._message = ""
+
     def window_help(self) -> list[str]:
         """The live windows' keys and mouse actions (subclasses add theirs)."""
         return [
@@ -541,6 +563,7 @@ class LiveWindow(ViewerWindow):
         done = 0
         try:
             done, spent = run()
+            self._age_notice(done)
             if done > 0 and cost:
                 self.step_cost = spent / done
         except SimulationError as exc:
