@@ -63,6 +63,33 @@ def test_a_press_away_from_the_arm_grabs_nothing_and_pushes_nothing(
     assert window.view.hasFocus()  # the click still gave the keys to the view
 
 
+@pytest.mark.parametrize("edge", ["top", "left", "right", "bottom"])
+def test_a_pull_to_the_edge_of_the_view_keeps_the_force_label_inside_it(
+    qtbot, open_simulator, reach_file, edge
+):
+    # Seen under Xvfb in the sandbox: a link pulled up to the top of the view printed
+    # "157.5 N" half under the toolbar (beyond the arrow head, off the view).
+    from PySide6.QtCore import QRectF
+
+    window = open_simulator(reach_file)
+    view = window.view
+    tip = _pixel(window, window.session.skeleton.tip)
+    qtbot.mousePress(view, Qt.MouseButton.LeftButton, pos=tip)
+    assert window.session.grip is not None
+    w, h = view.width(), view.height()
+    to = {
+        "top": QPoint(tip.x(), 2),
+        "left": QPoint(2, tip.y()),
+        "right": QPoint(w - 3, tip.y()),
+        "bottom": QPoint(tip.x(), h - 3),
+    }[edge]
+    qtbot.mouseMove(view, pos=to)
+    view.repaint()
+    box = view.painted_labels["force"]
+    assert QRectF(view.rect()).contains(box), (box, view.rect())
+    qtbot.mouseRelease(view, Qt.MouseButton.LeftButton, pos=to)
+
+
 def test_grabbing_the_first_link_pushes_there_and_the_recording_reruns_bit_for_bit(
     qtbot, open_simulator, reach_file, registry, tmp_path
 ):

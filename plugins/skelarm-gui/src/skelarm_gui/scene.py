@@ -602,7 +602,7 @@ def _paint_force(
     text = f"{magnitude:.1f} N"
     metrics = QFontMetricsF(font)
     box = force_label_box(
-        tip, end, metrics.horizontalAdvance(text) + 2, metrics.height(), avoid=avoid
+        tip, end, metrics.horizontalAdvance(text) + 2, metrics.height(), avoid=avoid, bounds=rect
     )
     painter.drawText(box, int(Qt.AlignmentFlag.AlignCenter), text)
     return box
@@ -624,22 +624,34 @@ def force_label_box(
     height: float,
     *,
     avoid: ArrayLike | None = None,
+    bounds: QRectF | None = None,
 ) -> QRectF:
     """Where a force arrow from ``tip`` to ``end`` (pixels) puts its ``width`` ×
     ``height`` label: beyond the arrow head, on the side the arrow points, never over
     the arrow nor within `FORCE_LABEL_CLEARANCE` of the grabbed point (a short arrow to
     the left once printed its label over the tip). With ``avoid`` (pixels (K, 2) along
     the trail, the recorded path, the arm), the first place around the head
-    (`LABEL_TURNS`) whose box holds none of them; the straight-ahead one when none is."""
+    (`LABEL_TURNS`) whose box holds none of them; the straight-ahead one when none is.
+    With ``bounds`` (the view), only places wholly inside it (an arrow pulled to the
+    view's edge printed its label half off it): the first clear one, else the first
+    inside, else the straight-ahead one moved inside."""
     tip_, end_ = np.asarray(tip, dtype=np.float64), np.asarray(end, dtype=np.float64)
     vec = end_ - tip_
     length = float(np.hypot(*vec))
     direction = vec / length if length > 0 else np.array([1.0, 0.0])
     ahead = _label_box_towards(end_, direction, length, width, height)
     points = None if avoid is None else np.asarray(avoid, dtype=np.float64).reshape(-1, 2)
-    if points is None or not _holds_any(ahead, points):
+
+    def inside(box: QRectF) -> bool:
+        return bounds is None or bounds.contains(box)
+
+    def clear(box: QRectF) -> bool:
+        return points is None or not _holds_any(box, points)
+
+    if inside(ahead) and clear(ahead):
         return ahead
     shaft = tip_ + vec * np.linspace(0.0, 1.0, max(2, int(length / 3) + 2))[:, None]
+    places = [ahead]
     for turn in LABEL_TURNS[1:]:
         a = math.radians(turn)
         c, s = math.cos(a), math.sin(a)
@@ -651,10 +663,24 @@ def force_label_box(
             FORCE_LABEL_CLEARANCE,
             FORCE_LABEL_CLEARANCE,
         )
-        if near.contains(QPointF(*tip_)) or _holds_any(box, shaft) or _holds_any(box, points):
+        if near.contains(QPointF(*tip_)) or _holds_any(box, shaft):
             continue
-        return box
-    return ahead
+        if inside(box) and clear(box):
+            return box
+        places.append(box)
+    if bounds is None:
+        return ahead
+    for box in places:
+        if inside(box):
+            return box
+    return _moved_inside(ahead, bounds)
+
+
+def _moved_inside(box: QRectF, bounds: QRectF) -> QRectF:
+    """``box`` shifted (not resized) to lie inside ``bounds`` as far as it fits."""
+    dx = max(bounds.left() - box.left(), 0.0) + min(bounds.right() - box.right(), 0.0)
+    dy = max(bounds.top() - box.top(), 0.0) + min(bounds.bottom() - box.bottom(), 0.0)
+    return box.translated(dx, dy)
 
 
 def _label_box_towards(
