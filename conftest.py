@@ -6,8 +6,9 @@ loaded from installed entry points implicitly) and the ``skelarm_registry`` /
 
 A session that runs both the kernel's tests and the MPC plugin's starts
 ``tests/warmup.py`` in the background when numba's disk cache lacks the MPC law (a
-fresh clone; after an edit its index is still there, and it does not start): it compiles the longest compiles of the suite on the
-second core while the kernel's tests run, so the MPC tests load them instead.
+fresh clone; after a kernel edit its index is still there, so it does not start): it
+does the suite's longest compiles on the second core while the kernel's tests run, so
+the MPC tests load them instead.
 
 Hypothesis runs without its wall-clock checks (no deadline, no "generation is slow"
 health check): tests carry no wall-clock bounds, and on a busy shared machine those
