@@ -243,3 +243,29 @@ def test_a_fingerprint_tells_apart_what_compares_equal_across_types() -> None:
     assert len({fingerprint(a) for a in arrays}) == len(arrays)
     assert fingerprint(np.array([0.5, 1.0])) == fingerprint(np.array([0.5, 1.0]).copy())
     assert fingerprint(np.array([0.5, 1.0])) != fingerprint(np.array([0.5, 1.0]).reshape(2, 1))
+
+
+def test_a_builder_that_is_a_callable_object_keeps_its_attributes_to_itself(
+    skelarm_registry: Any,
+) -> None:
+    # A plugin's builder may be an object with a __call__ and attributes of its own,
+    # named like the study wrapper's: they must not replace the wrapper's.
+    registry: Registry = skelarm_registry("tasks_reaching")
+    plain = registry.reference_builder("reaching")
+    assert plain is not None
+
+    class Builder:
+        def __init__(self) -> None:
+            self.builder = "the plugin's own builder setting"
+            self.key = "the plugin's own key"
+            self.calls = 0
+
+        def __call__(self, task: Any, skeleton: Any, dt: float) -> Any:
+            self.calls += 1
+            return plain(task, skeleton, dt)
+
+    builder = Builder()
+    wrapper = _Memoized(builder)
+    assert wrapper.builder is builder and callable(wrapper.key)
+    assert builder.builder == "the plugin's own builder setting"
+    assert wrapper.__wrapped__ is builder  # still names what it wraps

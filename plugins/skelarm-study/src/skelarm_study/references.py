@@ -156,8 +156,10 @@ class _Memoized:
     docstring); ``prebuilt`` holds references built ahead by `prebuild_references`."""
 
     def __init__(self, builder: Builder) -> None:
+        # Its name, doc and __wrapped__, not its __dict__: a builder that is an object
+        # with attributes of its own (``builder``, ``key``…) would shadow the wrapper's.
+        functools.update_wrapper(self, builder, updated=())
         self.builder = builder
-        functools.update_wrapper(self, builder)
         self.cache: OrderedDict[Hashable, JointReference] = OrderedDict()
         self.prebuilt: dict[Hashable, JointReference | _Ahead] = {}
         self.calls = 0
