@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -300,6 +301,25 @@ def test_info_describes_the_log(skelarm_cli: Cli, saved_log: Path) -> None:
     assert "tau    N·m" in out and "(101, 2)" in out
     assert "goal_metrics.final_error_deg" in out
     assert "plugin skelarm_testplugin" in out
+
+
+def test_info_prints_the_runs_times_as_numbers_with_their_units(
+    skelarm_cli: Cli, saved_log: Path
+) -> None:
+    from skelarm.recording import StateLog
+
+    log = StateLog.load(saved_log)
+    # A duration summed step by step (a GUI recording's) is not a round float.
+    log.extra["run"]["duration"] = 35.160000000000004
+    log.save(saved_log, force=True)
+    result = skelarm_cli("info", saved_log)
+    assert result.exit_code == 0, result.stderr
+    assert re.search(r"^  duration +35\.16 s$", result.stdout, re.MULTILINE), result.stdout
+    assert "35.160000000000004" not in result.stdout
+    dt = log.extra["run"]["dt"]
+    assert f"{dt:g} s" in result.stdout
+    listed = skelarm_cli("info", saved_log, "--json")
+    assert '"duration": 35.160000000000004' in listed.stdout  # --json stays exact
 
 
 def test_info_json_lists_channels_with_units_and_shapes(skelarm_cli: Cli, saved_log: Path) -> None:

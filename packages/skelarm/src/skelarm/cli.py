@@ -661,6 +661,17 @@ def _table_text(table: Any) -> str:
     return f"{kind}" + (f" ({rest})" if rest else "")
 
 
+_RUN_UNITS = {"dt": "s", "duration": "s"}
+
+
+def _run_value(key: str, value: Any) -> str:
+    """One row of ``skelarm info``'s run section: a number as `skelarm run` prints it
+    (a run's duration summed over steps is 35.160000000000004), with its unit."""
+    if isinstance(value, float) and key in _RUN_UNITS:
+        return f"{_fmt_value(value)} {_RUN_UNITS[key]}"
+    return _short(value)
+
+
 def _short(value: Any, limit: int = 40) -> str:
     text = json.dumps(value, default=_json_default)
     return text if len(text) <= limit else text[: limit - 1] + "…"
@@ -696,7 +707,7 @@ def _cmd_info(args: argparse.Namespace, registry: Registry) -> int:
     if run:
         keys = ("dt", "duration", "steps", "enforce_limits", "grav_vec", "friction", "started_at")
         print("run")
-        _rows([(key, _short(run[key])) for key in keys if key in run], indent="  ")
+        _rows([(key, _run_value(key, run[key])) for key in keys if key in run], indent="  ")
     print("channels")
     _rows(
         [
