@@ -5,9 +5,10 @@ A reference builder is a pure function of the task, the arm at its initial state
 and dt (``builder(task, skeleton, dt)``), and the reference it returns is frozen
 (read-only arrays): so the session's registry (`memo_registry`) wraps every builder
 in a `MemoBuilder` that keeps the last few references by an exact key of those
-inputs (`reference_key`), and a reset or a loop that asks again gets the same object
-a rebuild would have made again, bit for bit, without the ~0.1–0.8 s of the
-rebuild (the path IK and the joint rates of every sample).
+inputs (`skelarm.referencekey.reference_key`, the key a study's runs share theirs
+by), and a reset or a loop that asks again gets the same object a rebuild would have
+made again, bit for bit, without the ~0.1–0.8 s of the rebuild (the path IK and the
+joint rates of every sample).
 
 When it must be built (another target, an edited file), the window builds it in its
 worker thread, not on the GUI thread: it asks first with building held off
@@ -20,27 +21,22 @@ the window then runs the same call in the worker.
 from __future__ import annotations
 
 import copy
-import functools
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Iterator, Mapping
+from collections.abc import Callable, Hashable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-import attrs
-import numpy as np
-
 from skelarm import Registry, Skeleton, Task
 from skelarm.control import JointReference
+from skelarm.referencekey import reference_key
 
 __all__ = [
     "KEPT",
     "MemoBuilder",
     "NeedsBuild",
     "building_held_off",
-    "fingerprint",
     "memo_registry",
-    "reference_key",
 ]
 
 KEPT = 8
@@ -67,48 +63,6 @@ def building_held_off() -> Iterator[None]:
         yield
     finally:
         _held.on = before
-
-
-def fingerprint(value: Any) -> Hashable:
-    """A hashable, exact key of plain data, arrays and attrs objects (1 and 1.0 and
-    True differ; an array by its dtype, shape and bytes)."""
-    kind = type(value)
-    if value is None or kind in (bool, int, float, str):
-        return (kind, value)
-    if isinstance(value, np.ndarray):
-        return ("ndarray", value.dtype.str, value.shape, value.tobytes())
-    if isinstance(value, np.generic):
-        return ("scalar", value.dtype.str, value.tobytes())
-    if isinstance(value, Mapping):
-        return ("map", *sorted((repr(k), fingerprint(v)) for k, v in value.items()))
-    if isinstance(value, list | tuple):
-        return (kind.__name__, *(fingerprint(v) for v in value))
-    if attrs.has(kind):
-        return (kind.__qualname__, *(fingerprint(getattr(value, f.name)) for f in _fields(kind)))
-    if callable(value):
-        return ("callable", id(value))
-    return ("repr", kind.__qualname__, repr(value))
-
-
-@functools.cache
-def _fields(kind: type) -> tuple[Any, ...]:
-    return tuple(attrs.fields(kind))
-
-
-def reference_key(task: Task, skeleton: Skeleton, dt: float) -> Hashable:
-    """What a reference depends on, exactly: every field of the task but its builder
-    (type, target, duration, schedule, params…), the arm (its model's every field)
-    and its state (q, q̇), and dt."""
-    kind: Any = type(task)
-    fields = [f for f in _fields(kind) if f.name != "reference_builder"]
-    return (
-        type(task).__qualname__,
-        *(fingerprint(getattr(task, f.name)) for f in fields),
-        fingerprint(skeleton.model),
-        fingerprint(skeleton.q),
-        fingerprint(skeleton.dq),
-        fingerprint(float(dt)),
-    )
 
 
 class MemoBuilder:

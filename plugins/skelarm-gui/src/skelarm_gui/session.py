@@ -67,10 +67,11 @@ from skelarm import (
 )
 from skelarm.interactive import ShiftedClock, point_force_torque, restart, retarget
 from skelarm.recording import ChannelInfo
+from skelarm.referencekey import fingerprint
 from skelarm.scenario import resolve_run, run_metadata
 from skelarm.simulate import ControllerError
 from skelarm.task import with_active_target
-from skelarm_gui.references import KEPT, MemoBuilder, NeedsBuild, fingerprint, memo_registry
+from skelarm_gui.references import KEPT, MemoBuilder, NeedsBuild, memo_registry
 
 __all__ = [
     "ABSURD_JOINT_SPEED",
