@@ -7,6 +7,7 @@ and the mouse and keys must still work."""
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -50,22 +51,31 @@ class SlowSpring(Controller):
         return skeleton.jacobian().T @ force
 
 
+def _scenario_of(registry_with, scenario_file, kind: str, make: Callable[[Any], Any]) -> Any:
+    """A reach toward (0.3, 0.6) whose controller type ``kind`` is ``make(target)``."""
+
+    def build(params: dict[str, Any], skeleton: Skeleton, task: Any) -> Controller:
+        return make(task.require_target())
+
+    reg = registry_with(ControllerSpec(kind, build))
+    path = scenario_file(
+        f"{kind}.toml",
+        {"type": "gui_reach", "target": {"pos": [0.3, 0.6], "tolerance": 0.02}},
+        {"type": kind},
+    )
+    return load_scenario(path, registry=reg)
+
+
 @pytest.fixture
 def slow(registry_with, scenario_file):
     clock, gate = FakeClock(), threading.Event()
     made: list[SlowSpring] = []
 
-    def build(params: dict[str, Any], skeleton: Skeleton, task: Any) -> Controller:
-        made.append(SlowSpring(task.require_target(), clock, gate))
+    def make(target: Any) -> SlowSpring:
+        made.append(SlowSpring(target, clock, gate))
         return made[-1]
 
-    reg = registry_with(ControllerSpec("gui_slow", build))
-    path = scenario_file(
-        "slow.toml",
-        {"type": "gui_reach", "target": {"pos": [0.3, 0.6], "tolerance": 0.02}},
-        {"type": "gui_slow"},
-    )
-    return load_scenario(path, registry=reg), clock, gate, made
+    return _scenario_of(registry_with, scenario_file, "gui_slow", make), clock, gate, made
 
 
 def test_a_step_slower_than_the_budget_runs_in_a_worker_and_every_tick_redraws(qtbot, slow):
@@ -201,17 +211,12 @@ def test_the_first_step_compiles_in_a_worker_and_the_window_says_so(
     clock, gate = FakeClock(), threading.Event()
     made: list[CompilingSpring] = []
 
-    def build(params: dict[str, Any], skeleton: Skeleton, task: Any) -> Controller:
-        made.append(CompilingSpring(task.require_target(), gate))
+    def make(target: Any) -> CompilingSpring:
+        made.append(CompilingSpring(target, gate))
         return made[-1]
 
-    reg = registry_with(ControllerSpec("gui_compiling", build))
-    path = scenario_file(
-        "compiling.toml",
-        {"type": "gui_reach", "target": {"pos": [0.3, 0.6], "tolerance": 0.02}},
-        {"type": "gui_compiling"},
-    )
-    window = SimulatorWindow(load_scenario(path, registry=reg), autostart=False, clock=clock)
+    scenario = _scenario_of(registry_with, scenario_file, "gui_compiling", make)
+    window = SimulatorWindow(scenario, autostart=False, clock=clock)
     qtbot.addWidget(window)
     with qtbot.waitExposed(window):
         window.show()
