@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import copy
 import threading
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+import tomli_w
 from PySide6.QtCore import Qt
 
 import skelarm
@@ -115,7 +117,7 @@ def test_a_reset_that_must_build_builds_in_the_worker_and_keeps_the_keys(
     window = _open(qtbot, load_scenario(multi_pd_file, registry=reg), clock=clock, record=False)
     window.set_running(False)
     window.advance(50)
-    window.retarget(1)  # mid-run: planned from the motion in progress (here, as before)
+    window.retarget(1)  # mid-run: planned from the motion in progress (in the worker)
     window.advance(50)
     on_gui = builds.on_gui_thread
     builds.gate.clear()  # from here a build takes as long as the test wants
@@ -195,3 +197,96 @@ def test_a_loop_whose_reference_is_gone_builds_it_in_the_worker_and_reruns_bit_f
     restarts = [r for r in log.extra["run"]["interactive"]["retargets"] if r.get("restart")]
     assert [r["step"] for r in restarts] == [steps]
     assert compare_logs(log, rerun_log(log, registry=Registry.from_entry_points())) == []
+
+
+def test_a_switch_mid_run_builds_the_new_plan_in_the_worker_and_reruns_bit_for_bit(
+    qtbot, counted, multi_pd_file
+):
+    reg, builds = counted
+    clock = FakeClock()
+    window = _open(qtbot, load_scenario(multi_pd_file, registry=reg), clock=clock)
+    window.set_running(False)
+    window.advance(99)  # 100 steps with the first: the arm is moving
+    on_gui = builds.on_gui_thread
+    builds.gate.clear()
+    # The joint tracker is rebuilt from the motion in progress: a new reference, so it is
+    # planned in the worker and the window goes on drawing and taking keys meanwhile.
+    qtbot.keyClick(window.view, Qt.Key.Key_2)
+    assert window.rebuilding
+    assert builds.inside.wait(60)
+    assert builds.threads[-1] is not threading.main_thread()
+    clock.now += JOB_NOTICE_AFTER
+    window._tick()
+    notice = "switching to target 2: building its reference…"
+    assert window.view.scene().hud[-1] == notice
+    assert notice in window.status_label.text()
+    assert window.session.simulation.step_index == 100  # held at the key press
+    qtbot.keyClick(window.view, Qt.Key.Key_Space)  # not the run's state: at once
+    assert window.running
+    window.set_running(False)
+    builds.gate.set()
+    window.settle()
+    session = window.session
+    assert session.active_index == 1 and window.target_box.currentIndex() == 1
+    assert session.retargets == [{"step": 100, "time": pytest.approx(0.2), "target": 1}]
+    assert builds.on_gui_thread == on_gui  # nothing built on the GUI thread
+    window.advance(200)
+    log = session.recorded_log()
+    assert compare_logs(log, rerun_log(log, registry=reg)) == []
+
+
+@pytest.mark.parametrize("how", ["the window's own", "skelarm-gui's"])
+def test_f5_after_an_edit_builds_in_the_worker_and_an_unchanged_file_reuses_it(
+    qtbot, counted, multi_pd_file, how
+):
+    from skelarm_gui.app import scenario_reloader
+
+    reg, builds = counted
+    clock = FakeClock()
+    reloader = scenario_reloader(multi_pd_file, reg) if how == "skelarm-gui's" else None
+    window = _open(
+        qtbot,
+        load_scenario(multi_pd_file, registry=reg),
+        clock=clock,
+        record=False,
+        reloader=reloader,
+    )
+    window.set_running(False)
+    window.advance(50)
+    before = window.session
+    # F5 without an edit: the same task, its reference kept, so done at once.
+    built = len(builds.threads)
+    qtbot.keyClick(window.view, Qt.Key.Key_F5)
+    assert window.background is None and window.session is not before
+    assert window.message == "reloaded" and len(builds.threads) == built
+    window.start_first_step()
+    window.settle()
+    window.advance(50)
+    # The user edits the file (target A moves): its reference is new, built in the worker.
+    config = tomllib.loads(multi_pd_file.read_text(encoding="utf-8"))
+    config["task"]["targets"][0]["pos"] = [0.45, 0.35]
+    multi_pd_file.write_text(tomli_w.dumps(config), encoding="utf-8")
+    running = window.session
+    on_gui = builds.on_gui_thread
+    builds.gate.clear()
+    qtbot.keyClick(window.view, Qt.Key.Key_F5)
+    assert window.rebuilding
+    assert builds.inside.wait(60)
+    assert builds.threads[-1] is not threading.main_thread()
+    clock.now += JOB_NOTICE_AFTER
+    window._tick()
+    notice = "reloading: building the task's reference…"
+    assert window.view.scene().hud[-1] == notice
+    assert notice in window.status_label.text()
+    assert window.session is running and running.simulation.step_index == 51  # held
+    builds.gate.set()
+    window.settle()
+    assert window.session is not running and window.message == "reloaded"
+    assert window.session.targets[0].pos.tolist() == [0.45, 0.35]
+    assert builds.on_gui_thread == on_gui
+    # Its first step needs no other build: the reference is kept for its resets.
+    built = len(builds.threads)
+    window.start_first_step()
+    window.settle()
+    qtbot.keyClick(window.view, Qt.Key.Key_Backspace)
+    assert window.background is None and len(builds.threads) == built

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import copy
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from skelarm import Registry, Scenario, load_scenario, scenario_from_config
 from skelarm.scenario import apply_overrides
 
-__all__ = ["launch", "open_window", "prepare_scenario"]
+__all__ = ["launch", "open_window", "prepare_scenario", "scenario_reloader"]
 
 
 def prepare_scenario(
@@ -61,6 +61,24 @@ def prepare_scenario(
     return scenario_from_config(
         config, source=source, registry=reg, controlled=False, sources=sources
     )
+
+
+def scenario_reloader(
+    path: str | Path, registry: Registry, **overrides: Any
+) -> Callable[[], Scenario]:
+    """F5's loader of the scenario at ``path`` with the `prepare_scenario` ``overrides``:
+    through ``registry``'s reference-keeping copy (`skelarm_gui.references.memo_registry`,
+    the one the window's session uses), so an unchanged task's reference is the one the
+    window has, and a new one is built where the window asks (its worker thread)."""
+    from skelarm_gui.references import memo_registry
+
+    kept = memo_registry(registry)
+    given = {key: value for key, value in overrides.items() if key != "registry"}
+
+    def reload() -> Scenario:
+        return prepare_scenario(path, registry=kept, **given)
+
+    return reload
 
 
 def open_window(
@@ -139,10 +157,7 @@ def launch(
         return 2
     app = ensure_application()
     if reload is None and not isinstance(scenario_or_path, Scenario):
-        path = scenario_or_path
-
-        def reload() -> Scenario:
-            return prepare_scenario(path, **overrides)
+        reload = scenario_reloader(scenario_or_path, scenario.registry, **overrides)
 
     window = open_window(
         scenario,

@@ -9,10 +9,10 @@ happening in the status bar and the HUD, and holds the arm until the step is don
 what would change the run meanwhile (reset, retarget, reload, Record) is done as soon
 as it is, closing the window is not held up.
 
-A reset (and a new start toward another target, and a loop of a periodic task) is
-done on the GUI thread when what it needs is built already (`skelarm_gui.references`
-keeps the task's reference), and in the worker thread, as that first step, when it
-must build a reference: the window holds the arm meanwhile, says *resetting: building
+A reset (and a target switch, a reload, and a loop of a periodic task) is done on the
+GUI thread when what it needs is built already (`skelarm_gui.references` keeps the
+task's reference), and in the worker thread, as that first step, when it must build a
+reference: the window holds the arm meanwhile, says *resetting: building
 the task's reference…* when it takes long, and keeps the keys pressed meanwhile for
 when it is done.
 

@@ -154,27 +154,65 @@ class SimulatorWindow(LiveWindow):
     def reload(self) -> bool:
         """Read the scenario again (after editing its file) and restart with it; a bad
         file leaves the current run as it is and says why. Returns whether it reloaded
-        (False, and done later, while the first step compiles)."""
+        now (False, and done later, while the first step compiles or while a new
+        reference is built in the worker thread).
+
+        The file is read on this thread with building held off: an unchanged task's
+        reference is the one kept, and a task that needs a new one (an edited file) is
+        loaded again in the worker (`in_worker`), the run held meanwhile."""
         if self.when_compiled(self.reload, "F5 reloads"):
             return False
         self.settle()
+        if self.reloader is None and not self.session.source:
+            self.message = "nothing to reload: this scenario has no file"
+            self.refresh()
+            return False
         try:
-            if self.reloader is not None:
-                scenario = self.reloader()
-            elif self.session.source:
-                scenario = load_scenario(self.session.source, registry=self.session.registry)
-            else:
-                self.message = "nothing to reload: this scenario has no file"
-                self.refresh()
-                return False
-            kept = self.session.keep_for_recovery()
-            fresh = ScenarioSession(
-                scenario,
-                record=self.session.record_requested,
-                stiffness=self.session.spring.stiffness,
+            with building_held_off():
+                fresh = self._load_again()
+        except NeedsBuild:
+            loaded: list[ScenarioSession | Exception] = []
+
+            def work() -> None:
+                try:
+                    loaded.append(self._load_again())
+                except (ConfigError, OSError) as exc:  # said in the status bar, run kept
+                    loaded.append(exc)
+
+            self.in_worker(
+                work,
+                "reloading: building the task's reference…",
+                lambda: self._reloaded(loaded[0]),
             )
+            return False
         except (ConfigError, OSError) as exc:
-            self.message = f"reload failed: {exc}"
+            return self._reloaded(exc)
+        return self._reloaded(fresh)
+
+    def _load_again(self) -> ScenarioSession:
+        """A session of the scenario as its files are now (raises `ConfigError`)."""
+        if self.reloader is not None:
+            scenario = self.reloader()
+        else:
+            assert self.session.source is not None
+            scenario = load_scenario(self.session.source, registry=self.session.registry)
+        return ScenarioSession(
+            scenario,
+            record=self.session.record_requested,
+            stiffness=self.session.spring.stiffness,
+        )
+
+    def _reloaded(self, fresh: ScenarioSession | Exception) -> bool:
+        """Run ``fresh`` from now on (the unsaved recording kept for recovery first), or
+        say why the reload failed and keep the run."""
+        if isinstance(fresh, Exception):
+            self.message = f"reload failed: {fresh}"
+            self.refresh()
+            return False
+        try:
+            kept = self.session.keep_for_recovery()
+        except OSError as exc:
+            self.message = f"reload failed: the recording could not be kept: {exc}"
             self.refresh()
             return False
         fresh.loop = self.session.loop
@@ -182,6 +220,7 @@ class SimulatorWindow(LiveWindow):
         self.first_step_pending = True  # another controller, maybe: its first step compiles
         self.pacer = Pacer(fresh.simulation.dt, speed=self.pacer.speed)
         self.plots.clear()
+        scenario = fresh.scenario
         self.fit_view(ViewBox.fit(scenario.skeleton.model, fresh.overlay))
         self.message = "reloaded" + (f" (previous recording kept in {kept})" if kept else "")
         self.refresh()
@@ -194,22 +233,19 @@ class SimulatorWindow(LiveWindow):
         if self.when_compiled(lambda: self.retarget(index), f"key {index + 1} switches"):
             return
         self.settle()
-        if self.session.simulation.step_index == 0:
-            # Before the first step a retarget starts a new run: as a reset, built in the
-            # worker when its reference is not built yet. (Mid-run it plans from the
-            # motion in progress, here, as before.)
-            try:
-                with building_held_off():
-                    switched = self.session.retarget(index)
-            except NeedsBuild:
-                self.in_worker(
-                    lambda: self.session.retarget(index),
-                    f"switching to target {index + 1}: building its reference…",
-                    lambda: self._retargeted(index, True),
-                )
-                return
-        else:
-            switched = self.session.retarget(index)
+        # Before the first step a retarget starts a new run (as a reset); mid-run it plans
+        # from the motion in progress. Either way a reference not built yet is built in
+        # the worker, the arm held meanwhile (it stays at the step of the key press).
+        try:
+            with building_held_off():
+                switched = self.session.retarget(index)
+        except NeedsBuild:
+            self.in_worker(
+                lambda: self.session.retarget(index),
+                f"switching to target {index + 1}: building its reference…",
+                lambda: self._retargeted(index, True),
+            )
+            return
         self._retargeted(index, switched)
 
     def _retargeted(self, index: int, switched: bool) -> None:
