@@ -263,16 +263,21 @@ class Pacer:
 
 @attrs.frozen(eq=False)
 class Status:
-    """What the status bar shows.
+    """What the status bar shows: the last frame the run computed (the one a recording
+    ends with, and that a run's ``final_tip_error`` metric is measured at).
 
     Attributes:
-        time: simulation time (s).
-        tip: tip position (m).
+        time: the frame's simulation time (s).
+        tip: the frame's tip position (m).
         target_label: the active target's name ("2" for the second of a list) or None.
         goal: the point the error is measured to — the target, or the tip of the
-            tracked reference q_ref — or None.
+            tracked reference q_ref at the frame — or None.
         error: distance tip → goal (m), or None.
         reached: within the target's tolerance (None when the target has none).
+        to: what ``goal`` is: "" for a target, "the reference" for a tracker's q_ref,
+            "the held reference" for it after the task's end (a tracker holds its
+            last sample, while the task's own path, which the tracking metrics measure
+            to, goes on).
     """
 
     time: float
@@ -281,6 +286,17 @@ class Status:
     goal: FloatArray | None = None
     error: float | None = None
     reached: bool | None = None
+    to: str = ""
+
+    def error_text(self, width: int = 0) -> str | None:
+        """``error 3.1 mm`` (`width`: the number's), plus what it is measured to and ✓
+        when reached; None without a goal."""
+        if self.error is None:
+            return None
+        text = f"error {self.error * 1000:{width}.1f} mm"
+        if self.to:
+            text += f" to {self.to}"
+        return text + (" ✓ reached" if self.reached else "")
 
     def text(self) -> str:
         """One line: ``t = 1.234 s · target 2 · tip (0.512, 0.301) m · error 3.1 mm ✓``."""
@@ -288,9 +304,9 @@ class Status:
         if self.target_label is not None:
             parts.append(f"target {self.target_label}")
         parts.append(f"tip ({self.tip[0]:.3f}, {self.tip[1]:.3f}) m")
-        if self.error is not None:
-            mark = {True: " ✓ reached", False: "", None: ""}[self.reached]
-            parts.append(f"error {self.error * 1000:.1f} mm{mark}")
+        error = self.error_text()
+        if error is not None:
+            parts.append(error)
         return "  ·  ".join(parts)
 
 
@@ -776,23 +792,36 @@ class ScenarioSession(LiveSession):
 
     # -- readouts ------------------------------------------------------------------
     def status(self) -> Status:
-        """Time, tip, active target, error to the goal and whether it is reached."""
-        tip = self.skeleton.tip.copy()
+        """Time, tip, active target, error to the goal and whether it is reached, all of
+        the last frame computed (before the first step: the initial state).
+
+        The frame, not the state after the step that followed it: a tracker's q_ref is
+        known only for the frame's time, and the tip one step later is ahead of it by
+        the reference's motion in that step (on examples/ellipse.toml the error read
+        1.36 mm against the 0.40 mm the run's ``tracking.final_tip_error`` reports)."""
+        frame = self.last_frame
+        if "tip" in frame and "time" in frame:
+            time_ = float(np.asarray(frame["time"]).reshape(-1)[0])
+            tip = np.array(frame["tip"], dtype=np.float64).reshape(2)
+        else:
+            time_, tip = self.time, self.skeleton.tip.copy()
         target = self._active_target()
         label = None
         goal: FloatArray | None = None
         tolerance = None
+        to = ""
         if target is not None:
             goal, tolerance = target.pos, target.tolerance
             label = target.label or (
                 str(self.active_index + 1) if self.active_index is not None else None
             )
-        elif "q_ref" in self.last_frame:
-            # A tracker: measure to the tip of the reference it is following now.
-            goal = tip_position(self.skeleton.model, self.last_frame["q_ref"])
+        elif "q_ref" in frame:
+            # A tracker: measure to the tip of the reference it followed at the frame.
+            goal = tip_position(self.skeleton.model, frame["q_ref"])
+            to = "the held reference" if time_ > self.task_end + 1e-9 else "the reference"
         error = None if goal is None else float(np.hypot(*(tip - goal)))
         reached = None if tolerance is None or error is None else error <= tolerance
-        return Status(self.time, tip, label, goal, error, reached)
+        return Status(time_, tip, label, goal, error, reached, to)
 
     def _active_target(self) -> Target | None:
         if self._targets is not None and self.active_index is not None:

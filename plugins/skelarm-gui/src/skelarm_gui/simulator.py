@@ -402,8 +402,9 @@ class SimulatorWindow(LiveWindow):
         hud = [f"t = {status.time:7.3f} s"]
         if status.target_label is not None:
             hud.append(f"target {status.target_label}")
-        if status.error is not None:
-            hud.append(f"error {status.error * 1000:6.1f} mm" + (" ✓" if status.reached else ""))
+        error = status.error_text(width=6)
+        if error is not None:
+            hud.append(error.replace(" reached", ""))  # the HUD is narrow: ✓ says it
         if s.time >= s.task_end:
             hud.append(f"task ended at {s.task_end:.2f} s — holding")
         return self.live_scene(hud, s.overlay)
