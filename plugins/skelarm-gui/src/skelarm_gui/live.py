@@ -24,7 +24,8 @@ Mouse: left-drag on the arm pulls it, the wheel zooms, right or middle drag pans
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 
 import attrs
 import numpy as np
@@ -590,6 +591,23 @@ class LiveWindow(ViewerWindow):
         self.pacer.restart()
         self._last_wall = None
         self.refresh()
+
+    @contextmanager
+    def paused_for_dialog(self) -> Iterator[None]:
+        """Pause the run while a modal dialog (Export…, Video…, the question before
+        closing) is open, and resume it after when it was running: the dialog's own
+        event loop goes on firing the timer, so the run, and its recording, went on
+        behind the dialog, and the file saved held what happened while choosing its
+        name."""
+        self.settle()
+        was_running = self.running
+        if was_running:
+            self.set_running(False)
+        try:
+            yield
+        finally:
+            if was_running and not self.running:
+                self.set_running(True)
 
     def step_once(self) -> None:
         """One plant step (only while paused; the session's first in the worker)."""

@@ -306,7 +306,7 @@ class SimulatorWindow(LiveWindow):
             return
         self.settle()
         if self.session.unsaved_time >= 1.0:
-            with self.asking():
+            with self.asking(), self.paused_for_dialog():
                 answer = self.confirm_close()
                 if answer == "save":
                     self._export_dialog()
@@ -340,15 +340,16 @@ class SimulatorWindow(LiveWindow):
             self.message = "nothing to save: Record is off"
             self.refresh()
             return
-        path, _ = QFileDialog.getSaveFileName(
-            self, "Save a video of the recording", "run.mp4", "Videos (*.mp4 *.gif)"
-        )
-        if path:
-            try:
-                self.export_video_to(path)
-            except (OSError, ValueError) as exc:
-                self.message = f"video failed: {exc}"
-                self.refresh()
+        with self.paused_for_dialog():  # the video is of the run until the click
+            path, _ = QFileDialog.getSaveFileName(
+                self, "Save a video of the recording", "run.mp4", "Videos (*.mp4 *.gif)"
+            )
+            if path:
+                try:
+                    self.export_video_to(path)
+                except (OSError, ValueError) as exc:
+                    self.message = f"video failed: {exc}"
+                    self.refresh()
 
     def export_to(self, path: str | Path) -> Path:
         """Write the recording to ``path`` (a ``.sklog.npz``); returns the path."""
@@ -364,17 +365,18 @@ class SimulatorWindow(LiveWindow):
             self.message = "nothing to export: Record is off"
             self.refresh()
             return
-        path, _ = QFileDialog.getSaveFileName(
-            self, "Export run log", "run.sklog.npz", "skelarm run logs (*.sklog.npz)"
-        )
-        if path:
-            if not path.endswith(".npz"):
-                path += ".sklog.npz"
-            try:
-                self.export_to(path)
-            except (OSError, ValueError) as exc:
-                self.message = f"export failed: {exc}"
-                self.refresh()
+        with self.paused_for_dialog():  # the log is the run until the click
+            path, _ = QFileDialog.getSaveFileName(
+                self, "Export run log", "run.sklog.npz", "skelarm run logs (*.sklog.npz)"
+            )
+            if path:
+                if not path.endswith(".npz"):
+                    path += ".sklog.npz"
+                try:
+                    self.export_to(path)
+                except (OSError, ValueError) as exc:
+                    self.message = f"export failed: {exc}"
+                    self.refresh()
 
     # -- hooks ---------------------------------------------------------------------
     def after_steps(self) -> None:
