@@ -18,7 +18,8 @@ What runs:
   for lines left out, and the few lines that differ run to run, `VOLATILE`, are
   compared by their label);
 * ``python`` blocks, all of one file in one shared namespace, in document order
-  (a tutorial's later blocks use the earlier ones' names);
+  (a tutorial's later blocks use the earlier ones' names), each from a source file of
+  its own that outlives the run (`block_source`: numba caches what a block compiles);
 * nothing else (``text``, ``toml``…), no block that only includes a file
   (``--8<-- "path"``, the site's snippet includes: that file is tested where it
   lives), and no block preceded by a ``<!-- not-run: reason -->`` line: the
@@ -49,7 +50,9 @@ A command must exit 0, unless its comment says ``(exits N)``; then it must exit 
 from __future__ import annotations
 
 import contextlib
+import functools
 import glob
+import hashlib
 import io
 import json
 import os
@@ -61,8 +64,10 @@ import sys
 import tempfile
 import time
 import traceback
+import types
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 GUI_SECONDS = 6.0
 NO_WINDOW = ("tools/export_config.py",)  # the one script in tools/ that opens no window
@@ -75,6 +80,8 @@ SHELL_SYNTAX = re.compile(r"[|&;<>$`()]|^\w+=|\s\w+=\S")
 # Output lines that differ from run to run (timings, dates): only their label must match.
 VOLATILE = re.compile(r"^(wall time|created) ")
 ELIDED = "…"
+SOURCES = Path(__file__).resolve().parents[1] / ".pytest_cache" / "snippet-sources"
+"""Where Python blocks run from (`block_source`): in the checkout, outside git."""
 
 
 class SnippetError(Exception):
@@ -361,7 +368,7 @@ def _run_blocks(doc: Path, workdir: Path, windows: list[tuple[Window, str, str, 
     os.chdir(workdir)
     os.environ["QT_QPA_PLATFORM"] = "offscreen"  # Python blocks that draw need no display
     os.environ["COLUMNS"] = "80"  # --help output wraps as on the page, whatever the terminal
-    namespace: dict[str, object] = {"__name__": "__snippet__"}
+    namespace = block_namespace()
     report = []
     for line, language, body, reason in blocks(doc.read_text(encoding="utf-8")):
         where = f"{doc.name}:{line}"
@@ -372,11 +379,7 @@ def _run_blocks(doc: Path, workdir: Path, windows: list[tuple[Window, str, str, 
             report.append(f"{where}: includes {body.strip()}")
             continue
         if language == "python":
-            # A real file per block: tracebacks show its lines, and numba's on-disk
-            # cache (``njit(cache=True)`` in a block) needs a source file to sit by.
-            source = workdir / "snippets" / f"{doc.stem}_line{line}.py"
-            source.parent.mkdir(exist_ok=True)
-            source.write_text(body, encoding="utf-8")
+            source = block_source(doc, line, body)
             try:
                 exec(compile(body, str(source), "exec"), namespace)
             except Exception:
@@ -408,6 +411,47 @@ def _run_blocks(doc: Path, workdir: Path, windows: list[tuple[Window, str, str, 
                 report.append(f"{where}: `{command}` ok")
             report += _finish_windows(windows, 0)  # a block's windows end with it
     return report
+
+
+def block_namespace() -> dict[str, Any]:
+    """A fresh namespace for one file's Python blocks: that of a module ``__snippet__``,
+    registered in ``sys.modules`` — numba's cache records a compiled function's module
+    by name, and loading it in another process imports that name."""
+    module = types.ModuleType("__snippet__")
+    sys.modules[module.__name__] = module
+    return module.__dict__
+
+
+@functools.cache
+def _kernels_fingerprint() -> str:
+    from skelarm.kernelcache import fingerprint, kernel_files
+
+    return fingerprint(kernel_files().items())
+
+
+def block_source(doc: Path, line: int, body: str) -> Path:
+    """The source file a Python block runs from: a real file, so tracebacks show its
+    lines and numba's on-disk cache (``njit(cache=True)`` in a block) has a file to sit
+    by. It lives in `SOURCES`, named by the block and a digest of its text and of every
+    kernel file (`skelarm.kernelcache`), and is written only when missing: the next run
+    of an unchanged block loads what it compiled, and a changed block, or a changed
+    kernel it calls, is a new file that compiles afresh (the README's compiled MPC loop
+    links the whole solver: about 30 s, once per checkout instead of every run)."""
+    digest = hashlib.sha256(f"{body}\0{_kernels_fingerprint()}".encode()).hexdigest()[:16]
+    try:
+        name = doc.resolve().relative_to(SOURCES.parents[1]).with_suffix("").as_posix()
+    except ValueError:  # a file outside the checkout
+        name = doc.stem
+    name = f"{name.replace('/', '__')}_line{line}"
+    source = SOURCES / f"{name}_{digest}.py"
+    if not source.exists():
+        SOURCES.mkdir(parents=True, exist_ok=True)
+        for stale in SOURCES.glob(f"{glob.escape(name)}_*.py"):
+            stale.unlink(missing_ok=True)
+        temporary = source.with_suffix(f".{os.getpid()}.tmp")
+        temporary.write_text(body, encoding="utf-8")
+        os.replace(temporary, source)  # a runner reading it never sees half a file
+    return source
 
 
 def _claim(claims: Path | None, index: int) -> bool:

@@ -240,3 +240,36 @@ def test_windows_run_side_by_side_and_each_still_counts(
     doc.write_text("```sh\npython tools/stay.py\n```\n\n```sh\npython tools/die.py\n```\n")
     with pytest.raises(snippets.SnippetError, match=r"doc.md:5: `python tools/die.py` exited 3"):
         snippets.run_document(doc, tmp_path)
+
+
+def test_a_python_block_runs_from_one_file_across_runs_so_numba_caches_it(
+    tmp_path: Path,
+) -> None:
+    # Each run gets a new scratch directory; the block's source file must not be in
+    # it, or an ``njit(cache=True)`` block compiles afresh every run (the MPC README's
+    # loop: ~30 s), and what numba cached must load in the next runner process. A
+    # changed block is a new file, and the old one goes.
+    doc = tmp_path / "cached_block.md"
+    block = (
+        "import pathlib\n\nimport numba\n\n\n@numba.njit(cache=True)\n"
+        f"def twice(x):\n    return 2 * x  # {tmp_path.name}\n\n\ntwice(1.5)\n"
+        "hits, misses = twice.stats.cache_hits, twice.stats.cache_misses\n"
+        "pathlib.Path('stats').write_text(f'{sum(hits.values())} {sum(misses.values())}')\n"
+    )
+
+    def run(text: str, workdir: Path) -> str:
+        doc.write_text(f"```python\n{text}```\n", encoding="utf-8")
+        workdir.mkdir()
+        argv = [sys.executable, str(RUNNER), str(tmp_path / "report.json"), str(doc), str(workdir)]
+        subprocess.run(argv, capture_output=True, check=True, timeout=600)
+        report = json.loads((tmp_path / "report.json").read_text(encoding="utf-8"))
+        assert report == {str(doc): None}, report
+        return (workdir / "stats").read_text(encoding="utf-8")
+
+    # (cache hits, misses): compiled once, then loaded by the next runner.
+    assert [run(block, tmp_path / "first"), run(block, tmp_path / "second")] == ["0 1", "1 0"]
+    (source,) = snippets.SOURCES.glob("cached_block_line1_*.py")
+    assert source.read_text(encoding="utf-8") == block
+    run(block.replace("2 * x", "3 * x"), tmp_path / "third")
+    (changed,) = snippets.SOURCES.glob("cached_block_line1_*.py")
+    assert changed != source and "3 * x" in changed.read_text(encoding="utf-8")

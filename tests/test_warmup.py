@@ -27,3 +27,19 @@ def test_the_warm_up_runs_shipped_mpc_examples() -> None:
         assert (warmup.EXAMPLES / scenario).is_file()
         override = warmup.EXAMPLES / "controllers" / controller
         assert 'type = "mpc"' in override.read_text(encoding="utf-8")
+
+
+def test_the_warm_up_compiles_a_cached_block_of_each_of_its_docs() -> None:
+    # Likewise: a doc whose compiled block lost its cache=True (or moved) would leave
+    # the warm-up compiling nothing, and the doc test compiling it cold.
+    warmup = _warmup()
+    sys.path.insert(0, str(REPO / "tests"))
+    import snippets
+
+    for doc in warmup.COMPILED_DOCS:
+        bodies = [
+            body
+            for _, language, body, reason in snippets.blocks(doc.read_text(encoding="utf-8"))
+            if language == "python" and reason is None
+        ]
+        assert any("@numba.njit(cache=True)" in body for body in bodies), doc
