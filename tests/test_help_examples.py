@@ -4,7 +4,7 @@ The commands are every ``skelarm`` subcommand the installed plugins add (``gui``
 ``study``…) as well as the built-in ones, the ``skelarm-gui`` subcommands, and every
 script under ``tools/``: the help of each is produced in this process, as the console
 scripts produce it, and must hold an ``example:``/``examples:`` section whose lines
-start with the command's own name.
+start with the command's own name, and state the command's exit codes.
 """
 
 from __future__ import annotations
@@ -29,6 +29,12 @@ def _examples(help_text: str) -> list[str]:
     return [line.strip() for line in match.group(1).splitlines()] if match else []
 
 
+def _exit_codes(help_text: str) -> list[str]:
+    """The exit codes a help text states (``exit codes: 0 ok, 2 bad usage…``)."""
+    match = re.search(r"^exit (?:codes|status):(.*(?:\n  .*)*)", help_text, re.M | re.I)
+    return re.findall(r"(?:^|[\s,])(\d+)\s", match.group(1) + " ") if match else []
+
+
 def _skelarm_help_texts() -> dict[str, str]:
     """``{subcommand: its --help}`` with every installed plugin, taken when collected
     (the tests themselves run with a per-test registry)."""
@@ -47,7 +53,9 @@ def test_the_skelarm_help_has_examples() -> None:
     from skelarm.cli import build_parser
     from skelarm.plugins import get_registry
 
-    assert _examples(build_parser(get_registry()).format_help())
+    help_text = build_parser(get_registry()).format_help()
+    assert _examples(help_text)
+    assert _exit_codes(help_text) == ["0", "1", "2", "130"]
 
 
 def test_the_plugin_subcommands_are_among_them() -> None:
@@ -59,9 +67,11 @@ def test_every_skelarm_subcommand_help_has_examples(name: str) -> None:
     examples = _examples(SKELARM_HELP[name])
     assert examples, f"`skelarm {name} --help` shows no examples"
     assert all(line.startswith(("skelarm ", "SKELARM_")) for line in examples), examples
+    codes = _exit_codes(SKELARM_HELP[name])
+    assert {"0", "2"} <= set(codes), f"`skelarm {name} --help` states no exit codes"
 
 
-@pytest.mark.parametrize("sub", ["play", "inspect", "sandbox"])
+@pytest.mark.parametrize("sub", ["play", "record", "inspect", "sandbox"])
 def test_every_skelarm_gui_subcommand_help_has_examples(sub: str) -> None:
     pytest.importorskip("skelarm_gui")
     from skelarm_gui.cli import main
@@ -76,6 +86,14 @@ def test_every_skelarm_gui_subcommand_help_has_examples(sub: str) -> None:
     examples = _examples(out.getvalue())
     assert examples, f"`skelarm-gui {sub} --help` shows no examples"
     assert all(line.startswith(f"skelarm-gui {sub} ") for line in examples), examples
+    assert {"0", "2"} <= set(_exit_codes(out.getvalue())), f"`skelarm-gui {sub} --help`"
+
+
+def test_the_skelarm_gui_overview_states_the_exit_codes() -> None:
+    pytest.importorskip("skelarm_gui")
+    from skelarm_gui.cli import USAGE
+
+    assert _exit_codes(USAGE) == ["0", "1", "2", "130"]
 
 
 @pytest.mark.parametrize("script", TOOLS, ids=lambda p: p.name)
@@ -93,3 +111,4 @@ def test_every_tools_script_help_has_examples(script: Path) -> None:
     examples = _examples(out.getvalue())
     assert examples, f"`{script.name} --help` shows no examples"
     assert all(script.name in line for line in examples), examples
+    assert {"0", "2"} <= set(_exit_codes(out.getvalue())), f"`{script.name} --help`"

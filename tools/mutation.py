@@ -335,7 +335,9 @@ def main() -> int:
         description=__doc__,
         epilog="examples:\n"
         "  nice uv run python tools/mutation.py --list\n"
-        "  nice uv run python tools/mutation.py --only 3,7 --timeout 600",
+        "  nice uv run python tools/mutation.py --only 3,7 --timeout 600\n"
+        "\n"
+        "exit codes: 0 the score is at least 90 % (or --list), 1 below 90 %, 2 bad usage.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--only", help="comma-separated mutant numbers")

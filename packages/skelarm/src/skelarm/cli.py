@@ -27,6 +27,7 @@ import json
 import math
 import os
 import sys
+import textwrap
 import threading
 import time
 import warnings
@@ -73,6 +74,7 @@ EXIT_OK = 0
 EXIT_RUN_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+_INTERRUPTED = "130 interrupted (Ctrl-C)"
 
 BUILTIN_COMMANDS = ("run", "rerun", "export-config", "validate", "plugins", "info", *DATA_COMMANDS)
 
@@ -735,13 +737,14 @@ def _cmd_info(args: argparse.Namespace, registry: Registry) -> int:
 # The parser
 # --------------------------------------------------------------------------------------
 def _subparser(
-    subparsers: Any, name: str, help_text: str, example: str, handler: Handler
+    subparsers: Any, name: str, help_text: str, example: str, handler: Handler, *, exits: str
 ) -> argparse.ArgumentParser:
+    codes = textwrap.fill(f"exit codes: {exits}.", width=79, subsequent_indent="  ")
     parser: argparse.ArgumentParser = subparsers.add_parser(
         name,
         help=help_text,
         description=help_text[:1].upper() + help_text[1:] + ".",
-        epilog=f"example:\n  {example}",
+        epilog=f"example:\n  {example}\n\n{codes}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.set_defaults(handler=handler)
@@ -824,7 +827,7 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
             "  skelarm run examples/reach.toml --save reach.sklog.npz\n"
             "  skelarm rerun reach.sklog.npz --check\n"
             "  skelarm plugins\n\n"
-            "exit codes: 0 ok, 1 run failed, 2 bad usage or bad input.\n"
+            "exit codes: 0 ok, 1 run failed, 2 bad usage or bad input, 130 interrupted.\n"
             "Run `skelarm COMMAND --help` for a command's options."
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -838,6 +841,8 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "run a scenario and print a summary with the task's metrics",
         "skelarm run examples/reach.toml --save reach.sklog.npz --duration 3 --pose 20,45",
         _cmd_run,
+        exits="0 ok, 1 the simulation diverged (with --save, the frames so far are "
+        f"written), 2 bad usage or bad input (one line per problem), {_INTERRUPTED}",
     )
     add_scenario_arguments(run, active=True)
     run.add_argument(
@@ -870,6 +875,9 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "re-simulate a run from the config embedded in its log",
         "skelarm rerun reach.sklog.npz --check",
         _cmd_rerun,
+        exits="0 ok (with --check: the re-run matches), 1 the re-run differs from the "
+        "recording (--check) or diverged, 2 bad usage, a file that is not a skelarm log "
+        f"or a log without an embedded config, {_INTERRUPTED}",
     )
     rerun.add_argument(
         "log", metavar="LOG", type=Path, help="a .sklog.npz written by `skelarm run`"
@@ -885,6 +893,8 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "write the scenario embedded in a log as an editable TOML file",
         "skelarm export-config reach.sklog.npz -o edited.toml",
         _cmd_export_config,
+        exits="0 written, 2 bad usage, a file that is not a skelarm log, a log without an "
+        "embedded config, or FILE exists (without --force: nothing is written)",
     )
     export.add_argument(
         "log", metavar="LOG", type=Path, help="a .sklog.npz written by `skelarm run`"
@@ -902,6 +912,8 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "check scenario files and list every problem (exit 2 if any)",
         "skelarm validate examples/*.toml",
         _cmd_validate,
+        exits="0 every file is valid (warnings do not count), 2 some file has a problem, "
+        "or bad usage",
     )
     validate.add_argument("files", metavar="FILE", type=Path, nargs="+", help="scenario TOML files")
     validate.add_argument(
@@ -916,6 +928,7 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "list the loaded plugins, what each provides, and load errors",
         "SKELARM_DISABLE_PLUGINS=gui skelarm plugins --json",
         _cmd_plugins,
+        exits="0 listed (a plugin that failed to load is listed as FAILED), 2 bad usage",
     )
     plugins.add_argument("--json", action="store_true", help="print a JSON list")
 
@@ -925,6 +938,7 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "describe a run log: channels, arm, task, controller, provenance, metrics",
         "skelarm info reach.sklog.npz",
         _cmd_info,
+        exits="0 ok, 2 bad usage or a file that is not a skelarm log",
     )
     info.add_argument("log", metavar="LOG", type=Path, help="a .sklog.npz file")
     info.add_argument("--json", action="store_true", help="print as JSON")

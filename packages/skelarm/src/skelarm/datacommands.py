@@ -110,13 +110,15 @@ def _cmd_plot(args: argparse.Namespace, registry: Registry) -> int:
 
 def add_commands(subparsers: Any, subparser: Subparser) -> None:
     """Add ``examples``, ``export-data`` and ``plot`` through the CLI's ``subparser`` factory
-    (``subparser(subparsers, name, help, example, handler)``)."""
+    (``subparser(subparsers, name, help, example, handler, exits=...)``)."""
     examples = subparser(
         subparsers,
         "examples",
         "list the example scenarios that ship with skelarm, or copy them to a directory",
         "skelarm examples --copy my-examples && skelarm run my-examples/reach.toml",
         _cmd_examples,
+        exits="0 ok, 2 bad usage, or DIR holds a different file of an example's name "
+        "(nothing is copied)",
     )
     examples.add_argument(
         "--copy",
@@ -131,6 +133,8 @@ def add_commands(subparsers: Any, subparser: Subparser) -> None:
         "write a log's channels as a table: CSV or Parquet, one column per channel column",
         "skelarm export-data reach.sklog.npz -o reach.csv",
         _cmd_export_data,
+        exits="0 written, 2 bad usage, a file that is not a skelarm log, an unknown "
+        "suffix or a missing pandas/pyarrow",
     )
     export.add_argument("log", metavar="LOG", type=Path, help="a .sklog.npz file")
     export.add_argument(
@@ -149,6 +153,8 @@ def add_commands(subparsers: Any, subparser: Subparser) -> None:
         "draw a log: the tip path with the task overlay beside channels over time",
         "skelarm plot reach.sklog.npz -o reach.png --channels q tau",
         _cmd_plot,
+        exits="0 written, 2 bad usage, a file that is not a skelarm log, an unknown "
+        "channel or suffix, or a missing matplotlib",
     )
     plot.add_argument("log", metavar="LOG", type=Path, help="a .sklog.npz file")
     plot.add_argument(

@@ -411,7 +411,10 @@ def export_config_main(argv: Sequence[str] | None = None) -> int:
         "that reproduces the run.",
         epilog="examples:\n"
         "  export_config.py run.sklog.npz --output edited.toml\n"
-        "  export_config.py run.sklog.npz            # writes run.toml, or run-1.toml… if taken",
+        "  export_config.py run.sklog.npz            # writes run.toml, or run-1.toml… if taken\n"
+        "\n"
+        "exit codes: 0 written, 2 bad usage or bad input (not a skelarm log, no embedded\n"
+        "  config, FILE exists without --force: nothing is written).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("log", metavar="LOG", type=Path, help="run log (.sklog.npz)")

@@ -56,6 +56,9 @@ Examples:
   skelarm-gui play run.sklog.npz --export run.mp4
   skelarm-gui record examples/robots/two_link.toml --output teach.sklog.npz
 
+Exit codes: 0 ok, 1 the simulation diverged (--save: frames so far saved),
+  2 bad usage or bad input (one line per problem), 130 interrupted (Ctrl-C).
+
 In a window, press ? or F1 for the keys and mouse actions."""
 
 
@@ -89,7 +92,10 @@ def _robot_main(argv: Sequence[str], kind: str) -> int:
         }[kind],
         epilog="examples:\n"
         f"  skelarm-gui {kind} examples/reach.toml\n"
-        f"  skelarm-gui {kind} examples/reach_four_joint.toml --pose 20,45,30,10 --show-com",
+        f"  skelarm-gui {kind} examples/reach_four_joint.toml --pose 20,45,30,10 --show-com\n"
+        "\n"
+        "exit codes: 0 ok (the window closed), 2 bad usage or bad input (a problem in the\n"
+        "  robot file, no display), 130 interrupted (Ctrl-C).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scenario_arguments(parser, controlled=False, metavar="ROBOT")

@@ -481,7 +481,11 @@ def build_parser(prog: str = "skelarm-gui play") -> argparse.ArgumentParser:
         epilog="examples:\n"
         f"  {prog} reach.sklog.npz                      # the player window\n"
         f"  {prog} reach.sklog.npz --speed 0.5 --show-com\n"
-        f"  {prog} reach.sklog.npz --export reach.gif --fps 15 --size 480x384   # no window",
+        f"  {prog} reach.sklog.npz --export reach.gif --fps 15 --size 480x384   # no window\n"
+        "\n"
+        "exit codes: 0 ok (the window closed, or the video written), 2 bad usage or bad\n"
+        "  input (an unreadable log, a bad --export name or folder, a failed export, no\n"
+        "  display), 130 interrupted (Ctrl-C).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("log", help="run log (.sklog.npz)")

@@ -411,7 +411,10 @@ def build_parser(prog: str = "trajectory_recorder.py") -> argparse.ArgumentParse
         epilog="examples:\n"
         f"  {prog} examples/reach.toml                      # --mode ik\n"
         f"  {prog} examples/reach.toml --mode dynamics --output teach.sklog.npz\n"
-        f"  {prog} examples/reach.toml --sample-rate 50 --duration 10",
+        f"  {prog} examples/reach.toml --sample-rate 50 --duration 10\n"
+        "\n"
+        "exit codes: 0 ok (the window closed), 2 bad usage or bad input (a problem in the\n"
+        "  robot file, no display), 130 interrupted (Ctrl-C).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
