@@ -6,6 +6,9 @@ reference resolves; these tests check that nothing is left out of it.
 
 from __future__ import annotations
 
+import importlib
+import inspect
+import pkgutil
 import re
 from pathlib import Path
 
@@ -70,3 +73,43 @@ def test_every_snippet_include_is_intact_and_names_a_file() -> None:
                 match = re.fullmatch(r'--8<-- "([^"]+)"', line)
                 assert match, f"{page.name}: not a snippet include: {line!r}"
                 assert (REPO / match.group(1)).is_file(), f"{page.name}: no file {match.group(1)}"
+
+
+def test_the_home_page_leads_to_every_page_and_names_every_distribution() -> None:
+    # A newcomer starts at index.md: a page it does not link, or a distribution its
+    # table leaves out, is one they never find (studies and reliability were missing).
+    text = (DOCS / "index.md").read_text(encoding="utf-8")
+    start = text.split("## Where to start")[1].split("\n## ")[0]
+    linked = set(re.findall(r"\]\(([\w/.-]+\.md)\)", start))
+    nav = set(_nav_pages(_config()["nav"])) - {"index.md"}
+    assert sorted(nav - linked) == []
+    table = text.split("## The distributions")[1].split("\n## ")[0]
+    listed = set(re.findall(r"^\| `([\w-]+)` \|", table, re.MULTILINE))
+    projects = [*REPO.glob("packages/*/pyproject.toml"), *REPO.glob("plugins/*/pyproject.toml")]
+    names = {
+        re.findall(r'^name = "([\w-]+)"', p.read_text(encoding="utf-8"), re.M)[0] for p in projects
+    }
+    assert len(names) == len(projects) >= 9
+    assert sorted(names - listed) == []
+
+
+def test_every_public_kernel_function_class_and_method_has_a_docstring() -> None:
+    # What mkdocstrings renders on the API reference: an undocumented public name shows
+    # up there as a bare signature.
+    missing = []
+    modules = [m.name for m in pkgutil.iter_modules(skelarm.__path__) if m.name[0] != "_"]
+    for name in ["skelarm", *(f"skelarm.{m}" for m in modules)]:
+        module = importlib.import_module(name)
+        for public in getattr(module, "__all__", []):
+            obj = getattr(module, public)
+            function = getattr(obj, "py_func", obj)  # a kernel: its Python function
+            if not (inspect.isfunction(function) or inspect.isclass(function)):
+                continue
+            if not (function.__doc__ or "").strip():
+                missing.append(f"{name}.{public}")
+            for attribute, value in vars(obj).items() if inspect.isclass(obj) else []:
+                method = value.fget if isinstance(value, property) else value
+                method = getattr(method, "__func__", method)
+                if attribute[0] != "_" and inspect.isfunction(method) and not method.__doc__:
+                    missing.append(f"{name}.{public}.{attribute}")
+    assert sorted(set(missing)) == []

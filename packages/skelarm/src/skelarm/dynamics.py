@@ -54,11 +54,16 @@ _jit = kernel  # numba.njit(cache=True, nogil=True), compiled on first use
 # --------------------------------------------------------------------------------------
 @_jit
 def _rnea_kernel(P, q, dq, ddq, g, f_tip, friction, tau):
+    """Inverse dynamics into ``tau`` (n,): the joint torques that give ``ddq`` at
+    (``q``, ``dq``) under gravity ``g`` (2,), the tip force ``f_tip`` (2,) and viscous
+    ``friction`` (n,). Allocates its scratch; `_rnea_work_kernel` does not."""
     _rnea_work_kernel(P, q, dq, ddq, g, f_tip, friction, np.empty(7 * q.shape[0]), tau)
 
 
 @_jit
 def _rnea_work_kernel(P, q, dq, ddq, g, f_tip, friction, w, tau):
+    """`_rnea_kernel` with the scratch array ``w`` (7n,) passed in: allocates nothing
+    (for code called every step, such as a control law)."""
     _rnea_at(P, q, 0, dq, 0, ddq, 0, g[0], g[1], f_tip[0], f_tip[1], friction, 0, w, 0, tau)
 
 
@@ -146,6 +151,7 @@ def _rnea_backward(P, n, fx, fy, dq, idq, friction, ifr, w, iw, tau):
 
 @_jit
 def _mass_matrix_kernel(P, q, M):
+    """The joint-space mass matrix at ``q`` into ``M`` (n, n)."""
     n = q.shape[0]
     pos = np.empty((4, n))  # one allocation: joint x, joint y, COM x, COM y
     px = pos[0]
@@ -238,6 +244,8 @@ def _cholesky_solve(M, b, out):
 
 @_jit
 def _forward_dynamics_kernel(P, q, dq, tau, g, f_tip, friction, ddq):
+    """Forward dynamics into ``ddq`` (n,): M(q)⁻¹ (tau − h(q, dq)), with the bias h of
+    gravity ``g``, the tip force ``f_tip`` and ``friction`` (a Cholesky solve)."""
     n = q.shape[0]
     rhs = np.empty(n)
     _rnea_kernel(P, q, dq, np.zeros(n), g, f_tip, friction, rhs)  # the bias h
@@ -250,6 +258,8 @@ def _forward_dynamics_kernel(P, q, dq, tau, g, f_tip, friction, ddq):
 
 @_jit
 def _step_kernel(P, q, dq, tau, dt, g, f_tip, friction, enforce, q_out, dq_out):
+    """One semi-implicit Euler step of ``dt`` into ``q_out``, ``dq_out``; with
+    ``enforce``, a joint past its limit (``P[:, 5:7]``) stops there, its velocity zeroed."""
     n = q.shape[0]
     ddq = np.empty(n)
     _forward_dynamics_kernel(P, q, dq, tau, g, f_tip, friction, ddq)

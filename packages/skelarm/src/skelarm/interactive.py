@@ -75,18 +75,23 @@ class ShiftedClock(Controller):
         self.t0 = float(t0)
 
     def reset(self, skeleton: Skeleton) -> None:
+        """Reset the wrapped controller."""
         self.inner.reset(skeleton)
 
     def update(self, t: float, skeleton: Skeleton, dt: float) -> None:
+        """The wrapped controller's update at its own time ``t - t0``."""
         self.inner.update(t - self.t0, skeleton, dt)
 
     def control(self, t: float, skeleton: Skeleton) -> FloatArray:
+        """The wrapped controller's torque at its own time ``t - t0``."""
         return self.inner.control(t - self.t0, skeleton)
 
     def log_channels(self) -> Mapping[str, ArrayLike]:
+        """The wrapped controller's channels."""
         return self.inner.log_channels()
 
     def channel_info(self) -> Mapping[str, ChannelInfo]:
+        """The wrapped controller's channel units and labels."""
         return self.inner.channel_info()
 
 
