@@ -841,8 +841,9 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "run a scenario and print a summary with the task's metrics",
         "skelarm run examples/reach.toml --save reach.sklog.npz --duration 3 --pose 20,45",
         _cmd_run,
-        exits="0 ok, 1 the simulation diverged (with --save, the frames so far are "
-        f"written), 2 bad usage or bad input (one line per problem), {_INTERRUPTED}",
+        exits="0 ok, 1 the run failed: it diverged or its controller raised, 2 bad usage or "
+        f"bad input (one line per problem), {_INTERRUPTED}; on 1 and 130, --save still "
+        "writes the frames so far",
     )
     add_scenario_arguments(run, active=True)
     run.add_argument(
@@ -876,7 +877,7 @@ def build_parser(registry: Registry) -> argparse.ArgumentParser:
         "skelarm rerun reach.sklog.npz --check",
         _cmd_rerun,
         exits="0 ok (with --check: the re-run matches), 1 the re-run differs from the "
-        "recording (--check) or diverged, 2 bad usage, a file that is not a skelarm log "
+        "recording (--check) or failed, 2 bad usage, a file that is not a skelarm log "
         f"or a log without an embedded config, {_INTERRUPTED}",
     )
     rerun.add_argument(
