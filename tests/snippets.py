@@ -446,8 +446,9 @@ def block_source(doc: Path, line: int, body: str) -> Path:
     source = SOURCES / f"{name}_{digest}.py"
     if not source.exists():
         SOURCES.mkdir(parents=True, exist_ok=True)
-        for stale in SOURCES.glob(f"{glob.escape(name)}_*.py"):
-            stale.unlink(missing_ok=True)
+        for stale in SOURCES.glob(f"{glob.escape(name)}_*.py"):  # and what numba cached of it
+            for path in [stale, *(SOURCES / "__pycache__").glob(f"{glob.escape(stale.stem)}.*")]:
+                path.unlink(missing_ok=True)
         temporary = source.with_suffix(f".{os.getpid()}.tmp")
         temporary.write_text(body, encoding="utf-8")
         os.replace(temporary, source)  # a runner reading it never sees half a file

@@ -18,6 +18,7 @@ import os
 import shutil
 import subprocess
 import sys
+import uuid
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
@@ -252,7 +253,7 @@ def test_a_python_block_runs_from_one_file_across_runs_so_numba_caches_it(
     doc = tmp_path / "cached_block.md"
     block = (
         "import pathlib\n\nimport numba\n\n\n@numba.njit(cache=True)\n"
-        f"def twice(x):\n    return 2 * x  # {tmp_path.name}\n\n\ntwice(1.5)\n"
+        f"def twice(x):\n    return 2 * x  # {uuid.uuid4().hex}\n\n\ntwice(1.5)\n"
         "hits, misses = twice.stats.cache_hits, twice.stats.cache_misses\n"
         "pathlib.Path('stats').write_text(f'{sum(hits.values())} {sum(misses.values())}')\n"
     )
