@@ -210,7 +210,7 @@ def test_switching_a_live_plot_channel_shows_what_is_recorded(qtbot, open_simula
         window.advance(5)
     window.plots.choose(1, "dq")
     series = window.plots.plots[1].series()["dq"]
-    assert len(series.t) == 40 and series.columns == 2
+    assert len(series.t) == 200 and series.columns == 2  # every frame of the 40 × 5 steps
 
 
 def test_plot_legends_sit_in_the_header_off_the_data(qapp):

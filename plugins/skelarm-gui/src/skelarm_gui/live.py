@@ -139,7 +139,21 @@ class LivePlots(QWidget):
     def feed(self, t: float, values: dict[str, tuple[FloatArray, ChannelInfo]]) -> None:
         """Append the current value of every channel at time ``t`` (s); the shown ones
         are plotted."""
-        names = sorted(values)
+        self.feed_frames(
+            np.array([float(t)]),
+            {name: (np.asarray(value)[None, ...], info) for name, (value, info) in values.items()},
+        )
+
+    def feed_frames(
+        self, times: FloatArray, rows: dict[str, tuple[FloatArray, ChannelInfo]]
+    ) -> None:
+        """Append frames at ``times`` (K,) (s): every channel's rows (K, …), one per
+        frame; the shown ones are plotted. Every frame, not one a redraw: a short peak
+        (a torque step lasting a few frames) is drawn at its height and time."""
+        times = np.asarray(times, dtype=np.float64).reshape(-1)
+        if not len(times):
+            return
+        names = sorted(rows)
         if names != self._known:
             self._known = names
             for chooser in self.choosers:
@@ -149,24 +163,26 @@ class LivePlots(QWidget):
                 chooser.addItems(sorted(set(names) | {current}))
                 chooser.setCurrentText(current)
                 chooser.blockSignals(False)
-        for name, (value, info) in values.items():
-            times, rows, _ = self._history.setdefault(name, ([], [], info))
-            if rows and np.shape(rows[-1]) != np.shape(value):
-                times.clear()
-                rows.clear()
-            times.append(float(t))
-            rows.append(np.array(value, dtype=np.float64))
+        newest = float(times[-1])
+        for name, (values, info) in rows.items():
+            kept_times, kept_rows, _ = self._history.setdefault(name, ([], [], info))
+            shape = np.shape(values)[1:]
+            if kept_rows and np.shape(kept_rows[-1]) != shape:
+                kept_times.clear()
+                kept_rows.clear()
+            kept_times.extend(float(t) for t in times)
+            kept_rows.extend(np.array(row, dtype=np.float64) for row in values)
             drop = 0
-            while drop < len(times) - 1 and times[drop] < t - self.seconds:
+            while drop < len(kept_times) - 1 and kept_times[drop] < newest - self.seconds:
                 drop += 1
-            del times[:drop], rows[:drop]
+            del kept_times[:drop], kept_rows[:drop]
         for chooser, plot in zip(self.choosers, self.plots, strict=True):
             name = chooser.currentText()
-            if name not in values:
+            if name not in rows:
                 continue
-            value, info = values[name]
+            values, info = rows[name]
             plot.set_title(info.label or name)
-            plot.append(name, t, value, column_labels=info.columns, unit=info.unit)
+            plot.extend(name, times, values, column_labels=info.columns, unit=info.unit)
 
     def set_marker(self, t: float | None, label: str = "") -> None:
         """A labelled vertical line at ``t`` (s) on every plot (None removes it)."""

@@ -37,7 +37,15 @@ from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from skelarm_gui.scene import nice_step
 
-__all__ = ["RELATIVE_SPAN", "SERIES_COLORS", "UNIT_SPANS", "ChannelPlot", "Series", "minimum_span"]
+__all__ = [
+    "RELATIVE_SPAN",
+    "SERIES_COLORS",
+    "UNIT_SPANS",
+    "ChannelPlot",
+    "Series",
+    "envelope",
+    "minimum_span",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -80,6 +88,27 @@ def minimum_span(units: Sequence[str], magnitude: float) -> float:
     `RELATIVE_SPAN` × ``magnitude``."""
     floor = max((UNIT_SPANS.get(u, DEFAULT_SPAN) for u in units), default=DEFAULT_SPAN)
     return max(floor, RELATIVE_SPAN * abs(magnitude))
+
+
+def envelope(t: FloatArray, v: FloatArray, buckets: int) -> tuple[FloatArray, FloatArray]:
+    """At most ``2 · buckets`` of the samples ``(t, v)`` (K,) to draw in ``buckets``
+    pixel columns: of each run of consecutive samples, the lowest and the highest (in
+    time order), plus the first and the last sample; all of them when there are few."""
+    n = len(t)
+    if buckets < 1 or n <= 2 * buckets:
+        return t, v
+    size = -(-n // buckets)  # samples a bucket
+    rows = -(-n // size)
+    pad = rows * size - n
+    finite = np.isfinite(v)
+    low = np.concatenate([np.where(finite, v, np.inf), np.full(pad, np.inf)])
+    high = np.concatenate([np.where(finite, v, -np.inf), np.full(pad, -np.inf)])
+    base = np.arange(rows) * size
+    lows = base + low.reshape(rows, size).argmin(axis=1)
+    highs = base + high.reshape(rows, size).argmax(axis=1)
+    pairs = np.sort(np.stack([lows, highs], axis=1), axis=1).reshape(-1)
+    index = np.unique(np.concatenate([[0], np.minimum(pairs, n - 1), [n - 1]]))
+    return t[index], v[index]
 
 
 @attrs.define(eq=False)
@@ -177,17 +206,34 @@ class ChannelPlot(QWidget):
         """Add one sample (a scalar or an (m,) row) at time ``t`` to the series ``label``
         (created on first use); drops samples older than the rolling window."""
         row = np.asarray(value, dtype=np.float64).reshape(1, -1)
+        self.extend(label, [float(t)], row, column_labels, unit)
+
+    def extend(
+        self,
+        label: str,
+        t: ArrayLike,
+        values: ArrayLike,
+        column_labels: Sequence[str] = (),
+        unit: str = "",
+    ) -> None:
+        """Add samples at times ``t`` (K,), values (K,) or (K, m), to the series
+        ``label`` (created on first use); drops samples older than the rolling window."""
+        times = np.asarray(t, dtype=np.float64).reshape(-1)
+        if not len(times):
+            return
+        rows = _as_columns(times, values)
         series = self._series.get(label)
-        if series is None or series.columns != row.shape[1]:
+        if series is None or series.columns != rows.shape[1]:
             series = Series(
-                label, np.empty(0), np.empty((0, row.shape[1])), tuple(column_labels), unit
+                label, np.empty(0), np.empty((0, rows.shape[1])), tuple(column_labels), unit
             )
             self._series[label] = series
-        series.t = np.append(series.t, float(t))
-        series.values = np.vstack([series.values, row])
+        series.t = np.concatenate([series.t, times])
+        series.values = np.vstack([series.values, rows])
         keep = len(series.t)
         if self._window is not None:
-            keep = min(keep, int(np.count_nonzero(series.t >= float(t) - self._window)) + 1)
+            newest = float(times[-1])
+            keep = min(keep, int(np.count_nonzero(series.t >= newest - self._window)) + 1)
         keep = min(keep, self._max_points)
         if keep < len(series.t):
             series.t, series.values = series.t[-keep:], series.values[-keep:]
@@ -367,12 +413,14 @@ class ChannelPlot(QWidget):
                 color = QColor(SERIES_COLORS[color_index % len(SERIES_COLORS)])
                 color_index += 1
                 mask = (s.t >= x0 - 1e-12) & (s.t <= x1 + 1e-12)
-                t, v = s.t[mask], s.values[mask, column]
-                if len(t) < 1:
+                if not np.any(mask):
                     continue
-                stride = max(1, len(t) // int(2 * plot.width()))  # ~2 points per pixel is plenty
-                px = np.asarray(sx(t[::stride]))
-                py = np.asarray(sy(np.clip(v[::stride], y0 - 1e6, y1 + 1e6)))
+                # ~2 points a pixel is plenty: each pixel's lowest and highest sample, so
+                # a peak a few samples wide is drawn at its height (every k-th sample
+                # could step over it).
+                times, values = envelope(s.t[mask], s.values[mask, column], int(plot.width()))
+                px = np.asarray(sx(times))
+                py = np.asarray(sy(np.clip(values, y0 - 1e6, y1 + 1e6)))
                 finite = np.isfinite(py)
                 pen = QPen(color, 1.6)
                 pen.setJoinStyle(Qt.PenJoinStyle.RoundJoin)

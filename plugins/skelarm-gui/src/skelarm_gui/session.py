@@ -66,6 +66,7 @@ from skelarm import (
     tip_position,
 )
 from skelarm.interactive import ShiftedClock, point_force_torque, restart, retarget
+from skelarm.kinematics import jacobian
 from skelarm.recording import ChannelInfo
 from skelarm.referencekey import fingerprint
 from skelarm.scenario import resolve_run, run_metadata
@@ -99,6 +100,9 @@ PRODUCER = "skelarm-gui"
 MAX_RECORDING_TIME = 600.0
 """Longest simulator recording (s of simulated time): Record is on by default, and a
 window left open must not grow its log without bound."""
+
+
+_TIP_SPEED = ChannelInfo(unit="m/s", label="tip speed")
 
 
 class ZeroTorque(Controller):
@@ -378,6 +382,7 @@ class LiveSession:
         self.grip: Grip | None = None
         self.simulation: Simulation
         self.last_frame: dict[str, FloatArray] = {}
+        self.batch: dict[str, FloatArray] = {}  # every frame the last `step` recorded
         self.trail: list[FloatArray] = []
         self.recording = False
         self.force_applied = False
@@ -513,8 +518,13 @@ class LiveSession:
 
     def _after_steps(self, done: int) -> None:
         sim = self.simulation
+        self.batch = {}
         if done > 0 and len(sim.log):
             self.last_frame = sim.log.frame(-1)
+            # Every frame of the batch (a tick runs ~8 steps), for the live plots: one
+            # sample a tick showed a 23 N·m torque peak of 4 ms as 17 N·m, 16 ms late.
+            k = min(done, len(sim.log))
+            self.batch = {name: np.array(sim.log[name][-k:]) for name in sim.log.channels}
             self.trail.append(sim.skeleton.tip.copy())
             del self.trail[: -self.trail_length]
         if not self.recording and len(sim.log) > 1000:
@@ -526,15 +536,29 @@ class LiveSession:
         return self.simulation.log.info(name)
 
     def live_channels(self) -> dict[str, tuple[FloatArray, ChannelInfo]]:
-        """The latest value of every plottable quantity: the logged channels (except
-        time) plus ``tip_speed`` (m/s) and, in subclasses, ``tip_error`` (mm)."""
-        out: dict[str, tuple[FloatArray, ChannelInfo]] = {}
-        for name, value in self.last_frame.items():
-            if name != "time":
-                out[name] = (np.atleast_1d(value), self.channel_info(name))
+        """The latest value of every plottable quantity: the last frame of
+        `batch_channels` (before the first step: ``tip_speed`` of the initial state)."""
+        times, rows = self.batch_channels()
+        if len(times):
+            return {name: (values[-1], info) for name, (values, info) in rows.items()}
         speed = float(np.hypot(*self.skeleton.tip_velocity))
-        out["tip_speed"] = (np.array([speed]), ChannelInfo(unit="m/s", label="tip speed"))
-        return out
+        return {"tip_speed": (np.array([speed]), _TIP_SPEED)}
+
+    def batch_channels(self) -> tuple[FloatArray, dict[str, tuple[FloatArray, ChannelInfo]]]:
+        """Every frame the last `step` recorded: their times (K,) and, by name, the rows
+        (K, m) of every plottable quantity — the logged channels (except time) plus
+        ``tip_speed`` (m/s) and, in subclasses, ``tip_error`` (mm), each of its frame."""
+        frames = self.batch
+        if "time" not in frames or "q" not in frames or "dq" not in frames:
+            return np.empty(0), {}
+        times = frames["time"].reshape(-1)
+        out: dict[str, tuple[FloatArray, ChannelInfo]] = {}
+        for name, rows in frames.items():
+            if name != "time":
+                out[name] = (rows.reshape(len(times), -1), self.channel_info(name))
+        velocity = np.einsum("kij,kj->ki", jacobian(self.skeleton.model, frames["q"]), frames["dq"])
+        out["tip_speed"] = (np.hypot(velocity[:, 0], velocity[:, 1])[:, None], _TIP_SPEED)
+        return times, out
 
 
 class ScenarioSession(LiveSession):
@@ -615,6 +639,7 @@ class ScenarioSession(LiveSession):
         self.loop = getattr(self, "loop", False)  # start a periodic task over at its end
         self._saved_frames = 0  # frames of the recording at its last export
         self.last_frame = {}
+        self.batch = {}
         self.trail = []
 
     def _scenario_for(self, config: Mapping[str, Any]) -> Scenario:
@@ -828,19 +853,26 @@ class ScenarioSession(LiveSession):
             return self._targets[self.active_index]
         return self.task.target_spec
 
-    def live_channels(self) -> dict[str, tuple[FloatArray, ChannelInfo]]:
-        """As `LiveSession.live_channels`, plus ``tip_error`` (mm) to the current goal.
+    def batch_channels(self) -> tuple[FloatArray, dict[str, tuple[FloatArray, ChannelInfo]]]:
+        """As `LiveSession.batch_channels`, plus ``tip_error`` (mm): each frame's
+        distance to the goal, as `status` measures it for the last frame.
 
         Its own name, so a controller's ``error`` channel (e.g. a joint tracker's, in
         rad) stays plottable next to it."""
-        out = super().live_channels()
-        error = self.status().error
-        if error is not None:
-            out["tip_error"] = (
-                np.array([error * 1000.0]),
-                ChannelInfo(unit="mm", label="tip error"),
-            )
-        return out
+        times, out = super().batch_channels()
+        if not len(times) or "tip" not in self.batch:
+            return times, out
+        tips = self.batch["tip"].reshape(len(times), 2)
+        target = self._active_target()
+        if target is not None:
+            goals = np.asarray(target.pos, dtype=np.float64)[None, :]
+        elif "q_ref" in self.batch:
+            goals = tip_position(self.skeleton.model, self.batch["q_ref"])
+        else:
+            return times, out
+        error = np.hypot(*(tips - goals).T)
+        out["tip_error"] = (error[:, None] * 1000.0, ChannelInfo(unit="mm", label="tip error"))
+        return times, out
 
     # -- recording -----------------------------------------------------------------
     def recorded_log(self) -> StateLog:
@@ -972,6 +1004,7 @@ class FreeMotionSession(LiveSession):
             limits=self.limits,
         )
         self.last_frame = {}
+        self.batch = {}
         self.trail = []
 
     @property

@@ -383,7 +383,7 @@ class SimulatorWindow(LiveWindow):
         """Feed the live plots; mark the task's end; show the session's notices (the
         recording limit)."""
         s = self.session
-        self.plots.feed(s.time, s.live_channels())
+        self.plots.feed_frames(*s.batch_channels())  # every frame, at its own time
         self.plots.set_marker(s.task_end, "task end")
         notice = s.take_notice()
         if notice is not None:
