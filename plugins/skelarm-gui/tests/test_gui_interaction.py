@@ -63,13 +63,18 @@ def test_a_press_away_from_the_arm_grabs_nothing_and_pushes_nothing(
     assert window.view.hasFocus()  # the click still gave the keys to the view
 
 
-@pytest.mark.parametrize("edge", ["top", "left", "right", "bottom"])
+@pytest.mark.parametrize("edge", ["top", "left", "right", "bottom", "corner"])
 def test_a_pull_to_the_edge_of_the_view_keeps_the_force_label_inside_it(
     qtbot, open_simulator, reach_file, edge
 ):
     # Seen under Xvfb in the sandbox: a link pulled up to the top of the view printed
-    # "157.5 N" half under the toolbar (beyond the arrow head, off the view).
+    # "157.5 N" half under the toolbar (beyond the arrow head, off the view); and on the
+    # ellipse, a pull off the bottom-right corner printed "385.3 N" over the grid's
+    # tick labels "2.5" and "m".
     from PySide6.QtCore import QRectF
+    from PySide6.QtGui import QFont, QFontMetricsF
+
+    from skelarm_gui.scene import tick_labels
 
     window = open_simulator(reach_file)
     view = window.view
@@ -82,11 +87,21 @@ def test_a_pull_to_the_edge_of_the_view_keeps_the_force_label_inside_it(
         "left": QPoint(2, tip.y()),
         "right": QPoint(w - 3, tip.y()),
         "bottom": QPoint(tip.x(), h - 3),
+        "corner": QPoint(w - 3, h - 3),
     }[edge]
     qtbot.mouseMove(view, pos=to)
     view.repaint()
     box = view.painted_labels["force"]
-    assert QRectF(view.rect()).contains(box), (box, view.rect())
+    rect = QRectF(view.rect())
+    assert rect.contains(box), (box, view.rect())
+    font = QFont()
+    font.setPointSizeF(7.5)
+    metrics = QFontMetricsF(font)
+    for at, text in tick_labels(rect, view.view_box(), metrics):
+        drawn = QRectF(
+            at.x(), at.y() - metrics.ascent(), metrics.horizontalAdvance(text), metrics.height()
+        )
+        assert not box.intersects(drawn), (text, drawn, box)
     qtbot.mouseRelease(view, Qt.MouseButton.LeftButton, pos=to)
 
 

@@ -53,6 +53,8 @@ from skelarm_gui.display import release_probe, x_display_problem, xcb_problem
 __all__ = [
     "FORCE_LABEL_CLEARANCE",
     "NO_DISPLAY_MESSAGE",
+    "TICK_STRIP_BOTTOM",
+    "TICK_STRIP_RIGHT",
     "DisplayUnavailable",
     "Palette",
     "Scene",
@@ -61,12 +63,14 @@ __all__ = [
     "ensure_application",
     "force_label_box",
     "hud_box",
+    "label_area",
     "nice_step",
     "paint_scene",
     "render_scene",
     "require_display",
     "run_until_closed",
     "screen_to_world",
+    "tick_labels",
     "world_to_screen",
     "wrapped_degrees",
 ]
@@ -319,26 +323,63 @@ def _paint_grid(painter: QPainter, rect: QRectF, view: ViewBox, palette: Palette
         painter.drawLine(QPointF(ox, rect.top()), QPointF(ox, rect.bottom()))
     if rect.top() <= oy <= rect.bottom():
         painter.drawLine(QPointF(rect.left(), oy), QPointF(rect.right(), oy))
+    painter.setPen(QColor(palette.tick_text))
+    for at, text in tick_labels(rect, view, metrics):
+        if text == "m":
+            painter.drawText(at, text)
+        else:
+            _label(painter, at, text, metrics, palette)
+
+
+TICK_STRIP_RIGHT = 40.0
+"""Pixels along the view's right edge that hold the metre grid's y tick labels."""
+TICK_STRIP_BOTTOM = 22.0
+"""Pixels along the view's bottom edge that hold its x tick labels (and the unit)."""
+
+
+def tick_labels(
+    rect: QRectF, view: ViewBox, metrics: QFontMetricsF | None = None
+) -> list[tuple[QPointF, str]]:
+    """The metre grid's tick labels: (baseline start, text), the x ones along the bottom
+    edge, the y ones along the right edge (the left corners belong to the HUD), and the
+    unit "m" in the bottom-right corner; all within `TICK_STRIP_BOTTOM` /
+    `TICK_STRIP_RIGHT` of the edges."""
+    if metrics is None:
+        font = QFont()
+        font.setPointSizeF(7.5)
+        metrics = QFontMetricsF(font)
+    shown = visible_window(view, rect)
+    step = nice_step(max(shown.width, shown.height), 16)
+    mantissa = round(step / 10.0 ** math.floor(math.log10(step) + 1e-9))
+    major = step * (2.0 if mantissa == 5 else 5.0)
+
+    def lines(lo: float, hi: float, spacing: float) -> np.ndarray:
+        return np.arange(math.ceil(lo / spacing), math.floor(hi / spacing) + 1) * spacing
+
+    ox = world_to_screen(view, rect, [0.0, 0.0])[0]
     pixels = world_to_screen(view, rect, [step, 0])[0] - ox
     label_step = step if pixels >= 40 else (step * 2.0 if 2 * pixels >= 40 else major)
-    painter.setPen(QColor(palette.tick_text))
+    out: list[tuple[QPointF, str]] = []
     for x in lines(shown.xmin, shown.xmax, label_step):
         sx = world_to_screen(view, rect, [x, 0.0])[0]
         text = _tick_label(x, label_step)
         w = metrics.horizontalAdvance(text)
         if rect.left() + 2 <= sx - w / 2 and sx + w / 2 <= rect.right() - 30:
-            _label(painter, QPointF(sx - w / 2, rect.bottom() - 4), text, metrics, palette)
+            out.append((QPointF(sx - w / 2, rect.bottom() - 4), text))
     for y in lines(shown.ymin, shown.ymax, label_step):
         sy = world_to_screen(view, rect, [0.0, y])[1]
-        # y labels on the right edge: the left corners belong to the HUD.
         if rect.top() + metrics.height() <= sy <= rect.bottom() - metrics.height() - 4:
             text = _tick_label(y, label_step)
             x = rect.right() - metrics.horizontalAdvance(text) - 4
-            _label(painter, QPointF(x, sy + metrics.ascent() / 2 - 1), text, metrics, palette)
-    unit = "m"
-    painter.drawText(
-        QPointF(rect.right() - metrics.horizontalAdvance(unit) - 6, rect.bottom() - 4), unit
-    )
+            out.append((QPointF(x, sy + metrics.ascent() / 2 - 1), text))
+    out.append((QPointF(rect.right() - metrics.horizontalAdvance("m") - 6, rect.bottom() - 4), "m"))
+    return out
+
+
+def label_area(rect: QRectF) -> QRectF:
+    """The part of the view ``rect`` that labels drawn over the scene (a force's) stay
+    in: all but the strips of the grid's tick labels (`tick_labels`)."""
+    return rect.adjusted(0.0, 0.0, -TICK_STRIP_RIGHT, -TICK_STRIP_BOTTOM)
 
 
 def _label(
@@ -601,8 +642,15 @@ def _paint_force(
     painter.setPen(color.darker(120))
     text = f"{magnitude:.1f} N"
     metrics = QFontMetricsF(font)
+    # Inside the view but off the grid's tick labels: an arrow pulled off the view's
+    # corner printed "385.3 N" over "2.5" and "m".
     box = force_label_box(
-        tip, end, metrics.horizontalAdvance(text) + 2, metrics.height(), avoid=avoid, bounds=rect
+        tip,
+        end,
+        metrics.horizontalAdvance(text) + 2,
+        metrics.height(),
+        avoid=avoid,
+        bounds=label_area(rect),
     )
     painter.drawText(box, int(Qt.AlignmentFlag.AlignCenter), text)
     return box
@@ -750,8 +798,8 @@ def hud_box(rect: QRectF, view: ViewBox, scene: Scene) -> QRectF | None:
     width = max(metrics.horizontalAdvance(line) for line in scene.hud) + 14
     height = metrics.lineSpacing() * len(scene.hud) + 10
     left, top = rect.left() + 8, rect.top() + 8
-    right = rect.right() - 40 - width  # the y tick labels are on the right edge
-    bottom = rect.bottom() - 22 - height  # the x tick labels along the bottom
+    right = rect.right() - TICK_STRIP_RIGHT - width  # the y tick labels are on the right edge
+    bottom = rect.bottom() - TICK_STRIP_BOTTOM - height  # the x tick labels along the bottom
     corners = [
         QRectF(x, y, width, height)
         for x, y in ((left, top), (left, bottom), (right, top), (right, bottom))
