@@ -285,3 +285,27 @@ def test_the_display_check_keeps_its_connection_until_qt_has_its_own(display):
             [sys.executable, "-c", PROBE_THEN_QT], env=env, capture_output=True, text=True
         )
         assert done.returncode == 0 and done.stdout.strip() == "connected", done.stderr
+
+
+def test_a_new_window_takes_the_keys_without_a_click(display, tmp_path):
+    # Seen under Xvfb (no window manager, as with xvfb-run): the window appeared but
+    # nothing gave it the keyboard, so every key pressed over it was dropped until it
+    # was clicked. No `xdotool windowfocus` here: the window asks for the focus itself.
+    screen = Screen(display, tmp_path)
+    app = subprocess.Popen(
+        [sys.executable, "-m", "skelarm_gui.cli", str(EXAMPLES / "reach.toml"), "--paused"],
+        cwd=tmp_path,
+        env={**screen.env, "XDG_CACHE_HOME": str(tmp_path / "cache")},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        window = str(wait_for("the window", lambda: screen.window("skelarm —")))
+        screen.still(window, "a real picture of the window")
+        screen.key("ctrl+q")
+        assert app.wait(PATIENCE) == 0
+    finally:
+        if app.poll() is None:
+            app.kill()
+        app.communicate()

@@ -20,7 +20,7 @@ from datetime import datetime
 from pathlib import Path
 
 from PySide6.QtCore import Qt
-from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtGui import QKeySequence, QShortcut, QShowEvent
 from PySide6.QtWidgets import QMainWindow
 
 from skelarm_gui.arm_view import ArmView
@@ -108,6 +108,13 @@ class ViewerWindow(QMainWindow):
         # Esc hides the help and, from a box being typed in, hands the keys back.
         self.view.set_help([])
         self.view.setFocus()
+
+    def showEvent(self, event: QShowEvent) -> None:  # Qt API name
+        """Ask for the keyboard when the window appears: without a window manager (an
+        Xvfb session, ``xvfb-run``) nothing gives a new window the focus, and every key
+        pressed over it was dropped until it was clicked."""
+        super().showEvent(event)
+        self.activateWindow()
 
     # -- capture -------------------------------------------------------------------
     def notify(self, text: str) -> None:
