@@ -481,11 +481,10 @@ _FLOW_EPSILON = 1e-12
 
 
 @lazyjit.inline_kernel
-def _stage_slope(P, S, vx, vy, row):
-    """S[row] = J⁺(q) v at the pose q = S[_QS], J's rows left in S[_JX], S[_JY]
-    (`_tip_and_jacobian`'s arithmetic). Rows of one workspace, not views of it: a view
-    costs a pair of reference-count updates, more than this arithmetic's share."""
-    n = S.shape[1]
+def _stage_slope(P, S, vx, vy, row, n):
+    """S[row] = J⁺(q) v at the pose q = S[_QS] of n joints, J's rows left in S[_JX],
+    S[_JY] (`_tip_and_jacobian`'s arithmetic). Rows of one workspace, not views of it: a
+    view costs a pair of reference-count updates, more than this arithmetic's share."""
     theta = 0.0
     for i in range(n):
         theta += S[_QS, i]
@@ -499,13 +498,12 @@ def _stage_slope(P, S, vx, vy, row):
         ry += S[_JY, i]
         S[_JX, i] = -ry
         S[_JY, i] = rx
-    _pinv_apply(S, _JX, _JY, vx, vy, S, row)
+    _pinv_apply(S, _JX, _JY, vx, vy, S, row, n)
 
 
 @lazyjit.inline_kernel
-def _pinv_apply(Jm, jx, jy, vx, vy, out, row):
-    """out[row] = Jᵀ (JJᵀ + εI)⁻¹ v for J's rows Jm[jx], Jm[jy] (n,)."""
-    n = Jm.shape[1]
+def _pinv_apply(Jm, jx, jy, vx, vy, out, row, n):
+    """out[row] = Jᵀ (JJᵀ + εI)⁻¹ v for J's rows Jm[jx], Jm[jy] (their first n columns)."""
     a = _FLOW_EPSILON
     b = 0.0
     c = _FLOW_EPSILON
@@ -561,14 +559,15 @@ def _predict(P, q, h, v0, a0, v1, a1, out):
         A[1, j] = a1[j]
     J = np.empty((2, n))
     _tip_and_jacobian(P, 0.0, q, J)
-    _predict_with(P, Q, 1, J, h, V, A, np.empty((_PATH_ROWS, n)))
+    _predict_with(P, Q, 1, J, h, V, A, np.empty((_PATH_ROWS, n)), n, Q, False)
     for i in range(n):
         out[i] = Q[1, i]
 
 
 @lazyjit.inline_kernel
-def _predict_with(P, Q, k, J, h, V, A, S):
-    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t_{k−1}, t_{k−1} + h] from Q[k − 1] into Q[k].
+def _predict_with(P, Q, k, J, h, V, A, S, n, R, rates_known):
+    """One RK4 step of q̇ = J⁺(q) ṗ(t) over [t_{k−1}, t_{k−1} + h] from Q[k − 1] into Q[k]
+    (n joints: a caller that passes a constant has the loops over the joints unrolled).
 
     Inlined (with `_stage_slope` and `_pinv_apply`) into the path solves that call it
     once per sample: as calls, they cost a path's samples ~20 % more time than their
@@ -577,7 +576,10 @@ def _predict_with(P, Q, k, J, h, V, A, S):
     ``V``, ``A``: ṗ and p̈ per sample (K, 2). ``J`` holds the Jacobian at Q[k − 1] in
     its rows 0 and 1: the polish of that sample has just computed it, with the
     arithmetic of `_stage_slope`, so the first slope reuses it (the same floats, one
-    Jacobian fewer per sample). ṗ at the midpoint comes from the cubic Hermite
+    Jacobian fewer per sample). With ``rates_known``, R[k − 1] already holds that first
+    slope, J⁺(Q[k − 1]) V[k − 1] computed with `_pinv_apply`'s arithmetic from the same
+    J (the reaching references' rates, skelarm-tasks-reaching): it is copied, not
+    computed again. ṗ at the midpoint comes from the cubic Hermite
     interpolant of ṗ through its end values and slopes (p̈): accurate to O(h⁴), like
     the RK4 step itself. ``S``: (_PATH_ROWS, n) floats (no allocation here: it runs
     once per sample of a path), indexed by row (`_stage_slope`).
@@ -586,18 +588,21 @@ def _predict_with(P, Q, k, J, h, V, A, S):
     # array expressions (with their shape checks) cost seconds to compile.
     vmx = 0.5 * (V[k - 1, 0] + V[k, 0]) + 0.125 * h * (A[k - 1, 0] - A[k, 0])
     vmy = 0.5 * (V[k - 1, 1] + V[k, 1]) + 0.125 * h * (A[k - 1, 1] - A[k, 1])
-    n = Q.shape[1]
     for stage in range(4):
         if stage == 0:
-            _pinv_apply(J, 0, 1, V[k - 1, 0], V[k - 1, 1], S, 0)
+            if rates_known:
+                for i in range(n):
+                    S[0, i] = R[k - 1, i]
+            else:
+                _pinv_apply(J, 0, 1, V[k - 1, 0], V[k - 1, 1], S, 0, n)
             continue
         w = 0.5 * h if stage < 3 else h
         for i in range(n):
             S[_QS, i] = Q[k - 1, i] + w * S[stage - 1, i]
         if stage < 3:
-            _stage_slope(P, S, vmx, vmy, stage)
+            _stage_slope(P, S, vmx, vmy, stage, n)
         else:
-            _stage_slope(P, S, V[k, 0], V[k, 1], stage)
+            _stage_slope(P, S, V[k, 0], V[k, 1], stage, n)
     for i in range(n):
         Q[k, i] = Q[k - 1, i] + (h / 6.0) * (S[0, i] + 2.0 * S[1, i] + 2.0 * S[2, i] + S[3, i])
 
@@ -676,7 +681,7 @@ def solve_path_with(
     for k in range(times.shape[0]):
         res, status = solve_path_sample(
             P, base, times, p, dp, ddp, k, method, max_iterations, tol, step_tol, damping,
-            q, scratch, work, free, False,
+            q, scratch, work, free, False, q.shape[1], q, False,
         )  # fmt: skip
         residual[k] = res
         if status < 0 or not res <= path_tol:
@@ -687,10 +692,13 @@ def solve_path_with(
 @lazyjit.inline_kernel
 def solve_path_sample(
     P, base, times, p, dp, ddp, k, method, max_iterations, tol, step_tol, damping, q,
-    scratch, work, free, keep_segments,
+    scratch, work, free, keep_segments, n, rates, rates_known,
 ):  # fmt: skip
     """Sample k of `solve_path_with` (samples before it solved): q[k] predicted from
     q[k − 1] (k > 0; q[0] holds the start pose) and polished; returns (residual, status).
+    ``n`` is the joint count (q.shape[1]; a caller passing a constant gets the loops
+    over the joints unrolled); with ``rates_known``, ``rates[k − 1]`` holds
+    J⁺(q[k − 1]) ṗ[k − 1] (`_predict_with`), else ``rates`` is not read.
 
     For a kernel that computes more per sample from the solved pose (the reaching
     references' rates): ``work``'s rows 0, 1 hold the Jacobian at q[k] on return, and
@@ -704,10 +712,11 @@ def solve_path_sample(
     otherwise cost, more than the check's own arithmetic. Any other sample is
     `_solve_with`'s to polish (or to refuse, status −1, when it is not finite).
     """
-    n = q.shape[1]
     if k > 0:
         # From q[k − 1] into q[k]; work's rows 0, 1: J(q[k − 1]), left by its polish.
-        _predict_with(P, q, k, work, times[k] - times[k - 1], dp, ddp, scratch)
+        _predict_with(
+            P, q, k, work, times[k] - times[k - 1], dp, ddp, scratch, n, rates, rates_known
+        )
     finite = math.isfinite(p[k, 0]) and math.isfinite(p[k, 1])
     for i in range(n):
         finite = finite and math.isfinite(q[k, i])

@@ -268,18 +268,22 @@ def _rates_kernel(lengths, q, V, A, dq, ddq):
             ry += S[1, i]
             J[0, i] = -ry
             J[1, i] = rx
-        _sample_rates(J, S, 0, 1, x, V, A, k, dq, ddq)
+        _sample_rates(J, S, 0, 1, x, V, A, k, dq, ddq, n)
 
 
 @lazyjit.inline_kernel
-def _sample_rates(J, S, sx, sy, x, V, A, k, dq, ddq):
+def _sample_rates(J, S, sx, sy, x, V, A, k, dq, ddq, n):
     """Sample k's q̇ and q̈ (`joint_rates`) into dq[k], ddq[k], from J (rows 0, 1) and
-    the link segments S[sx], S[sy] of its pose (scaled in place when n > 2): G = JJᵀ + εI
+    the link segments S[sx], S[sy] of its pose (n joints; scaled in place when n > 2;
+    a caller passing a constant n gets the joint loops unrolled): G = JJᵀ + εI
     solved in closed form, and for n > 2 the null-space term with J̇ᵀ row i =
     −Σ_{j≥i} ω_j (x_j, y_j) (ω_j = q̇_1 + … + q̇_j); ``x`` (n,) is scratch. Element
     loops in a fixed order: the same floats whichever tier runs it, and whichever pass
-    (`_rates_kernel`, or the path's own in `_lines_kernel`) computed J and S."""
-    n = J.shape[1]
+    (`_rates_kernel`, or the path's own in `_lines_kernel`) computed J and S.
+
+    q̇ = Jᵀ w with w = G⁻¹ṗ is `skelarm.ik._pinv_apply`'s arithmetic (ε equal to its
+    ε), so dq[k] is the first RK4 slope of the path's next prediction, which
+    `_line_samples` hands over instead of computing it again."""
     a = _EPSILON
     b = 0.0
     c = _EPSILON
@@ -348,9 +352,10 @@ def joint_references_along_lines(
     ṗ = ṡ·(b − a), p̈ = s̈·(b − a) (`straight_line_path`'s arithmetic) for the schedule
     (s, ṡ, s̈) on ``times`` (K,) that every path shares, and is followed by
     ``models[v]`` (all of one joint count n ≥ 2) from ``q0[v]`` with IK method
-    ``methods[v]``. One pass per path (`_lines_kernel`, compiled or interpreted as
-    `skelarm.lazyjit.prefer_python` decides, like the single conversion): the path made
-    sample by sample in a scratch the size of one path, then per sample its pose
+    ``methods[v]``. One pass per path (`_lines_kernel`, or `_lines_kernel2` for two
+    joints; compiled or interpreted as `skelarm.lazyjit.prefer_python` decides, like
+    the single conversion): the path made sample by sample in a scratch the size of
+    one path, then per sample its pose
     (`skelarm.ik.solve_path_sample`) and its rates (`_sample_rates`) — the functions
     the single conversion calls — so nothing the size of all paths but the results
     is ever stored. Compiled, the paths are shared out over ``threads`` threads (None:
@@ -391,15 +396,16 @@ def joint_references_along_lines(
     )  # fmt: skip
     # Compiled, or interpreted while compiling would cost more than it saves (the
     # rule of `skelarm.lazyjit.prefer_python`, as for one path's IK and rates).
-    if lazyjit.prefer_python(count * K * n * _LINE_SAMPLE_COST, _lines_kernel):
-        solve, workers = lazyjit.python_function(_lines_kernel), 1
+    kernel = _lines_kernel2 if n == 2 else _lines_kernel
+    if lazyjit.prefer_python(count * K * n * _LINE_SAMPLE_COST, kernel):
+        solve, workers = lazyjit.python_function(kernel), 1
     else:
         lazyjit.materialize()
         if threads is None:
             import numba  # loaded: just materialized
 
             threads = int(numba.get_num_threads())
-        solve, workers = _lines_kernel, max(1, min(count, threads))
+        solve, workers = kernel, max(1, min(count, threads))
     # The paths shared out over the process's threads (the kernel releases the GIL).
     share_out(
         lambda v0, v1: solve(*arguments, v0, v1), [count * w // workers for w in range(workers + 1)]
@@ -413,22 +419,10 @@ def _lines_kernel(
     P, base, lengths, times, s, ds, dds, a, d, q0, method, path_tol, q, dq, ddq, ok, v0, v1
 ):  # fmt: skip
     """`joint_references_along_lines` of paths v0 ≤ v < v1, one `_line` each on one
-    workspace: the scratch path (p, ṗ, p̈ per sample) and the path IK's arrays."""
-    K = times.shape[0]
-    n = q.shape[2]
-    p = np.empty((K, 2))
-    dp = np.empty((K, 2))
-    ddp = np.empty((K, 2))
-    x = np.empty(n)
-    scratch, work, free = path_workspace(n)
+    workspace (`_lines_workspace`). `_lines_kernel2` is this for two-joint arms."""
+    p, dp, ddp, x, scratch, work, free = _lines_workspace(times.shape[0], q.shape[2])
     for v in range(v0, v1):
-        for k in range(K):
-            for j in range(2):
-                p[k, j] = a[v, j] + s[k] * d[v, j]
-                dp[k, j] = ds[k] * d[v, j]
-                ddp[k, j] = dds[k] * d[v, j]
-        for i in range(n):
-            q[v, 0, i] = q0[v, i]
+        _line_start(s, ds, dds, a, d, q0, q, v, p, dp, ddp)
         ok[v] = _line(
             P[v], base[v], times, p, dp, ddp, method[v], path_tol, q[v], dq[v], ddq[v], x,
             scratch, work, free,
@@ -436,17 +430,74 @@ def _lines_kernel(
 
 
 @lazyjit.kernel
+def _lines_kernel2(
+    P, base, lengths, times, s, ds, dds, a, d, q0, method, path_tol, q, dq, ddq, ok, v0, v1
+):  # fmt: skip
+    """`_lines_kernel` of two-joint arms (`_line2`: their joint count a constant). A
+    kernel of its own, so that a study of two-joint arms compiles only this one and a
+    study of others only that one."""
+    p, dp, ddp, x, scratch, work, free = _lines_workspace(times.shape[0], 2)
+    for v in range(v0, v1):
+        _line_start(s, ds, dds, a, d, q0, q, v, p, dp, ddp)
+        ok[v] = _line2(
+            P[v], base[v], times, p, dp, ddp, method[v], path_tol, q[v], dq[v], ddq[v], x,
+            scratch, work, free,
+        )  # fmt: skip
+
+
+@lazyjit.inline_kernel
+def _lines_workspace(K, n):
+    """The workspace of `_lines_kernel`: the scratch path (p, ṗ, p̈ per sample), the
+    rates' scratch and the path IK's arrays (`path_workspace`)."""
+    scratch, work, free = path_workspace(n)
+    return np.empty((K, 2)), np.empty((K, 2)), np.empty((K, 2)), np.empty(n), scratch, work, free
+
+
+@lazyjit.inline_kernel
+def _line_start(s, ds, dds, a, d, q0, q, v, p, dp, ddp):
+    """Path v into p, dp, ddp (`straight_line_path`'s arithmetic), its start pose into q[v, 0]."""
+    for k in range(s.shape[0]):
+        for j in range(2):
+            p[k, j] = a[v, j] + s[k] * d[v, j]
+            dp[k, j] = ds[k] * d[v, j]
+            ddp[k, j] = dds[k] * d[v, j]
+    for i in range(q.shape[2]):
+        q[v, 0, i] = q0[v, i]
+
+
+@lazyjit.kernel
 def _line(P, base, times, p, dp, ddp, method, path_tol, q, dq, ddq, x, scratch, work, free):
-    """One path, sample by sample: its pose (`solve_path_sample`, as
+    """One path, sample by sample (`_line_samples`), of an arm of any joint count."""
+    return _line_samples(
+        P, base, times, p, dp, ddp, method, path_tol, q, dq, ddq, x, scratch, work, free,
+        q.shape[1],
+    )  # fmt: skip
+
+
+@lazyjit.kernel
+def _line2(P, base, times, p, dp, ddp, method, path_tol, q, dq, ddq, x, scratch, work, free):
+    """`_line` of a two-joint arm, the common case, with its joint count a constant:
+    every loop over the joints unrolled (−12 % of the time, the same floats)."""
+    return _line_samples(
+        P, base, times, p, dp, ddp, method, path_tol, q, dq, ddq, x, scratch, work, free, 2
+    )  # fmt: skip
+
+
+@lazyjit.inline_kernel
+def _line_samples(
+    P, base, times, p, dp, ddp, method, path_tol, q, dq, ddq, x, scratch, work, free, n
+):  # fmt: skip
+    """One path of an n-joint arm, sample by sample: its pose (`solve_path_sample`, as
     `inverse_kinematics_along_path` solves it with `joint_reference_from_tip_path`'s
     settings), then its rates (`_sample_rates`, from the Jacobian and link segments the
-    solve leaves: the floats `_rates_kernel` would compute again). True when every
-    sample is reached and every rate is finite.
+    solve leaves: the floats `_rates_kernel` would compute again), whose q̇ is also
+    the next sample's first RK4 slope (handed over, not computed again). True when
+    every sample is reached and every rate is finite.
 
-    Its arrays are borrowed (`_borrow`: the caller owns them while this runs): the
-    per-sample calls and views of owned arrays would each take and drop a reference,
-    an atomic operation, together more than a sample's arithmetic (measured: 15 % of
-    the batch's time)."""
+    Its arrays are borrowed (`_borrow`: the caller of `_line` owns them while it
+    runs): the per-sample calls and views of owned arrays would each take and drop a
+    reference, an atomic operation, together more than a sample's arithmetic
+    (measured: 15 % of the batch's time)."""
     P = _borrow(P)
     times = _borrow(times)
     p = _borrow(p)
@@ -459,15 +510,14 @@ def _line(P, base, times, p, dp, ddp, method, path_tol, q, dq, ddq, x, scratch, 
     scratch = _borrow(scratch)
     work = _borrow(work)
     free = _borrow(free)
-    n = q.shape[1]
     for k in range(times.shape[0]):
         res, status = solve_path_sample(
             P, base, times, p, dp, ddp, k, method, DEFAULT_MAX_ITERATIONS, IK_TOLERANCE,
-            DEFAULT_STEP_TOLERANCE, IK_DAMPING, q, scratch, work, free, True,
+            DEFAULT_STEP_TOLERANCE, IK_DAMPING, q, scratch, work, free, True, n, dq, True,
         )  # fmt: skip
         if status < 0 or not res <= path_tol:
             return False
-        _sample_rates(work, scratch, SEGMENT_X, SEGMENT_Y, x, dp, ddp, k, dq, ddq)
+        _sample_rates(work, scratch, SEGMENT_X, SEGMENT_Y, x, dp, ddp, k, dq, ddq, n)
         for i in range(n):
             if not (math.isfinite(dq[k, i]) and math.isfinite(ddq[k, i])):
                 return False
