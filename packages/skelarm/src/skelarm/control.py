@@ -194,6 +194,50 @@ class SampledJointReference(_Sampled):
         object.__setattr__(reference, "_table", rows)
         return reference
 
+    @classmethod
+    def from_tables(cls, tables: ArrayLike) -> list[SampledJointReference]:
+        """`from_table` of each table of a stack (V, K, 1 + 3n): the same references
+        (views of the frozen stack, each its table's), with the stack frozen and
+        checked once for all of them, not once per table (a batch builder's V
+        references: the per-reference checks were most of their Python).
+
+        Raises:
+            ValueError: as `from_table` would for any of the tables.
+        """
+        stack = _frozen(tables)
+        n = (stack.shape[-1] - 1) // 3 if stack.ndim else 0
+        if stack.ndim != 3 or stack.shape[2] != 1 + 3 * n:
+            shape = stack.shape[1:] if stack.ndim == 3 else stack.shape
+            raise ValueError(f"a reference table is (K, 1 + 3n), got shape {shape}")
+        count, samples = stack.shape[0], stack.shape[1]
+        if count and samples < 1:
+            raise ValueError(
+                "a sampled reference needs the same number (>= 1) of times and samples"
+            )
+        # t[i + 1] > t[i] in every table, as `__attrs_post_init__` checks one.
+        if samples > 1 and not (stack[:, 1:, 0] > stack[:, :-1, 0]).all():
+            raise ValueError("reference sample times must increase")
+        fields = ("times", "value", "rate", "accel", "_table")
+        if cls is not SampledJointReference or tuple(f.name for f in attrs.fields(cls)) != fields:
+            # A subclass may check or hold more: each made as `from_table` makes it.
+            return [cls.from_table(stack[v]) for v in range(count)]
+        references = []
+        for v in range(count):
+            rows = stack[v]
+            parts = (
+                rows[:, 0],
+                rows[:, 1 : 1 + n],
+                rows[:, 1 + n : 1 + 2 * n],
+                rows[:, 1 + 2 * n :],
+            )
+            # What `from_table(rows)` makes, its checks done above for the stack: its
+            # converters give these very views (read-only, of a read-only table).
+            reference = object.__new__(cls)
+            for name, value in zip(fields, (*parts, rows), strict=True):
+                object.__setattr__(reference, name, value)
+            references.append(reference)
+        return references
+
     @property
     def q(self) -> FloatArray:
         """The sampled q_r (K, n)."""

@@ -411,7 +411,8 @@ def joint_references_along_lines(
         lambda v0, v1: solve(*arguments, v0, v1), [count * w // workers for w in range(workers + 1)]
     )
     tables.flags.writeable = False  # the references' own (they copy no read-only array)
-    return [SampledJointReference.from_table(tables[v]) if ok[v] else None for v in range(count)]
+    references = SampledJointReference.from_tables(tables)  # checked once for the batch
+    return [references[v] if ok[v] else None for v in range(count)]
 
 
 @lazyjit.kernel
