@@ -103,3 +103,44 @@ def test_reach_pass_peak_with_the_speed_bound_is_np_argmax_of_the_jacobian_speed
         finite = np.where(np.isnan(speed), -np.inf, speed)  # the pass: a NaN never peaks
         assert out[3, a] == finite.max(), a
         assert out[4, a] == np.argmax(finite), a
+
+
+@pytest.mark.parametrize("joints", [2, 3])
+def test_reach_pass_of_2_and_3_joint_reaches_is_numpys_arithmetic(joints: int) -> None:
+    """Every number of the compiled pass (its speed bound and tip velocity inlined into
+    it) on reaches of 2- and 3-joint arms, over more runs than a gather block: the
+    final error, within, the last frame outside, the peak speed and its frame, the
+    path length and the chord, each what numpy computes from the frames."""
+    from skelarm import ArmModel, jacobian
+    from skelarm_tasks_reaching import metrics
+
+    rng = np.random.default_rng(joints)
+    K, A = 150, 2 * metrics.GATHER + 3
+    t = np.linspace(0.0, 1.0, K)
+    bell = (30.0 * t**2 - 60.0 * t**3 + 30.0 * t**4)[:, None, None]
+    dq = bell * rng.uniform(-2.0, 2.0, (1, joints, A))
+    q = np.cumsum(dq, axis=0) * (t[1] - t[0]) + rng.uniform(-1.0, 1.0, (1, joints, A))
+    lengths = np.ascontiguousarray(rng.uniform(0.3, 1.0, (joints, A)))
+    angles = np.cumsum(q, axis=1)
+    tip = np.stack(
+        [np.sum(lengths * np.cos(angles), axis=1), np.sum(lengths * np.sin(angles), axis=1)],
+        axis=1,
+    )
+    target = np.ascontiguousarray(tip[-1] + rng.normal(0.0, 0.01, (2, A)))
+    tolerance = np.full(A, 0.01)
+    tolerance[::4] = np.nan
+    out = np.empty((7, A))
+    metrics.over_runs(metrics._reach_pass, (tip, q, dq, lengths, target, tolerance, out), A)
+    for a in range(A):
+        model = ArmModel.from_links(lengths[:, a], [1.0] * joints, [0.1] * joints)
+        error = np.hypot(*(tip[:, :, a] - target[:, a]).T)
+        outside = np.flatnonzero(~(error <= tolerance[a]))
+        velocity = np.einsum("kij,kj->ki", jacobian(model, q[:, :, a]), dq[:, :, a])
+        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        steps = np.hypot(*np.diff(tip[:, :, a], axis=0).T)
+        assert out[0, a] == error[-1] and out[1, a] == float(error[-1] <= tolerance[a])
+        assert out[2, a] == (outside[-1] if outside.size else -1)
+        assert out[3, a] == speed.max() and out[4, a] == np.argmax(speed), a
+        assert out[5, a] == np.sum(steps)
+        assert out[6, a] == np.hypot(*(target[:, a] - tip[0, :, a]))
+    assert 0.0 < np.mean(out[1]) < 1.0  # some runs end within the tolerance, some not

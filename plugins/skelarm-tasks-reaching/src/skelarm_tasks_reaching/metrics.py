@@ -206,7 +206,7 @@ def pairwise_sum(a, start, count):
         starts[top], counts[top], stage[top] = starts[top - 1], half, 0
 
 
-@lazyjit.kernel
+@lazyjit.inline_kernel
 def _tip_velocity(Q, DQ, k, lengths, a, theta, rx, ry):
     """ṗ = J(q) q̇ at frame k of one run (Q, DQ (n, K)) as `jacobian` builds J:
     cumulative angles, segments summed from the tip (theta, rx, ry: scratch (n,))."""
@@ -226,7 +226,7 @@ def _tip_velocity(Q, DQ, k, lengths, a, theta, rx, ry):
     return vx, vy
 
 
-@lazyjit.kernel
+@lazyjit.inline_kernel
 def _speed_floor(Q, DQ, lengths, a, bound, theta, rx, ry):
     """Fill bound[k] > the tip speed `_tip_velocity` computes at each frame k of one run,
     without its 2n libm calls, and return the floor (0: none) that a frame's bound
