@@ -282,3 +282,29 @@ def test_live_plots_follow_the_chosen_channels(qtbot, open_simulator, reach_file
     window.plots.choose(0, "f_ext")
     window.advance(5)
     assert "f_ext" in window.plots.plots[0].series()
+
+
+def test_f5_shows_the_reloaded_files_targets_in_the_target_box(
+    qtbot, open_simulator, multi_spring_file
+):
+    # Seen under Xvfb: after key 2 and F5 the box still said "target 2" while the run,
+    # started again from the file, went to target 1 (the HUD said so).
+    import tomllib
+
+    import tomli_w
+
+    window = open_simulator(multi_spring_file)
+    window.advance(50)
+    qtbot.keyClick(window.view, Qt.Key.Key_2)
+    assert window.target_box.currentIndex() == 1
+    config = tomllib.loads(multi_spring_file.read_text(encoding="utf-8"))
+    config["task"]["targets"].append({"pos": [0.1, 0.7], "tolerance": 0.02, "label": "D"})
+    multi_spring_file.write_text(tomli_w.dumps(config), encoding="utf-8")  # the user's edit
+    qtbot.keyClick(window.view, Qt.Key.Key_F5)
+    window.settle()
+    assert window.message == "reloaded" and window.session.active_index == 0
+    box = window.target_box
+    assert [box.itemText(i) for i in range(box.count())] == ["1: A", "2: B", "target 3", "4: D"]
+    assert box.currentIndex() == 0
+    qtbot.keyClick(window.view, Qt.Key.Key_4)  # the new target is there to choose
+    assert window.session.active_index == 3 and box.currentIndex() == 3

@@ -117,13 +117,10 @@ class SimulatorWindow(LiveWindow):
             box.setToolTip(
                 "Active target (keys 1..9); target N is [task].active = N − 1 in the file"
             )
-            for i, target in enumerate(session.targets):
-                named = target.label and target.label != str(i + 1)  # not "2: 2"
-                box.addItem(f"{i + 1}: {target.label}" if named else f"target {i + 1}")
-            box.setCurrentIndex(session.active_index or 0)
             box.activated.connect(self.retarget)
             self._labelled("target", box, self.record_bar)
             self.target_box = box
+            self._fill_target_box()
         for digit in range(1, 10):
             self.key(getattr(Qt.Key, f"Key_{digit}"), lambda d=digit: self.retarget(d - 1))
         self.key(Qt.Key.Key_F5, self.reload)
@@ -189,6 +186,19 @@ class SimulatorWindow(LiveWindow):
             return self._reloaded(exc)
         return self._reloaded(fresh)
 
+    def _fill_target_box(self) -> None:
+        """The *target* box lists the session's targets, the active one chosen (again
+        after F5: the file may list other targets, and the run starts at its own)."""
+        box, targets = self.target_box, self.session.targets
+        if box is None:
+            return
+        box.clear()
+        box.setEnabled(targets is not None)
+        for i, target in enumerate(targets or ()):
+            named = target.label and target.label != str(i + 1)  # not "2: 2"
+            box.addItem(f"{i + 1}: {target.label}" if named else f"target {i + 1}")
+        box.setCurrentIndex(self.session.active_index or 0)
+
     def _load_again(self) -> ScenarioSession:
         """A session of the scenario as its files are now (raises `ConfigError`)."""
         if self.reloader is not None:
@@ -220,6 +230,7 @@ class SimulatorWindow(LiveWindow):
         self.first_step_pending = True  # another controller, maybe: its first step compiles
         self.pacer = Pacer(fresh.simulation.dt, speed=self.pacer.speed)
         self.plots.clear()
+        self._fill_target_box()
         scenario = fresh.scenario
         self.fit_view(ViewBox.fit(scenario.skeleton.model, fresh.overlay))
         self.message = "reloaded" + (f" (previous recording kept in {kept})" if kept else "")
