@@ -93,9 +93,13 @@ def run(
     *,
     cwd: Path,
     plugins: Sequence[str] | None = None,
-    timeout: float = 120.0,
+    timeout: float = 600.0,
 ) -> subprocess.CompletedProcess[str]:
     """Run one command to completion and capture its output.
+
+    ``timeout`` only guards against a hung command: a command that compiles numba
+    kernels cold (after a kernel edit, the MPC examples) takes minutes on a loaded
+    two-core machine, and a tighter bound failed such runs that were only slow.
 
     ``argv`` may start with ``uv run`` (translated by `translate_uv_run`). ``plugins``
     None loads every installed plugin, as a user's shell does; a sequence of
@@ -119,7 +123,7 @@ def run(
 
 @pytest.fixture(scope="session")
 def run_command() -> RunCommand:
-    """`run`: ``run_command(argv, cwd=…, plugins=None, timeout=120)`` → CompletedProcess."""
+    """`run`: ``run_command(argv, cwd=…, plugins=None, timeout=600)`` → CompletedProcess."""
     return run
 
 
