@@ -81,3 +81,51 @@ def test_a_peak_one_sample_wide_is_drawn_among_thousands(qtbot):
     # The zero line sits a sixth down the plot; -12 N·m and below is the lower half.
     lower = range(int(0.55 * image.height()), int(0.8 * image.height()))
     assert _series_pixels(image, SERIES_COLORS[0], lower) >= 3
+
+
+def test_the_sandbox_energy_plot_is_every_frame_of_the_run(qtbot, robot_file):
+    # It took one sample a redraw (the state after the tick's ~8 steps); the simulator's
+    # plots were already fed every frame (LivePlots.feed_frames).
+    from skelarm import kinetic_energy, potential_energy
+    from skelarm_gui.sandbox import DynamicsSandbox
+    from skelarm_gui.session import zero_torque_simulation
+
+    scenario = load_scenario(robot_file)
+    clock = FakeClock()
+    window = DynamicsSandbox(scenario, autostart=False)
+    window.clock = clock
+    qtbot.addWidget(window)
+    with qtbot.waitExposed(window):
+        window.show()
+    for _ in range(40):  # the timer's ticks, ~8 steps each at speed 1
+        clock.now += TICK_MS / 1000
+        window._tick()
+        window.settle()
+    shown = window.energy_plot.series()
+    steps = window.session.simulation.step_index
+    assert steps > 200
+    # The same zero-torque run, headless, and the energies of each of its frames.
+    sim = scenario.simulator
+    plant = zero_torque_simulation(
+        scenario.skeleton,
+        dt=sim.dt,
+        gravity=sim.gravity,
+        friction=sim.friction,
+        enforce_limits=sim.enforce_limits,
+        integrator=sim.integrator,
+        limits=sim.limits,
+    )
+    for _ in range(steps):
+        plant.step()
+    log = plant.log
+    model = scenario.skeleton.model
+    pairs = zip(log["q"], log["dq"], strict=True)
+    kinetic = np.array([kinetic_energy(model, q, dq) for q, dq in pairs])
+    potential = np.array([potential_energy(model, q, sim.gravity) for q in log["q"]])
+    for name, expected in (
+        ("kinetic", kinetic),
+        ("potential", potential),
+        ("total", kinetic + potential),
+    ):
+        np.testing.assert_array_equal(shown[name].t, log.time)  # every frame, its own time
+        np.testing.assert_allclose(shown[name].values[:, 0], expected, rtol=1e-12, atol=1e-12)

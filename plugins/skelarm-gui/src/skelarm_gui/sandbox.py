@@ -111,10 +111,11 @@ class DynamicsSandbox(LiveWindow):
         self.refresh()
 
     def after_steps(self) -> None:
-        """Plot the energies."""
-        ke, pe = self.session.energies()
-        for name, value in zip(ENERGY.columns, (ke, pe, ke + pe), strict=True):
-            self.energy_plot.append(name, self.session.time, value, unit=ENERGY.unit)
+        """Plot the energies of every frame the steps recorded, each at its own time, as
+        the simulator's live plots do: one sample a redraw left out the frames between."""
+        times, energies = self.session.batch_energies()
+        for column, name in enumerate(ENERGY.columns):
+            self.energy_plot.extend(name, times, energies[:, column], unit=ENERGY.unit)
 
     def after_reset(self) -> None:
         """Clear the energy plot."""

@@ -1021,6 +1021,28 @@ class FreeMotionSession(LiveSession):
             np.full(n, float(array)) if array.ndim == 0 else array.reshape(n).copy()
         )
 
+    def warm_up(self) -> None:
+        """As `LiveSession.warm_up`, and the energies of a batch of frames (the energy
+        plot's, batched: its own kernel signature)."""
+        super().warm_up()
+        self.batch_energies()
+
+    def batch_energies(self) -> tuple[FloatArray, FloatArray]:
+        """Every frame the last `step` recorded: their times (K,) and their kinetic,
+        potential and total energy (K, 3) in J, each of its own frame (as `energies`
+        is of the current state)."""
+        frames = self.batch
+        if "time" not in frames or "q" not in frames or "dq" not in frames:
+            return np.empty(0), np.empty((0, 3))
+        times = frames["time"].reshape(-1)
+        n = self.initial.num_joints
+        q = frames["q"].reshape(len(times), n)
+        dq = frames["dq"].reshape(len(times), n)
+        model = self.skeleton.model
+        ke = np.asarray(kinetic_energy(model, q, dq), dtype=np.float64).reshape(-1)
+        pe = np.asarray(potential_energy(model, q, self.gravity), dtype=np.float64).reshape(-1)
+        return times, np.stack([ke, pe, ke + pe], axis=1)
+
     def energies(self) -> tuple[float, float]:
         """(kinetic, potential) energy in J of the current state (potential relative to
         the COMs at the origin; zero without gravity)."""
