@@ -249,3 +249,56 @@ def test_minimum_span_follows_the_unit_and_the_magnitude() -> None:
     assert minimum_span(["mm"], 0.0) == pytest.approx(2e-2)
     assert minimum_span(["m"], 0.0) == pytest.approx(2e-4)
     assert minimum_span(["N·m", "mm"], 0.0) == pytest.approx(2e-2)  # the widest unit
+
+
+def _painted_rows(plot: ChannelPlot) -> tuple[list[tuple[float, str]], float]:
+    from PySide6.QtGui import QFont, QFontMetricsF
+
+    plot.grab()  # paint
+    font = QFont(plot.font())
+    font.setPointSizeF(7.5)  # the plot's tick font
+    return sorted(plot.painted_y_labels), QFontMetricsF(font).height()
+
+
+@pytest.mark.parametrize("height", [64, 76, 90, 120, 170, 300, 600])
+def test_a_tip_error_of_150_to_900_mm_gets_a_labelled_scale(qtbot, height):
+    # Seen in the simulator: a tip error falling from 900 to 150 mm had one y label,
+    # "500", and so no scale: the step (500) was the next 1-2-5 one above span / 4.
+    plot = ChannelPlot(title="tip error")
+    qtbot.addWidget(plot)
+    plot.resize(380, height)
+    t = np.linspace(0.0, 2.0, 200)
+    plot.set_series("tip_error", t, np.linspace(900.0, 150.0, 200), unit="mm")
+    rows, line = _painted_rows(plot)
+    assert len(rows) >= (3 if height >= 120 else 2), rows
+    assert all(b[0] - a[0] >= 1.5 * line for a, b in itertools.pairwise(rows)), rows
+    assert len({text for _, text in rows}) == len(rows)  # no two labels read the same
+    assert all(0.0 <= y <= height for y, _ in rows)  # on the plot, not clipped off it
+
+
+@pytest.mark.parametrize("height", [64, 90, 170])
+@pytest.mark.parametrize(
+    ("lo", "hi"),
+    [
+        (150.0, 900.0),
+        (0.0, 1.0),
+        (-3.1, 2.9),
+        (0.02, 0.09),
+        (1.2, 1.2),  # flat: the unit's minimum span
+        (123.0, 987.0),
+        (-7e5, 4.4e6),
+        (1.6951e-6, 1.7049e-6),
+        (48.0, 52.0),
+        (0.0, 5.2),
+    ],
+)
+def test_every_span_gets_two_distinct_y_labels_or_more(qtbot, height, lo, hi):
+    plot = ChannelPlot(title="q")
+    qtbot.addWidget(plot)
+    plot.resize(300, height)
+    t = np.linspace(0.0, 1.0, 50)
+    plot.set_series("q", t, np.linspace(lo, hi, 50), unit="rad")
+    rows, line = _painted_rows(plot)
+    assert len(rows) >= 2, rows
+    assert len({text for _, text in rows}) == len(rows), rows
+    assert all(b[0] - a[0] >= 1.5 * line for a, b in itertools.pairwise(rows)), rows

@@ -45,6 +45,7 @@ __all__ = [
     "Series",
     "envelope",
     "minimum_span",
+    "y_axis",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -349,11 +350,12 @@ class ChannelPlot(QWidget):
         rows = 1 + max((row for row, _ in header), default=0)
         top = rect.top() + rows * metrics.lineSpacing() + 6
         height = rect.bottom() - metrics.height() - 8 - top
-        # Only as many y ticks as leave half a line between their labels: a short
-        # plot (three stacked in a 420 px window) printed five labels over each other.
-        lines = max(1, min(4, int(height / (1.6 * metrics.height()))))
-        y_step = nice_step(y1 - y0, lines)
-        y_ticks = _ticks(y0, y1, y_step)
+        # Only as many y ticks as leave half a line between their labels (a short plot
+        # printed five labels over each other), and at least two (a span of 90–960 mm
+        # got one label, 500, and no scale at all).
+        y0, y1, y_ticks, y_step = y_axis(
+            y0, y1, height, 1.6 * metrics.height(), fixed=self._y_limits is not None
+        )
         label_width = max(
             (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
         )
@@ -486,6 +488,53 @@ class ChannelPlot(QWidget):
             out.append((row, x))
             x += width + 12
         return out
+
+
+def _smaller_step(step: float) -> float:
+    """The 1-2-5 × 10^k step below ``step`` (itself a 1-2-5 step)."""
+    exponent = math.floor(math.log10(step) + 1e-9)
+    mantissa = step / 10.0**exponent
+    if mantissa > 4.5:
+        return 2.0 * 10.0**exponent
+    if mantissa > 1.5:
+        return 1.0 * 10.0**exponent
+    return 5.0 * 10.0 ** (exponent - 1)
+
+
+def y_axis(
+    lo: float, hi: float, pixels: float, spacing: float, *, fixed: bool = False
+) -> tuple[float, float, list[float], float]:
+    """How to draw the y range ``lo``…``hi`` over ``pixels`` with tick labels at least
+    ``spacing`` pixels apart: (lo, hi, ticks, step), the range possibly widened, and
+    the step the labels are formatted for.
+
+    At most 5 ticks (fewer when they would not be ``spacing`` apart), and at least 3
+    when that many fit, else 2: a 1-2-5 step smaller than the usual one when that gives
+    too few ticks in the range (90–960 got only 500). When no step does (a plot a few
+    labels tall), an autoscaled range (not ``fixed``) is widened to ticks of a step
+    (only its two ends labelled when the middle ones would not fit)."""
+    span = hi - lo
+    if not (math.isfinite(lo) and math.isfinite(hi) and span > 0 and pixels > 0):
+        step = nice_step(abs(span) if math.isfinite(span) and span else 1.0, 1)
+        return lo, hi, (_ticks(lo, hi, step) if math.isfinite(span) else []), step
+    fit = int(pixels / max(spacing, 1e-9)) + 1  # labels that fit ``spacing`` apart
+    want = min(3, fit)
+    step = nice_step(span, max(1, min(4, fit - 1)))
+    while len(_ticks(lo, hi, step)) < want:
+        smaller = _smaller_step(step)
+        if smaller / span * pixels < spacing:
+            break  # their labels would print over each other
+        step = smaller
+    ticks = _ticks(lo, hi, step)
+    if len(ticks) >= min(2, fit) or fixed or fit < 2:
+        return lo, hi, ticks, step
+    # No step has two ticks in this range whose labels fit: widen it to ticks of one.
+    step = _smaller_step(nice_step(span, 1))
+    bottom, top = math.floor(lo / step) * step, math.ceil(hi / step) * step
+    intervals = max(1, round((top - bottom) / step))
+    if pixels / intervals >= spacing:
+        return bottom, top, [bottom + k * step for k in range(intervals + 1)], step
+    return bottom, top, [bottom, top], step
 
 
 def _ticks(lo: float, hi: float, step: float) -> list[float]:
