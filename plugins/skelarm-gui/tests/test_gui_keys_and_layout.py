@@ -218,16 +218,21 @@ def test_at_640x420_the_hud_moves_off_a_target_it_would_cover(qtbot):
 def test_a_status_line_too_wide_loses_whole_parts_from_its_end(qtbot):
     from PySide6.QtGui import QFont, QFontMetrics
 
-    from skelarm_gui.widgets import fit_status
+    from skelarm_gui.widgets import SEPARATOR, fit_status
+
+    def line(*parts: str) -> str:
+        return SEPARATOR.join(parts)
 
     metrics = QFontMetrics(QFont())
-    text = "t = 25.752 s · target goal · tip (0.550, 1.210) m · error 0.0 mm ✓ reached · ● REC"
+    text = line(
+        "t = 25.752 s", "target goal", "tip (0.550, 1.210) m", "error 0.0 mm ✓ reached", "● REC"
+    )
     assert fit_status(text, metrics, metrics.horizontalAdvance(text)) == text
-    head = "t = 25.752 s · target goal · tip (0.550, 1.210) m · …"
+    head = line("t = 25.752 s", "target goal", "tip (0.550, 1.210) m", "…")
     # Room for the first three parts (and the mark), not for the fourth.
     assert fit_status(text, metrics, metrics.horizontalAdvance(head)) == head
     assert fit_status(text, metrics, metrics.horizontalAdvance(head) - 1) == (
-        "t = 25.752 s · target goal · …"
+        line("t = 25.752 s", "target goal", "…")
     )
     # A first part wider than the room, or a text of one part, is elided in its middle.
     path = "exported to /a/very/long/folder/name/that/goes/on/run.sklog.npz"
@@ -258,20 +263,22 @@ def test_a_notice_keeps_its_place_when_the_status_line_is_too_wide(qtbot, simula
 def test_fit_status_gives_the_status_parts_up_before_the_notice(qtbot):
     from PySide6.QtGui import QFont, QFontMetrics
 
-    from skelarm_gui.widgets import fit_status
+    from skelarm_gui.widgets import SEPARATOR, fit_status
 
     metrics = QFontMetrics(QFont())
-    status = "t = 0.010 s · target goal · tip (-1.512, 0.855) m · error 2091.9 mm · ● REC"
+    status = SEPARATOR.join(
+        ["t = 0.010 s", "target goal", "tip (-1.512, 0.855) m", "error 2091.9 mm", "● REC"]
+    )
     notice = "stopped at t = 0.010 s: joint 2 spins at 5.75e+04 rad/s"
-    both = f"{status} · {notice}"
+    both = f"{status}{SEPARATOR}{notice}"
     assert fit_status(status, metrics, metrics.horizontalAdvance(both), notice) == both
-    short = f"t = 0.010 s · target goal · … · {notice}"
+    short = SEPARATOR.join(["t = 0.010 s", "target goal", "…", notice])
     assert fit_status(status, metrics, metrics.horizontalAdvance(short), notice) == short
     # Too narrow even for the first part and the whole notice: the notice is elided in
     # its middle beside the time, both ends kept.
-    width = metrics.horizontalAdvance(f"t = 0.010 s · {notice}") - 40
+    width = metrics.horizontalAdvance(f"t = 0.010 s{SEPARATOR}{notice}") - 40
     shown = fit_status(status, metrics, width, notice)
-    assert shown.startswith("t = 0.010 s · stopped") and shown.endswith("rad/s")
+    assert shown.startswith(f"t = 0.010 s{SEPARATOR}stopped") and shown.endswith("rad/s")
     assert "…" in shown and metrics.horizontalAdvance(shown) <= width
 
 
@@ -297,5 +304,40 @@ def test_the_status_tooltip_is_wrapped_to_a_readable_width(qtbot, simulator, tmp
     assert str(written) in lines  # the path is whole, on a line of its own
     assert lines[0].startswith("t = ") and "● REC" in lines
     # Nothing lost: the same words as the one-line text the bar elides.
-    words = label.text().replace(" · ", " ").replace("  ·  ", " ").split()
+    words = label.text().split()
     assert " ".join(lines).split() == [w for w in words if w != "·"]
+
+
+def _separators(text: str) -> set[str]:
+    import re
+
+    return set(re.findall(r"\s+·\s+", text))  # not the "·" of a unit such as N·m
+
+
+def test_every_status_bar_separator_is_the_same(qtbot, simulator, robot_file):
+    # The bar read "…  ·  tip (0.436, 0.646) m  ·  error 253.7 mm · ● REC · a notice":
+    # the separators before ● REC and the notice single-spaced, the others not.
+    from skelarm_gui.sandbox import DynamicsSandbox
+    from skelarm_gui.widgets import SEPARATOR
+
+    simulator.advance(10)
+    assert simulator.session.recording
+    simulator.notify("a notice")
+    text = simulator.status_label.text()
+    assert "● REC" in text and text.endswith("a notice")
+    assert text.count("·") >= 5
+    assert _separators(text) == {SEPARATOR}, text
+    assert f"{SEPARATOR}● REC{SEPARATOR}a notice" in text
+
+    sandbox = DynamicsSandbox(load_scenario(robot_file), autostart=False)
+    qtbot.addWidget(sandbox)
+    sandbox.notify("a notice")
+    assert _separators(sandbox.status_label.text()) == {SEPARATOR}
+
+    from skelarm_gui.player import PlayerWindow
+
+    player = PlayerWindow(simulator.session.recorded_log(), autoplay=False)
+    qtbot.addWidget(player)
+    player.notify("a notice")
+    assert player.status_label.text().count("·") >= 4
+    assert _separators(player.status_label.text()) == {SEPARATOR}

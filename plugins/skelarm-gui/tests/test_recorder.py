@@ -15,6 +15,7 @@ from skelarm.config import load_toml
 from skelarm_gui import recorder as recorder_cli
 from skelarm_gui.recorder import TeachRecorderWindow
 from skelarm_gui.recorder_session import DEFAULT_FRICTION, TeachRecorder, load_robot
+from skelarm_gui.widgets import SEPARATOR
 
 
 @pytest.fixture
@@ -339,7 +340,7 @@ def test_at_640_wide_the_recording_settings_stay_in_the_toolbar(qtbot, open_reco
     # Shortened in place, not pushed into the toolbar's overflow menu (hidden there).
     assert label.isVisible()
     assert label.geometry().right() <= window.toolbar.width()
-    assert label.toolTip().split("\n") == label.text().split(" · ")  # the whole, a part a line
+    assert label.toolTip().split("\n") == label.text().split(SEPARATOR)  # the whole, a part a line
     assert label.text().startswith(f"{mode} mode") and label.text().endswith(".sklog.npz")
 
 

@@ -66,7 +66,7 @@ from skelarm_gui.video import (
     terminal_progress,
 )
 from skelarm_gui.viewer import ViewerWindow
-from skelarm_gui.widgets import ElidedLabel
+from skelarm_gui.widgets import SEPARATOR, ElidedLabel
 
 __all__ = ["ChannelPlots", "PlayerWindow", "build_parser", "main"]
 
@@ -292,7 +292,7 @@ class PlayerWindow(ViewerWindow):
             parts.append("no task in this log (no overlay)")
         if self.message:
             parts.append(self.message)
-        return " · ".join(parts)
+        return SEPARATOR.join(parts)
 
     def window_help(self) -> list[str]:
         """The player's keys."""

@@ -75,7 +75,7 @@ from skelarm_gui.scene import (
 )
 from skelarm_gui.session import save_for_recovery
 from skelarm_gui.viewer import ViewerWindow
-from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
+from skelarm_gui.widgets import SEPARATOR, ElidedLabel, ViewerSpinBox
 
 __all__ = ["TeachRecorderWindow", "build_parser", "main"]
 
@@ -152,8 +152,13 @@ class TeachRecorderWindow(ViewerWindow):
         # Elided and expanding: on a narrow window it shortens instead of falling into
         # the toolbar's overflow menu, where nobody would see it.
         self.info_label = ElidedLabel(
-            f"{recorder.mode} mode · {recorder.sample_rate:g} Hz · "
-            f"up to {recorder.duration:g} s → {self.output.name}"
+            SEPARATOR.join(
+                [
+                    f"{recorder.mode} mode",
+                    f"{recorder.sample_rate:g} Hz",
+                    f"up to {recorder.duration:g} s → {self.output.name}",
+                ]
+            )
         )
         self.info_label.setContentsMargins(6, 0, 6, 0)
         self.info_label.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Preferred)

@@ -19,7 +19,7 @@ from skelarm.recording import ChannelInfo
 from skelarm_gui.live import LiveWindow
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox, wrapped_degrees
-from skelarm_gui.session import FreeMotionSession
+from skelarm_gui.session import SEPARATOR, FreeMotionSession
 
 __all__ = ["DynamicsSandbox"]
 
@@ -137,7 +137,12 @@ class DynamicsSandbox(LiveWindow):
         sk = self.session.skeleton
         q = ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q))
         self.status_label.set_status(
-            f"t = {self.session.time:.3f} s  ·  q = ({q}) deg  ·  tip ({sk.tip[0]:.3f}, "
-            f"{sk.tip[1]:.3f}) m",
+            SEPARATOR.join(
+                [
+                    f"t = {self.session.time:.3f} s",
+                    f"q = ({q}) deg",
+                    f"tip ({sk.tip[0]:.3f}, {sk.tip[1]:.3f}) m",
+                ]
+            ),
             self.message,
         )

@@ -79,6 +79,7 @@ __all__ = [
     "MAX_RECORDING_TIME",
     "PRODUCER",
     "RECOVERY_KEEP",
+    "SEPARATOR",
     "FreeMotionSession",
     "Grip",
     "LiveSession",
@@ -96,6 +97,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+SEPARATOR = "  ·  "
+"""Between the parts of every status line (time, target, tip, error, ● REC, the
+notice): one separator, so the bar reads evenly (``● REC`` had a narrower one)."""
 PRODUCER = "skelarm-gui"
 MAX_RECORDING_TIME = 600.0
 """Longest simulator recording (s of simulated time): Record is on by default, and a
@@ -311,7 +315,7 @@ class Status:
         error = self.error_text()
         if error is not None:
             parts.append(error)
-        return "  ·  ".join(parts)
+        return SEPARATOR.join(parts)
 
 
 def task_overlay(scenario: Scenario, task: Task | None = None) -> Overlay:

@@ -37,7 +37,7 @@ from skelarm import ConfigError, Scenario, load_scenario
 from skelarm_gui.live import LivePlots, LiveWindow
 from skelarm_gui.references import NeedsBuild, building_held_off
 from skelarm_gui.scene import Scene, ViewBox
-from skelarm_gui.session import Pacer, ScenarioSession
+from skelarm_gui.session import SEPARATOR, Pacer, ScenarioSession
 
 __all__ = ["DEFAULT_PLOTS", "SimulatorWindow"]
 
@@ -425,7 +425,7 @@ class SimulatorWindow(LiveWindow):
     def refresh_readouts(self) -> None:
         """Status bar: time, target, tip, error, reached; recording state; notices."""
         text = self.session.status().text()
-        rec = " · ● REC" if self.session.recording else ""
+        rec = f"{SEPARATOR}● REC" if self.session.recording else ""
         # The notice (saved where, stopped why) keeps its place when the bar is narrow.
         self.status_label.set_status(text + rec, self.message)
         self.export_button.setEnabled(self.session.has_recording)

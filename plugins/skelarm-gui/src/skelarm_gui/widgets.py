@@ -9,7 +9,7 @@ and no text can resize a window.
 * `ElidedLabel` — a one-line label for status text: a long text is cut with "…" to
   the space it has (the whole text is its tooltip), and it never asks for more width,
   so a long message (an export to a long path) cannot widen the window. A status line
-  of " · "-separated parts loses whole parts from its end, so no number is cut in two;
+  of `SEPARATOR`-separated parts loses whole parts from its end, so no number is cut in two;
   a *notice* given with `ElidedLabel.set_status` (what just happened: "saved PATH",
   "stopped: …") keeps its place, the status parts before it giving way first. The
   tooltip is the whole text wrapped to a readable width (`wrap_tooltip`): one part a
@@ -33,16 +33,24 @@ from PySide6.QtGui import (
 )
 from PySide6.QtWidgets import QDoubleSpinBox, QLabel, QSizePolicy, QWidget
 
-__all__ = ["TOOLTIP_COLUMNS", "ElidedLabel", "ViewerSpinBox", "fit_status", "wrap_tooltip"]
+from skelarm_gui.session import SEPARATOR
 
-SEPARATOR = " · "
+__all__ = [
+    "SEPARATOR",
+    "TOOLTIP_COLUMNS",
+    "ElidedLabel",
+    "ViewerSpinBox",
+    "fit_status",
+    "wrap_tooltip",
+]
+
 TOOLTIP_COLUMNS = 72
 """The widest line (characters) of a status tooltip: Qt shows a plain-text tooltip on
 one line however long, across the whole screen."""
 
 
 def wrap_tooltip(text: str, columns: int = TOOLTIP_COLUMNS) -> str:
-    """``text`` as a tooltip: each " · "-separated part on a line of its own, a part
+    """``text`` as a tooltip: each "·"-separated part on a line of its own, a part
     wider than ``columns`` characters wrapped between words (a word is never cut, so a
     path stays whole and copyable)."""
     lines: list[str] = []
@@ -58,7 +66,7 @@ def wrap_tooltip(text: str, columns: int = TOOLTIP_COLUMNS) -> str:
 def fit_status(text: str, metrics: QFontMetrics, width: int, notice: str = "") -> str:
     """``text`` (and after it ``notice``) cut to ``width`` pixels.
 
-    Without a notice: the leading " · "-separated parts that fit, then "…"; a single
+    Without a notice: the leading `SEPARATOR`-separated parts that fit, then "…"; a single
     part (or a first part too wide alone) is elided in its middle, which keeps both
     ends of a file path. A notice is what the user just did or must know (where a file
     went, why the run stopped): the status parts give way to it first, then it is
@@ -169,7 +177,7 @@ class ElidedLabel(QLabel):
         self.set_status(text)
 
     def set_status(self, status: str, notice: str = "") -> None:
-        """Show ``status`` then ``notice`` (" · " between): when they do not fit, the
+        """Show ``status`` then ``notice`` (`SEPARATOR` between): when they do not fit, the
         notice keeps its place and the status gives way (`fit_status`)."""
         full = status + SEPARATOR + notice if status and notice else status or notice
         if (status, notice) == (self._status, self._notice) and full == self._full:
