@@ -302,3 +302,43 @@ def test_every_span_gets_two_distinct_y_labels_or_more(qtbot, height, lo, hi):
     assert len(rows) >= 2, rows
     assert len({text for _, text in rows}) == len(rows), rows
     assert all(b[0] - a[0] >= 1.5 * line for a, b in itertools.pairwise(rows)), rows
+
+
+def test_a_column_of_plots_draws_one_time_at_one_x(qtbot):
+    # Seen under Xvfb: the y labels "-0.10", "1000" and "0.0001" are of different widths,
+    # so the three live plots' data areas started 866, 873 and 885 px from the window's
+    # left: a torque peak and the tip speed peak it caused were drawn 19 px apart.
+    from skelarm.recording import ChannelInfo
+    from skelarm_gui.live import LivePlots
+
+    plots = LivePlots(["tau", "tip_error", "tip_speed"])
+    qtbot.addWidget(plots)
+    plots.resize(340, 600)
+    tau = ChannelInfo(unit="N·m", label="joint torque", columns=("q1", "q2"))
+    error = ChannelInfo(unit="mm", label="tip error")
+    speed = ChannelInfo(unit="m/s", label="tip speed")
+    t = np.arange(400) * 0.002
+    plots.feed_frames(
+        t,
+        {
+            "tau": (np.c_[0.1 * np.sin(5 * t), -0.1 * np.cos(5 * t)], tau),
+            "tip_error": (1000.0 * np.exp(-t)[:, None], error),
+            "tip_speed": (1e-4 * np.sin(t)[:, None], speed),
+        },
+    )
+    plots.set_marker(0.4, "")  # a dashed line at t = 0.4 s in each plot
+    with qtbot.waitExposed(plots):
+        plots.show()
+    marker = QColor("#7a8291").rgb()
+    columns = []
+    for plot in plots.plots:
+        image = plot.grab().toImage()
+        middle = image.height() // 2
+        rows = range(middle - 15, middle + 15)
+        columns.append(
+            {x for x in range(image.width()) for y in rows if image.pixel(x, y) == marker}
+        )
+    labels = [max(len(text) for _, text in plot.painted_y_labels) for plot in plots.plots]
+    assert len(set(labels)) > 1  # labels of different widths…
+    assert all(len(c) == 1 for c in columns), columns
+    assert len(set.union(*columns)) == 1, columns  # …and t = 0.4 s at one x in all three

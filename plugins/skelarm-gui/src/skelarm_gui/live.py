@@ -114,6 +114,8 @@ class LivePlots(QWidget):
             layout.addWidget(plot, 1)
             self.plots.append(plot)
             self.choosers.append(chooser)
+        for plot in self.plots:
+            plot.align_with(self.plots)  # one time at one x in every plot
 
     def channels(self) -> list[str]:
         """The channel shown in each plot."""

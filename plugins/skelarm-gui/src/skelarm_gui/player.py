@@ -104,6 +104,8 @@ class ChannelPlots(QWidget):
             self.choosers.append(chooser)
             chooser.setCurrentText(name)
             self._show(plot, name)
+        for plot in self.plots:
+            plot.align_with(self.plots)  # the cursor and one time at one x in every plot
 
     def _show(self, plot: ChannelPlot, name: str) -> None:
         log = self.playback.log

@@ -112,6 +112,20 @@ def envelope(t: FloatArray, v: FloatArray, buckets: int) -> tuple[FloatArray, Fl
     return t[index], v[index]
 
 
+@attrs.frozen
+class _Axes:
+    """Where a plot's parts go (`ChannelPlot._axes`)."""
+
+    header: list[tuple[int, float]]  # (row, x) of each legend entry
+    top: float  # the data area's top and height (pixels)
+    height: float
+    y0: float  # the y range drawn (possibly widened to ticks) and its ticks
+    y1: float
+    y_ticks: list[float]
+    y_step: float
+    label_width: float  # the widest y tick label (pixels)
+
+
 @attrs.define(eq=False)
 class Series:
     """One plotted quantity: times (K,), values (K, m), column names and a unit."""
@@ -177,6 +191,8 @@ class ChannelPlot(QWidget):
         self._y_limits: tuple[float, float] | None = None
         self.painted_y_labels: list[tuple[float, str]] = []
         """(pixel y, text) of each y tick label drawn by the last `paint`."""
+        self._column: list[ChannelPlot] = []  # plots whose left edges line up (align_with)
+        self._label_width_used = -1.0
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(160, 64)  # three stacked plots fit a 420 px tall window
 
@@ -335,18 +351,24 @@ class ChannelPlot(QWidget):
         finally:
             painter.end()
 
-    def paint(self, painter: QPainter, rect: QRectF) -> None:
-        """Draw the plot into ``rect`` of any painter (also used for offscreen export)."""
-        painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
-        painter.fillRect(rect, QColor("#ffffff"))
-        font = QFont(painter.font())
+    def align_with(self, plots: Sequence[ChannelPlot]) -> None:
+        """Draw the data area's left edge where the widest y labels of ``plots`` (a column
+        of plots this one is part of) need it, so one time is at one x in all of them."""
+        self._column = list(plots)
+        self.update()
+
+    def _tick_font(self, base: QFont) -> QFont:
+        font = QFont(base)
         font.setPointSizeF(7.5)
-        painter.setFont(font)
+        return font
+
+    def _axes(self, rect: QRectF, font: QFont) -> _Axes:
+        """Where the header, the data area and the y ticks go in ``rect`` (tick font
+        ``font``)."""
         metrics = QFontMetricsF(font)
-        (x0, x1), (y0, y1) = self.x_range(), self.y_range()
-        legend = self._legend()
+        y0, y1 = self.y_range()
         # The legend sits in the header next to the title, never over the data.
-        header = self._legend_layout(painter, rect, legend, metrics)
+        header = self._legend_layout(font, rect, self._legend(), metrics)
         rows = 1 + max((row for row, _ in header), default=0)
         top = rect.top() + rows * metrics.lineSpacing() + 6
         height = rect.bottom() - metrics.height() - 8 - top
@@ -359,6 +381,33 @@ class ChannelPlot(QWidget):
         label_width = max(
             (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
         )
+        return _Axes(header, top, height, y0, y1, y_ticks, y_step, label_width)
+
+    def _column_label_width(self, own: float) -> float:
+        """The widest y labels of the plots aligned with this one (`align_with`)."""
+        width = own
+        for other in self._column:
+            if other is not self and other.isVisible():
+                font = other._tick_font(other.font())
+                width = max(width, other._axes(QRectF(other.rect()), font).label_width)
+        for other in self._column:
+            if other is not self and other._label_width_used != width:
+                other.update()  # it draws with another left edge: redraw it aligned
+        return width
+
+    def paint(self, painter: QPainter, rect: QRectF) -> None:
+        """Draw the plot into ``rect`` of any painter (also used for offscreen export)."""
+        painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+        painter.fillRect(rect, QColor("#ffffff"))
+        font = self._tick_font(painter.font())
+        painter.setFont(font)
+        metrics = QFontMetricsF(font)
+        x0, x1 = self.x_range()
+        axes = self._axes(rect, font)
+        header, top, height = axes.header, axes.top, axes.height
+        y0, y1, y_ticks, y_step = axes.y0, axes.y1, axes.y_ticks, axes.y_step
+        label_width = self._column_label_width(axes.label_width)
+        self._label_width_used = label_width
         plot = QRectF(rect.left() + label_width + 10, top, rect.width() - label_width - 18, height)
         self.painted_y_labels = []
         if plot.width() < 20 or plot.height() < 20:
@@ -453,7 +502,7 @@ class ChannelPlot(QWidget):
         painter.drawText(QPointF(rect.left() + 6, rect.top() + metrics.ascent() + 2), self._title)
         painter.setFont(font)
         line = metrics.lineSpacing()
-        for (row, x), (entry, color) in zip(header, legend, strict=True):
+        for (row, x), (entry, color) in zip(header, self._legend(), strict=True):
             y = rect.top() + 2 + row * line + line / 2
             painter.setPen(QPen(color, 2.2))
             painter.drawLine(QPointF(x, y), QPointF(x + 13, y))
@@ -469,14 +518,14 @@ class ChannelPlot(QWidget):
 
     def _legend_layout(
         self,
-        painter: QPainter,
+        font: QFont,
         rect: QRectF,
         legend: list[tuple[str, QColor]],
         metrics: QFontMetricsF,
     ) -> list[tuple[int, float]]:
         """(row, x) of each legend entry: right of the title on the first header line,
         wrapping onto more lines (at most 3) when the plot is narrow."""
-        title_font = QFont(painter.font())
+        title_font = QFont(font)
         title_font.setBold(True)
         title_end = rect.left() + 6 + QFontMetricsF(title_font).horizontalAdvance(self._title)
         row, x = 0, title_end + 14

@@ -171,6 +171,8 @@ class TeachRecorderWindow(ViewerWindow):
         column.setContentsMargins(4, 4, 4, 4)
         column.addWidget(self.tip_plot, 1)
         column.addWidget(self.q_plot, 1)
+        for plot in (self.tip_plot, self.q_plot):
+            plot.align_with((self.tip_plot, self.q_plot))  # one time, one x in both
         splitter = QSplitter(Qt.Orientation.Horizontal)
         splitter.addWidget(self.view)
         splitter.addWidget(side)
