@@ -199,3 +199,23 @@ def test_inspector_at_640x420_still_labels_every_slider(qtbot, robot_file):
     for name in ("q1", "q2"):
         (label,) = [w for w in window.findChildren(QLabel) if w.text() == name]
         assert label.isVisible() and label.width() >= label.sizeHint().width()
+
+
+def test_the_inspector_view_keeps_its_size_while_the_tip_moves(qtbot, robot_file):
+    # Seen under Xvfb: dragging the tip to x < 0 widened the tip readout ("x = -0.2230"),
+    # the panel with it, and the view shrank (724 → 718 → 712 px) under the mouse.
+    from PySide6.QtWidgets import QApplication
+
+    window = KinematicsInspector(load_scenario(robot_file))
+    qtbot.addWidget(window)
+    with qtbot.waitExposed(window):
+        window.show()
+    QApplication.processEvents()
+    width = window.view.width()
+    texts = []
+    for point in [(-0.223, 0.529), (-0.8, -0.6), (0.1, -0.9), (0.9, 0.2)]:
+        window.solve_ik(np.array(point))
+        QApplication.processEvents()  # the layout takes the label's new size
+        texts.append(window.tip_label.text())
+        assert window.view.width() == width, texts
+    assert any("x = -" in text for text in texts) and any("y = -" in text for text in texts)

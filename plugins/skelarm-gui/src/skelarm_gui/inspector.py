@@ -111,6 +111,11 @@ class KinematicsInspector(ViewerWindow):
         font.setPointSizeF(font.pointSizeF() * 1.15)
         font.setBold(True)
         self.tip_label.setFont(font)
+        # As wide as its widest text from the start: a minus sign or a digit more (the
+        # tip dragged to x < 0) widened the panel, and the view shrank under the mouse.
+        digits = len(str(int(float(np.sum(self.skeleton.model.lengths)))))
+        widest = _tip_text(-float("8" * digits + ".8888"), -float("8" * digits + ".8888"))
+        self.tip_label.setMinimumWidth(self.tip_label.fontMetrics().horizontalAdvance(widest) + 4)
         layout.addWidget(self.tip_label)
         self.com_box = QCheckBox("show centres of mass")
         self.com_box.setChecked(show_com)
@@ -190,9 +195,14 @@ class KinematicsInspector(ViewerWindow):
         sk = self.skeleton
         for label, value in zip(self.angle_labels, np.rad2deg(sk.q), strict=True):
             label.setText(f"{value:8.2f}°")
-        self.tip_label.setText(f"tip  x = {sk.tip[0]:.4f} m   y = {sk.tip[1]:.4f} m")
+        self.tip_label.setText(_tip_text(sk.tip[0], sk.tip[1]))
         hud = [f"tip ({sk.tip[0]:.3f}, {sk.tip[1]:.3f}) m"]
         hud.append("q = (" + ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q)) + ") deg")
         self.view.set_scene(
             Scene.from_skeleton(sk, show_com=self.com_box.isChecked(), highlight=self.goal, hud=hud)
         )
+
+
+def _tip_text(x: float, y: float) -> str:
+    """The tip readout: ``tip  x = 0.8014 m   y = 1.3646 m``."""
+    return f"tip  x = {x:.4f} m   y = {y:.4f} m"
