@@ -199,3 +199,21 @@ def test_after_a_target_switch_the_player_shows_the_target_then_active(
     assert active_at(len(log) - 1) == [False, False, True]
     # Scrubbing back shows the first target again.
     assert active_at(10) == [True, False, False]
+
+
+def test_the_slider_keeps_its_length_from_the_first_frame_to_the_last(qtbot, open_player):
+    # Seen under Xvfb on a 10.77 s log of 5386 frames: the readout "t = 10.770 / 10.770 s
+    # frame 5386 / 5386" was wider than "t = 0.004 / 10.770 s   frame 3 / 5386", so the
+    # slider's end moved by ~25 px as the time went on.
+    from PySide6.QtWidgets import QApplication
+
+    window = open_player(pushed_log(frames=12001))  # 0 … 1200 s
+    window.resize(1180, 680)
+    QApplication.processEvents()
+    widths = set()
+    for frame in (0, 3, 99, 1234, 12000):
+        window.seek_frame(frame)
+        QApplication.processEvents()  # the layout takes the readout's new size
+        widths.add(window.slider.width())
+    assert "frame 12001 / 12001" in window.time_label.text()
+    assert len(widths) == 1, widths

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -221,7 +222,15 @@ class PlayerWindow(ViewerWindow):
         self.slider.setToolTip("Timeline: drag to scrub")
         self.slider.valueChanged.connect(self._slider_moved)
         self.time_label = QLabel()
-        self.time_label.setMinimumWidth(230)
+        # As wide as its widest text (every digit an 8, the widest) from the start: one
+        # that grew with the text ("t = 10.770 / 10.770 s   frame 5386 / 5386") moved
+        # the slider's end as the time went on.
+        metrics = self.time_label.fontMetrics()
+        widest = max(
+            metrics.horizontalAdvance(re.sub(r"\d", "8", _time_text(t, pb, frame)))
+            for t, frame in ((pb.start, 0), (pb.end, len(pb) - 1))
+        )
+        self.time_label.setMinimumWidth(max(230, widest + 8))
         self.time_label.setAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
 
         splitter = QSplitter(Qt.Orientation.Horizontal)
@@ -440,7 +449,7 @@ class PlayerWindow(ViewerWindow):
         self.slider.blockSignals(True)
         self.slider.setValue(frame)
         self.slider.blockSignals(False)
-        self.time_label.setText(f"t = {t:.3f} / {pb.end:.3f} s   frame {frame + 1} / {len(pb)}")
+        self.time_label.setText(_time_text(t, pb, frame))
 
     def showEvent(self, event: object) -> None:  # Qt API name
         """Focus the arm view so the keys reach the shortcuts."""
@@ -579,3 +588,8 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "skelarm-gui play") -
         print(f"{name}: {playback.overlay_note}", file=sys.stderr)
     window.show()
     return run_until_closed(app, name)
+
+
+def _time_text(t: float, playback: LogPlayback, frame: int) -> str:
+    """The timeline's readout: ``t = 1.751 / 10.770 s   frame 876 / 5386``."""
+    return f"t = {t:.3f} / {playback.end:.3f} s   frame {frame + 1} / {len(playback)}"
