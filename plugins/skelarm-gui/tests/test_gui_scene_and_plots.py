@@ -342,3 +342,26 @@ def test_a_column_of_plots_draws_one_time_at_one_x(qtbot):
     assert len(set(labels)) > 1  # labels of different widths…
     assert all(len(c) == 1 for c in columns), columns
     assert len(set.union(*columns)) == 1, columns  # …and t = 0.4 s at one x in all three
+
+
+@pytest.mark.parametrize("width", [160, 190, 250, 380, 600])
+@pytest.mark.parametrize("duration", [0.4, 5.0, 10.77, 600.0])
+def test_the_time_axis_always_labels_two_times_or_more(qtbot, width, duration):
+    # Seen under Xvfb: the player at 640×420 labelled the time axis of its 10.77 s log
+    # with "0" alone: the step (10 s) put the next label under the unit "s".
+    from PySide6.QtGui import QFont, QFontMetricsF
+
+    plot = ChannelPlot(title="q")
+    qtbot.addWidget(plot)
+    plot.resize(width, 170)
+    t = np.linspace(0.0, duration, 500)
+    plot.set_series("q", t, np.sin(t), unit="rad")
+    plot.grab()  # paint
+    labels = plot.painted_x_labels
+    assert len(labels) >= 2, labels
+    assert len({text for _, text in labels}) == len(labels)
+    font = QFont(plot.font())
+    font.setPointSizeF(7.5)
+    metrics = QFontMetricsF(font)
+    for (xa, a), (xb, b) in itertools.pairwise(labels):  # none printed over the next
+        assert xb - xa >= (metrics.horizontalAdvance(a) + metrics.horizontalAdvance(b)) / 2 + 4

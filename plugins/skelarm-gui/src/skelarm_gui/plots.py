@@ -191,6 +191,8 @@ class ChannelPlot(QWidget):
         self._y_limits: tuple[float, float] | None = None
         self.painted_y_labels: list[tuple[float, str]] = []
         """(pixel y, text) of each y tick label drawn by the last `paint`."""
+        self.painted_x_labels: list[tuple[float, str]] = []
+        """(pixel x, text) of each time tick label drawn by the last `paint`."""
         self._column: list[ChannelPlot] = []  # plots whose left edges line up (align_with)
         self._label_width_used = -1.0
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
@@ -410,6 +412,7 @@ class ChannelPlot(QWidget):
         self._label_width_used = label_width
         plot = QRectF(rect.left() + label_width + 10, top, rect.width() - label_width - 18, height)
         self.painted_y_labels = []
+        self.painted_x_labels = []
         if plot.width() < 20 or plot.height() < 20:
             return
 
@@ -434,7 +437,19 @@ class ChannelPlot(QWidget):
                 ),
                 label,
             )
-        x_step = nice_step(x1 - x0, max(2, int(plot.width() / 70)))
+        # About one time label every 70 px, and at least two clear of the unit "s" (a
+        # narrow plot of 10 s labelled only "0": its step, 10, fell under the unit).
+        unit_room = metrics.horizontalAdvance(" s") + metrics.horizontalAdvance("88.8") / 2
+        room = plot.width() - unit_room
+        spacing = metrics.horizontalAdvance(f"-{max(abs(x0), abs(x1)):.2f}") + 8
+        _, _, _, x_step = y_axis(
+            x0,
+            x0 + (x1 - x0) * max(room, 1.0) / plot.width(),
+            max(room, 1.0),
+            spacing,
+            fixed=True,
+            most=max(2, int(plot.width() / 70)),
+        )
         for tick in _ticks(x0, x1, x_step):
             x = float(sx(tick))
             painter.setPen(grid)
@@ -444,6 +459,7 @@ class ChannelPlot(QWidget):
             half = metrics.horizontalAdvance(label) / 2
             if x + half < plot.right() - metrics.horizontalAdvance(" s"):  # keep clear of the unit
                 painter.drawText(QPointF(x - half, rect.bottom() - 4), label)
+                self.painted_x_labels.append((x, label))
         painter.drawText(
             QPointF(plot.right() - metrics.horizontalAdvance("s"), rect.bottom() - 4), "s"
         )
@@ -551,13 +567,14 @@ def _smaller_step(step: float) -> float:
 
 
 def y_axis(
-    lo: float, hi: float, pixels: float, spacing: float, *, fixed: bool = False
+    lo: float, hi: float, pixels: float, spacing: float, *, fixed: bool = False, most: int = 4
 ) -> tuple[float, float, list[float], float]:
     """How to draw the y range ``lo``…``hi`` over ``pixels`` with tick labels at least
     ``spacing`` pixels apart: (lo, hi, ticks, step), the range possibly widened, and
     the step the labels are formatted for.
 
-    At most 5 ticks (fewer when they would not be ``spacing`` apart), and at least 3
+    At most ``most`` + 1 ticks (fewer when they would not be ``spacing`` apart; the time
+    axis passes its own ``most``, and ``fixed``), and at least 3
     when that many fit, else 2: a 1-2-5 step smaller than the usual one when that gives
     too few ticks in the range (90–960 got only 500). When no step does (a plot a few
     labels tall), an autoscaled range (not ``fixed``) is widened to ticks of a step
@@ -568,7 +585,7 @@ def y_axis(
         return lo, hi, (_ticks(lo, hi, step) if math.isfinite(span) else []), step
     fit = int(pixels / max(spacing, 1e-9)) + 1  # labels that fit ``spacing`` apart
     want = min(3, fit)
-    step = nice_step(span, max(1, min(4, fit - 1)))
+    step = nice_step(span, max(1, min(most, fit - 1)))
     while len(_ticks(lo, hi, step)) < want:
         smaller = _smaller_step(step)
         if smaller / span * pixels < spacing:
