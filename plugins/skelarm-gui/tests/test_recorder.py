@@ -409,3 +409,48 @@ def test_the_force_label_keeps_off_the_recorded_path(qtbot, open_recorder):
     assert not box.adjusted(-4, -4, 4, 4).contains(QPointF(*at))  # …and of the tip
     arrow = at + (end - at) * np.linspace(0, 1, 30)[:, None]
     assert not any(box.contains(QPointF(*p)) for p in arrow)  # …and of its arrow
+
+
+@pytest.mark.parametrize("action", ["reset", "record", "close"])
+def test_the_unsaved_question_saves_the_recording_when_asked(
+    qtbot, open_recorder, arm, monkeypatch, action
+):
+    # Seen under Xvfb: Ctrl+Q after a recording asked "Discard it?" with Discard and
+    # Cancel only (the simulator's question offers Export…): keeping the work took
+    # Cancel, Ctrl+S and Ctrl+Q again.
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication, QMessageBox
+
+    window = open_recorder("ik")
+    window.record()
+    drag(window.recorder, arm.tip + np.linspace([0.0, 0.0], [-0.1, 0.0], 10))
+    window.stop()
+    samples = window.recorder.samples
+    assert window.recorder.unsaved and not window.output.exists()
+    monkeypatch.undo()  # the real question (conftest answers it otherwise)
+    seen: list[list[str]] = []
+
+    def answer_save() -> None:
+        box = QApplication.activeModalWidget()
+        assert isinstance(box, QMessageBox)
+        texts = [button.text().replace("&", "") for button in box.buttons()]
+        seen.append(texts)
+        # Without a Save button: Cancel, so the test fails instead of waiting for ever.
+        box.buttons()[texts.index("Save" if "Save" in texts else "Cancel")].click()
+
+    QTimer.singleShot(0, answer_save)
+    try:
+        if action == "close":
+            window.close()
+        else:
+            getattr(window, action)()
+    finally:  # no real question at teardown
+        monkeypatch.setattr(TeachRecorderWindow, "confirm_discard", lambda self: True)
+    assert seen and "Save" in seen[0], seen
+    if action == "close":
+        assert not window.isVisible()
+    else:
+        assert window.recorder.state == ("armed" if action == "record" else "idle")
+    saved = StateLog.load(window.output)
+    assert len(saved) == samples  # the recording, written before it went
+    assert not window.recorder.unsaved

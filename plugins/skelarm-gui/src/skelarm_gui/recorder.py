@@ -236,15 +236,28 @@ class TeachRecorderWindow(ViewerWindow):
         self.refresh()
 
     def confirm_discard(self) -> bool:
-        """Ask whether to throw away the unsaved recording (True: go ahead)."""
-        answer = QMessageBox.question(
-            self,
-            "Discard the recording?",
-            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\nDiscard it?",
-            QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
-            QMessageBox.StandardButton.Cancel,
+        """Ask what to do with the unsaved recording before it goes: Save (to the output
+        path; go ahead once it is written), Discard (go ahead) or Cancel (the default:
+        keep it). True: go ahead. Like the simulator's question, it offers to save: with
+        Discard and Cancel only, keeping the work took Cancel, Ctrl+S and again."""
+        box = QMessageBox(self)
+        box.setIcon(QMessageBox.Icon.Question)
+        box.setWindowTitle("Discard the recording?")
+        box.setText(
+            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\n"
+            f"Save it to {self.output.name} first?"
         )
-        return answer == QMessageBox.StandardButton.Discard
+        save = box.addButton("Save", QMessageBox.ButtonRole.AcceptRole)
+        save.setToolTip(f"Write it to {self.output}")
+        discard = box.addButton(QMessageBox.StandardButton.Discard)
+        cancel = box.addButton(QMessageBox.StandardButton.Cancel)
+        box.setDefaultButton(cancel)
+        box.setEscapeButton(cancel)
+        box.exec()
+        clicked = box.clickedButton()
+        if clicked is save:
+            return self.save() is not None  # a failed save keeps it (the bar says why)
+        return clicked is discard
 
     def stop(self) -> None:
         """End the recording."""
