@@ -149,3 +149,60 @@ def test_a_ctrl_c_while_the_close_asks_keeps_the_recording_and_exits_130(
     assert capsys.readouterr().err == (
         f"skelarm-gui: the unsaved recording is kept in {kept[0]}\nskelarm-gui: interrupted\n"
     )
+
+
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+@pytest.mark.parametrize("opened", [_simulator_with_a_recording, _recorder_with_a_recording])
+def test_sigterm_or_sighup_keeps_the_unsaved_recording_and_exits(
+    qtbot, registry, reach_file, tmp_path, monkeypatch, capsys, opened, signame
+):
+    # Seen under Xvfb: `kill PID` of the teach recorder with a recording not saved
+    # ended the process at once and the recording was gone (nothing in the recovery
+    # folder, nothing said); closing the terminal (SIGHUP) did the same.
+    from skelarm import StateLog
+    from skelarm_gui.recorder import TeachRecorderWindow
+    from skelarm_gui.session import recovery_dir
+    from skelarm_gui.simulator import SimulatorWindow
+
+    monkeypatch.undo()  # the real dialogs: there must be none
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    app = ensure_application()
+    window = opened(registry, reach_file)
+    qtbot.addWidget(window)
+    window.show()
+    signum = getattr(signal, signame)
+    unhandled: list[int] = []
+    asked: list[str] = []
+
+    def stand_in(number: int, frame: object) -> None:  # what the signal did unhandled
+        unhandled.append(number)
+        QTimer.singleShot(0, lambda: app.exit(99))
+
+    def no_question() -> None:  # a dialog up: the signal waited for an answer
+        box = app.activeModalWidget()
+        if box is not None:
+            asked.append(box.windowTitle())
+            box.close()
+            app.exit(98)
+
+    poll = QTimer(app)
+    poll.timeout.connect(no_question)
+    poll.start(10)
+    previous = signal.signal(signum, stand_in)
+    try:
+        QTimer.singleShot(50, lambda: os.kill(os.getpid(), signum))
+        code = run_until_closed(app, "skelarm-gui")
+    finally:
+        poll.stop()
+        signal.signal(signum, previous)
+        monkeypatch.setattr(SimulatorWindow, "confirm_close", lambda self: "discard")
+        monkeypatch.setattr(TeachRecorderWindow, "confirm_discard", lambda self: True)
+    assert unhandled == [] and asked == []
+    assert code == 128 + signum and not window.isVisible()
+    kept = sorted(recovery_dir().glob("recording-*.sklog.npz"))
+    assert len(kept) == 1 and len(StateLog.load(kept[0])) > 10
+    assert capsys.readouterr().err == (
+        f"skelarm-gui: the unsaved recording is kept in {kept[0]}\n"
+        f"skelarm-gui: terminated ({signame})\n"
+    )
+    assert signal.getsignal(signum) is previous

@@ -395,11 +395,12 @@ class TeachRecorderWindow(ViewerWindow):
 
     def keep_unsaved(self) -> Path | None:
         """The recording not saved yet, saved in the recovery folder
-        (`skelarm_gui.session.recovery_dir`)."""
-        if not self.recorder.unsaved:
-            return None
+        (`skelarm_gui.session.recovery_dir`); one in progress is stopped first (it was
+        not kept: `unsaved` is about finished recordings)."""
         if self.recorder.state == "recording":
             self.recorder.stop()
+        if not self.recorder.unsaved:
+            return None
         return save_for_recovery(self.recorder.recorded_log())
 
     def showEvent(self, event: object) -> None:  # Qt API name
@@ -409,7 +410,12 @@ class TeachRecorderWindow(ViewerWindow):
 
     def closeEvent(self, event: object) -> None:  # Qt API name
         """Ask before a recording not saved (in progress or finished) goes with the
-        window; stop the timer."""
+        window; stop the timer. Not after `abandon_unsaved` (a SIGTERM, a second Ctrl-C):
+        the recording is kept for recovery and nobody may be there to answer."""
+        if self.forced_close:
+            self.timer.stop()
+            super().closeEvent(event)  # type: ignore[arg-type]
+            return
         # A second Ctrl-C while asking kept the recording and closes regardless.
         with self.asking():
             may = self._may_discard()

@@ -27,7 +27,7 @@ import math
 import os
 import signal
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import attrs
@@ -950,9 +950,14 @@ def run_until_closed(app: QApplication, prog: str) -> int:
     after Ctrl+Q opened the question) means "quit now": each window keeps its unsaved
     recording for recovery (`ViewerWindow.abandon_unsaved`, the path is printed) and
     closes without an answer.
+
+    A SIGTERM or SIGHUP (``kill``, the terminal closed, the session ending) quits the
+    same way at once, without asking: the unsaved recordings are kept for recovery
+    (they were lost with the process), then ``prog: terminated`` and 128 + the signal.
     """
     interrupted = False
     closing = False
+    ended_by: int | None = None
 
     def close_all() -> None:
         nonlocal interrupted, closing
@@ -981,21 +986,35 @@ def run_until_closed(app: QApplication, prog: str) -> int:
     def on_sigint(signum: int, frame: Any) -> None:
         QTimer.singleShot(0, close_all)  # in the event loop, not inside whatever ran
 
+    def on_terminate(signum: int, frame: Any) -> None:
+        nonlocal ended_by
+        ended_by = signum
+        QTimer.singleShot(0, force_close)  # no question: nobody may be there to answer
+
     # Python runs a signal handler only between bytecodes: while Qt waits for events
     # in C++, this timer hands control back often enough for Ctrl-C to act at once.
     wake = QTimer()
     wake.timeout.connect(lambda: None)
     wake.start(100)
+    handlers: dict[int, Callable[[int, Any], None]] = {signal.SIGINT: on_sigint}
+    for name in ("SIGTERM", "SIGHUP"):  # SIGHUP: not on Windows
+        if hasattr(signal, name):
+            handlers[getattr(signal, name)] = on_terminate
+    previous: dict[int, Any] = {}
     try:
-        previous = signal.signal(signal.SIGINT, on_sigint)
-    except ValueError:  # not the main thread: Ctrl-C stays as it was
-        previous = None
+        for signum, handler in handlers.items():
+            previous[signum] = signal.signal(signum, handler)
+    except ValueError:  # not the main thread: the signals stay as they were
+        pass
     try:
         code = int(app.exec())
     finally:
         wake.stop()
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    if ended_by is not None:
+        print(f"{prog}: terminated ({signal.Signals(ended_by).name})", file=sys.stderr)
+        return 128 + int(ended_by)
     return console.interrupted(prog) if interrupted else code
 
 

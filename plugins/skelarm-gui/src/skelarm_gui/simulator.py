@@ -312,7 +312,7 @@ class SimulatorWindow(LiveWindow):
         """Ask before an unsaved recording of ≥ 1 s is thrown away with the window (not
         while the first step compiles: nothing is recorded yet, and the close waits for
         nothing)."""
-        if self.compiling:
+        if self.compiling or self.forced_close:  # forced: kept for recovery already
             super().closeEvent(event)
             return
         self.settle()
