@@ -309,3 +309,44 @@ def test_a_new_window_takes_the_keys_without_a_click(display, tmp_path):
         if app.poll() is None:
             app.kill()
         app.communicate()
+
+
+def test_the_keys_come_back_after_a_dialog_without_a_click(display, tmp_path):
+    # Seen under Xvfb (no window manager): after the Export… dialog, or the question
+    # Ctrl+Q asks about an unsaved recording, was cancelled, the X focus stayed on the
+    # dialog's gone window: Space, F1, every key did nothing until the window was clicked.
+    screen = Screen(display, tmp_path)
+    app = subprocess.Popen(
+        [sys.executable, "-m", "skelarm_gui.cli", str(EXAMPLES / "reach.toml"), "--speed", "4"],
+        cwd=tmp_path,
+        env={**screen.env, "XDG_CACHE_HOME": str(tmp_path / "cache")},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        window = str(wait_for("the simulator window", lambda: screen.window("skelarm —")))
+        # ≥ 1 s recorded (past the task end at t = 2 s), so that Ctrl+Q asks.
+        screen.until(window, "the run past its task end (t > 2 s)", plotted_past_the_task_end)
+        screen.key("space")  # pause: the pictures below hold still
+        screen.key("ctrl+q")
+        wait_for("the unsaved-recording question", lambda: screen.window("Unsaved recording"))
+        screen.key("Escape")  # Cancel: the window stays
+        wait_for("the question gone", lambda: screen.window("Unsaved recording") is None)
+        before = screen.still(window, "the paused window after the question")
+        screen.key("F1")  # no click, no `xdotool windowfocus`: the window has the keys
+        screen.until(
+            window, "the help panel", lambda p: np.mean(np.any(p != before, axis=2)) > 0.02
+        )
+        screen.key("Escape")  # the help goes
+        screen.key("BackSpace")  # reset: the recording is kept for recovery, none unsaved
+        wait_for(
+            "the recording kept by the reset",
+            lambda: list((tmp_path / "cache" / "skelarm-gui" / "recovered").glob("*.sklog.npz")),
+        )
+        screen.key("ctrl+q")  # nothing to ask about now: it closes
+        assert app.wait(PATIENCE) == 0
+    finally:
+        if app.poll() is None:
+            app.kill()
+        app.communicate()

@@ -624,6 +624,7 @@ class LiveWindow(ViewerWindow):
         try:
             yield
         finally:
+            self.keys_back()
             if was_running and not self.running:
                 self.set_running(True)
 

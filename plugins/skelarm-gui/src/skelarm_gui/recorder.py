@@ -254,6 +254,7 @@ class TeachRecorderWindow(ViewerWindow):
         box.setDefaultButton(cancel)
         box.setEscapeButton(cancel)
         box.exec()
+        self.keys_back()
         clicked = box.clickedButton()
         if clicked is save:
             return self.save() is not None  # a failed save keeps it (the bar says why)

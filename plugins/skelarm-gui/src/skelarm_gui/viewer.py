@@ -60,12 +60,23 @@ class ViewerWindow(QMainWindow):
 
     @contextmanager
     def asking(self) -> Iterator[None]:
-        """Mark the window as asking whether it may close (`asking_to_close`)."""
+        """Mark the window as asking whether it may close (`asking_to_close`); the keys
+        come back to it after (`keys_back`)."""
         self.asking_to_close = True
         try:
             yield
         finally:
             self.asking_to_close = False
+            self.keys_back()
+
+    def keys_back(self) -> None:
+        """After a modal dialog of this window closed: take the keyboard back. Without a
+        window manager (Xvfb, xvfb-run, a bare VNC session) nothing gives it back, and
+        every key was dropped after an Export… or a question until the window was
+        clicked."""
+        if self.isVisible():
+            self.activateWindow()
+            self.view.setFocus()
 
     def abandon_unsaved(self) -> Path | None:
         """A second Ctrl-C while this window asks about an unsaved recording: keep that
