@@ -219,3 +219,52 @@ def test_the_inspector_view_keeps_its_size_while_the_tip_moves(qtbot, robot_file
         texts.append(window.tip_label.text())
         assert window.view.width() == width, texts
     assert any("x = -" in text for text in texts) and any("y = -" in text for text in texts)
+
+
+def test_without_gravity_the_kinetic_energy_line_shows_under_the_total(qtbot, tmp_path):
+    # Seen under Xvfb on examples/robots/two_link.toml (no gravity): the total energy is
+    # the kinetic one, its solid line covered the kinetic line, and the legend's
+    # "kinetic [J]" pointed at nothing on the plot.
+    from PySide6.QtGui import QColor
+
+    from skelarm_gui.plots import SERIES_COLORS
+
+    robot = tmp_path / "flat.toml"
+    robot.write_text(
+        tomli_w.dumps(
+            {
+                "skeleton": {"link": [{"length": 0.5, "mass": 1.0, "inertia": 0.02}] * 2},
+                "initial": {"q": [0.3, 0.6]},
+                "simulator": {"gravity": [0.0, 0.0]},
+            }
+        ),
+        encoding="utf-8",
+    )
+    window = DynamicsSandbox(load_scenario(robot), autostart=False, paused=True)
+    qtbot.addWidget(window)
+    window.resize(1100, 620)
+    with qtbot.waitExposed(window):
+        window.show()
+    sk = window.session.skeleton
+    assert window.session.grab(sk.tip, 0.01)
+    window.session.drag(sk.tip + np.array([0.0, 0.02]))  # a gentle push: kinetic energy
+    window.step_once()  # the first step, in the worker
+    window.settle()
+    window.advance(50)
+    window.session.release()
+    window.advance(1500)  # 3 s of free motion: the kinetic energy stays (no friction)
+    ke, pe = window.session.energies()
+    assert ke > 0.0 and pe == 0.0
+    image = window.energy_plot.grab().toImage()
+    below = QColor(SERIES_COLORS[0])  # kinetic: the first series
+    blue = 0
+    for y in range(image.height() // 4, image.height() - 20):  # the data area, no legend
+        for x in range(image.width()):
+            pixel = QColor(image.pixel(x, y))
+            if (
+                abs(pixel.red() - below.red()) < 30
+                and abs(pixel.green() - below.green()) < 30
+                and abs(pixel.blue() - below.blue()) < 30
+            ):
+                blue += 1
+    assert blue > 20  # the kinetic line is seen (through the dashed total)

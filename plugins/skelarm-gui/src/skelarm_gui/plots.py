@@ -78,6 +78,8 @@ UNIT_SPANS: dict[str, float] = {
 }
 """The narrowest y range (in the unit) a plot autoscales to, by unit: variation below
 it is not worth the whole height (other units: ``DEFAULT_SPAN``)."""
+DASHES = [3.0, 3.0]
+"""Dash and gap (in line widths) of a series drawn dashed (`ChannelPlot.set_dashed`)."""
 DEFAULT_SPAN = 2e-3
 RELATIVE_SPAN = 0.01
 """…nor narrower than this fraction of the largest magnitude shown (1 % of 20 N·m)."""
@@ -193,6 +195,7 @@ class ChannelPlot(QWidget):
         """(pixel y, text) of each y tick label drawn by the last `paint`."""
         self.painted_x_labels: list[tuple[float, str]] = []
         """(pixel x, text) of each time tick label drawn by the last `paint`."""
+        self._dashed: set[str] = set()  # labels of the series drawn dashed
         self._column: list[ChannelPlot] = []  # plots whose left edges line up (align_with)
         self._label_width_used = -1.0
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
@@ -292,6 +295,15 @@ class ChannelPlot(QWidget):
         """Draw a grey dashed vertical line at ``t`` (s) labelled ``label`` (e.g. "task
         end"); None removes it."""
         self._marker = None if t is None else (float(t), label)
+        self.update()
+
+    def set_dashed(self, label: str, dashed: bool = True) -> None:
+        """Draw the series ``label`` dashed (its legend entry too): a line that can lie on
+        another (a total equal to one of its parts) lets the one below show through."""
+        if dashed:
+            self._dashed.add(label)
+        else:
+            self._dashed.discard(label)
         self.update()
 
     def set_y_limits(self, limits: tuple[float, float] | None) -> None:
@@ -490,6 +502,8 @@ class ChannelPlot(QWidget):
                 py = np.asarray(sy(np.clip(values, y0 - 1e6, y1 + 1e6)))
                 finite = np.isfinite(py)
                 pen = QPen(color, 1.6)
+                if s.label in self._dashed:
+                    pen.setDashPattern(DASHES)  # gaps as long as the dashes: what is below shows
                 pen.setJoinStyle(Qt.PenJoinStyle.RoundJoin)
                 painter.setPen(pen)
                 painter.drawPolyline(
@@ -518,25 +532,31 @@ class ChannelPlot(QWidget):
         painter.drawText(QPointF(rect.left() + 6, rect.top() + metrics.ascent() + 2), self._title)
         painter.setFont(font)
         line = metrics.lineSpacing()
-        for (row, x), (entry, color) in zip(header, self._legend(), strict=True):
+        for (row, x), (entry, color, dashed) in zip(header, self._legend(), strict=True):
             y = rect.top() + 2 + row * line + line / 2
-            painter.setPen(QPen(color, 2.2))
+            swatch = QPen(color, 2.2)
+            if dashed:
+                swatch.setDashPattern([1.5, 1.2])  # two dashes in the 13 px swatch
+            painter.setPen(swatch)
             painter.drawLine(QPointF(x, y), QPointF(x + 13, y))
             painter.setPen(QColor("#333333"))
             painter.drawText(QPointF(x + 17, y + metrics.ascent() / 2 - 1), entry)
 
-    def _legend(self) -> list[tuple[str, QColor]]:
-        """(text, colour) of every line, in drawing order."""
-        entries = [e for s in self._series.values() for e in s.legend_entries()]
+    def _legend(self) -> list[tuple[str, QColor, bool]]:
+        """(text, colour, dashed) of every line, in drawing order."""
+        entries = [
+            (e, s.label in self._dashed) for s in self._series.values() for e in s.legend_entries()
+        ]
         return [
-            (text, QColor(SERIES_COLORS[i % len(SERIES_COLORS)])) for i, text in enumerate(entries)
+            (text, QColor(SERIES_COLORS[i % len(SERIES_COLORS)]), dashed)
+            for i, (text, dashed) in enumerate(entries)
         ]
 
     def _legend_layout(
         self,
         font: QFont,
         rect: QRectF,
-        legend: list[tuple[str, QColor]],
+        legend: list[tuple[str, QColor, bool]],
         metrics: QFontMetricsF,
     ) -> list[tuple[int, float]]:
         """(row, x) of each legend entry: right of the title on the first header line,
@@ -546,7 +566,7 @@ class ChannelPlot(QWidget):
         title_end = rect.left() + 6 + QFontMetricsF(title_font).horizontalAdvance(self._title)
         row, x = 0, title_end + 14
         out = []
-        for text, _ in legend:
+        for text, _, _ in legend:
             width = metrics.horizontalAdvance(text) + 17
             if x + width > rect.right() - 6 and x > rect.left() + 20 and row < 2:
                 row, x = row + 1, rect.left() + 6

@@ -93,6 +93,9 @@ class DynamicsSandbox(LiveWindow):
         form.addRow("total", self.total_label)
         layout.addLayout(form)
         self.energy_plot = ChannelPlot(title="energy", window=10.0)
+        # Dashed: without gravity the total is the kinetic energy, and a solid total
+        # line hid the kinetic one under it (its legend entry pointed at nothing).
+        self.energy_plot.set_dashed("total")
         layout.addWidget(self.energy_plot, 1)
         self.central_splitter(panel)
         self.com_box.setChecked(show_com)
