@@ -341,3 +341,27 @@ def test_every_status_bar_separator_is_the_same(qtbot, simulator, robot_file):
     player.notify("a notice")
     assert player.status_label.text().count("·") >= 4
     assert _separators(player.status_label.text()) == {SEPARATOR}
+
+
+def test_a_retarget_while_paused_moves_the_task_end_line_at_once(qtbot, registry, multi_pd_file):
+    # Seen under Xvfb (examples/multi_target.toml): key 3 while paused at t = 3.8 s
+    # restarted the plan (it ends 2 s later now), but the plots' "task end" line stayed
+    # at t = 2 s until the run was resumed.
+    simulator = SimulatorWindow(
+        load_scenario(multi_pd_file, registry=registry), autostart=False, record=False
+    )
+    qtbot.addWidget(simulator)
+    simulator.set_running(False)
+    simulator.step_once()  # the first step, in the worker
+    simulator.settle()
+    simulator.advance(100)
+    before = simulator.session.task_end
+    for plot in simulator.plots.plots:
+        assert plot._marker == (before, "task end")
+    simulator.retarget(1)
+    simulator.settle()  # its reference may be built in the worker
+    assert not simulator.running
+    after = simulator.session.task_end
+    assert after > before
+    for plot in simulator.plots.plots:
+        assert plot._marker == (after, "task end")

@@ -265,6 +265,8 @@ class SimulatorWindow(LiveWindow):
                 self.target_box.setCurrentIndex(index)
             # The status text already names the active target: no second "target N".
             self.message = ""
+            # The new plan's end, now: paused, the plots kept the old one until a step.
+            self.plots.set_marker(self.session.task_end, "task end")
         elif self.session.targets is None:
             self.message = f"key {index + 1}: this task has no target list to choose from"
         else:
