@@ -365,3 +365,16 @@ def test_the_time_axis_always_labels_two_times_or_more(qtbot, width, duration):
     metrics = QFontMetricsF(font)
     for (xa, a), (xb, b) in itertools.pairwise(labels):  # none printed over the next
         assert xb - xa >= (metrics.horizontalAdvance(a) + metrics.horizontalAdvance(b)) / 2 + 4
+
+
+@pytest.mark.parametrize("step", [1e-3, 2e-4, 1e-4, 5e-5, 1e-5])
+def test_small_tick_labels_share_one_number_of_decimals(step):
+    # Seen under Xvfb: a settled tip speed was labelled "0.0001", "0", "-0.0001" (and
+    # the joint torque above it "0.001", "0.000", "-0.001").
+    from skelarm_gui.plots import _fmt
+
+    labels = [_fmt(k * step, step) for k in (-2, -1, 0, 1, 2)]
+    assert len(set(labels)) == 5
+    decimals = {len(label.split(".")[1]) if "." in label else 0 for label in labels}
+    assert len(decimals) == 1 and decimals != {0}, labels
+    assert labels[2] == "0." + "0" * decimals.pop()

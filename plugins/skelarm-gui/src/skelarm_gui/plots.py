@@ -634,8 +634,9 @@ def _fmt(value: float, step: float) -> str:
         value = 0.0
     if step >= 1000 and abs(value) < 1e6:
         return f"{value:.0f}"  # "2000" reads better than "2e+03"
-    if step >= 1000 or step < 1e-3:
-        # Enough significant digits that neighbouring ticks read differently.
+    if step >= 1000 or step < 1e-5:
+        # Enough significant digits that neighbouring ticks read differently (down to a
+        # step of 1e-5, fixed decimals: "0.0001", "0.0000", not "0.0001", "0").
         digits = max(2, math.ceil(math.log10(max(abs(value), step) / step - 1e-9)) + 1)
         return f"{value:.{digits}g}"
     decimals = max(0, -math.floor(math.log10(step) + 1e-9))
