@@ -291,3 +291,28 @@ def test_a_reset_of_the_ellipse_compiles_no_ik(tmp_path):
     assert done.returncode == 0, done.stderr
     before, after, time = done.stdout.split()
     assert (before, after, float(time)) == ("0", "0", 0.0)  # reset, nothing compiled
+
+
+def test_what_is_done_while_the_first_step_runs_is_said_too(qtbot, slow, tmp_path):
+    # Seen under Xvfb (examples/ellipse.toml, a loaded machine): Ctrl+P during the
+    # "computing the first step…" wait saved the screenshot, but the status bar went
+    # on saying only "computing the first step…": nothing said it was saved, or where.
+    scenario, clock, gate, made = slow
+    window = SimulatorWindow(scenario, autostart=False, record=False, clock=clock)
+    qtbot.addWidget(window)
+    with qtbot.waitExposed(window):
+        window.show()
+    window._tick()
+    clock.now += 0.016
+    window._tick()  # the first step, in the worker: held inside the controller
+    assert made[-1].inside.wait(60)
+    written = window.save_screenshot(tmp_path / "shot.png")
+    for _ in range(3):  # the ticks of the wait keep saying both
+        clock.now += 0.016
+        window._tick()
+        text = window.status_label.text()
+        assert "computing the first step…" in text
+        assert f"screenshot saved to {written}" in text
+    gate.set()
+    qtbot.waitUntil(window.background.done, timeout=60_000)
+    window.settle()

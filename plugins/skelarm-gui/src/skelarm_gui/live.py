@@ -52,7 +52,7 @@ from skelarm_gui.arm_view import ArmView
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.references import NeedsBuild, building_held_off
 from skelarm_gui.scene import Scene, ViewBox
-from skelarm_gui.session import LiveSession, Pacer, RunStopped
+from skelarm_gui.session import SEPARATOR, LiveSession, Pacer, RunStopped
 from skelarm_gui.stepping import BackgroundStep
 from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import ElidedLabel, ViewerSpinBox
@@ -763,7 +763,12 @@ class LiveWindow(ViewerWindow):
         worker: compiling what, or building what."""
         text = self.waiting_text()
         self._evolve_hud(text)
-        notice = self.message if self.message.startswith(text) else text
+        if not self.message or self.message.startswith(text):
+            notice = self.message or text
+        else:
+            # What was just done meanwhile (a screenshot saved where) is said too: it was
+            # hidden behind the waiting text until the wait was over.
+            notice = f"{text}{SEPARATOR}{self.message}"
         self.status_label.set_status(self.status_label.status, notice)
         self.rtf_label.setText("paused" if not self.running else "RTF –")
 
