@@ -51,12 +51,20 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def wait_for(what: str, check: Callable[[], object]) -> object:
+def wait_for(
+    what: str, check: Callable[[], object], program: subprocess.Popen[str] | None = None
+) -> object:
+    """``check()``'s first true value, polled for up to `PATIENCE`; with ``program``,
+    failing at once, with its exit code and stderr, when it has exited (a failure to
+    start read "gave up waiting for the simulator window" and nothing else)."""
     deadline = time.monotonic() + PATIENCE
     while time.monotonic() < deadline:
         value = check()
         if value:
             return value
+        if program is not None and program.poll() is not None:
+            _out, err = program.communicate()
+            pytest.fail(f"{what}: the program exited with {program.returncode}:\n{err}")
         time.sleep(0.25)
     pytest.fail(f"gave up waiting for {what}")
 
@@ -193,7 +201,7 @@ def test_the_simulator_under_a_real_x_server(display, tmp_path):
         text=True,
     )
     try:
-        window = str(wait_for("the simulator window", lambda: screen.window("skelarm —")))
+        window = str(wait_for("the simulator window", lambda: screen.window("skelarm —"), app))
         assert screen.geometry(window)[2:] == (1180, 680)  # its default size
         screen.run("xdotool", "windowfocus", "--sync", window)
         paused = screen.still(window, "a real picture of the paused run")
@@ -301,7 +309,7 @@ def test_a_new_window_takes_the_keys_without_a_click(display, tmp_path):
         text=True,
     )
     try:
-        window = str(wait_for("the window", lambda: screen.window("skelarm —")))
+        window = str(wait_for("the window", lambda: screen.window("skelarm —"), app))
         screen.still(window, "a real picture of the window")
         screen.key("ctrl+q")
         assert app.wait(PATIENCE) == 0
@@ -325,7 +333,7 @@ def test_the_keys_come_back_after_a_dialog_without_a_click(display, tmp_path):
         text=True,
     )
     try:
-        window = str(wait_for("the simulator window", lambda: screen.window("skelarm —")))
+        window = str(wait_for("the simulator window", lambda: screen.window("skelarm —"), app))
         # ≥ 1 s recorded (past the task end at t = 2 s), so that Ctrl+Q asks.
         screen.until(window, "the run past its task end (t > 2 s)", plotted_past_the_task_end)
         screen.key("space")  # pause: the pictures below hold still
