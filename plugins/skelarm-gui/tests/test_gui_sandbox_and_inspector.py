@@ -268,3 +268,22 @@ def test_without_gravity_the_kinetic_energy_line_shows_under_the_total(qtbot, tm
             ):
                 blue += 1
     assert blue > 20  # the kinetic line is seen (through the dashed total)
+
+
+def test_a_tip_on_an_axis_never_reads_minus_zero(qtbot, robot_file):
+    # Seen under Xvfb: the sandbox's arm folded at its limits (q = 180°, 180°) read
+    # "tip (-0.200, -0.000) m" in the status bar: y = sin(2π)·… ≈ −1e-16.
+    from skelarm_gui.session import Status
+
+    assert "tip (-0.200, 0.000) m" in Status(1.0, np.array([-0.2, -1e-17])).text()
+    sandbox = DynamicsSandbox(load_scenario(robot_file), autostart=False, paused=True)
+    qtbot.addWidget(sandbox)
+    sandbox.session.skeleton.set_state(np.array([np.pi, np.pi]), np.zeros(2))
+    assert sandbox.session.skeleton.tip[1] < 0.0  # −1e-16 or so: it would print "-0.000"
+    sandbox.refresh()
+    inspector = KinematicsInspector(load_scenario(robot_file))
+    qtbot.addWidget(inspector)
+    inspector.set_joint_angles(np.array([np.pi, np.pi]))
+    shown = [sandbox.status_label.text(), inspector.tip_label.text(), *inspector.view.scene().hud]
+    assert inspector.skeleton.tip[1] < 0.0
+    assert not any("-0.000" in text for text in shown), shown

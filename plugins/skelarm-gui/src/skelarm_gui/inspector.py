@@ -29,6 +29,7 @@ from PySide6.QtWidgets import (
 from skelarm import IKResult, Scenario, Skeleton, inverse_kinematics
 from skelarm_gui.arm_view import ArmView
 from skelarm_gui.scene import Scene, ViewBox, wrapped_degrees
+from skelarm_gui.session import fixed
 from skelarm_gui.viewer import ViewerWindow
 
 __all__ = ["IK_METHODS", "KinematicsInspector", "methods_for"]
@@ -196,7 +197,7 @@ class KinematicsInspector(ViewerWindow):
         for label, value in zip(self.angle_labels, np.rad2deg(sk.q), strict=True):
             label.setText(f"{value:8.2f}°")
         self.tip_label.setText(_tip_text(sk.tip[0], sk.tip[1]))
-        hud = [f"tip ({sk.tip[0]:.3f}, {sk.tip[1]:.3f}) m"]
+        hud = [f"tip ({fixed(sk.tip[0])}, {fixed(sk.tip[1])}) m"]
         hud.append("q = (" + ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q)) + ") deg")
         self.view.set_scene(
             Scene.from_skeleton(sk, show_com=self.com_box.isChecked(), highlight=self.goal, hud=hud)
@@ -205,4 +206,4 @@ class KinematicsInspector(ViewerWindow):
 
 def _tip_text(x: float, y: float) -> str:
     """The tip readout: ``tip  x = 0.8014 m   y = 1.3646 m``."""
-    return f"tip  x = {x:.4f} m   y = {y:.4f} m"
+    return f"tip  x = {fixed(x, 4)} m   y = {fixed(y, 4)} m"

@@ -37,6 +37,7 @@ from skelarm import (
 from skelarm.overlays import log_overlay, switched_overlays
 from skelarm.specs import Overlay
 from skelarm_gui.scene import Scene, ViewBox
+from skelarm_gui.session import fixed
 
 __all__ = ["SPEEDS", "LogPlayback", "log_overlay"]
 
@@ -185,7 +186,7 @@ class LogPlayback:
         tip = np.asarray(tip_position(self.model, self.pose_at(t)))
         lines = [
             f"t = {t:.{decimals}f} s / {self.end:.{decimals}f} s",
-            f"tip ({tip[0]:+.3f}, {tip[1]:+.3f}) m",
+            f"tip ({fixed(tip[0], sign=True)}, {fixed(tip[1], sign=True)}) m",
         ]
         force = self.force_at(t)
         if force is not None and float(np.hypot(*force)) > 1e-9:

@@ -73,7 +73,7 @@ from skelarm_gui.scene import (
     require_display,
     run_until_closed,
 )
-from skelarm_gui.session import save_for_recovery
+from skelarm_gui.session import fixed, save_for_recovery
 from skelarm_gui.viewer import ViewerWindow
 from skelarm_gui.widgets import SEPARATOR, ElidedLabel, ViewerSpinBox
 
@@ -342,7 +342,8 @@ class TeachRecorderWindow(ViewerWindow):
             "done": f"recorded {rec.recorded_time:.2f} s ({rec.samples} samples)",
         }[rec.state]
         tip = rec.skeleton.tip
-        return [state, f"tip ({tip[0]:+.3f}, {tip[1]:+.3f}) m", f"mode {rec.mode}"]
+        where = f"tip ({fixed(tip[0], sign=True)}, {fixed(tip[1], sign=True)}) m"
+        return [state, where, f"mode {rec.mode}"]
 
     def make_scene(self) -> Scene:
         """The arm, the recorded path so far, the drag goal (ik) or spring (dynamics)."""

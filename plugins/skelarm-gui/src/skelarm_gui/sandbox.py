@@ -19,7 +19,7 @@ from skelarm.recording import ChannelInfo
 from skelarm_gui.live import LiveWindow
 from skelarm_gui.plots import ChannelPlot
 from skelarm_gui.scene import Scene, ViewBox, wrapped_degrees
-from skelarm_gui.session import SEPARATOR, FreeMotionSession
+from skelarm_gui.session import SEPARATOR, FreeMotionSession, fixed
 
 __all__ = ["DynamicsSandbox"]
 
@@ -144,7 +144,7 @@ class DynamicsSandbox(LiveWindow):
                 [
                     f"t = {self.session.time:.3f} s",
                     f"q = ({q}) deg",
-                    f"tip ({sk.tip[0]:.3f}, {sk.tip[1]:.3f}) m",
+                    f"tip ({fixed(sk.tip[0])}, {fixed(sk.tip[1])}) m",
                 ]
             ),
             self.message,

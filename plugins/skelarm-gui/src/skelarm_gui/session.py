@@ -89,6 +89,7 @@ __all__ = [
     "Status",
     "TipSpring",
     "ZeroTorque",
+    "fixed",
     "interactive_run_extra",
     "recovery_dir",
     "save_for_recovery",
@@ -311,11 +312,19 @@ class Status:
         parts = [f"t = {self.time:.3f} s"]
         if self.target_label is not None:
             parts.append(f"target {self.target_label}")
-        parts.append(f"tip ({self.tip[0]:.3f}, {self.tip[1]:.3f}) m")
+        parts.append(f"tip ({fixed(self.tip[0])}, {fixed(self.tip[1])}) m")
         error = self.error_text()
         if error is not None:
             parts.append(error)
         return SEPARATOR.join(parts)
+
+
+def fixed(value: float, decimals: int = 3, *, sign: bool = False) -> str:
+    """``value`` with ``decimals`` decimals (a ``+`` before the positive ones with
+    ``sign``), and never "-0.000": a value that rounds to zero reads as zero (a tip at
+    y = −1e-17 read "(−0.200, −0.000) m")."""
+    rounded = round(float(value), decimals) + 0.0  # -0.0 + 0.0 is 0.0
+    return f"{rounded:{'+' if sign else ''}.{decimals}f}"
 
 
 def task_overlay(scenario: Scenario, task: Task | None = None) -> Overlay:
