@@ -8,13 +8,15 @@ A session that runs both the kernel's tests and the MPC plugin's starts
 ``tests/warmup.py`` in the background when numba's disk cache lacks the MPC law (a
 fresh clone; after a kernel edit its index is still there, so it does not start): it
 does the suite's longest compiles on the second core while the kernel's tests run, so
-the MPC tests load them instead.
+the MPC tests load them instead, and then runs ahead the later tests with the longest
+cold compiles (``warmup.PREFETCH``) that this session runs, so that those load theirs.
 
 Hypothesis runs without its wall-clock checks (no deadline, no "generation is slow"
 health check): tests carry no wall-clock bounds, and on a busy shared machine those
 checks fail tests that are correct.
 """
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -41,6 +43,22 @@ def _runs(items: list[pytest.Item], folder: str) -> bool:
     return any(f"/{folder}/" in item.path.as_posix() for item in items)
 
 
+def _prefetched(items: list[pytest.Item]) -> list[str]:
+    """The ids of ``warmup.PREFETCH`` that this session runs (some test of each)."""
+    spec = importlib.util.spec_from_file_location("skelarm_warmup", WARMUP)
+    assert spec is not None and spec.loader is not None
+    warmup = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(warmup)
+    return [
+        test
+        for test in warmup.PREFETCH
+        if any(
+            item.nodeid == test or item.nodeid.startswith((f"{test}::", f"{test}["))
+            for item in items
+        )
+    ]
+
+
 def pytest_collection_finish(session: pytest.Session) -> None:
     """Start the warm-up when the MPC tests come after the kernel's and would compile."""
     if not (_runs(session.items, "packages/skelarm") and _runs(session.items, "skelarm-ctrl-mpc")):
@@ -56,7 +74,7 @@ def pytest_collection_finish(session: pytest.Session) -> None:
     env = {k: v for k, v in os.environ.items() if k not in _PLUGIN_SWITCHES}
     _warmup.append(
         subprocess.Popen(
-            [sys.executable, str(WARMUP)],
+            [sys.executable, str(WARMUP), *_prefetched(session.items)],
             env=env,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,

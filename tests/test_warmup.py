@@ -43,3 +43,15 @@ def test_the_warm_up_compiles_a_cached_block_of_each_of_its_docs() -> None:
             if language == "python" and reason is None
         ]
         assert any("@numba.njit(cache=True)" in body for body in bodies), doc
+
+
+def test_each_test_the_warm_up_runs_ahead_exists() -> None:
+    # A renamed or moved test would be run ahead as "no tests ran", unseen, and the
+    # suite would compile its kernels cold again.
+    import ast
+
+    for test in _warmup().PREFETCH:
+        path, _, name = test.partition("::")
+        tree = ast.parse((REPO / path).read_text(encoding="utf-8"))
+        defined = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
+        assert name.partition("[")[0] in defined if name else defined, test

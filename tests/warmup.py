@@ -1,7 +1,7 @@
 """Compile, in a process of its own, the kernels the suite needs late and that take long
 to compile, so that the suite's own process later loads them from numba's disk cache.
 
-    python tests/warmup.py
+    python tests/warmup.py [TEST_ID ...]
 
 The root ``conftest.py`` starts this in the background when a test session begins
 with those kernels missing from the cache (a fresh clone): numba
@@ -9,7 +9,11 @@ compiles on one core, and pytest runs the kernel's own tests on the other in the
 meantime. It runs only what users run, the shipped MPC examples on both loop paths
 and with both solvers, and then the MPC README's compiled receding-horizon loop, from
 the very file the doc test runs it from (`snippets.block_source`), so what it caches
-is exactly what those runs would cache; nothing here is checked (the tests check it)
+is exactly what those runs would cache. Then it runs the given tests (`PREFETCH`, those
+the session will run) in a pytest session of its own: the later tests whose cold
+compiles are the longest, in the order the suite reaches them, so that each compiles
+exactly the signatures that test compiles, shortly before the suite gets there.
+Nothing here is checked (the tests check it: the suite runs those tests again, warm)
 and its output is discarded.
 """
 
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -38,6 +43,16 @@ CASES = [
     ("reach.toml", "mpc_tip_target.toml"),
     ("reach_four_joint.toml", "mpc.toml"),
     ("reach_four_joint.toml", "mpc_tip_target.toml"),
+]
+
+# Test ids (a file, a function or one case), in the order the suite reaches them: the
+# later tests whose compiles are the longest on a cold cache (the batched kernels of the
+# vector env and the study, 15-50 s each), behind the MPC warm-up.
+PREFETCH = [
+    "plugins/skelarm-gym/tests/test_vector_env.py",
+    "plugins/skelarm-study/tests/test_batched_metrics.py",
+    "plugins/skelarm-study/tests/test_run_study.py::test_batched_runs_equal_single_runs_bit_for_bit_for_every_tracker",
+    "plugins/skelarm-study/tests/test_run_study.py::test_three_joint_trackers_batched_equal_single_runs_bit_for_bit",
 ]
 
 
@@ -69,6 +84,16 @@ def warm_up_docs() -> None:
                 exec(compile(body, str(source), "exec"), snippets.block_namespace())
 
 
+def prefetch(tests: list[str]) -> None:
+    """Run ``tests`` (ids of `PREFETCH`) in a pytest session of this process's own."""
+    import pytest
+
+    if tests:
+        os.chdir(REPO)
+        pytest.main(["-q", "-p", "no:cacheprovider", "--no-header", *tests])
+
+
 if __name__ == "__main__":
     warm_up()
     warm_up_docs()
+    prefetch(sys.argv[1:])
