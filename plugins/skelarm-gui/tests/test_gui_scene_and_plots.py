@@ -249,3 +249,119 @@ def test_minimum_span_follows_the_unit_and_the_magnitude() -> None:
     assert minimum_span(["mm"], 0.0) == pytest.approx(2e-2)
     assert minimum_span(["m"], 0.0) == pytest.approx(2e-4)
     assert minimum_span(["N·m", "mm"], 0.0) == pytest.approx(2e-2)  # the widest unit
+
+
+def _painted_rows(plot: ChannelPlot) -> tuple[list[tuple[float, str]], float]:
+    from PySide6.QtGui import QFont, QFontMetricsF
+
+    plot.grab()  # paint
+    font = QFont(plot.font())
+    font.setPointSizeF(7.5)  # the plot's tick font
+    return sorted(plot.painted_y_labels), QFontMetricsF(font).height()
+
+
+@pytest.mark.parametrize("height", [64, 76, 90, 120, 170, 300, 600])
+def test_a_tip_error_of_150_to_900_mm_gets_a_labelled_scale(qtbot, height):
+    # Seen in the simulator: a tip error falling from 900 to 150 mm had one y label,
+    # "500", and so no scale: the step (500) was the next 1-2-5 one above span / 4.
+    plot = ChannelPlot(title="tip error")
+    qtbot.addWidget(plot)
+    plot.resize(380, height)
+    t = np.linspace(0.0, 2.0, 200)
+    plot.set_series("tip_error", t, np.linspace(900.0, 150.0, 200), unit="mm")
+    rows, line = _painted_rows(plot)
+    assert len(rows) >= (3 if height >= 120 else 2), rows
+    assert all(b[0] - a[0] >= 1.5 * line for a, b in itertools.pairwise(rows)), rows
+    assert len({text for _, text in rows}) == len(rows)  # no two labels read the same
+    assert all(0.0 <= y <= height for y, _ in rows)  # on the plot, not clipped off it
+
+
+@pytest.mark.parametrize("height", [64, 90, 170])
+@pytest.mark.parametrize(
+    ("lo", "hi"),
+    [
+        (150.0, 900.0),
+        (0.0, 1.0),
+        (-3.1, 2.9),
+        (0.02, 0.09),
+        (1.2, 1.2),  # flat: the unit's minimum span
+        (123.0, 987.0),
+        (-7e5, 4.4e6),
+        (1.6951e-6, 1.7049e-6),
+        (48.0, 52.0),
+        (0.0, 5.2),
+    ],
+)
+def test_every_span_gets_two_distinct_y_labels_or_more(qtbot, height, lo, hi):
+    plot = ChannelPlot(title="q")
+    qtbot.addWidget(plot)
+    plot.resize(300, height)
+    t = np.linspace(0.0, 1.0, 50)
+    plot.set_series("q", t, np.linspace(lo, hi, 50), unit="rad")
+    rows, line = _painted_rows(plot)
+    assert len(rows) >= 2, rows
+    assert len({text for _, text in rows}) == len(rows), rows
+    assert all(b[0] - a[0] >= 1.5 * line for a, b in itertools.pairwise(rows)), rows
+
+
+def test_a_column_of_plots_draws_one_time_at_one_x(qtbot):
+    # Seen under Xvfb: the y labels "-0.10", "1000" and "0.0001" are of different widths,
+    # so the three live plots' data areas started 866, 873 and 885 px from the window's
+    # left: a torque peak and the tip speed peak it caused were drawn 19 px apart.
+    from skelarm.recording import ChannelInfo
+    from skelarm_gui.live import LivePlots
+
+    plots = LivePlots(["tau", "tip_error", "tip_speed"])
+    qtbot.addWidget(plots)
+    plots.resize(340, 600)
+    tau = ChannelInfo(unit="N·m", label="joint torque", columns=("q1", "q2"))
+    error = ChannelInfo(unit="mm", label="tip error")
+    speed = ChannelInfo(unit="m/s", label="tip speed")
+    t = np.arange(400) * 0.002
+    plots.feed_frames(
+        t,
+        {
+            "tau": (np.c_[0.1 * np.sin(5 * t), -0.1 * np.cos(5 * t)], tau),
+            "tip_error": (1000.0 * np.exp(-t)[:, None], error),
+            "tip_speed": (1e-4 * np.sin(t)[:, None], speed),
+        },
+    )
+    plots.set_marker(0.4, "")  # a dashed line at t = 0.4 s in each plot
+    with qtbot.waitExposed(plots):
+        plots.show()
+    marker = QColor("#7a8291").rgb()
+    columns = []
+    for plot in plots.plots:
+        image = plot.grab().toImage()
+        middle = image.height() // 2
+        rows = range(middle - 15, middle + 15)
+        columns.append(
+            {x for x in range(image.width()) for y in rows if image.pixel(x, y) == marker}
+        )
+    labels = [max(len(text) for _, text in plot.painted_y_labels) for plot in plots.plots]
+    assert len(set(labels)) > 1  # labels of different widths…
+    assert all(len(c) == 1 for c in columns), columns
+    assert len(set.union(*columns)) == 1, columns  # …and t = 0.4 s at one x in all three
+
+
+@pytest.mark.parametrize("width", [160, 190, 250, 380, 600])
+@pytest.mark.parametrize("duration", [0.4, 5.0, 10.77, 600.0])
+def test_the_time_axis_always_labels_two_times_or_more(qtbot, width, duration):
+    # Seen under Xvfb: the player at 640×420 labelled the time axis of its 10.77 s log
+    # with "0" alone: the step (10 s) put the next label under the unit "s".
+    from PySide6.QtGui import QFont, QFontMetricsF
+
+    plot = ChannelPlot(title="q")
+    qtbot.addWidget(plot)
+    plot.resize(width, 170)
+    t = np.linspace(0.0, duration, 500)
+    plot.set_series("q", t, np.sin(t), unit="rad")
+    plot.grab()  # paint
+    labels = plot.painted_x_labels
+    assert len(labels) >= 2, labels
+    assert len({text for _, text in labels}) == len(labels)
+    font = QFont(plot.font())
+    font.setPointSizeF(7.5)
+    metrics = QFontMetricsF(font)
+    for (xa, a), (xb, b) in itertools.pairwise(labels):  # none printed over the next
+        assert xb - xa >= (metrics.horizontalAdvance(a) + metrics.horizontalAdvance(b)) / 2 + 4
