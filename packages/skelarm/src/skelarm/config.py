@@ -11,8 +11,11 @@ fields use these types and call ``structure(table, MyParams, path=("controller",
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
+import types
+import typing
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NewType, TypeVar
@@ -241,6 +244,8 @@ def _shown(value: Any) -> str:
 
 
 def _finite(value: Any, _: Any = None) -> float:
+    if type(value) is float and math.isfinite(value):
+        return value  # the usual case, exact type only: float() of a float is itself
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _ValueProblem(f"must be a number, got {_describe(value)}")
     if not _is_finite(value):
@@ -297,6 +302,8 @@ def _vec2(value: Any, _: Any = None) -> tuple[float, float]:
 
 
 def _gain(value: Any, _: Any = None) -> float | tuple[float, ...]:
+    if type(value) is float:  # the usual case first: no ABC check (a study parses two a run)
+        return _non_negative(value)
     if isinstance(value, Sequence) and not isinstance(value, str | bytes):
         items = _finite_list(value)
         if any(v < 0 for v in items):
@@ -306,6 +313,8 @@ def _gain(value: Any, _: Any = None) -> float | tuple[float, ...]:
 
 
 def _positive_gain(value: Any, _: Any = None) -> float | tuple[float, ...]:
+    if type(value) is float:
+        return _positive(value)
     if isinstance(value, Sequence) and not isinstance(value, str | bytes):
         items = _finite_list(value)
         if any(v <= 0 for v in items):
@@ -360,7 +369,31 @@ def _make_converter() -> cattrs.Converter:
         (int, _strict_int),
     ]:
         conv.register_structure_hook(tp, hook)
+    conv.register_structure_hook_factory(_is_optional, functools.partial(_optional_hook, conv))
     return conv
+
+
+def _is_optional(tp: Any) -> bool:
+    """Whether ``tp`` is ``X | None`` (`typing.Optional`), as cattrs tells it."""
+    if typing.get_origin(tp) not in (typing.Union, types.UnionType):
+        return False
+    args = typing.get_args(tp)
+    return len(args) == 2 and type(None) in args
+
+
+def _optional_hook(conv: cattrs.Converter, union: Any) -> Any:
+    """The hook of ``X | None``: None as it is, anything else by X's hook, as cattrs's
+    own optional hook does, with X's hook looked up once (when the class using the type
+    is first structured, as cattrs looks up the hooks of its other fields) instead of
+    on every call (a study structures a few optional fields a run)."""
+    args = union.__args__
+    other = args[0] if args[1] is type(None) else args[1]
+    hook = conv.get_structure_hook(other)
+
+    def structure_optional(value: Any, _: Any = None) -> Any:
+        return None if value is None else hook(value, other)
+
+    return structure_optional
 
 
 converter = _make_converter()
@@ -650,6 +683,15 @@ def run_length_problems(
     `MAX_LOG_VALUES` recorded numbers (``values_per_step`` per frame). Values that are
     not positive finite numbers are left to the type checks (no problem here).
     """
+    if (
+        type(duration) is float
+        and type(dt) is float
+        and math.isfinite(duration)
+        and 0.0 < dt < duration
+        and duration / dt * max(values_per_step, 1) <= MAX_LOG_VALUES
+        and duration / dt <= MAX_STEPS
+    ):
+        return []  # the usual case, exact types only (a study checks three runs' worth a run)
     numbers = []
     for value in (duration, dt):
         if isinstance(value, bool) or not isinstance(value, int | float):
