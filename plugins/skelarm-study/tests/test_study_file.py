@@ -17,7 +17,8 @@ from skelarm import Registry
 from skelarm.config import ConfigError
 from skelarm.scenario import SectionMemo, scenario_from_config
 from skelarm_study import KeyPathError, load_study, parse_key_path, study_from_config
-from skelarm_study.keypaths import get_value, with_values, with_values_shared
+from skelarm_study.keypaths import SharedWriter, get_value, with_values, with_values_shared
+from skelarm_study.references import prebuild_references, study_registry
 from skelarm_study.studyfile import RunMemo
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
@@ -123,6 +124,88 @@ def test_a_shared_config_equals_the_copied_one_key_for_key(base: dict[str, Any])
         assert str(shared_error.value) == str(copied.value)
         assert shared_error.value.key == copied.value.key
         assert base == before
+
+
+@pytest.mark.parametrize(
+    "keys",
+    [
+        ("task.target.pos", "controller.kp", "controller.kd"),
+        ("controller.ki", "initial.q.2", "skeleton.link.1.length", "skeleton.link.2.mass"),
+        ("simulator.dt",),
+    ],
+)
+def test_a_shared_writer_writes_what_with_values_shared_writes(
+    base: dict[str, Any], keys: tuple[str, ...]
+) -> None:
+    # Each path walked once for many runs' values (new last keys, list positions,
+    # several keys under one table, given in another order than the writer's).
+    writer = SharedWriter.of(base, keys)
+    assert writer is not None
+    before = copy.deepcopy(base)
+    for i in range(3):
+        values = {key: [0.5 + i, 1.0] if key.endswith("pos") else 1.5 + i for key in keys}
+        values = dict(reversed(values.items()))
+        written = writer.write(values)
+        shared = with_values_shared(base, values)
+        assert written == shared
+        # The same tables in the same key order, the same ones shared with the base.
+        assert pickle.dumps(written) == pickle.dumps(shared)
+        for section, table in written.items():
+            assert (table is base[section]) == (shared[section] is base[section])
+        assert base == before
+
+
+@pytest.mark.parametrize(
+    "keys",
+    [
+        ("skeleton.link.3.mass",),  # past the list's end
+        ("task.target.pos.3",),
+        ("controller.kp.x",),  # through a number
+        ("nothing.here",),  # a table that is not there
+        ("initial.q.x",),  # a list by a name
+        ("task.1",),  # a table by a position
+        ("task.target", "task.target.pos"),  # one path through another's value
+    ],
+)
+def test_a_shared_writer_leaves_other_paths_to_with_values_shared(
+    base: dict[str, Any], keys: tuple[str, ...]
+) -> None:
+    assert SharedWriter.of(base, keys) is None
+
+
+def test_a_bad_gain_in_run_700_of_a_long_study_is_found_on_the_fast_path(
+    plugins: Registry, study: Any
+) -> None:
+    # The path run_study takes: the references' requests parsed ahead (the runs'
+    # configs written by a SharedWriter, their tasks kept), then every run built.
+    gains = [100.0 + i for i in range(1000)]
+    gains[700] = -5.0
+    targets = [[0.5 + 0.0001 * i, 1.0] for i in range(1000)]
+    s = study(zip={"controller.kp": gains, "task.target.pos": targets})
+    registry = study_registry(plugins)
+    memo = RunMemo()
+    prebuild_references(s, range(len(s)), registry, memo)
+    assert memo._writer is not None  # the fast path is the one under test
+    with pytest.raises(ConfigError) as info:
+        s.check(registry=registry, memo=memo)
+    [line] = str(info.value).splitlines()
+    assert line.startswith('s.toml: [zip]."controller.kp" = -5.0 (run 700): ')
+    assert "[controller].kp must be >= 0, got -5.0" in line
+
+
+def test_a_bad_target_in_a_grid_is_found_in_each_of_its_runs_on_the_fast_path(
+    plugins: Registry, study: Any
+) -> None:
+    s = study(grid={"task.target.pos": [[0.55, 1.21], [0.5, "x"]], "controller.kp": [100.0, 200.0]})
+    registry = study_registry(plugins)
+    memo = RunMemo()
+    prebuild_references(s, range(len(s)), registry, memo)
+    assert memo._writer is not None
+    with pytest.raises(ConfigError) as info:
+        s.check(registry=registry, memo=memo)
+    [line] = str(info.value).splitlines()
+    assert line.startswith("s.toml: [grid].\"task.target.pos\" = [0.5, 'x'] (runs 2, 3): ")
+    assert "pos must be a list of numbers, item 1 is 'x'" in line
 
 
 def test_grid_zip_and_random_combine_as_a_product_with_repeats(study: Any) -> None:

@@ -188,3 +188,85 @@ def _set_shared_checked(parent: Any, path: tuple[Segment, ...], value: Any) -> N
         parent = child
     _child(parent, path[-1], path[:-1], last=True)
     parent[path[-1]] = copy.deepcopy(value)
+
+
+class SharedWriter:
+    """`with_values_shared` of one ``config`` for many ``values`` with the same key
+    paths, each path walked and checked once: for a study's runs, whose configs are
+    its base (which does not change while they are made) with the runs' values set.
+
+    `of` gives None when the paths do not suit it — one that `with_values_shared`
+    would refuse or check on a slower path (a mapping other than a dict, a missing
+    table, an index past a list's end), or a path leading through another (whose
+    tables are then the value the other sets, not the config's): use
+    `with_values_shared` then. ``write(values)`` for ``values`` with exactly those
+    keys, in any order, gives what ``with_values_shared(config, values)`` gives.
+    """
+
+    def __init__(
+        self,
+        config: Mapping[str, Any],
+        copies: list[tuple[tuple[Segment, ...], Segment]],
+        leaves: dict[str, tuple[tuple[Segment, ...], Segment]],
+    ) -> None:
+        self.config = config
+        self._copies = copies  # (parent's path, segment): the containers copied, outer first
+        self._leaves = leaves  # key path -> (parent's path, segment)
+
+    @classmethod
+    def of(cls, config: Mapping[str, Any], keys: Sequence[str]) -> SharedWriter | None:
+        """The writer of ``keys`` into ``config`` (None: see the class docstring)."""
+        if type(config) is not dict:
+            return None
+        try:
+            paths = {key: parse_key_path(key) for key in keys}
+        except KeyPathError:
+            return None
+        every = list(paths.values())
+        for path in every:
+            if any(other != path and path[: len(other)] == other for other in every):
+                return None  # it leads through another key's value
+            node: Any = config
+            for segment in path[:-1]:
+                node = _plain_child(node, segment)
+                if node is _ABSENT or type(node) not in (dict, list):
+                    return None
+            last = path[-1]
+            if (
+                not (type(node) is dict and type(last) is str)
+                and _plain_child(node, last) is _ABSENT
+            ):
+                return None  # a dict may lack the key (it is added), nothing else may
+        copies = list(
+            dict.fromkeys((p[: i - 1], p[i - 1]) for p in every for i in range(1, len(p)))
+        )
+        copies.sort(key=lambda item: len(item[0]))
+        leaves = {key: (path[:-1], path[-1]) for key, path in paths.items()}
+        return cls(config, copies, leaves)
+
+    def write(self, values: Mapping[str, Any]) -> dict[str, Any]:
+        """``with_values_shared(self.config, values)``."""
+        out = dict(self.config)
+        made: dict[tuple[Segment, ...], Any] = {(): out}
+        for parent, segment in self._copies:
+            holder = made[parent]
+            original = holder[segment]
+            child = dict(original) if type(original) is dict else list(original)
+            holder[segment] = child
+            made[(*parent, segment)] = child
+        leaves = self._leaves
+        for key, value in values.items():
+            parent, segment = leaves[key]
+            made[parent][segment] = copy_data(value)
+        return out
+
+
+def _plain_child(node: Any, segment: Segment) -> Any:
+    """``node[segment]`` as `_set_shared` walks it (a dict by a name, a list by an index
+    in range), or `_ABSENT`."""
+    kind = type(node)
+    if kind is dict and type(segment) is str:
+        return node.get(segment, _ABSENT)
+    if kind is list and type(segment) is int and segment < len(node):
+        return node[segment]
+    return _ABSENT

@@ -51,7 +51,13 @@ import numpy as np
 from skelarm.config import ConfigError, Problem, load_toml
 from skelarm.plugins import Registry
 from skelarm.scenario import Scenario, SectionMemo, scenario_from_config
-from skelarm_study.keypaths import KeyPathError, parse_key_path, set_value, with_values_shared
+from skelarm_study.keypaths import (
+    KeyPathError,
+    SharedWriter,
+    parse_key_path,
+    set_value,
+    with_values_shared,
+)
 from skelarm_study.runs import runs_text
 
 __all__ = ["RunMemo", "Study", "load_study", "study_from_config"]
@@ -237,12 +243,17 @@ class RunMemo(SectionMemo):
         # id(base table) -> (the table, its content marshalled): see `copy`.
         self._copies: dict[int, tuple[Any, bytes]] = {}
         self._noted: Study | None = None
+        self._writer: SharedWriter | None = None
 
     def _note(self, study: Study) -> None:
         """Know ``study``'s base tables (the tables its runs' configs share), once."""
         if study is self._noted:
             return
         self._noted = study
+        # The runs' values written into the base with each key path walked once (not
+        # with a varied controller type: a run's [controller] table is then its own).
+        varied_type = "controller.type" in study.keys
+        self._writer = None if varied_type else SharedWriter.of(study.base, study.keys)
         for table in study.base.values():
             data = _marshalled(table)
             if data is not None:
@@ -276,7 +287,9 @@ class RunMemo(SectionMemo):
         self._note(study)
         config = self.configs.get((study, run))
         if config is None:
-            config = self.configs[study, run] = study.shared_config(run)
+            writer = self._writer
+            made = study.shared_config(run) if writer is None else writer.write(study.values(run))
+            config = self.configs[study, run] = made
         return config
 
     def take_config(self, study: Study, run: int) -> dict[str, Any] | None:
