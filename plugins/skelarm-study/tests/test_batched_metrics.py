@@ -13,6 +13,7 @@ from skelarm import BatchedMetricSpec, MetricSpec, Registry
 from skelarm.scenario import run_metrics, run_scenario
 from skelarm_study import study_from_config
 from skelarm_study.engine import run_chunk
+from skelarm_study.metrics import _rows
 
 PLUGINS = ("tasks_reaching", "ctrl_classic", "ctrl_reaching")
 
@@ -186,3 +187,22 @@ def test_batched_metrics_shared_out_over_threads_are_each_runs_own(
             for name, value in metrics.items():
                 got = rows[3][run][f"{group}.{name}"]
                 assert _close(got, value), (run, f"{group}.{name}", got, value)
+
+
+def test_a_batched_sets_rows_are_its_columns_made_plain_run_by_run() -> None:
+    # Each run's {metric: plain value}, as `plain` makes each value: numpy scalars as
+    # Python numbers, arrays and lists of them as lists; a set of no metric, {} each.
+    values: dict[str, list[Any]] = {
+        "a": [1.0, np.float64(2.5)],
+        "b": [None, True],
+        "c": [np.array([1.0, 2.0]), [np.int64(3)]],
+        "d": [np.bool_(False), "x"],
+    }
+    rows = _rows(values, 2)
+    assert rows == [
+        {"a": 1.0, "b": None, "c": [1.0, 2.0], "d": False},
+        {"a": 2.5, "b": True, "c": [3], "d": "x"},
+    ]
+    assert [type(rows[1]["a"]), type(rows[1]["c"][0]), type(rows[0]["d"])] == [float, int, bool]
+    assert rows[0] is not rows[1]
+    assert _rows({}, 3) == [{}, {}, {}]

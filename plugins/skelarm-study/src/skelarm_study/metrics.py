@@ -20,7 +20,7 @@ from skelarm.scenario import run_metrics
 from skelarm.specs import MetricSpec, RunBatch
 from skelarm.task import Task
 from skelarm_study.batch import Group, _Arm
-from skelarm_study.rows import plain
+from skelarm_study.rows import _PLAIN, plain
 
 __all__ = ["MetricSets", "group_metrics", "log_metrics", "run_batch"]
 
@@ -77,9 +77,14 @@ def group_metrics(
     metric set without a batched form).
     """
     by_sets: dict[tuple[str, ...], tuple[list[MetricSpec], list[int]]] = {}
+    by_type: dict[Any, tuple[list[MetricSpec], list[int]]] = {}  # a group's runs share a few
     for a in finished:
-        specs = registry.metrics_for(tasks[a].type)
-        by_sets.setdefault(tuple(s.name for s in specs), (specs, []))[1].append(a)
+        kind = tasks[a].type
+        entry = by_type.get(kind)
+        if entry is None:
+            specs = registry.metrics_for(kind)
+            entry = by_type[kind] = by_sets.setdefault(tuple(s.name for s in specs), (specs, []))
+        entry[1].append(a)
     out: dict[int, MetricSets | str] = {}
     for specs, members in by_sets.values():
         results: dict[int, MetricSets | str] = {a: {} for a in members}
@@ -90,12 +95,15 @@ def group_metrics(
             if batched is not None:
                 batch = batch or run_batch(group, arms, members)
                 values = _batched_values(batched.compute, batch, [tasks[a] for a in members])
+            # Each run's values of a batched set: its row of the columns, made plain
+            # column by column (one pass per column, not a lookup per value).
+            rows = _rows(values, len(members)) if values is not None else None
             for i, a in enumerate(members):
                 sets = results[a]
                 if isinstance(sets, str):
                     continue  # an earlier metric set failed on this run
-                if values is not None:
-                    sets[spec.name] = {name: plain(column[i]) for name, column in values.items()}
+                if rows is not None:
+                    sets[spec.name] = rows[i]
                     continue
                 try:
                     named = spec.compute(log_of(a), tasks[a])
@@ -105,6 +113,19 @@ def group_metrics(
                     sets[spec.name] = {name: plain(value) for name, value in named.items()}
         out.update(results)
     return out
+
+
+def _rows(values: dict[str, list[Any]], runs: int) -> list[dict[str, Any]]:
+    """The per-run {metric: plain value} of a batched set's columns of ``runs`` values
+    each (each run's ``{name: plain(column[i])}``)."""
+    names = list(values)
+    if not names:
+        return [{} for _ in range(runs)]
+    columns = [
+        column if _PLAIN.issuperset(map(type, column)) else [plain(v) for v in column]
+        for column in values.values()
+    ]
+    return [dict(zip(names, row, strict=True)) for row in zip(*columns, strict=True)]
 
 
 def _batched_values(

@@ -151,8 +151,11 @@ def prebuild_references(
         if isinstance(wrapper, _Memoized):
             wrapper.prebuilt.clear()
     by_controller: dict[Any, list[int]] = {}
-    for run in runs:
-        by_controller.setdefault(fingerprint(study.controller_type(run)), []).append(run)
+    if "controller.type" in study.keys:
+        for run in runs:
+            by_controller.setdefault(fingerprint(study.controller_type(run)), []).append(run)
+    else:  # every run's type is the base's
+        by_controller[fingerprint(study.controller_type(0))] = list(runs)
     for members in by_controller.values():
         if len(members) < 2 or not _asks_for_a_reference(study, members[0], registry):
             continue
