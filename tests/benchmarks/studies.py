@@ -32,7 +32,14 @@
    batched loop took no time: the anchor's wall / (the batched loops' process CPU,
    measured in the same runs, / the threads), the most that cutting the rest can give
    (and on CPU, the anchor's CPU / the loops' CPU; the anchor's wall clock, and so the
-   wall-clock ceiling, grows with the machine's load, the CPU one much less).
+   wall-clock ceiling, grows with the machine's load, the CPU one much less). The
+   tighter ceiling counts the references' kernel too: the anchor's wall / ((the
+   batched loops' CPU + the CPU of the compiled passes that build the references, each
+   timed with ``time.thread_time`` on the thread that ran it) / the threads), both
+   measured in the same runs. A study must build every reference before it runs
+   anything (a reference that cannot be built is a config error, found first), and
+   those passes' arithmetic is fixed by the bit-for-bit rule, so this is what the
+   hardware allows however little the rest of the study costs.
    ``--parts`` then prints the CPU per variant of each step of `run_study`, timed
    where it is called (process CPU, so every thread's): the references are built on a
    thread of their own while the scenarios are built, and a scenario waits for its
@@ -359,10 +366,48 @@ class _LoopClock:
         self.engine.run_group = self.original
 
 
+class _ReferenceClock:
+    """CPU spent in the compiled passes that build a study's references (the reaching
+    task's batch builder shares its paths out with `skelarm.threads.share_out`, wrapped
+    while the clock is on): each range is timed with ``time.thread_time`` on the thread
+    that runs it, so the passes' CPU counts and nothing else does."""
+
+    def __init__(self) -> None:
+        import threading
+
+        import skelarm_tasks_reaching.reference as reference
+
+        self.module = reference
+        self.original = reference.share_out
+        self.lock = threading.Lock()
+        self.cpu = 0.0
+
+    def __enter__(self) -> _ReferenceClock:
+        original = self.original
+
+        def shared(part: Any, bounds: Any) -> None:
+            def timed(v0: int, v1: int) -> None:
+                start = time.thread_time()
+                try:
+                    part(v0, v1)
+                finally:
+                    spent = time.thread_time() - start
+                    with self.lock:
+                        self.cpu += spent
+
+            original(timed, bounds)
+
+        self.module.share_out = shared
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.module.share_out = self.original
+
+
 def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     loop = min(loop, arms)
-    ours: dict[str, list[float]] = {"cpu": [], "wall": [], "loop": []}
+    ours: dict[str, list[float]] = {"cpu": [], "wall": [], "loop": [], "references": []}
     theirs: dict[str, list[float]] = {"cpu": [], "wall": []}
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch) / "study.parquet"
@@ -384,12 +429,13 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
             # Fresh variants each repeat: a study's references stay cached in the
             # process, and a repeat of the same study would find them built.
             study = _study(arms, steps, seed=10 + repeat)
-            with _LoopClock() as clock:
+            with _LoopClock() as clock, _ReferenceClock() as references:
                 wall, cpu = time.perf_counter(), time.process_time()
                 table = run_study(study, output=out)
                 ours["wall"].append(time.perf_counter() - wall)
                 ours["cpu"].append(time.process_time() - cpu)
             ours["loop"].append(clock.cpu)
+            ours["references"].append(references.cpu)
             wall, cpu = time.perf_counter(), time.process_time()
             paths = _loop(study, range(loop), out)
             theirs["wall"].append((time.perf_counter() - wall) * arms / loop)
@@ -427,6 +473,19 @@ def bench_study(arms: int, steps: int, loop: int, repeats: int) -> None:
     print(
         f"     (the anchor's wall over the batched loop's {statistics.median(ours['loop']):.2f} s "
         f"of CPU on {threads} threads, measured in these runs: no cut elsewhere gets past it)"
+    )
+    # The tighter one: the batched loops and the references' compiled passes alone.
+    kernels = [o + r for o, r in zip(ours["loop"], ours["references"], strict=True)]
+    tighter = _median_ratio([k / threads for k in kernels], theirs["wall"])
+    tighter_cpu = _median_ratio(kernels, theirs["cpu"])
+    print(
+        f"   ceiling {tighter:.1f}x wall clock ({tighter_cpu:.1f}x process CPU): the ratio if all "
+        "but the batched loop and the references' kernel took no time"
+    )
+    print(
+        f"     (the anchor's wall over the loop's {statistics.median(ours['loop']):.2f} s and the "
+        f"references' passes' {statistics.median(ours['references']):.2f} s of CPU on {threads} "
+        "threads: every reference is built before a run starts, its arithmetic fixed)"
     )
 
 
