@@ -45,6 +45,7 @@ __all__ = [
     "Series",
     "envelope",
     "minimum_span",
+    "y_axis",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -109,6 +110,20 @@ def envelope(t: FloatArray, v: FloatArray, buckets: int) -> tuple[FloatArray, Fl
     pairs = np.sort(np.stack([lows, highs], axis=1), axis=1).reshape(-1)
     index = np.unique(np.concatenate([[0], np.minimum(pairs, n - 1), [n - 1]]))
     return t[index], v[index]
+
+
+@attrs.frozen
+class _Axes:
+    """Where a plot's parts go (`ChannelPlot._axes`)."""
+
+    header: list[tuple[int, float]]  # (row, x) of each legend entry
+    top: float  # the data area's top and height (pixels)
+    height: float
+    y0: float  # the y range drawn (possibly widened to ticks) and its ticks
+    y1: float
+    y_ticks: list[float]
+    y_step: float
+    label_width: float  # the widest y tick label (pixels)
 
 
 @attrs.define(eq=False)
@@ -176,6 +191,10 @@ class ChannelPlot(QWidget):
         self._y_limits: tuple[float, float] | None = None
         self.painted_y_labels: list[tuple[float, str]] = []
         """(pixel y, text) of each y tick label drawn by the last `paint`."""
+        self.painted_x_labels: list[tuple[float, str]] = []
+        """(pixel x, text) of each time tick label drawn by the last `paint`."""
+        self._column: list[ChannelPlot] = []  # plots whose left edges line up (align_with)
+        self._label_width_used = -1.0
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(160, 64)  # three stacked plots fit a 420 px tall window
 
@@ -334,31 +353,66 @@ class ChannelPlot(QWidget):
         finally:
             painter.end()
 
+    def align_with(self, plots: Sequence[ChannelPlot]) -> None:
+        """Draw the data area's left edge where the widest y labels of ``plots`` (a column
+        of plots this one is part of) need it, so one time is at one x in all of them."""
+        self._column = list(plots)
+        self.update()
+
+    def _tick_font(self, base: QFont) -> QFont:
+        font = QFont(base)
+        font.setPointSizeF(7.5)
+        return font
+
+    def _axes(self, rect: QRectF, font: QFont) -> _Axes:
+        """Where the header, the data area and the y ticks go in ``rect`` (tick font
+        ``font``)."""
+        metrics = QFontMetricsF(font)
+        y0, y1 = self.y_range()
+        # The legend sits in the header next to the title, never over the data.
+        header = self._legend_layout(font, rect, self._legend(), metrics)
+        rows = 1 + max((row for row, _ in header), default=0)
+        top = rect.top() + rows * metrics.lineSpacing() + 6
+        height = rect.bottom() - metrics.height() - 8 - top
+        # Only as many y ticks as leave half a line between their labels (a short plot
+        # printed five labels over each other), and at least two (a span of 90–960 mm
+        # got one label, 500, and no scale at all).
+        y0, y1, y_ticks, y_step = y_axis(
+            y0, y1, height, 1.6 * metrics.height(), fixed=self._y_limits is not None
+        )
+        label_width = max(
+            (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
+        )
+        return _Axes(header, top, height, y0, y1, y_ticks, y_step, label_width)
+
+    def _column_label_width(self, own: float) -> float:
+        """The widest y labels of the plots aligned with this one (`align_with`)."""
+        width = own
+        for other in self._column:
+            if other is not self and other.isVisible():
+                font = other._tick_font(other.font())
+                width = max(width, other._axes(QRectF(other.rect()), font).label_width)
+        for other in self._column:
+            if other is not self and other._label_width_used != width:
+                other.update()  # it draws with another left edge: redraw it aligned
+        return width
+
     def paint(self, painter: QPainter, rect: QRectF) -> None:
         """Draw the plot into ``rect`` of any painter (also used for offscreen export)."""
         painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
         painter.fillRect(rect, QColor("#ffffff"))
-        font = QFont(painter.font())
-        font.setPointSizeF(7.5)
+        font = self._tick_font(painter.font())
         painter.setFont(font)
         metrics = QFontMetricsF(font)
-        (x0, x1), (y0, y1) = self.x_range(), self.y_range()
-        legend = self._legend()
-        # The legend sits in the header next to the title, never over the data.
-        header = self._legend_layout(painter, rect, legend, metrics)
-        rows = 1 + max((row for row, _ in header), default=0)
-        top = rect.top() + rows * metrics.lineSpacing() + 6
-        height = rect.bottom() - metrics.height() - 8 - top
-        # Only as many y ticks as leave half a line between their labels: a short
-        # plot (three stacked in a 420 px window) printed five labels over each other.
-        lines = max(1, min(4, int(height / (1.6 * metrics.height()))))
-        y_step = nice_step(y1 - y0, lines)
-        y_ticks = _ticks(y0, y1, y_step)
-        label_width = max(
-            (metrics.horizontalAdvance(_fmt(v, y_step)) for v in y_ticks), default=20.0
-        )
+        x0, x1 = self.x_range()
+        axes = self._axes(rect, font)
+        header, top, height = axes.header, axes.top, axes.height
+        y0, y1, y_ticks, y_step = axes.y0, axes.y1, axes.y_ticks, axes.y_step
+        label_width = self._column_label_width(axes.label_width)
+        self._label_width_used = label_width
         plot = QRectF(rect.left() + label_width + 10, top, rect.width() - label_width - 18, height)
         self.painted_y_labels = []
+        self.painted_x_labels = []
         if plot.width() < 20 or plot.height() < 20:
             return
 
@@ -383,7 +437,19 @@ class ChannelPlot(QWidget):
                 ),
                 label,
             )
-        x_step = nice_step(x1 - x0, max(2, int(plot.width() / 70)))
+        # About one time label every 70 px, and at least two clear of the unit "s" (a
+        # narrow plot of 10 s labelled only "0": its step, 10, fell under the unit).
+        unit_room = metrics.horizontalAdvance(" s") + metrics.horizontalAdvance("88.8") / 2
+        room = plot.width() - unit_room
+        spacing = metrics.horizontalAdvance(f"-{max(abs(x0), abs(x1)):.2f}") + 8
+        _, _, _, x_step = y_axis(
+            x0,
+            x0 + (x1 - x0) * max(room, 1.0) / plot.width(),
+            max(room, 1.0),
+            spacing,
+            fixed=True,
+            most=max(2, int(plot.width() / 70)),
+        )
         for tick in _ticks(x0, x1, x_step):
             x = float(sx(tick))
             painter.setPen(grid)
@@ -393,6 +459,7 @@ class ChannelPlot(QWidget):
             half = metrics.horizontalAdvance(label) / 2
             if x + half < plot.right() - metrics.horizontalAdvance(" s"):  # keep clear of the unit
                 painter.drawText(QPointF(x - half, rect.bottom() - 4), label)
+                self.painted_x_labels.append((x, label))
         painter.drawText(
             QPointF(plot.right() - metrics.horizontalAdvance("s"), rect.bottom() - 4), "s"
         )
@@ -451,7 +518,7 @@ class ChannelPlot(QWidget):
         painter.drawText(QPointF(rect.left() + 6, rect.top() + metrics.ascent() + 2), self._title)
         painter.setFont(font)
         line = metrics.lineSpacing()
-        for (row, x), (entry, color) in zip(header, legend, strict=True):
+        for (row, x), (entry, color) in zip(header, self._legend(), strict=True):
             y = rect.top() + 2 + row * line + line / 2
             painter.setPen(QPen(color, 2.2))
             painter.drawLine(QPointF(x, y), QPointF(x + 13, y))
@@ -467,14 +534,14 @@ class ChannelPlot(QWidget):
 
     def _legend_layout(
         self,
-        painter: QPainter,
+        font: QFont,
         rect: QRectF,
         legend: list[tuple[str, QColor]],
         metrics: QFontMetricsF,
     ) -> list[tuple[int, float]]:
         """(row, x) of each legend entry: right of the title on the first header line,
         wrapping onto more lines (at most 3) when the plot is narrow."""
-        title_font = QFont(painter.font())
+        title_font = QFont(font)
         title_font.setBold(True)
         title_end = rect.left() + 6 + QFontMetricsF(title_font).horizontalAdvance(self._title)
         row, x = 0, title_end + 14
@@ -486,6 +553,54 @@ class ChannelPlot(QWidget):
             out.append((row, x))
             x += width + 12
         return out
+
+
+def _smaller_step(step: float) -> float:
+    """The 1-2-5 × 10^k step below ``step`` (itself a 1-2-5 step)."""
+    exponent = math.floor(math.log10(step) + 1e-9)
+    mantissa = step / 10.0**exponent
+    if mantissa > 4.5:
+        return 2.0 * 10.0**exponent
+    if mantissa > 1.5:
+        return 1.0 * 10.0**exponent
+    return 5.0 * 10.0 ** (exponent - 1)
+
+
+def y_axis(
+    lo: float, hi: float, pixels: float, spacing: float, *, fixed: bool = False, most: int = 4
+) -> tuple[float, float, list[float], float]:
+    """How to draw the y range ``lo``…``hi`` over ``pixels`` with tick labels at least
+    ``spacing`` pixels apart: (lo, hi, ticks, step), the range possibly widened, and
+    the step the labels are formatted for.
+
+    At most ``most`` + 1 ticks (fewer when they would not be ``spacing`` apart; the time
+    axis passes its own ``most``, and ``fixed``), and at least 3
+    when that many fit, else 2: a 1-2-5 step smaller than the usual one when that gives
+    too few ticks in the range (90–960 got only 500). When no step does (a plot a few
+    labels tall), an autoscaled range (not ``fixed``) is widened to ticks of a step
+    (only its two ends labelled when the middle ones would not fit)."""
+    span = hi - lo
+    if not (math.isfinite(lo) and math.isfinite(hi) and span > 0 and pixels > 0):
+        step = nice_step(abs(span) if math.isfinite(span) and span else 1.0, 1)
+        return lo, hi, (_ticks(lo, hi, step) if math.isfinite(span) else []), step
+    fit = int(pixels / max(spacing, 1e-9)) + 1  # labels that fit ``spacing`` apart
+    want = min(3, fit)
+    step = nice_step(span, max(1, min(most, fit - 1)))
+    while len(_ticks(lo, hi, step)) < want:
+        smaller = _smaller_step(step)
+        if smaller / span * pixels < spacing:
+            break  # their labels would print over each other
+        step = smaller
+    ticks = _ticks(lo, hi, step)
+    if len(ticks) >= min(2, fit) or fixed or fit < 2:
+        return lo, hi, ticks, step
+    # No step has two ticks in this range whose labels fit: widen it to ticks of one.
+    step = _smaller_step(nice_step(span, 1))
+    bottom, top = math.floor(lo / step) * step, math.ceil(hi / step) * step
+    intervals = max(1, round((top - bottom) / step))
+    if pixels / intervals >= spacing:
+        return bottom, top, [bottom + k * step for k in range(intervals + 1)], step
+    return bottom, top, [bottom, top], step
 
 
 def _ticks(lo: float, hi: float, step: float) -> list[float]:
