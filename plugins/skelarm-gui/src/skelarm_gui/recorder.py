@@ -236,15 +236,29 @@ class TeachRecorderWindow(ViewerWindow):
         self.refresh()
 
     def confirm_discard(self) -> bool:
-        """Ask whether to throw away the unsaved recording (True: go ahead)."""
-        answer = QMessageBox.question(
-            self,
-            "Discard the recording?",
-            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\nDiscard it?",
-            QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
-            QMessageBox.StandardButton.Cancel,
+        """Ask what to do with the unsaved recording before it goes: Save (to the output
+        path; go ahead once it is written), Discard (go ahead) or Cancel (the default:
+        keep it). True: go ahead. Like the simulator's question, it offers to save: with
+        Discard and Cancel only, keeping the work took Cancel, Ctrl+S and again."""
+        box = QMessageBox(self)
+        box.setIcon(QMessageBox.Icon.Question)
+        box.setWindowTitle("Discard the recording?")
+        box.setText(
+            f"The last recording ({self.recorder.recorded_time:.2f} s) is not saved.\n"
+            f"Save it to {self.output.name} first?"
         )
-        return answer == QMessageBox.StandardButton.Discard
+        save = box.addButton("Save", QMessageBox.ButtonRole.AcceptRole)
+        save.setToolTip(f"Write it to {self.output}")
+        discard = box.addButton(QMessageBox.StandardButton.Discard)
+        cancel = box.addButton(QMessageBox.StandardButton.Cancel)
+        box.setDefaultButton(cancel)
+        box.setEscapeButton(cancel)
+        box.exec()
+        self.keys_back()
+        clicked = box.clickedButton()
+        if clicked is save:
+            return self.save() is not None  # a failed save keeps it (the bar says why)
+        return clicked is discard
 
     def stop(self) -> None:
         """End the recording."""
@@ -382,11 +396,12 @@ class TeachRecorderWindow(ViewerWindow):
 
     def keep_unsaved(self) -> Path | None:
         """The recording not saved yet, saved in the recovery folder
-        (`skelarm_gui.session.recovery_dir`)."""
-        if not self.recorder.unsaved:
-            return None
+        (`skelarm_gui.session.recovery_dir`); one in progress is stopped first (it was
+        not kept: `unsaved` is about finished recordings)."""
         if self.recorder.state == "recording":
             self.recorder.stop()
+        if not self.recorder.unsaved:
+            return None
         return save_for_recovery(self.recorder.recorded_log())
 
     def showEvent(self, event: object) -> None:  # Qt API name
@@ -396,7 +411,12 @@ class TeachRecorderWindow(ViewerWindow):
 
     def closeEvent(self, event: object) -> None:  # Qt API name
         """Ask before a recording not saved (in progress or finished) goes with the
-        window; stop the timer."""
+        window; stop the timer. Not after `abandon_unsaved` (a SIGTERM, a second Ctrl-C):
+        the recording is kept for recovery and nobody may be there to answer."""
+        if self.forced_close:
+            self.timer.stop()
+            super().closeEvent(event)  # type: ignore[arg-type]
+            return
         # A second Ctrl-C while asking kept the recording and closes regardless.
         with self.asking():
             may = self._may_discard()
