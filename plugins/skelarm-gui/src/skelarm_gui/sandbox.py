@@ -26,11 +26,6 @@ __all__ = ["DynamicsSandbox"]
 ENERGY = ChannelInfo(unit="J", label="energy", columns=("kinetic", "potential", "total"))
 
 
-def _joules(value: float) -> str:
-    """Four decimals, never "-0.0000" (zero gravity gives a potential energy of −0)."""
-    return f"{round(value, 4) + 0.0:.4f}"
-
-
 class DynamicsSandbox(LiveWindow):
     """Zero-torque arm with pause/step/reset, friction control and energy readouts.
 
@@ -128,15 +123,15 @@ class DynamicsSandbox(LiveWindow):
         """The arm, the drag spring and force, the trail and a HUD with time and energy."""
         s = self.session
         ke, pe = s.energies()
-        hud = [f"t = {s.time:7.3f} s", f"KE {_joules(ke):>8} J", f"E  {_joules(ke + pe):>8} J"]
+        hud = [f"t = {s.time:7.3f} s", f"KE {fixed(ke, 4):>8} J", f"E  {fixed(ke + pe, 4):>8} J"]
         return self.live_scene(hud)
 
     def refresh_readouts(self) -> None:
         """Energy labels and the status bar."""
         ke, pe = self.session.energies()
-        self.kinetic_label.setText(f"{_joules(ke)} J")
-        self.potential_label.setText(f"{_joules(pe)} J")
-        self.total_label.setText(f"{_joules(ke + pe)} J")
+        self.kinetic_label.setText(f"{fixed(ke, 4)} J")
+        self.potential_label.setText(f"{fixed(pe, 4)} J")
+        self.total_label.setText(f"{fixed(ke + pe, 4)} J")
         sk = self.session.skeleton
         q = ", ".join(f"{v:.1f}" for v in wrapped_degrees(sk.q))
         self.status_label.set_status(

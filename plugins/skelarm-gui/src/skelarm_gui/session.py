@@ -322,7 +322,7 @@ class Status:
 def fixed(value: float, decimals: int = 3, *, sign: bool = False) -> str:
     """``value`` with ``decimals`` decimals (a ``+`` before the positive ones with
     ``sign``), and never "-0.000": a value that rounds to zero reads as zero (a tip at
-    y = −1e-17 read "(−0.200, −0.000) m")."""
+    y = −1e-17 read "(−0.200, −0.000) m"; zero gravity gives a potential energy of −0)."""
     rounded = round(float(value), decimals) + 0.0  # -0.0 + 0.0 is 0.0
     return f"{rounded:{'+' if sign else ''}.{decimals}f}"
 
